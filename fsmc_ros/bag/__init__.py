@@ -1,0 +1,26 @@
+"""MCAP bags in the rosbag2 layout: writing, reading, recovery and fast columnar decoding.
+
+Public API::
+
+    BagWriter(path, chunk_size=1 << 20, chunk_period=1.0)   context manager
+        .add_topic(name, type_name, qos=None, definition=None)
+        .write(topic, cdr_bytes, log_time_ns, publish_time_ns=None)
+        .flush(), .close()
+    BagReader(path, tolerant=False)                          context manager
+        .topics (name -> TopicInfo(name, type, count, qos, definition))
+        .message_count, .start_ns, .end_ns, .duration_ns
+        .messages(topics=None) -> (topic, type, bytes, log_time_ns, publish_time_ns)
+    read_topic_arrays(bag, topic) -> dict[str, np.ndarray]
+    recover(broken, out) -> dict[str, int]
+    cdr.encode(type_name, msg_dict) / cdr.decode(type_name, data)
+    BagError
+"""
+
+from .arrays import read_topic_arrays
+from .errors import BagError
+from .reader import BagReader, open_bag, TopicInfo
+from .recover import recover
+from .writer import BagWriter, default_qos
+
+__all__ = ['BagError', 'BagReader', 'BagWriter', 'TopicInfo', 'default_qos', 'open_bag',
+           'read_topic_arrays', 'recover']

@@ -1,0 +1,260 @@
+"""Fast columnar decoding of one topic into numpy arrays, for analysis.
+
+Messages of one topic usually share their byte length and their string fields, so the
+field offsets found by decoding the first message hold for all of them: the messages are
+gathered into one (N, length) byte matrix per chunk and read through a structured dtype.
+Messages whose layout differs fall back to the per-message decoder.
+
+Keys returned per type (times in s, lengths in m, angles in rad):
+
+- every type: ``t`` (log time), ``publish_time``;
+- nav_msgs/msg/Odometry: ``stamp``, ``x``, ``y``, ``yaw`` (from the quaternion),
+  ``v`` (twist.linear.x) [m/s], ``omega`` (twist.angular.z) [rad/s];
+- geometry_msgs/msg/TwistStamped: ``stamp``, ``v``, ``omega``; geometry_msgs/msg/Twist:
+  ``v``, ``omega``;
+- std_msgs/msg/Float64MultiArray: ``data`` (N, M) (rows padded with NaN when lengths differ)
+  and ``labels`` (the dim labels of the first message, numpy str array);
+- sensor_msgs/msg/JointState: ``stamp``, ``name`` (of the first message), ``position``,
+  ``velocity``, ``effort`` (N, J), NaN-padded;
+- rosgraph_msgs/msg/Clock: ``clock``;
+- any other type: ``stamp`` when it has a header, and every numeric scalar field by its
+  dotted path (``status.0.level``) when the layout is uniform.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from . import cdr
+from .errors import BagError
+from .msgdefs import fields_from_schema, normalize_type
+from .reader import BagReader
+
+_REC_HEAD = 31  # opcode u8, length u64, channel u16, sequence u32, log u64, publish u64
+
+_SCALARS = {
+    'nav_msgs/msg/Odometry': {
+        'stamp_sec': 'header.stamp.sec', 'stamp_nsec': 'header.stamp.nanosec',
+        'x': 'pose.pose.position.x', 'y': 'pose.pose.position.y',
+        'qx': 'pose.pose.orientation.x', 'qy': 'pose.pose.orientation.y',
+        'qz': 'pose.pose.orientation.z', 'qw': 'pose.pose.orientation.w',
+        'v': 'twist.twist.linear.x', 'omega': 'twist.twist.angular.z'},
+    'geometry_msgs/msg/TwistStamped': {
+        'stamp_sec': 'header.stamp.sec', 'stamp_nsec': 'header.stamp.nanosec',
+        'v': 'twist.linear.x', 'omega': 'twist.angular.z'},
+    'geometry_msgs/msg/Twist': {'v': 'linear.x', 'omega': 'angular.z'},
+    'rosgraph_msgs/msg/Clock': {'clock_sec': 'clock.sec', 'clock_nsec': 'clock.nanosec'},
+    'sensor_msgs/msg/JointState': {
+        'stamp_sec': 'header.stamp.sec', 'stamp_nsec': 'header.stamp.nanosec'},
+}
+_ARRAYS = {
+    'std_msgs/msg/Float64MultiArray': ('data',),
+    'sensor_msgs/msg/JointState': ('position', 'velocity', 'effort'),
+}
+
+
+def _gather(buf: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
+    return buf[starts[:, None] + np.arange(length)]
+
+
+def _u64_at(buf: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(_gather(buf, positions, 8)).view('<u8')[:, 0]
+
+
+class _Columns:
+    """Accumulates per-message columns (scalars and fixed-length arrays) in order."""
+
+    def __init__(self) -> None:
+        self.parts: dict[str, list[np.ndarray]] = {}
+
+    def add(self, key: str, values: np.ndarray) -> None:
+        self.parts.setdefault(key, []).append(values)
+
+
+class _Plan:
+    """Offsets valid for every message with the same length and structure bytes."""
+
+    def __init__(self, type_name: str, sample: bytes, resolver) -> None:
+        dec = cdr.layout(type_name, sample, resolver)
+        self.sample = np.frombuffer(sample, np.uint8)
+        self.structure = dec.structure
+        self.fields = dec.fields
+        self.first = dec.result
+        self.length = len(sample)
+        names = []
+        for path, (offset, dtype, count) in self.fields.items():
+            if count is None or count > 0:
+                names.append((path, offset, dtype if count is None else (dtype, count)))
+        self.dtype = np.dtype({'names': [n[0] for n in names],
+                               'formats': [n[2] for n in names],
+                               'offsets': [n[1] for n in names],
+                               'itemsize': self.length})
+
+    def matches(self, mat: np.ndarray) -> np.ndarray:
+        ok = np.ones(len(mat), bool)
+        for offset, size in self.structure:
+            if size:
+                ok &= (mat[:, offset:offset + size]
+                       == self.sample[offset:offset + size]).all(axis=1)
+        return ok
+
+
+def _flat_scalars(msg: Any, prefix: str = '') -> dict[str, Any]:
+    out = {}
+    if isinstance(msg, dict):
+        for key, value in msg.items():
+            out.update(_flat_scalars(value, f'{prefix}{key}.'))
+    elif isinstance(msg, list):
+        for i, value in enumerate(msg):
+            out.update(_flat_scalars(value, f'{prefix}{i}.'))
+    elif isinstance(msg, np.ndarray):
+        out[prefix[:-1]] = msg
+    elif isinstance(msg, (int, float, bool)):
+        out[prefix[:-1]] = msg
+    return out
+
+
+def read_topic_arrays(bag: str | os.PathLike | BagReader, topic: str,
+                      tolerant: bool = False) -> dict[str, np.ndarray]:
+    """Decode every message of ``topic`` into column arrays (keys: see the module doc)."""
+    reader = bag if isinstance(bag, BagReader) else BagReader(bag, tolerant=tolerant)
+    try:
+        return _read(reader, topic)
+    finally:
+        if reader is not bag:
+            reader.close()
+
+
+def _read(reader: BagReader, topic: str) -> dict[str, np.ndarray]:
+    info = reader.topics.get(topic)
+    if info is None:
+        raise BagError(f'{reader.path}: no topic {topic} in the bag '
+                       f'(has {", ".join(sorted(reader.topics)) or "none"})')
+    type_name = normalize_type(info.type)
+    try:
+        defs = fields_from_schema(type_name, info.definition) if info.definition else {}
+    except BagError:
+        defs = {}
+
+    def resolver(name: str):
+        if name in defs:
+            return defs[name]
+        from .msgdefs import fields_of
+        return fields_of(name)
+
+    plans: dict[int, _Plan] = {}
+    rows: list[dict[str, Any]] = []  # column blocks or single fallback rows, in order
+    for buf, offsets in reader.topic_chunks(topic):
+        if buf[offsets].any() and not (buf[offsets] == 5).all():
+            raise BagError(f'{reader.path}: corrupt message index in topic {topic}')
+        lengths = _u64_at(buf, offsets + 1).astype(np.int64) - 22
+        if (lengths < 4).any() or (offsets + _REC_HEAD + lengths > len(buf)).any():
+            raise BagError(f'{reader.path}: corrupt message record in topic {topic}')
+        log_t = _u64_at(buf, offsets + 15)
+        pub_t = _u64_at(buf, offsets + 23)
+        for length in np.unique(lengths):
+            sel = np.nonzero(lengths == length)[0]
+            starts = offsets[sel] + _REC_HEAD
+            mat = _gather(buf, starts, int(length))
+            plan = plans.get(int(length))
+            if plan is None:
+                plan = plans[int(length)] = _Plan(type_name, mat[0].tobytes(), resolver)
+            ok = plan.matches(mat)
+            good = np.nonzero(ok)[0]
+            if len(good):
+                view = np.ascontiguousarray(mat[good]).view(plan.dtype)[:, 0]
+                block = {'_order': log_t[sel[good]], '_pub': pub_t[sel[good]],
+                         '_plan': plan, '_view': view}
+                rows.append(block)
+            for i in np.nonzero(~ok)[0]:
+                msg = cdr.decode(type_name, mat[i].tobytes(), resolver)
+                rows.append({'_order': log_t[sel[i:i + 1]], '_pub': pub_t[sel[i:i + 1]],
+                             '_msg': msg})
+    return _assemble(type_name, rows)
+
+
+def _column(rows: list[dict[str, Any]], path: str, width: int | None) -> np.ndarray:
+    parts = []
+    for row in rows:
+        if '_view' in row:
+            names = row['_view'].dtype.names
+            if path in names:
+                col = row['_view'][path]
+            else:
+                col = np.zeros((len(row['_view']), 0)) if width is not None \
+                    else np.full(len(row['_view']), np.nan)
+        else:
+            value = _lookup(row['_msg'], path)
+            col = np.asarray([value], dtype=float) if width is None \
+                else np.asarray(value, dtype=float)[None, :]
+        if width is not None:
+            col = np.asarray(col, dtype=float).reshape(len(col), -1)
+            if col.shape[1] < width:
+                col = np.hstack([col, np.full((len(col), width - col.shape[1]), np.nan)])
+        parts.append(np.asarray(col, dtype=float))
+    if not parts:
+        return np.zeros((0, width or 0)) if width is not None else np.zeros(0)
+    return np.concatenate(parts)
+
+
+def _lookup(msg: Any, path: str) -> Any:
+    for part in path.split('.'):
+        msg = msg[int(part)] if isinstance(msg, list) else msg[part]
+    return msg
+
+
+def _width(rows: list[dict[str, Any]], path: str) -> int:
+    width = 0
+    for row in rows:
+        if '_view' in row:
+            names = row['_view'].dtype.names
+            if path in names:
+                width = max(width, row['_view'].dtype[path].shape[0]
+                            if row['_view'].dtype[path].shape else 1)
+        else:
+            width = max(width, len(_lookup(row['_msg'], path)))
+    return width
+
+
+def _first(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    row = rows[0]
+    return row['_plan'].first if '_view' in row else row['_msg']
+
+
+def _assemble(type_name: str, rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    order_ns = np.concatenate([r['_order'] for r in rows]) if rows else np.zeros(0, '<u8')
+    pub_ns = np.concatenate([r['_pub'] for r in rows]) if rows else np.zeros(0, '<u8')
+    perm = np.argsort(order_ns, kind='stable')
+    out: dict[str, np.ndarray] = {'t': order_ns[perm] * 1e-9,
+                                  'publish_time': pub_ns[perm] * 1e-9}
+    if type_name in _SCALARS:
+        cols = {k: _column(rows, p, None)[perm] for k, p in _SCALARS[type_name].items()}
+        if 'stamp_sec' in cols:
+            out['stamp'] = cols.pop('stamp_sec') + cols.pop('stamp_nsec') * 1e-9
+        if 'clock_sec' in cols:
+            out['clock'] = cols.pop('clock_sec') + cols.pop('clock_nsec') * 1e-9
+        if 'qw' in cols:
+            qx, qy, qz, qw = (cols.pop(k) for k in ('qx', 'qy', 'qz', 'qw'))
+            out['yaw'] = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        out.update(cols)
+    for key in _ARRAYS.get(type_name, ()):
+        out[key] = _column(rows, key, _width(rows, key))[perm]
+    if type_name == 'std_msgs/msg/Float64MultiArray':
+        first = _first(rows) if rows else {'layout': {'dim': []}}
+        out['labels'] = np.array([d['label'] for d in first['layout']['dim']], dtype=str)
+    elif type_name == 'sensor_msgs/msg/JointState':
+        out['name'] = np.array(_first(rows)['name'] if rows else [], dtype=str)
+    elif type_name not in _SCALARS and rows:
+        first = _flat_scalars(_first(rows))
+        if 'header.stamp.sec' in first:
+            out['stamp'] = (_column(rows, 'header.stamp.sec', None)
+                            + _column(rows, 'header.stamp.nanosec', None) * 1e-9)[perm]
+        uniform = all('_view' in r for r in rows) and len({r['_plan'] for r in rows}) == 1
+        if uniform:
+            for path, value in first.items():
+                if not isinstance(value, np.ndarray):
+                    out[path] = _column(rows, path, None)[perm]
+    return out
