@@ -16,11 +16,11 @@ Public API::
     BagError
 """
 
-from .arrays import read_topic_arrays
+from .arrays import read_arrays, read_topic_arrays
 from .errors import BagError
 from .reader import BagReader, open_bag, TopicInfo
 from .recover import recover
 from .writer import BagWriter, default_qos
 
 __all__ = ['BagError', 'BagReader', 'BagWriter', 'TopicInfo', 'default_qos', 'open_bag',
-           'read_topic_arrays', 'recover']
+           'read_arrays', 'read_topic_arrays', 'recover']

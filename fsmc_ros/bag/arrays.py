@@ -30,7 +30,7 @@ import numpy as np
 
 from . import cdr
 from .errors import BagError
-from .msgdefs import fields_from_schema, normalize_type
+from .msgdefs import fields_from_schema, fields_of, normalize_type
 from .reader import BagReader
 
 _REC_HEAD = 31  # opcode u8, length u64, channel u16, sequence u32, log u64, publish u64
@@ -120,72 +120,118 @@ def _flat_scalars(msg: Any, prefix: str = '') -> dict[str, Any]:
 def read_topic_arrays(bag: str | os.PathLike | BagReader, topic: str,
                       tolerant: bool = False) -> dict[str, np.ndarray]:
     """Decode every message of ``topic`` into column arrays (keys: see the module doc)."""
+    return read_arrays(bag, [topic], tolerant)[topic]
+
+
+def read_arrays(bag: str | os.PathLike | BagReader, topics: list[str] | None = None,
+                tolerant: bool = False) -> dict[str, dict[str, np.ndarray]]:
+    """Decode several topics (default: all) in one pass over the chunks; topic -> arrays."""
     reader = bag if isinstance(bag, BagReader) else BagReader(bag, tolerant=tolerant)
     try:
-        return _read(reader, topic)
+        names = list(reader.topics) if topics is None else list(topics)
+        decoders = {name: _TopicDecoder(reader, name) for name in names}
+        by_channel = {}
+        for name in names:
+            for key in reader.topics[name].channel_ids:
+                by_channel[key] = decoders[name]
+        for file, buf, index in reader.chunk_buffers({k[1] for k in by_channel}):
+            for cid, offsets in index.items():
+                decoder = by_channel.get((file, cid))
+                if decoder is not None:
+                    decoder.add(buf, offsets)
+        return {name: decoders[name].finish() for name in names}
     finally:
         if reader is not bag:
             reader.close()
 
 
-def _read(reader: BagReader, topic: str) -> dict[str, np.ndarray]:
-    info = reader.topics.get(topic)
-    if info is None:
-        raise BagError(f'{reader.path}: no topic {topic} in the bag '
-                       f'(has {", ".join(sorted(reader.topics)) or "none"})')
-    type_name = normalize_type(info.type)
-    try:
-        defs = fields_from_schema(type_name, info.definition) if info.definition else {}
-    except BagError:
-        defs = {}
+class _TopicDecoder:
+    """Collects one topic's messages chunk by chunk and decodes them in large batches."""
 
-    def resolver(name: str):
-        if name in defs:
-            return defs[name]
-        from .msgdefs import fields_of
-        return fields_of(name)
+    BATCH_BYTES = 32 << 20
 
-    plans: dict[int, _Plan] = {}
-    rows: list[dict[str, Any]] = []  # column blocks or single fallback rows, in order
-    for buf, offsets in reader.topic_chunks(topic):
-        if buf[offsets].any() and not (buf[offsets] == 5).all():
-            raise BagError(f'{reader.path}: corrupt message index in topic {topic}')
+    def __init__(self, reader: BagReader, topic: str) -> None:
+        info = reader.topics.get(topic)
+        if info is None:
+            raise BagError(f'{reader.path}: no topic {topic} in the bag '
+                           f'(has {", ".join(sorted(reader.topics)) or "none"})')
+        self.path = reader.path
+        self.topic = topic
+        self.type_name = normalize_type(info.type)
+        try:
+            defs = fields_from_schema(self.type_name, info.definition) \
+                if info.definition else {}
+        except BagError:
+            defs = {}
+
+        def resolver(name: str):
+            return defs[name] if name in defs else fields_of(name)
+
+        self.resolver = resolver
+        self.plans: dict[int, _Plan] = {}
+        self.pending: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self.pending_bytes = 0
+        self.rows: list[dict[str, Any]] = []
+        self.wanted = set(_SCALARS.get(self.type_name, {}).values()) | set(
+            _ARRAYS.get(self.type_name, ()))
+
+    def add(self, buf: np.ndarray, offsets: np.ndarray) -> None:
+        if not (buf[offsets] == 5).all():
+            raise BagError(f'{self.path}: corrupt message index in topic {self.topic}')
         lengths = _u64_at(buf, offsets + 1).astype(np.int64) - 22
         if (lengths < 4).any() or (offsets + _REC_HEAD + lengths > len(buf)).any():
-            raise BagError(f'{reader.path}: corrupt message record in topic {topic}')
+            raise BagError(f'{self.path}: corrupt message record in topic {self.topic}')
         log_t = _u64_at(buf, offsets + 15)
         pub_t = _u64_at(buf, offsets + 23)
-        for length in np.unique(lengths):
-            sel = np.nonzero(lengths == length)[0]
-            starts = offsets[sel] + _REC_HEAD
-            mat = _gather(buf, starts, int(length))
-            plan = plans.get(int(length))
+        first = int(lengths[0])
+        groups = [first] if (lengths == first).all() else np.unique(lengths).tolist()
+        for length in groups:
+            sel = slice(None) if len(groups) == 1 else np.nonzero(lengths == length)[0]
+            mat = _gather(buf, offsets[sel] + _REC_HEAD, int(length))
+            self.pending.setdefault(int(length), []).append((mat, log_t[sel], pub_t[sel]))
+            self.pending_bytes += mat.nbytes
+        if self.pending_bytes > self.BATCH_BYTES:
+            self._process()
+
+    def _process(self) -> None:
+        for length, parts in self.pending.items():
+            mat = np.concatenate([p[0] for p in parts]) if len(parts) > 1 else parts[0][0]
+            log_t = np.concatenate([p[1] for p in parts])
+            pub_t = np.concatenate([p[2] for p in parts])
+            plan = self.plans.get(length)
             if plan is None:
-                plan = plans[int(length)] = _Plan(type_name, mat[0].tobytes(), resolver)
+                plan = self.plans[length] = _Plan(self.type_name, mat[0].tobytes(),
+                                                  self.resolver)
             ok = plan.matches(mat)
             good = np.nonzero(ok)[0]
             if len(good):
-                view = np.ascontiguousarray(mat[good]).view(plan.dtype)[:, 0]
-                block = {'_order': log_t[sel[good]], '_pub': pub_t[sel[good]],
-                         '_plan': plan, '_view': view}
-                rows.append(block)
+                view = (mat if len(good) == len(mat) else mat[good]).view(plan.dtype)[:, 0]
+                names = [n for n in view.dtype.names
+                         if n in self.wanted or (not self.wanted
+                                                 and view.dtype[n].shape == ())]
+                self.rows.append({'_order': log_t[good], '_pub': pub_t[good],
+                                  '_plan': plan, '_cols': {n: view[n].copy() for n in names}})
             for i in np.nonzero(~ok)[0]:
-                msg = cdr.decode(type_name, mat[i].tobytes(), resolver)
-                rows.append({'_order': log_t[sel[i:i + 1]], '_pub': pub_t[sel[i:i + 1]],
-                             '_msg': msg})
-    return _assemble(type_name, rows)
+                msg = cdr.decode(self.type_name, mat[i].tobytes(), self.resolver)
+                self.rows.append({'_order': log_t[i:i + 1], '_pub': pub_t[i:i + 1],
+                                  '_msg': msg})
+        self.pending = {}
+        self.pending_bytes = 0
+
+    def finish(self) -> dict[str, np.ndarray]:
+        self._process()
+        return _assemble(self.type_name, self.rows)
 
 
 def _column(rows: list[dict[str, Any]], path: str, width: int | None) -> np.ndarray:
     parts = []
     for row in rows:
-        if '_view' in row:
-            names = row['_view'].dtype.names
-            if path in names:
-                col = row['_view'][path]
+        if '_cols' in row:
+            if path in row['_cols']:
+                col = row['_cols'][path]
             else:
-                col = np.zeros((len(row['_view']), 0)) if width is not None \
-                    else np.full(len(row['_view']), np.nan)
+                col = np.zeros((len(row['_order']), 0)) if width is not None \
+                    else np.full(len(row['_order']), np.nan)
         else:
             value = _lookup(row['_msg'], path)
             col = np.asarray([value], dtype=float) if width is None \
@@ -209,11 +255,10 @@ def _lookup(msg: Any, path: str) -> Any:
 def _width(rows: list[dict[str, Any]], path: str) -> int:
     width = 0
     for row in rows:
-        if '_view' in row:
-            names = row['_view'].dtype.names
-            if path in names:
-                width = max(width, row['_view'].dtype[path].shape[0]
-                            if row['_view'].dtype[path].shape else 1)
+        if '_cols' in row:
+            if path in row['_cols']:
+                col = row['_cols'][path]
+                width = max(width, col.shape[1] if col.ndim > 1 else 1)
         else:
             width = max(width, len(_lookup(row['_msg'], path)))
     return width
@@ -221,7 +266,7 @@ def _width(rows: list[dict[str, Any]], path: str) -> int:
 
 def _first(rows: list[dict[str, Any]]) -> dict[str, Any]:
     row = rows[0]
-    return row['_plan'].first if '_view' in row else row['_msg']
+    return row['_plan'].first if '_cols' in row else row['_msg']
 
 
 def _assemble(type_name: str, rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
@@ -252,7 +297,7 @@ def _assemble(type_name: str, rows: list[dict[str, Any]]) -> dict[str, np.ndarra
         if 'header.stamp.sec' in first:
             out['stamp'] = (_column(rows, 'header.stamp.sec', None)
                             + _column(rows, 'header.stamp.nanosec', None) * 1e-9)[perm]
-        uniform = all('_view' in r for r in rows) and len({r['_plan'] for r in rows}) == 1
+        uniform = all('_cols' in r for r in rows) and len({r['_plan'] for r in rows}) == 1
         if uniform:
             for path, value in first.items():
                 if not isinstance(value, np.ndarray):

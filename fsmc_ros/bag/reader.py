@@ -311,35 +311,33 @@ class BagReader:
             info = self._channels[(number, cid)]
             yield info.name, info.type, data, log_time, pub
 
-    def topic_chunks(self, topic: str) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Yield (chunk bytes as uint8 array, record offsets) for one topic, chunk by chunk.
+    def chunk_buffers(self, channels: set[int] | None = None
+                      ) -> Iterator[tuple[int, np.ndarray, dict[int, np.ndarray]]]:
+        """Yield (file number, chunk bytes as uint8 array, record offsets per channel).
 
-        The loose (unchunked) messages of the topic come last as one pseudo-chunk.
+        Chunks without any of ``channels`` are not decompressed. The loose (unchunked)
+        messages come last as one pseudo-chunk per file.
         """
-        info = self.topics[topic]
-        ids = set(info.channel_ids)
         for chunk in self._chunks:
-            wanted = [cid for (f, cid) in ids if f == chunk.file]
-            if chunk.index is not None and not any(c in chunk.index for c in wanted):
+            if channels is not None and chunk.index is not None \
+                    and not channels.intersection(chunk.index):
                 continue
             raw = self._chunk_raw(chunk)
             if raw is None:
                 continue
-            index = self._chunk_index(chunk, raw)
-            parts = [index[c] for c in wanted if c in index]
-            if not parts:
+            yield chunk.file, np.frombuffer(raw, np.uint8), self._chunk_index(chunk, raw)
+        for number in range(len(self._files)):
+            loose = [m for m in self._loose if m[1] == number]
+            if not loose:
                 continue
-            offsets = parts[0] if len(parts) == 1 else np.sort(np.concatenate(parts))
-            yield np.frombuffer(raw, np.uint8), offsets
-        loose = [m for m in self._loose if (m[1], m[2]) in ids]
-        if loose:
             buf = bytearray()
-            offsets = []
+            index: dict[int, list[int]] = {}
             for log_time, _, cid, pub, data in loose:
-                offsets.append(len(buf))
+                index.setdefault(cid, []).append(len(buf))
                 buf += struct.pack('<BQHIQQ', mio.OP_MESSAGE, 22 + len(data), cid, 0,
                                    log_time, pub) + data
-            yield np.frombuffer(bytes(buf), np.uint8), np.array(offsets, np.int64)
+            yield number, np.frombuffer(bytes(buf), np.uint8), {
+                k: np.array(v, np.int64) for k, v in index.items()}
 
 
 def open_bag(path: str | os.PathLike, tolerant: bool = False) -> BagReader:
