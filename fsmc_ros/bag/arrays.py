@@ -56,12 +56,11 @@ _ARRAYS = {
 }
 
 
-def _gather(buf: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
-    return buf[starts[:, None] + np.arange(length)]
+_ARANGE8 = np.arange(8)
 
 
 def _u64_at(buf: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(_gather(buf, positions, 8)).view('<u8')[:, 0]
+    return np.ascontiguousarray(buf[positions[:, None] + _ARANGE8]).view('<u8')[:, 0]
 
 
 class _Columns:
@@ -75,31 +74,41 @@ class _Columns:
 
 
 class _Plan:
-    """Offsets valid for every message with the same length and structure bytes."""
+    """Byte positions valid for every message with the same length and structure bytes.
 
-    def __init__(self, type_name: str, sample: bytes, resolver) -> None:
+    Only the bytes of the wanted fields and of the structure (length prefixes, strings) are
+    gathered, into a compact (N, K) matrix read through a structured dtype.
+    """
+
+    def __init__(self, type_name: str, sample: bytes, resolver, wanted: set[str]) -> None:
         dec = cdr.layout(type_name, sample, resolver)
-        self.sample = np.frombuffer(sample, np.uint8)
-        self.structure = dec.structure
-        self.fields = dec.fields
         self.first = dec.result
         self.length = len(sample)
-        names = []
-        for path, (offset, dtype, count) in self.fields.items():
-            if count is None or count > 0:
-                names.append((path, offset, dtype if count is None else (dtype, count)))
-        self.dtype = np.dtype({'names': [n[0] for n in names],
-                               'formats': [n[2] for n in names],
-                               'offsets': [n[1] for n in names],
-                               'itemsize': self.length})
+        fields = [(p, o, d, c) for p, (o, d, c) in dec.fields.items()
+                  if (p in wanted or (not wanted and c is None)) and c != 0]
+        picks, names, formats, offsets = [], [], [], []
+        pos = 0
+        for path, offset, dtype, count in fields:
+            size = dtype.itemsize * (count or 1)
+            picks.append(np.arange(offset, offset + size))
+            names.append(path)
+            formats.append(dtype if count is None else (dtype, count))
+            offsets.append(pos)
+            pos += size
+        struct_start = pos
+        for offset, size in dec.structure:
+            picks.append(np.arange(offset, offset + size))
+            pos += size
+        self.pick = np.concatenate(picks) if picks else np.zeros(0, np.int64)
+        self.struct_cols = slice(struct_start, pos)
+        self.struct_ref = np.frombuffer(sample, np.uint8)[self.pick[self.struct_cols]]
+        self.dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                               'itemsize': max(pos, 1)})
 
     def matches(self, mat: np.ndarray) -> np.ndarray:
-        ok = np.ones(len(mat), bool)
-        for offset, size in self.structure:
-            if size:
-                ok &= (mat[:, offset:offset + size]
-                       == self.sample[offset:offset + size]).all(axis=1)
-        return ok
+        if not len(self.struct_ref):
+            return np.ones(len(mat), bool)
+        return (mat[:, self.struct_cols] == self.struct_ref).all(axis=1)
 
 
 def _flat_scalars(msg: Any, prefix: str = '') -> dict[str, Any]:
@@ -169,7 +178,7 @@ class _TopicDecoder:
 
         self.resolver = resolver
         self.plans: dict[int, _Plan] = {}
-        self.pending: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self.pending: dict[int, list[tuple[np.ndarray, ...]]] = {}
         self.pending_bytes = 0
         self.rows: list[dict[str, Any]] = []
         self.wanted = set(_SCALARS.get(self.type_name, {}).values()) | set(
@@ -187,8 +196,15 @@ class _TopicDecoder:
         groups = [first] if (lengths == first).all() else np.unique(lengths).tolist()
         for length in groups:
             sel = slice(None) if len(groups) == 1 else np.nonzero(lengths == length)[0]
-            mat = _gather(buf, offsets[sel] + _REC_HEAD, int(length))
-            self.pending.setdefault(int(length), []).append((mat, log_t[sel], pub_t[sel]))
+            starts = offsets[sel] + _REC_HEAD
+            plan = self.plans.get(int(length))
+            if plan is None:
+                sample = buf[int(starts[0]):int(starts[0]) + int(length)].tobytes()
+                plan = self.plans[int(length)] = _Plan(self.type_name, sample,
+                                                       self.resolver, self.wanted)
+            mat = buf[starts[:, None] + plan.pick]
+            self.pending.setdefault(int(length), []).append(
+                (mat, log_t[sel], pub_t[sel], starts, buf))
             self.pending_bytes += mat.nbytes
         if self.pending_bytes > self.BATCH_BYTES:
             self._process()
@@ -198,21 +214,20 @@ class _TopicDecoder:
             mat = np.concatenate([p[0] for p in parts]) if len(parts) > 1 else parts[0][0]
             log_t = np.concatenate([p[1] for p in parts])
             pub_t = np.concatenate([p[2] for p in parts])
-            plan = self.plans.get(length)
-            if plan is None:
-                plan = self.plans[length] = _Plan(self.type_name, mat[0].tobytes(),
-                                                  self.resolver)
+            plan = self.plans[length]
             ok = plan.matches(mat)
             good = np.nonzero(ok)[0]
             if len(good):
-                view = (mat if len(good) == len(mat) else mat[good]).view(plan.dtype)[:, 0]
-                names = [n for n in view.dtype.names
-                         if n in self.wanted or (not self.wanted
-                                                 and view.dtype[n].shape == ())]
-                self.rows.append({'_order': log_t[good], '_pub': pub_t[good],
-                                  '_plan': plan, '_cols': {n: view[n].copy() for n in names}})
+                rows = np.ascontiguousarray(mat if len(good) == len(mat) else mat[good])
+                view = rows.view(plan.dtype)[:, 0]
+                self.rows.append({'_order': log_t[good], '_pub': pub_t[good], '_plan': plan,
+                                  '_cols': {n: view[n].copy() for n in view.dtype.names}})
+            starts = np.concatenate([p[3] for p in parts])
+            bufs = [b for p in parts for b in [p[4]] * len(p[3])] if not ok.all() else []
             for i in np.nonzero(~ok)[0]:
-                msg = cdr.decode(self.type_name, mat[i].tobytes(), self.resolver)
+                start = int(starts[i])
+                data = bufs[i][start:start + length].tobytes()
+                msg = cdr.decode(self.type_name, data, self.resolver)
                 self.rows.append({'_order': log_t[i:i + 1], '_pub': pub_t[i:i + 1],
                                   '_msg': msg})
         self.pending = {}

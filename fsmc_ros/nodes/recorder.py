@@ -1,0 +1,203 @@
+"""Recorder node: writes the graph's topics, serialized, into a rosbag2-layout MCAP bag.
+
+Parameters:
+  output (string, default ``fsmc_YYYY_MM_DD-HH_MM_SS``): bag directory, must not exist.
+  topics (string[], default: the graph's topics): topics recorded once they appear.
+  chunk_flush_period (double, s, default 0.5, in (0, 1]): the open chunk is written to the
+    file at least this often, so a SIGKILL loses at most about that much data.
+  discovery_period (double, s, default 0.1): how often the graph is polled for new topics.
+
+log_time is the receive time on the node clock (sim time under use_sim_time); publish_time
+is the header stamp for types with a std_msgs/Header, else the receive time.
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from fsmc_ros.bag import BagError, BagWriter
+from fsmc_ros.bag.cdr import header_stamp_ns
+from fsmc_ros.bag.msgdefs import fields_of
+from fsmc_ros.bag.writer import INFINITE_DURATION, timestamped_name
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+DEFAULT_TOPICS = ['/reference', '/reference_path', '/odom', '/cmd_vel', '/wheel_torques',
+                  '/joint_states', '/disturbance', '/kinematic_controller/state',
+                  '/dynamic_controller/state', '/diagnostics', '/clock']
+QUEUE_DEPTH = 1000  # deep enough for 1 kHz topics while a chunk is compressed
+
+
+def message_class(type_name: str) -> Any:
+    """Import the Python class of ``pkg/msg/Type``."""
+    pkg, ns, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
+
+
+def _duration(d: Any) -> dict[str, int]:
+    ns = d.nanoseconds
+    if ns <= 0 or ns >= (1 << 63) - 1:
+        return dict(INFINITE_DURATION) if ns != 0 else {'sec': 0, 'nsec': 0}
+    return {'sec': ns // 10**9, 'nsec': ns % 10**9}
+
+
+def qos_to_dict(qos: Any) -> dict[str, Any]:
+    """Return an rclpy QoSProfile in rosbag2's metadata version 9 form."""
+    return {
+        'history': qos.history.name.lower(),
+        'depth': qos.depth,
+        'reliability': qos.reliability.name.lower(),
+        'durability': qos.durability.name.lower(),
+        'deadline': _duration(qos.deadline),
+        'lifespan': _duration(qos.lifespan),
+        'liveliness': qos.liveliness.name.lower(),
+        'liveliness_lease_duration': _duration(qos.liveliness_lease_duration),
+        'avoid_ros_namespace_conventions': qos.avoid_ros_namespace_conventions,
+    }
+
+
+class Recorder(Node):
+    """Subscribes (raw, no deserialization) to the configured topics and writes a bag."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        output = self.declare_parameter('output', '').value or timestamped_name()
+        self.wanted = list(self.declare_parameter('topics', DEFAULT_TOPICS).value)
+        period = float(self.declare_parameter('chunk_flush_period', 0.5).value)
+        discovery = float(self.declare_parameter('discovery_period', 0.1).value)
+        if not 0.0 < period <= 1.0:
+            raise BagError(f'chunk_flush_period must be in (0, 1] s, got {period}')
+        # chunks also close on log time, so even a busy topic is flushed on time
+        self.bag = BagWriter(output, chunk_period=period)
+        self.output = output
+        self.failed: str | None = None
+        self.counts: dict[str, int] = {}
+        self._subs: dict[str, Any] = {}
+        self._stamped: dict[str, bool] = {}
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(discovery, self._discover)
+        self.create_timer(period, self._flush)
+        self._discover()
+        self.get_logger().info(f'recording to {output}')
+
+    def _discover(self) -> None:
+        if self.failed:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic not in self.wanted or not types:
+                continue
+            type_name = types[0]
+            try:
+                msg_type = message_class(type_name)
+                stamped = fields_of(type_name)[:1]
+                self._stamped[topic] = bool(stamped) and stamped[0].base == 'std_msgs/msg/Header'
+            except (ImportError, AttributeError, ValueError, BagError) as exc:
+                self.get_logger().warn(f'cannot record {topic} ({type_name}): {exc}')
+                self._subs[topic] = None
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            offered = [qos_to_dict(i.qos_profile) for i in infos]
+            reliable = bool(infos) and all(
+                i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+            latched = bool(infos) and all(
+                i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+            qos = QoSProfile(
+                depth=QUEUE_DEPTH,
+                reliability=ReliabilityPolicy.RELIABLE if reliable
+                else ReliabilityPolicy.BEST_EFFORT,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                else DurabilityPolicy.VOLATILE)
+            try:
+                self.bag.add_topic(topic, type_name, qos=offered or None)
+            except BagError as exc:
+                self._fail(str(exc))
+                return
+            self.counts[topic] = 0
+            self._subs[topic] = self.create_subscription(
+                msg_type, topic, lambda data, t=topic: self._on_message(t, data), qos,
+                raw=True)
+            self.get_logger().info(f'recording {topic} ({type_name})')
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self.failed:
+            return
+        log_time = self.get_clock().now().nanoseconds
+        publish_time = log_time
+        if self._stamped[topic] and len(data) >= 12:
+            publish_time = header_stamp_ns(data)
+        try:
+            self.bag.write(topic, data, log_time, publish_time)
+        except BagError as exc:
+            self._fail(str(exc))
+            return
+        self.counts[topic] += 1
+
+    def _flush(self) -> None:
+        if self.failed:
+            return
+        try:
+            self.bag.flush()
+        except BagError as exc:
+            self._fail(str(exc))
+
+    def _fail(self, reason: str) -> None:
+        self.failed = reason
+        self.get_logger().error(f'recording stopped: {reason}')
+        status = DiagnosticStatus(level=DiagnosticStatus.ERROR, name='recorder',
+                                  message=f'recording stopped: {reason}',
+                                  hardware_id=self.output)
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag.publish(msg)
+
+    def close(self) -> None:
+        """Finish the bag (summary, indexes, metadata.yaml)."""
+        try:
+            self.bag.close()
+        except BagError as exc:
+            self.failed = self.failed or str(exc)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT or SIGTERM, then finish the bag; return exit code."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+
+    def request_stop(signum: int, _frame: Any) -> None:
+        stop.append(signum)  # the bag is finished outside the signal handler
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    node = None
+    code = 0
+    try:
+        node = Recorder()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except BagError as exc:
+        print(f'recorder: error: {exc}', file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            if node.failed:
+                print(f'recorder: error: {node.failed}', file=sys.stderr)
+                code = 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
