@@ -1,0 +1,69 @@
+"""
+``fsmc bench``: the one benchmark entry point.
+
+Each benchmark is a function returning a flat dict of figures; ratios are always taken
+against a reference measured in the same run on the same machine.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Dict
+
+import numpy as np
+
+
+def bench_simulation(repeats: int = 3) -> Dict[str, Any]:
+    """Wall time of 10 s of the closed loop at dt = 1 ms (best of ``repeats``)."""
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.core.simulation import simulate
+    config = load_config(None, {'scenario.duration': 10.0, 'scenario.dt': 0.001})
+    simulate(config.with_values(scenario__duration=0.01))  # build the fuzzy surface once
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        simulate(config)
+        best = min(best, time.perf_counter() - t0)
+    # Interpreter speed, to read the figure on another machine: one float loop iteration.
+    t0 = time.perf_counter()
+    x = 0.0
+    for _ in range(100000):
+        x = x + 0.5 * x - 0.25
+    loop_ns = (time.perf_counter() - t0) / 100000 * 1e9
+    return {'sim_10s_wall_s': best, 'sim_realtime_factor': 10.0 / best,
+            'python_float_loop_ns': loop_ns}
+
+
+def bench_fuzzy(points: int = 300) -> Dict[str, Any]:
+    """Control surface vs scikit-fuzzy's ControlSystemSimulation.compute, same points."""
+    from fsmc_ros.core.fuzzy import FuzzyGain
+    fz = FuzzyGain()
+    p = fz.params
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([-p.s2_range, -p.s2_dot_range], [p.s2_range, p.s2_dot_range],
+                      (points, 2)).tolist()
+    sim = fz.skfuzzy_simulation()
+    t0 = time.perf_counter()
+    for a, b in pts:
+        fz.skfuzzy_compute(sim, a, b)
+    t_sk = (time.perf_counter() - t0) / points
+    g = fz.g
+    reps = 200
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        for a, b in pts:
+            g(a, b)
+    t_surface = (time.perf_counter() - t0) / (points * reps)
+    return {'fuzzy_surface_us': t_surface * 1e6, 'fuzzy_skfuzzy_us': t_sk * 1e6,
+            'fuzzy_speedup_vs_skfuzzy': t_sk / t_surface}
+
+
+BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
+    'sim': bench_simulation,
+    'fuzzy': bench_fuzzy,
+}
+
+
+def register(name: str, fn: Callable[[], Dict[str, Any]]) -> None:
+    """Add a benchmark (used by the node, bag and study modules)."""
+    BENCHMARKS[name] = fn

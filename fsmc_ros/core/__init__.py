@@ -1,0 +1,1 @@
+"""Pure numpy core: trajectories, fuzzy system, control laws, plant, metrics, simulation."""

@@ -1,0 +1,218 @@
+"""
+The one parameter loader: YAML files (plain or ROS 2 ``ros__parameters``) to a ``Config``.
+
+A file may hold nested sections (``kinematic: {k: 30}``) or dotted keys (``kinematic.k: 30``),
+optionally wrapped the way ``--ros-args --params-file`` expects (``/**: ros__parameters:``),
+so the same ``config/*.yaml`` feeds ``fsmc sim`` and the nodes. Values not given keep the
+defaults of the dataclasses in :mod:`fsmc_ros.core.params`, which are the paper's Sec. 5.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any, Dict, Mapping, Optional, Union
+
+import yaml
+
+from fsmc_ros.core.params import (ChannelParams, Config, DisturbanceParams, Params,
+                                  SECTION_CLASSES)
+
+MAX_CONFIG_BYTES = 1 << 20  # a parameter file is small; refuse anything larger
+
+
+class ConfigError(ValueError):
+    """A parameter file or value that cannot be used; the message names the problem."""
+
+
+def config_dirs() -> list:
+    """Directories searched for named config files, most specific first."""
+    dirs = [Path(__file__).resolve().parents[2] / 'config',
+            Path(sys.prefix) / 'share' / 'fsmc_ros' / 'config']
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            dirs.append(Path(prefix) / 'share' / 'fsmc_ros' / 'config')
+    return dirs
+
+
+def find_config(name: str = 'paper.yaml') -> Path:
+    """Path of a config file given by path or by name in the package's config directory."""
+    path = Path(name)
+    if path.exists():
+        return path
+    for d in config_dirs():
+        if (d / name).is_file():
+            return d / name
+    raise ConfigError(f'config file not found: {name}')
+
+
+def flatten(config: Config) -> Dict[str, Any]:
+    """Every parameter of a config as ``{'section.name': value}`` (lists for tuples)."""
+    flat: Dict[str, Any] = {}
+    for section in dataclasses.fields(Config):
+        obj = getattr(config, section.name)
+        if isinstance(obj, DisturbanceParams):
+            for ch in DisturbanceParams.CHANNELS:
+                _flatten_params(getattr(obj, ch), f'disturbance.{ch}', flat)
+        else:
+            _flatten_params(obj, section.name, flat)
+    return flat
+
+
+def _flatten_params(obj: Params, prefix: str, flat: Dict[str, Any]) -> None:
+    for f in dataclasses.fields(obj):
+        if f.metadata:
+            value = getattr(obj, f.name)
+            flat[f'{prefix}.{f.name}'] = list(value) if isinstance(value, tuple) else value
+
+
+def parameter_specs() -> Dict[str, Dict[str, Any]]:
+    """Metadata (desc, unit, range, default) of every parameter, keyed by dotted name."""
+    specs: Dict[str, Dict[str, Any]] = {}
+    defaults = flatten(Config())
+    for section, cls in SECTION_CLASSES.items():
+        for name, _, meta in cls.field_specs():
+            key = f'{section}.{name}'
+            specs[key] = dict(meta, default=defaults[key])
+    for ch in DisturbanceParams.CHANNELS:
+        for name, _, meta in ChannelParams.field_specs():
+            if meta:
+                key = f'disturbance.{ch}.{name}'
+                unit = meta['unit'] or DisturbanceParams.UNITS[ch]
+                specs[key] = dict(meta, unit=unit, default=defaults[key])
+    return specs
+
+
+def config_from_flat(flat: Mapping[str, Any]) -> Config:
+    """Build a validated ``Config`` from dotted keys; unknown keys raise ``ConfigError``."""
+    known = flatten(Config())
+    values: Dict[str, Any] = dict(known)
+    for key, value in flat.items():
+        if key not in known:
+            raise ConfigError(f'unknown parameter: {key}')
+        values[key] = value
+    grouped: Dict[str, Dict[str, Any]] = {}
+    for key, value in values.items():
+        section, _, name = key.partition('.')
+        if isinstance(value, list):
+            value = tuple(value)
+        grouped.setdefault(section, {})[name] = value
+    try:
+        sections: Dict[str, Any] = {name: cls(**grouped[name])
+                                    for name, cls in SECTION_CLASSES.items()}
+        channels = {}
+        for ch in DisturbanceParams.CHANNELS:
+            kw = {k.split('.', 1)[1]: v for k, v in grouped['disturbance'].items()
+                  if k.split('.', 1)[0] == ch}
+            channels[ch] = DisturbanceParams.channel(ch, **kw)
+        sections['disturbance'] = DisturbanceParams(**channels)
+    except TypeError as exc:  # a wrong type reached a comparison
+        raise ConfigError(str(exc)) from None
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    return Config(**sections)
+
+
+def _flatten_mapping(data: Mapping[str, Any], prefix: str, out: Dict[str, Any]) -> None:
+    for key, value in data.items():
+        if not isinstance(key, str):
+            raise ConfigError(f'parameter names must be strings, got {key!r}')
+        name = f'{prefix}.{key}' if prefix else key
+        if isinstance(value, Mapping):
+            _flatten_mapping(value, name, out)
+        else:
+            out[name] = value
+
+
+def _unwrap_ros(data: Mapping[str, Any]) -> Mapping[str, Any]:
+    """Merge the ``ros__parameters`` of every node section of a ROS 2 parameter file."""
+    if not any(isinstance(v, Mapping) and 'ros__parameters' in v for v in data.values()):
+        return data
+    merged: Dict[str, Any] = {}
+    for node, body in data.items():
+        if not (isinstance(body, Mapping) and isinstance(body.get('ros__parameters'), Mapping)):
+            raise ConfigError(f'section {node!r}: expected a mapping with ros__parameters')
+        flat: Dict[str, Any] = {}
+        _flatten_mapping(body['ros__parameters'], '', flat)
+        merged.update(flat)
+    return merged
+
+
+def values_from_yaml_text(text: str, source: str = '<string>') -> Dict[str, Any]:
+    """Parse YAML text (safe loader only) into dotted parameter values."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark is not None else ''
+        problem = getattr(exc, 'problem', None) or type(exc).__name__
+        raise ConfigError(f'{source}: malformed YAML{where}: {problem}') from None
+    except RecursionError:
+        raise ConfigError(f'{source}: YAML nested too deeply') from None
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f'{source}: expected a mapping of parameters, got '
+                          f'{type(data).__name__}')
+    flat: Dict[str, Any] = {}
+    _flatten_mapping(_unwrap_ros(data), '', flat)
+    return flat
+
+
+def load_config(path: Optional[Union[str, Path]] = None,
+                overrides: Optional[Mapping[str, Any]] = None) -> Config:
+    """Load a config file (``config/paper.yaml`` when None) and apply dotted overrides."""
+    file = find_config(str(path)) if path is not None else find_config('paper.yaml')
+    try:
+        if file.stat().st_size > MAX_CONFIG_BYTES:
+            raise ConfigError(f'{file}: larger than {MAX_CONFIG_BYTES} bytes')
+        text = file.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f'{file}: cannot read: {exc.__class__.__name__}') from None
+    flat = values_from_yaml_text(text, str(file))
+    for key, value in flat.items():
+        if isinstance(value, float) and math.isnan(value):
+            raise ConfigError(f'{file}: {key} is NaN')
+    flat.update(overrides or {})
+    try:
+        return config_from_flat(flat)
+    except ConfigError as exc:
+        raise ConfigError(f'{file}: {exc}') from None
+
+
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
+    if isinstance(value, float):
+        if math.isinf(value):
+            return '.inf' if value > 0 else '-.inf'
+        return repr(value)
+    return str(value)
+
+
+def render_yaml(config: Config, header: str = '') -> str:
+    """Render a config as a commented ROS 2 parameter file (``/**: ros__parameters:``)."""
+    from fsmc_ros.core.params import range_text
+    specs = parameter_specs()
+    lines = [f'# {line}' if line else '#' for line in header.splitlines()]
+    lines += ['/**:', '  ros__parameters:']
+    current: list = []
+    for key, value in flatten(config).items():
+        parts = key.split('.')
+        common = 0
+        while common < min(len(current), len(parts) - 1) and current[common] == parts[common]:
+            common += 1
+        for depth in range(common, len(parts) - 1):
+            lines.append('    ' + '  ' * depth + parts[depth] + ':')
+        current = parts[:-1]
+        meta = specs[key]
+        unit = f" [{meta['unit']}]" if meta['unit'] else ''
+        comment = f"{meta['desc']}{unit}, {range_text(meta)}"
+        lines.append('    ' + '  ' * (len(parts) - 1)
+                     + f'{parts[-1]}: {_yaml_value(value)}  # {comment}')
+    return '\n'.join(lines) + '\n'

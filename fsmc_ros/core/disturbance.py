@@ -1,0 +1,89 @@
+"""
+Disturbances injected into the plant: kinematic dv, d_omega (eq. 3, 58), dynamic R (eq. 40, 59).
+
+Each channel has a shape active on an open window start < t < end:
+
+``sine``   A sin(f t + phase): the paper's eq. (58)-(59) with f = 1 rad/s, phase = -pi;
+``step``   A on the window (a constant bias with start = 0, end = inf);
+``noise``  seeded band-limited noise of RMS A: a sum of 32 sinusoids with frequencies
+           uniform in (0, bandwidth] Hz and random phases (a deterministic function of t);
+``none``   zero.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Tuple
+
+import numpy as np
+
+from fsmc_ros.core.mathlib import ARRAY, SCALAR
+from fsmc_ros.core.params import ChannelParams, DisturbanceParams
+
+NOISE_COMPONENTS = 32
+_ZEROS = (0.0, 0.0, 0.0, 0.0)
+
+
+class Channel:
+    """One disturbance channel, evaluated at t [s] (float or array)."""
+
+    def __init__(self, params: ChannelParams) -> None:
+        self.params = params
+        self.shape = params.shape if params.amplitude != 0.0 else 'none'
+        self.amplitude = float(params.amplitude)
+        self.start = float(params.start)
+        self.end = float(params.end)
+        self.frequency = float(params.frequency)
+        self.phase = float(params.phase)
+        if self.shape == 'noise':
+            rng = np.random.default_rng(int(params.seed))
+            freqs = rng.uniform(0.0, params.bandwidth, NOISE_COMPONENTS)
+            self._omegas = [2.0 * math.pi * float(f) for f in freqs]
+            self._phases = [float(p) for p in rng.uniform(0.0, 2.0 * math.pi, NOISE_COMPONENTS)]
+            self._noise_gain = self.amplitude * math.sqrt(2.0 / NOISE_COMPONENTS)
+
+    def __call__(self, t: Any) -> Any:
+        """Disturbance value at t (0 outside the window)."""
+        if self.shape == 'none':
+            return 0.0 * t
+        if isinstance(t, np.ndarray):
+            lib = ARRAY
+            on = (t > self.start) & (t < self.end)
+        else:
+            lib = SCALAR
+            if not self.start < t < self.end:
+                return 0.0
+            on = 1.0
+        if self.shape == 'sine':
+            value = self.amplitude * lib.sin(self.frequency * t + self.phase)
+        elif self.shape == 'step':
+            value = self.amplitude + 0.0 * t
+        else:
+            value = 0.0 * t
+            for w, ph in zip(self._omegas, self._phases):
+                value = value + lib.sin(w * t + ph)
+            value = self._noise_gain * value
+        return value * on
+
+
+class Disturbance:
+    """The four channels together: ``(dv, d_omega, R_v, R_omega) = d(t)``."""
+
+    def __init__(self, params: DisturbanceParams = DisturbanceParams()) -> None:
+        self.params = params
+        self.dv = Channel(params.dv)
+        self.domega = Channel(params.domega)
+        self.r_v = Channel(params.r_v)
+        self.r_omega = Channel(params.r_omega)
+        channels = [c for c in (self.dv, self.domega, self.r_v, self.r_omega)
+                    if c.shape != 'none']
+        self.active = bool(channels)
+        # Outside [start, end] of every channel the value is known to be zero.
+        self.start = min((c.start for c in channels), default=math.inf)
+        self.end = max((c.end for c in channels), default=-math.inf)
+
+    def __call__(self, t: Any) -> Tuple[Any, Any, Any, Any]:
+        """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""
+        if not isinstance(t, np.ndarray) and not self.start < t < self.end:
+            return _ZEROS
+        return self.dv(t), self.domega(t), self.r_v(t), self.r_omega(t)

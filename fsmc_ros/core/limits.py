@@ -1,0 +1,65 @@
+"""
+Command limits for a real base (Assumption 1: |v| <= v_max, |omega| <= omega_max).
+
+Velocity and wheel-speed limits scale v and omega by one common factor, so the commanded
+curvature omega / v is kept; acceleration limits then bound the change per step of each.
+With every limit infinite (the paper's scenario) the command passes through bit for bit.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Tuple
+
+from fsmc_ros.core.mathlib import SCALAR
+from fsmc_ros.core.params import LimitParams, RobotParams
+
+_TINY = 1e-300
+_INF = float('inf')
+
+
+class CommandLimiter:
+    """Apply :class:`LimitParams` to (v, omega) commands; owns the previous command."""
+
+    def __init__(self, limits: LimitParams = LimitParams(), robot: RobotParams = RobotParams(),
+                 lib: Any = SCALAR) -> None:
+        self.limits = limits
+        self.robot = robot
+        self.lib = lib
+        self.prev_v: Any = 0.0
+        self.prev_omega: Any = 0.0
+        self.unlimited = all(getattr(limits, n) == _INF for n in (
+            'v_max', 'omega_max', 'accel_v_max', 'accel_omega_max', 'wheel_speed_max'))
+
+    def reset(self, v: Any = 0.0, omega: Any = 0.0) -> None:
+        """Forget the previous command (the base is at (v, omega), at rest by default)."""
+        self.prev_v, self.prev_omega = v, omega
+
+    def scale_factor(self, v: Any, omega: Any) -> Any:
+        """Return the common factor in (0, 1] that brings |v|, |omega| and both wheel speeds in limits."""
+        lib, lim, rb = self.lib, self.limits, self.robot
+        s = lib.minimum(lim.v_max / lib.maximum(lib.fabs(v), _TINY),
+                        lim.omega_max / lib.maximum(lib.fabs(omega), _TINY))
+        wheel = lib.maximum(lib.fabs(v + rb.half_track * omega),
+                            lib.fabs(v - rb.half_track * omega)) / rb.wheel_radius
+        s = lib.minimum(s, lim.wheel_speed_max / lib.maximum(wheel, _TINY))
+        return lib.minimum(s, 1.0)
+
+    def apply(self, v: Any, omega: Any, dt: float) -> Tuple[Any, Any, Any]:
+        """Limited (v [m/s], omega [rad/s]) and whether any limit was active."""
+        if self.unlimited:
+            self.prev_v, self.prev_omega = v, omega
+            return v, omega, False
+        lib, lim = self.lib, self.limits
+        s = self.scale_factor(v, omega)
+        v_l, omega_l = v * s, omega * s
+        # An infinite limit is skipped rather than applied, so the command stays bit-exact.
+        if lim.accel_v_max != _INF:
+            dv_max = lim.accel_v_max * dt
+            v_l = self.prev_v + lib.minimum(lib.maximum(v_l - self.prev_v, -dv_max), dv_max)
+        if lim.accel_omega_max != _INF:
+            dw_max = lim.accel_omega_max * dt
+            omega_l = self.prev_omega + lib.minimum(lib.maximum(omega_l - self.prev_omega,
+                                                                -dw_max), dw_max)
+        self.prev_v, self.prev_omega = v_l, omega_l
+        saturated = (v_l != v) | (omega_l != omega)
+        return v_l, omega_l, saturated

@@ -1,0 +1,97 @@
+"""
+The one metrics module: Table 1 of the paper (eq. 62) and further measures of a run.
+
+Used alike by ``fsmc sim``, ``fsmc analyze``, the study and the tests. Inputs are the time
+series of a run as a mapping of arrays (``t``, ``x_e``, ``y_e``, ``theta_e``, ``tau_r``,
+``tau_l``, ``v_c``, ``omega_c``); outputs a flat dict with the keys of :data:`DEFINITIONS`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, Mapping, Optional, Tuple
+
+import numpy as np
+
+THETA_THRESHOLD = 0.05  # [rad] threshold of the heading convergence times
+
+DEFINITIONS: Dict[str, str] = {
+    'convergence_time_before_s':
+        'first time t_c < t_d after which |(x_e, y_e)| < threshold until t_d (the '
+        'disturbance start); null if never',
+    'convergence_time_after_s':
+        'first time t >= t_d after which |(x_e, y_e)| < threshold until the end of the run '
+        '(absolute time, like Table 1); null if never',
+    'convergence_time_before_theta_s':
+        'as convergence_time_before_s, on |theta_e| < 0.05 rad',
+    'convergence_time_after_theta_s':
+        'as convergence_time_after_s, on |theta_e| < 0.05 rad',
+    'mean_abs_xe': 'mean of |x_e| over all N samples, eq. (62) [m]',
+    'mean_abs_ye': 'mean of |y_e| over all N samples, eq. (62) [m]',
+    'mean_abs_theta_e': 'mean of |theta_e| over all N samples, eq. (62) [rad]',
+    'rms_position_error': 'sqrt(mean(x_e^2 + y_e^2)) over all samples [m]',
+    'max_position_error': 'max |(x_e, y_e)| over all samples [m]',
+    'max_position_error_after_convergence':
+        'max |(x_e, y_e)| from convergence_time_before_s to the end [m] (null if never)',
+    'max_abs_tau': 'max over samples of max(|tau_r|, |tau_l|) [N*m]',
+    'control_effort': 'integral of (tau_r^2 + tau_l^2) dt [N^2*m^2*s]',
+    'final_position_error': '|(x_e, y_e)| at the last sample [m]',
+}
+
+
+def settle_time(t: np.ndarray, ok: np.ndarray) -> Optional[float]:
+    """First time after which ``ok`` holds to the end of the arrays, or None if never."""
+    if len(t) == 0 or not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    return float(t[0]) if len(bad) == 0 else float(t[bad[-1] + 1])
+
+
+def _json_float(x: Optional[float]) -> Optional[float]:
+    if x is None or not math.isfinite(x):
+        return None
+    return float(x)
+
+
+def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[float, float],
+                    threshold: float = 0.05) -> Dict[str, Any]:
+    """Metrics of a run; keys and definitions in :data:`DEFINITIONS` (None where undefined)."""
+    t = np.asarray(series['t'], dtype=float)
+    if len(t) < 2:
+        raise ValueError('a run needs at least two samples to compute metrics')
+    x_e = np.asarray(series['x_e'], dtype=float)
+    y_e = np.asarray(series['y_e'], dtype=float)
+    th_e = np.asarray(series['theta_e'], dtype=float)
+    pos = np.hypot(x_e, y_e)
+    t_d = disturbance_window[0]
+    before = t < t_d
+    after = ~before
+    out: Dict[str, Any] = {}
+    for suffix, err, thr in (('', pos, threshold), ('_theta', np.abs(th_e), THETA_THRESHOLD)):
+        ok = err < thr
+        out[f'convergence_time_before{suffix}_s'] = (
+            settle_time(t[before], ok[before]) if before.any() else None)
+        out[f'convergence_time_after{suffix}_s'] = (
+            settle_time(t[after], ok[after]) if after.any() and math.isfinite(t_d) else None)
+    out['mean_abs_xe'] = float(np.mean(np.abs(x_e)))
+    out['mean_abs_ye'] = float(np.mean(np.abs(y_e)))
+    out['mean_abs_theta_e'] = float(np.mean(np.abs(th_e)))
+    out['rms_position_error'] = float(np.sqrt(np.mean(pos * pos)))
+    out['max_position_error'] = float(np.max(pos))
+    t_c = out['convergence_time_before_s']
+    out['max_position_error_after_convergence'] = (
+        float(np.max(pos[t >= t_c])) if t_c is not None else None)
+    out['final_position_error'] = float(pos[-1])
+    if 'tau_r' in series and 'tau_l' in series:
+        tau_r = np.asarray(series['tau_r'], dtype=float)
+        tau_l = np.asarray(series['tau_l'], dtype=float)
+        out['max_abs_tau'] = float(max(np.max(np.abs(tau_r)), np.max(np.abs(tau_l))))
+        sq = tau_r * tau_r + tau_l * tau_l
+        out['control_effort'] = float(np.sum(0.5 * (sq[1:] + sq[:-1]) * np.diff(t)))
+    else:
+        out['max_abs_tau'] = None
+        out['control_effort'] = None
+    out['threshold_m'] = float(threshold)
+    out['disturbance_start_s'] = _json_float(t_d)
+    out['samples'] = int(len(t))
+    return {k: (_json_float(v) if isinstance(v, float) else v) for k, v in out.items()}

@@ -1,0 +1,328 @@
+"""
+Typed, self-validating parameter sets for the controllers, the plant and a scenario.
+
+Every field carries its description, unit and allowed range in its metadata, so that the
+validation here, the ROS parameter descriptors of the nodes and the README tables all come
+from one place. An invalid value raises ``ValueError`` naming the parameter, the value and
+the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Dict, Iterator, Optional, Tuple
+
+INF = math.inf
+
+
+def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = INF,
+         lo_open: bool = False, hi_open: bool = False, allow_inf: bool = False,
+         choices: Optional[Tuple[str, ...]] = None, integer: bool = False) -> Any:
+    """Declare a parameter field with its description, unit and allowed range."""
+    meta = dict(desc=desc, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
+                allow_inf=allow_inf, choices=choices, integer=integer)
+    if isinstance(default, (list, tuple)):
+        return dataclasses.field(default_factory=lambda: tuple(default), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def range_text(meta: Dict[str, Any]) -> str:
+    """Human-readable allowed range of a field, e.g. ``(0, inf)`` or ``one of a, b``."""
+    if meta['choices']:
+        return 'one of ' + ', '.join(meta['choices'])
+    lo_b = '(' if meta['lo_open'] else '['
+    hi_b = ')' if meta['hi_open'] or (meta['hi'] == INF and not meta['allow_inf']) else ']'
+    return f"{lo_b}{meta['lo']:g}, {meta['hi']:g}{hi_b}"
+
+
+def _check_number(name: str, value: Any, meta: Dict[str, Any]) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f'{name} = {value!r}: expected a number in {range_text(meta)}')
+    if meta['integer'] and not float(value).is_integer():
+        raise ValueError(f'{name} = {value!r}: expected an integer in {range_text(meta)}')
+    x = float(value)
+    if math.isnan(x) or (math.isinf(x) and not meta['allow_inf']):
+        raise ValueError(f'{name} = {value!r}: expected a finite number in {range_text(meta)}')
+    lo, hi = meta['lo'], meta['hi']
+    if x < lo or x > hi or (meta['lo_open'] and x == lo) or (meta['hi_open'] and x == hi):
+        raise ValueError(f'{name} = {value!r}: out of range, allowed {range_text(meta)}')
+    return int(x) if meta['integer'] else x
+
+
+class Params:
+    """Base of the parameter dataclasses: validates every field after construction."""
+
+    def __post_init__(self) -> None:
+        """Validate each field against its declared range, then the cross-field rules."""
+        prefix = getattr(self, 'section', '') or getattr(self, 'SECTION', type(self).__name__)
+        for f in dataclasses.fields(self):
+            meta = f.metadata
+            if not meta:
+                continue
+            name = f'{prefix}.{f.name}'
+            value = getattr(self, f.name)
+            if meta['choices']:
+                if value not in meta['choices']:
+                    raise ValueError(f'{name} = {value!r}: expected {range_text(meta)}')
+            elif isinstance(f.default, tuple) or f.default is dataclasses.MISSING:
+                if not isinstance(value, (list, tuple)):
+                    raise ValueError(f'{name} = {value!r}: expected a list of numbers')
+                checked = tuple(_check_number(f'{name}[{i}]', v, meta)
+                                for i, v in enumerate(value))
+                object.__setattr__(self, f.name, checked)
+            else:
+                object.__setattr__(self, f.name, _check_number(name, value, meta))
+        self.validate()
+
+    def validate(self) -> None:
+        """Cross-field rules; overridden where a parameter set has them."""
+
+    @classmethod
+    def field_specs(cls) -> Iterator[Tuple[str, Any, Dict[str, Any]]]:
+        """Yield (name, default, metadata) of every declared field."""
+        for f in dataclasses.fields(cls):
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            yield f.name, default, dict(f.metadata)
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotParams(Params):
+    """Nominal robot model, eq. (1), (2) and (6): what the controllers believe."""
+
+    SECTION = 'robot'
+    mass: float = spec(4.0, 'robot mass m', 'kg', 0.0, lo_open=True)
+    inertia: float = spec(3.0, 'moment of inertia I about the vertical axis', 'kg*m^2', 0.0,
+                          lo_open=True)
+    wheel_radius: float = spec(0.03, 'wheel radius R_a', 'm', 0.0, lo_open=True)
+    half_track: float = spec(0.15, 'half the distance between the wheels, L', 'm', 0.0,
+                             lo_open=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class KinematicParams(Params):
+    """Gains of the kinematic controller: GFTSM, eq. (15)-(18), and fuzzy ERL, eq. (25)-(36)."""
+
+    SECTION = 'kinematic'
+    law: str = spec('paper', 'kinematic law', choices=('paper', 'coupled', 'kanayama',
+                                                       'smc_sign'))
+    p: float = spec(10.0, 'denominator p of the terminal power q/p (p > q)', '', 0.0,
+                    lo_open=True)
+    q: float = spec(9.0, 'numerator q of the terminal power q/p (q < p)', '', 0.0, lo_open=True)
+    alpha: float = spec(50.0, 'GFTSM linear gain alpha', '1/s', 0.0, lo_open=True)
+    beta: float = spec(50.0, 'GFTSM terminal gain beta', 'rad^(1-q/p)/s', 0.0, lo_open=True)
+    k: float = spec(30.0, 'exponential reaching gain k of the linear law', '1/s', 0.0,
+                    lo_open=True)
+    k1: float = spec(250.0, 'adaptation gain k1 of G_hat, eq. (35)', '1/s', 0.0)
+    delta: float = spec(0.08, 'boundary layer delta of s2/(|s2|+delta)', 'm', 0.0, lo_open=True)
+    g_hat_max: float = spec(2.0, 'upper clamp of the switching gain G_hat', 'm/s', 0.0)
+    g_hat_init: float = spec(0.0, 'initial switching gain G_hat(0)', 'm/s', 0.0)
+    k_x: float = spec(10.0, 'kanayama: longitudinal gain K_x', '1/s', 0.0, lo_open=True)
+    k_y: float = spec(25.0, 'kanayama: lateral gain K_y', '1/m^2', 0.0, lo_open=True)
+    k_theta: float = spec(10.0, 'kanayama: heading gain K_theta', '1/m', 0.0, lo_open=True)
+    smc_gain_v: float = spec(1.5, 'smc_sign: switching gain on v', 'm/s', 0.0)
+    smc_gain_omega: float = spec(2.5, 'smc_sign: switching gain on omega', 'rad/s', 0.0)
+
+    def validate(self) -> None:
+        """Require p > q (terminal power q/p in (0, 1)) and G_hat(0) <= G_hat_max."""
+        if not self.p > self.q:
+            raise ValueError(f'kinematic.q = {self.q!r}: must be < kinematic.p = {self.p!r}')
+        if self.g_hat_init > self.g_hat_max:
+            raise ValueError(f'kinematic.g_hat_init = {self.g_hat_init!r}: must be <= '
+                             f'kinematic.g_hat_max = {self.g_hat_max!r}')
+
+
+@dataclasses.dataclass(frozen=True)
+class FuzzyParams(Params):
+    """Universes of the fuzzy system of Sec. 3.3 (inputs s2, s2_dot; output G)."""
+
+    SECTION = 'fuzzy'
+    s2_range: float = spec(1.0, 'half-width of the s2 universe [-r, r]', 'm', 0.0, lo_open=True)
+    s2_dot_range: float = spec(4.0, 'half-width of the s2_dot universe', 'm/s', 0.0,
+                               lo_open=True)
+    g_range: float = spec(1.0, 'half-width of the output G universe', 'm/s', 0.0, lo_open=True)
+    universe_points: float = spec(201, 'samples of each universe (4n+1)', '', 21, 2001,
+                                  integer=True)
+    surface_points: float = spec(401, 'control-surface nodes per input axis (4n+1)', '', 21,
+                                 1001, integer=True)
+
+    def validate(self) -> None:
+        """Odd sample counts keep 0 and the set peaks on the grids."""
+        for name in ('universe_points', 'surface_points'):
+            if int(getattr(self, name)) % 4 != 1:
+                raise ValueError(f'fuzzy.{name} = {getattr(self, name)!r}: must be 4n+1 so '
+                                 'that 0 and the set peaks at +-r/2 lie on the grid')
+
+
+@dataclasses.dataclass(frozen=True)
+class DynamicParams(Params):
+    """Gains of the exponential sliding mode torque law, eq. (50)-(53)."""
+
+    SECTION = 'dynamic'
+    epsilon_v: float = spec(80.0, 'switching gain epsilon_1 on s3 = v_c - v', 'm/s^2', 0.0)
+    epsilon_omega: float = spec(80.0, 'switching gain epsilon_2 on s4 = omega_c - omega',
+                                'rad/s^2', 0.0)
+    mu_v: float = spec(30.0, 'proportional gain mu_1 on s3', '1/s', 0.0, lo_open=True)
+    mu_omega: float = spec(30.0, 'proportional gain mu_2 on s4', '1/s', 0.0, lo_open=True)
+    delta_v: float = spec(0.95, 'boundary layer delta_1 on s3', 'm/s', 0.0, lo_open=True)
+    delta_omega: float = spec(0.95, 'boundary layer delta_2 on s4', 'rad/s', 0.0, lo_open=True)
+    derivative_time_constant: float = spec(
+        0.005, 'time constant of the low-pass filter on the derivative of V_c', 's', 0.0)
+    tau_max: float = spec(INF, 'wheel torque limit |tau| (inf: none)', 'N*m', 0.0,
+                          lo_open=True, allow_inf=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class LimitParams(Params):
+    """Velocity, acceleration and wheel-speed limits on the kinematic command (Assumption 1)."""
+
+    SECTION = 'limits'
+    v_max: float = spec(INF, 'linear velocity limit |v_c|', 'm/s', 0.0, lo_open=True,
+                        allow_inf=True)
+    omega_max: float = spec(INF, 'angular velocity limit |omega_c|', 'rad/s', 0.0,
+                            lo_open=True, allow_inf=True)
+    accel_v_max: float = spec(INF, 'linear acceleration limit', 'm/s^2', 0.0, lo_open=True,
+                              allow_inf=True)
+    accel_omega_max: float = spec(INF, 'angular acceleration limit', 'rad/s^2', 0.0,
+                                  lo_open=True, allow_inf=True)
+    wheel_speed_max: float = spec(INF, 'wheel angular speed limit (scales v and omega together)',
+                                  'rad/s', 0.0, lo_open=True, allow_inf=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class ChannelParams(Params):
+    """One disturbance channel: a shape active on the window start < t < end."""
+
+    SECTION = 'disturbance'
+    shape: str = spec('sine', 'shape', choices=('none', 'sine', 'step', 'noise'))
+    amplitude: float = spec(0.0, 'amplitude (sine, step) or RMS (noise), in the unit of the '
+                            'channel')
+    start: float = spec(4.0, 'window start (exclusive)', 's', 0.0)
+    end: float = spec(5.0, 'window end (exclusive; inf for always)', 's', 0.0, allow_inf=True)
+    frequency: float = spec(1.0, 'sine: angular frequency', 'rad/s', 0.0)
+    phase: float = spec(-math.pi, 'sine: phase, A sin(f t + phase)', 'rad')
+    bandwidth: float = spec(5.0, 'noise: highest frequency', 'Hz', 0.0, lo_open=True)
+    seed: float = spec(0, 'noise: random seed', '', 0, 2 ** 31 - 1, integer=True)
+    # Dotted name used in error messages; not a parameter (no metadata).
+    section: str = dataclasses.field(default='disturbance', compare=False, repr=False)
+
+    def validate(self) -> None:
+        """Require start <= end."""
+        if self.end < self.start:
+            raise ValueError(f'{self.section}.end = {self.end!r}: must be >= start = '
+                             f'{self.start!r}')
+
+
+def _channel(section: str, amplitude: float) -> Any:
+    return dataclasses.field(
+        default_factory=lambda: ChannelParams(amplitude=amplitude,
+                                              section=f'disturbance.{section}'))
+
+
+@dataclasses.dataclass(frozen=True)
+class DisturbanceParams:
+    """The four disturbance channels: kinematic dv, d_omega (eq. 58), dynamic R (eq. 59)."""
+
+    SECTION = 'disturbance'
+    dv: ChannelParams = _channel('dv', 1.0)
+    domega: ChannelParams = _channel('domega', 2.0)
+    r_v: ChannelParams = _channel('r_v', 2.5)
+    r_omega: ChannelParams = _channel('r_omega', 1.5)
+
+    CHANNELS = ('dv', 'domega', 'r_v', 'r_omega')
+    UNITS = {'dv': 'm/s', 'domega': 'rad/s', 'r_v': 'N', 'r_omega': 'N*m'}
+
+    @staticmethod
+    def channel(section: str, **kw: Any) -> ChannelParams:
+        """Build one validated channel named ``disturbance.<section>``."""
+        return ChannelParams(section=f'disturbance.{section}', **kw)
+
+    def window(self) -> Tuple[float, float]:
+        """Earliest start and latest end over the active channels [s]."""
+        active = [c for c in (self.dv, self.domega, self.r_v, self.r_omega)
+                  if c.shape != 'none' and c.amplitude != 0.0]
+        if not active:
+            return INF, INF
+        return min(c.start for c in active), max(c.end for c in active)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantParams(Params):
+    """The simulated plant: true model (may differ from the nominal one) and integration."""
+
+    SECTION = 'plant'
+    mass_scale: float = spec(1.0, 'true mass / nominal mass (model mismatch)', '', 0.0,
+                             lo_open=True)
+    inertia_scale: float = spec(1.0, 'true inertia / nominal inertia', '', 0.0, lo_open=True)
+    substeps: float = spec(1, 'RK4 sub-steps per control step', '', 1, 1000, integer=True)
+    odom_noise_xy: float = spec(0.0, 'std of the position noise on odometry', 'm', 0.0)
+    odom_noise_theta: float = spec(0.0, 'std of the heading noise on odometry', 'rad', 0.0)
+    noise_seed: float = spec(0, 'seed of the odometry noise', '', 0, 2 ** 31 - 1, integer=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioParams(Params):
+    """What to run: trajectory, reference form, duration, step, initial error (Sec. 5)."""
+
+    SECTION = 'scenario'
+    trajectory: str = spec('circle', 'reference trajectory',
+                           choices=('circle', 'sine', 'specific', 'figure8', 'line'))
+    reference: str = spec('paper', 'reference form: paper (theta_r = omega_r t) or consistent',
+                          choices=('paper', 'consistent'))
+    duration: float = spec(10.0, 'simulated duration', 's', 0.0, 1e6, lo_open=True)
+    dt: float = spec(0.001, 'control step', 's', 0.0, 1.0, lo_open=True)
+    initial_error: Tuple[float, ...] = spec(
+        (2.0, 1.0, math.pi / 6), 'initial error (x_r - x, y_r - y, theta_r - theta) at t = 0, '
+        'world frame', 'm, m, rad', -1e3, 1e3)
+    threshold: float = spec(0.05, 'position-error threshold of the convergence time', 'm', 0.0,
+                            lo_open=True)
+    v_r: float = spec(2.0, 'reference linear velocity of the paper references', 'm/s', 0.0,
+                      100.0)
+    omega_r: float = spec(2.0, 'reference angular velocity of the paper references',
+                          'rad/s', -100.0, 100.0)
+
+    def validate(self) -> None:
+        """Three initial errors; at least two steps."""
+        if len(self.initial_error) != 3:
+            raise ValueError(f'scenario.initial_error = {list(self.initial_error)!r}: expected '
+                             '3 numbers (x, y, theta)')
+        if self.duration < 2 * self.dt:
+            raise ValueError(f'scenario.duration = {self.duration!r}: must be >= 2 dt')
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """A complete parameter set: everything a simulation or the node graph needs."""
+
+    robot: RobotParams = dataclasses.field(default_factory=RobotParams)
+    kinematic: KinematicParams = dataclasses.field(default_factory=KinematicParams)
+    fuzzy: FuzzyParams = dataclasses.field(default_factory=FuzzyParams)
+    dynamic: DynamicParams = dataclasses.field(default_factory=DynamicParams)
+    limits: LimitParams = dataclasses.field(default_factory=LimitParams)
+    plant: PlantParams = dataclasses.field(default_factory=PlantParams)
+    disturbance: DisturbanceParams = dataclasses.field(default_factory=DisturbanceParams)
+    scenario: ScenarioParams = dataclasses.field(default_factory=ScenarioParams)
+
+    def replace(self, **sections: Any) -> 'Config':
+        """Return a copy with whole sections replaced."""
+        return dataclasses.replace(self, **sections)
+
+    def with_values(self, **dotted: Any) -> 'Config':
+        """Return a copy with values changed by dotted name, e.g. ``kinematic__k=20``."""
+        from fsmc_ros.core.config import config_from_flat, flatten
+        flat = flatten(self)
+        for key, value in dotted.items():
+            flat[key.replace('__', '.')] = value
+        return config_from_flat(flat)
+
+
+# The flat (non-disturbance) sections of a Config and their parameter classes.
+SECTION_CLASSES = {
+    'robot': RobotParams,
+    'kinematic': KinematicParams,
+    'fuzzy': FuzzyParams,
+    'dynamic': DynamicParams,
+    'limits': LimitParams,
+    'plant': PlantParams,
+    'scenario': ScenarioParams,
+}
