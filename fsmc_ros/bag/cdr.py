@@ -75,15 +75,26 @@ class _Encoder:
     def __init__(self, resolver: Resolver) -> None:
         self.resolver = resolver
         self.buf = bytearray(ENCAPSULATION)
+        # Position in rclpy's serialized-size estimate, which can run ahead of the content;
+        # rclpy's buffer has the estimated length, so the tail is padded up to it.
+        self.calc = len(self.buf)
 
     def pad(self, size: int) -> None:
         pos = len(self.buf)
         self.buf += b'\x00' * (_align(pos, size) - pos)
+        self.calc = _align(self.calc, size)
+
+    def add(self, data: bytes) -> None:
+        self.buf += data
+        self.calc += len(data)
+
+    def finish(self) -> bytes:
+        return bytes(self.buf) + b'\x00' * max(self.calc - len(self.buf), 0)
 
     def string(self, value: str) -> None:
         raw = value.encode('utf-8') if isinstance(value, str) else bytes(value)
         self.pad(4)
-        self.buf += _U32.pack(len(raw) + 1) + raw + b'\x00'
+        self.add(_U32.pack(len(raw) + 1) + raw + b'\x00')
 
     def message(self, type_name: str, msg: dict[str, Any]) -> None:
         for field in self.resolver(type_name):
@@ -100,13 +111,16 @@ class _Encoder:
                                f'got {len(value)}')
             if field.array < 0:
                 self.pad(4)
-                self.buf += _U32.pack(len(value))
+                self.add(_U32.pack(len(value)))
             if base in PRIMITIVES:
                 code, size = PRIMITIVES[base]
                 if len(value):
                     self.pad(size)
-                    self.buf += np.asarray(value, dtype=_NP[code]).astype(
-                        np.dtype(_NP[code]).newbyteorder('<')).tobytes()
+                    self.add(np.asarray(value, dtype=_NP[code]).astype(
+                        np.dtype(_NP[code]).newbyteorder('<')).tobytes())
+                else:
+                    # Fast CDR's size estimate aligns an empty sequence, its writer does not
+                    self.calc = _align(self.calc, size)
             elif base in ('string', 'wstring'):
                 for item in value:
                     self.string(item)
@@ -116,7 +130,7 @@ class _Encoder:
         elif base in PRIMITIVES:
             code, size = PRIMITIVES[base]
             self.pad(size)
-            self.buf += struct.pack('<' + code, value)
+            self.add(struct.pack('<' + code, value))
         elif base in ('string', 'wstring'):
             self.string(value)
         else:
@@ -127,7 +141,7 @@ def encode(type_name: str, msg: dict[str, Any], resolver: Resolver = fields_of) 
     """Serialize a message dict of the given type to CDR bytes (with encapsulation header)."""
     enc = _Encoder(resolver)
     enc.message(normalize_type(type_name), msg)
-    return bytes(enc.buf)
+    return enc.finish()
 
 
 class _Decoder:

@@ -1,0 +1,113 @@
+"""The ``bag`` and ``replay`` sub-commands of the ``fsmc`` CLI.
+
+The CLI calls ``add_bag_parser(subparsers)`` and ``add_replay_parser(subparsers)``; each
+sub-command sets ``func`` to a handler taking the parsed namespace and returning an exit code.
+Bag errors print one line ``fsmc: error: <message>`` on stderr and return 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime, timezone
+import sys
+from typing import Any, Callable
+
+from .errors import BagError
+from .reader import BagReader
+from .recover import recover
+
+
+def _guarded(handler: Callable[[argparse.Namespace], int]
+             ) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return handler(args)
+        except BagError as exc:
+            print(f'fsmc: error: {exc}', file=sys.stderr)
+            return 2
+    run.__doc__ = handler.__doc__
+    return run
+
+
+def _time(ns: int) -> str:
+    stamp = datetime.fromtimestamp(ns / 1e9, tz=timezone.utc)
+    return f'{stamp:%b %d %Y %H:%M:%S}.{ns % 10**9:09d} ({ns // 10**9}.{ns % 10**9:09d})'
+
+
+def format_info(reader: BagReader) -> str:
+    """Return a ``ros2 bag info`` style summary of an open bag."""
+    width = max((len(t) for t in reader.topics), default=0)
+    lines = [
+        f'Files:             {", ".join(str(f) for f in reader._files)}',
+        'Storage id:        mcap',
+        f'Duration:          {reader.duration_ns // 10**9}.{reader.duration_ns % 10**9:09d}s',
+        f'Start:             {_time(reader.start_ns)}',
+        f'End:               {_time(reader.end_ns)}',
+        f'Messages:          {reader.message_count}',
+        'Topic information:',
+    ]
+    for name, info in sorted(reader.topics.items()):
+        lines.append(f'  Topic: {name:<{width}} | Type: {info.type} | Count: {info.count} '
+                     '| Serialization Format: cdr')
+    return '\n'.join(lines)
+
+
+@_guarded
+def bag_info(args: argparse.Namespace) -> int:
+    """Print topics, types, counts, duration, start and end of a bag."""
+    with BagReader(args.bag, tolerant=getattr(args, 'tolerant', False)) as reader:
+        print(format_info(reader))
+    return 0
+
+
+@_guarded
+def bag_recover(args: argparse.Namespace) -> int:
+    """Rescue every complete message of a killed recording into a finished bag."""
+    counts = recover(args.broken, args.out)
+    for topic, count in sorted(counts.items()):
+        print(f'  {topic}: {count}')
+    print(f'recovered {sum(counts.values())} messages into {args.out}')
+    return 0
+
+
+@_guarded
+def replay(args: argparse.Namespace) -> int:
+    """Republish a bag over ROS 2 (see fsmc_ros.nodes.replay)."""
+    from fsmc_ros.nodes.replay import run_replay
+    return run_replay(args.bag, rate=args.rate, topics=args.topics, clock=args.clock,
+                      loop=args.loop)
+
+
+def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``bag info BAG`` and ``bag recover BROKEN OUT`` to an argparse sub-parser set."""
+    parser = subparsers.add_parser('bag', help='inspect and recover MCAP bags')
+    sub = parser.add_subparsers(dest='bag_command', required=True)
+    info = sub.add_parser('info', help='topics, types, counts and duration of a bag')
+    info.add_argument('bag', help='bag directory or .mcap file')
+    info.add_argument('--tolerant', action='store_true',
+                      help='also read an unfinished (killed) recording')
+    info.set_defaults(func=bag_info)
+    rec = sub.add_parser('recover', help='turn a killed recording into a finished bag')
+    rec.add_argument('broken', help='unfinished bag directory or .mcap file')
+    rec.add_argument('out', help='new bag directory (must not exist)')
+    rec.set_defaults(func=bag_recover)
+    return parser
+
+
+def _rate(text: str) -> float:
+    value = float(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError('rate must be > 0')
+    return value
+
+
+def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``replay BAG [--rate R] [--topics ...] [--clock] [--loop]``."""
+    parser = subparsers.add_parser('replay', help='republish a bag with its timing and QoS')
+    parser.add_argument('bag', help='bag directory or .mcap file')
+    parser.add_argument('--rate', type=_rate, default=1.0, help='time scale (default 1)')
+    parser.add_argument('--topics', nargs='+', default=None, help='only these topics')
+    parser.add_argument('--clock', action='store_true', help='publish /clock')
+    parser.add_argument('--loop', action='store_true', help='start again at the end')
+    parser.set_defaults(func=replay)
+    return parser

@@ -1,0 +1,97 @@
+"""The pure-Python CDR codec against rclpy.serialization, for each of the graph's types."""
+
+import os
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+
+from fsmc_ros.bag import cdr  # noqa: E402
+from fsmc_ros.bag.msgdefs import PRIMITIVES  # noqa: E402
+from fsmc_ros.nodes.recorder import message_class  # noqa: E402
+
+TYPES = ['nav_msgs/msg/Odometry', 'nav_msgs/msg/Path', 'geometry_msgs/msg/Twist',
+         'geometry_msgs/msg/TwistStamped', 'std_msgs/msg/Float64MultiArray',
+         'sensor_msgs/msg/JointState', 'diagnostic_msgs/msg/DiagnosticArray',
+         'rosgraph_msgs/msg/Clock']
+
+
+def random_message(type_name, rng):
+    """Fill a message dict of the type with random values and random-length sequences."""
+    from fsmc_ros.bag.msgdefs import fields_of
+    out = {}
+    for field in fields_of(type_name):
+        def one():
+            if field.base in ('string', 'wstring'):
+                return ''.join(rng.choice(list('abcxyz_/'), rng.integers(0, 12)))
+            if field.base in PRIMITIVES:
+                code = PRIMITIVES[field.base][0]
+                if code == '?':
+                    return bool(rng.integers(2))
+                if code in 'fd':
+                    return float(np.float32(rng.normal())) if code == 'f' else rng.normal()
+                if field.name in ('sec',):
+                    return int(rng.integers(-2**31, 2**31))
+                bits = {'B': 8, 'b': 7, 'h': 15, 'H': 16, 'i': 31, 'I': 32, 'q': 63, 'Q': 64}
+                return int(rng.integers(0, 2 ** min(bits[code], 62)))
+            return random_message(field.base, rng)
+        if field.array is None:
+            out[field.name] = one()
+        else:
+            n = field.array if field.array >= 0 else int(rng.integers(0, 4))
+            out[field.name] = [one() for _ in range(n)]
+    return out
+
+
+def to_ros(type_name, msg):
+    """Build the rclpy message object from a dict."""
+    from fsmc_ros.bag.msgdefs import fields_of
+    obj = message_class(type_name)()
+    for field in fields_of(type_name):
+        value = msg[field.name]
+        if field.base not in PRIMITIVES and field.base not in ('string', 'wstring'):
+            value = [to_ros(field.base, v) for v in value] if field.array is not None \
+                else to_ros(field.base, value)
+        elif field.base in ('byte',):
+            value = [bytes([v]) for v in value] if field.array is not None else bytes([value])
+        setattr(obj, field.name, value)
+    return obj
+
+
+def padding_mask(type_name, data):
+    """Bytes that carry data; rclpy leaves alignment padding uninitialized."""
+    lay = cdr.layout(type_name, data)
+    mask = np.zeros(len(data), bool)
+    mask[:4] = True
+    for offset, dtype, count in lay.fields.values():
+        mask[offset:offset + dtype.itemsize * (count if count is not None else 1)] = True
+    for offset, size in lay.structure:
+        mask[offset:offset + size] = True
+    return mask
+
+
+@pytest.mark.parametrize('type_name', TYPES)
+def test_codec_equals_rclpy(type_name):
+    rng = np.random.default_rng(abs(hash(type_name)) % 1000)
+    for _ in range(20):
+        msg = random_message(type_name, rng)
+        ours = cdr.encode(type_name, msg)
+        theirs = serialize_message(to_ros(type_name, msg))
+        assert len(ours) == len(theirs)
+        mask = padding_mask(type_name, theirs)
+        assert np.array_equal(np.frombuffer(ours, np.uint8)[mask],
+                              np.frombuffer(theirs, np.uint8)[mask])
+        # and both sides read what the other wrote
+        assert cdr.encode(type_name, cdr.decode(type_name, theirs)) == ours
+        cls = message_class(type_name)
+        assert deserialize_message(ours, cls) == to_ros(type_name, msg)
+
+
+def test_truncated_cdr_is_a_bag_error():
+    data = cdr.encode('sensor_msgs/msg/JointState', {'name': ['a', 'b'], 'position': [1.0],
+                                                     'velocity': [2.0], 'effort': [3.0]})
+    for cut in range(4, len(data) - 1):
+        with pytest.raises(cdr.BagError):
+            cdr.decode('sensor_msgs/msg/JointState', data[:cut])
