@@ -11,6 +11,7 @@ import numpy as np
 
 from . import cdr
 from .arrays import read_arrays
+from .reader import BagReader
 from .writer import BagWriter
 
 STATE_LABELS = ['s1', 's2', 's3', 's4', 'G', 'g_hat', 'x_e', 'y_e', 'theta_e', 'v_c',
@@ -150,3 +151,75 @@ def bench_decode(tmpdir: str | os.PathLike, seconds: float = 3600.0, rate_hz: fl
         'decode_speedup_vs_rosbags': ours_rate / rb_rate,
         'decode_speedup_vs_mcap_ros2': ours_rate / mr_rate,
     }
+
+
+def start_recorder(output: str | os.PathLike, topics: list[str], env: dict[str, str],
+                   chunk_flush_period: float = 0.5):
+    """Start the recorder node as a subprocess (stdout/stderr piped); return the Popen."""
+    import subprocess
+    import sys
+    args = [sys.executable, '-m', 'fsmc_ros.nodes.recorder', '--ros-args',
+            '-p', f'output:={output}', '-p', f'topics:=[{",".join(topics)}]',
+            '-p', f'chunk_flush_period:={chunk_flush_period}']
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def bench_recorder(seconds: float = 2.0, rate_hz: float = 1000.0,
+                   tmpdir: str | os.PathLike | None = None,
+                   domain_id: int = 129) -> dict[str, Any]:
+    """Publish one topic at ``rate_hz`` for ``seconds`` to a recorder subprocess.
+
+    Returns the published and recorded counts and ``recorder_dropped_messages``.
+    """
+    import signal
+    import tempfile
+
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    workdir = Path(tmpdir or tempfile.mkdtemp(prefix='fsmc_bench_'))
+    output = workdir / 'bench_recorder'
+    proc = start_recorder(output, ['/bench'], env)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node = rclpy.create_node('bench_publisher', context=context)
+        pub = node.create_publisher(
+            Float64MultiArray, '/bench',
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        deadline = time.monotonic() + 20.0
+        while pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline or proc.poll() is not None:
+                raise RuntimeError('recorder did not subscribe to /bench')
+            time.sleep(0.05)
+        time.sleep(0.2)
+        msg = Float64MultiArray(data=[0.0] * 4)
+        n = int(seconds * rate_hz)
+        start = time.monotonic()
+        for i in range(n):
+            due = start + i / rate_hz
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            msg.data[0] = float(i)
+            pub.publish(msg)
+        elapsed = time.monotonic() - start
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=20)
+        node.destroy_node()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        rclpy.try_shutdown(context=context)
+    with BagReader(output) as reader:
+        recorded = reader.topics['/bench'].count if '/bench' in reader.topics else 0
+    return {'recorder_published_messages': n, 'recorder_recorded_messages': recorded,
+            'recorder_dropped_messages': n - recorded,
+            'recorder_publish_rate_hz': n / elapsed, 'recorder_exit_code': proc.returncode}
