@@ -17,7 +17,6 @@ from . import mcap_io as mio
 from .errors import BagError
 
 
-
 class _Fatal(BagError):
     """A problem that tolerant reading must not skip over (wrong profile, no schema)."""
 
@@ -181,10 +180,10 @@ class BagReader:
         schema = schemas.get(channel.schema_id)
         if schema is None:
             raise _Fatal(f'{file}: channel {channel.topic} refers to missing schema '
-                           f'{channel.schema_id}')
+                         f'{channel.schema_id}')
         if channel.message_encoding != 'cdr':
             raise _Fatal(f'{file}: channel {channel.topic} has message encoding '
-                           f'{channel.message_encoding!r} (expected cdr)')
+                         f'{channel.message_encoding!r} (expected cdr)')
         info = self.topics.get(channel.topic)
         if info is None:
             try:

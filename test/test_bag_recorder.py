@@ -1,0 +1,145 @@
+"""The recorder node over a real localhost DDS graph: SIGINT, SIGTERM, SIGKILL, 1 kHz."""
+
+import os
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+DOMAIN_ID = 111
+os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
+
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+from nav_msgs.msg import Odometry, Path  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+
+from fsmc_ros.bag import BagReader, cdr, recover  # noqa: E402
+from fsmc_ros.bag.bench import bench_recorder, start_recorder  # noqa: E402
+
+ENV = dict(os.environ)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture(scope='module')
+def node():
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    node = rclpy.create_node('bag_test_publisher', context=context)
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def wait_subscribed(pub, proc, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while pub.get_subscription_count() == 0:
+        assert proc.poll() is None, proc.communicate()[1].decode()
+        assert time.monotonic() < deadline, 'recorder never subscribed'
+        time.sleep(0.05)
+    time.sleep(0.3)
+
+
+def publish_odom(pub, seconds, rate_hz=100.0):
+    """Publish stamped odometry at a fixed rate; return [(wall time, bytes)]."""
+    sent = []
+    start = time.monotonic()
+    for i in range(int(seconds * rate_hz)):
+        delay = start + i / rate_hz - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        msg = Odometry()
+        msg.header.frame_id = 'odom'
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
+        msg.pose.pose.position.x = float(i)
+        pub.publish(msg)
+        sent.append((time.monotonic(), serialize_message(msg)))
+    return sent
+
+
+def canon(data):
+    """Odometry bytes with the padding zeroed (rclpy leaves padding uninitialized)."""
+    return cdr.encode('nav_msgs/msg/Odometry', cdr.decode('nav_msgs/msg/Odometry', data))
+
+
+def finish(proc, sig):
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=20)
+    return proc.returncode, err.decode()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
+    path_pub = node.create_publisher(Path, '/reference_path', LATCHED)
+    path_msg = Path()
+    path_msg.header.frame_id = 'odom'
+    path_pub.publish(path_msg)  # before the recorder exists: only transient-local gets it
+    odom_pub = node.create_publisher(Odometry, '/odom', 10)
+    proc = start_recorder(tmp_path / 'bag', ['/odom', '/reference_path'], ENV)
+    try:
+        wait_subscribed(odom_pub, proc)
+        deadline = time.monotonic() + 10
+        while path_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.3)
+        sent = publish_odom(odom_pub, 1.5)
+        time.sleep(0.5)
+        code, err = finish(proc, sig)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        node.destroy_publisher(path_pub)
+        node.destroy_publisher(odom_pub)
+    assert code == 0 and 'Traceback' not in err, err
+    assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+    with BagReader(tmp_path / 'bag') as reader:  # strict: summary and footer present
+        assert reader.topics['/reference_path'].count == 1
+        assert reader.topics['/reference_path'].qos[0]['durability'] == 'transient_local'
+        odom = [m for m in reader.messages() if m[0] == '/odom']
+    assert [canon(m[2]) for m in odom] == [canon(data) for _, data in sent]
+    # publish_time is the header stamp, log_time the receive time (not before it)
+    for (_, _, data, log_time, pub_time), (_, sent_data) in zip(odom, sent):
+        stamp = int.from_bytes(sent_data[4:8], 'little', signed=True) * 10**9 + \
+            int.from_bytes(sent_data[8:12], 'little')
+        assert pub_time == stamp and log_time >= stamp
+
+
+def test_sigkill_loses_at_most_one_second(node, tmp_path):
+    odom_pub = node.create_publisher(Odometry, '/odom', 10)
+    proc = start_recorder(tmp_path / 'killed', ['/odom'], ENV)
+    try:
+        wait_subscribed(odom_pub, proc)
+        sent = publish_odom(odom_pub, 3.5)
+        kill_time = time.monotonic()
+        proc.kill()
+        proc.wait(timeout=10)
+    finally:
+        node.destroy_publisher(odom_pub)
+    assert not (tmp_path / 'killed' / 'metadata.yaml').exists()
+    old = [canon(data) for t, data in sent if t < kill_time - 1.0]
+    counts = recover(tmp_path / 'killed', tmp_path / 'fixed')
+    with BagReader(tmp_path / 'fixed') as reader:
+        got = [canon(m[2]) for m in reader.messages()]
+    assert counts['/odom'] == len(got) >= len(old) > 200
+    assert got[:len(old)] == old
+
+
+def test_recorder_keeps_up_at_1khz(tmp_path):
+    result = bench_recorder(2.0, 1000.0, tmp_path, domain_id=DOMAIN_ID + 1)
+    assert result['recorder_exit_code'] == 0
+    assert result['recorder_dropped_messages'] == 0, result
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path):
+    blocker = tmp_path / 'file'
+    blocker.write_text('x')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'fsmc_ros.nodes.recorder', '--ros-args', '-p',
+         f'output:={blocker / "bag"}'], env=ENV, capture_output=True, timeout=30)
+    err = proc.stderr.decode()
+    assert proc.returncode != 0
+    assert 'recorder: error: cannot create bag' in err and 'Traceback' not in err
