@@ -75,7 +75,9 @@ def _surface(params: FuzzyParams) -> np.ndarray:
         w = np.minimum(mu1[:, i][:, None], mu2)                # (5, n_s) firing strengths
         agg = np.max(np.minimum(w[:, :, None], mf_out[:, None, :]), axis=0)   # (n_s, n_u)
         table[i] = _centroid_rows(u_out, agg)
-    return table
+    # The sets and rules are odd-symmetric, so is G; symmetrising removes rounding residue
+    # (G(0, 0) is exactly 0 instead of 1e-17).
+    return 0.5 * (table - table[::-1, ::-1])
 
 
 class FuzzyGain:

@@ -1,0 +1,71 @@
+"""The ``fsmc`` command: output, JSON keys, and one-line errors with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from fsmc_ros.cli import main
+
+REQUIRED_KEYS = {'convergence_time_before_s', 'convergence_time_after_s', 'mean_abs_xe',
+                 'mean_abs_ye', 'mean_abs_theta_e', 'rms_position_error', 'max_abs_tau'}
+
+
+def test_sim_json_keys_and_values(capsys):
+    assert main(['sim', '--reference', 'consistent', '--duration', '3', '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert REQUIRED_KEYS <= set(out)
+    assert out['trajectory'] == 'circle' and out['reference'] == 'consistent'
+    assert out['convergence_time_before_s'] < 3.0
+
+
+def test_sim_table_names_the_metrics(capsys):
+    assert main(['sim', '--trajectory', 'line', '--duration', '1', '--dt', '0.01']) == 0
+    out = capsys.readouterr().out
+    assert 'mean_abs_xe' in out and 'line (consistent reference)' in out
+
+
+@pytest.mark.parametrize('argv,message', [
+    (['sim', '--trajectory', 'spiral'], "invalid choice: 'spiral'"),
+    (['sim', '--dt', '-1'], 'scenario.dt = -1.0'),
+    (['sim', '--duration', 'abc'], "invalid float value: 'abc'"),
+    (['sim', '--config', '/nonexistent.yaml'], 'config file not found'),
+    (['bench', '--only', 'nothing'], "unknown benchmark 'nothing'"),
+    (['frobnicate'], 'invalid choice'),
+    ([], 'required'),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('fsmc: error: ') and message in err
+
+
+def test_bad_yaml_files(tmp_path, capsys):
+    cases = {'malformed.yaml': 'kinematic: {k: [', 'unknown.yaml': 'kinematic: {zz: 1}\n',
+             'range.yaml': 'dynamic: {mu_v: 0}\n', 'type.yaml': 'scenario: {dt: fast}\n'}
+    for name, text in cases.items():
+        (tmp_path / name).write_text(text)
+        assert main(['sim', '--config', str(tmp_path / name)]) == 2, name
+        err = capsys.readouterr().err
+        assert err.count('\n') == 1 and name in err
+
+
+def test_table1_prints_both_tables(capsys):
+    assert main(['table1', '--dt', '0.002']) == 0
+    out = capsys.readouterr().out
+    assert 'Table 1 of the paper' in out
+    assert 'Reproduced, paper reference' in out and 'Reproduced, consistent reference' in out
+    assert '0.1216' in out and 'Definitions:' in out
+
+
+def test_bench_fuzzy_ratio(capsys):
+    assert main(['bench', '--only', 'fuzzy', '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['fuzzy_speedup_vs_skfuzzy'] > 1.0
+
+
+def test_console_script_no_traceback():
+    proc = subprocess.run([sys.executable, '-m', 'fsmc_ros.cli', 'sim', '--trajectory', 'x'],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'Traceback' not in proc.stderr
