@@ -70,6 +70,14 @@ class Replay(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if clock else None
         self.published = 0
 
+    def wait_for_subscribers(self, timeout: float) -> None:
+        """Give discovery up to ``timeout`` s to match subscribers to every publisher."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(
+                p.get_subscription_count() == 0 for p in self.pubs.values()):
+            time.sleep(0.05)
+        time.sleep(0.1)
+
     def play_once(self, stop: list[int]) -> None:
         """Publish every selected message once, at its scaled time."""
         start_wall = time.monotonic()
@@ -102,7 +110,7 @@ def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | No
         node = None
         try:
             node = Replay(reader, rate, topics, clock)
-            time.sleep(0.5)  # let subscribers match before the first message
+            node.wait_for_subscribers(2.0)
             while not stop:
                 node.play_once(stop)
                 if not loop:
