@@ -14,10 +14,11 @@ import sys
 from typing import Any, Dict, List, Optional
 
 from fsmc_ros.core.config import ConfigError, load_config
-from fsmc_ros.core.params import Config
+from fsmc_ros.core.params import Config, KinematicParams
 from fsmc_ros.core.trajectory import PAPER_PATHS, PATHS
 
 EXIT_USAGE = 2
+LAWS = next(meta['choices'] for name, _, meta in KinematicParams.field_specs() if name == 'law')
 
 # Table 1 of the paper: (before [s], after [s], mean |x_e| [m], mean |y_e| [m], |theta_e|).
 PAPER_TABLE1 = {
@@ -169,6 +170,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_params(args: argparse.Namespace) -> int:
+    """Print every parameter of config/*.yaml with its unit, default and range."""
+    from fsmc_ros.core.config import yaml_value, parameter_specs
+    from fsmc_ros.core.params import range_text
+    rows = [(key, meta['unit'] or '-', yaml_value(meta['default']), range_text(meta),
+             meta['desc']) for key, meta in parameter_specs().items()]
+    if args.markdown:
+        print('| parameter | unit | default | range | meaning |')
+        print('|---|---|---|---|---|')
+        for row in rows:
+            print('| ' + ' | '.join(f'`{row[0]}`' if i == 0 else row[i].replace('|', '\\|')
+                                    for i in range(5)) + ' |')
+    else:
+        for key, unit, default, rng, desc in rows:
+            print(f'{key:<36} {default:>10} {unit:<10} {rng:<22} {desc}')
+    return 0
+
+
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument('--trajectory', choices=PATHS, help='reference trajectory (default circle)')
     p.add_argument('--reference', choices=('paper', 'consistent'),
@@ -187,8 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     p = sub.add_parser('sim', help='run one offline closed-loop simulation')
     _add_scenario_args(p)
+    p.add_argument('--controller', choices=LAWS, help='kinematic law (default paper)')
     p.add_argument('--out', help='also write the run as a rosbag2 MCAP bag directory')
     p.set_defaults(func=cmd_sim)
+    p = sub.add_parser('params', help='list every parameter with unit, default and range')
+    p.add_argument('--markdown', action='store_true', help='print a Markdown table')
+    p.set_defaults(func=cmd_params)
     p = sub.add_parser('table1', help="reproduce the paper's Table 1")
     p.add_argument('--reference', choices=('paper', 'consistent', 'both'), default='both')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')

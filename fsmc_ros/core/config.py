@@ -183,11 +183,12 @@ def load_config(path: Optional[Union[str, Path]] = None,
         raise ConfigError(f'{file}: {exc}') from None
 
 
-def _yaml_value(value: Any) -> str:
+def yaml_value(value: Any) -> str:
+    """Format a parameter value the way YAML writes it (.inf, lists in brackets)."""
     if isinstance(value, str):
         return value
     if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
+        return '[' + ', '.join(yaml_value(v) for v in value) + ']'
     if isinstance(value, float):
         if math.isinf(value):
             return '.inf' if value > 0 else '-.inf'
@@ -214,5 +215,5 @@ def render_yaml(config: Config, header: str = '') -> str:
         unit = f" [{meta['unit']}]" if meta['unit'] else ''
         comment = f"{meta['desc']}{unit}, {range_text(meta)}"
         lines.append('    ' + '  ' * (len(parts) - 1)
-                     + f'{parts[-1]}: {_yaml_value(value)}  # {comment}')
+                     + f'{parts[-1]}: {yaml_value(value)}  # {comment}')
     return '\n'.join(lines) + '\n'
