@@ -26,6 +26,8 @@
       k_theta: 10.0  # kanayama: heading gain K_theta [1/m], (0, inf)
       smc_gain_v: 1.5  # smc_sign: switching gain on v [m/s], [0, inf)
       smc_gain_omega: 2.5  # smc_sign: switching gain on omega [rad/s], [0, inf)
+      k_phi: 4.0  # coupled, smc_sign: lateral gain of the surface theta_e + arctan(k_phi v_r y_e) [s/m^2], (0, inf)
+      den_min: 0.2  # coupled, smc_sign: lower bound of the divisor 1 + x_e dphi/dy_e of omega_c, (0, 1]
     fuzzy:
       s2_range: 1.0  # half-width of the s2 universe [-r, r] [m], (0, inf)
       s2_dot_range: 4.0  # half-width of the s2_dot universe [m/s], (0, inf)

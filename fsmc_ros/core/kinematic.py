@@ -12,13 +12,17 @@ Switching gain, eq. (35), read as DESIGN.md §3 says: G_hat = k1 * integral |G| 
 [0, G_hat_max], with G the fuzzy output at (s2, s2_dot).
 s2_dot is the model value of eq. (10) with the measured body velocities (v, omega):
     s2_dot = x_e' - y_e' = (y_e omega + v_r cos theta_e - v) - (-x_e omega + v_r sin theta_e)
+
+``kinematic.law`` selects the law: ``paper`` (above), or ``coupled``, ``kanayama``,
+``smc_sign`` of :mod:`fsmc_ros.core.laws`, all on the same ``step`` interface.
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Tuple
+from typing import Any, NamedTuple, Optional, Tuple
 
 from fsmc_ros.core.fuzzy import FuzzyGain
+from fsmc_ros.core.laws import coupled_law, kanayama_law, smc_sign_law
 from fsmc_ros.core.limits import CommandLimiter
 from fsmc_ros.core.mathlib import ARRAY, SCALAR, sig, wrap_angle
 from fsmc_ros.core.params import FuzzyParams, KinematicParams, LimitParams, RobotParams
@@ -87,11 +91,15 @@ class KinematicController:
         self._g = self.fuzzy.g_array if batch else self.fuzzy.g
         self.limiter = CommandLimiter(limits, robot, self.lib)
         self.g_hat: Any = params.g_hat_init
-        self._law = self._paper_law
+        self._prev_v_r: Any = None
+        self._law = {'paper': self._paper_law, 'coupled': self._coupled_law,
+                     'kanayama': self._kanayama_law, 'smc_sign': self._smc_sign_law}[params.law]
+        self.v_r_dot: Any = 0.0
 
     def reset(self) -> None:
         """Restart the adaptation (G_hat = G_hat(0)) and the limiter (base at rest)."""
         self.g_hat = self.params.g_hat_init
+        self._prev_v_r = None
         self.limiter.reset()
 
     def _paper_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
@@ -107,14 +115,56 @@ class KinematicController:
         self.g_hat = lib.minimum(g_hat + p.k1 * lib.fabs(g) * dt, p.g_hat_max)
         return v_c, omega_c, s1, s2, s2_dot, g, g_hat
 
+    def _coupled_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
+                     omega_r: Any, dt: float) -> Tuple[Any, ...]:
+        p, lib = self.params, self.lib
+        g_hat = self.g_hat
+        v_c, omega_c, s1, s2, s2_dot = coupled_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
+                                                   self.v_r_dot, g_hat, p, lib)
+        g = self._g(s2, s2_dot)
+        self.g_hat = lib.minimum(g_hat + p.k1 * lib.fabs(g) * dt, p.g_hat_max)
+        return v_c, omega_c, s1, s2, s2_dot, g, g_hat
+
+    def _smc_sign_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
+                      omega_r: Any, dt: float) -> Tuple[Any, ...]:
+        v_c, omega_c, s1, s2, s2_dot = smc_sign_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
+                                                    self.v_r_dot, self.params, self.lib)
+        zero = 0.0 * s2
+        return v_c, omega_c, s1, s2, s2_dot, zero, zero
+
+    def _kanayama_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
+                      omega_r: Any, dt: float) -> Tuple[Any, ...]:
+        v_c, omega_c = kanayama_law(x_e, y_e, theta_e, v_r, omega_r, self.params, self.lib)
+        # No sliding surfaces: s1 = theta_e' and s2 = x_e' - y_e' as in eq. (10), G = 0.
+        s2 = x_e - y_e
+        zero = 0.0 * s2
+        return (v_c, omega_c, omega_r - omega, s2,
+                s2_derivative(x_e, y_e, theta_e, v, omega, v_r, self.lib), zero, zero)
+
+    def _update_v_r_dot(self, dt: float, v_r: Any, v_r_dot: Optional[Any]) -> None:
+        """Use the given v_r' or a backward difference of v_r (zero at the first step)."""
+        if v_r_dot is not None:
+            self.v_r_dot = v_r_dot
+        elif self._prev_v_r is None or dt <= 0.0:
+            self.v_r_dot = 0.0 * v_r
+        else:
+            self.v_r_dot = (v_r - self._prev_v_r) / dt
+        self._prev_v_r = v_r
+
     def step(self, t: float, dt: float, x: Any, y: Any, theta: Any, v: Any, omega: Any,
-             x_r: Any, y_r: Any, theta_r: Any, v_r: Any, omega_r: Any) -> KinematicOutput:
+             x_r: Any, y_r: Any, theta_r: Any, v_r: Any, omega_r: Any,
+             v_r_dot: Optional[Any] = None,
+             omega_r_dot: Optional[Any] = None) -> KinematicOutput:
         """
         Command for the measured pose (x, y, theta), velocities (v, omega) and reference.
 
         ``t`` [s] is the time of the measurement, ``dt`` [s] the time since the previous step
-        (it integrates G_hat and bounds the acceleration).
+        (it integrates G_hat and bounds the acceleration). ``v_r_dot`` [m/s^2] feeds the
+        ``coupled`` and ``smc_sign`` laws (a backward difference of v_r when None);
+        ``omega_r_dot`` [rad/s^2] is accepted for interface symmetry and unused by the laws.
         """
+        if self._law is not self._paper_law and self._law is not self._kanayama_law:
+            self._update_v_r_dot(dt, v_r, v_r_dot)
         x_e, y_e, theta_e = error_posture(x, y, theta, x_r, y_r, theta_r, self.lib)
         v_c, omega_c, s1, s2, s2_dot, g, g_hat = self._law(x_e, y_e, theta_e, v, omega, v_r,
                                                            omega_r, dt)

@@ -122,6 +122,10 @@ class KinematicParams(Params):
     k_theta: float = spec(10.0, 'kanayama: heading gain K_theta', '1/m', 0.0, lo_open=True)
     smc_gain_v: float = spec(1.5, 'smc_sign: switching gain on v', 'm/s', 0.0)
     smc_gain_omega: float = spec(2.5, 'smc_sign: switching gain on omega', 'rad/s', 0.0)
+    k_phi: float = spec(4.0, 'coupled, smc_sign: lateral gain of the surface theta_e + '
+                        'arctan(k_phi v_r y_e)', 's/m^2', 0.0, lo_open=True)
+    den_min: float = spec(0.2, 'coupled, smc_sign: lower bound of the divisor 1 + x_e '
+                          'dphi/dy_e of omega_c', '', 0.0, 1.0, lo_open=True)
 
     def validate(self) -> None:
         """Require p > q (terminal power q/p in (0, 1)) and G_hat(0) <= G_hat_max."""
