@@ -1,0 +1,70 @@
+"""
+Topic names, message types and the field order of the labelled arrays of the graph.
+
+No ROS imports: the offline simulation bag writer, the analysis and the nodes share these.
+A labelled ``std_msgs/Float64MultiArray`` carries one ``MultiArrayDimension`` whose label is
+the comma-separated field names (size = stride = number of fields); readers also accept one
+dimension per field, each labelled with its name.
+"""
+
+from typing import Dict, List, Sequence, Tuple
+
+import numpy as np
+
+REFERENCE = '/reference'
+REFERENCE_PATH = '/reference_path'
+ODOM = '/odom'
+CMD_VEL = '/cmd_vel'
+WHEEL_TORQUES = '/wheel_torques'
+JOINT_STATES = '/joint_states'
+DISTURBANCE = '/disturbance'
+KINEMATIC_STATE = '/kinematic_controller/state'
+DYNAMIC_STATE = '/dynamic_controller/state'
+DIAGNOSTICS = '/diagnostics'
+CLOCK = '/clock'
+
+TYPES: Dict[str, str] = {
+    REFERENCE: 'nav_msgs/msg/Odometry',
+    REFERENCE_PATH: 'nav_msgs/msg/Path',
+    ODOM: 'nav_msgs/msg/Odometry',
+    CMD_VEL: 'geometry_msgs/msg/TwistStamped',
+    WHEEL_TORQUES: 'std_msgs/msg/Float64MultiArray',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    DISTURBANCE: 'std_msgs/msg/Float64MultiArray',
+    KINEMATIC_STATE: 'std_msgs/msg/Float64MultiArray',
+    DYNAMIC_STATE: 'std_msgs/msg/Float64MultiArray',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+}
+
+KINEMATIC_STATE_FIELDS = ('x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c',
+                          'omega_c')
+DYNAMIC_STATE_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
+DISTURBANCE_FIELDS = ('dv', 'domega', 'r_v', 'r_omega')
+TORQUE_FIELDS = ('tau_r', 'tau_l')
+WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
+
+
+def layout_dims(fields: Sequence[str]) -> List[Dict[str, object]]:
+    """Return the ``MultiArrayLayout.dim`` entries that label ``fields``."""
+    return [{'label': ','.join(fields), 'size': len(fields), 'stride': len(fields)}]
+
+
+def field_names(labels: Sequence[str], width: int) -> Tuple[str, ...]:
+    """Return the field names of a labelled array (either labelling convention)."""
+    labels = [str(x) for x in labels]
+    if len(labels) == 1 and ',' in labels[0]:
+        names = tuple(labels[0].split(','))
+    else:
+        names = tuple(labels)
+    if len(names) != width:
+        return tuple(f'f{i}' for i in range(width))
+    return names
+
+
+def columns(data: np.ndarray, labels: Sequence[str]) -> Dict[str, np.ndarray]:
+    """Split an (N, width) array of a labelled topic into named columns."""
+    data = np.asarray(data, dtype=float)
+    if data.ndim != 2:
+        return {}
+    return {name: data[:, i] for i, name in enumerate(field_names(labels, data.shape[1]))}
