@@ -4,6 +4,14 @@ The one metrics module: Table 1 of the paper (eq. 62) and further measures of a 
 Used alike by ``fsmc sim``, ``fsmc analyze``, the study and the tests. Inputs are the time
 series of a run as a mapping of arrays (``t``, ``x_e``, ``y_e``, ``theta_e``, ``tau_r``,
 ``tau_l``, ``v_c``, ``omega_c``); outputs a flat dict with the keys of :data:`DEFINITIONS`.
+
+Chattering measures, for a series u sampled at t_0 < ... < t_N (uniform step h):
+
+- total variation per second, TV(u) / T = sum_k |u_{k+1} - u_k| / (t_N - t_0);
+- high-frequency share: with U(f) the one-sided discrete Fourier transform of u minus its
+  mean, sum_{f > f_c} |U(f)|^2 / sum_{f > 0} |U(f)|^2 (0 for a constant series), f_c
+  configurable (:data:`CHATTER_FREQUENCY_HZ` by default). For tau both wheels are pooled:
+  the variations and the spectral energies of tau_r and tau_l are summed.
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 import numpy as np
 
 THETA_THRESHOLD = 0.05  # [rad] threshold of the heading convergence times
+CHATTER_FREQUENCY_HZ = 5.0  # [Hz] default cut-off of the high-frequency energy share
 
 DEFINITIONS: Dict[str, str] = {
     'convergence_time_before_s':
@@ -36,6 +45,14 @@ DEFINITIONS: Dict[str, str] = {
     'max_abs_tau': 'max over samples of max(|tau_r|, |tau_l|) [N*m]',
     'control_effort': 'integral of (tau_r^2 + tau_l^2) dt [N^2*m^2*s]',
     'final_position_error': '|(x_e, y_e)| at the last sample [m]',
+    'tv_rate_v_c': 'total variation of v_c per second, sum |v_c[k+1] - v_c[k]| / T [m/s^2]',
+    'tv_rate_omega_c':
+        'total variation of omega_c per second, sum |omega_c[k+1] - omega_c[k]| / T [rad/s^2]',
+    'tv_rate_tau': 'total variation of tau_r plus that of tau_l, per second [N*m/s]',
+    'hf_share_v_c': 'share of the energy of v_c (mean removed) above hf_cutoff_hz [0..1]',
+    'hf_share_omega_c': 'share of the energy of omega_c (mean removed) above hf_cutoff_hz',
+    'hf_share_tau': 'share of the energy of tau_r and tau_l (means removed) above '
+                    'hf_cutoff_hz',
 }
 
 
@@ -47,6 +64,45 @@ def settle_time(t: np.ndarray, ok: np.ndarray) -> Optional[float]:
     return float(t[0]) if len(bad) == 0 else float(t[bad[-1] + 1])
 
 
+def total_variation_rate(t: np.ndarray, *series: np.ndarray) -> float:
+    """Return the summed total variation of the series per second of t."""
+    span = float(t[-1] - t[0])
+    tv = sum(float(np.sum(np.abs(np.diff(np.asarray(u, dtype=float))))) for u in series)
+    return tv / span
+
+
+def high_frequency_share(t: np.ndarray, *series: np.ndarray,
+                         cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> float:
+    """Share of the (mean-removed) spectral energy above ``cutoff_hz`` [Hz], series pooled."""
+    h = float(t[-1] - t[0]) / (len(t) - 1)  # [s] sample step
+    freqs = np.fft.rfftfreq(len(t), h)
+    high = total = 0.0
+    for u in series:
+        u = np.asarray(u, dtype=float)
+        power = np.abs(np.fft.rfft(u - np.mean(u))) ** 2
+        total += float(np.sum(power[1:]))
+        high += float(np.sum(power[freqs > cutoff_hz]))
+    return high / total if total > 0.0 else 0.0
+
+
+def chattering_metrics(series: Mapping[str, np.ndarray],
+                       cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> Dict[str, Any]:
+    """Chattering measures of v_c, omega_c and tau (None for a series that is missing)."""
+    t = np.asarray(series['t'], dtype=float)
+    out: Dict[str, Any] = {}
+    for key, names in (('v_c', ('v_c',)), ('omega_c', ('omega_c',)),
+                       ('tau', ('tau_r', 'tau_l'))):
+        if all(n in series for n in names):
+            arrays = [np.asarray(series[n], dtype=float) for n in names]
+            out[f'tv_rate_{key}'] = total_variation_rate(t, *arrays)
+            out[f'hf_share_{key}'] = high_frequency_share(t, *arrays, cutoff_hz=cutoff_hz)
+        else:
+            out[f'tv_rate_{key}'] = None
+            out[f'hf_share_{key}'] = None
+    out['hf_cutoff_hz'] = float(cutoff_hz)
+    return out
+
+
 def _json_float(x: Optional[float]) -> Optional[float]:
     if x is None or not math.isfinite(x):
         return None
@@ -54,7 +110,8 @@ def _json_float(x: Optional[float]) -> Optional[float]:
 
 
 def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[float, float],
-                    threshold: float = 0.05) -> Dict[str, Any]:
+                    threshold: float = 0.05,
+                    chatter_cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> Dict[str, Any]:
     """Metrics of a run; keys and definitions in :data:`DEFINITIONS` (None where undefined)."""
     t = np.asarray(series['t'], dtype=float)
     if len(t) < 2:
@@ -91,6 +148,7 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
     else:
         out['max_abs_tau'] = None
         out['control_effort'] = None
+    out.update(chattering_metrics(series, chatter_cutoff_hz))
     out['threshold_m'] = float(threshold)
     out['disturbance_start_s'] = _json_float(t_d)
     out['samples'] = int(len(t))
