@@ -21,6 +21,9 @@ from fsmc_ros.bag import BagReader, cdr, recover  # noqa: E402
 from fsmc_ros.bag.bench import bench_recorder, start_recorder  # noqa: E402
 
 ENV = dict(os.environ)
+# names no other test of the tree publishes, so parallel runs cannot add messages
+ODOM = '/fsmc_bag_recorder_test/odom'
+LATCHED_TOPIC = '/fsmc_bag_recorder_test/reference_path'
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -74,12 +77,12 @@ def finish(proc, sig):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
-    path_pub = node.create_publisher(Path, '/reference_path', LATCHED)
+    path_pub = node.create_publisher(Path, LATCHED_TOPIC, LATCHED)
     path_msg = Path()
     path_msg.header.frame_id = 'odom'
     path_pub.publish(path_msg)  # before the recorder exists: only transient-local gets it
-    odom_pub = node.create_publisher(Odometry, '/odom', 10)
-    proc = start_recorder(tmp_path / 'bag', ['/odom', '/reference_path'], ENV)
+    odom_pub = node.create_publisher(Odometry, ODOM, 10)
+    proc = start_recorder(tmp_path / 'bag', [ODOM, LATCHED_TOPIC], ENV)
     try:
         wait_subscribed(odom_pub, proc)
         deadline = time.monotonic() + 10
@@ -97,9 +100,9 @@ def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
     assert code == 0 and 'Traceback' not in err, err
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
     with BagReader(tmp_path / 'bag') as reader:  # strict: summary and footer present
-        assert reader.topics['/reference_path'].count == 1
-        assert reader.topics['/reference_path'].qos[0]['durability'] == 'transient_local'
-        odom = [m for m in reader.messages() if m[0] == '/odom']
+        assert reader.topics[LATCHED_TOPIC].count == 1
+        assert reader.topics[LATCHED_TOPIC].qos[0]['durability'] == 'transient_local'
+        odom = [m for m in reader.messages() if m[0] == ODOM]
     assert [canon(m[2]) for m in odom] == [canon(data) for _, data in sent]
     # publish_time is the header stamp, log_time the receive time (not before it)
     for (_, _, data, log_time, pub_time), (_, sent_data) in zip(odom, sent):
@@ -109,8 +112,8 @@ def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
 
 
 def test_sigkill_loses_at_most_one_second(node, tmp_path):
-    odom_pub = node.create_publisher(Odometry, '/odom', 10)
-    proc = start_recorder(tmp_path / 'killed', ['/odom'], ENV)
+    odom_pub = node.create_publisher(Odometry, ODOM, 10)
+    proc = start_recorder(tmp_path / 'killed', [ODOM], ENV)
     try:
         wait_subscribed(odom_pub, proc)
         sent = publish_odom(odom_pub, 3.5)
@@ -124,7 +127,7 @@ def test_sigkill_loses_at_most_one_second(node, tmp_path):
     counts = recover(tmp_path / 'killed', tmp_path / 'fixed')
     with BagReader(tmp_path / 'fixed') as reader:
         got = [canon(m[2]) for m in reader.messages()]
-    assert counts['/odom'] == len(got) >= len(old) > 200
+    assert counts[ODOM] == len(got) >= len(old) > 200
     assert got[:len(old)] == old
 
 

@@ -3,7 +3,7 @@
 import os
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-DOMAIN_ID = 113
+DOMAIN_ID = 127
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
 
 import subprocess  # noqa: E402
@@ -18,21 +18,22 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from fsmc_ros.bag import BagWriter, cdr  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000  # [ns]
+TOPIC = '/fsmc_bag_replay_test/cmd_vel'  # a name no other test of the tree uses
 
 
 def test_replay_republishes_with_timing_and_clock(tmp_path):
     with BagWriter(tmp_path / 'bag') as writer:
-        writer.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
+        writer.add_topic(TOPIC, 'geometry_msgs/msg/Twist')
         writer.add_topic('/other', 'geometry_msgs/msg/Twist')
         for i in range(20):
             data = cdr.encode('geometry_msgs/msg/Twist', {'linear': {'x': float(i)}})
-            writer.write('/cmd_vel', data, T0 + i * 50_000_000)  # 20 Hz for 1 s
+            writer.write(TOPIC, data, T0 + i * 50_000_000)  # 20 Hz for 1 s
             writer.write('/other', data, T0 + i * 50_000_000 + 1)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)
     node = rclpy.create_node('replay_listener', context=context)
     got, clocks = [], []
-    node.create_subscription(Twist, '/cmd_vel',
+    node.create_subscription(Twist, TOPIC,
                              lambda m: got.append((time.monotonic(), m.linear.x)),
                              QoSProfile(depth=100))
     node.create_subscription(Clock, '/clock', lambda m: clocks.append(m.clock.sec),
@@ -41,7 +42,7 @@ def test_replay_republishes_with_timing_and_clock(tmp_path):
     executor.add_node(node)
     proc = subprocess.Popen(
         [sys.executable, '-m', 'fsmc_ros.nodes.replay', str(tmp_path / 'bag'), '--rate', '2',
-         '--topics', '/cmd_vel', '--clock'], env=dict(os.environ),
+         '--topics', TOPIC, '--clock'], env=dict(os.environ),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 20

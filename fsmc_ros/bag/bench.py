@@ -14,6 +14,7 @@ from .arrays import read_arrays
 from .reader import BagReader
 from .writer import BagWriter
 
+BENCH_TOPIC = '/fsmc_bench/recorder'
 STATE_LABELS = ['s1', 's2', 's3', 's4', 'G', 'g_hat', 'x_e', 'y_e', 'theta_e', 'v_c',
                 'omega_c', 's2_dot']
 
@@ -184,13 +185,13 @@ def bench_recorder(seconds: float = 2.0, rate_hz: float = 1000.0,
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     workdir = Path(tmpdir or tempfile.mkdtemp(prefix='fsmc_bench_'))
     output = workdir / 'bench_recorder'
-    proc = start_recorder(output, ['/bench'], env)
+    proc = start_recorder(output, [BENCH_TOPIC], env)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     try:
         node = rclpy.create_node('bench_publisher', context=context)
         pub = node.create_publisher(
-            Float64MultiArray, '/bench',
+            Float64MultiArray, BENCH_TOPIC,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         deadline = time.monotonic() + 20.0
         while pub.get_subscription_count() == 0:
@@ -219,7 +220,7 @@ def bench_recorder(seconds: float = 2.0, rate_hz: float = 1000.0,
             proc.wait()
         rclpy.try_shutdown(context=context)
     with BagReader(output) as reader:
-        recorded = reader.topics['/bench'].count if '/bench' in reader.topics else 0
+        recorded = reader.topics[BENCH_TOPIC].count if BENCH_TOPIC in reader.topics else 0
     return {'recorder_published_messages': n, 'recorder_recorded_messages': recorded,
             'recorder_dropped_messages': n - recorded,
             'recorder_publish_rate_hz': n / elapsed, 'recorder_exit_code': proc.returncode}

@@ -76,7 +76,7 @@ class Replay(Node):
         while time.monotonic() < deadline and any(
                 p.get_subscription_count() == 0 for p in self.pubs.values()):
             time.sleep(0.05)
-        time.sleep(0.1)
+        time.sleep(0.3)  # the subscriber side may match the publisher a little later
 
     def play_once(self, stop: list[int]) -> None:
         """Publish every selected message once, at its scaled time."""
@@ -110,7 +110,7 @@ def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | No
         node = None
         try:
             node = Replay(reader, rate, topics, clock)
-            node.wait_for_subscribers(2.0)
+            node.wait_for_subscribers(5.0)
             while not stop:
                 node.play_once(stop)
                 if not loop:
