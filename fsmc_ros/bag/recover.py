@@ -23,4 +23,4 @@ def recover(broken: str | os.PathLike, out: str | os.PathLike) -> dict[str, int]
                                  definition=info.definition or None)
             for topic, _, data, log_time, pub in reader.messages():
                 writer.write(topic, data, log_time, pub)
-            return {name: writer._topics[name]['count'] for name in writer.topics}
+            return writer.counts

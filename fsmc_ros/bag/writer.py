@@ -93,6 +93,11 @@ class BagWriter:
         """Topic name -> type name of the topics added so far."""
         return {name: t['type'] for name, t in self._topics.items()}
 
+    @property
+    def counts(self) -> dict[str, int]:
+        """Topic name -> number of messages written so far."""
+        return {name: t['count'] for name, t in self._topics.items()}
+
     def add_topic(self, name: str, type_name: str,
                   qos: list[dict[str, Any]] | str | None = None,
                   definition: str | None = None) -> None:
