@@ -1,0 +1,119 @@
+"""
+Load a recorded run (bag) into the time series the metrics module and the plots use.
+
+Time base: the header stamps. Sim-time bags (lockstep graph, ``fsmc sim --out``) start at
+0 and are used as they are; wall-clock stamps (a realtime graph, a robot) are shifted so
+that t = 0 at the first ``/odom`` message. The tracking errors are recomputed from
+``/odom`` and ``/reference`` with eq. (8) (the reference interpolated at the odometry
+stamps), so a bag without the controllers' ``~/state`` topics can still be analysed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Dict, Tuple
+
+import numpy as np
+
+from fsmc_ros import topics as tp
+from fsmc_ros.bag import BagError, BagReader, read_arrays
+from fsmc_ros.core.kinematic import error_posture
+from fsmc_ros.core.mathlib import ARRAY
+from fsmc_ros.core.metrics import compute_metrics
+
+WALL_CLOCK_S = 1e6  # stamps above this are wall-clock time, not sim time [s]
+REQUIRED = (tp.ODOM, tp.REFERENCE)
+
+
+@dataclasses.dataclass
+class Run:
+    """The series of one bag: ``series['x_e']`` etc., all on the ``/odom`` time base."""
+
+    name: str
+    series: Dict[str, np.ndarray]
+    extra: Dict[str, Dict[str, np.ndarray]]
+
+    def metrics(self, disturbance_window: Tuple[float, float], threshold: float) -> Dict:
+        """Compute the Table 1 metrics of this run (the one metrics module)."""
+        return compute_metrics(self.series, disturbance_window, threshold)
+
+
+def _interp_angle(t: np.ndarray, tp_: np.ndarray, a: np.ndarray) -> np.ndarray:
+    return np.interp(t, tp_, np.unwrap(a))
+
+
+def _same_times(a: np.ndarray, b: np.ndarray) -> bool:
+    return len(a) == len(b) and np.array_equal(a, b)
+
+
+def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> Tuple[np.ndarray, ...]:
+    """
+    Resample a topic's values at the odometry times.
+
+    One value per odometry message (lockstep, offline) is taken as it is; otherwise the
+    latest value at each time (zero-order hold).
+    """
+    if len(ts) != len(t):
+        idx = np.clip(np.searchsorted(ts, t, side='right') - 1, 0, len(ts) - 1)
+        values = values[idx]
+    return tuple(values[:, i] for i in range(values.shape[1]))
+
+
+def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
+    """Read a bag into a :class:`Run`; raises ``BagError`` naming what is missing."""
+    path = Path(path)
+    with BagReader(path, tolerant=tolerant) as reader:
+        missing = [name for name in REQUIRED if name not in reader.topics]
+        if missing:
+            raise BagError(f'{path}: no {" or ".join(missing)} topic; analysis needs '
+                           f'{", ".join(REQUIRED)}')
+        wanted = [name for name in (tp.ODOM, tp.REFERENCE, tp.CMD_VEL, tp.WHEEL_TORQUES,
+                                    tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.DISTURBANCE)
+                  if name in reader.topics]
+        arrays = read_arrays(reader, wanted)
+    odom, ref = arrays[tp.ODOM], arrays[tp.REFERENCE]
+    if len(odom['t']) < 2 or len(ref['t']) < 2:
+        raise BagError(f'{path}: fewer than two /odom or /reference messages')
+    t_odom = odom.get('stamp', odom['t'])
+    t_ref = ref.get('stamp', ref['t'])
+    origin = float(t_odom[0]) if t_odom[0] > WALL_CLOCK_S else 0.0
+    order = np.argsort(t_odom, kind='stable')
+    t = t_odom[order] - origin
+    x, y, yaw = odom['x'][order], odom['y'][order], odom['yaw'][order]
+    if _same_times(t_ref, t_odom):
+        x_r, y_r, th_r = ref['x'][order], ref['y'][order], ref['yaw'][order]
+        v_r, w_r = ref['v'][order], ref['omega'][order]
+    else:
+        ro = np.argsort(t_ref, kind='stable')
+        tr = t_ref[ro] - origin
+        x_r, y_r = np.interp(t, tr, ref['x'][ro]), np.interp(t, tr, ref['y'][ro])
+        th_r = _interp_angle(t, tr, ref['yaw'][ro])
+        v_r, w_r = np.interp(t, tr, ref['v'][ro]), np.interp(t, tr, ref['omega'][ro])
+    x_e, y_e, th_e = error_posture(x, y, yaw, x_r, y_r, th_r, ARRAY)
+    series: Dict[str, np.ndarray] = {
+        't': t, 'x': x, 'y': y, 'theta': yaw, 'v': odom['v'][order],
+        'omega': odom['omega'][order], 'x_r': x_r, 'y_r': y_r, 'theta_r': th_r, 'v_r': v_r,
+        'omega_r': w_r, 'x_e': x_e, 'y_e': y_e, 'theta_e': th_e}
+    extra: Dict[str, Dict[str, np.ndarray]] = {}
+    if tp.WHEEL_TORQUES in arrays:
+        tq = arrays[tp.WHEEL_TORQUES]
+        data = tq.get('data')
+        if data is not None and data.ndim == 2 and data.shape[1] >= 2 and len(data):
+            series['tau_r'], series['tau_l'] = _on_time_base(
+                t, tq['t'] - (origin if tq['t'][0] > WALL_CLOCK_S else 0.0), data[:, :2])
+    if tp.CMD_VEL in arrays:
+        cmd = arrays[tp.CMD_VEL]
+        tc = cmd.get('stamp', cmd['t'])
+        extra['cmd_vel'] = {'t': tc - origin, 'v_c': cmd['v'], 'omega_c': cmd['omega']}
+        if _same_times(tc, t_odom):
+            series['v_c'], series['omega_c'] = cmd['v'][order], cmd['omega'][order]
+    for topic, key in ((tp.KINEMATIC_STATE, 'kinematic'), (tp.DYNAMIC_STATE, 'dynamic'),
+                       (tp.DISTURBANCE, 'disturbance')):
+        if topic in arrays and arrays[topic].get('data') is not None:
+            cols = tp.columns(arrays[topic]['data'], arrays[topic].get('labels', []))
+            ts = arrays[topic]['t']
+            cols['t'] = ts - origin if len(ts) and ts[0] > WALL_CLOCK_S else ts
+            extra[key] = cols
+    return Run(path.name, series, extra)

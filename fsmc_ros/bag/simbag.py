@@ -1,0 +1,84 @@
+"""
+Write an offline simulation as a bag with the graph's topics and types.
+
+``fsmc sim --out`` and the node graph produce the same topics, so every analysis reads one
+kind of file. Times are sim time: log time = publish time = header stamp = t_k.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Dict
+
+from fsmc_ros import topics as tp
+from fsmc_ros.bag import cdr
+from fsmc_ros.bag.writer import BagWriter, default_qos
+
+SIM_TOPICS = (tp.REFERENCE, tp.ODOM, tp.CMD_VEL, tp.WHEEL_TORQUES, tp.JOINT_STATES,
+              tp.DISTURBANCE, tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.CLOCK)
+
+
+def _stamp(ns: int) -> Dict[str, int]:
+    return {'sec': ns // 1_000_000_000, 'nanosec': ns % 1_000_000_000}
+
+
+def _odometry(ns: int, x: float, y: float, yaw: float, v: float, omega: float) -> Dict[str, Any]:
+    msg = cdr.zero_message(tp.TYPES[tp.ODOM])
+    msg['header'] = {'stamp': _stamp(ns), 'frame_id': 'odom'}
+    msg['child_frame_id'] = 'base_link'
+    pose = msg['pose']['pose']
+    pose['position'] = {'x': x, 'y': y, 'z': 0.0}
+    pose['orientation'] = {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw),
+                           'w': math.cos(0.5 * yaw)}
+    msg['twist']['twist'] = {'linear': {'x': v, 'y': 0.0, 'z': 0.0},
+                             'angular': {'x': 0.0, 'y': 0.0, 'z': omega}}
+    return msg
+
+
+def _array(fields: Any, values: Any) -> Dict[str, Any]:
+    return {'layout': {'dim': tp.layout_dims(fields), 'data_offset': 0},
+            'data': [float(v) for v in values]}
+
+
+def write_sim_bag(result: Any, path: str | os.PathLike) -> int:
+    """Write a :class:`~fsmc_ros.core.simulation.SimResult` as a bag; return the count."""
+    d = result.data
+    n = len(d['t'])
+    robot = result.config.robot
+    count = 0
+    with BagWriter(path) as bag:
+        for name in SIM_TOPICS:
+            bag.add_topic(name, tp.TYPES[name], [default_qos()])
+        enc = cdr.encode
+        for k in range(n):
+            ns = int(round(d['t'][k] * 1e9))
+
+            def put(topic: str, msg: Dict[str, Any]) -> None:
+                bag.write(topic, enc(tp.TYPES[topic], msg), ns, ns)
+
+            put(tp.CLOCK, {'clock': _stamp(ns)})
+            put(tp.ODOM, _odometry(ns, d['x'][k], d['y'][k], d['theta'][k], d['v'][k],
+                                   d['omega'][k]))
+            put(tp.REFERENCE, _odometry(ns, d['x_r'][k], d['y_r'][k], d['theta_r'][k],
+                                        d['v_r'][k], d['omega_r'][k]))
+            put(tp.CMD_VEL, {'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
+                             'twist': {'linear': {'x': d['v_c'][k], 'y': 0.0, 'z': 0.0},
+                                       'angular': {'x': 0.0, 'y': 0.0,
+                                                   'z': d['omega_c'][k]}}})
+            put(tp.WHEEL_TORQUES, _array(tp.TORQUE_FIELDS, (d['tau_r'][k], d['tau_l'][k])))
+            w_r = (d['v'][k] + robot.half_track * d['omega'][k]) / robot.wheel_radius
+            w_l = (d['v'][k] - robot.half_track * d['omega'][k]) / robot.wheel_radius
+            put(tp.JOINT_STATES, {'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
+                                  'name': list(tp.WHEEL_JOINTS),
+                                  'position': [d['phi_r'][k], d['phi_l'][k]],
+                                  'velocity': [w_r, w_l], 'effort': [d['tau_r'][k],
+                                                                     d['tau_l'][k]]})
+            put(tp.DISTURBANCE, _array(tp.DISTURBANCE_FIELDS,
+                                       [d[f][k] for f in tp.DISTURBANCE_FIELDS]))
+            put(tp.KINEMATIC_STATE, _array(tp.KINEMATIC_STATE_FIELDS,
+                                           [d[f][k] for f in tp.KINEMATIC_STATE_FIELDS]))
+            put(tp.DYNAMIC_STATE, _array(tp.DYNAMIC_STATE_FIELDS,
+                                         [d[f][k] for f in tp.DYNAMIC_STATE_FIELDS]))
+            count += len(SIM_TOPICS)
+    return count
