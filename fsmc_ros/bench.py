@@ -58,9 +58,27 @@ def bench_fuzzy(points: int = 300) -> Dict[str, Any]:
             'fuzzy_speedup_vs_skfuzzy': t_sk / t_surface}
 
 
+def bench_bag_decode() -> Dict[str, Any]:
+    """Decoding for analysis: this package vs rosbags vs mcap_ros2 on one 1 h, 100 Hz bag."""
+    import tempfile
+    from fsmc_ros.bag.bench import bench_decode
+    with tempfile.TemporaryDirectory(prefix='fsmc_bench_') as tmp:
+        return bench_decode(tmp)
+
+
+def bench_recorder() -> Dict[str, Any]:
+    """Recorder against a 1 kHz publisher over localhost DDS: published vs recorded."""
+    import tempfile
+    from fsmc_ros.bag.bench import bench_recorder as run
+    with tempfile.TemporaryDirectory(prefix='fsmc_bench_') as tmp:
+        return run(seconds=5.0, rate_hz=1000.0, tmpdir=tmp)
+
+
 BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
     'sim': bench_simulation,
     'fuzzy': bench_fuzzy,
+    'bag_decode': bench_bag_decode,
+    'recorder': bench_recorder,
 }
 
 
