@@ -12,6 +12,7 @@ NODES = [
     'dynamic_controller',
     'simulated_plant',
     'recorder',
+    'replay',
 ]
 
 setup(
