@@ -225,7 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
     for module, fn in (('fsmc_ros.bag.commands', 'add_bag_parser'),
                        ('fsmc_ros.bag.commands', 'add_replay_parser'),
                        ('fsmc_ros.analysis.commands', 'add_parsers'),
-                       ('fsmc_ros.launcher', 'add_parsers')):
+                       ('fsmc_ros.launcher', 'add_parsers'),
+                       ('fsmc_ros.study_commands', 'add_parsers')):
         try:
             mod = __import__(module, fromlist=[fn])
         except ImportError:
