@@ -8,6 +8,8 @@ ends in one line on stderr, ``fsmc: error: ...``, and exit code 2.
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import math
 import sys
@@ -227,11 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
                        ('fsmc_ros.analysis.commands', 'add_parsers'),
                        ('fsmc_ros.launcher', 'add_parsers'),
                        ('fsmc_ros.study_commands', 'add_parsers')):
-        try:
-            mod = __import__(module, fromlist=[fn])
-        except ImportError:
-            continue
-        getattr(mod, fn)(sub)
+        # Sub-commands of optional parts; a missing module is skipped, a broken one is not.
+        if importlib.util.find_spec(module) is not None:
+            getattr(importlib.import_module(module), fn)(sub)
     return parser
 
 
