@@ -1,0 +1,403 @@
+"""
+``fsmc bringup``: the whole node graph, each node in its own OS process, without ``ros2``.
+
+:func:`run_graph` starts the four nodes (and the recorder with ``record``) as
+``python -m fsmc_ros.nodes.<name> --ros-args --params-file <run.yaml>``, in a fresh
+``ROS_DOMAIN_ID`` unless one is set, with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless
+set. A collector node in this process subscribes to ``/odom`` and both ``~/state`` topics,
+waits until every node is up and every topic of the graph has its publishers and
+subscribers, then starts the run by setting ``start_time`` on the plant (and the trajectory
+generator in realtime) through their parameter services. After the duration (simulated time
+in lockstep) every process gets SIGINT, then SIGTERM, then SIGKILL after timeouts. The
+collected series give the Table 1 metrics through :func:`fsmc_ros.core.metrics.compute_metrics`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from fsmc_ros.core.config import load_config, render_yaml
+from fsmc_ros.core.params import Config
+from fsmc_ros.core.simulation import step_count
+from fsmc_ros.core.trajectory import PATHS
+
+NODES = ('trajectory_generator', 'kinematic_controller', 'dynamic_controller',
+         'simulated_plant')
+KIN_FIELDS = ('x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c', 'omega_c')
+DYN_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
+SIGINT_TIMEOUT = 5.0    # [s] wall time a node gets to exit after SIGINT
+SIGTERM_TIMEOUT = 3.0   # [s] then after SIGTERM, before SIGKILL
+REALTIME_LEAD = 0.5     # [s] between "connected" and t = 0 of a realtime run
+
+
+class GraphError(RuntimeError):
+    """A node died, never connected, or the run did not finish; the message names it."""
+
+
+@dataclasses.dataclass
+class GraphResult:
+    """What a graph run produced: time series by stamp, metrics, exit codes."""
+
+    mode: str
+    config: Config
+    series: Dict[str, np.ndarray]
+    metrics: Dict[str, Any]
+    exit_codes: Dict[str, Optional[int]]
+    wall_s: float
+    run_wall_s: float
+    log_dir: str
+    diagnostics: List[Any] = dataclasses.field(default_factory=list)
+
+
+def _node_section(name: str, params: Dict[str, Any]) -> str:
+    lines = [f'/{name}:', '  ros__parameters:']
+    for key, value in params.items():
+        if isinstance(value, bool):
+            text = 'true' if value else 'false'
+        elif isinstance(value, str):
+            text = json.dumps(value)
+        else:
+            text = repr(value)
+        lines.append(f'    {key}: {text}')
+    return '\n'.join(lines) + '\n'
+
+
+def graph_params_file(config: Config, mode: str, directory: Path,
+                      node_params: Optional[Dict[str, Dict[str, Any]]] = None) -> Path:
+    """Write the ROS 2 params file of a run: the config for all nodes, then per-node values."""
+    sections = {name: {'mode': mode} for name in NODES}
+    sections['simulated_plant']['start_time'] = -1.0
+    if mode == 'lockstep':
+        for name in ('trajectory_generator', 'kinematic_controller', 'dynamic_controller'):
+            sections[name]['use_sim_time'] = True
+        for name in ('kinematic_controller', 'dynamic_controller'):
+            sections[name]['use_stamped_cmd_vel'] = True
+    else:
+        sections['trajectory_generator']['start_time'] = -1.0
+    for name, extra in (node_params or {}).items():
+        sections.setdefault(name, {}).update(extra)
+    text = render_yaml(config, 'fsmc bringup run parameters')
+    text += ''.join(_node_section(n, p) for n, p in sections.items())
+    path = directory / 'run.yaml'
+    path.write_text(text, encoding='utf-8')
+    return path
+
+
+def pick_domain_id() -> int:
+    """Return ROS_DOMAIN_ID from the environment, or a random one in [1, 100]."""
+    value = os.environ.get('ROS_DOMAIN_ID')
+    if value:
+        return int(value)
+    return random.SystemRandom().randint(1, 100)
+
+
+class _Collector:
+    """In-process node that watches the graph and records /odom and the controller states."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from fsmc_ros.nodes.common import STATE_QOS, keep_discovery_local
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry
+        from std_msgs.msg import Float64MultiArray
+        keep_discovery_local()
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('fsmc_bringup', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.odom: Dict[int, Tuple[float, ...]] = {}
+        self.kin: Dict[int, List[float]] = {}
+        self.dyn: Dict[int, List[float]] = {}
+        self.diagnostics: List[Any] = []
+        depth = STATE_QOS
+        self.subs = [
+            self.node.create_subscription(Odometry, '/odom', self._on_odom, depth),
+            self.node.create_subscription(Float64MultiArray, '/kinematic_controller/state',
+                                          lambda m: self._on_array(m, self.kin), depth),
+            self.node.create_subscription(Float64MultiArray, '/dynamic_controller/state',
+                                          lambda m: self._on_array(m, self.dyn), depth),
+            self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                          self.diagnostics.append, 100),
+        ]
+
+    def _on_odom(self, msg: Any) -> None:
+        from fsmc_ros.nodes.common import odometry_to_floats, stamp_to_ns
+        self.odom[stamp_to_ns(msg.header.stamp)] = odometry_to_floats(msg)
+
+    @staticmethod
+    def _on_array(msg: Any, store: Dict[int, List[float]]) -> None:
+        from fsmc_ros.nodes.common import array_stamp_ns
+        stamp = array_stamp_ns(msg)
+        if stamp is not None:
+            store[stamp] = list(msg.data)
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def missing(self, mode: str, record: bool) -> List[str]:
+        """Nodes and connections not there yet, by name."""
+        node = self.node
+        names = {n for n, _ in node.get_node_names_and_namespaces()}
+        missing = [n for n in NODES if n not in names]
+        if record and 'recorder' not in names:
+            missing.append('recorder')
+        extra = 1 if record else 0
+        need = [('/odom', 1, 3 + extra, 'simulated_plant'),
+                ('/reference', 1, 1 + extra, 'trajectory_generator'),
+                ('/cmd_vel', 1, 1 + extra, 'kinematic_controller'),
+                ('/wheel_torques', 1, 1 + extra, 'dynamic_controller')]
+        if mode == 'lockstep':
+            need.append(('/clock', 1, 4 + extra, 'simulated_plant'))
+        for topic, pubs, subs, owner in need:
+            if node.count_publishers(topic) < pubs or node.count_subscribers(topic) < subs:
+                missing.append(f'{owner} ({topic})')
+        for sub in self.subs[:3]:
+            if sub.get_publisher_count() < 1:
+                missing.append(f'{sub.topic_name} publisher')
+        return missing
+
+    def set_parameter(self, node_name: str, name: str, value: float,
+                      timeout: float = 10.0) -> None:
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+        client = AsyncParameterClient(self.node, node_name)
+        deadline = time.monotonic() + timeout
+        while not client.wait_for_services(timeout_sec=0.1):
+            if time.monotonic() > deadline:
+                raise GraphError(f'{node_name}: parameter service not available')
+            self.spin(0.01)
+        future = client.set_parameters([Parameter(name, value=value)])
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise GraphError(f'{node_name}: setting {name} timed out')
+            self.executor.spin_once(timeout_sec=0.05)
+        result = future.result().results[0]
+        if not result.successful:
+            raise GraphError(f'{node_name}: {name} refused: {result.reason}')
+
+    def close(self) -> None:
+        import rclpy
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def stop_processes(procs: Dict[str, subprocess.Popen]) -> Dict[str, Optional[int]]:
+    """SIGINT every process, then SIGTERM, then SIGKILL after timeouts; return exit codes."""
+    for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT),
+                         (signal.SIGKILL, 5.0)):
+        alive = [p for p in procs.values() if p.poll() is None]
+        if not alive:
+            break
+        for p in alive:
+            try:
+                p.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + timeout
+        for p in alive:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    return {name: p.poll() for name, p in procs.items()}
+
+
+def _series(collector: _Collector, t0_ns: int, stamps: List[int]) -> Dict[str, np.ndarray]:
+    kin = np.array([collector.kin[s] for s in stamps], dtype=float).reshape(-1, len(KIN_FIELDS))
+    out = {'t': (np.array(stamps, dtype=np.int64) - t0_ns) / 1e9}
+    out.update({name: kin[:, i] for i, name in enumerate(KIN_FIELDS)})
+    dyn_stamps = sorted(collector.dyn)
+    if dyn_stamps:
+        dyn = np.array([collector.dyn[s] for s in dyn_stamps], dtype=float)
+        idx = np.searchsorted(np.array(dyn_stamps), np.array(stamps), side='right') - 1
+        idx = np.clip(idx, 0, len(dyn_stamps) - 1)
+        out.update({name: dyn[idx, i] for i, name in enumerate(DYN_FIELDS)})
+    odom = [collector.odom.get(s, (np.nan,) * 5) for s in stamps]
+    arr = np.array(odom, dtype=float).reshape(-1, 5)
+    for i, name in enumerate(('x', 'y', 'theta', 'v', 'omega')):
+        out[name] = arr[:, i]
+    return out
+
+
+def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] = None,
+              record: Optional[str] = None, connect_timeout: float = 60.0,
+              node_params: Optional[Dict[str, Dict[str, Any]]] = None,
+              log_dir: Optional[str] = None, python: str = sys.executable) -> GraphResult:
+    """
+    Run the graph of ``config`` in ``mode`` for ``config.scenario.duration``; return its result.
+
+    Raises :class:`GraphError` naming the node if a node dies, never connects or the run
+    does not finish; every process started is stopped in any case.
+    """
+    if mode not in ('realtime', 'lockstep'):
+        raise ValueError(f'mode = {mode!r}: expected realtime or lockstep')
+    wall0 = time.monotonic()
+    domain = pick_domain_id() if domain_id is None else int(domain_id)
+    logs = Path(log_dir or tempfile.mkdtemp(prefix='fsmc_bringup_'))
+    logs.mkdir(parents=True, exist_ok=True)
+    params = graph_params_file(config, mode, logs, node_params)
+    from fsmc_ros.nodes.common import localhost_env
+    env = localhost_env()
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    collector = _Collector(domain)
+    procs: Dict[str, subprocess.Popen] = {}
+    files = []
+    names = list(NODES) + (['recorder'] if record else [])
+    codes: Dict[str, Optional[int]] = {}
+    run_wall = 0.0
+    try:
+        for name in names:
+            cmd = [python, '-m', f'fsmc_ros.nodes.{name}', '--ros-args', '--params-file',
+                   str(params)]
+            if name == 'recorder':
+                cmd += ['-p', f'output:={record}']
+                if mode == 'lockstep':
+                    cmd += ['-p', 'use_sim_time:=true']
+            out = open(logs / f'{name}.log', 'wb')
+            files.append(out)
+            procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                           stdin=subprocess.DEVNULL, start_new_session=True)
+        deadline = time.monotonic() + connect_timeout
+        while True:
+            _check_alive(procs, logs)
+            missing = collector.missing(mode, bool(record))
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                raise GraphError('never connected: ' + ', '.join(missing))
+            collector.spin(0.1)
+        run0 = time.monotonic()
+        if mode == 'lockstep':
+            collector.set_parameter('simulated_plant', 'start_time', 0.0)
+            t0_ns = 0
+            n = step_count(config.scenario.duration, config.scenario.dt)
+            from fsmc_ros.nodes.common import seconds_to_ns
+            last = seconds_to_ns(n * config.scenario.dt)
+            budget = 30.0 + 0.05 * n
+            end = time.monotonic() + budget
+            while last not in collector.kin or last not in collector.dyn:
+                _check_alive(procs, logs)
+                if time.monotonic() > end:
+                    k = len(collector.kin)
+                    raise GraphError(f'lockstep run stalled after {k} of {n + 1} steps')
+                collector.spin(0.05)
+        else:
+            start = time.time() + REALTIME_LEAD
+            t0_ns = int(round(start * 1e9))
+            for name in ('simulated_plant', 'trajectory_generator'):
+                collector.set_parameter(name, 'start_time', start)
+            while time.time() < start + config.scenario.duration:
+                _check_alive(procs, logs)
+                collector.spin(0.05)
+        run_wall = time.monotonic() - run0
+        collector.spin(0.1)
+    finally:
+        codes = stop_processes(procs)
+        for f in files:
+            f.close()
+        collected = collector
+        collected.close()
+    failed = {n: c for n, c in codes.items() if c not in (0, None)}
+    if failed:
+        name, code = next(iter(failed.items()))
+        raise GraphError(f'{name} exited with code {code} (log: {logs / (name + ".log")})')
+    stamps = sorted(s for s in collected.kin if s >= t0_ns)
+    if mode == 'realtime':
+        stamps = [s for s in stamps if s <= t0_ns + int(config.scenario.duration * 1e9)]
+    if len(stamps) < 2:
+        raise GraphError('kinematic_controller published fewer than two states')
+    series = _series(collected, t0_ns, stamps)
+    from fsmc_ros.core.metrics import compute_metrics
+    metrics = compute_metrics(series, config.disturbance.window(), config.scenario.threshold)
+    return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
+                       run_wall, str(logs), collected.diagnostics)
+
+
+def _check_alive(procs: Dict[str, subprocess.Popen], logs: Path) -> None:
+    for name, p in procs.items():
+        code = p.poll()
+        if code is not None:
+            tail = ''
+            try:
+                lines = (logs / f'{name}.log').read_text(errors='replace').strip().splitlines()
+                tail = f': {lines[-1]}' if lines else ''
+            except OSError:
+                pass
+            raise GraphError(f'{name} died (exit code {code}){tail}')
+
+
+def cmd_bringup(args: argparse.Namespace) -> int:
+    """Run the node graph and print the Table 1 metrics of the run."""
+    overrides: Dict[str, Any] = {}
+    for name in ('trajectory', 'reference', 'duration', 'dt'):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[f'scenario.{name}'] = value
+    if args.controller is not None:
+        overrides['kinematic.law'] = args.controller
+    config = load_config(args.config, overrides)
+    if args.record and Path(args.record).exists():
+        raise ValueError(f'--record {args.record}: already exists')
+    try:
+        result = run_graph(config, args.mode, record=args.record)
+    except GraphError as exc:
+        print(f'fsmc: error: {exc}', file=sys.stderr)
+        return 1
+    metrics = dict(result.metrics)
+    metrics.update(trajectory=config.scenario.trajectory, reference=config.scenario.reference,
+                   controller=config.kinematic.law, dt=config.scenario.dt,
+                   duration=config.scenario.duration, mode=args.mode)
+    if args.record:
+        metrics['bag'] = str(args.record)
+    if args.json:
+        print(json.dumps(metrics, sort_keys=True))
+    else:
+        from fsmc_ros.cli import print_metrics
+        print_metrics(metrics, f'fsmc bringup ({args.mode}): {config.scenario.trajectory} '
+                               f'({config.scenario.reference} reference), '
+                               f'{config.kinematic.law} law, {config.scenario.duration:g} s at '
+                               f'dt = {config.scenario.dt:g} s; nodes exited '
+                               + ', '.join(f'{n}={c}' for n, c in result.exit_codes.items()))
+    return 0
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Add the ``bringup`` sub-command to the ``fsmc`` CLI."""
+    p = subparsers.add_parser('bringup', help='run the ROS 2 node graph and print its metrics')
+    p.add_argument('--mode', choices=('realtime', 'lockstep'), default='lockstep',
+                   help='lockstep (plant is the clock, deterministic) or realtime')
+    p.add_argument('--trajectory', choices=PATHS, help='reference trajectory (default circle)')
+    p.add_argument('--reference', choices=('paper', 'consistent'),
+                   help='reference form (default paper)')
+    p.add_argument('--controller', help='kinematic law (kinematic.law)')
+    p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
+    p.add_argument('--duration', type=float, help='run duration [s] (sim time in lockstep)')
+    p.add_argument('--dt', type=float, help='control step [s]')
+    p.add_argument('--record', metavar='BAG_DIR', help='also record the run to a bag')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.set_defaults(func=cmd_bringup)

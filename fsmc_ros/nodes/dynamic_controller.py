@@ -1,0 +1,225 @@
+"""
+Dynamic controller node: ``/cmd_vel`` + ``/odom`` -> ``/wheel_torques`` (exponential SMC).
+
+Topics (names remappable):
+
+- sub ``/cmd_vel`` (geometry_msgs/TwistStamped, or Twist with ``use_stamped_cmd_vel:
+  false``; reliable, volatile, depth 10): commanded (v_c [m/s], omega_c [rad/s]);
+- sub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 10): measured (v, omega);
+- pub ``/wheel_torques`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10),
+  labelled ``tau_r,tau_l@<stamp of the /odom used>``: wheel torques [N*m];
+- pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
+  ``s3,s4,v_c_dot,omega_c_dot,tau_r,tau_l@<stamp of the /odom used>``;
+- pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
+
+Realtime: one step per new command, with the latest odometry; t = the command stamp (the
+receive time for an unstamped Twist), dt = the difference of successive stamps (the first
+step uses ``scenario.dt``). A watchdog on both inputs (``cmd_vel_timeout``, ``odom_timeout``;
+0 disables) brakes to a zero torque demand (not the last torque) and restarts the V_c
+derivative filter.
+
+Lockstep: one step when ``/cmd_vel`` and ``/odom`` of the same stamp t_k have arrived (an
+unstamped command takes the stamp of the latest odometry); a repeated pair re-sends the same
+torques.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Dict, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from fsmc_ros.core.dynamic import DynamicController
+from fsmc_ros.core.params import Config
+from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, NodeParam,
+                                   STATE_QOS, inputs_status, make_array, ns_to_seconds,
+                                   odometry_to_floats, run_node, stamp_to_ns,
+                                   twist_to_floats)
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from std_msgs.msg import Float64MultiArray
+
+TORQUE_FIELDS = ('tau_r', 'tau_l')
+STATE_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
+
+
+def node_params() -> Dict[str, NodeParam]:
+    """Node-specific parameters of the dynamic controller."""
+    return {
+        'use_stamped_cmd_vel': NodeParam(True, 'subscribe to TwistStamped (true) or Twist on '
+                                         '/cmd_vel', read_only=True),
+        'cmd_vel_timeout': NodeParam(0.5, 'watchdog timeout of /cmd_vel (0 disables)', 's',
+                                     0.0, 3600.0),
+        'odom_timeout': NodeParam(0.5, 'watchdog timeout of /odom (0 disables)', 's', 0.0,
+                                  3600.0),
+        'watchdog_period': NodeParam(0.02, 'period of the watchdog check', 's', 0.0, 10.0,
+                                     lo_open=True, read_only=True),
+    }
+
+
+class DynamicControllerNode(FsmcNode):
+    """Translate /cmd_vel and /odom to floats, call the core torque law, publish torques."""
+
+    NODE_NAME = 'dynamic_controller'
+    SECTIONS = ('robot', 'dynamic')
+    EXTRA_KEYS = ('scenario.dt',)
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(node_params(), **kwargs)
+        self.controller: Optional[DynamicController] = None
+        self.cmd_in = InputMonitor('/cmd_vel', self.values['cmd_vel_timeout'])
+        self.odom_in = InputMonitor('/odom', self.values['odom_timeout'])
+        self.cmd: Optional[Tuple[int, Tuple[float, float]]] = None
+        self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
+        self.last_step_ns: Optional[int] = None
+        self.last_pair_ns: Optional[int] = None
+        self.last_torque: Optional[Float64MultiArray] = None
+        self.last_state: Optional[Float64MultiArray] = None
+        self.steps = 0
+        self.saturated_steps = 0
+        self.zero_commands = 0
+        self.nan_outputs = 0
+        self.watchdog_active = False
+        self.stamped = bool(self.values['use_stamped_cmd_vel'])
+        self.torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques', DATA_QOS)
+        self.state_pub = self.create_publisher(Float64MultiArray, '~/state', STATE_QOS)
+        self.create_subscription(TwistStamped if self.stamped else Twist, '/cmd_vel',
+                                 self.on_cmd, DATA_QOS)
+        self.create_subscription(Odometry, '/odom', self.on_odom, DATA_QOS)
+        self.finish_setup()
+        if not self.lockstep:
+            self.create_timer(float(self.values['watchdog_period']), self.watchdog)
+
+    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+        """Swap in the new gains; the V_c derivative filter keeps its state."""
+        if self.controller is None:
+            self.controller = DynamicController(config.dynamic, config.robot)
+        else:
+            DynamicController(config.dynamic, config.robot)  # refuses what the core refuses
+            self.controller.params = config.dynamic
+            self.controller.robot = config.robot
+        if not initial:
+            self.cmd_in.timeout = float(values['cmd_vel_timeout'])
+            self.odom_in.timeout = float(values['odom_timeout'])
+
+    # -- inputs
+
+    def on_cmd(self, msg: Any) -> None:
+        """Store the command; step (realtime) or try the lockstep pair."""
+        try:
+            twist = msg.twist if self.stamped else msg
+            values = twist_to_floats(twist)
+            if self.stamped:
+                stamp = stamp_to_ns(msg.header.stamp)
+            elif self.lockstep:
+                stamp = self.odom[0] if self.odom is not None else 0
+            else:
+                stamp = self.now_ns()
+            self.cmd_in.check_stamp(stamp, allow_equal=self.lockstep)
+        except BadInput as exc:
+            self.cmd_in.reject(exc)
+            return
+        self.cmd_in.accept(stamp, self.now_ns())
+        self.cmd = (stamp, values)
+        if self.lockstep:
+            self._lockstep_try()
+        elif self.odom is not None and self.odom_in.state(self.now_ns()) != 'stale':
+            self._step(stamp, self.odom[0])
+
+    def on_odom(self, msg: Odometry) -> None:
+        """Store the measured velocities (lockstep: try the pair)."""
+        try:
+            values = odometry_to_floats(msg)
+            stamp = stamp_to_ns(msg.header.stamp)
+            self.odom_in.check_stamp(stamp, allow_equal=self.lockstep)
+        except BadInput as exc:
+            self.odom_in.reject(exc)
+            return
+        self.odom_in.accept(stamp, self.now_ns())
+        self.odom = (stamp, values)
+        if self.lockstep:
+            self._lockstep_try()
+
+    def _lockstep_try(self) -> None:
+        if self.odom is None or self.cmd is None or self.odom[0] != self.cmd[0]:
+            return
+        stamp = self.odom[0]
+        if stamp == self.last_pair_ns:
+            if self.last_torque is not None:
+                self.torque_pub.publish(self.last_torque)
+                self.state_pub.publish(self.last_state)
+        elif self.last_pair_ns is None or stamp > self.last_pair_ns:
+            self._step(stamp, stamp)
+
+    # -- control
+
+    def _step(self, stamp: int, odom_stamp: int) -> None:
+        assert self.cmd is not None and self.odom is not None and self.controller is not None
+        v_c, omega_c = self.cmd[1]
+        v, omega = self.odom[1][3], self.odom[1][4]
+        dt = (ns_to_seconds(stamp - self.last_step_ns) if self.last_step_ns is not None
+              else self.config.scenario.dt)
+        if dt <= 0.0:
+            return
+        out = self.controller.step(ns_to_seconds(stamp), dt, v_c, omega_c, v, omega)
+        state = (out.s3, out.s4, out.v_c_dot, out.omega_c_dot, out.tau_r, out.tau_l)
+        self.last_step_ns = stamp
+        self.last_pair_ns = odom_stamp
+        if not all(math.isfinite(s) for s in state):
+            self.nan_outputs += 1
+            self.controller.reset()
+            self.last_step_ns = None
+            self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), odom_stamp))
+            return
+        self.steps += 1
+        self.watchdog_active = False
+        if out.saturated:
+            self.saturated_steps += 1
+        self.last_torque = make_array(TORQUE_FIELDS, (out.tau_r, out.tau_l), odom_stamp)
+        self.last_state = make_array(STATE_FIELDS, state, odom_stamp)
+        self.torque_pub.publish(self.last_torque)
+        self.state_pub.publish(self.last_state)
+
+    def watchdog(self) -> None:
+        """Brake to zero torque demand while an input that was received has gone stale."""
+        now = self.now_ns()
+        stale = [m.topic for m in (self.cmd_in, self.odom_in) if m.state(now) == 'stale']
+        if not stale:
+            return
+        if not self.watchdog_active:
+            self.get_logger().warning(f'{", ".join(stale)} stale: zero torque demand')
+            self.watchdog_active = True
+            self.publish_diagnostics()
+        assert self.controller is not None
+        self.controller.reset()
+        self.last_step_ns = None
+        self.zero_commands += 1
+        stamp = self.odom[0] if self.odom is not None else now
+        self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
+
+    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+        """Inputs, watchdog, torque saturation."""
+        level, problems, values = inputs_status((self.cmd_in, self.odom_in), now_ns,
+                                                self.lockstep)
+        if self.saturated_steps:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append(f'torque limited on {self.saturated_steps} steps')
+        if self.nan_outputs:
+            level = max(level, DiagnosticStatus.ERROR)
+            problems.append(f'{self.nan_outputs} non-finite torques replaced by zero')
+        values += [KeyValue(key='watchdog', value='zero torque' if self.watchdog_active
+                            else ('disabled' if self.lockstep else 'armed')),
+                   KeyValue(key='steps', value=str(self.steps)),
+                   KeyValue(key='saturated steps', value=str(self.saturated_steps)),
+                   KeyValue(key='zero commands', value=str(self.zero_commands))]
+        return level, '; '.join(problems) or 'tracking', values
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the dynamic controller node."""
+    return run_node(DynamicControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

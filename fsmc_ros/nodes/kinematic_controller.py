@@ -1,0 +1,240 @@
+"""
+Kinematic controller node: ``/reference`` + ``/odom`` -> ``/cmd_vel`` (GFTSM + fuzzy ERL).
+
+Topics (names remappable):
+
+- sub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 10): measured pose and body
+  twist;
+- sub ``/reference`` (nav_msgs/Odometry, reliable, volatile, depth 10): reference pose and
+  feed-forward (v_r, omega_r) in ``twist``;
+- pub ``/cmd_vel`` (geometry_msgs/TwistStamped, or Twist with ``use_stamped_cmd_vel:
+  false``; reliable, volatile, depth 10): (v_c [m/s], omega_c [rad/s]) after the limits;
+- pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
+  ``x_e,y_e,theta_e,s1,s2,s2_dot,g,g_hat,v_c,omega_c@<stamp of the /odom used>``;
+- pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
+
+Realtime: one step per new ``/odom`` with the latest reference (the control rate is the
+odometry rate); t = the odom stamp, dt = the difference of successive stamps (the first step
+uses ``scenario.dt``). A watchdog on both inputs (``odom_timeout``, ``reference_timeout``;
+0 disables) publishes a zero command every ``watchdog_period`` while an input is stale.
+``/cmd_vel`` is stamped with the node clock.
+
+Lockstep: one step when ``/odom`` and ``/reference`` of the same stamp t_k have arrived;
+``/cmd_vel`` is stamped t_k; a repeated pair (the plant re-sent t_k) re-sends the same command.
+
+NaN/inf, zero quaternions and out-of-order stamps are ignored and counted on /diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Dict, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.params import Config
+from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, NodeParam,
+                                   STATE_QOS, inputs_status, make_array, ns_to_seconds,
+                                   ns_to_stamp, odometry_to_floats, run_node, stamp_to_ns)
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+
+STATE_FIELDS = ('x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c',
+                'omega_c')
+
+
+def node_params() -> Dict[str, NodeParam]:
+    """Node-specific parameters of the kinematic controller."""
+    return {
+        'use_stamped_cmd_vel': NodeParam(True, 'publish TwistStamped (true) or Twist on '
+                                         '/cmd_vel', read_only=True),
+        'odom_timeout': NodeParam(0.5, 'watchdog timeout of /odom (0 disables)', 's', 0.0,
+                                  3600.0),
+        'reference_timeout': NodeParam(0.5, 'watchdog timeout of /reference (0 disables)',
+                                       's', 0.0, 3600.0),
+        'watchdog_period': NodeParam(0.02, 'period of the watchdog check', 's', 0.0, 10.0,
+                                     lo_open=True, read_only=True),
+        'frame_id': NodeParam('base_link', 'frame_id of the TwistStamped command',
+                              read_only=True),
+    }
+
+
+class KinematicControllerNode(FsmcNode):
+    """Translate /odom and /reference to floats, call the core controller, publish /cmd_vel."""
+
+    NODE_NAME = 'kinematic_controller'
+    SECTIONS = ('robot', 'kinematic', 'fuzzy', 'limits')
+    EXTRA_KEYS = ('scenario.dt',)
+    # The fuzzy control surface is precomputed at start (about a second): not at runtime.
+    READ_ONLY = ('fuzzy.s2_range', 'fuzzy.s2_dot_range', 'fuzzy.g_range',
+                 'fuzzy.universe_points', 'fuzzy.surface_points')
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(node_params(), **kwargs)
+        self.controller: Optional[KinematicController] = None
+        self.odom_in = InputMonitor('/odom', self.values['odom_timeout'])
+        self.ref_in = InputMonitor('/reference', self.values['reference_timeout'])
+        self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
+        self.ref: Optional[Tuple[int, Tuple[float, ...]]] = None
+        self.last_step_ns: Optional[int] = None
+        self.last_cmd: Optional[Any] = None
+        self.last_state: Optional[Any] = None
+        self.steps = 0
+        self.saturated_steps = 0
+        self.zero_commands = 0
+        self.nan_outputs = 0
+        self.watchdog_active = False
+        self.stamped = bool(self.values['use_stamped_cmd_vel'])
+        self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
+                                             '/cmd_vel', DATA_QOS)
+        self.state_pub = self.create_publisher(type(make_array((), ())), '~/state', STATE_QOS)
+        self.create_subscription(Odometry, '/odom', self.on_odom, DATA_QOS)
+        self.create_subscription(Odometry, '/reference', self.on_reference, DATA_QOS)
+        self.finish_setup()
+        if not self.lockstep:
+            self.create_timer(float(self.values['watchdog_period']), self.watchdog)
+
+    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+        """Build the controller; keep G_hat (clamped) and the limiter's last command."""
+        new = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot)
+        old = self.controller
+        if old is not None:
+            new.g_hat = min(old.g_hat, new.params.g_hat_max)
+            new.limiter.reset(old.limiter.prev_v, old.limiter.prev_omega)
+        self.controller = new
+        if not initial:
+            self.odom_in.timeout = float(values['odom_timeout'])
+            self.ref_in.timeout = float(values['reference_timeout'])
+
+    # -- inputs
+
+    def _receive(self, msg: Odometry, monitor: InputMonitor) -> Optional[Tuple[int, Any]]:
+        try:
+            values = odometry_to_floats(msg)
+            stamp = stamp_to_ns(msg.header.stamp)
+            monitor.check_stamp(stamp, allow_equal=self.lockstep)
+        except BadInput as exc:
+            monitor.reject(exc)
+            return None
+        monitor.accept(stamp, self.now_ns())
+        return stamp, values
+
+    def on_odom(self, msg: Odometry) -> None:
+        """Store the measured state; step (realtime) or try the lockstep pair."""
+        got = self._receive(msg, self.odom_in)
+        if got is None:
+            return
+        self.odom = got
+        if self.lockstep:
+            self._lockstep_try()
+        elif self.ref is not None and self.ref_in.state(self.now_ns()) != 'stale':
+            self._step(got[0])
+
+    def on_reference(self, msg: Odometry) -> None:
+        """Store the reference (lockstep: try the pair)."""
+        got = self._receive(msg, self.ref_in)
+        if got is None:
+            return
+        self.ref = got
+        if self.lockstep:
+            self._lockstep_try()
+
+    def _lockstep_try(self) -> None:
+        if self.odom is None or self.ref is None or self.odom[0] != self.ref[0]:
+            return
+        stamp = self.odom[0]
+        if stamp == self.last_step_ns:
+            if self.last_cmd is not None:  # the plant re-sent t_k: answer again, same values
+                self.cmd_pub.publish(self.last_cmd)
+                self.state_pub.publish(self.last_state)
+        elif self.last_step_ns is None or stamp > self.last_step_ns:
+            self._step(stamp)
+
+    # -- control
+
+    def _step(self, stamp: int) -> None:
+        assert self.odom is not None and self.ref is not None and self.controller is not None
+        x, y, theta, v, omega = self.odom[1]
+        x_r, y_r, theta_r, v_r, omega_r = self.ref[1]
+        dt = (ns_to_seconds(stamp - self.last_step_ns) if self.last_step_ns is not None
+              else self.config.scenario.dt)
+        if dt <= 0.0:
+            return
+        out = self.controller.step(ns_to_seconds(stamp), dt, x, y, theta, v, omega,
+                                   x_r, y_r, theta_r, v_r, omega_r)
+        state = (out.x_e, out.y_e, out.theta_e, out.s1, out.s2, out.s2_dot, out.g, out.g_hat,
+                 out.v_c, out.omega_c)
+        if not all(math.isfinite(s) for s in state):
+            self.nan_outputs += 1
+            self.controller.reset()
+            self.last_step_ns = None
+            self._publish_cmd(0.0, 0.0, stamp)
+            return
+        self.last_step_ns = stamp
+        self.steps += 1
+        self.watchdog_active = False
+        if out.saturated:
+            self.saturated_steps += 1
+        self.last_state = make_array(STATE_FIELDS, state, stamp)
+        self._publish_cmd(out.v_c, out.omega_c, stamp)
+        self.state_pub.publish(self.last_state)
+
+    def _publish_cmd(self, v: float, omega: float, stamp: int) -> None:
+        twist = Twist()
+        twist.linear.x = float(v)
+        twist.angular.z = float(omega)
+        if self.stamped:
+            msg: Any = TwistStamped()
+            msg.header.stamp = ns_to_stamp(stamp if self.lockstep else self.now_ns())
+            msg.header.frame_id = self.values['frame_id']
+            msg.twist = twist
+        else:
+            msg = twist
+        self.last_cmd = msg
+        self.cmd_pub.publish(msg)
+
+    def watchdog(self) -> None:
+        """Publish a zero command while an input that was received has gone stale."""
+        now = self.now_ns()
+        stale = [m.topic for m in (self.odom_in, self.ref_in) if m.state(now) == 'stale']
+        if not stale:
+            return
+        if not self.watchdog_active:
+            self.get_logger().warning(f'{", ".join(stale)} stale: commanding zero velocity')
+            self.watchdog_active = True
+            self.publish_diagnostics()
+        assert self.controller is not None
+        self.controller.limiter.reset()
+        self.last_step_ns = None  # the next step starts afresh with dt = scenario.dt
+        self.zero_commands += 1
+        self._publish_cmd(0.0, 0.0, now)
+
+    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+        """Inputs, watchdog, saturation."""
+        level, problems, values = inputs_status((self.odom_in, self.ref_in), now_ns,
+                                                self.lockstep)
+        if self.saturated_steps:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append(f'command limited on {self.saturated_steps} steps')
+        if self.nan_outputs:
+            level = max(level, DiagnosticStatus.ERROR)
+            problems.append(f'{self.nan_outputs} non-finite commands replaced by zero')
+        assert self.controller is not None
+        values += [KeyValue(key='watchdog', value='zero command' if self.watchdog_active
+                            else ('disabled' if self.lockstep else 'armed')),
+                   KeyValue(key='steps', value=str(self.steps)),
+                   KeyValue(key='saturated steps', value=str(self.saturated_steps)),
+                   KeyValue(key='zero commands', value=str(self.zero_commands)),
+                   KeyValue(key='g_hat [m/s]', value=f'{self.controller.g_hat:.6g}'),
+                   KeyValue(key='law', value=self.config.kinematic.law)]
+        return level, '; '.join(problems) or 'tracking', values
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the kinematic controller node."""
+    return run_node(KinematicControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

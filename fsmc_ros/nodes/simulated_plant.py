@@ -1,0 +1,303 @@
+"""
+Simulated plant node: ``/wheel_torques`` -> ``/odom``, ``/joint_states``, ``/disturbance``.
+
+Topics (names remappable):
+
+- sub ``/wheel_torques`` (std_msgs/Float64MultiArray [tau_r, tau_l] N*m, reliable, volatile,
+  depth 10); exactly two finite values, else ignored and counted on /diagnostics;
+- pub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 10): pose in ``frame_id``
+  (``odom``), body twist of ``child_frame_id`` (``base_link``);
+- pub ``/joint_states`` (sensor_msgs/JointState, reliable, volatile, depth 10):
+  ``right_wheel_joint``, ``left_wheel_joint``: angle [rad], speed [rad/s], applied torque
+  [N*m];
+- pub ``/disturbance`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10), labelled
+  ``dv,domega,r_v,r_omega@<stamp>``: the injected disturbance [m/s, rad/s, N, N*m];
+- pub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 10): in lockstep, or in
+  realtime with ``publish_clock: true``;
+- pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
+
+Realtime: a timer at ``rate`` integrates the elapsed time in fixed RK4 steps of
+``scenario.dt`` with the latest torques held (zero once they are older than
+``torque_timeout``), then publishes the state stamped with its time on the node clock. Simulated
+time t = 0 is ``start_time`` (0: when the node starts; -1: wait until it is set). A period is
+*missed* when the torques computed from the published state have not arrived by the next tick.
+
+Lockstep: the plant is the clock. It publishes ``/clock`` = t_k = k dt, then the state at t_k,
+and advances one step only when torques labelled with stamp t_k arrive (unlabelled torques are
+taken for t_k). Until then it re-sends t_k every ``lockstep_retry_period`` (the other nodes
+answer a repeat with the same values), so start-up and discovery order do not matter. It stops
+after ``scenario.duration`` (the state at t_n is published, like ``simulate``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Dict, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from fsmc_ros.core.disturbance import Disturbance
+from fsmc_ros.core.params import Config
+from fsmc_ros.core.plant import OdometryNoise, Plant, wheel_speeds
+from fsmc_ros.core.simulation import step_count
+from fsmc_ros.core.trajectory import trajectory_from_scenario
+from fsmc_ros.nodes.common import (BadInput, CLOCK_QOS, DATA_QOS, FsmcNode, InputMonitor,
+                                   NS_PER_S, NodeParam, array_stamp_ns, inputs_status,
+                                   make_array, make_odometry, ns_to_stamp, require_finite,
+                                   run_node, seconds_to_ns)
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+DISTURBANCE_FIELDS = ('dv', 'domega', 'r_v', 'r_omega')
+JOINT_NAMES = ['right_wheel_joint', 'left_wheel_joint']
+WAIT = -1.0  # start_time value: hold until a start time is set
+
+
+def node_params() -> Dict[str, NodeParam]:
+    """Node-specific parameters of the simulated plant."""
+    return {
+        'rate': NodeParam(200.0, 'realtime: publishing rate of /odom', 'Hz', 0.0, 10000.0,
+                          lo_open=True, read_only=True),
+        'start_time': NodeParam(0.0, 'ROS time of simulated t = 0 (0: node start; -1: wait)',
+                                's', -1.0, 1e10),
+        'torque_timeout': NodeParam(0.5, 'realtime: torques older than this are zeroed '
+                                    '(0 disables)', 's', 0.0, 3600.0),
+        'publish_clock': NodeParam(False, 'realtime: also publish /clock (always in '
+                                   'lockstep)', read_only=True),
+        'lockstep_retry_period': NodeParam(0.25, 'lockstep: re-send t_k after this wall time '
+                                           'without torques', 's', 0.0, 60.0, lo_open=True,
+                                           read_only=True),
+        'frame_id': NodeParam('odom', 'frame of the pose', read_only=True),
+        'child_frame_id': NodeParam('base_link', 'frame of the twist', read_only=True),
+    }
+
+
+class SimulatedPlantNode(FsmcNode):
+    """Hold the core plant; integrate it on a timer (realtime) or per torque (lockstep)."""
+
+    NODE_NAME = 'simulated_plant'
+    SECTIONS = ('robot', 'plant', 'disturbance', 'scenario')
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(node_params(), **kwargs)
+        self.plant: Optional[Plant] = None
+        self.noise: Optional[OdometryNoise] = None
+        self.torque_in = InputMonitor('/wheel_torques', self.values['torque_timeout'])
+        self.k = 0                       # step index: simulated t = k dt
+        self.tau = (0.0, 0.0)            # held torques [N*m]
+        self.started = False
+        self.finished = False
+        self.published_ns: Optional[int] = None  # stamp of the last published state
+        self.answered = True             # torques for published_ns arrived (realtime)
+        self.periods = 0
+        self.missed_periods = 0
+        self.resends = 0
+        self.start_ns: Optional[int] = None
+        self._cached: List[Tuple[Any, Any]] = []
+        self._last_progress_ns = 0
+        self.odom_pub = self.create_publisher(Odometry, '/odom', DATA_QOS)
+        self.joint_pub = self.create_publisher(JointState, '/joint_states', DATA_QOS)
+        self.dist_pub = self.create_publisher(Float64MultiArray, '/disturbance', DATA_QOS)
+        self.clock_pub = (self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+                          if self.lockstep or self.values['publish_clock'] else None)
+        self.create_subscription(Float64MultiArray, '/wheel_torques', self.on_torques,
+                                 DATA_QOS)
+        self.finish_setup()
+        if self.lockstep:
+            self.create_timer(min(0.05, float(self.values['lockstep_retry_period'])),
+                              self.lockstep_tick, clock=self.steady_clock)
+        else:
+            self.create_timer(1.0 / float(self.values['rate']), self.realtime_tick)
+
+    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+        """Build the plant; at runtime keep its state (and the noise sequence)."""
+        traj = trajectory_from_scenario(config.scenario)
+        plant = Plant(config.robot, config.plant, Disturbance(config.disturbance))
+        if initial or self.plant is None:
+            plant.reset(*traj.initial_pose(config.scenario.initial_error))
+            self.noise = OdometryNoise(config.plant)
+        else:
+            plant.state = self.plant.state
+            if config.plant != self.config.plant:
+                self.noise = OdometryNoise(config.plant)
+        if not initial and self.lockstep and config.scenario.dt != self.config.scenario.dt:
+            raise ValueError('scenario.dt cannot change during a lockstep run')
+        self.plant = plant
+        if not initial:
+            self.torque_in.timeout = float(values['torque_timeout'])
+            if values['start_time'] != self.values['start_time'] and not self.started:
+                self.start_ns = None  # re-read on the next tick
+
+    # -- time
+
+    def _start_reached(self, now_ns: int) -> bool:
+        if self.started:
+            return True
+        start = float(self.get_parameter('start_time').value)
+        if start == WAIT:
+            return False
+        if self.start_ns is None:
+            self.start_ns = now_ns if start == 0.0 else seconds_to_ns(start)
+        if now_ns < self.start_ns:
+            return False
+        self.started = True
+        return True
+
+    def t_k(self) -> float:
+        """Simulated time of the current state [s], computed as ``simulate`` does."""
+        return self.k * self.config.scenario.dt
+
+    # -- publishing
+
+    def _build_state(self, stamp_ns: int, t: float) -> List[Tuple[Any, Any]]:
+        assert self.plant is not None and self.noise is not None
+        x, y, theta, v, omega, phi_r, phi_l = self.plant.state
+        if self.noise.enabled:
+            nx, ny, nth = self.noise.sample()
+            x, y, theta = x + nx, y + ny, theta + nth
+        p = self.values
+        odom = make_odometry(stamp_ns, p['frame_id'], p['child_frame_id'], x, y, theta, v,
+                             omega)
+        joints = JointState()
+        joints.header.stamp = ns_to_stamp(stamp_ns)
+        joints.name = list(JOINT_NAMES)
+        w_r, w_l = wheel_speeds(v, omega, self.config.robot)
+        joints.position = [float(phi_r), float(phi_l)]
+        joints.velocity = [float(w_r), float(w_l)]
+        joints.effort = [float(self.tau[0]), float(self.tau[1])]
+        out: List[Tuple[Any, Any]] = []
+        if self.clock_pub is not None:
+            out.append((self.clock_pub, ClockMsg(clock=ns_to_stamp(stamp_ns))))
+        out += [(self.odom_pub, odom), (self.joint_pub, joints),
+                (self.dist_pub, make_array(DISTURBANCE_FIELDS,
+                                           self.plant.disturbance(t), stamp_ns))]
+        return out
+
+    def _publish(self, messages: List[Tuple[Any, Any]]) -> None:
+        for pub, msg in messages:
+            pub.publish(msg)
+
+    # -- lockstep
+
+    def _lockstep_publish(self) -> None:
+        stamp = seconds_to_ns(self.t_k())
+        self._cached = self._build_state(stamp, self.t_k())
+        self.published_ns = stamp
+        self._last_progress_ns = self.steady_clock.now().nanoseconds
+        self._publish(self._cached)
+
+    def lockstep_tick(self) -> None:
+        """Start when due; re-send t_k while its torques have not arrived."""
+        if self.finished:
+            return
+        if not self.started:
+            if self._start_reached(self.get_clock().now().nanoseconds):
+                self._lockstep_publish()
+            return
+        now = self.steady_clock.now().nanoseconds
+        if now - self._last_progress_ns >= self.values['lockstep_retry_period'] * NS_PER_S:
+            self.resends += 1
+            self._last_progress_ns = now
+            self._publish(self._cached)
+
+    def _lockstep_torques(self, stamp: Optional[int], tau: Tuple[float, float]) -> None:
+        if not self.started or self.finished or (stamp is not None
+                                                 and stamp != self.published_ns):
+            return  # an answer to an earlier re-send, or before the start
+        assert self.plant is not None
+        n = step_count(self.config.scenario.duration, self.config.scenario.dt)
+        self.tau = tau
+        if self.k >= n:
+            self.finished = True
+            self.get_logger().info(f'lockstep run finished at t = {self.t_k():g} s')
+            self.publish_diagnostics()
+            return
+        self.plant.step(self.t_k(), self.config.scenario.dt, tau[0], tau[1])
+        self.k += 1
+        self._lockstep_publish()
+
+    # -- realtime
+
+    def realtime_tick(self) -> None:
+        """Integrate up to now, then publish the state."""
+        assert self.plant is not None
+        now = self.now_ns()
+        if not self._start_reached(now):
+            self._publish(self._build_state(now, 0.0))
+            return
+        assert self.start_ns is not None
+        dt = self.config.scenario.dt
+        if self.torque_in.state(now) == 'stale':
+            self.tau = (0.0, 0.0)
+        target = (now - self.start_ns) / NS_PER_S
+        while (self.k + 1) * dt <= target + 1e-12:
+            self.plant.step(self.t_k(), dt, self.tau[0], self.tau[1])
+            self.k += 1
+        if self.published_ns is not None and self.torque_in.accepted:
+            self.periods += 1
+            if not self.answered:
+                self.missed_periods += 1
+        stamp = self.start_ns + seconds_to_ns(self.t_k())
+        self.published_ns = stamp
+        self.answered = False
+        self._publish(self._build_state(stamp, self.t_k()))
+
+    # -- input
+
+    def on_torques(self, msg: Float64MultiArray) -> None:
+        """Accept exactly two finite torques [N*m]; everything else is reported and ignored."""
+        try:
+            if len(msg.data) == 0:
+                raise BadInput('empty', 'no torques')
+            if len(msg.data) != 2:
+                raise BadInput('wrong_size', f'{len(msg.data)} values, expected 2')
+            tau = (float(msg.data[0]), float(msg.data[1]))
+            require_finite(tau, 'torques')
+        except BadInput as exc:
+            self.torque_in.reject(exc)
+            return
+        stamp = array_stamp_ns(msg)
+        now = self.now_ns()
+        self.torque_in.last_receive_ns = now
+        self.torque_in.accepted += 1
+        if stamp is not None:
+            self.torque_in.last_stamp_ns = stamp
+        if self.lockstep:
+            self._lockstep_torques(stamp, tau)
+            return
+        self.tau = tau
+        if stamp is None or stamp == self.published_ns:
+            self.answered = True
+
+    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+        """Input, run state, missed periods."""
+        level, problems, values = inputs_status((self.torque_in,), now_ns, self.lockstep)
+        if self.torque_in.state(now_ns) == 'stale' and not self.lockstep:
+            problems[problems.index('/wheel_torques stale: zero command')] = \
+                '/wheel_torques stale: zero torque applied'
+        share = self.missed_periods / self.periods if self.periods else 0.0
+        state = ('finished' if self.finished else 'running' if self.started else 'waiting '
+                 'for start')
+        if self.finished:
+            problems.append('finished')
+        values += [KeyValue(key='run', value=state),
+                   KeyValue(key='t [s]', value=f'{self.t_k():.9g}'),
+                   KeyValue(key='steps', value=str(self.k)),
+                   KeyValue(key='periods', value=str(self.periods)),
+                   KeyValue(key='missed periods', value=str(self.missed_periods)),
+                   KeyValue(key='missed period share', value=f'{share:.6g}'),
+                   KeyValue(key='re-sends', value=str(self.resends))]
+        if self.started and not self.finished and not math.isfinite(self.plant.state[0]):
+            level = max(level, DiagnosticStatus.ERROR)
+        return level, '; '.join(problems) or state, values
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the simulated plant node."""
+    return run_node(SimulatedPlantNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
