@@ -1,4 +1,5 @@
-"""MCAP bags in the rosbag2 layout: writing, reading, recovery and fast columnar decoding.
+"""
+MCAP bags in the rosbag2 layout: writing, reading, recovery and fast columnar decoding.
 
 Public API::
 

@@ -1,4 +1,5 @@
-"""Fast columnar decoding of one topic into numpy arrays, for analysis.
+"""
+Fast columnar decoding of one topic into numpy arrays, for analysis.
 
 Messages of one topic usually share their byte length and their string fields, so the
 field offsets found by decoding the first message hold for all of them: the messages are
@@ -74,7 +75,8 @@ class _Columns:
 
 
 class _Plan:
-    """Byte positions valid for every message with the same length and structure bytes.
+    """
+    Byte positions valid for every message with the same length and structure bytes.
 
     Only the bytes of the wanted fields and of the structure (length prefixes, strings) are
     gathered, into a compact (N, K) matrix read through a structured dtype.

@@ -51,7 +51,8 @@ def _templates() -> dict[str, tuple[str, dict[str, Any]]]:
 
 def write_synthetic(path: str | os.PathLike, seconds: float = 3600.0,
                     rate_hz: float = 100.0, seed: int = 0) -> int:
-    """Write a synthetic recording of the graph's topics; return the message count.
+    """
+    Write a synthetic recording of the graph's topics; return the message count.
 
     Every message gets random values in its numeric fields (same layout as the real graph).
     """
@@ -97,7 +98,8 @@ def _rate(func, budget_s: float) -> tuple[float, int, bool]:
 
 def bench_decode(tmpdir: str | os.PathLike, seconds: float = 3600.0, rate_hz: float = 100.0,
                  competitor_budget_s: float = 5.0) -> dict[str, Any]:
-    """Write a synthetic recording, then measure messages/s of three decoders on it.
+    """
+    Write a synthetic recording, then measure messages/s of three decoders on it.
 
     This package decodes every topic completely with ``read_topic_arrays``. rosbags
     (AnyReader + deserialize) and mcap_ros2 (DecoderFactory) decode the same file in log-time
@@ -168,7 +170,8 @@ def start_recorder(output: str | os.PathLike, topics: list[str], env: dict[str, 
 def bench_recorder(seconds: float = 2.0, rate_hz: float = 1000.0,
                    tmpdir: str | os.PathLike | None = None,
                    domain_id: int = 129) -> dict[str, Any]:
-    """Publish one topic at ``rate_hz`` for ``seconds`` to a recorder subprocess.
+    """
+    Publish one topic at ``rate_hz`` for ``seconds`` to a recorder subprocess.
 
     Returns the published and recorded counts and ``recorder_dropped_messages``.
     """

@@ -1,4 +1,5 @@
-"""CDR (XCDR1, little endian) codec for ROS 2 messages, in pure Python and numpy.
+"""
+CDR (XCDR1, little endian) codec for ROS 2 messages, in pure Python and numpy.
 
 Decoded messages are plain nested dicts keyed by field name: scalars are Python
 bool/int/float, strings are str, sequences and arrays of numeric primitives are 1-D numpy
@@ -233,7 +234,8 @@ def decode(type_name: str, data: bytes, resolver: Resolver = fields_of) -> dict[
 
 
 def layout(type_name: str, data: bytes, resolver: Resolver = fields_of) -> _Decoder:
-    """Decode one message and return the decoder with its recorded layout.
+    """
+    Decode one message and return the decoder with its recorded layout.
 
     ``fields`` maps dotted paths (``pose.pose.position.x``, ``layout.dim.0.size``) to
     (offset, dtype, count) and ``structure`` lists the (offset, length) byte ranges that every

@@ -1,4 +1,5 @@
-"""The ``bag`` and ``replay`` sub-commands of the ``fsmc`` CLI.
+"""
+The ``bag`` and ``replay`` sub-commands of the ``fsmc`` CLI.
 
 The CLI calls ``add_bag_parser(subparsers)`` and ``add_replay_parser(subparsers)``; each
 sub-command sets ``func`` to a handler taking the parsed namespace and returning an exit code.

@@ -1,4 +1,5 @@
-"""MCAP records: a chunked, indexed writer and a bounded, tolerant record parser.
+"""
+MCAP records: a chunked, indexed writer and a bounded, tolerant record parser.
 
 Only what rosbag2's MCAP storage uses is implemented: header, schema, channel, message,
 chunk (zstd, lz4 or none), message index, chunk index, statistics, metadata, metadata index,
@@ -307,7 +308,8 @@ def decompress_chunk(body: bytes | memoryview) -> tuple[int, int, bytes]:
 
 def iter_records(data: bytes | memoryview, start: int,
                  tolerant: bool) -> Iterator[tuple[int, int, memoryview]]:
-    """Yield (opcode, offset, body) of the records in ``data`` from ``start``.
+    """
+    Yield (opcode, offset, body) of the records in ``data`` from ``start``.
 
     A record that runs past the end raises BagError, or ends the iteration when tolerant.
     """

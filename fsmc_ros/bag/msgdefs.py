@@ -1,4 +1,5 @@
-"""Message definitions (.msg files): lookup, parsing, and rosbag2's ``ros2msg`` schema text.
+"""
+Message definitions (.msg files): lookup, parsing, and rosbag2's ``ros2msg`` schema text.
 
 The definitions are read from the ``share/<pkg>/msg`` directories that the message packages
 install, found through ament_index_python, then ``sys.prefix/share``, then each entry of
@@ -31,7 +32,8 @@ SCHEMA_SEPARATOR = '=' * 80
 
 @dataclass(frozen=True)
 class Field:
-    """One field of a message: ``base`` is a primitive, 'string' or a full type name.
+    """
+    One field of a message: ``base`` is a primitive, 'string' or a full type name.
 
     ``array`` is None for a scalar, -1 for an unbounded or bounded sequence, and N for a
     fixed-size array of N elements.
@@ -79,7 +81,8 @@ def msg_text(type_name: str) -> str:
 
 
 def schema_text(type_name: str) -> str:
-    """Return the ``ros2msg`` definition of a type, exactly as rosbag2 stores it in MCAP.
+    """
+    Return the ``ros2msg`` definition of a type, exactly as rosbag2 stores it in MCAP.
 
     The type's own text comes first, then each dependency once, depth first in the sorted
     order rosbag2 uses, each after a line of 80 '=' and a line ``MSG: pkg/Type``.

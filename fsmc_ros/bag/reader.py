@@ -43,7 +43,8 @@ class _ChunkRef:
 
 
 class BagReader:
-    """Read a bag directory (metadata.yaml + .mcap files) or a bare ``.mcap`` file.
+    """
+    Read a bag directory (metadata.yaml + .mcap files) or a bare ``.mcap`` file.
 
     ``tolerant=True`` reads an unfinished file (no summary, no footer, a truncated last
     chunk, as a killed recorder leaves it) and keeps every complete chunk and record.
@@ -250,7 +251,7 @@ class BagReader:
 
     @property
     def message_count(self) -> int:
-        """Number of messages in the bag."""
+        """Return the number of messages in the bag."""
         return sum(t.count for t in self.topics.values())
 
     @property
@@ -276,7 +277,8 @@ class BagReader:
 
     def messages(self, topics: list[str] | None = None
                  ) -> Iterator[tuple[str, str, bytes, int, int]]:
-        """Yield (topic, type, serialized CDR bytes, log_time_ns, publish_time_ns).
+        """
+        Yield (topic, type, serialized CDR bytes, log_time_ns, publish_time_ns).
 
         Messages come in log-time order (ties keep file order); only ``topics`` if given.
         """
@@ -312,7 +314,8 @@ class BagReader:
 
     def chunk_buffers(self, channels: set[int] | None = None
                       ) -> Iterator[tuple[int, np.ndarray, dict[int, np.ndarray]]]:
-        """Yield (file number, chunk bytes as uint8 array, record offsets per channel).
+        """
+        Yield (file number, chunk bytes as uint8 array, record offsets per channel).
 
         Chunks without any of ``channels`` are not decompressed. The loose (unchunked)
         messages come last as one pseudo-chunk per file.

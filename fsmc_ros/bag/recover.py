@@ -10,7 +10,8 @@ from .writer import BagWriter
 
 
 def recover(broken: str | os.PathLike, out: str | os.PathLike) -> dict[str, int]:
-    """Copy every complete message of an unfinished bag into a finished bag at ``out``.
+    """
+    Copy every complete message of an unfinished bag into a finished bag at ``out``.
 
     Returns the number of messages kept per topic.
     """

@@ -40,7 +40,8 @@ def qos_yaml(profiles: list[dict[str, Any]]) -> str:
 
 
 class BagWriter:
-    """Write a rosbag2-compatible MCAP bag directory.
+    """
+    Write a rosbag2-compatible MCAP bag directory.
 
     Use as a context manager; ``close()`` always finishes the MCAP file (summary, indexes)
     and writes ``metadata.yaml``. A chunk is flushed to the file when it holds
@@ -101,7 +102,8 @@ class BagWriter:
     def add_topic(self, name: str, type_name: str,
                   qos: list[dict[str, Any]] | str | None = None,
                   definition: str | None = None) -> None:
-        """Declare a topic; its schema comes from the installed .msg files unless given.
+        """
+        Declare a topic; its schema comes from the installed .msg files unless given.
 
         ``qos`` is a list of QoS profiles in rosbag2's form (see ``default_qos``), or the
         YAML text of one; the default is one reliable, volatile, depth-10 profile.

@@ -35,7 +35,7 @@ class CommandLimiter:
         self.prev_v, self.prev_omega = v, omega
 
     def scale_factor(self, v: Any, omega: Any) -> Any:
-        """Return the common factor in (0, 1] that brings |v|, |omega| and both wheel speeds in limits."""
+        """Return the common factor in (0, 1] that brings |v|, |omega|, wheel speeds in limits."""
         lib, lim, rb = self.lib, self.limits, self.robot
         s = lib.minimum(lim.v_max / lib.maximum(lib.fabs(v), _TINY),
                         lim.omega_max / lib.maximum(lib.fabs(omega), _TINY))

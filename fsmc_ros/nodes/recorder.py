@@ -1,6 +1,7 @@
-"""Recorder node: writes the graph's topics, serialized, into a rosbag2-layout MCAP bag.
+"""
+Recorder node: writes the graph's topics, serialized, into a rosbag2-layout MCAP bag.
 
-Parameters:
+ROS parameters:
   output (string, default ``fsmc_YYYY_MM_DD-HH_MM_SS``): bag directory, must not exist.
   topics (string[], default: the graph's topics): topics recorded once they appear.
   chunk_flush_period (double, s, default 0.5, in (0, 1]): the open chunk is written to the

@@ -1,4 +1,5 @@
-"""Replay node: republishes a bag's serialized messages with their timing and QoS.
+"""
+Replay node: republishes a bag's serialized messages with their timing and QoS.
 
 Like ``ros2 bag play``: each message is published when ``(log_time - first) / rate`` has
 elapsed on the wall clock; ``clock`` publishes rosgraph_msgs/Clock with the bag time.
