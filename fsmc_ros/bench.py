@@ -59,7 +59,7 @@ def bench_fuzzy(points: int = 300) -> Dict[str, Any]:
 
 
 def bench_bag_decode() -> Dict[str, Any]:
-    """Decoding for analysis: this package vs rosbags vs mcap_ros2 on one 1 h, 100 Hz bag."""
+    """Time decoding for analysis: this package, rosbags, mcap_ros2 on one 1 h, 100 Hz bag."""
     import tempfile
     from fsmc_ros.bag.bench import bench_decode
     with tempfile.TemporaryDirectory(prefix='fsmc_bench_') as tmp:
@@ -67,7 +67,7 @@ def bench_bag_decode() -> Dict[str, Any]:
 
 
 def bench_recorder() -> Dict[str, Any]:
-    """Recorder against a 1 kHz publisher over localhost DDS: published vs recorded."""
+    """Count what the recorder keeps of a 1 kHz publisher over localhost DDS."""
     import tempfile
     from fsmc_ros.bag.bench import bench_recorder as run
     with tempfile.TemporaryDirectory(prefix='fsmc_bench_') as tmp:
