@@ -13,6 +13,7 @@ The true m and I may differ from the nominal ones (``plant.mass_scale``, ``inert
 
 from __future__ import annotations
 
+import math
 from typing import Any, Tuple
 
 import numpy as np
@@ -66,6 +67,14 @@ class Plant:
                 (force + r_v) / self.mass, (moment + r_omega) / self.inertia,
                 (v + half * omega) / ra, (v - half * omega) / ra)
 
+    def _rhs_free(self, t: Any, theta: Any, v: Any, omega: Any, force: Any,
+                  moment: Any) -> State:
+        # _rhs where every disturbance is zero, without evaluating them.
+        lib = self.lib
+        ra, half = self.robot.wheel_radius, self.robot.half_track
+        return (lib.cos(theta) * v, lib.sin(theta) * v, omega, force / self.mass,
+                moment / self.inertia, (v + half * omega) / ra, (v - half * omega) / ra)
+
     def step(self, t: float, dt: float, tau_r: Any, tau_l: Any) -> State:
         """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
         x, y, th, v, w, pr, pl = self.state
@@ -73,6 +82,12 @@ class Plant:
         force = (tau_r + tau_l) / ra                          # [N]
         moment = self.robot.half_track * (tau_r - tau_l) / ra  # [N*m]
         f = self._rhs
+        if self.lib is SCALAR:
+            # Outside the disturbance windows the terms are exactly zero: skip evaluating them.
+            start = getattr(self.disturbance, 'start', -math.inf)
+            end = getattr(self.disturbance, 'end', math.inf)
+            if t + dt <= start or t >= end:
+                f = self._rhs_free
         h = dt / self.substeps
         h2, h6 = 0.5 * h, h / 6.0
         for i in range(self.substeps):
