@@ -1,0 +1,225 @@
+"""
+Benchmarks of the node graph, for ``fsmc bench`` (each returns a flat dict of figures).
+
+- :func:`bench_controller_callback`: compute time of the kinematic controller's /odom
+  callback (conversion, core step, publishing), called directly, p50 and p99 [us];
+- :func:`bench_odom_to_cmd_latency`: /odom -> /cmd_vel round trip through a kinematic
+  controller process, against an rclpy ping-pong process (Odometry -> TwistStamped, no
+  computation) measured in the same run, interleaved; the difference of the medians is what
+  the controller adds [us];
+- :func:`bench_realtime_missed_periods`: the realtime graph at 200 Hz; the plant counts the
+  periods whose torques (labelled with the stamp of the state they answer) arrived after
+  the next tick;
+- :func:`bench_lockstep`: lockstep steps per second of the whole graph.
+
+``python -m fsmc_ros.nodes.bench_nodes echo`` runs the ping-pong echo node.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+
+BENCH_DOMAIN_ID = 181  # outside the tests' 140-180
+
+
+def _percentiles(samples: List[float]) -> Dict[str, float]:
+    a = np.asarray(samples, dtype=float)
+    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99))}
+
+
+def _odom_msg(stamp_ns: int, x: float) -> Any:
+    from fsmc_ros.nodes.common import make_odometry
+    return make_odometry(stamp_ns, 'odom', 'base_link', x, 0.1, 0.2, 1.0, 0.5)
+
+
+def bench_controller_callback(samples: int = 3000) -> Dict[str, Any]:
+    """Compute time of the kinematic controller callback (direct calls) [us]."""
+    import rclpy
+    from rclpy.context import Context
+    from fsmc_ros.nodes.common import keep_discovery_local
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    keep_discovery_local()
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=BENCH_DOMAIN_ID)
+    node = KinematicControllerNode(context=ctx)
+    try:
+        dt_ns = 5_000_000
+        ref = _odom_msg(0, 0.5)
+        node.on_reference(ref)
+        times = []
+        for k in range(1, samples + 1):
+            msg = _odom_msg(k * dt_ns, 0.01 * np.sin(k * 0.01))
+            t0 = time.perf_counter()
+            node.on_odom(msg)
+            times.append((time.perf_counter() - t0) * 1e6)
+        p = _percentiles(times[100:])
+        return {'controller_callback_p50_us': p['p50'], 'controller_callback_p99_us': p['p99']}
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _start(args: List[str], env: Dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, '-m'] + args, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+
+
+def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
+    """Median /odom -> /cmd_vel round trip minus the median rclpy ping-pong [us]."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from fsmc_ros.launcher import stop_processes
+    from fsmc_ros.nodes.common import DATA_QOS, keep_discovery_local, localhost_env
+    keep_discovery_local()
+    env = localhost_env()
+    env['ROS_DOMAIN_ID'] = str(BENCH_DOMAIN_ID)
+    procs = {
+        'kinematic_controller': _start(
+            ['fsmc_ros.nodes.kinematic_controller', '--ros-args', '-p', 'odom_timeout:=0.0',
+             '-p', 'reference_timeout:=0.0'], env),
+        'echo': _start(['fsmc_ros.nodes.bench_nodes', 'echo'], env),
+    }
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=BENCH_DOMAIN_ID)
+    node = rclpy.create_node('fsmc_bench_latency', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    got: Dict[str, List[float]] = {'cmd': [], 'pong': []}
+    try:
+        odom_pub = node.create_publisher(Odometry, '/odom', DATA_QOS)
+        ref_pub = node.create_publisher(Odometry, '/reference', DATA_QOS)
+        ping_pub = node.create_publisher(Odometry, '/ping', DATA_QOS)
+        node.create_subscription(TwistStamped, '/cmd_vel',
+                                 lambda m: got['cmd'].append(time.perf_counter()), DATA_QOS)
+        node.create_subscription(TwistStamped, '/pong',
+                                 lambda m: got['pong'].append(time.perf_counter()), DATA_QOS)
+        deadline = time.monotonic() + 60.0
+        while (odom_pub.get_subscription_count() < 1 or ref_pub.get_subscription_count() < 1
+               or ping_pub.get_subscription_count() < 1 or node.count_publishers('/cmd_vel') < 1
+               or node.count_publishers('/pong') < 1):
+            if time.monotonic() > deadline:
+                raise RuntimeError('latency benchmark: nodes did not connect')
+            ex.spin_once(timeout_sec=0.1)
+        now = node.get_clock().now().nanoseconds
+        ref_pub.publish(_odom_msg(now, 0.5))
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        lat: Dict[str, List[float]] = {'cmd': [], 'pong': []}
+        for k in range(rounds):
+            for kind, pub in (('cmd', odom_pub), ('pong', ping_pub)):
+                n = len(got[kind])
+                stamp = node.get_clock().now().nanoseconds
+                msg = _odom_msg(stamp, 0.01 * k)
+                t0 = time.perf_counter()
+                pub.publish(msg)
+                limit = t0 + 1.0
+                while len(got[kind]) == n and time.perf_counter() < limit:
+                    ex.spin_once(timeout_sec=0.1)
+                if len(got[kind]) > n:
+                    lat[kind].append((got[kind][-1] - t0) * 1e6)
+        cmd, pong = _percentiles(lat['cmd']), _percentiles(lat['pong'])
+        return {'odom_to_cmd_latency_p50_us': cmd['p50'],
+                'odom_to_cmd_latency_p99_us': cmd['p99'],
+                'pingpong_latency_p50_us': pong['p50'], 'pingpong_latency_p99_us': pong['p99'],
+                'odom_to_cmd_latency_added_us': cmd['p50'] - pong['p50'],
+                'latency_rounds': min(len(lat['cmd']), len(lat['pong']))}
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        stop_processes(procs)
+
+
+def _plant_figures(diagnostics: List[Any]) -> Dict[str, str]:
+    values: Dict[str, str] = {}
+    for array in diagnostics:
+        for status in array.status:
+            if status.name == 'simulated_plant':
+                values = {kv.key: kv.value for kv in status.values}
+    return values
+
+
+def bench_realtime_missed_periods(duration: float = 5.0) -> Dict[str, Any]:
+    """Share of the plant's 200 Hz periods whose torques came late, in a realtime run."""
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.launcher import run_graph
+    config = load_config(None, {'scenario.duration': duration, 'scenario.dt': 0.001,
+                                'scenario.reference': 'consistent'})
+    result = run_graph(config, 'realtime', domain_id=BENCH_DOMAIN_ID,
+                       node_params={'simulated_plant': {'rate': 200.0,
+                                                        'diagnostic_period': 0.25}})
+    figures = _plant_figures(result.diagnostics)
+    periods = int(figures.get('periods', '0'))
+    missed = int(figures.get('missed periods', '0'))
+    return {'realtime_missed_period_share': missed / periods if periods else float('nan'),
+            'realtime_periods': periods,
+            'realtime_final_position_error_m': result.metrics['final_position_error']}
+
+
+def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> Dict[str, Any]:
+    """Lockstep steps per second of the whole graph (wall time from start to last state)."""
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.launcher import run_graph
+    config = load_config(None, {'scenario.duration': duration, 'scenario.dt': dt})
+    result = run_graph(config, 'lockstep', domain_id=BENCH_DOMAIN_ID)
+    steps = len(result.series['t'])
+    return {'lockstep_steps_per_s': steps / result.run_wall_s, 'lockstep_steps': steps}
+
+
+BENCHMARKS = {
+    'node_callback': bench_controller_callback,
+    'node_latency': bench_odom_to_cmd_latency,
+    'node_realtime': bench_realtime_missed_periods,
+    'node_lockstep': bench_lockstep,
+}
+
+
+def echo_main(args: Optional[List[str]] = None) -> int:
+    """Ping-pong echo: answer each /ping Odometry with a TwistStamped on /pong."""
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import ExternalShutdownException
+    from fsmc_ros.nodes.common import DATA_QOS, keep_discovery_local
+    keep_discovery_local()
+    rclpy.init(args=args)
+    node = rclpy.create_node('fsmc_bench_echo')
+    pub = node.create_publisher(TwistStamped, '/pong', DATA_QOS)
+
+    def echo(msg: Odometry) -> None:
+        out = TwistStamped()
+        out.header = msg.header
+        out.twist = msg.twist.twist
+        pub.publish(out)
+
+    node.create_subscription(Odometry, '/ping', echo, DATA_QOS)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    if len(sys.argv) > 1 and sys.argv[1] == 'echo':
+        sys.exit(echo_main(sys.argv[2:]))
+    import json
+    out: Dict[str, Any] = {}
+    for name in sys.argv[1:] or list(BENCHMARKS):
+        out.update(BENCHMARKS[name]())
+    print(json.dumps(out, sort_keys=True))
+    os._exit(0)
