@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 from pathlib import Path
 from typing import Dict, Tuple
 
@@ -23,8 +24,32 @@ from fsmc_ros.core.kinematic import error_posture
 from fsmc_ros.core.mathlib import ARRAY
 from fsmc_ros.core.metrics import compute_metrics
 
+PROGRESS_MIN_CHUNKS = 50  # bags with more chunks than this show a progress bar on stderr
 WALL_CLOCK_S = 1e6  # stamps above this are wall-clock time, not sim time [s]
 REQUIRED = (tp.ODOM, tp.REFERENCE)
+
+
+class _Progress:
+    """A reader proxy that draws a progress bar on stderr while its chunks are decoded."""
+
+    def __init__(self, reader: BagReader, label: str) -> None:
+        self._reader = reader
+        self._label = label
+        self.total = len(getattr(reader, '_chunks', ()))
+
+    def __getattr__(self, name: str):
+        return getattr(self._reader, name)
+
+    def chunk_buffers(self, channels=None):
+        """Yield the reader's chunks, drawing the bar as they go."""
+        width = 30
+        for i, item in enumerate(self._reader.chunk_buffers(channels), 1):
+            done = min(i, self.total) * width // max(self.total, 1)
+            sys.stderr.write(f'\r{self._label} [{"#" * done}{"." * (width - done)}] '
+                             f'{min(i, self.total)}/{self.total} chunks')
+            sys.stderr.flush()
+            yield item
+        sys.stderr.write('\n')
 
 
 @dataclasses.dataclass
@@ -72,7 +97,10 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
         wanted = [name for name in (tp.ODOM, tp.REFERENCE, tp.CMD_VEL, tp.WHEEL_TORQUES,
                                     tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.DISTURBANCE)
                   if name in reader.topics]
-        arrays = read_arrays(reader, wanted)
+        source = reader
+        if len(getattr(reader, '_chunks', ())) > PROGRESS_MIN_CHUNKS:
+            source = _Progress(reader, f'reading {path.name}')
+        arrays = read_arrays(source, wanted)
     odom, ref = arrays[tp.ODOM], arrays[tp.REFERENCE]
     if len(odom['t']) < 2 or len(ref['t']) < 2:
         raise BagError(f'{path}: fewer than two /odom or /reference messages')

@@ -137,7 +137,7 @@ def read_topic_arrays(bag: str | os.PathLike | BagReader, topic: str,
 def read_arrays(bag: str | os.PathLike | BagReader, topics: list[str] | None = None,
                 tolerant: bool = False) -> dict[str, dict[str, np.ndarray]]:
     """Decode several topics (default: all) in one pass over the chunks; topic -> arrays."""
-    reader = bag if isinstance(bag, BagReader) else BagReader(bag, tolerant=tolerant)
+    reader = BagReader(bag, tolerant=tolerant) if isinstance(bag, (str, os.PathLike)) else bag
     try:
         names = list(reader.topics) if topics is None else list(topics)
         decoders = {name: _TopicDecoder(reader, name) for name in names}
