@@ -79,6 +79,27 @@ class BatchSpec:
         """Return the number of runs N."""
         return int(len(self.mass_scale))
 
+    def run_config(self, base: Config, i: int) -> Config:
+        """Return the single-run Config of run i (base plus the per-run values)."""
+        dotted: Dict[str, Any] = {
+            'scenario.initial_error': [float(v) for v in self.initial_error[i]],
+            'plant.mass_scale': float(self.mass_scale[i]),
+            'plant.inertia_scale': float(self.inertia_scale[i]),
+            'plant.odom_noise_xy': float(self.odom_noise_xy[i]),
+            'plant.odom_noise_theta': float(self.odom_noise_theta[i]),
+            'plant.noise_seed': int(self.noise_seed[i])}
+        for ch, arr in self.disturbance.items():
+            for f in dataclasses.fields(arr):
+                value = getattr(arr, f.name)[i]
+                if f.name == 'shape':
+                    value = SHAPES[int(value)]
+                elif f.name == 'seed':
+                    value = int(value)
+                else:
+                    value = float(value)
+                dotted[f'disturbance.{ch}.{f.name}'] = value
+        return base.with_values(**dotted)
+
     def windows(self) -> List[Tuple[float, float]]:
         """Per run, (start, end) [s] of the active disturbance, as DisturbanceParams.window."""
         starts = np.full(self.size, math.inf)
@@ -145,16 +166,19 @@ class BatchChannel:
         self.has_noise = bool(self.is_noise.any())
         if self.has_noise:
             # The same draws as disturbance.Channel: uniform frequencies, then phases.
-            n = len(on)
-            omegas = np.zeros((NOISE_COMPONENTS, n))
-            phases = np.zeros((NOISE_COMPONENTS, n))
-            for i in np.flatnonzero(self.is_noise):
+            self._noise_runs = np.flatnonzero(self.is_noise)
+            k = len(self._noise_runs)
+            omegas = np.zeros((NOISE_COMPONENTS, k))
+            phases = np.zeros((NOISE_COMPONENTS, k))
+            for j, i in enumerate(self._noise_runs):
                 rng = np.random.default_rng(int(arrays.seed[i]))
                 freqs = rng.uniform(0.0, arrays.bandwidth[i], NOISE_COMPONENTS)
-                omegas[:, i] = 2.0 * math.pi * freqs
-                phases[:, i] = rng.uniform(0.0, 2.0 * math.pi, NOISE_COMPONENTS)
+                omegas[:, j] = 2.0 * math.pi * freqs
+                phases[:, j] = rng.uniform(0.0, 2.0 * math.pi, NOISE_COMPONENTS)
             self._omegas, self._phases = omegas, phases
-            self._noise_gain = arrays.amplitude * math.sqrt(2.0 / NOISE_COMPONENTS)
+            self._noise_gain = arrays.amplitude[self._noise_runs] * math.sqrt(
+                2.0 / NOISE_COMPONENTS)
+            self._size = len(on)
 
     def __call__(self, t: float) -> Any:
         """Values at t [s] of every run (0 outside a run's window)."""
@@ -169,10 +193,11 @@ class BatchChannel:
         if self.has_step:
             value = value + np.where(self.is_step, self.amplitude, 0.0)
         if self.has_noise:
-            acc = 0.0
-            for w, ph in zip(self._omegas, self._phases):
-                acc = acc + np.sin(w * t + ph)
-            value = value + np.where(self.is_noise, self._noise_gain * acc, 0.0)
+            # cumsum adds the components one after the other, the order of Channel's loop.
+            acc = np.cumsum(np.sin(self._omegas * t + self._phases), axis=0)[-1]
+            noise = np.zeros(self._size)
+            noise[self._noise_runs] = self._noise_gain * acc
+            value = value + noise
         return value * on
 
 
@@ -184,11 +209,20 @@ class BatchDisturbance:
         self.start = min(c.t_min for c in self.channels)
         self.end = max(c.t_max for c in self.channels)
 
+        self._cache: Dict[float, Tuple[Any, Any, Any, Any]] = {}
+
     def __call__(self, t: float) -> Tuple[Any, Any, Any, Any]:
         """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""
         if not self.start < t < self.end:
             return 0.0, 0.0, 0.0, 0.0
+        # RK4 asks for t, t + h/2 twice and t + h (the next step's t): evaluate each once.
+        hit = self._cache.get(t)
+        if hit is not None:
+            return hit
+        if len(self._cache) > 4:
+            self._cache.clear()
         dv, dw, rv, rw = (c(t) for c in self.channels)
+        self._cache[t] = (dv, dw, rv, rw)
         return dv, dw, rv, rw
 
 

@@ -1,0 +1,483 @@
+"""
+Law comparison on one scenario and Monte-Carlo robustness study (``fsmc compare``, ``study``).
+
+The study draws N scenarios from a seed (initial errors, disturbance amplitude, shape and
+timing, mass and inertia mismatch, odometry noise; ranges in :class:`StudyRanges`) and runs
+them for every law with the batch simulation of :mod:`fsmc_ros.core.batch`, one law per
+worker process. A run succeeds when it converged before the disturbance and, after the
+disturbance, settled again within ``recovery`` seconds of its end and stayed within the
+threshold to the end of the run (:func:`run_success`). Computing returns result objects;
+files and figures are written by separate functions that only consume them.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import multiprocessing
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from fsmc_ros.core.batch import (BatchSpec, ChannelArrays, METRIC_SIGNALS, SHAPES,
+                                 simulate_batch)
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.metrics import DEFINITIONS
+from fsmc_ros.core.params import Config, DisturbanceParams
+
+LAWS = ('paper', 'coupled', 'kanayama', 'smc_sign')
+STUDY_SHAPES = ('sine', 'step', 'noise')
+# Metrics summarised per law (distributions, box plots).
+SUMMARY_KEYS = ('convergence_time_before_s', 'convergence_time_after_s', 'mean_abs_xe',
+                'mean_abs_ye', 'mean_abs_theta_e', 'max_position_error', 'max_abs_tau',
+                'tv_rate_v_c', 'tv_rate_omega_c', 'tv_rate_tau', 'hf_share_tau')
+COMPARE_KEYS = ('convergence_time_before_s', 'convergence_time_after_s', 'mean_abs_xe',
+                'mean_abs_ye', 'mean_abs_theta_e', 'max_position_error', 'max_abs_tau',
+                'control_effort', 'tv_rate_v_c', 'tv_rate_omega_c', 'tv_rate_tau',
+                'hf_share_v_c', 'hf_share_omega_c', 'hf_share_tau')
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyRanges:
+    """Ranges the study draws from, uniformly unless said otherwise."""
+
+    position_error: float = 3.0          # [m] initial x and y offsets in [-r, r]
+    heading_error: float = math.pi / 2   # [rad] initial heading offset in [-r, r]
+    amplitude_scale: Tuple[float, float] = (0.0, 2.0)  # x the config's channel amplitudes
+    start: Tuple[float, float] = (2.0, 6.0)    # [s] disturbance start
+    length: Tuple[float, float] = (0.5, 2.0)   # [s] disturbance duration
+    frequency: Tuple[float, float] = (0.5, 3.0)  # [rad/s] sine frequency
+    mismatch: float = 0.5                # true m and I in nominal x [1 - r, 1 + r]
+    odom_noise_xy: float = 0.005         # [m] std in [0, r]
+    odom_noise_theta: float = 0.005      # [rad] std in [0, r]
+    recovery: float = 1.0                # [s] allowed to settle after the disturbance
+
+    def describe(self) -> Dict[str, Any]:
+        """Return the ranges as a JSON-ready dict."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclasses.dataclass
+class StudySamples:
+    """The drawn scenarios: the batch spec and the scalar draws for the CSV."""
+
+    spec: BatchSpec
+    columns: Dict[str, np.ndarray]
+
+
+def draw_samples(runs: int, seed: int, base: Config,
+                 ranges: StudyRanges = StudyRanges()) -> StudySamples:
+    """Draw ``runs`` scenarios reproducibly from ``seed`` (same seed, same samples)."""
+    if runs < 1:
+        raise ValueError(f'--runs = {runs}: need at least 1 run')
+    rng = np.random.default_rng(seed)
+    n = runs
+    e_xy = rng.uniform(-ranges.position_error, ranges.position_error, (n, 2))
+    e_th = rng.uniform(-ranges.heading_error, ranges.heading_error, n)
+    mass = rng.uniform(1.0 - ranges.mismatch, 1.0 + ranges.mismatch, n)
+    inertia = rng.uniform(1.0 - ranges.mismatch, 1.0 + ranges.mismatch, n)
+    shape_idx = rng.integers(0, len(STUDY_SHAPES), n)
+    scale = rng.uniform(*ranges.amplitude_scale, n)
+    start = rng.uniform(*ranges.start, n)
+    end = start + rng.uniform(*ranges.length, n)
+    noise_xy = rng.uniform(0.0, ranges.odom_noise_xy, n)
+    noise_th = rng.uniform(0.0, ranges.odom_noise_theta, n)
+    noise_seed = rng.integers(0, 2 ** 31 - 1, n)
+    shapes = np.array([SHAPES.index(STUDY_SHAPES[i]) for i in shape_idx])
+    channels = {}
+    for ch in DisturbanceParams.CHANNELS:
+        cp = getattr(base.disturbance, ch)
+        sign = np.where(rng.uniform(size=n) < 0.5, -1.0, 1.0)
+        channels[ch] = ChannelArrays(
+            shape=shapes, amplitude=sign * scale * cp.amplitude, start=start, end=end,
+            frequency=rng.uniform(*ranges.frequency, n),
+            phase=rng.uniform(-math.pi, math.pi, n),
+            bandwidth=np.full(n, float(cp.bandwidth)),
+            seed=rng.integers(0, 2 ** 31 - 1, n))
+    spec = BatchSpec(initial_error=np.column_stack([e_xy, e_th]), mass_scale=mass,
+                     inertia_scale=inertia, odom_noise_xy=noise_xy, odom_noise_theta=noise_th,
+                     noise_seed=noise_seed, disturbance=channels)
+    columns = {'initial_error_x_m': e_xy[:, 0], 'initial_error_y_m': e_xy[:, 1],
+               'initial_error_theta_rad': e_th, 'mass_scale': mass, 'inertia_scale': inertia,
+               'disturbance_shape': np.array([STUDY_SHAPES[i] for i in shape_idx]),
+               'disturbance_scale': scale, 'disturbance_start_s': start,
+               'disturbance_end_s': end, 'odom_noise_xy_m': noise_xy,
+               'odom_noise_theta_rad': noise_th}
+    return StudySamples(spec, columns)
+
+
+def run_success(metrics: Dict[str, Any], window: Tuple[float, float],
+                recovery: float) -> bool:
+    """Converged before the disturbance, settled by its end + ``recovery`` and stayed."""
+    before = metrics['convergence_time_before_s']
+    after = metrics['convergence_time_after_s']
+    if before is None:
+        return False
+    if not math.isfinite(window[0]):
+        return True
+    return after is not None and after <= window[1] + recovery
+
+
+# Progress of the tasks of a study, shared with the worker processes (steps done per task).
+_PROGRESS: Any = None
+
+
+def _init_worker(progress: Any) -> None:
+    global _PROGRESS
+    _PROGRESS = progress
+
+
+def _run_law(task: Tuple[int, Config, BatchSpec, str]) -> List[Dict[str, Any]]:
+    index, base, spec, law = task
+    config = base.with_values(kinematic__law=law)
+
+    def report(k: int, n: int) -> None:
+        if _PROGRESS is not None:
+            _PROGRESS[index] = k
+
+    result = simulate_batch(config, spec, record=METRIC_SIGNALS, progress=report)
+    return result.metrics()
+
+
+class ProgressBar:
+    """A one-line progress bar on a stream (stderr), redrawn in place."""
+
+    def __init__(self, total: int, label: str, stream: Any = None, width: int = 30) -> None:
+        self.total = max(total, 1)
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.width = width
+        self.t0 = time.perf_counter()
+
+    def update(self, done: int, note: str = '') -> None:
+        """Redraw with ``done`` of ``total`` finished."""
+        frac = min(max(done / self.total, 0.0), 1.0)
+        fill = int(round(frac * self.width))
+        bar = '#' * fill + '-' * (self.width - fill)
+        elapsed = time.perf_counter() - self.t0
+        self.stream.write(f'\r{self.label} [{bar}] {100 * frac:5.1f}% {elapsed:6.1f} s {note}')
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the line."""
+        self.stream.write('\n')
+        self.stream.flush()
+
+
+@dataclasses.dataclass
+class StudyResult:
+    """Per-law metrics and success of every run, with the samples that produced them."""
+
+    samples: StudySamples
+    metrics: Dict[str, List[Dict[str, Any]]]
+    success: Dict[str, np.ndarray]
+    settings: Dict[str, Any]
+    wall_s: float
+
+    def summary(self) -> Dict[str, Any]:
+        """Success rates and metric distributions per law (JSON-ready)."""
+        laws: Dict[str, Any] = {}
+        for law, rows in self.metrics.items():
+            ok = self.success[law]
+            dist: Dict[str, Any] = {}
+            for key in SUMMARY_KEYS:
+                values = np.array([r[key] for r in rows if r.get(key) is not None], float)
+                dist[key] = _distribution(values, len(rows))
+            laws[law] = {'runs': len(rows), 'successes': int(ok.sum()),
+                         'success_rate': float(ok.mean()), 'metrics': dist}
+        return {'settings': self.settings, 'laws': laws, 'wall_s': self.wall_s,
+                'definitions': {'success': SUCCESS_DEFINITION,
+                                **{k: DEFINITIONS[k] for k in SUMMARY_KEYS}}}
+
+
+SUCCESS_DEFINITION = (
+    'converged (|(x_e, y_e)| below the threshold from some time before the disturbance start '
+    'up to it) and, after the disturbance, below the threshold again from at most recovery '
+    'seconds after the disturbance end to the end of the run')
+
+
+def _distribution(values: np.ndarray, runs: int) -> Dict[str, Any]:
+    if len(values) == 0:
+        return {'defined': 0, 'of': runs}
+    q = np.percentile(values, [0, 5, 50, 95, 100])
+    return {'defined': int(len(values)), 'of': runs, 'mean': float(np.mean(values)),
+            'min': float(q[0]), 'p5': float(q[1]), 'median': float(q[2]),
+            'p95': float(q[3]), 'max': float(q[4])}
+
+
+def run_study(runs: int = 500, seed: int = 0, duration: float = 10.0, dt: float = 0.001,
+              laws: Sequence[str] = LAWS, config: Optional[Config] = None,
+              trajectory: str = 'sine', reference: str = 'consistent',
+              ranges: StudyRanges = StudyRanges(), jobs: Optional[int] = None,
+              progress: bool = True) -> StudyResult:
+    """Run the Monte-Carlo study for every law; reproducible from ``seed``."""
+    for law in laws:
+        if law not in LAWS:
+            raise ValueError(f'unknown law {law!r}; known: {", ".join(LAWS)}')
+    if not laws:
+        raise ValueError('--laws: name at least one law')
+    base = (config if config is not None else load_config()).with_values(
+        scenario__duration=duration, scenario__dt=dt, scenario__trajectory=trajectory,
+        scenario__reference=reference)
+    samples = draw_samples(runs, seed, base, ranges)
+    laws = list(laws)
+    steps = int(round(duration / dt))
+    t0 = time.perf_counter()
+    jobs = min(len(laws), os.cpu_count() or 1) if jobs is None else max(1, jobs)
+    bar = ProgressBar(steps * len(laws), f'study {runs} runs x {len(laws)} laws') \
+        if progress else None
+    tasks = [(i, base, samples.spec, law) for i, law in enumerate(laws)]
+    if jobs == 1 or 'fork' not in multiprocessing.get_all_start_methods():
+        _init_worker(_BarList([0] * len(laws), bar) if bar is not None else None)
+        try:
+            outputs = [_run_law(task) for task in tasks]
+        finally:
+            _init_worker(None)
+    else:
+        outputs = _run_parallel(tasks, jobs, bar)
+    if bar is not None:
+        bar.update(steps * len(laws))
+        bar.close()
+    wall = time.perf_counter() - t0
+    windows = samples.spec.windows()
+    metrics = dict(zip(laws, outputs))
+    success = {law: np.array([run_success(m, w, ranges.recovery)
+                              for m, w in zip(rows, windows)]) for law, rows in metrics.items()}
+    settings = {'runs': runs, 'seed': seed, 'duration_s': duration, 'dt_s': dt,
+                'trajectory': trajectory, 'reference': reference, 'laws': laws,
+                'threshold_m': base.scenario.threshold, 'ranges': ranges.describe()}
+    return StudyResult(samples, metrics, success, settings, wall)
+
+
+class _BarList(list):
+    """Progress slots that redraw the bar when written (the in-process path)."""
+
+    def __init__(self, slots: List[int], bar: ProgressBar) -> None:
+        super().__init__(slots)
+        self.bar = bar
+
+    def __setitem__(self, i: Any, k: Any) -> None:
+        super().__setitem__(i, k)
+        self.bar.update(sum(self))
+
+
+def _run_parallel(tasks: List[Any], jobs: int, bar: Optional[ProgressBar]) -> List[Any]:
+    from concurrent.futures import ProcessPoolExecutor, wait
+    ctx = multiprocessing.get_context('fork')
+    shared = ctx.Array('l', len(tasks), lock=False)
+    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker,
+                             initargs=(shared,)) as pool:
+        futures = [pool.submit(_run_law, t) for t in tasks]
+        pending = set(futures)
+        while pending:
+            _, pending = wait(pending, timeout=0.25)
+            if bar is not None:
+                bar.update(sum(shared[:]))
+        return [f.result() for f in futures]
+
+
+def write_study(result: StudyResult, out: Path) -> List[Path]:
+    """Write runs.csv, summary.json, boxplots.png and success_map.png into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols = result.samples.columns
+    keys = [k for k in DEFINITIONS if any(k in r for rows in result.metrics.values()
+                                          for r in rows[:1])]
+    csv_path = out / 'runs.csv'
+    with open(csv_path, 'w', newline='', encoding='utf-8') as f:
+        w = csv.writer(f)
+        w.writerow(['law', 'run', *cols, 'success', *keys])
+        for law, rows in result.metrics.items():
+            for i, r in enumerate(rows):
+                w.writerow([law, i, *(_cell(cols[c][i]) for c in cols),
+                            int(result.success[law][i]), *(_cell(r.get(k)) for k in keys)])
+    json_path = out / 'summary.json'
+    json_path.write_text(json.dumps(result.summary(), indent=2, sort_keys=True) + '\n',
+                         encoding='utf-8')
+    return [csv_path, json_path, *plot_study(result, out)]
+
+
+def _cell(v: Any) -> Any:
+    if v is None:
+        return ''
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _pyplot() -> Any:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_study(result: StudyResult, out: Path) -> List[Path]:
+    """Box plots of the metrics per law and a success map; return the PNG paths."""
+    plt = _pyplot()
+    laws = list(result.metrics)
+    panels = (('mean_abs_xe', 'mean |x_e| [m]', False), ('mean_abs_ye', 'mean |y_e| [m]', False),
+              ('mean_abs_theta_e', 'mean |theta_e| [rad]', False),
+              ('tv_rate_tau', 'TV(tau)/s [N m/s]', True))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 4))
+    for ax, (key, label, log) in zip(axes, panels):
+        data = [[r[key] for r in result.metrics[law] if r.get(key) is not None] or [np.nan]
+                for law in laws]
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(laws) + 1), laws, rotation=20)
+        ax.set_title(label)
+        if log:
+            ax.set_yscale('log')
+        else:
+            ax.set_yscale('symlog', linthresh=1e-3)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"fsmc study: {result.settings['runs']} runs, seed {result.settings['seed']}")
+    fig.tight_layout()
+    box = out / 'boxplots.png'
+    fig.savefig(box, dpi=100)
+    plt.close(fig)
+    cols = result.samples.columns
+    dist0 = np.hypot(cols['initial_error_x_m'], cols['initial_error_y_m'])
+    fig, axes = plt.subplots(2, len(laws), figsize=(3.6 * len(laws), 7), squeeze=False)
+    for j, law in enumerate(laws):
+        ok = result.success[law]
+        for row, (xs, ys, xl, yl) in enumerate((
+                (dist0, cols['initial_error_theta_rad'], 'initial |(x, y)| error [m]',
+                 'initial heading error [rad]'),
+                (cols['mass_scale'], cols['disturbance_scale'], 'true / nominal mass',
+                 'disturbance amplitude scale'))):
+            ax = axes[row][j]
+            ax.scatter(xs[ok], ys[ok], s=6, c='tab:green', label='success')
+            ax.scatter(xs[~ok], ys[~ok], s=10, c='tab:red', marker='x', label='failure')
+            ax.set_xlabel(xl)
+            ax.set_ylabel(yl)
+            if row == 0:
+                ax.set_title(f'{law}: {100 * ok.mean():.1f} % success')
+    axes[0][0].legend(loc='upper right', fontsize=7)
+    fig.tight_layout()
+    smap = out / 'success_map.png'
+    fig.savefig(smap, dpi=100)
+    plt.close(fig)
+    return [box, smap]
+
+
+def compare_laws(trajectory: str, config_path: Optional[str] = None,
+                 reference: str = 'consistent', laws: Sequence[str] = LAWS) -> Dict[str, Any]:
+    """Simulate one scenario with every law; the paper's initial error on its trajectories."""
+    from fsmc_ros.cli import PAPER_INITIAL_ERROR
+    from fsmc_ros.core.simulation import simulate
+    overrides: Dict[str, Any] = {'scenario.trajectory': trajectory,
+                                 'scenario.reference': reference}
+    if trajectory in PAPER_INITIAL_ERROR:
+        overrides['scenario.initial_error'] = list(PAPER_INITIAL_ERROR[trajectory])
+    results = {}
+    for law in laws:
+        results[law] = simulate(load_config(config_path, dict(overrides,
+                                                              **{'kinematic.law': law})))
+    return results
+
+
+def compare_report(trajectory: str, results: Dict[str, Any]) -> Dict[str, Any]:
+    """Metrics per law and the check of ``coupled`` against a third of Table 1."""
+    from fsmc_ros.cli import PAPER_TABLE1
+    metrics = {law: r.metrics() for law, r in results.items()}
+    ref_name = trajectory if trajectory in PAPER_TABLE1 else 'circle'
+    paper = PAPER_TABLE1[ref_name]
+    bound = {'mean_abs_xe': paper[2] / 3.0, 'mean_abs_ye': paper[3] / 3.0}
+    first = next(iter(results.values()))
+    report: Dict[str, Any] = {
+        'trajectory': trajectory, 'reference': first.reference,
+        'laws': metrics,
+        'table1': {'of': ref_name, 'mean_abs_xe': paper[2], 'mean_abs_ye': paper[3]},
+        'third_of_table1': bound}
+    tau = {law: m.get('tv_rate_tau') for law, m in metrics.items()}
+    checks: Dict[str, Any] = {}
+    if 'coupled' in metrics:
+        m = metrics['coupled']
+        checks['coupled_converged'] = m['convergence_time_before_s'] is not None
+        checks['coupled_within_third_of_table1'] = (m['mean_abs_xe'] <= bound['mean_abs_xe']
+                                                    and m['mean_abs_ye'] <= bound['mean_abs_ye'])
+    if tau.get('smc_sign'):
+        for law in ('paper', 'coupled'):
+            if tau.get(law) is not None:
+                checks[f'tv_tau_{law}_over_smc_sign'] = tau[law] / tau['smc_sign']
+    report['checks'] = checks
+    return report
+
+
+def plot_compare(results: Dict[str, Any], out: Path) -> List[Path]:
+    """Overlaid figures of every law: path, errors, commands, torques; return the PNGs."""
+    plt = _pyplot()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    first = next(iter(results.values()))
+    name = first.trajectory
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(first['x_r'], first['y_r'], 'k--', lw=1.5, label='reference')
+    for law, r in results.items():
+        ax.plot(r['x'], r['y'], lw=1, label=law)
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.legend(fontsize=8)
+    ax.set_title(f'{name} ({first.reference} reference): paths')
+    paths.append(out / f'compare_{name}_path.png')
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    for tag, signals in (('errors', (('x_e', 'x_e [m]'), ('y_e', 'y_e [m]'),
+                                     ('theta_e', 'theta_e [rad]'))),
+                         ('commands', (('v_c', 'v_c [m/s]'), ('omega_c', 'omega_c [rad/s]'))),
+                         ('torques', (('tau_r', 'tau_r [N m]'), ('tau_l', 'tau_l [N m]')))):
+        fig, axes = plt.subplots(len(signals), 1, figsize=(9, 2.6 * len(signals)),
+                                 sharex=True)
+        for ax, (sig_name, label) in zip(axes, signals):
+            for law, r in results.items():
+                ax.plot(r['t'], r[sig_name], lw=0.8, label=law)
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+            if tag == 'torques':
+                ax.set_yscale('symlog', linthresh=1.0)
+        axes[0].legend(fontsize=8, ncol=len(results))
+        axes[-1].set_xlabel('t [s]')
+        fig.suptitle(f'{name} ({first.reference} reference): {tag}')
+        fig.tight_layout()
+        paths.append(out / f'compare_{name}_{tag}.png')
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
+    return paths
+
+
+def bench_study(runs: int = 1000, serial_runs: int = 5) -> Dict[str, Any]:
+    """
+    Wall time of the default study with ``runs`` runs of 10 s at dt = 1 ms, and its speed-up.
+
+    The serial reference runs the single simulation on the first ``serial_runs`` scenarios of
+    every law and extrapolates the mean time per run to ``runs`` runs x laws.
+    """
+    from fsmc_ros.core.simulation import simulate
+    result = run_study(runs=runs, seed=0, duration=10.0, dt=0.001, progress=False)
+    base = load_config().with_values(scenario__duration=10.0, scenario__dt=0.001,
+                                     scenario__trajectory='sine',
+                                     scenario__reference='consistent')
+    spec = result.samples.spec
+    per_run = []
+    for law in LAWS:
+        cfg_law = base.with_values(kinematic__law=law)
+        t0 = time.perf_counter()
+        for i in range(min(serial_runs, runs)):
+            simulate(spec.run_config(cfg_law, i))
+        per_run.append((time.perf_counter() - t0) / min(serial_runs, runs))
+    serial = float(np.mean(per_run)) * runs * len(LAWS)
+    return {'study_1000_runs_s': result.wall_s,
+            'study_runs': runs, 'study_laws': len(LAWS),
+            'study_serial_estimate_s': serial,
+            'study_speedup_vs_serial': serial / result.wall_s,
+            'study_serial_note': f'serial = mean time of simulate() over {serial_runs} runs '
+                                 f'per law, extrapolated to {runs} runs x {len(LAWS)} laws'}

@@ -1,0 +1,129 @@
+"""
+The ``fsmc compare`` and ``fsmc study`` sub-commands (wired into :mod:`fsmc_ros.cli`).
+
+Handlers return an exit code; a user error raises ``ValueError`` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any, Dict
+
+from fsmc_ros.core.trajectory import PATHS
+
+LAW_CHOICES = ('paper', 'coupled', 'kanayama', 'smc_sign')
+
+
+def _fmt(x: Any, digits: int = 4) -> str:
+    if x is None:
+        return 'never'
+    if isinstance(x, bool):
+        return 'yes' if x else 'NO'
+    if isinstance(x, float):
+        return f'{x:.{digits}g}' if abs(x) >= 1e4 else f'{x:.{digits}f}'
+    return str(x)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Simulate one scenario with every law; print a side-by-side table, write figures."""
+    from fsmc_ros.study import COMPARE_KEYS, compare_laws, compare_report, plot_compare
+    laws = args.laws or list(LAW_CHOICES)
+    results = compare_laws(args.trajectory, args.config, args.reference, laws)
+    report = compare_report(args.trajectory, results)
+    if args.plots:
+        report['plots'] = [str(p) for p in plot_compare(results, Path(args.plots))]
+    if args.json:
+        print(json.dumps(report, sort_keys=True))
+        return 0
+    from fsmc_ros.core.metrics import DEFINITIONS
+    print(f"fsmc compare: {args.trajectory} ({report['reference']} reference), "
+          f"{len(laws)} laws, paper disturbances and gains")
+    width = max(len(k) for k in COMPARE_KEYS)
+    print(f"  {'':<{width}}" + ''.join(f'{law:>12}' for law in laws))
+    for key in COMPARE_KEYS:
+        cells = ''.join(f"{_fmt(report['laws'][law].get(key)):>12}" for law in laws)
+        print(f'  {key:<{width}}' + cells)
+    t1, bound = report['table1'], report['third_of_table1']
+    print(f"  Table 1 ({t1['of']}): mean |x_e| {t1['mean_abs_xe']}, mean |y_e| "
+          f"{t1['mean_abs_ye']}; a third: {bound['mean_abs_xe']:.4f}, "
+          f"{bound['mean_abs_ye']:.4f}")
+    for key, value in report['checks'].items():
+        print(f'  {key}: {_fmt(value)}')
+    print('Definitions:')
+    for key in COMPARE_KEYS:
+        print(f'  {key}: {DEFINITIONS[key]}')
+    for p in report.get('plots', []):
+        print(f'  wrote {p}')
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run the Monte-Carlo study; print success rates; write CSV, JSON and PNGs with --out."""
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.study import LAWS, SUCCESS_DEFINITION, run_study, write_study
+    if args.runs < 1:
+        raise ValueError(f'--runs = {args.runs}: need at least 1 run')
+    if args.duration <= 0.0 or args.dt <= 0.0:
+        raise ValueError('--duration and --dt must be > 0')
+    config = load_config(args.config) if args.config else None
+    result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
+                       laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
+                       reference=args.reference, jobs=args.jobs,
+                       progress=not args.no_progress)
+    summary: Dict[str, Any] = result.summary()
+    if args.out:
+        summary['files'] = [str(p) for p in write_study(result, Path(args.out))]
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+        return 0
+    s = summary['settings']
+    print(f"fsmc study: {s['runs']} runs of {s['duration_s']:g} s at dt = {s['dt_s']:g} s, "
+          f"{s['trajectory']} ({s['reference']} reference), seed {s['seed']}, "
+          f"{result.wall_s:.1f} s wall")
+    head = ('success', 'mean|x_e| p50', 'p95', 'mean|y_e| p50', 'p95', 'TV(tau)/s p50')
+    print(f"  {'law':<10}" + ''.join(f'{h:>15}' for h in head))
+    for law, row in summary['laws'].items():
+        m = row['metrics']
+        cells = [f"{100 * row['success_rate']:.1f} %"]
+        for key, q in (('mean_abs_xe', 'median'), ('mean_abs_xe', 'p95'),
+                       ('mean_abs_ye', 'median'), ('mean_abs_ye', 'p95'),
+                       ('tv_rate_tau', 'median')):
+            cells.append(_fmt(m[key].get(q)))
+        print(f'  {law:<10}' + ''.join(f'{c:>15}' for c in cells))
+    print(f'Success: {SUCCESS_DEFINITION} (recovery '
+          f"{s['ranges']['recovery']:g} s, threshold {s['threshold_m']:g} m).")
+    for p in summary.get('files', []):
+        print(f'  wrote {p}')
+    return 0
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Add ``compare`` and ``study`` to the ``fsmc`` sub-command parsers."""
+    p = subparsers.add_parser('compare', help='one scenario, every law, side by side')
+    p.add_argument('--trajectory', choices=PATHS, default='circle',
+                   help='reference trajectory (default circle)')
+    p.add_argument('--reference', choices=('paper', 'consistent'), default='consistent',
+                   help='reference form (default consistent)')
+    p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
+    p.add_argument('--laws', nargs='+', choices=LAW_CHOICES, help='laws (default all)')
+    p.add_argument('--plots', help='write overlaid figures (PNG) into this directory')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.set_defaults(func=cmd_compare)
+    p = subparsers.add_parser('study', help='Monte-Carlo robustness study of every law')
+    p.add_argument('--runs', type=int, default=500, help='number of runs (default 500)')
+    p.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    p.add_argument('--duration', type=float, default=10.0, help='run duration [s]')
+    p.add_argument('--dt', type=float, default=0.001, help='control step [s]')
+    p.add_argument('--trajectory', choices=PATHS, default='sine',
+                   help='reference trajectory (default sine)')
+    p.add_argument('--reference', choices=('paper', 'consistent'), default='consistent')
+    p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
+    p.add_argument('--laws', nargs='+', choices=LAW_CHOICES, help='laws (default all)')
+    p.add_argument('--jobs', type=int, help='worker processes (default: one per law, at most '
+                                            'the CPU count)')
+    p.add_argument('--out', help='write runs.csv, summary.json and PNG figures here')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.set_defaults(func=cmd_study)
