@@ -12,7 +12,8 @@ eq. (10):
 
 ``coupled`` (derivation and Lyapunov argument in ``doc/coupled_law.md``)
     longitudinal surface s2 = x_e with the paper's fuzzy exponential reaching law
-    (eq. 26-27, 35): s2' = -k s2 - G_hat s2 / (|s2| + delta);
+    (eq. 26-27, 35): v_c = omega_r y_e + v_r cos(theta_e) + k s2 + G_hat s2 / (|s2| + delta),
+    so s2' = -k s2 - G_hat s2 / (|s2| + delta) + (omega - omega_r) y_e - dv;
     angular surface s_theta = theta_e + phi(v_r, y_e), phi = arctan(k_phi v_r y_e)
     (Yang and Kim, 1999) with the GFTSM reaching law of eq. (16):
     s_theta' = -alpha s_theta - beta sig(s_theta)^(q/p).
@@ -73,12 +74,17 @@ def coupled_angular(x_e: Any, y_e: Any, theta_e: Any, s_theta: Any, reach: Any, 
     """
     Angular velocity omega_c [rad/s] that gives s_theta' = -reach.
 
-    From s_theta' = omega_r - omega (1 + phi_y x_e) + phi_y v_r sin(theta_e) + phi_v v_r':
-        omega_c = (omega_r + phi_y v_r sin(theta_e) + phi_v v_r' + reach) / (1 + phi_y x_e),
-    the denominator bounded below by ``den_min`` (it is 1 once x_e = 0).
+    From s_theta' = omega_r - omega d + phi_y v_r sin(theta_e) + phi_v v_r', d = 1 + phi_y x_e:
+        omega_c = (omega_r + phi_y v_r sin(theta_e) + phi_v v_r' + reach) h(d),
+    h(d) = 1/d for d >= den_min (exact; d = 1 once x_e = 0), and below it
+    h(d) = max(d, -den_min) / den_min^2: continuous, bounded by 1/den_min, and of the sign
+    of d, so that a negative d (robot well ahead of the reference) still turns the robot
+    the way that decreases |s_theta|.
     """
-    den = lib.maximum(1.0 + phi_y * x_e, params.den_min)
-    return (omega_r + phi_y * v_r * lib.sin(theta_e) + phi_v * v_r_dot + reach) / den
+    d = 1.0 + phi_y * x_e
+    d_min = params.den_min
+    h = lib.minimum(1.0 / lib.maximum(d, d_min), lib.maximum(d, -d_min) / (d_min * d_min))
+    return (omega_r + phi_y * v_r * lib.sin(theta_e) + phi_v * v_r_dot + reach) * h
 
 
 def coupled_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
@@ -95,7 +101,7 @@ def coupled_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
     reach = params.alpha * s_th + params.beta * sig(s_th, params.q / params.p, lib)
     omega_c = coupled_angular(x_e, y_e, theta_e, s_th, reach, v_r, omega_r, v_r_dot, phi_y,
                               phi_v, params, lib)
-    v_c = (omega * y_e + v_r * lib.cos(theta_e) + params.k * s2
+    v_c = (omega_r * y_e + v_r * lib.cos(theta_e) + params.k * s2
            + g_hat * s2 / (lib.fabs(s2) + params.delta))
     return v_c, omega_c, s_th_dot + reach, s2, s2_dot
 
@@ -114,7 +120,7 @@ def smc_sign_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
     reach = params.alpha * s_th + params.smc_gain_omega * sign(s_th)
     omega_c = coupled_angular(x_e, y_e, theta_e, s_th, reach, v_r, omega_r, v_r_dot, phi_y,
                               phi_v, params, lib)
-    v_c = (omega * y_e + v_r * lib.cos(theta_e) + params.k * s2
+    v_c = (omega_r * y_e + v_r * lib.cos(theta_e) + params.k * s2
            + params.smc_gain_v * sign(s2))
     return v_c, omega_c, s_th_dot + reach, s2, s2_dot
 
