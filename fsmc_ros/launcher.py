@@ -179,9 +179,8 @@ class _Collector:
                 missing.append(f'{sub.topic_name} publisher')
         return missing
 
-    def set_parameter(self, node_name: str, name: str, value: float,
-                      timeout: float = 10.0) -> None:
-        from rclpy.parameter import Parameter
+    def parameter_client(self, node_name: str, timeout: float = 10.0) -> Any:
+        """A parameter client of ``node_name`` whose services are available."""
         from rclpy.parameter_client import AsyncParameterClient
         client = AsyncParameterClient(self.node, node_name)
         deadline = time.monotonic() + timeout
@@ -189,6 +188,13 @@ class _Collector:
             if time.monotonic() > deadline:
                 raise GraphError(f'{node_name}: parameter service not available')
             self.spin(0.01)
+        return client
+
+    def set_parameter(self, client: Any, node_name: str, name: str, value: float,
+                      timeout: float = 10.0) -> None:
+        """Set one parameter of a node through its service; raise GraphError if refused."""
+        from rclpy.parameter import Parameter
+        deadline = time.monotonic() + timeout
         future = client.set_parameters([Parameter(name, value=value)])
         while not future.done():
             if time.monotonic() > deadline:
@@ -291,9 +297,13 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
             if time.monotonic() > deadline:
                 raise GraphError('never connected: ' + ', '.join(missing))
             collector.spin(0.1)
+        starters = ['simulated_plant'] + (['trajectory_generator'] if mode == 'realtime'
+                                          else [])
+        clients = {name: collector.parameter_client(name) for name in starters}
         run0 = time.monotonic()
         if mode == 'lockstep':
-            collector.set_parameter('simulated_plant', 'start_time', 0.0)
+            collector.set_parameter(clients['simulated_plant'], 'simulated_plant',
+                                    'start_time', 0.0)
             t0_ns = 0
             n = step_count(config.scenario.duration, config.scenario.dt)
             from fsmc_ros.nodes.common import seconds_to_ns
@@ -309,8 +319,10 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
         else:
             start = time.time() + REALTIME_LEAD
             t0_ns = int(round(start * 1e9))
-            for name in ('simulated_plant', 'trajectory_generator'):
-                collector.set_parameter(name, 'start_time', start)
+            for name, client in clients.items():
+                collector.set_parameter(client, name, 'start_time', start)
+            if time.time() > start:
+                raise GraphError(f'starting the run took longer than {REALTIME_LEAD} s')
             while time.time() < start + config.scenario.duration:
                 _check_alive(procs, logs)
                 collector.spin(0.05)

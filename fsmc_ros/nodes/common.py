@@ -44,6 +44,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -97,19 +98,43 @@ def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None) -
     code = 0
     try:
         node = node_class()
-        rclpy.spin(node)
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ConfigError, ValueError) as exc:
+    except (ConfigError, ValueError, ParameterException) as exc:
         name = getattr(node_class, 'NODE_NAME', 'fsmc_ros')
         print(f'{name}: error: {str(exc).splitlines()[0] if str(exc) else exc!r}',
               file=sys.stderr)
         code = 2
+    except Exception:  # noqa: B902 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def make_executor(context: Any = None) -> Any:
+    """
+    Executor of a node process: rclpy's C++ EventsExecutor where available, else the
+    SingleThreadedExecutor (``FSMC_EXECUTOR=single`` forces the latter).
+
+    The events executor dispatches without rebuilding a wait set per callback, which takes
+    about a millisecond off every hop of the control chain on a loaded machine.
+    """
+    if os.environ.get('FSMC_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
 
 
 # --------------------------------------------------------------------------- conversions

@@ -31,9 +31,10 @@ after ``scenario.duration`` (the state at t_n is published, like ``simulate``).
 
 from __future__ import annotations
 
+import collections
 import math
 import sys
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Deque, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.disturbance import Disturbance
@@ -94,6 +95,8 @@ class SimulatedPlantNode(FsmcNode):
         self.periods = 0
         self.missed_periods = 0
         self.resends = 0
+        self.latencies: Deque[int] = collections.deque(maxlen=1000)  # /odom -> torques [ns]
+        self.published_wall_ns: Optional[int] = None
         self.start_ns: Optional[int] = None
         self._cached: List[Tuple[Any, Any]] = []
         self._last_progress_ns = 0
@@ -227,14 +230,9 @@ class SimulatedPlantNode(FsmcNode):
         if not self._start_reached(now):
             self._publish(self._build_state(now, 0.0))
             return
-        assert self.start_ns is not None
-        dt = self.config.scenario.dt
         if self.torque_in.state(now) == 'stale':
             self.tau = (0.0, 0.0)
-        target = (now - self.start_ns) / NS_PER_S
-        while (self.k + 1) * dt <= target + 1e-12:
-            self.plant.step(self.t_k(), dt, self.tau[0], self.tau[1])
-            self.k += 1
+        self._advance_to(now)
         if self.published_ns is not None and self.torque_in.accepted:
             self.periods += 1
             if not self.answered:
@@ -243,6 +241,16 @@ class SimulatedPlantNode(FsmcNode):
         self.published_ns = stamp
         self.answered = False
         self._publish(self._build_state(stamp, self.t_k()))
+        self.published_wall_ns = self.now_ns()
+
+    def _advance_to(self, now_ns: int) -> None:
+        """Integrate whole steps of ``scenario.dt`` up to ``now_ns``, torques held."""
+        assert self.plant is not None and self.start_ns is not None
+        dt = self.config.scenario.dt
+        target = (now_ns - self.start_ns) / NS_PER_S
+        while (self.k + 1) * dt <= target + 1e-12:
+            self.plant.step(self.t_k(), dt, self.tau[0], self.tau[1])
+            self.k += 1
 
     # -- input
 
@@ -267,9 +275,15 @@ class SimulatedPlantNode(FsmcNode):
         if self.lockstep:
             self._lockstep_torques(stamp, tau)
             return
+        if self.started:
+            # New torques act from their arrival (to within dt), not from the next tick:
+            # a control period of extra delay would destabilise the paper's gains.
+            self._advance_to(now)
         self.tau = tau
         if stamp is None or stamp == self.published_ns:
             self.answered = True
+            if stamp is not None and self.published_wall_ns is not None:
+                self.latencies.append(now - self.published_wall_ns)
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
         """Input, run state, missed periods."""
@@ -289,6 +303,12 @@ class SimulatedPlantNode(FsmcNode):
                    KeyValue(key='missed periods', value=str(self.missed_periods)),
                    KeyValue(key='missed period share', value=f'{share:.6g}'),
                    KeyValue(key='re-sends', value=str(self.resends))]
+        if self.latencies:
+            lat = sorted(self.latencies)
+            values += [KeyValue(key='odom to torques latency p50 [ms]',
+                                value=f'{lat[len(lat) // 2] / 1e6:.3f}'),
+                       KeyValue(key='odom to torques latency max [ms]',
+                                value=f'{lat[-1] / 1e6:.3f}')]
         if self.started and not self.finished and not math.isfinite(self.plant.state[0]):
             level = max(level, DiagnosticStatus.ERROR)
         return level, '; '.join(problems) or state, values

@@ -1,0 +1,75 @@
+"""The whole graph, each node in its own process: lockstep equals simulate(); realtime converges."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from fsmc_ros.core.config import load_config  # noqa: E402
+from fsmc_ros.core.simulation import simulate  # noqa: E402
+from fsmc_ros.launcher import GraphError, run_graph  # noqa: E402
+
+pytestmark = pytest.mark.graph
+
+
+def test_lockstep_graph_equals_offline_simulation():
+    config = load_config(None, {'scenario.duration': 3.0, 'scenario.dt': 0.01})
+    result = run_graph(config, 'lockstep', domain_id=160)
+    offline = simulate(config)
+    assert len(result.series['t']) == len(offline['t']) == 301
+    np.testing.assert_allclose(result.series['t'], offline['t'], rtol=0, atol=1e-12)
+    for name in ('x', 'y'):
+        np.testing.assert_allclose(result.series[name], offline[name], rtol=0, atol=1e-9)
+    dtheta = np.angle(np.exp(1j * (result.series['theta'] - offline['theta'])))
+    assert np.max(np.abs(dtheta)) < 1e-9
+    for name in ('v', 'omega', 'x_e', 'y_e', 'theta_e', 'g_hat', 'v_c', 'omega_c'):
+        np.testing.assert_allclose(result.series[name], offline[name], rtol=0, atol=1e-9,
+                                   err_msg=name)
+    np.testing.assert_allclose(result.series['tau_r'], offline['tau_r'], rtol=1e-9,
+                               atol=1e-7)
+    expected = offline.metrics()
+    for key in ('mean_abs_xe', 'mean_abs_ye', 'mean_abs_theta_e', 'final_position_error'):
+        assert result.metrics[key] == pytest.approx(expected[key], abs=1e-9)
+    assert result.metrics['convergence_time_before_s'] == expected['convergence_time_before_s']
+    assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
+
+
+def test_realtime_graph_converges_on_the_circle():
+    config = load_config(None, {'scenario.duration': 4.5, 'scenario.reference': 'consistent'})
+    result = run_graph(config, 'realtime', domain_id=161)
+    t = result.series['t']
+    err = np.hypot(result.series['x_e'], result.series['y_e'])
+    assert np.all(np.isfinite(err))
+    assert err[0] > 1.0   # it started from the paper's initial error
+    window = (t >= 3.8) & (t <= 4.0)
+    assert window.sum() >= 10, 'too few controller steps near t = 4 s'
+    assert np.max(err[window]) < 0.05, np.max(err[window])
+    assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
+
+
+def test_run_graph_names_a_node_that_died():
+    config = load_config(None, {'scenario.duration': 0.05, 'scenario.dt': 0.01})
+    # out of the descriptor's range [0, 3600] s: the node refuses it at start and exits 2
+    with pytest.raises(GraphError, match='kinematic_controller.*exit code 2'):
+        run_graph(config, 'lockstep', domain_id=162,
+                  node_params={'kinematic_controller': {'odom_timeout': -5.0}})
+
+
+def test_bringup_cli_prints_metrics_json():
+    out = subprocess.run(
+        [sys.executable, '-m', 'fsmc_ros.cli', 'bringup', '--mode', 'lockstep', '--duration',
+         '0.2', '--dt', '0.01', '--json'],
+        capture_output=True, text=True, timeout=120,
+        env=dict(__import__('os').environ, ROS_DOMAIN_ID='163'))
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads(out.stdout)
+    offline = simulate(load_config(None, {'scenario.duration': 0.2,
+                                          'scenario.dt': 0.01})).metrics()
+    assert set(offline) <= set(metrics)
+    assert metrics['samples'] == 21
+    assert math.isclose(metrics['mean_abs_xe'], offline['mean_abs_xe'], abs_tol=1e-9)
