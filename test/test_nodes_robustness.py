@@ -1,0 +1,241 @@
+"""Bad input, stale input, refused parameter changes, and clean exits on SIGINT/SIGTERM."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from fsmc_ros.nodes import common  # noqa: E402
+from test_nodes_units import Graph  # noqa: E402
+
+pytestmark = pytest.mark.graph
+
+NODE_MODULES = ('trajectory_generator', 'kinematic_controller', 'dynamic_controller',
+                'simulated_plant')
+
+
+@pytest.fixture(scope='module')
+def graph():
+    g = Graph(151)
+    yield g
+    g.close()
+
+
+def _diag_values(arrays, name):
+    """Key/values of the last status of node ``name`` in the collected DiagnosticArrays."""
+    for array in reversed(arrays):
+        for status in array.status:
+            if status.name == name:
+                return {kv.key: kv.value for kv in status.values}, status
+    return None, None
+
+
+def _finite_twists(msgs):
+    return all(math.isfinite(m.twist.linear.x) and math.isfinite(m.twist.angular.z)
+               for m in msgs)
+
+
+def test_kinematic_controller_bad_and_stale_input(graph):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    node = graph.add(KinematicControllerNode, odom_timeout=0.3, reference_timeout=0.3,
+                     diagnostic_period=0.1)
+    odom_pub = graph.publisher(Odometry, '/odom')
+    ref_pub = graph.publisher(Odometry, '/reference')
+    cmds = graph.collect(TwistStamped, '/cmd_vel')
+    diags = graph.collect(DiagnosticArray, '/diagnostics', common.DIAGNOSTICS_QOS)
+    assert graph.connected(odom_pub) and graph.connected(ref_pub)
+    now = graph.probe.get_clock().now().nanoseconds
+    ref_pub.publish(common.make_odometry(now, 'odom', 'r', 1.0, 0.0, 0.0, 1.0, 1.0))
+    assert graph.spin_until(lambda: node.ref is not None)
+    odom_pub.publish(common.make_odometry(now, 'odom', 'b', 0.5, 0.0, 0.0, 0.0, 0.0))
+    assert graph.spin_until(lambda: len(cmds) >= 1)
+    good = len(cmds)
+    bad = [common.make_odometry(now + 1000, 'odom', 'b', math.nan, 0.0, 0.0, 0.0, 0.0),
+           common.make_odometry(now + 2000, 'odom', 'b', 0.0, 0.0, 0.0, math.inf, 0.0),
+           common.make_odometry(now - 5_000_000, 'odom', 'b', 0.4, 0.0, 0.0, 0.0, 0.0)]
+    zero_q = common.make_odometry(now + 3000, 'odom', 'b', 0.4, 0.0, 0.0, 0.0, 0.0)
+    zero_q.pose.pose.orientation.w = 0.0
+    bad.append(zero_q)
+    for msg in bad:
+        odom_pub.publish(msg)
+    ref_pub.publish(common.make_odometry(now + 10, 'odom', 'r', 1.0, math.nan, 0.0, 1.0, 1.0))
+    assert graph.spin_until(lambda: node.odom_in.rejected.get('nan_or_inf', 0) >= 3
+                            and node.odom_in.rejected.get('out_of_order', 0) >= 1
+                            and node.ref_in.rejected.get('nan_or_inf', 0) >= 1)
+    assert graph.spin_until(lambda: (_diag_values(diags, 'kinematic_controller')[0] or {})
+                            .get('/odom rejected nan_or_inf') == '3')
+    values, status = _diag_values(diags, 'kinematic_controller')
+    assert values['/odom rejected out_of_order'] == '1'
+    assert values['/reference rejected nan_or_inf'] == '1'
+    assert status.level >= common.DiagnosticStatus.WARN
+    # no bad message produced a command
+    assert len(cmds) == good and _finite_twists(cmds)
+    # stale input: a zero command within the timeout (plus one watchdog period)
+    t_stop = time.monotonic()
+    assert graph.spin_until(lambda: len(cmds) > good and cmds[-1].twist.linear.x == 0.0,
+                            timeout=2.0)
+    assert time.monotonic() - t_stop < 0.3 + 0.2
+    assert cmds[-1].twist.angular.z == 0.0
+    assert graph.spin_until(lambda: (_diag_values(diags, 'kinematic_controller')[0] or {})
+                            .get('watchdog') == 'zero command')
+    _, status = _diag_values(diags, 'kinematic_controller')
+    assert status.level == common.DiagnosticStatus.ERROR and 'stale' in status.message
+    assert _finite_twists(cmds)
+    graph.ex.remove_node(node)
+    graph.nodes.remove(node)
+    node.destroy_node()
+
+
+def test_dynamic_controller_brakes_to_zero_torque_when_stale(graph):
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    from fsmc_ros.nodes.dynamic_controller import DynamicControllerNode
+    node = graph.add(DynamicControllerNode, cmd_vel_timeout=0.25, odom_timeout=0.0)
+    cmd_pub = graph.publisher(TwistStamped, '/cmd_vel')
+    odom_pub = graph.publisher(Odometry, '/odom')
+    torques = graph.collect(Float64MultiArray, '/wheel_torques')
+    assert graph.connected(cmd_pub) and graph.connected(odom_pub)
+    now = graph.probe.get_clock().now().nanoseconds
+    odom_pub.publish(common.make_odometry(now, 'odom', 'b', 0.0, 0.0, 0.0, 0.2, 0.0))
+    assert graph.spin_until(lambda: node.odom is not None)
+    cmd = TwistStamped()
+    cmd.header.stamp = common.ns_to_stamp(now)
+    cmd.twist.linear.x = 1.0
+    cmd_pub.publish(cmd)
+    assert graph.spin_until(lambda: len(torques) >= 1)
+    assert torques[0].data[0] != 0.0
+    nan_cmd = TwistStamped()
+    nan_cmd.header.stamp = common.ns_to_stamp(now + 1000)
+    nan_cmd.twist.linear.x = math.nan
+    cmd_pub.publish(nan_cmd)
+    assert graph.spin_until(lambda: node.cmd_in.rejected.get('nan_or_inf') == 1)
+    t0 = time.monotonic()
+    assert graph.spin_until(lambda: list(torques[-1].data) == [0.0, 0.0], timeout=2.0)
+    assert time.monotonic() - t0 < 0.25 + 0.2
+    assert all(math.isfinite(v) for t in torques for v in t.data)
+    graph.ex.remove_node(node)
+    graph.nodes.remove(node)
+    node.destroy_node()
+
+
+def test_plant_ignores_bad_torques(graph):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    from fsmc_ros.nodes.simulated_plant import SimulatedPlantNode
+    node = graph.add(SimulatedPlantNode, diagnostic_period=0.1, rate=100.0)
+    pub = graph.publisher(Float64MultiArray, '/wheel_torques')
+    odoms = graph.collect(Odometry, '/odom')
+    diags = graph.collect(DiagnosticArray, '/diagnostics', common.DIAGNOSTICS_QOS)
+    assert graph.connected(pub)
+    for data in ([], [1.0], [1.0, 2.0, 3.0], [math.nan, 0.0], [0.0, -math.inf]):
+        msg = Float64MultiArray()
+        msg.data = data
+        pub.publish(msg)
+    assert graph.spin_until(lambda: sum(node.torque_in.rejected.values()) == 5)
+    assert node.torque_in.rejected == {'empty': 1, 'wrong_size': 2, 'nan_or_inf': 2}
+    assert node.tau == (0.0, 0.0)
+    assert graph.spin_until(lambda: (_diag_values(diags, 'simulated_plant')[0] or {})
+                            .get('/wheel_torques rejected') == '5')
+    values, _ = _diag_values(diags, 'simulated_plant')
+    assert values['/wheel_torques rejected wrong_size'] == '2'
+    assert graph.spin_until(lambda: len(odoms) >= 5)
+    for o in odoms:
+        assert all(math.isfinite(v) for v in common.odometry_to_floats(o))
+    graph.ex.remove_node(node)
+    graph.nodes.remove(node)
+    node.destroy_node()
+
+
+def test_invalid_parameter_is_refused_and_old_value_kept(graph):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    node = graph.add(KinematicControllerNode)
+    controller = node.controller
+    # through the ROS parameter service, as `ros2 param set` does
+    client = graph.probe.create_client(SetParameters, '/kinematic_controller/set_parameters')
+    assert graph.spin_until(lambda: client.service_is_ready())
+
+    def call(*params):
+        future = client.call_async(SetParameters.Request(
+            parameters=[p.to_parameter_msg() for p in params]))
+        assert graph.spin_until(future.done)
+        return future.result().results[0]
+
+    result = call(Parameter('kinematic.q', value=12.0))   # q must be < p = 10
+    assert not result.successful and 'kinematic.q' in result.reason
+    assert node.get_parameter('kinematic.q').value == 9.0
+    assert node.controller is controller
+    result = call(Parameter('kinematic.k', value=-1.0))
+    assert not result.successful and 'kinematic.k' in result.reason
+    result = call(Parameter('kinematic.law', value='nonsense'))
+    assert not result.successful
+    result = call(Parameter('fuzzy.s2_range', value=2.0))   # structural: read-only
+    assert not result.successful and 'read-only' in result.reason
+    result = call(Parameter('odom_timeout', value=-1.0))
+    assert not result.successful
+    assert node.get_parameter('odom_timeout').value == 0.5
+    # a valid change rebuilds the controller, keeping its adaptation state
+    controller.g_hat = 1.5
+    result = call(Parameter('kinematic.k', value=20.0))
+    assert result.successful
+    assert node.controller is not controller and node.controller.params.k == 20.0
+    assert node.controller.g_hat == 1.5
+    result = call(Parameter('kinematic.g_hat_max', value=1.0))
+    assert result.successful and node.controller.g_hat == 1.0
+    # read-only and descriptor-range refusals come from rclpy before the validation callback
+    assert node.rejected_parameters == 3
+    graph.ex.remove_node(node)
+    graph.nodes.remove(node)
+    node.destroy_node()
+
+
+def _start(module, domain):
+    env = common.localhost_env()
+    env['ROS_DOMAIN_ID'] = str(domain)
+    return subprocess.Popen([sys.executable, '-m', f'fsmc_ros.nodes.{module}'], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_nodes_exit_cleanly_on_signal(sig):
+    domain = 152 if sig == signal.SIGINT else 153
+    procs = {m: _start(m, domain) for m in NODE_MODULES}
+    probe = Graph(domain)
+    try:
+        # every node is up (a signal during the imports is Python's, not the node's)
+        assert probe.spin_until(lambda: set(NODE_MODULES) <= set(probe.probe.get_node_names()),
+                                timeout=30.0)
+        for p in procs.values():
+            assert p.poll() is None
+            p.send_signal(sig)
+        for module, p in procs.items():
+            _, err = p.communicate(timeout=10)
+            assert p.returncode == 0, (module, err)
+            assert 'Traceback' not in err, (module, err)
+    finally:
+        probe.close()
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+
+
+def test_node_refuses_invalid_parameter_at_start():
+    env = common.localhost_env()
+    env['ROS_DOMAIN_ID'] = '154'
+    out = subprocess.run([sys.executable, '-m', 'fsmc_ros.nodes.kinematic_controller',
+                          '--ros-args', '-p', 'kinematic.q:=11.0'], env=env,
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2
+    assert 'kinematic.q' in out.stderr and 'Traceback' not in out.stderr
