@@ -239,3 +239,22 @@ def test_node_refuses_invalid_parameter_at_start():
                          capture_output=True, text=True, timeout=30)
     assert out.returncode == 2
     assert 'kinematic.q' in out.stderr and 'Traceback' not in out.stderr
+
+
+@pytest.mark.parametrize('name', ['paper.yaml', 'real_base.yaml'])
+def test_params_files_load_into_the_nodes(graph, name):
+    from fsmc_ros.core.config import find_config
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    path = str(find_config(name))
+    node = KinematicControllerNode(context=graph.ctx,
+                                   cli_args=['--ros-args', '--params-file', path])
+    try:
+        v_max = node.get_parameter('limits.v_max').value
+        if name == 'paper.yaml':
+            assert v_max == math.inf and node.get_parameter('kinematic.k').value == 30.0
+        else:
+            assert v_max == 0.5 and node.get_parameter('odom_timeout').value == 0.25
+            assert node.controller.limiter.limits.v_max == 0.5
+            assert node.get_parameter('use_stamped_cmd_vel').value is True
+    finally:
+        node.destroy_node()
