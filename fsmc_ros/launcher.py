@@ -180,7 +180,7 @@ class _Collector:
         return missing
 
     def parameter_client(self, node_name: str, timeout: float = 10.0) -> Any:
-        """A parameter client of ``node_name`` whose services are available."""
+        """Return a parameter client of ``node_name`` once its services are available."""
         from rclpy.parameter_client import AsyncParameterClient
         client = AsyncParameterClient(self.node, node_name)
         deadline = time.monotonic() + timeout

@@ -1,4 +1,4 @@
-"""The whole graph, each node in its own process: lockstep equals simulate(); realtime converges."""
+"""The whole graph, one process per node: lockstep equals simulate(); realtime converges."""
 
 import json
 import math

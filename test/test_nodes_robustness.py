@@ -1,7 +1,6 @@
 """Bad input, stale input, refused parameter changes, and clean exits on SIGINT/SIGTERM."""
 
 import math
-import os
 import signal
 import subprocess
 import sys

@@ -95,8 +95,8 @@ def test_kinematic_controller_equals_core(graph):
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
     from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
-    graph.add(KinematicControllerNode, mode='lockstep', **{'limits.v_max': 3.0,
-                                                          'kinematic.k': 20.0})
+    graph.add(KinematicControllerNode, mode='lockstep',
+              **{'limits.v_max': 3.0, 'kinematic.k': 20.0})
     odom_pub = graph.publisher(Odometry, '/odom')
     ref_pub = graph.publisher(Odometry, '/reference')
     cmds = graph.collect(TwistStamped, '/cmd_vel')

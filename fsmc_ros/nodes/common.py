@@ -121,8 +121,10 @@ def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None) -
 
 def make_executor(context: Any = None) -> Any:
     """
-    Executor of a node process: rclpy's C++ EventsExecutor where available, else the
-    SingleThreadedExecutor (``FSMC_EXECUTOR=single`` forces the latter).
+    Return the executor of a node process.
+
+    rclpy's C++ EventsExecutor where available, else the SingleThreadedExecutor
+    (``FSMC_EXECUTOR=single`` forces the latter).
 
     The events executor dispatches without rebuilding a wait set per callback, which takes
     about a millisecond off every hop of the control chain on a loaded machine.
@@ -306,7 +308,7 @@ class InputMonitor:
         self.last_rejection = str(exc)
 
     def state(self, now_ns: int) -> str:
-        """``waiting`` (nothing yet), ``ok``, ``stale`` or ``disabled`` (timeout 0)."""
+        """Return ``waiting`` (nothing yet), ``ok``, ``stale`` or ``disabled`` (timeout 0)."""
         if self.last_receive_ns is None:
             return 'waiting'
         if self.timeout <= 0.0:

@@ -199,7 +199,7 @@ class DynamicControllerNode(FsmcNode):
         self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
-        """Inputs, watchdog, torque saturation."""
+        """Report the inputs, the watchdog and the torque saturation."""
         level, problems, values = inputs_status((self.cmd_in, self.odom_in), now_ns,
                                                 self.lockstep)
         if self.saturated_steps:

@@ -211,7 +211,7 @@ class KinematicControllerNode(FsmcNode):
         self._publish_cmd(0.0, 0.0, now)
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
-        """Inputs, watchdog, saturation."""
+        """Report the inputs, the watchdog and the command saturation."""
         level, problems, values = inputs_status((self.odom_in, self.ref_in), now_ns,
                                                 self.lockstep)
         if self.saturated_steps:

@@ -149,7 +149,7 @@ class SimulatedPlantNode(FsmcNode):
         return True
 
     def t_k(self) -> float:
-        """Simulated time of the current state [s], computed as ``simulate`` does."""
+        """Return the simulated time of the current state [s], computed as ``simulate`` does."""
         return self.k * self.config.scenario.dt
 
     # -- publishing
