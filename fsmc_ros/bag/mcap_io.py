@@ -286,11 +286,15 @@ def decompress_chunk(body: bytes | memoryview) -> tuple[int, int, bytes]:
     if size > (1 << 32) or size > 1000 * max(len(payload), 1) + 4096:
         raise BagError(f'corrupt MCAP chunk (claims {size} uncompressed bytes)')
     try:
+        # Never inflate more than the size the chunk claims (+1 to see that it lies): a
+        # frame's own content size is not trusted, a few kB of zstd can claim gigabytes.
         if compression == 'zstd':
-            raw = zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
+            with zstandard.ZstdDecompressor().stream_reader(bytes(payload)) as stream:
+                raw = stream.read(size + 1)
         elif compression == 'lz4':
             import lz4.frame
-            raw = lz4.frame.decompress(bytes(payload))
+            raw = lz4.frame.LZ4FrameDecompressor().decompress(bytes(payload),
+                                                              max_length=size + 1)
         elif compression == '':
             raw = bytes(payload)
         else:
