@@ -302,7 +302,9 @@ class BagReader:
                     continue
                 for cid, log_time, pub, data in mio.chunk_messages(raw):
                     info = self._channels.get((chunk.file, cid))
-                    if info is None or (wanted is not None and info.name not in wanted):
+                    if info is None:  # the counts came from the index: never skip silently
+                        raise BagError(f'{self.path}: message on unknown channel {cid}')
+                    if wanted is not None and info.name not in wanted:
                         continue
                     heapq.heappush(heap, (log_time, serial, chunk.file, cid, pub,
                                           bytes(data)))
