@@ -74,11 +74,25 @@ def bench_recorder() -> Dict[str, Any]:
         return run(seconds=5.0, rate_hz=1000.0, tmpdir=tmp)
 
 
+def _lazy(module: str, name: str) -> Callable[[], Dict[str, Any]]:
+    """Return a benchmark that imports its module only when it runs (rclpy is slow)."""
+    def run() -> Dict[str, Any]:
+        import importlib
+        return getattr(importlib.import_module(module), name)()
+    run.__doc__ = f'{module}.{name}'
+    return run
+
+
 BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
     'sim': bench_simulation,
     'fuzzy': bench_fuzzy,
+    'nodes_callback': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_controller_callback'),
+    'nodes_latency': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_odom_to_cmd_latency'),
+    'nodes_realtime': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_realtime_missed_periods'),
+    'nodes_lockstep': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_lockstep'),
     'bag_decode': bench_bag_decode,
     'recorder': bench_recorder,
+    'study': _lazy('fsmc_ros.study', 'bench_study'),
 }
 
 
