@@ -21,11 +21,37 @@ import yaml
 from fsmc_ros.core.params import (ChannelParams, Config, DisturbanceParams, Params,
                                   SECTION_CLASSES)
 
-MAX_CONFIG_BYTES = 1 << 20  # a parameter file is small; refuse anything larger
+MAX_CONFIG_BYTES = 256 << 10  # a parameter file is a few kB; 1 MB took PyYAML seconds
+MAX_PARAMETERS = 10_000  # flattened entries; aliases can repeat a mapping exponentially
+MAX_DEPTH = 64  # nesting levels; a parameter file needs about five
+MAX_MESSAGE = 300  # characters of an error message (values can be long lists)
 
 
 class ConfigError(ValueError):
     """A parameter file or value that cannot be used; the message names the problem."""
+
+
+class _DepthLimitedLoader(yaml.SafeLoader):
+    """The pure-Python safe loader with a nesting limit (libyaml has its own, 1000)."""
+
+    _depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise ConfigError(f'YAML nested more than {MAX_DEPTH} levels')
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+# libyaml is much faster and refuses deep nesting early; both construct only plain data
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', None) or _DepthLimitedLoader
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE] + '...'
 
 
 def config_dirs() -> list:
@@ -110,21 +136,30 @@ def config_from_flat(flat: Mapping[str, Any]) -> Config:
             channels[ch] = DisturbanceParams.channel(ch, **kw)
         sections['disturbance'] = DisturbanceParams(**channels)
     except TypeError as exc:  # a wrong type reached a comparison
-        raise ConfigError(str(exc)) from None
+        raise ConfigError(_short(str(exc))) from None
     except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+        raise ConfigError(_short(str(exc))) from None
     return Config(**sections)
 
 
-def _flatten_mapping(data: Mapping[str, Any], prefix: str, out: Dict[str, Any]) -> None:
+def _flatten_mapping(data: Mapping[str, Any], prefix: str, out: Dict[str, Any],
+                     depth: int = 0) -> None:
+    if depth > MAX_DEPTH:
+        raise ConfigError(f'sections nested more than {MAX_DEPTH} levels')
     for key, value in data.items():
         if not isinstance(key, str):
-            raise ConfigError(f'parameter names must be strings, got {key!r}')
+            raise ConfigError(_short(f'parameter names must be strings, got {key!r}'))
         name = f'{prefix}.{key}' if prefix else key
         if isinstance(value, Mapping):
-            _flatten_mapping(value, name, out)
-        else:
-            out[name] = value
+            _flatten_mapping(value, name, out, depth + 1)
+            continue
+        if isinstance(value, list) and any(isinstance(v, (list, Mapping)) for v in value):
+            raise ConfigError(_short(f'{name}: a list of lists or mappings is not a '
+                                     'parameter value'))
+        out[name] = value
+        if len(out) > MAX_PARAMETERS:
+            raise ConfigError(f'more than {MAX_PARAMETERS} parameters (aliases repeating '
+                              'a section?)')
 
 
 def _unwrap_ros(data: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -144,21 +179,26 @@ def _unwrap_ros(data: Mapping[str, Any]) -> Mapping[str, Any]:
 def values_from_yaml_text(text: str, source: str = '<string>') -> Dict[str, Any]:
     """Parse YAML text (safe loader only) into dotted parameter values."""
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark is not None else ''
         problem = getattr(exc, 'problem', None) or type(exc).__name__
-        raise ConfigError(f'{source}: malformed YAML{where}: {problem}') from None
-    except RecursionError:
-        raise ConfigError(f'{source}: YAML nested too deeply') from None
+        raise ConfigError(_short(f'{source}: malformed YAML{where}: {problem}')) from None
+    except (RecursionError, ConfigError) as exc:
+        raise ConfigError(f'{source}: {exc or "YAML nested too deeply"}') from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(_short(f'{source}: unreadable value: {exc}')) from None
     if data is None:
         return {}
     if not isinstance(data, Mapping):
         raise ConfigError(f'{source}: expected a mapping of parameters, got '
                           f'{type(data).__name__}')
     flat: Dict[str, Any] = {}
-    _flatten_mapping(_unwrap_ros(data), '', flat)
+    try:
+        _flatten_mapping(_unwrap_ros(data), '', flat)
+    except ConfigError as exc:
+        raise ConfigError(f'{source}: {exc}') from None
     return flat
 
 
@@ -170,7 +210,10 @@ def load_config(path: Optional[Union[str, Path]] = None,
         if file.stat().st_size > MAX_CONFIG_BYTES:
             raise ConfigError(f'{file}: larger than {MAX_CONFIG_BYTES} bytes')
         text = file.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f'{file}: cannot read: not UTF-8 text (byte {exc.start})') \
+            from None
+    except OSError as exc:
         raise ConfigError(f'{file}: cannot read: {exc.__class__.__name__}') from None
     flat = values_from_yaml_text(text, str(file))
     for key, value in flat.items():
