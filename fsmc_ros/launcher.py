@@ -60,6 +60,7 @@ class GraphResult:
     run_wall_s: float
     log_dir: str
     diagnostics: List[Any] = dataclasses.field(default_factory=list)
+    t0_ns: int = 0   # stamp of simulated t = 0 (the start of a realtime run) [ns]
 
 
 def _node_section(name: str, params: Dict[str, Any]) -> str:
@@ -347,7 +348,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     from fsmc_ros.core.metrics import compute_metrics
     metrics = compute_metrics(series, config.disturbance.window(), config.scenario.threshold)
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
-                       run_wall, str(logs), collected.diagnostics)
+                       run_wall, str(logs), collected.diagnostics, t0_ns)
 
 
 def _check_alive(procs: Dict[str, subprocess.Popen], logs: Path) -> None:

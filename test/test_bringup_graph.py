@@ -39,16 +39,31 @@ def test_lockstep_graph_equals_offline_simulation():
     assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
 
 
+# The paper's gains give wheel torques of several hundred N*m in the first steps; held over a
+# scheduling delay of a few ms on a loaded machine they throw the robot off. A real base has
+# limits: with these (the core limiter and torque clamp) the loop is robust to that jitter
+# and still converges in about 2 s offline.
+REALTIME_LIMITS = {'dynamic.tau_max': 10.0, 'limits.v_max': 4.0, 'limits.omega_max': 8.0}
+
+
 def test_realtime_graph_converges_on_the_circle():
-    config = load_config(None, {'scenario.duration': 4.5, 'scenario.reference': 'consistent'})
+    from fsmc_ros.core.trajectory import trajectory_from_scenario
+    config = load_config(None, dict(REALTIME_LIMITS, **{
+        'scenario.duration': 4.5, 'scenario.reference': 'consistent'}))
     result = run_graph(config, 'realtime', domain_id=161)
-    t = result.series['t']
-    err = np.hypot(result.series['x_e'], result.series['y_e'])
+    s = result.series
+    t = s['t']
+    # true tracking error: the robot pose (/odom) against the reference at the same stamp
+    ref = trajectory_from_scenario(config.scenario).evaluate(t)
+    err = np.hypot(s['x'] - ref.x_r, s['y'] - ref.y_r)
     assert np.all(np.isfinite(err))
     assert err[0] > 1.0   # it started from the paper's initial error
     window = (t >= 3.8) & (t <= 4.0)
     assert window.sum() >= 10, 'too few controller steps near t = 4 s'
     assert np.max(err[window]) < 0.05, np.max(err[window])
+    # the controller's own error (against the latest /reference it had) agrees on average
+    assert np.median(np.hypot(s['x_e'], s['y_e'])[window]) < 0.05
+    assert np.max(np.abs(s['tau_r'])) <= 10.0 + 1e-9
     assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
 
 

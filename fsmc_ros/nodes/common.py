@@ -19,6 +19,7 @@ QoS (all KEEP_LAST):
 profile                       reliability  durability       depth
 ============================  ===========  ===============  =====
 ``DATA_QOS`` (odom, cmd...)   reliable     volatile         10
+``LATEST_QOS`` (realtime in)  reliable     volatile         1
 ``STATE_QOS`` (~/state)       reliable     volatile         1000
 ``LATCHED_QOS`` (paths)       reliable     transient local  1
 ``CLOCK_QOS`` (/clock)        reliable     volatile         10
@@ -66,6 +67,13 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
+
+# Inputs of a realtime node keep only the newest sample: a controller that fell behind
+# acts on the latest state instead of working through a backlog of old ones. Lockstep needs
+# every sample (DATA_QOS).
+LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
 
 MODES = ('realtime', 'lockstep')
 NS_PER_S = 1_000_000_000
@@ -434,6 +442,11 @@ class FsmcNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                DIAGNOSTICS_QOS)
         self._diag_timer = None
+
+    @property
+    def input_qos(self) -> QoSProfile:
+        """QoS of the measurement and command inputs: every sample in lockstep, else the newest."""
+        return DATA_QOS if self.lockstep else LATEST_QOS
 
     def finish_setup(self) -> None:
         """Configure from the declared values, then accept validated runtime changes."""

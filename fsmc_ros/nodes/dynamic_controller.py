@@ -85,8 +85,8 @@ class DynamicControllerNode(FsmcNode):
         self.torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques', DATA_QOS)
         self.state_pub = self.create_publisher(Float64MultiArray, '~/state', STATE_QOS)
         self.create_subscription(TwistStamped if self.stamped else Twist, '/cmd_vel',
-                                 self.on_cmd, DATA_QOS)
-        self.create_subscription(Odometry, '/odom', self.on_odom, DATA_QOS)
+                                 self.on_cmd, self.input_qos)
+        self.create_subscription(Odometry, '/odom', self.on_odom, self.input_qos)
         self.finish_setup()
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)

@@ -89,8 +89,8 @@ class KinematicControllerNode(FsmcNode):
         self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
                                              '/cmd_vel', DATA_QOS)
         self.state_pub = self.create_publisher(type(make_array((), ())), '~/state', STATE_QOS)
-        self.create_subscription(Odometry, '/odom', self.on_odom, DATA_QOS)
-        self.create_subscription(Odometry, '/reference', self.on_reference, DATA_QOS)
+        self.create_subscription(Odometry, '/odom', self.on_odom, self.input_qos)
+        self.create_subscription(Odometry, '/reference', self.on_reference, self.input_qos)
         self.finish_setup()
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)

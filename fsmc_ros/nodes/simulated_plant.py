@@ -106,7 +106,7 @@ class SimulatedPlantNode(FsmcNode):
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
                           if self.lockstep or self.values['publish_clock'] else None)
         self.create_subscription(Float64MultiArray, '/wheel_torques', self.on_torques,
-                                 DATA_QOS)
+                                 self.input_qos)
         self.finish_setup()
         if self.lockstep:
             self.create_timer(min(0.05, float(self.values['lockstep_retry_period'])),
