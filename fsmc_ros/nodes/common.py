@@ -445,7 +445,7 @@ class FsmcNode(Node):
 
     @property
     def input_qos(self) -> QoSProfile:
-        """QoS of the measurement and command inputs: every sample in lockstep, else the newest."""
+        """Return the inputs' QoS: every sample in lockstep, only the newest in realtime."""
         return DATA_QOS if self.lockstep else LATEST_QOS
 
     def finish_setup(self) -> None:
