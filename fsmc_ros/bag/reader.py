@@ -17,6 +17,17 @@ from . import mcap_io as mio
 from .errors import BagError
 
 
+MAX_METADATA_BYTES = 1 << 20  # rosbag2 writes a few kB; PyYAML needs seconds per MB
+# libyaml parses fast and refuses deep nesting early; the Python parser took a minute on
+# 50 000 nested brackets and then overflowed the stack
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+_YAML_ERRORS = (yaml.YAMLError, RecursionError, ValueError)
+
+
+def _safe_yaml(text: str) -> Any:
+    return yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
+
+
 class _Fatal(BagError):
     """A problem that tolerant reading must not skip over (wrong profile, no schema)."""
 
@@ -83,11 +94,13 @@ class BagReader:
         meta_path = self.path / 'metadata.yaml'
         if meta_path.is_file():
             try:
-                meta = yaml.safe_load(meta_path.read_text(encoding='utf-8'))
+                if meta_path.stat().st_size > MAX_METADATA_BYTES:
+                    raise ValueError('too large')
+                meta = _safe_yaml(meta_path.read_text(encoding='utf-8'))
                 info = meta['rosbag2_bagfile_information']
                 storage = info.get('storage_identifier', '')
                 files = [self.path / f for f in info['relative_file_paths']]
-            except (yaml.YAMLError, KeyError, TypeError, OSError, UnicodeDecodeError):
+            except (*_YAML_ERRORS, KeyError, TypeError, AttributeError, OSError):
                 raise BagError(f'{meta_path}: not a rosbag2 metadata file') from None
             if storage != 'mcap':
                 raise BagError(f'{self.path}: storage {storage!r} is not supported (only mcap)')
@@ -188,8 +201,8 @@ class BagReader:
         info = self.topics.get(channel.topic)
         if info is None:
             try:
-                qos = yaml.safe_load(channel.metadata.get('offered_qos_profiles', '')) or []
-            except yaml.YAMLError:
+                qos = _safe_yaml(channel.metadata.get('offered_qos_profiles', '')) or []
+            except _YAML_ERRORS:
                 qos = []
             info = TopicInfo(channel.topic, schema.name, qos=qos if isinstance(qos, list)
                              else [], definition=schema.data.decode('utf-8', 'replace'))
