@@ -19,7 +19,8 @@ uses ``scenario.dt``). A watchdog on both inputs (``odom_timeout``, ``reference_
 0 disables) publishes a zero command every ``watchdog_period`` while an input is stale.
 ``/cmd_vel`` is stamped with the node clock.
 
-Lockstep: one step when ``/odom`` and ``/reference`` of the same stamp t_k have arrived;
+Lockstep: one step when ``/odom`` and ``/reference`` of the same stamp t_k have arrived (the
+last few references are kept by stamp, since the generator sends one tick ahead);
 ``/cmd_vel`` is stamped t_k; a repeated pair (the plant re-sent t_k) re-sends the same command.
 
 NaN/inf, zero quaternions and out-of-order stamps are ignored and counted on /diagnostics.
@@ -40,6 +41,7 @@ from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, N
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
+REFERENCE_BUFFER = 8  # lockstep: references kept by stamp (the generator sends ahead)
 STATE_FIELDS = ('x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c',
                 'omega_c')
 
@@ -77,6 +79,7 @@ class KinematicControllerNode(FsmcNode):
         self.ref_in = InputMonitor('/reference', self.values['reference_timeout'])
         self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
         self.ref: Optional[Tuple[int, Tuple[float, ...]]] = None
+        self.refs: Dict[int, Tuple[int, Tuple[float, ...]]] = {}  # lockstep, by stamp
         self.last_step_ns: Optional[int] = None
         self.last_cmd: Optional[Any] = None
         self.last_state: Optional[Any] = None
@@ -132,18 +135,24 @@ class KinematicControllerNode(FsmcNode):
             self._step(got[0])
 
     def on_reference(self, msg: Odometry) -> None:
-        """Store the reference (lockstep: try the pair)."""
+        """Store the reference (lockstep: keep the last few by stamp and try the pair)."""
+        if self.lockstep and stamp_to_ns(msg.header.stamp) in self.refs:
+            return  # a repeat of one we have (the generator sends one tick ahead)
         got = self._receive(msg, self.ref_in)
         if got is None:
             return
         self.ref = got
         if self.lockstep:
+            self.refs[got[0]] = got
+            while len(self.refs) > REFERENCE_BUFFER:
+                del self.refs[min(self.refs)]
             self._lockstep_try()
 
     def _lockstep_try(self) -> None:
-        if self.odom is None or self.ref is None or self.odom[0] != self.ref[0]:
+        if self.odom is None or self.odom[0] not in self.refs:
             return
         stamp = self.odom[0]
+        self.ref = self.refs[stamp]
         if stamp == self.last_step_ns:
             if self.last_cmd is not None:  # the plant re-sent t_k: answer again, same values
                 self.cmd_pub.publish(self.last_cmd)

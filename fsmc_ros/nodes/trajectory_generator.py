@@ -15,7 +15,8 @@ The trajectory is ``scenario.trajectory`` in the ``scenario.reference`` form, wi
 ``scenario.v_r`` and ``scenario.omega_r``. Realtime: a timer at ``rate`` publishes the
 reference at t = now - ``start_time`` (0: when the node starts; -1: wait until it is set)
 from t = 0 to ``scenario.duration`` (then it stops, and the controller's watchdog stops the
-robot). Lockstep: one reference per ``/clock`` tick, stamped with the tick, at t = the tick.
+robot). Lockstep: the reference of each ``/clock`` tick, stamped with the tick, at t = the
+tick; the reference of the predicted next tick is sent one tick ahead.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.published = 0
         self.finished = False
         self.last_tick_ns: Optional[int] = None
-        self.last_msg: Optional[Odometry] = None
+        self.sent: Dict[int, Odometry] = {}   # lockstep: references of t_k and t_k+1
         self.ref_pub = self.create_publisher(Odometry, '/reference', DATA_QOS)
         self.path_pub = self.create_publisher(Path, '/reference_path', LATCHED_QOS)
         self.finish_setup()
@@ -111,17 +112,34 @@ class TrajectoryGeneratorNode(FsmcNode):
                              ref.x_r, ref.y_r, ref.theta_r, ref.v_r, ref.omega_r)
 
     def on_clock(self, msg: ClockMsg) -> None:
-        """Lockstep: publish the reference at the tick (a repeated tick repeats it)."""
+        """
+        Lockstep: make sure the reference of the tick is out, and send the next one ahead.
+
+        The next tick is predicted from the last step (t_k + (t_k - t_{k-1})); sending its
+        reference now takes the generator off the critical path of the step. A wrong
+        prediction costs nothing: the reference of every tick is sent when it arrives if it
+        was not sent before. A repeated tick (the plant re-sent t_k) repeats both.
+        """
         stamp = stamp_to_ns(msg.clock)
-        if stamp == self.last_tick_ns and self.last_msg is not None:
-            self.ref_pub.publish(self.last_msg)
+        if stamp == self.last_tick_ns:
+            for ref in self.sent.values():
+                self.ref_pub.publish(ref)
             return
         if self.last_tick_ns is not None and stamp < self.last_tick_ns:
             return
+        step = stamp - self.last_tick_ns if self.last_tick_ns is not None else None
         self.last_tick_ns = stamp
-        self.last_msg = self._reference(stamp, ns_to_seconds(stamp))
-        self.published += 1
-        self.ref_pub.publish(self.last_msg)
+        sent = {}
+        for when in (stamp, stamp + step if step else None):
+            if when is None:
+                continue
+            ref = self.sent.get(when)
+            if ref is None:
+                ref = self._reference(when, ns_to_seconds(when))
+                self.published += 1
+                self.ref_pub.publish(ref)
+            sent[when] = ref
+        self.sent = sent
 
     def tick(self) -> None:
         """Realtime: publish the reference at t = now - start_time."""
