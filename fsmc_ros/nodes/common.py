@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import signal
 import sys
 from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
@@ -50,6 +51,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -97,18 +99,27 @@ def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None) -
     """
     Run one node until SIGINT or SIGTERM: the Jazzy ``main()`` idiom; return the exit code.
 
-    A parameter set that fails validation at start is a user error: one line on stderr and
-    exit code 2. SIGINT and SIGTERM (rclpy's signal handlers shut the context down) exit 0.
+    The signal handlers only set a flag; the spin loop (0.1 s timeout) sees it, then the node
+    is destroyed and the context shut down outside any callback, so a signal arriving in the
+    middle of a callback or of the executor cannot leave the process hanging. A parameter set
+    that fails validation at start is a user error: one line on stderr and exit code 2.
     """
     keep_discovery_local()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: List[int] = []
+
+    def request_stop(signum: int, _frame: Any) -> None:
+        stop.append(signum)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    executor = None
     code = 0
     try:
         node = node_class()
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok():
+        while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -117,13 +128,14 @@ def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None) -
         print(f'{name}: error: {str(exc).splitlines()[0] if str(exc) else exc!r}',
               file=sys.stderr)
         code = 2
-    except Exception:  # noqa: B902 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
     finally:
+        if executor is not None and node is not None:
+            executor.remove_node(node)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
 
 
