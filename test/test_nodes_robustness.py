@@ -26,6 +26,21 @@ def graph():
     g.close()
 
 
+def _remove(graph, node):
+    graph.ex.remove_node(node)
+    graph.nodes.remove(node)
+    node.destroy_node()
+
+
+@pytest.fixture(autouse=True)
+def _only_this_tests_nodes(graph):
+    """Remove the nodes a test added, even when it failed, so none leaks into the next."""
+    before = list(graph.nodes)
+    yield
+    for node in [n for n in graph.nodes if n not in before]:
+        _remove(graph, node)
+
+
 def _diag_values(arrays, name):
     """Key/values of the last status of node ``name`` in the collected DiagnosticArrays."""
     for array in reversed(arrays):
@@ -33,6 +48,15 @@ def _diag_values(arrays, name):
             if status.name == name:
                 return {kv.key: kv.value for kv in status.values}, status
     return None, None
+
+
+def _send_each(graph, pub, msgs, monitor):
+    """Publish one message at a time (realtime inputs keep only the newest) until counted."""
+    for msg in msgs:
+        before = sum(monitor.rejected.values()) + monitor.accepted
+        pub.publish(msg)
+        assert graph.spin_until(
+            lambda: sum(monitor.rejected.values()) + monitor.accepted > before)
 
 
 def _finite_twists(msgs):
@@ -64,9 +88,9 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     zero_q = common.make_odometry(now + 3000, 'odom', 'b', 0.4, 0.0, 0.0, 0.0, 0.0)
     zero_q.pose.pose.orientation.w = 0.0
     bad.append(zero_q)
-    for msg in bad:
-        odom_pub.publish(msg)
-    ref_pub.publish(common.make_odometry(now + 10, 'odom', 'r', 1.0, math.nan, 0.0, 1.0, 1.0))
+    _send_each(graph, odom_pub, bad, node.odom_in)
+    _send_each(graph, ref_pub, [common.make_odometry(now + 10, 'odom', 'r', 1.0, math.nan, 0.0,
+                                                     1.0, 1.0)], node.ref_in)
     assert graph.spin_until(lambda: node.odom_in.rejected.get('nan_or_inf', 0) >= 3
                             and node.odom_in.rejected.get('out_of_order', 0) >= 1
                             and node.ref_in.rejected.get('nan_or_inf', 0) >= 1)
@@ -89,9 +113,7 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     _, status = _diag_values(diags, 'kinematic_controller')
     assert status.level == common.DiagnosticStatus.ERROR and 'stale' in status.message
     assert _finite_twists(cmds)
-    graph.ex.remove_node(node)
-    graph.nodes.remove(node)
-    node.destroy_node()
+    _remove(graph, node)
 
 
 def test_dynamic_controller_brakes_to_zero_torque_when_stale(graph):
@@ -116,15 +138,13 @@ def test_dynamic_controller_brakes_to_zero_torque_when_stale(graph):
     nan_cmd = TwistStamped()
     nan_cmd.header.stamp = common.ns_to_stamp(now + 1000)
     nan_cmd.twist.linear.x = math.nan
-    cmd_pub.publish(nan_cmd)
-    assert graph.spin_until(lambda: node.cmd_in.rejected.get('nan_or_inf') == 1)
+    _send_each(graph, cmd_pub, [nan_cmd], node.cmd_in)
+    assert node.cmd_in.rejected.get('nan_or_inf') == 1
     t0 = time.monotonic()
     assert graph.spin_until(lambda: list(torques[-1].data) == [0.0, 0.0], timeout=2.0)
     assert time.monotonic() - t0 < 0.25 + 0.2
     assert all(math.isfinite(v) for t in torques for v in t.data)
-    graph.ex.remove_node(node)
-    graph.nodes.remove(node)
-    node.destroy_node()
+    _remove(graph, node)
 
 
 def test_plant_ignores_bad_torques(graph):
@@ -137,10 +157,12 @@ def test_plant_ignores_bad_torques(graph):
     odoms = graph.collect(Odometry, '/odom')
     diags = graph.collect(DiagnosticArray, '/diagnostics', common.DIAGNOSTICS_QOS)
     assert graph.connected(pub)
+    bad = []
     for data in ([], [1.0], [1.0, 2.0, 3.0], [math.nan, 0.0], [0.0, -math.inf]):
         msg = Float64MultiArray()
         msg.data = data
-        pub.publish(msg)
+        bad.append(msg)
+    _send_each(graph, pub, bad, node.torque_in)
     assert graph.spin_until(lambda: sum(node.torque_in.rejected.values()) == 5)
     assert node.torque_in.rejected == {'empty': 1, 'wrong_size': 2, 'nan_or_inf': 2}
     assert node.tau == (0.0, 0.0)
@@ -151,9 +173,7 @@ def test_plant_ignores_bad_torques(graph):
     assert graph.spin_until(lambda: len(odoms) >= 5)
     for o in odoms:
         assert all(math.isfinite(v) for v in common.odometry_to_floats(o))
-    graph.ex.remove_node(node)
-    graph.nodes.remove(node)
-    node.destroy_node()
+    _remove(graph, node)
 
 
 def test_invalid_parameter_is_refused_and_old_value_kept(graph):
@@ -195,9 +215,7 @@ def test_invalid_parameter_is_refused_and_old_value_kept(graph):
     assert result.successful and node.controller.g_hat == 1.0
     # read-only and descriptor-range refusals come from rclpy before the validation callback
     assert node.rejected_parameters == 3
-    graph.ex.remove_node(node)
-    graph.nodes.remove(node)
-    node.destroy_node()
+    _remove(graph, node)
 
 
 def _start(module, domain):

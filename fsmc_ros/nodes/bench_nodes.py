@@ -47,7 +47,10 @@ def bench_controller_callback(samples: int = 3000) -> Dict[str, Any]:
     keep_discovery_local()
     ctx = Context()
     rclpy.init(context=ctx, domain_id=BENCH_DOMAIN_ID)
-    node = KinematicControllerNode(context=ctx)
+    from rclpy.parameter import Parameter
+    # watchdogs off: every call is a full step, however slow the machine
+    node = KinematicControllerNode(context=ctx, parameter_overrides=[
+        Parameter('odom_timeout', value=0.0), Parameter('reference_timeout', value=0.0)])
     try:
         dt_ns = 5_000_000
         ref = _odom_msg(0, 0.5)
@@ -58,6 +61,7 @@ def bench_controller_callback(samples: int = 3000) -> Dict[str, Any]:
             t0 = time.perf_counter()
             node.on_odom(msg)
             times.append((time.perf_counter() - t0) * 1e6)
+        assert node.steps == samples, 'every call must be a control step'
         p = _percentiles(times[100:])
         return {'controller_callback_p50_us': p['p50'], 'controller_callback_p99_us': p['p99']}
     finally:
@@ -185,33 +189,34 @@ BENCHMARKS = {
 }
 
 
-def echo_main(args: Optional[List[str]] = None) -> int:
+class EchoNode:
     """Ping-pong echo: answer each /ping Odometry with a TwistStamped on /pong."""
-    import rclpy
-    from geometry_msgs.msg import TwistStamped
-    from nav_msgs.msg import Odometry
-    from rclpy.executors import ExternalShutdownException
-    from fsmc_ros.nodes.common import DATA_QOS, keep_discovery_local
-    keep_discovery_local()
-    rclpy.init(args=args)
-    node = rclpy.create_node('fsmc_bench_echo')
-    pub = node.create_publisher(TwistStamped, '/pong', DATA_QOS)
 
-    def echo(msg: Odometry) -> None:
-        out = TwistStamped()
-        out.header = msg.header
-        out.twist = msg.twist.twist
-        pub.publish(out)
+    NODE_NAME = 'fsmc_bench_echo'
 
-    node.create_subscription(Odometry, '/ping', echo, DATA_QOS)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    def __new__(cls) -> Any:
+        """Build the echo node (an rclpy Node, spun like the fsmc nodes by ``run_node``)."""
+        import rclpy
+        from geometry_msgs.msg import TwistStamped
+        from nav_msgs.msg import Odometry
+        from fsmc_ros.nodes.common import LATEST_QOS
+        node = rclpy.create_node(cls.NODE_NAME)
+        pub = node.create_publisher(TwistStamped, '/pong', LATEST_QOS)
+
+        def echo(msg: Odometry) -> None:
+            out = TwistStamped()
+            out.header = msg.header
+            out.twist = msg.twist.twist
+            pub.publish(out)
+
+        node.create_subscription(Odometry, '/ping', echo, LATEST_QOS)
+        return node
+
+
+def echo_main(args: Optional[List[str]] = None) -> int:
+    """Run the ping-pong echo with the same executor and QoS as the controller nodes."""
+    from fsmc_ros.nodes.common import run_node
+    return run_node(EchoNode, args)
 
 
 if __name__ == '__main__':

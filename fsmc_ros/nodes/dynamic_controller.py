@@ -33,8 +33,8 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.params import Config
 from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, NodeParam,
-                                   STATE_QOS, inputs_status, make_array, ns_to_seconds,
-                                   odometry_to_floats, run_node, stamp_to_ns,
+                                   STATE_QOS, fill_array, inputs_status, make_array,
+                                   ns_to_seconds, odometry_to_floats, run_node, stamp_to_ns,
                                    twist_to_floats)
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -82,6 +82,8 @@ class DynamicControllerNode(FsmcNode):
         self.nan_outputs = 0
         self.watchdog_active = False
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
+        self._torque_msg = make_array(TORQUE_FIELDS, (0.0, 0.0))
+        self._state_msg = make_array(STATE_FIELDS, (0.0,) * len(STATE_FIELDS))
         self.torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques', DATA_QOS)
         self.state_pub = self.create_publisher(Float64MultiArray, '~/state', STATE_QOS)
         self.create_subscription(TwistStamped if self.stamped else Twist, '/cmd_vel',
@@ -176,8 +178,10 @@ class DynamicControllerNode(FsmcNode):
         self.watchdog_active = False
         if out.saturated:
             self.saturated_steps += 1
-        self.last_torque = make_array(TORQUE_FIELDS, (out.tau_r, out.tau_l), odom_stamp)
-        self.last_state = make_array(STATE_FIELDS, state, odom_stamp)
+        # refilled in place: building a message costs more than the law
+        self.last_torque = fill_array(self._torque_msg, TORQUE_FIELDS, (out.tau_r, out.tau_l),
+                                      odom_stamp)
+        self.last_state = fill_array(self._state_msg, STATE_FIELDS, state, odom_stamp)
         self.torque_pub.publish(self.last_torque)
         self.state_pub.publish(self.last_state)
 

@@ -36,8 +36,9 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import Config
 from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, NodeParam,
-                                   STATE_QOS, inputs_status, make_array, ns_to_seconds,
-                                   ns_to_stamp, odometry_to_floats, run_node, stamp_to_ns)
+                                   STATE_QOS, fill_array, inputs_status, make_array,
+                                   ns_to_seconds, odometry_to_floats, run_node, set_stamp,
+                                   stamp_to_ns)
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
@@ -89,6 +90,10 @@ class KinematicControllerNode(FsmcNode):
         self.nan_outputs = 0
         self.watchdog_active = False
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
+        self._cmd_msg: Any = TwistStamped() if self.stamped else Twist()
+        if self.stamped:
+            self._cmd_msg.header.frame_id = self.values['frame_id']
+        self._state_msg = make_array(STATE_FIELDS, (0.0,) * len(STATE_FIELDS))
         self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
                                              '/cmd_vel', DATA_QOS)
         self.state_pub = self.create_publisher(type(make_array((), ())), '~/state', STATE_QOS)
@@ -112,7 +117,8 @@ class KinematicControllerNode(FsmcNode):
 
     # -- inputs
 
-    def _receive(self, msg: Odometry, monitor: InputMonitor) -> Optional[Tuple[int, Any]]:
+    def _receive(self, msg: Odometry, monitor: InputMonitor,
+                 now: int) -> Optional[Tuple[int, Any]]:
         try:
             values = odometry_to_floats(msg)
             stamp = stamp_to_ns(msg.header.stamp)
@@ -120,25 +126,26 @@ class KinematicControllerNode(FsmcNode):
         except BadInput as exc:
             monitor.reject(exc)
             return None
-        monitor.accept(stamp, self.now_ns())
+        monitor.accept(stamp, now)
         return stamp, values
 
     def on_odom(self, msg: Odometry) -> None:
         """Store the measured state; step (realtime) or try the lockstep pair."""
-        got = self._receive(msg, self.odom_in)
+        now = self.now_ns()
+        got = self._receive(msg, self.odom_in, now)
         if got is None:
             return
         self.odom = got
         if self.lockstep:
             self._lockstep_try()
-        elif self.ref is not None and self.ref_in.state(self.now_ns()) != 'stale':
-            self._step(got[0])
+        elif self.ref is not None and self.ref_in.state(now) != 'stale':
+            self._step(got[0], now)
 
     def on_reference(self, msg: Odometry) -> None:
         """Store the reference (lockstep: keep the last few by stamp and try the pair)."""
         if self.lockstep and stamp_to_ns(msg.header.stamp) in self.refs:
             return  # a repeat of one we have (the generator sends one tick ahead)
-        got = self._receive(msg, self.ref_in)
+        got = self._receive(msg, self.ref_in, self.now_ns())
         if got is None:
             return
         self.ref = got
@@ -158,11 +165,11 @@ class KinematicControllerNode(FsmcNode):
                 self.cmd_pub.publish(self.last_cmd)
                 self.state_pub.publish(self.last_state)
         elif self.last_step_ns is None or stamp > self.last_step_ns:
-            self._step(stamp)
+            self._step(stamp, stamp)
 
     # -- control
 
-    def _step(self, stamp: int) -> None:
+    def _step(self, stamp: int, now: int) -> None:
         assert self.odom is not None and self.ref is not None and self.controller is not None
         x, y, theta, v, omega = self.odom[1]
         x_r, y_r, theta_r, v_r, omega_r = self.ref[1]
@@ -178,28 +185,25 @@ class KinematicControllerNode(FsmcNode):
             self.nan_outputs += 1
             self.controller.reset()
             self.last_step_ns = None
-            self._publish_cmd(0.0, 0.0, stamp)
+            self._publish_cmd(0.0, 0.0, stamp, now)
             return
         self.last_step_ns = stamp
         self.steps += 1
         self.watchdog_active = False
         if out.saturated:
             self.saturated_steps += 1
-        self.last_state = make_array(STATE_FIELDS, state, stamp)
-        self._publish_cmd(out.v_c, out.omega_c, stamp)
+        self._publish_cmd(out.v_c, out.omega_c, stamp, now)
+        self.last_state = fill_array(self._state_msg, STATE_FIELDS, state, stamp)
         self.state_pub.publish(self.last_state)
 
-    def _publish_cmd(self, v: float, omega: float, stamp: int) -> None:
-        twist = Twist()
+    def _publish_cmd(self, v: float, omega: float, stamp: int, now: int) -> None:
+        """Publish (v [m/s], omega [rad/s]); stamped t_k in lockstep, ``now`` in realtime."""
+        msg = self._cmd_msg  # refilled in place: building a message costs more than the law
+        twist = msg.twist if self.stamped else msg
         twist.linear.x = float(v)
         twist.angular.z = float(omega)
         if self.stamped:
-            msg: Any = TwistStamped()
-            msg.header.stamp = ns_to_stamp(stamp if self.lockstep else self.now_ns())
-            msg.header.frame_id = self.values['frame_id']
-            msg.twist = twist
-        else:
-            msg = twist
+            set_stamp(msg.header.stamp, stamp if self.lockstep else now)
         self.last_cmd = msg
         self.cmd_pub.publish(msg)
 
@@ -217,7 +221,7 @@ class KinematicControllerNode(FsmcNode):
         self.controller.limiter.reset()
         self.last_step_ns = None  # the next step starts afresh with dt = scenario.dt
         self.zero_commands += 1
-        self._publish_cmd(0.0, 0.0, now)
+        self._publish_cmd(0.0, 0.0, now, now)
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
         """Report the inputs, the watchdog and the command saturation."""
