@@ -142,6 +142,7 @@ class Recorder(Node):
 
     def _flush(self) -> None:
         if self.failed:
+            self._publish_failure()  # keep saying so: a monitor may connect later
             return
         try:
             self.bag.flush()
@@ -151,8 +152,11 @@ class Recorder(Node):
     def _fail(self, reason: str) -> None:
         self.failed = reason
         self.get_logger().error(f'recording stopped: {reason}')
+        self._publish_failure()
+
+    def _publish_failure(self) -> None:
         status = DiagnosticStatus(level=DiagnosticStatus.ERROR, name='recorder',
-                                  message=f'recording stopped: {reason}',
+                                  message=f'recording stopped: {self.failed}',
                                   hardware_id=self.output)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
