@@ -229,12 +229,13 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
                 # 8 kB of noise per message at 100 Hz: ~0.8 MB/s that zstd cannot shrink
                 sent = publish(node, pub, 4.0, width=1000, spin=True, rng=rng)
                 deadline = time.monotonic() + 5
-                while not statuses and time.monotonic() < deadline:
+                while len(statuses) < 3 and time.monotonic() < deadline:
                     node.executor_for_test.spin_once(timeout_sec=0.1)
             finally:
                 code, err = stop(proc)
                 node.destroy_subscription(sub)
         assert statuses, 'no ERROR on /diagnostics: ' + err
+        assert len(statuses) >= 3, 'the ERROR is said once, a late monitor misses it'
         assert statuses[0].level == DiagnosticStatus.ERROR
         assert reason in statuses[0].message and str(bag) in statuses[0].hardware_id
         assert code != 0 and 'Traceback' not in err
