@@ -282,9 +282,9 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
             cmd = [python, '-m', f'fsmc_ros.nodes.{name}', '--ros-args', '--params-file',
                    str(params)]
             if name == 'recorder':
+                # Not on sim time: its topic-discovery timer would wait for a /clock that only
+                # starts once the recorder is subscribed. publish_time is the header stamp.
                 cmd += ['-p', f'output:={record}']
-                if mode == 'lockstep':
-                    cmd += ['-p', 'use_sim_time:=true']
             out = open(logs / f'{name}.log', 'wb')
             files.append(out)
             procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,

@@ -141,14 +141,15 @@ class DynamicControllerNode(FsmcNode):
         self.odom_in.accept(stamp, self.now_ns())
         self.odom = (stamp, values)
         if self.lockstep:
-            self._lockstep_try()
+            self._lockstep_try(resend=True)
 
-    def _lockstep_try(self) -> None:
+    def _lockstep_try(self, resend: bool = False) -> None:
+        """Step on a new matching pair; answer a repeated /odom (the plant re-sent t_k) again."""
         if self.odom is None or self.cmd is None or self.odom[0] != self.cmd[0]:
             return
         stamp = self.odom[0]
         if stamp == self.last_pair_ns:
-            if self.last_torque is not None:
+            if resend and self.last_torque is not None:
                 self.torque_pub.publish(self.last_torque)
                 self.state_pub.publish(self.last_state)
         elif self.last_pair_ns is None or stamp > self.last_pair_ns:

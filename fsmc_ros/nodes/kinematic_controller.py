@@ -137,7 +137,7 @@ class KinematicControllerNode(FsmcNode):
             return
         self.odom = got
         if self.lockstep:
-            self._lockstep_try()
+            self._lockstep_try(resend=True)
         elif self.ref is not None and self.ref_in.state(now) != 'stale':
             self._step(got[0], now)
 
@@ -155,13 +155,14 @@ class KinematicControllerNode(FsmcNode):
                 del self.refs[min(self.refs)]
             self._lockstep_try()
 
-    def _lockstep_try(self) -> None:
+    def _lockstep_try(self, resend: bool = False) -> None:
+        """Step on a new matching pair; answer a repeated /odom (the plant re-sent t_k) again."""
         if self.odom is None or self.odom[0] not in self.refs:
             return
         stamp = self.odom[0]
         self.ref = self.refs[stamp]
         if stamp == self.last_step_ns:
-            if self.last_cmd is not None:  # the plant re-sent t_k: answer again, same values
+            if resend and self.last_cmd is not None:  # the plant re-sent t_k: answer again, same values
                 self.cmd_pub.publish(self.last_cmd)
                 self.state_pub.publish(self.last_state)
         elif self.last_step_ns is None or stamp > self.last_step_ns:
