@@ -162,7 +162,7 @@ class KinematicControllerNode(FsmcNode):
         stamp = self.odom[0]
         self.ref = self.refs[stamp]
         if stamp == self.last_step_ns:
-        """Step on a new matching pair; answer a repeated /odom (a re-sent t_k) again."""
+            if resend and self.last_cmd is not None:  # the plant re-sent t_k: same answer
                 self.cmd_pub.publish(self.last_cmd)
                 self.state_pub.publish(self.last_state)
         elif self.last_step_ns is None or stamp > self.last_step_ns:
