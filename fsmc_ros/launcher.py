@@ -128,27 +128,37 @@ class _Collector:
         self.kin: Dict[int, List[float]] = {}
         self.dyn: Dict[int, List[float]] = {}
         self.diagnostics: List[Any] = []
+        # Raw (serialized) while the run goes: this process shares the CPUs with the graph,
+        # so it only appends bytes and decodes them when asked (see decode()).
+        self.raw: Dict[str, List[bytes]] = {'odom': [], 'kin': [], 'dyn': []}
+        self._decoded = {'odom': 0, 'kin': 0, 'dyn': 0}
+        self._types = {'odom': Odometry, 'kin': Float64MultiArray, 'dyn': Float64MultiArray}
         depth = STATE_QOS
         self.subs = [
-            self.node.create_subscription(Odometry, '/odom', self._on_odom, depth),
+            self.node.create_subscription(Odometry, '/odom', self.raw['odom'].append, depth,
+                                          raw=True),
             self.node.create_subscription(Float64MultiArray, '/kinematic_controller/state',
-                                          lambda m: self._on_array(m, self.kin), depth),
+                                          self.raw['kin'].append, depth, raw=True),
             self.node.create_subscription(Float64MultiArray, '/dynamic_controller/state',
-                                          lambda m: self._on_array(m, self.dyn), depth),
+                                          self.raw['dyn'].append, depth, raw=True),
             self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                           self.diagnostics.append, 100),
         ]
 
-    def _on_odom(self, msg: Any) -> None:
-        from fsmc_ros.nodes.common import odometry_to_floats, stamp_to_ns
-        self.odom[stamp_to_ns(msg.header.stamp)] = odometry_to_floats(msg)
-
-    @staticmethod
-    def _on_array(msg: Any, store: Dict[int, List[float]]) -> None:
-        from fsmc_ros.nodes.common import array_stamp_ns
-        stamp = array_stamp_ns(msg)
-        if stamp is not None:
-            store[stamp] = list(msg.data)
+    def decode(self) -> None:
+        """Decode the raw messages received since the last call into the stores by stamp."""
+        from rclpy.serialization import deserialize_message
+        from fsmc_ros.nodes.common import array_stamp_ns, odometry_to_floats, stamp_to_ns
+        for key, raw in self.raw.items():
+            start, self._decoded[key] = self._decoded[key], len(raw)
+            for data in raw[start:self._decoded[key]]:
+                msg = deserialize_message(data, self._types[key])
+                if key == 'odom':
+                    self.odom[stamp_to_ns(msg.header.stamp)] = odometry_to_floats(msg)
+                    continue
+                stamp = array_stamp_ns(msg)
+                if stamp is not None:
+                    (self.kin if key == 'kin' else self.dyn)[stamp] = list(msg.data)
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -311,9 +321,14 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
             last = seconds_to_ns(n * config.scenario.dt)
             budget = 30.0 + 0.05 * n
             end = time.monotonic() + budget
-            while last not in collector.kin or last not in collector.dyn:
+            while True:
+                if (len(collector.raw['kin']) > n and len(collector.raw['dyn']) > n):
+                    collector.decode()
+                    if last in collector.kin and last in collector.dyn:
+                        break
                 _check_alive(procs, logs)
                 if time.monotonic() > end:
+                    collector.decode()
                     k = len(collector.kin)
                     raise GraphError(f'lockstep run stalled after {k} of {n + 1} steps')
                 collector.spin(0.05)
@@ -334,6 +349,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
         for f in files:
             f.close()
         collected = collector
+        collected.decode()
         collected.close()
     failed = {n: c for n, c in codes.items() if c not in (0, None)}
     if failed:
