@@ -83,3 +83,16 @@ def test_installed_nodes_start_and_stop_on_sigint(install):
         for p in procs.values():
             if p.poll() is None:
                 p.kill()
+
+
+def test_launch_file_parses_without_the_launch_packages():
+    import ast
+    path = ROOT / 'launch' / 'fsmc_graph.launch.py'
+    tree = ast.parse(path.read_text(encoding='utf-8'))
+    functions = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
+    assert functions == ['generate_launch_description']
+    # every import of the launch packages is inside the function (lazy)
+    assert not [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+    text = path.read_text(encoding='utf-8')
+    for name in NODES:
+        assert name in text

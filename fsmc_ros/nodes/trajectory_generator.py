@@ -24,7 +24,7 @@ from __future__ import annotations
 import sys
 from typing import Any, Dict, List, Optional, Tuple
 
-from diagnostic_msgs.msg import KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.simulation import step_count
 from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
@@ -160,8 +160,7 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.ref_pub.publish(self._reference(now, t))
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
-        """Trajectory, progress."""
-        from diagnostic_msgs.msg import DiagnosticStatus
+        """Report the trajectory and the progress of the run."""
         assert self.trajectory is not None
         if self.lockstep:
             run = 'lockstep'
