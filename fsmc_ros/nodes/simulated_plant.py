@@ -95,6 +95,7 @@ class SimulatedPlantNode(FsmcNode):
         self.periods = 0
         self.missed_periods = 0
         self.resends = 0
+        self.diverged = False
         self.latencies: Deque[int] = collections.deque(maxlen=1000)  # /odom -> torques [ns]
         self.published_wall_ns: Optional[int] = None
         self.start_ns: Optional[int] = None
@@ -179,6 +180,14 @@ class SimulatedPlantNode(FsmcNode):
         return out
 
     def _publish(self, messages: List[Tuple[Any, Any]]) -> None:
+        assert self.plant is not None
+        if not all(math.isfinite(s) for s in self.plant.state):
+            if not self.diverged:
+                self.diverged = True
+                self.get_logger().error('the simulated state is no longer finite: not '
+                                        'publishing it')
+                self.publish_diagnostics()
+            return  # never a NaN on /odom
         for pub, msg in messages:
             pub.publish(msg)
 
@@ -309,8 +318,9 @@ class SimulatedPlantNode(FsmcNode):
                                 value=f'{lat[len(lat) // 2] / 1e6:.3f}'),
                        KeyValue(key='odom to torques latency max [ms]',
                                 value=f'{lat[-1] / 1e6:.3f}')]
-        if self.started and not self.finished and not math.isfinite(self.plant.state[0]):
+        if self.diverged:
             level = max(level, DiagnosticStatus.ERROR)
+            problems.append('simulated state not finite: /odom stopped')
         return level, '; '.join(problems) or state, values
 
 
