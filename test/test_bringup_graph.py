@@ -88,3 +88,16 @@ def test_bringup_cli_prints_metrics_json():
     assert set(offline) <= set(metrics)
     assert metrics['samples'] == 21
     assert math.isclose(metrics['mean_abs_xe'], offline['mean_abs_xe'], abs_tol=1e-9)
+
+
+def test_lockstep_equals_offline_with_noise_mismatch_and_limits():
+    config = load_config(None, {
+        'scenario.duration': 0.5, 'scenario.dt': 0.005, 'scenario.trajectory': 'specific',
+        'scenario.initial_error': [3.0, 2.0, math.pi / 6], 'plant.odom_noise_xy': 0.002,
+        'plant.odom_noise_theta': 0.01, 'plant.mass_scale': 1.2, 'disturbance.dv.start': 0.0,
+        'limits.v_max': 3.0, 'limits.accel_v_max': 50.0, 'dynamic.tau_max': 20.0})
+    result = run_graph(config, 'lockstep', domain_id=164)
+    offline = simulate(config)
+    for name in ('x', 'y', 'x_e', 'y_e', 'theta_e', 'v_c', 'g_hat', 'tau_r', 'tau_l'):
+        np.testing.assert_allclose(result.series[name], offline[name], rtol=0, atol=1e-9,
+                                   err_msg=name)
