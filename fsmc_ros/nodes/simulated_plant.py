@@ -43,9 +43,9 @@ from fsmc_ros.core.plant import OdometryNoise, Plant, wheel_speeds
 from fsmc_ros.core.simulation import step_count
 from fsmc_ros.core.trajectory import trajectory_from_scenario
 from fsmc_ros.nodes.common import (BadInput, CLOCK_QOS, DATA_QOS, FsmcNode, InputMonitor,
-                                   NS_PER_S, NodeParam, array_stamp_ns, inputs_status,
-                                   make_array, make_odometry, ns_to_stamp, require_finite,
-                                   run_node, seconds_to_ns)
+                                   NS_PER_S, NodeParam, array_stamp_ns, fill_array,
+                                   inputs_status, make_array, make_odometry, require_finite,
+                                   run_node, seconds_to_ns, set_stamp, yaw_to_quaternion)
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -101,6 +101,11 @@ class SimulatedPlantNode(FsmcNode):
         self.start_ns: Optional[int] = None
         self._cached: List[Tuple[Any, Any]] = []
         self._last_progress_ns = 0
+        self._odom_msg = make_odometry(0, self.values['frame_id'],
+                                       self.values['child_frame_id'], 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._joint_msg = JointState(name=list(JOINT_NAMES))
+        self._clock_msg = ClockMsg()
+        self._dist_msg = make_array(DISTURBANCE_FIELDS, (0.0,) * 4)
         self.odom_pub = self.create_publisher(Odometry, '/odom', DATA_QOS)
         self.joint_pub = self.create_publisher(JointState, '/joint_states', DATA_QOS)
         self.dist_pub = self.create_publisher(Float64MultiArray, '/disturbance', DATA_QOS)
@@ -161,21 +166,27 @@ class SimulatedPlantNode(FsmcNode):
         if self.noise.enabled:
             nx, ny, nth = self.noise.sample()
             x, y, theta = x + nx, y + ny, theta + nth
-        p = self.values
-        odom = make_odometry(stamp_ns, p['frame_id'], p['child_frame_id'], x, y, theta, v,
-                             omega)
-        joints = JointState()
-        joints.header.stamp = ns_to_stamp(stamp_ns)
-        joints.name = list(JOINT_NAMES)
+        # The messages are refilled in place (building them costs more than an RK4 step);
+        # publish() serializes at once, and a lockstep re-send is of the current state.
+        odom = self._odom_msg
+        set_stamp(odom.header.stamp, stamp_ns)
+        pose = odom.pose.pose
+        pose.position.x, pose.position.y = float(x), float(y)
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(theta))
+        odom.twist.twist.linear.x, odom.twist.twist.angular.z = float(v), float(omega)
+        joints = self._joint_msg
+        set_stamp(joints.header.stamp, stamp_ns)
         w_r, w_l = wheel_speeds(v, omega, self.config.robot)
         joints.position = [float(phi_r), float(phi_l)]
         joints.velocity = [float(w_r), float(w_l)]
         joints.effort = [float(self.tau[0]), float(self.tau[1])]
         out: List[Tuple[Any, Any]] = []
         if self.clock_pub is not None:
-            out.append((self.clock_pub, ClockMsg(clock=ns_to_stamp(stamp_ns))))
+            set_stamp(self._clock_msg.clock, stamp_ns)
+            out.append((self.clock_pub, self._clock_msg))
         out += [(self.odom_pub, odom), (self.joint_pub, joints),
-                (self.dist_pub, make_array(DISTURBANCE_FIELDS,
+                (self.dist_pub, fill_array(self._dist_msg, DISTURBANCE_FIELDS,
                                            self.plant.disturbance(t), stamp_ns))]
         return out
 
