@@ -126,3 +126,14 @@ def test_flatten_round_trip():
     c = load_config(None, {'disturbance.dv.shape': 'step', 'plant.substeps': 4})
     assert config_from_flat(flatten(c)) == c
     assert c.with_values(kinematic__k=12.0).kinematic.k == 12.0
+
+
+def test_ros_params_file_with_node_sections(tmp_path):
+    # Node sections carry the nodes' own parameters (rate, timeouts): left to the nodes.
+    c = load_config(find_config('real_base.yaml'))
+    assert c.limits.v_max == 0.5 and c.scenario.reference == 'consistent'
+    f = tmp_path / 'typo.yaml'
+    f.write_text('kinematic_controller:\n  ros__parameters:\n    rate: 50.0\n'
+                 '    kinematics:\n      k: 3.0\n')
+    with pytest.raises(ConfigError, match='unknown parameter: kinematics.k'):
+        load_config(f)

@@ -11,7 +11,6 @@ that no traceback reaches the user.
 import contextlib
 import io
 import json
-import os
 from pathlib import Path
 import shutil
 import struct
@@ -19,7 +18,6 @@ import subprocess
 import sys
 import time
 import tracemalloc
-import zlib
 
 from hypothesis import HealthCheck, given, settings, strategies as st
 import numpy as np

@@ -163,16 +163,23 @@ def _flatten_mapping(data: Mapping[str, Any], prefix: str, out: Dict[str, Any],
 
 
 def _unwrap_ros(data: Mapping[str, Any]) -> Mapping[str, Any]:
-    """Merge the ``ros__parameters`` of every node section of a ROS 2 parameter file."""
+    """
+    Merge the ``ros__parameters`` of every node section of a ROS 2 parameter file.
+
+    Undotted names outside the config's sections (``rate``, ``odom_timeout``,
+    ``use_sim_time``...) are the nodes' own parameters, declared by the nodes: they are left
+    to them. A dotted name under an unknown section is still refused as unknown.
+    """
     if not any(isinstance(v, Mapping) and 'ros__parameters' in v for v in data.values()):
         return data
+    sections = {key.split('.', 1)[0] for key in flatten(Config())}
     merged: Dict[str, Any] = {}
     for node, body in data.items():
         if not (isinstance(body, Mapping) and isinstance(body.get('ros__parameters'), Mapping)):
             raise ConfigError(f'section {node!r}: expected a mapping with ros__parameters')
         flat: Dict[str, Any] = {}
         _flatten_mapping(body['ros__parameters'], '', flat)
-        merged.update(flat)
+        merged.update({k: v for k, v in flat.items() if '.' in k or k in sections})
     return merged
 
 
