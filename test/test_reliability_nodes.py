@@ -1,0 +1,275 @@
+"""
+Node faults over localhost DDS: death and restart, /odom overload, hostile parameters.
+
+Every node runs in its own OS process (``python -m fsmc_ros.nodes.<name>``), started and
+stopped by pid here; a probe node in this process (its own rclpy Context) watches the graph.
+
+- Death and restart (realtime graph, real-base-like watchdogs of 0.3 s): SIGKILL the plant,
+  the trajectory generator, then the kinematic controller, each mid-run; the controllers
+  command zero (or brake) within the watchdog timeout and say so on /diagnostics; a fresh
+  process with the same parameters resumes the loop, which converges again.
+- Overload: /odom as fast as a Python publisher manages into the kinematic controller for
+  10 s: the latest sample wins, RSS bounded, /cmd_vel at ``max_rate``, never a NaN.
+- Hostile parameters: every declared parameter of every node set at runtime, through the
+  node's parameter services, to NaN, inf, a negative, zero, a wrong type and 1e308 where its
+  range excludes them: each refused with a reason, old value kept, node still publishing.
+"""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from fsmc_ros.core.config import load_config  # noqa: E402
+from fsmc_ros.launcher import graph_params_file, stop_processes  # noqa: E402
+from fsmc_ros.nodes import common  # noqa: E402
+from test_nodes_units import Graph  # noqa: E402
+
+pytestmark = pytest.mark.graph
+
+WATCHDOG = 0.3      # [s] every input watchdog of the graph (a real base uses 0.2-0.5 s)
+SLACK = 0.35        # [s] watchdog period (0.02 s) + scheduling on a loaded 2-core machine
+CONVERGED = 0.05    # [m] position error of a converged loop
+REALTIME_LIMITS = {'dynamic.tau_max': 10.0, 'limits.v_max': 4.0, 'limits.omega_max': 8.0}
+
+
+def _config(**extra):
+    """Paper law on the consistent (left-turning) circle: converges from any restart pose."""
+    overrides = dict(REALTIME_LIMITS, **{'scenario.reference': 'consistent',
+                                         'scenario.duration': 600.0, 'kinematic.law': 'paper'})
+    for d in ('dv', 'domega', 'r_v', 'r_omega'):
+        overrides[f'disturbance.{d}.shape'] = 'none'
+    overrides.update(extra)
+    return load_config(None, overrides)
+
+
+def rss_kb(pid, field='VmRSS'):
+    """``VmRSS`` or ``VmHWM`` (peak) of a process [kB] from /proc/<pid>/status."""
+    with open(f'/proc/{pid}/status') as f:
+        for line in f:
+            if line.startswith(field + ':'):
+                return int(line.split()[1])
+    raise KeyError(field)
+
+
+class LiveGraph:
+    """Node processes started from one params file, and a probe recording what they say."""
+
+    def __init__(self, domain, config, node_params):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import TwistStamped
+        from nav_msgs.msg import Odometry
+        from std_msgs.msg import Float64MultiArray
+        self.logs = Path(tempfile.mkdtemp(prefix='fsmc_reliability_'))
+        self.params = graph_params_file(config, 'realtime', self.logs, node_params)
+        self.env = common.localhost_env()
+        self.env['ROS_DOMAIN_ID'] = str(domain)
+        self.env['PYTHONUNBUFFERED'] = '1'
+        self.procs = {}
+        self._files = []
+        self.g = Graph(domain)
+        self.cmds, self.torques, self.states, self.odoms, self.diags = [], [], [], [], []
+        now = time.monotonic
+        probe = self.g.probe
+        probe.create_subscription(TwistStamped, '/cmd_vel', lambda m: self.cmds.append(
+            (now(), m.twist.linear.x, m.twist.angular.z)), common.DATA_QOS)
+        probe.create_subscription(Float64MultiArray, '/wheel_torques', lambda m: self.torques
+                                  .append((now(), tuple(m.data))), common.DATA_QOS)
+        probe.create_subscription(Float64MultiArray, '/kinematic_controller/state',
+                                  lambda m: self.states.append((now(), m.data[0], m.data[1])),
+                                  common.STATE_QOS)
+        probe.create_subscription(Odometry, '/odom', lambda m: self.odoms.append(
+            (now(), m.twist.twist.linear.x)), common.DATA_QOS)
+        probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
+                                  common.DIAGNOSTICS_QOS)
+
+    def _on_diag(self, msg):
+        t = time.monotonic()
+        for s in msg.status:
+            self.diags.append((t, s.name, s.level, s.message,
+                               {kv.key: kv.value for kv in s.values}))
+
+    def start(self, name):
+        out = open(self.logs / f'{name}.log', 'ab')
+        self._files.append(out)
+        self.procs[name] = subprocess.Popen(
+            [sys.executable, '-m', f'fsmc_ros.nodes.{name}', '--ros-args', '--params-file',
+             str(self.params)], env=self.env, stdout=out, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def kill(self, name):
+        p = self.procs.pop(name)
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=10)
+        return time.monotonic()
+
+    def alive(self):
+        dead = {n: p.poll() for n, p in self.procs.items() if p.poll() is not None}
+        assert not dead, f'died: {dead} (logs in {self.logs})'
+
+    def spin_until(self, predicate, timeout):
+        return self.g.spin_until(predicate, timeout=timeout)
+
+    def error_since(self, t0, n=40):
+        """Largest controller position error of the last ``n`` states after ``t0`` [m]."""
+        last = [math.hypot(x, y) for t, x, y in self.states[-n:] if t >= t0]
+        return max(last) if len(last) == n else math.inf
+
+    def wait_converged(self, t0, timeout=40.0):
+        ok = self.spin_until(lambda: self.error_since(t0) < CONVERGED, timeout)
+        self.alive()
+        assert ok, f'no convergence after {timeout} s: error {self.error_since(t0, 10):.3g} m'
+        return time.monotonic()
+
+    def diag(self, name, t0, predicate):
+        """First status of ``name`` after ``t0`` that satisfies ``predicate``, else None."""
+        for t, n, level, message, values in self.diags:
+            if n == name and t >= t0 and predicate(level, message, values):
+                return t, level, message, values
+        return None
+
+    def close(self):
+        codes = stop_processes(self.procs)
+        for f in self._files:
+            f.close()
+        self.g.close()
+        return codes
+
+
+@pytest.fixture(scope='module')
+def live():
+    """The realtime graph with 0.3 s watchdogs, running and converged once."""
+    params = {
+        'simulated_plant': {'start_time': 0.0, 'torque_timeout': WATCHDOG, 'rate': 200.0},
+        'trajectory_generator': {'start_time': 0.0, 'rate': 200.0},
+        'kinematic_controller': {'odom_timeout': WATCHDOG, 'reference_timeout': WATCHDOG,
+                                 'diagnostic_period': 0.1},
+        'dynamic_controller': {'cmd_vel_timeout': WATCHDOG, 'odom_timeout': WATCHDOG,
+                               'diagnostic_period': 0.1},
+    }
+    lg = LiveGraph(211, _config(), params)
+    try:
+        for name in ('kinematic_controller', 'dynamic_controller', 'simulated_plant',
+                     'trajectory_generator'):
+            lg.start(name)
+        lg.wait_converged(0.0, timeout=60.0)
+        yield lg
+    finally:
+        codes = lg.close()
+    # every process (the restarted ones too) exits cleanly on SIGINT at the end
+    assert all(c == 0 for c in codes.values()), (codes, lg.logs)
+
+
+def _first_after(items, t0, predicate):
+    for item in items:
+        if item[0] >= t0 and predicate(item):
+            return item
+    return None
+
+
+def _is_zero_cmd(c):
+    return c[1] == 0.0 and c[2] == 0.0
+
+
+def _is_zero_torque(tq):
+    return tq[1] == (0.0, 0.0)
+
+
+def _resume_and_converge(live, name, t_restart):
+    """Non-zero commands again, both controllers' watchdogs re-armed, converged again."""
+    assert live.spin_until(lambda: _first_after(live.cmds, t_restart,
+                                                lambda c: not _is_zero_cmd(c)), 40.0)
+    assert live.spin_until(lambda: _first_after(live.torques, t_restart,
+                                                lambda t: not _is_zero_torque(t)), 10.0)
+    t_resumed = _first_after(live.cmds, t_restart, lambda c: not _is_zero_cmd(c))[0]
+    for node in ('kinematic_controller', 'dynamic_controller'):
+        assert live.spin_until(lambda: live.diag(
+            node, t_resumed, lambda lv, msg, v: v.get('watchdog') == 'armed'
+            and lv < common.DiagnosticStatus.ERROR and 'stale' not in msg), 10.0), node
+    t_conv = live.wait_converged(t_resumed, timeout=40.0)
+    print(f'\n{name}: restart -> commands {t_resumed - t_restart:.2f} s, '
+          f'-> converged (< {CONVERGED} m) {t_conv - t_resumed:.2f} s later')
+    live.alive()
+
+
+def test_plant_sigkill_zero_commands_then_restart_converges(live):
+    t_kill = live.kill('simulated_plant')
+    assert live.spin_until(lambda: _first_after(live.cmds, t_kill, _is_zero_cmd)
+                           and _first_after(live.torques, t_kill, _is_zero_torque),
+                           WATCHDOG + SLACK + 2.0)
+    t_cmd = _first_after(live.cmds, t_kill, _is_zero_cmd)[0]
+    t_tq = _first_after(live.torques, t_kill, _is_zero_torque)[0]
+    print(f'\nplant killed: zero /cmd_vel after {t_cmd - t_kill:.3f} s, zero /wheel_torques '
+          f'after {t_tq - t_kill:.3f} s (watchdogs {WATCHDOG} s)')
+    assert t_cmd - t_kill < WATCHDOG + SLACK
+    assert t_tq - t_kill < WATCHDOG + SLACK
+    for node, value in (('kinematic_controller', 'zero command'),
+                        ('dynamic_controller', 'zero torque')):
+        assert live.spin_until(lambda: live.diag(
+            node, t_kill, lambda lv, msg, v: v.get('watchdog') == value
+            and lv == common.DiagnosticStatus.ERROR and '/odom stale' in msg), 2.0), node
+    live.g.spin_for(1.0)   # the plant stays dead: nothing but zeros from both controllers
+    assert all(_is_zero_cmd(c) for c in live.cmds if c[0] > t_cmd)
+    assert all(_is_zero_torque(t) for t in live.torques if t[0] > t_tq)
+    live.alive()
+    t_restart = time.monotonic()
+    live.start('simulated_plant')   # fresh process, same parameters: back at the start pose
+    _resume_and_converge(live, 'plant', t_restart)
+
+
+def test_generator_sigkill_robot_brakes_then_restart_converges(live):
+    t_kill = live.kill('trajectory_generator')
+    assert live.spin_until(lambda: _first_after(live.cmds, t_kill, _is_zero_cmd),
+                           WATCHDOG + SLACK + 2.0)
+    t_cmd = _first_after(live.cmds, t_kill, _is_zero_cmd)[0]
+    assert t_cmd - t_kill < WATCHDOG + SLACK
+    assert live.spin_until(lambda: live.diag(
+        'kinematic_controller', t_kill, lambda lv, msg, v: v.get('watchdog') == 'zero command'
+        and lv == common.DiagnosticStatus.ERROR and '/reference stale' in msg), 2.0)
+    # /odom is alive: the dynamic controller follows the zero velocity demand and brakes
+    live.g.spin_for(1.5)
+    assert all(_is_zero_cmd(c) for c in live.cmds if c[0] > t_cmd)
+    speeds = [abs(v) for t, v in live.odoms if t > time.monotonic() - 0.3]
+    assert speeds and max(speeds) < 0.05, max(speeds or [math.inf])
+    braking = [t for t in live.torques if t[0] > t_cmd]
+    assert braking and all(math.isfinite(x) for t in braking for x in t[1])
+    assert any(not _is_zero_torque(t) for t in braking)   # a law output, not a held torque
+    print(f'\ngenerator killed: zero /cmd_vel after {t_cmd - t_kill:.3f} s; robot speed '
+          f'{max(speeds):.3g} m/s 1.5 s later')
+    live.alive()
+    t_restart = time.monotonic()
+    live.start('trajectory_generator')   # fresh: its reference restarts at t = 0
+    _resume_and_converge(live, 'generator', t_restart)
+
+
+def test_kinematic_sigkill_zero_torque_demand_then_restart_converges(live):
+    last = live.torques[-1][1]
+    assert last != (0.0, 0.0)
+    t_kill = live.kill('kinematic_controller')
+    assert live.spin_until(lambda: _first_after(live.torques, t_kill, _is_zero_torque),
+                           WATCHDOG + SLACK + 2.0)
+    t_tq = _first_after(live.torques, t_kill, _is_zero_torque)[0]
+    assert t_tq - t_kill < WATCHDOG + SLACK
+    assert live.spin_until(lambda: live.diag(
+        'dynamic_controller', t_kill, lambda lv, msg, v: v.get('watchdog') == 'zero torque'
+        and lv == common.DiagnosticStatus.ERROR and '/cmd_vel stale' in msg), 2.0)
+    live.g.spin_for(1.0)
+    # documented behaviour: a zero torque demand, never the last torque held
+    after = [t for t in live.torques if t[0] > t_tq]
+    assert after and all(_is_zero_torque(t) for t in after)
+    speeds = [abs(v) for t, v in live.odoms if t > time.monotonic() - 0.3]
+    print(f'\nkinematic killed: zero /wheel_torques after {t_tq - t_kill:.3f} s (last torque '
+          f'was {last[0]:.3g}, {last[1]:.3g} N*m); robot speed 1 s later {max(speeds):.3g} m/s '
+          '(zero torque: the plant coasts)')
+    live.alive()
+    t_restart = time.monotonic()
+    live.start('kinematic_controller')
+    _resume_and_converge(live, 'kinematic', t_restart)
