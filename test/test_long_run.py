@@ -1,5 +1,5 @@
 """
-Long lockstep run: one hour of simulated time, no growth of memory or step time, metrics of simulate().
+One-hour lockstep run: no growth of memory or step time, metrics equal to simulate().
 
 Not in the default run (``-m "not long"`` in setup.cfg). The documented command::
 
