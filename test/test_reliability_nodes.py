@@ -146,7 +146,7 @@ class LiveGraph:
 
 @pytest.fixture(scope='module')
 def live():
-    """The realtime graph with 0.3 s watchdogs, running and converged once."""
+    """Start the realtime graph with 0.3 s watchdogs and wait until it has converged."""
     params = {
         'simulated_plant': {'start_time': 0.0, 'torque_timeout': WATCHDOG, 'rate': 200.0},
         'trajectory_generator': {'start_time': 0.0, 'rate': 200.0},
@@ -273,3 +273,146 @@ def test_kinematic_sigkill_zero_torque_demand_then_restart_converges(live):
     t_restart = time.monotonic()
     live.start('kinematic_controller')
     _resume_and_converge(live, 'kinematic', t_restart)
+
+
+# --------------------------------------------------------------------------- hostile parameters
+
+NODE_OUTPUT = {'trajectory_generator': '/reference', 'simulated_plant': '/odom',
+               'kinematic_controller': '/cmd_vel', 'dynamic_controller': '/wheel_torques'}
+
+
+def _node_meta(module):
+    """Spec of every fsmc parameter of a node: the core's, and its own (as core-style dicts)."""
+    import importlib
+    from fsmc_ros.core.config import parameter_specs
+    meta = dict(parameter_specs())
+    own = dict(common.common_node_params(),
+               **importlib.import_module(f'fsmc_ros.nodes.{module}').node_params())
+    for name, p in own.items():
+        meta[name] = {'lo': p.lo, 'hi': p.hi, 'lo_open': p.lo_open, 'hi_open': False,
+                      'allow_inf': p.hi == math.inf, 'choices': p.choices,
+                      'integer': isinstance(p.default, int) and not isinstance(p.default, bool)}
+    return meta
+
+
+def _allowed(meta, x):
+    """Return whether number ``x`` is inside the documented range (mirrors the validation)."""
+    if math.isnan(x) or (math.isinf(x) and not meta['allow_inf']):
+        return False
+    lo, hi = meta['lo'], meta['hi']
+    return not (x < lo or x > hi or (meta['lo_open'] and x == lo)
+                or (meta['hi_open'] and x == hi))
+
+
+def hostile_values(value, meta, read_only):
+    """NaN, inf, negative, zero, wrong type and extreme values the parameter's range excludes."""
+    if isinstance(value, bool):
+        return ['true', 1]
+    if isinstance(value, str):
+        bad = [1.5]
+        if read_only or (meta and meta.get('choices')):
+            bad += ['nonsense', '']
+        return bad
+    if isinstance(value, list):
+        n = len(value)
+        return [[math.nan] * n, [math.inf] * n, [1e308] * n, [0.0] * (n + 1), 'text']
+    if meta is None:   # declared by rclpy itself, no range known: wrong types only
+        return ['text']
+    if read_only:
+        return ['text', value + 1]
+    if meta['integer']:
+        numbers = [-1, 0, 2 ** 62, -2 ** 62]
+        return [v for v in numbers if not _allowed(meta, v)] + [1.5, 'text', math.nan]
+    numbers = [math.nan, math.inf, -math.inf, -1.0, 0.0, 1e308, -1e308]
+    return [v for v in numbers if not _allowed(meta, v)] + ['text', True]
+
+
+def _same(a, b):
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def test_hostile_parameters_refused_with_reason_nodes_unaffected():
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
+                                    SetParameters)
+    from rclpy.parameter import Parameter, parameter_value_to_python
+    params = {'simulated_plant': {'start_time': 0.0, 'rate': 100.0},
+              'trajectory_generator': {'start_time': 0.0, 'rate': 100.0}}
+    lg = LiveGraph(212, _config(), params)
+    from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401  (recorded by LiveGraph)
+    counts = {topic: [0] for topic in NODE_OUTPUT.values()}
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    types = {'/reference': Odometry, '/odom': Odometry, '/cmd_vel': TwistStamped,
+             '/wheel_torques': Float64MultiArray}
+    for topic, c in counts.items():
+        lg.g.probe.create_subscription(types[topic], topic,
+                                       lambda _m, c=c: c.__setitem__(0, c[0] + 1),
+                                       common.DATA_QOS)
+    t_start = time.monotonic()
+    try:
+        for name in NODE_OUTPUT:
+            lg.start(name)
+
+        def call(node, srv, request):
+            client = lg.g.probe.create_client(srv, f'/{node}/{srv.__name__.lower()}'
+                                              .replace('parameters', '_parameters'))
+            assert lg.spin_until(client.service_is_ready, 40.0), (node, srv)
+            future = client.call_async(request)
+            assert lg.spin_until(future.done, 30.0), (node, srv)
+            lg.g.probe.destroy_client(client)
+            return future.result()
+
+        assert lg.spin_until(lambda: all(c[0] > 10 for c in counts.values()), 60.0), counts
+        total = refused = 0
+        admits_extreme = set()
+        for node, topic in NODE_OUTPUT.items():
+            meta_all = _node_meta(node)
+            names = list(call(node, ListParameters, ListParameters.Request()).result.names)
+            descs = call(node, DescribeParameters, DescribeParameters.Request(names=names))
+            descs = dict(zip(names, descs.descriptors))
+            values = call(node, GetParameters, GetParameters.Request(names=names)).values
+            before = {n: parameter_value_to_python(v) for n, v in zip(names, values)}
+            batch = []
+            for n in names:
+                meta = meta_all.get(n) if n != 'use_sim_time' else None
+                if meta is not None and not meta['integer'] and isinstance(before[n], float) \
+                        and _allowed(meta, 1e308):
+                    admits_extreme.add(n)
+                for bad in hostile_values(before[n], meta, descs[n].read_only):
+                    batch.append(Parameter(n, value=bad))
+            assert any(p.type_ == Parameter.Type.DOUBLE for p in batch)
+            result = call(node, SetParameters, SetParameters.Request(
+                parameters=[p.to_parameter_msg() for p in batch])).results
+            assert len(result) == len(batch)
+            for p, r in zip(batch, result):
+                assert not r.successful, f'{node}: {p.name} = {p.value!r} was accepted'
+                assert r.reason.strip(), f'{node}: {p.name} = {p.value!r} refused, no reason'
+            total += len(batch)
+            refused += sum(not r.successful for r in result)
+            values = call(node, GetParameters, GetParameters.Request(names=names)).values
+            after = {n: parameter_value_to_python(v) for n, v in zip(names, values)}
+            for n in names:
+                assert _same(after[n], before[n]), (node, n, before[n], after[n])
+            assert all(v.type != ParameterType.PARAMETER_NOT_SET for v in values)
+        # every node still alive and publishing its output (and diagnostics) afterwards
+        lg.alive()
+        mark = {t: c[0] for t, c in counts.items()}
+        t_mark = time.monotonic()
+        assert lg.spin_until(lambda: all(c[0] > mark[t] + 20 for t, c in counts.items()),
+                             20.0), (mark, counts)
+        for node in NODE_OUTPUT:
+            assert lg.spin_until(lambda: lg.diag(node, t_mark, lambda *a: True), 10.0), node
+        assert lg.diag('kinematic_controller', t_mark, lambda lv, msg, v: int(
+            v.get('parameter changes refused', '0')) > 0)
+        lg.alive()
+        print(f'\nhostile parameters: {refused} of {total} refused with a reason over 4 nodes '
+              f'in {time.monotonic() - t_start:.1f} s; in-range extremes admitted by the '
+              f'documented ranges (hi = inf; not sent): {len(admits_extreme)}, e.g. '
+              f'{", ".join(sorted(admits_extreme)[:4])}')
+    finally:
+        codes = lg.close()
+    assert all(c == 0 for c in codes.values()), (codes, lg.logs)
