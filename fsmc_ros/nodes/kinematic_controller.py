@@ -15,7 +15,9 @@ Topics (names remappable):
 
 Realtime: one step per new ``/odom`` with the latest reference (the control rate is the
 odometry rate); t = the odom stamp, dt = the difference of successive stamps (the first step
-uses ``scenario.dt``). A watchdog on both inputs (``odom_timeout``, ``reference_timeout``;
+uses ``scenario.dt``). With ``max_rate`` > 0 an /odom stamped less than 1/``max_rate`` after
+the last step only updates the state (a flood of /odom cannot flood /cmd_vel; set it above
+the odometry rate). A watchdog on both inputs (``odom_timeout``, ``reference_timeout``;
 0 disables) publishes a zero command every ``watchdog_period`` while an input is stale.
 ``/cmd_vel`` is stamped with the node clock.
 
@@ -36,7 +38,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import Config
 from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, NodeParam,
-                                   STATE_QOS, fill_array, inputs_status, make_array,
+                                   NS_PER_S, STATE_QOS, fill_array, inputs_status, make_array,
                                    ns_to_seconds, odometry_to_floats, run_node, set_stamp,
                                    stamp_to_ns)
 from geometry_msgs.msg import Twist, TwistStamped
@@ -56,6 +58,8 @@ def node_params() -> Dict[str, NodeParam]:
                                   3600.0),
         'reference_timeout': NodeParam(0.5, 'watchdog timeout of /reference (0 disables)',
                                        's', 0.0, 3600.0),
+        'max_rate': NodeParam(0.0, 'realtime: most control steps per second (0: one per '
+                              '/odom)', 'Hz', 0.0, 10000.0),
         'watchdog_period': NodeParam(0.02, 'period of the watchdog check', 's', 0.0, 10.0,
                                      lo_open=True, read_only=True),
         'frame_id': NodeParam('base_link', 'frame_id of the TwistStamped command',
@@ -138,8 +142,15 @@ class KinematicControllerNode(FsmcNode):
         self.odom = got
         if self.lockstep:
             self._lockstep_try(resend=True)
-        elif self.ref is not None and self.ref_in.state(now) != 'stale':
+        elif self.ref is not None and self.ref_in.state(now) != 'stale' \
+                and not self._too_soon(got[0]):
             self._step(got[0], now)
+
+    def _too_soon(self, stamp: int) -> bool:
+        """Realtime: whether a step at ``stamp`` would exceed ``max_rate``."""
+        rate = float(self.values['max_rate'])
+        return (rate > 0.0 and self.last_step_ns is not None
+                and stamp - self.last_step_ns < NS_PER_S / rate)
 
     def on_reference(self, msg: Odometry) -> None:
         """Store the reference (lockstep: keep the last few by stamp and try the pair)."""
