@@ -9,14 +9,13 @@ stopped by pid here; a probe node in this process (its own rclpy Context) watche
   command zero (or brake) within the watchdog timeout and say so on /diagnostics; a fresh
   process with the same parameters resumes the loop, which converges again.
 - Overload: /odom as fast as a Python publisher manages into the kinematic controller for
-  10 s: the latest sample wins, RSS bounded, /cmd_vel at ``max_rate``, never a NaN.
+  10 s: the latest sample wins, RSS bounded, /cmd_vel never above ``max_rate``, never a NaN.
 - Hostile parameters: every declared parameter of every node set at runtime, through the
   node's parameter services, to NaN, inf, a negative, zero, a wrong type and 1e308 where its
   range excludes them: each refused with a reason, old value kept, node still publishing.
 """
 
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -414,5 +413,112 @@ def test_hostile_parameters_refused_with_reason_nodes_unaffected():
               f'documented ranges (hi = inf; not sent): {len(admits_extreme)}, e.g. '
               f'{", ".join(sorted(admits_extreme)[:4])}')
     finally:
+        codes = lg.close()
+    assert all(c == 0 for c in codes.values()), (codes, lg.logs)
+
+
+# --------------------------------------------------------------------------- overload
+
+FLOOD_SECONDS = 10.0
+FLOOD_RATE = 10_000.0   # [Hz] target of the /odom flood (a Python publisher may do less)
+MAX_RATE = 200.0        # [Hz] the kinematic controller's configured control rate (max_rate)
+MIN_SHARE = 0.25        # the loop keeps stepping at >= this share of it under the flood
+RSS_BOUND_KB = 20 * 1024
+
+FLOOD = r'''
+import json, sys, time
+import rclpy
+from nav_msgs.msg import Odometry
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.trajectory import trajectory_from_scenario
+from fsmc_ros.nodes import common
+seconds, rate = float(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node('odom_flood')
+odom_pub = node.create_publisher(Odometry, '/odom', common.DATA_QOS)
+ref_pub = node.create_publisher(Odometry, '/reference', common.DATA_QOS)
+deadline = time.monotonic() + 60.0
+while odom_pub.get_subscription_count() < 1 or ref_pub.get_subscription_count() < 1:
+    assert time.monotonic() < deadline, 'kinematic_controller never subscribed'
+    time.sleep(0.05)
+time.sleep(0.5)
+traj = trajectory_from_scenario(load_config(None, {'scenario.reference': 'consistent'}).scenario)
+clock = node.get_clock()
+t0 = time.monotonic()
+ref_due, n, refs, last_ns = t0, 0, 0, 0
+while True:
+    now = time.monotonic()
+    el = now - t0
+    if el >= seconds:
+        break
+    r = traj.evaluate(el)
+    if now >= ref_due:   # /reference at its normal rate, 200 Hz
+        ns = clock.now().nanoseconds
+        ref_pub.publish(common.make_odometry(ns, 'odom', 'reference', r.x_r, r.y_r, r.theta_r,
+                                             r.v_r, r.omega_r))
+        refs += 1
+        ref_due += 0.005
+    if n >= el * rate:
+        continue
+    ns = max(clock.now().nanoseconds, last_ns + 1)
+    last_ns = ns
+    odom_pub.publish(common.make_odometry(ns, 'odom', 'base_link', r.x_r - 0.1, r.y_r + 0.05,
+                                          r.theta_r, r.v_r, r.omega_r))
+    n += 1
+end = time.monotonic()
+print(json.dumps({'odom': n, 'refs': refs, 't0': t0, 't1': end}), flush=True)
+node.destroy_node()
+rclpy.try_shutdown()
+'''
+
+
+def test_odom_flood_keeps_latest_bounded_memory_rate_no_nan():
+    import json
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import QoSProfile
+    cfg = _config()
+    lg = LiveGraph(213, cfg, {'kinematic_controller': {
+        'odom_timeout': WATCHDOG, 'reference_timeout': WATCHDOG, 'max_rate': MAX_RATE}})
+    got = []
+    lg.g.probe.create_subscription(TwistStamped, '/cmd_vel', lambda m: got.append(
+        (time.monotonic(), m.twist.linear.x, m.twist.angular.z)), QoSProfile(depth=1000))
+    flood = None
+    try:
+        lg.start('kinematic_controller')
+        pid = lg.procs['kinematic_controller'].pid
+        assert lg.spin_until(lambda: lg.g.probe.count_publishers('/cmd_vel') >= 1, 60.0)
+        lg.g.spin_for(1.0)
+        rss0 = rss_kb(pid)
+        flood = subprocess.Popen([sys.executable, '-c', FLOOD, str(FLOOD_SECONDS),
+                                  str(FLOOD_RATE)], env=lg.env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+        assert lg.spin_until(lambda: flood.poll() is not None, FLOOD_SECONDS + 90.0)
+        out, err = flood.communicate(timeout=10)
+        assert flood.returncode == 0, err
+        info = json.loads(out.strip().splitlines()[-1])
+        lg.g.spin_for(0.5)
+        lg.alive()
+        hwm, rss1 = rss_kb(pid, 'VmHWM'), rss_kb(pid)
+        t0, t1 = info['t0'], info['t1']
+        odom_rate = info['odom'] / (t1 - t0)
+        inside = [c for c in got if t0 + 1.0 <= c[0] <= t1 - 0.5]   # steady part of the flood
+        cmd_rate = len(inside) / (t1 - 0.5 - t0 - 1.0)
+        print(f'\n/odom flood: {info["odom"]} messages in {t1 - t0:.2f} s = {odom_rate:.0f} Hz '
+              f'(target {FLOOD_RATE:.0f}), /reference {info["refs"] / (t1 - t0):.0f} Hz; '
+              f'/cmd_vel {cmd_rate:.1f} Hz (max_rate {MAX_RATE:g}); kinematic_controller RSS '
+              f'{rss0 / 1024:.1f} MB before, {rss1 / 1024:.1f} MB after, peak (VmHWM) '
+              f'{hwm / 1024:.1f} MB')
+        assert all(math.isfinite(v) and math.isfinite(w) for _, v, w in got)
+        assert any(v != 0.0 for _, v, w in inside)   # it tracked, not only watchdog zeros
+        # never above the configured rate (without max_rate it followed the flood: 461 Hz);
+        # under the flood the DDS delivery into the node, not the cap, sets the lower value
+        assert MIN_SHARE * MAX_RATE <= cmd_rate <= 1.2 * MAX_RATE, cmd_rate
+        assert rss1 - rss0 < RSS_BOUND_KB and hwm - rss0 < RSS_BOUND_KB, (rss0, rss1, hwm)
+        # it stayed responsive: after the flood /odom is stale, a zero command follows
+        assert lg.spin_until(lambda: got and got[-1][1] == 0.0 and got[-1][2] == 0.0, 5.0)
+    finally:
+        if flood is not None and flood.poll() is None:
+            flood.kill()
+            flood.wait(timeout=10)
         codes = lg.close()
     assert all(c == 0 for c in codes.values()), (codes, lg.logs)
