@@ -6,42 +6,42 @@
 /**:
   ros__parameters:
     robot:
-      mass: 4.0  # robot mass m [kg], (0, inf)
-      inertia: 3.0  # moment of inertia I about the vertical axis [kg*m^2], (0, inf)
-      wheel_radius: 0.03  # wheel radius R_a [m], (0, inf)
-      half_track: 0.15  # half the distance between the wheels, L [m], (0, inf)
+      mass: 4.0  # robot mass m [kg], (0, 1e+06]
+      inertia: 3.0  # moment of inertia I about the vertical axis [kg*m^2], (0, 1e+06]
+      wheel_radius: 0.03  # wheel radius R_a [m], (0, 1e+06]
+      half_track: 0.15  # half the distance between the wheels, L [m], (0, 1e+06]
     kinematic:
       law: paper  # kinematic law, one of paper, coupled, kanayama, smc_sign
-      p: 10.0  # denominator p of the terminal power q/p (p > q), (0, inf)
-      q: 9.0  # numerator q of the terminal power q/p (q < p), (0, inf)
-      alpha: 50.0  # GFTSM linear gain alpha [1/s], (0, inf)
-      beta: 50.0  # GFTSM terminal gain beta [rad^(1-q/p)/s], (0, inf)
-      k: 30.0  # exponential reaching gain k of the linear law [1/s], (0, inf)
-      k1: 250.0  # adaptation gain k1 of G_hat, eq. (35) [1/s], [0, inf)
-      delta: 0.08  # boundary layer delta of s2/(|s2|+delta) [m], (0, inf)
-      g_hat_max: 2.0  # upper clamp of the switching gain G_hat [m/s], [0, inf)
-      g_hat_init: 0.0  # initial switching gain G_hat(0) [m/s], [0, inf)
-      k_x: 10.0  # kanayama: longitudinal gain K_x [1/s], (0, inf)
-      k_y: 25.0  # kanayama: lateral gain K_y [1/m^2], (0, inf)
-      k_theta: 10.0  # kanayama: heading gain K_theta [1/m], (0, inf)
-      smc_gain_v: 1.5  # smc_sign: switching gain on v [m/s], [0, inf)
-      smc_gain_omega: 2.5  # smc_sign: switching gain on omega [rad/s], [0, inf)
-      k_phi: 4.0  # coupled, smc_sign: lateral gain of the surface theta_e + arctan(k_phi v_r y_e) [s/m^2], (0, inf)
+      p: 10.0  # denominator p of the terminal power q/p (p > q), (0, 1e+06]
+      q: 9.0  # numerator q of the terminal power q/p (q < p), (0, 1e+06]
+      alpha: 50.0  # GFTSM linear gain alpha [1/s], (0, 1e+06]
+      beta: 50.0  # GFTSM terminal gain beta [rad^(1-q/p)/s], (0, 1e+06]
+      k: 30.0  # exponential reaching gain k of the linear law [1/s], (0, 1e+06]
+      k1: 250.0  # adaptation gain k1 of G_hat, eq. (35) [1/s], [0, 1e+06]
+      delta: 0.08  # boundary layer delta of s2/(|s2|+delta) [m], (0, 1e+06]
+      g_hat_max: 2.0  # upper clamp of the switching gain G_hat [m/s], [0, 1e+06]
+      g_hat_init: 0.0  # initial switching gain G_hat(0) [m/s], [0, 1e+06]
+      k_x: 10.0  # kanayama: longitudinal gain K_x [1/s], (0, 1e+06]
+      k_y: 25.0  # kanayama: lateral gain K_y [1/m^2], (0, 1e+06]
+      k_theta: 10.0  # kanayama: heading gain K_theta [1/m], (0, 1e+06]
+      smc_gain_v: 1.5  # smc_sign: switching gain on v [m/s], [0, 1e+06]
+      smc_gain_omega: 2.5  # smc_sign: switching gain on omega [rad/s], [0, 1e+06]
+      k_phi: 4.0  # coupled, smc_sign: lateral gain of the surface theta_e + arctan(k_phi v_r y_e) [s/m^2], (0, 1e+06]
       den_min: 0.2  # coupled, smc_sign: lower bound of the divisor 1 + x_e dphi/dy_e of omega_c, (0, 1]
     fuzzy:
-      s2_range: 1.0  # half-width of the s2 universe [-r, r] [m], (0, inf)
-      s2_dot_range: 4.0  # half-width of the s2_dot universe [m/s], (0, inf)
-      g_range: 1.0  # half-width of the output G universe [m/s], (0, inf)
+      s2_range: 1.0  # half-width of the s2 universe [-r, r] [m], (0, 1e+06]
+      s2_dot_range: 4.0  # half-width of the s2_dot universe [m/s], (0, 1e+06]
+      g_range: 1.0  # half-width of the output G universe [m/s], (0, 1e+06]
       universe_points: 201  # samples of each universe (4n+1), [21, 2001]
       surface_points: 401  # control-surface nodes per input axis (4n+1), [21, 1001]
     dynamic:
-      epsilon_v: 80.0  # switching gain epsilon_1 on s3 = v_c - v [m/s^2], [0, inf)
-      epsilon_omega: 80.0  # switching gain epsilon_2 on s4 = omega_c - omega [rad/s^2], [0, inf)
-      mu_v: 30.0  # proportional gain mu_1 on s3 [1/s], (0, inf)
-      mu_omega: 30.0  # proportional gain mu_2 on s4 [1/s], (0, inf)
-      delta_v: 0.95  # boundary layer delta_1 on s3 [m/s], (0, inf)
-      delta_omega: 0.95  # boundary layer delta_2 on s4 [rad/s], (0, inf)
-      derivative_time_constant: 0.005  # time constant of the low-pass filter on the derivative of V_c [s], [0, inf)
+      epsilon_v: 80.0  # switching gain epsilon_1 on s3 = v_c - v [m/s^2], [0, 1e+06]
+      epsilon_omega: 80.0  # switching gain epsilon_2 on s4 = omega_c - omega [rad/s^2], [0, 1e+06]
+      mu_v: 30.0  # proportional gain mu_1 on s3 [1/s], (0, 1e+06]
+      mu_omega: 30.0  # proportional gain mu_2 on s4 [1/s], (0, 1e+06]
+      delta_v: 0.95  # boundary layer delta_1 on s3 [m/s], (0, 1e+06]
+      delta_omega: 0.95  # boundary layer delta_2 on s4 [rad/s], (0, 1e+06]
+      derivative_time_constant: 0.005  # time constant of the low-pass filter on the derivative of V_c [s], [0, 1e+06]
       tau_max: .inf  # wheel torque limit |tau| (inf: none) [N*m], (0, inf]
     limits:
       v_max: .inf  # linear velocity limit |v_c| [m/s], (0, inf]
@@ -50,48 +50,48 @@
       accel_omega_max: .inf  # angular acceleration limit [rad/s^2], (0, inf]
       wheel_speed_max: .inf  # wheel angular speed limit (scales v and omega together) [rad/s], (0, inf]
     plant:
-      mass_scale: 1.0  # true mass / nominal mass (model mismatch), (0, inf)
-      inertia_scale: 1.0  # true inertia / nominal inertia, (0, inf)
+      mass_scale: 1.0  # true mass / nominal mass (model mismatch), (0, 1e+06]
+      inertia_scale: 1.0  # true inertia / nominal inertia, (0, 1e+06]
       substeps: 1  # RK4 sub-steps per control step, [1, 1000]
-      odom_noise_xy: 0.0  # std of the position noise on odometry [m], [0, inf)
-      odom_noise_theta: 0.0  # std of the heading noise on odometry [rad], [0, inf)
+      odom_noise_xy: 0.0  # std of the position noise on odometry [m], [0, 1e+06]
+      odom_noise_theta: 0.0  # std of the heading noise on odometry [rad], [0, 1e+06]
       noise_seed: 0  # seed of the odometry noise, [0, 2.14748e+09]
     disturbance:
       dv:
         shape: sine  # shape [m/s], one of none, sine, step, noise
-        amplitude: 1.0  # amplitude (sine, step) or RMS (noise), in the unit of the channel [m/s], [-inf, inf)
-        start: 4.0  # window start (exclusive) [s], [0, inf)
+        amplitude: 1.0  # amplitude (sine, step) or RMS (noise), in the unit of the channel [m/s], [-1e+06, 1e+06]
+        start: 4.0  # window start (exclusive) [s], [0, 1e+06]
         end: 5.0  # window end (exclusive; inf for always) [s], [0, inf]
-        frequency: 1.0  # sine: angular frequency [rad/s], [0, inf)
-        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-inf, inf)
-        bandwidth: 5.0  # noise: highest frequency [Hz], (0, inf)
+        frequency: 1.0  # sine: angular frequency [rad/s], [0, 1e+06]
+        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-1e+06, 1e+06]
+        bandwidth: 5.0  # noise: highest frequency [Hz], (0, 1e+06]
         seed: 0  # noise: random seed [m/s], [0, 2.14748e+09]
       domega:
         shape: sine  # shape [rad/s], one of none, sine, step, noise
-        amplitude: 2.0  # amplitude (sine, step) or RMS (noise), in the unit of the channel [rad/s], [-inf, inf)
-        start: 4.0  # window start (exclusive) [s], [0, inf)
+        amplitude: 2.0  # amplitude (sine, step) or RMS (noise), in the unit of the channel [rad/s], [-1e+06, 1e+06]
+        start: 4.0  # window start (exclusive) [s], [0, 1e+06]
         end: 5.0  # window end (exclusive; inf for always) [s], [0, inf]
-        frequency: 1.0  # sine: angular frequency [rad/s], [0, inf)
-        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-inf, inf)
-        bandwidth: 5.0  # noise: highest frequency [Hz], (0, inf)
+        frequency: 1.0  # sine: angular frequency [rad/s], [0, 1e+06]
+        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-1e+06, 1e+06]
+        bandwidth: 5.0  # noise: highest frequency [Hz], (0, 1e+06]
         seed: 0  # noise: random seed [rad/s], [0, 2.14748e+09]
       r_v:
         shape: sine  # shape [N], one of none, sine, step, noise
-        amplitude: 2.5  # amplitude (sine, step) or RMS (noise), in the unit of the channel [N], [-inf, inf)
-        start: 4.0  # window start (exclusive) [s], [0, inf)
+        amplitude: 2.5  # amplitude (sine, step) or RMS (noise), in the unit of the channel [N], [-1e+06, 1e+06]
+        start: 4.0  # window start (exclusive) [s], [0, 1e+06]
         end: 5.0  # window end (exclusive; inf for always) [s], [0, inf]
-        frequency: 1.0  # sine: angular frequency [rad/s], [0, inf)
-        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-inf, inf)
-        bandwidth: 5.0  # noise: highest frequency [Hz], (0, inf)
+        frequency: 1.0  # sine: angular frequency [rad/s], [0, 1e+06]
+        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-1e+06, 1e+06]
+        bandwidth: 5.0  # noise: highest frequency [Hz], (0, 1e+06]
         seed: 0  # noise: random seed [N], [0, 2.14748e+09]
       r_omega:
         shape: sine  # shape [N*m], one of none, sine, step, noise
-        amplitude: 1.5  # amplitude (sine, step) or RMS (noise), in the unit of the channel [N*m], [-inf, inf)
-        start: 4.0  # window start (exclusive) [s], [0, inf)
+        amplitude: 1.5  # amplitude (sine, step) or RMS (noise), in the unit of the channel [N*m], [-1e+06, 1e+06]
+        start: 4.0  # window start (exclusive) [s], [0, 1e+06]
         end: 5.0  # window end (exclusive; inf for always) [s], [0, inf]
-        frequency: 1.0  # sine: angular frequency [rad/s], [0, inf)
-        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-inf, inf)
-        bandwidth: 5.0  # noise: highest frequency [Hz], (0, inf)
+        frequency: 1.0  # sine: angular frequency [rad/s], [0, 1e+06]
+        phase: -3.141592653589793  # sine: phase, A sin(f t + phase) [rad], [-1e+06, 1e+06]
+        bandwidth: 5.0  # noise: highest frequency [Hz], (0, 1e+06]
         seed: 0  # noise: random seed [N*m], [0, 2.14748e+09]
     scenario:
       trajectory: circle  # reference trajectory, one of circle, sine, specific, figure8, line
@@ -99,6 +99,6 @@
       duration: 10.0  # simulated duration [s], (0, 1e+06]
       dt: 0.001  # control step [s], (0, 1]
       initial_error: [2.0, 1.0, 0.5235987755982988]  # initial error (x_r - x, y_r - y, theta_r - theta) at t = 0, world frame [m, m, rad], [-1000, 1000]
-      threshold: 0.05  # position-error threshold of the convergence time [m], (0, inf)
+      threshold: 0.05  # position-error threshold of the convergence time [m], (0, 1e+06]
       v_r: 2.0  # reference linear velocity of the paper references [m/s], [0, 100]
       omega_r: 2.0  # reference angular velocity of the paper references [rad/s], [-100, 100]

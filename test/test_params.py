@@ -43,7 +43,7 @@ def test_every_invalid_parameter_raises(key, value):
 
 
 def test_error_names_parameter_value_and_range():
-    msg = r"kinematic\.k = -1\.0: out of range, allowed \(0, inf\)"
+    msg = r"kinematic\.k = -1\.0: out of range, allowed \(0, 1e\+06\]"
     with pytest.raises(ValueError, match=msg):
         KinematicParams(k=-1.0)
 

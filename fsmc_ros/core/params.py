@@ -14,12 +14,19 @@ import math
 from typing import Any, Dict, Iterator, Optional, Tuple
 
 INF = math.inf
+# Upper (and lower) bound of parameters that have no physical one: refuses extreme values
+# such as 1e308 that overflow the arithmetic, while no sensible setting comes near it.
+FINITE_MAX = 1e6
 
 
 def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = INF,
          lo_open: bool = False, hi_open: bool = False, allow_inf: bool = False,
          choices: Optional[Tuple[str, ...]] = None, integer: bool = False) -> Any:
     """Declare a parameter field with its description, unit and allowed range."""
+    if hi == INF and not allow_inf:
+        hi = FINITE_MAX
+    if lo == -INF:
+        lo = -FINITE_MAX
     meta = dict(desc=desc, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
                 allow_inf=allow_inf, choices=choices, integer=integer)
     if isinstance(default, (list, tuple)):
