@@ -3,8 +3,9 @@ Topic names, message types and the field order of the labelled arrays of the gra
 
 No ROS imports: the offline simulation bag writer, the analysis and the nodes share these.
 A labelled ``std_msgs/Float64MultiArray`` carries one ``MultiArrayDimension`` whose label is
-the comma-separated field names (size = stride = number of fields); readers also accept one
-dimension per field, each labelled with its name.
+the comma-separated field names (size = stride = number of fields), optionally followed by
+``@<stamp in s>`` (the nodes add the stamp of the state the values answer); readers also
+accept one dimension per field, each labelled with its name.
 """
 
 from typing import Dict, List, Sequence, Tuple
@@ -52,7 +53,7 @@ def layout_dims(fields: Sequence[str]) -> List[Dict[str, object]]:
 
 def field_names(labels: Sequence[str], width: int) -> Tuple[str, ...]:
     """Return the field names of a labelled array (either labelling convention)."""
-    labels = [str(x) for x in labels]
+    labels = [str(x).split('@', 1)[0] for x in labels]
     if len(labels) == 1 and ',' in labels[0]:
         names = tuple(labels[0].split(','))
     else:

@@ -41,15 +41,25 @@ class _Progress:
         return getattr(self._reader, name)
 
     def chunk_buffers(self, channels=None):
-        """Yield the reader's chunks, drawing the bar as they go."""
-        width = 30
+        """
+        Yield the reader's chunks, drawing the bar as they go.
+
+        Chunks without the wanted topics are skipped by the reader; they count as done.
+        """
+        width, shown = 30, -1
         for i, item in enumerate(self._reader.chunk_buffers(channels), 1):
             done = min(i, self.total) * width // max(self.total, 1)
-            sys.stderr.write(f'\r{self._label} [{"#" * done}{"." * (width - done)}] '
-                             f'{min(i, self.total)}/{self.total} chunks')
-            sys.stderr.flush()
+            if done != shown:
+                self._draw(done, width)
+                shown = done
             yield item
+        self._draw(width, width)
         sys.stderr.write('\n')
+
+    def _draw(self, done: int, width: int) -> None:
+        sys.stderr.write(f'\r{self._label} [{"#" * done}{"." * (width - done)}] '
+                         f'{100 * done // width:3d} %')
+        sys.stderr.flush()
 
 
 @dataclasses.dataclass
