@@ -116,33 +116,64 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     _remove(graph, node)
 
 
-def test_dynamic_controller_brakes_to_zero_torque_when_stale(graph):
+def test_dynamic_controller_brakes_when_cmd_vel_stale_zero_torque_when_odom_stale(graph):
     from geometry_msgs.msg import TwistStamped
+    from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
+    from fsmc_ros.core.dynamic import DynamicController
     from fsmc_ros.nodes.dynamic_controller import DynamicControllerNode
-    node = graph.add(DynamicControllerNode, cmd_vel_timeout=0.25, odom_timeout=0.0)
+    node = graph.add(DynamicControllerNode, cmd_vel_timeout=0.25, odom_timeout=0.4,
+                     diagnostic_period=0.05)
     cmd_pub = graph.publisher(TwistStamped, '/cmd_vel')
     odom_pub = graph.publisher(Odometry, '/odom')
     torques = graph.collect(Float64MultiArray, '/wheel_torques')
+    diags = graph.collect(DiagnosticArray, '/diagnostics')
     assert graph.connected(cmd_pub) and graph.connected(odom_pub)
     now = graph.probe.get_clock().now().nanoseconds
-    odom_pub.publish(common.make_odometry(now, 'odom', 'b', 0.0, 0.0, 0.0, 0.2, 0.0))
+    v_meas = 0.2
+    odom_pub.publish(common.make_odometry(now, 'odom', 'b', 0.0, 0.0, 0.0, v_meas, 0.0))
     assert graph.spin_until(lambda: node.odom is not None)
     cmd = TwistStamped()
     cmd.header.stamp = common.ns_to_stamp(now)
     cmd.twist.linear.x = 1.0
     cmd_pub.publish(cmd)
     assert graph.spin_until(lambda: len(torques) >= 1)
-    assert torques[0].data[0] != 0.0
+    assert torques[0].data[0] > 0.0   # accelerating towards 1 m/s
     nan_cmd = TwistStamped()
     nan_cmd.header.stamp = common.ns_to_stamp(now + 1000)
     nan_cmd.twist.linear.x = math.nan
     _send_each(graph, cmd_pub, [nan_cmd], node.cmd_in)
     assert node.cmd_in.rejected.get('nan_or_inf') == 1
+    # /cmd_vel stale, /odom fresh: the law with V_c = (0, 0), V_c' = 0 -> braking torques
+    expected = DynamicController(node.config.dynamic, node.config.robot).step(
+        0.0, node.config.scenario.dt, 0.0, 0.0, v_meas, 0.0)
+    assert expected.tau_r < 0.0 and expected.tau_l < 0.0
+    n_before = len(torques)
     t0 = time.monotonic()
-    assert graph.spin_until(lambda: list(torques[-1].data) == [0.0, 0.0], timeout=2.0)
+    assert graph.spin_until(lambda: node.braking and len(torques) > n_before, timeout=2.0)
     assert time.monotonic() - t0 < 0.25 + 0.2
+    brake = list(torques[-1].data)
+    assert brake == pytest.approx([expected.tau_r, expected.tau_l], rel=1e-12, abs=1e-12)
+    # it keeps braking on every new /odom, never holding the last command's torques
+    for i in range(1, 4):
+        stamp = now + i * 10_000_000
+        count = len(torques)
+        odom_pub.publish(common.make_odometry(stamp, 'odom', 'b', 0.0, 0.0, 0.0, v_meas, 0.0))
+        assert graph.spin_until(lambda: len(torques) > count)
+        assert torques[-1].data[0] < 0.0 and torques[-1].data[1] < 0.0
+        assert common.array_stamp_ns(torques[-1]) == stamp
+    assert graph.spin_until(lambda: (_diag_values(diags, 'dynamic_controller')[0] or {})
+                            .get('watchdog') == 'brake')
+    values, status = _diag_values(diags, 'dynamic_controller')
+    assert status.level == common.DiagnosticStatus.ERROR
+    assert '/cmd_vel stale: braking to zero velocity' in status.message
+    # /odom stale as well: nothing to brake against -> exactly zero torques
+    assert graph.spin_until(lambda: list(torques[-1].data) == [0.0, 0.0], timeout=2.0)
+    assert not node.braking
+    assert graph.spin_until(lambda: (_diag_values(diags, 'dynamic_controller')[0] or {})
+                            .get('watchdog') == 'zero torque')
+    assert '/odom stale: zero torque' in _diag_values(diags, 'dynamic_controller')[1].message
     assert all(math.isfinite(v) for t in torques for v in t.data)
     _remove(graph, node)
 

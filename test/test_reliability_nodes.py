@@ -249,25 +249,33 @@ def test_generator_sigkill_robot_brakes_then_restart_converges(live):
     _resume_and_converge(live, 'generator', t_restart)
 
 
-def test_kinematic_sigkill_zero_torque_demand_then_restart_converges(live):
+def test_kinematic_sigkill_robot_brakes_to_rest_then_restart_converges(live):
     last = live.torques[-1][1]
     assert last != (0.0, 0.0)
+    speed0 = max(abs(v) for t, v in live.odoms[-20:])
+    assert speed0 > 0.5   # it was moving on the circle
     t_kill = live.kill('kinematic_controller')
-    assert live.spin_until(lambda: _first_after(live.torques, t_kill, _is_zero_torque),
-                           WATCHDOG + SLACK + 2.0)
-    t_tq = _first_after(live.torques, t_kill, _is_zero_torque)[0]
-    assert t_tq - t_kill < WATCHDOG + SLACK
     assert live.spin_until(lambda: live.diag(
-        'dynamic_controller', t_kill, lambda lv, msg, v: v.get('watchdog') == 'zero torque'
-        and lv == common.DiagnosticStatus.ERROR and '/cmd_vel stale' in msg), 2.0)
-    live.g.spin_for(1.0)
-    # documented behaviour: a zero torque demand, never the last torque held
-    after = [t for t in live.torques if t[0] > t_tq]
-    assert after and all(_is_zero_torque(t) for t in after)
-    speeds = [abs(v) for t, v in live.odoms if t > time.monotonic() - 0.3]
-    print(f'\nkinematic killed: zero /wheel_torques after {t_tq - t_kill:.3f} s (last torque '
-          f'was {last[0]:.3g}, {last[1]:.3g} N*m); robot speed 1 s later {max(speeds):.3g} m/s '
-          '(zero torque: the plant coasts)')
+        'dynamic_controller', t_kill, lambda lv, msg, v: v.get('watchdog') == 'brake'
+        and lv == common.DiagnosticStatus.ERROR
+        and '/cmd_vel stale: braking to zero velocity' in msg), WATCHDOG + SLACK + 2.0)
+    t_brake = live.diag('dynamic_controller', t_kill,
+                        lambda lv, msg, v: v.get('watchdog') == 'brake')[0]
+    assert t_brake - t_kill < WATCHDOG + SLACK + 0.1   # + one diagnostic period
+    # documented behaviour: the torque law with V_c = 0 (a braking torque), never the last
+    # torque held, never a coast on zero torques; the robot comes to rest
+    assert live.spin_until(lambda: (lambda s: s and max(s) < 0.05)(
+        [abs(v) for t, v in live.odoms if t > time.monotonic() - 0.3]), 5.0), \
+        max(abs(v) for t, v in live.odoms[-20:])
+    t_rest = time.monotonic()
+    braking = [t for t in live.torques if t[0] > t_brake]
+    assert braking and all(math.isfinite(x) for t in braking for x in t[1])
+    assert any(not _is_zero_torque(t) for t in braking)   # a law output
+    assert all(t[1] != last for t in braking)              # not the last torque held
+    speeds = [abs(v) for t, v in live.odoms if t > t_rest - 0.3]
+    print(f'\nkinematic killed: braking after {t_brake - t_kill:.3f} s (last torque was '
+          f'{last[0]:.3g}, {last[1]:.3g} N*m); robot {speed0:.3g} m/s -> '
+          f'{max(speeds):.3g} m/s {t_rest - t_kill:.2f} s after the kill')
     live.alive()
     t_restart = time.monotonic()
     live.start('kinematic_controller')

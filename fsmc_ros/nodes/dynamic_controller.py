@@ -4,9 +4,9 @@ Dynamic controller node: ``/cmd_vel`` + ``/odom`` -> ``/wheel_torques`` (exponen
 Topics (names remappable):
 
 - sub ``/cmd_vel`` (geometry_msgs/TwistStamped, or Twist with ``use_stamped_cmd_vel:
-  false``; reliable, volatile, depth 10): commanded (v_c [m/s], omega_c [rad/s]);
-- sub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 10): measured (v, omega);
-- pub ``/wheel_torques`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10),
+  false``; reliable, volatile, depth 1000): commanded (v_c [m/s], omega_c [rad/s]);
+- sub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 1000): measured (v, omega);
+- pub ``/wheel_torques`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000),
   labelled ``tau_r,tau_l@<stamp of the /odom used>``: wheel torques [N*m];
 - pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
   ``s3,s4,v_c_dot,omega_c_dot,tau_r,tau_l@<stamp of the /odom used>``;
@@ -15,8 +15,16 @@ Topics (names remappable):
 Realtime: one step per new command, with the latest odometry; t = the command stamp (the
 receive time for an unstamped Twist), dt = the difference of successive stamps (the first
 step uses ``scenario.dt``). A watchdog on both inputs (``cmd_vel_timeout``, ``odom_timeout``;
-0 disables) brakes to a zero torque demand (not the last torque) and restarts the V_c
-derivative filter.
+0 disables), checked every ``watchdog_period``, never holds the last torque:
+
+- ``/cmd_vel`` stale, ``/odom`` fresh: *brake*. The torque law runs on every ``/odom`` (and
+  on the tick that finds the command stale) with V_c = (0, 0) and V_c' = 0 (the derivative
+  filter is reset), so the robot decelerates to rest; ``/diagnostics`` says
+  ``/cmd_vel stale: braking to zero velocity`` (ERROR, ``watchdog: brake``).
+- ``/odom`` stale (whatever ``/cmd_vel`` is): zero torques every ``watchdog_period``
+  (``watchdog: zero torque``): without a measured velocity there is nothing to brake against.
+
+A fresh command ends the braking; the derivative filter restarts from it.
 
 Lockstep: one step when ``/cmd_vel`` and ``/odom`` of the same stamp t_k have arrived (an
 unstamped command takes the stamp of the latest odometry); a repeated pair re-sends the same
@@ -81,6 +89,8 @@ class DynamicControllerNode(FsmcNode):
         self.zero_commands = 0
         self.nan_outputs = 0
         self.watchdog_active = False
+        self.braking = False         # /cmd_vel stale, /odom fresh: the law runs with V_c = 0
+        self.brake_steps = 0
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
         self._torque_msg = make_array(TORQUE_FIELDS, (0.0, 0.0))
         self._state_msg = make_array(STATE_FIELDS, (0.0,) * len(STATE_FIELDS))
@@ -124,6 +134,8 @@ class DynamicControllerNode(FsmcNode):
             return
         self.cmd_in.accept(stamp, self.now_ns())
         self.cmd = (stamp, values)
+        if self.braking:
+            self._end_brake()
         if self.lockstep:
             self._lockstep_try()
         elif self.odom is not None and self.odom_in.state(self.now_ns()) != 'stale':
@@ -142,6 +154,8 @@ class DynamicControllerNode(FsmcNode):
         self.odom = (stamp, values)
         if self.lockstep:
             self._lockstep_try(resend=True)
+        elif self.braking:
+            self._brake_step()
 
     def _lockstep_try(self, resend: bool = False) -> None:
         """Step on a new matching pair; answer a repeated /odom (the plant re-sent t_k) again."""
@@ -157,9 +171,14 @@ class DynamicControllerNode(FsmcNode):
 
     # -- control
 
-    def _step(self, stamp: int, odom_stamp: int) -> None:
-        assert self.cmd is not None and self.odom is not None and self.controller is not None
-        v_c, omega_c = self.cmd[1]
+    def _step(self, stamp: int, odom_stamp: int,
+              command: Optional[Tuple[float, float]] = None) -> None:
+        """One torque-law step with ``command`` (default: the last /cmd_vel) and /odom."""
+        assert self.odom is not None and self.controller is not None
+        if command is None:
+            assert self.cmd is not None
+            command = self.cmd[1]
+        v_c, omega_c = command
         v, omega = self.odom[1][3], self.odom[1][4]
         dt = (ns_to_seconds(stamp - self.last_step_ns) if self.last_step_ns is not None
               else self.config.scenario.dt)
@@ -176,7 +195,8 @@ class DynamicControllerNode(FsmcNode):
             self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), odom_stamp))
             return
         self.steps += 1
-        self.watchdog_active = False
+        if not self.braking:
+            self.watchdog_active = False
         if out.saturated:
             self.saturated_steps += 1
         # refilled in place: building a message costs more than the law
@@ -187,35 +207,74 @@ class DynamicControllerNode(FsmcNode):
         self.state_pub.publish(self.last_state)
 
     def watchdog(self) -> None:
-        """Brake to zero torque demand while an input that was received has gone stale."""
+        """Brake (stale /cmd_vel, fresh /odom) or zero the torques (stale /odom)."""
         now = self.now_ns()
-        stale = [m.topic for m in (self.cmd_in, self.odom_in) if m.state(now) == 'stale']
-        if not stale:
+        odom_stale = self.odom_in.state(now) == 'stale'
+        cmd_stale = self.cmd_in.state(now) == 'stale'
+        if not (odom_stale or cmd_stale):
             return
-        if not self.watchdog_active:
-            self.get_logger().warning(f'{", ".join(stale)} stale: zero torque demand')
-            self.watchdog_active = True
-            self.publish_diagnostics()
         assert self.controller is not None
+        if odom_stale or self.odom is None:
+            if not self.watchdog_active or self.braking:
+                stale = [m.topic for m in (self.cmd_in, self.odom_in) if m.state(now) == 'stale']
+                self.get_logger().warning(f'{", ".join(stale)} stale: zero torque demand')
+                self.braking = False
+                self.watchdog_active = True
+                self.publish_diagnostics()
+            self.controller.reset()
+            self.last_step_ns = None
+            self.zero_commands += 1
+            stamp = self.odom[0] if self.odom is not None else now
+            self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
+            return
+        if not self.braking:
+            self.get_logger().warning('/cmd_vel stale: braking to zero velocity')
+            self.braking = True
+            self.watchdog_active = True
+            self.controller.reset()   # V_c' = 0: the filter restarts from V_c = (0, 0)
+            self.last_step_ns = None
+            self._brake_step()
+            self.publish_diagnostics()
+
+    def _brake_step(self) -> None:
+        """Run the torque law with V_c = (0, 0) on the latest /odom."""
+        assert self.odom is not None
+        stamp = self.odom[0]
+        if self.last_step_ns is not None and stamp <= self.last_step_ns:
+            return   # no new /odom since the last brake step
+        self.brake_steps += 1
+        self._step(stamp, stamp, (0.0, 0.0))
+
+    def _end_brake(self) -> None:
+        """Stop braking on a fresh /cmd_vel; the derivative filter restarts from it."""
+        assert self.controller is not None
+        self.braking = False
         self.controller.reset()
         self.last_step_ns = None
-        self.zero_commands += 1
-        stamp = self.odom[0] if self.odom is not None else now
-        self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
+        self.get_logger().info('/cmd_vel fresh again: braking ended')
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
         """Report the inputs, the watchdog and the torque saturation."""
         level, problems, values = inputs_status((self.cmd_in, self.odom_in), now_ns,
                                                 self.lockstep)
+        odom_stale = '/odom stale: zero command' in problems
+        for i, text in enumerate(problems):
+            if text == '/cmd_vel stale: zero command':
+                problems[i] = ('/cmd_vel stale: zero torque' if odom_stale or self.odom is None
+                               else '/cmd_vel stale: braking to zero velocity')
+            elif text == '/odom stale: zero command':
+                problems[i] = '/odom stale: zero torque'
         if self.saturated_steps:
             level = max(level, DiagnosticStatus.WARN)
             problems.append(f'torque limited on {self.saturated_steps} steps')
         if self.nan_outputs:
             level = max(level, DiagnosticStatus.ERROR)
             problems.append(f'{self.nan_outputs} non-finite torques replaced by zero')
-        values += [KeyValue(key='watchdog', value='zero torque' if self.watchdog_active
-                            else ('disabled' if self.lockstep else 'armed')),
+        watchdog = ('disabled' if self.lockstep else 'brake' if self.braking
+                    else 'zero torque' if self.watchdog_active else 'armed')
+        values += [KeyValue(key='watchdog', value=watchdog),
                    KeyValue(key='steps', value=str(self.steps)),
+                   KeyValue(key='brake steps', value=str(self.brake_steps)),
                    KeyValue(key='saturated steps', value=str(self.saturated_steps)),
                    KeyValue(key='zero commands', value=str(self.zero_commands))]
         return level, '; '.join(problems) or 'tracking', values
