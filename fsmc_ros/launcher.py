@@ -10,6 +10,12 @@ subscribers, then starts the run by setting ``start_time`` on the plant (and the
 generator in realtime) through their parameter services. After the duration (simulated time
 in lockstep) every process gets SIGINT, then SIGTERM, then SIGKILL after timeouts. The
 collected series give the Table 1 metrics through :func:`fsmc_ros.core.metrics.compute_metrics`.
+
+With ``record`` the recorder runs on sim time in lockstep (log_time = t_k, like ``fsmc sim
+--out``). It is not part of the lockstep handshake, so it may lag the graph: at the end of a
+lockstep run the launcher waits until the recorder's message counts (``/recorder/counts``)
+have reached what the graph published and stopped growing, then stops the graph
+nodes, and the recorder last, which finishes the bag.
 """
 
 from __future__ import annotations
@@ -40,7 +46,20 @@ KIN_FIELDS = ('x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c'
 DYN_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
 SIGINT_TIMEOUT = 5.0    # [s] wall time a node gets to exit after SIGINT
 SIGTERM_TIMEOUT = 3.0   # [s] then after SIGTERM, before SIGKILL
+RECORDER_SIGINT_TIMEOUT = 30.0  # [s] the recorder finishes the bag (summary, indexes) first
+# topics on which the lockstep graph publishes at least one message per step t_0 .. t_n
+PER_STEP_TOPICS = ('/clock', '/odom', '/joint_states', '/disturbance', '/reference',
+                   '/cmd_vel', '/wheel_torques', '/kinematic_controller/state',
+                   '/dynamic_controller/state')
 REALTIME_LEAD = 0.5     # [s] between "connected" and t = 0 of a realtime run
+# [s] between "connected" (as this process sees the graph) and the start of a lockstep run:
+# a publisher matches a subscription it has discovered a little later, and t_0 sent before
+# would only reach that reader in a re-send (a duplicate t_0 in a recorded bag)
+LOCKSTEP_SETTLE = 0.5
+# [s] lockstep re-send period of the plant under bringup: the graph is reliable and matched,
+# so a re-send only answers a slow step (a loaded machine), never a lost message; each one
+# is a duplicate state in a recorded bag
+LOCKSTEP_RETRY = 2.0
 
 
 class GraphError(RuntimeError):
@@ -86,6 +105,7 @@ def graph_params_file(config: Config, mode: str, directory: Path,
             sections[name]['use_sim_time'] = True
         for name in ('kinematic_controller', 'dynamic_controller'):
             sections[name]['use_stamped_cmd_vel'] = True
+        sections['simulated_plant']['lockstep_retry_period'] = LOCKSTEP_RETRY
     else:
         sections['trajectory_generator']['start_time'] = -1.0
     for name, extra in (node_params or {}).items():
@@ -128,6 +148,7 @@ class _Collector:
         self.kin: Dict[int, List[float]] = {}
         self.dyn: Dict[int, List[float]] = {}
         self.diagnostics: List[Any] = []
+        self.recorder_counts: List[Any] = []   # DiagnosticArrays from /recorder/counts
         # Raw (serialized) while the run goes: this process shares the CPUs with the graph,
         # so it only appends bytes and decodes them when asked (see decode()).
         self.raw: Dict[str, List[bytes]] = {'odom': [], 'kin': [], 'dyn': []}
@@ -143,6 +164,8 @@ class _Collector:
                                           self.raw['dyn'].append, depth, raw=True),
             self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                           self.diagnostics.append, 100),
+            self.node.create_subscription(DiagnosticArray, '/recorder/counts',
+                                          self.recorder_counts.append, 100),
         ]
 
     def decode(self) -> None:
@@ -215,6 +238,16 @@ class _Collector:
         if not result.successful:
             raise GraphError(f'{node_name}: {name} refused: {result.reason}')
 
+    def recorder_reports(self, start: int = 0) -> List[Dict[str, int]]:
+        """Messages written per topic, in each /recorder/counts report from ``start``."""
+        out = []
+        for array in self.recorder_counts[start:]:
+            for status in array.status:
+                if status.name == 'recorder' and status.values:
+                    out.append({kv.key[:-len(' messages')]: int(kv.value)
+                                for kv in status.values if kv.key.endswith(' messages')})
+        return out
+
     def close(self) -> None:
         import rclpy
         self.executor.shutdown(timeout_sec=1.0)
@@ -222,9 +255,10 @@ class _Collector:
         rclpy.try_shutdown(context=self.context)
 
 
-def stop_processes(procs: Dict[str, subprocess.Popen]) -> Dict[str, Optional[int]]:
+def stop_processes(procs: Dict[str, subprocess.Popen],
+                   sigint_timeout: float = SIGINT_TIMEOUT) -> Dict[str, Optional[int]]:
     """SIGINT every process, then SIGTERM, then SIGKILL after timeouts; return exit codes."""
-    for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT),
+    for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, SIGTERM_TIMEOUT),
                          (signal.SIGKILL, 5.0)):
         alive = [p for p in procs.values() if p.poll() is None]
         if not alive:
@@ -292,9 +326,10 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
             cmd = [python, '-m', f'fsmc_ros.nodes.{name}', '--ros-args', '--params-file',
                    str(params)]
             if name == 'recorder':
-                # Not on sim time: its topic-discovery timer would wait for a /clock that only
-                # starts once the recorder is subscribed. publish_time is the header stamp.
+                # on sim time in lockstep: log_time = t_k (its timers are on the steady clock)
                 cmd += ['-p', f'output:={record}']
+                if mode == 'lockstep':
+                    cmd += ['-p', 'use_sim_time:=true']
             out = open(logs / f'{name}.log', 'wb')
             files.append(out)
             procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
@@ -311,6 +346,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
         starters = ['simulated_plant'] + (['trajectory_generator'] if mode == 'realtime'
                                           else [])
         clients = {name: collector.parameter_client(name) for name in starters}
+        if mode == 'lockstep':
+            collector.spin(LOCKSTEP_SETTLE)
         run0 = time.monotonic()
         if mode == 'lockstep':
             collector.set_parameter(clients['simulated_plant'], 'simulated_plant',
@@ -329,9 +366,13 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
                 _check_alive(procs, logs)
                 if time.monotonic() > end:
                     collector.decode()
-                    k = len(collector.kin)
-                    raise GraphError(f'lockstep run stalled after {k} of {n + 1} steps')
+                    raise GraphError(
+                        f'lockstep run stalled: {len(collector.kin)} kinematic and '
+                        f'{len(collector.dyn)} dynamic controller states of {n + 1} steps '
+                        f'after {budget:g} s')
                 collector.spin(0.05)
+            if record:
+                _wait_recorder(collector, procs, logs, n)
         else:
             start = time.time() + REALTIME_LEAD
             t0_ns = int(round(start * 1e9))
@@ -345,7 +386,11 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
         run_wall = time.monotonic() - run0
         collector.spin(0.1)
     finally:
-        codes = stop_processes(procs)
+        # the graph first, the recorder last: it keeps receiving until the publishers are gone
+        codes = stop_processes({k: p for k, p in procs.items() if k != 'recorder'})
+        if 'recorder' in procs:
+            codes.update(stop_processes({'recorder': procs['recorder']},
+                                        RECORDER_SIGINT_TIMEOUT))
         for f in files:
             f.close()
         collected = collector
@@ -365,6 +410,41 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     metrics = compute_metrics(series, config.disturbance.window(), config.scenario.threshold)
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
                        run_wall, str(logs), collected.diagnostics, t0_ns)
+
+
+def _wait_recorder(collector: _Collector, procs: Dict[str, subprocess.Popen], logs: Path,
+                   n: int) -> None:
+    """
+    Wait until the recorder has written every message of the lockstep run.
+
+    That is: at least ``n + 1`` on each per-step topic, at least what the collector itself
+    received on ``/odom`` and the ``~/state`` topics (re-sends included), and per-step counts
+    that no longer grow over two of its reports.
+    """
+    budget = 30.0 + 0.01 * n
+    deadline = time.monotonic() + budget
+    previous: Optional[Dict[str, int]] = None
+    seen = 0
+    short: Dict[str, Tuple[int, int]] = {}
+    while True:
+        _check_alive(procs, logs)
+        reports = collector.recorder_reports(seen)
+        seen = len(collector.recorder_counts)
+        for counts in reports:
+            need = {topic: n + 1 for topic in PER_STEP_TOPICS}
+            need['/odom'] = max(n + 1, len(collector.raw['odom']))
+            need['/kinematic_controller/state'] = max(n + 1, len(collector.raw['kin']))
+            need['/dynamic_controller/state'] = max(n + 1, len(collector.raw['dyn']))
+            have = {t: counts.get(t, 0) for t in need}   # not /diagnostics: it never stops
+            short = {t: (have[t], k) for t, k in need.items() if have[t] < k}
+            if not short and have == previous:
+                return
+            previous = have
+        if time.monotonic() > deadline:
+            text = ', '.join(f'{t} {have} of {want}' for t, (have, want) in short.items())
+            raise GraphError(f'recorder did not receive every message after {budget:g} s'
+                             + (f': {text}' if text else ''))
+        collector.spin(0.05)
 
 
 def _check_alive(procs: Dict[str, subprocess.Popen], logs: Path) -> None:

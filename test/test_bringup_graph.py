@@ -101,3 +101,60 @@ def test_lockstep_equals_offline_with_noise_mismatch_and_limits():
     for name in ('x', 'y', 'x_e', 'y_e', 'theta_e', 'v_c', 'g_hat', 'tau_r', 'tau_l'):
         np.testing.assert_allclose(result.series[name], offline[name], rtol=0, atol=1e-9,
                                    err_msg=name)
+
+
+# per-step topics of a lockstep run of n steps: one message per t_0 .. t_n; the generator
+# sends the reference of the next tick ahead, so /reference also has t_{n+1}
+PER_STEP = ('/clock', '/odom', '/joint_states', '/disturbance', '/cmd_vel', '/wheel_torques',
+            '/kinematic_controller/state', '/dynamic_controller/state')
+
+
+def test_lockstep_bringup_record_keeps_every_message_and_analyze_equals_sim(tmp_path):
+    import os
+    import time
+    from fsmc_ros.bag import BagReader
+    from fsmc_ros.bag.arrays import read_arrays
+    bag = tmp_path / 'rec'
+    scenario = ['--reference', 'consistent', '--duration', '1', '--dt', '0.001']
+    env = dict(os.environ, ROS_DOMAIN_ID='165')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    t0 = time.monotonic()
+    out = subprocess.run(
+        [sys.executable, '-m', 'fsmc_ros.cli', 'bringup', '--mode', 'lockstep', *scenario,
+         '--record', str(bag), '--json'], capture_output=True, text=True, timeout=300,
+        env=env)
+    wall = time.monotonic() - t0
+    assert out.returncode == 0, out.stderr
+    print(f'\nbringup --record, 1001 steps at dt = 1 ms: {wall:.1f} s wall')
+    n = 1000
+    with BagReader(bag) as reader:   # finished: summary and metadata.yaml (not recovered)
+        assert (bag / 'metadata.yaml').exists()
+        counts = {name: info.count for name, info in reader.topics.items()}
+        arrays = read_arrays(reader, ['/odom', '/cmd_vel', '/reference', '/joint_states'])
+    for topic in PER_STEP:
+        assert counts.get(topic) == n + 1, (topic, counts)
+    assert counts.get('/reference') == n + 2, counts
+    for topic, k in (('/odom', n + 1), ('/cmd_vel', n + 1), ('/joint_states', n + 1),
+                     ('/reference', n + 2)):
+        stamps = arrays[topic]['stamp']
+        np.testing.assert_allclose(np.sort(stamps), np.arange(k) * 0.001, rtol=0,
+                                   atol=1e-9, err_msg=topic)
+    analyzed = json.loads(subprocess.run(
+        [sys.executable, '-m', 'fsmc_ros.cli', 'analyze', str(bag), '--json'],
+        capture_output=True, text=True, timeout=120, check=True).stdout)
+    simulated = json.loads(subprocess.run(
+        [sys.executable, '-m', 'fsmc_ros.cli', 'sim', *scenario, '--json'],
+        capture_output=True, text=True, timeout=120, check=True).stdout)
+    bringup = json.loads(out.stdout)
+    for key, expected in simulated.items():
+        if key in ('trajectory', 'reference', 'controller', 'dt', 'duration'):
+            assert bringup[key] == expected, key   # analyze has no scenario labels
+            continue
+        for got in (analyzed[key], bringup[key]):
+            if isinstance(expected, float) and got is not None:
+                assert math.isclose(got, expected, rel_tol=0, abs_tol=1e-9), \
+                    (key, got, expected)
+            else:
+                assert got == expected, (key, got, expected)
+    assert set(analyzed) == set(simulated) - {'trajectory', 'reference', 'controller', 'dt',
+                                              'duration'}

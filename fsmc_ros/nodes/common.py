@@ -18,13 +18,20 @@ QoS (all KEEP_LAST):
 ============================  ===========  ===============  =====
 profile                       reliability  durability       depth
 ============================  ===========  ===============  =====
-``DATA_QOS`` (odom, cmd...)   reliable     volatile         10
+``DATA_QOS`` (odom, cmd...)   reliable     volatile         1000
 ``LATEST_QOS`` (realtime in)  reliable     volatile         1
 ``STATE_QOS`` (~/state)       reliable     volatile         1000
 ``LATCHED_QOS`` (paths)       reliable     transient local  1
-``CLOCK_QOS`` (/clock)        reliable     volatile         10
+``CLOCK_QOS`` (/clock)        reliable     volatile         1000
 ``DIAGNOSTICS_QOS``           reliable     volatile         10
 ============================  ===========  ===============  =====
+
+The publishers' depth is what a lagging reliable reader can fall behind without loss: a
+KEEP_LAST writer whose history is full drops its oldest sample even when a reader has not
+acknowledged it (Fast DDS first blocks ``publish`` up to ``max_blocking_time``, 100 ms, per
+sample). With depth 10 the recorder of a 1 kHz lockstep run lost samples and slowed the
+graph each time it fell 10 samples behind; 1000 samples are about 4 s of a lockstep run at
+dt = 1 ms.
 """
 
 from __future__ import annotations
@@ -54,7 +61,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -63,7 +70,7 @@ STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

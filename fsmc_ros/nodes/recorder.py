@@ -8,8 +8,17 @@ ROS parameters:
     file at least this often, so a SIGKILL loses at most about that much data.
   discovery_period (double, s, default 0.1): how often the graph is polled for new topics.
 
-log_time is the receive time on the node clock (sim time under use_sim_time); publish_time
-is the header stamp for types with a std_msgs/Header, else the receive time.
+log_time is the receive time on the node clock (sim time under use_sim_time, as ``fsmc
+bringup --mode lockstep --record`` runs it); publish_time is the header stamp for types with a
+std_msgs/Header, else the receive time. The discovery and flush timers run on the steady
+clock, so under sim time they do not wait for a /clock that only starts once the recorder
+is subscribed.
+
+Every flush period it publishes on ``~/counts`` (``/recorder/counts``, a
+diagnostic_msgs/DiagnosticArray, not recorded) one status ``recorder`` with the number of
+messages written per topic (key ``<topic> messages``): ``fsmc bringup`` waits for these
+counts to reach what the graph published before it stops the nodes. ``/diagnostics`` carries
+only a write failure (ERROR, repeated every flush period).
 """
 
 from __future__ import annotations
@@ -19,13 +28,15 @@ import signal
 import sys
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fsmc_ros.bag import BagError, BagWriter
 from fsmc_ros.bag.cdr import header_stamp_ns
 from fsmc_ros.bag.msgdefs import fields_of
 from fsmc_ros.bag.writer import INFINITE_DURATION, timestamped_name
+from fsmc_ros.nodes.common import make_executor
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -83,8 +94,10 @@ class Recorder(Node):
         self._subs: dict[str, Any] = {}
         self._stamped: dict[str, bool] = {}
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(discovery, self._discover)
-        self.create_timer(period, self._flush)
+        self._counts = self.create_publisher(DiagnosticArray, '~/counts', 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(discovery, self._discover, clock=steady)
+        self.create_timer(period, self._flush, clock=steady)
         self._discover()
         self.get_logger().info(f'recording to {output}')
 
@@ -148,6 +161,18 @@ class Recorder(Node):
             self.bag.flush()
         except BagError as exc:
             self._fail(str(exc))
+            return
+        self._publish_counts()
+
+    def _publish_counts(self) -> None:
+        values = [KeyValue(key=f'{topic} messages', value=str(n))
+                  for topic, n in sorted(self.counts.items())]
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='recorder',
+                                  message=f'recording {len(self.counts)} topics',
+                                  hardware_id=self.output, values=values)
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._counts.publish(msg)
 
     def _fail(self, reason: str) -> None:
         self.failed = reason
@@ -184,7 +209,9 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = Recorder()
-        executor = SingleThreadedExecutor()
+        # the events executor, like the graph's nodes: the SingleThreadedExecutor rebuilds a
+        # wait set per message, which took about a core's third from a 1 kHz lockstep graph
+        executor = make_executor()
         executor.add_node(node)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)

@@ -5,14 +5,14 @@ Topics (names remappable):
 
 - sub ``/wheel_torques`` (std_msgs/Float64MultiArray [tau_r, tau_l] N*m, reliable, volatile,
   depth 10); exactly two finite values, else ignored and counted on /diagnostics;
-- pub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 10): pose in ``frame_id``
+- pub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 1000): pose in ``frame_id``
   (``odom``), body twist of ``child_frame_id`` (``base_link``);
-- pub ``/joint_states`` (sensor_msgs/JointState, reliable, volatile, depth 10):
+- pub ``/joint_states`` (sensor_msgs/JointState, reliable, volatile, depth 1000):
   ``right_wheel_joint``, ``left_wheel_joint``: angle [rad], speed [rad/s], applied torque
   [N*m];
-- pub ``/disturbance`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10), labelled
+- pub ``/disturbance`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
   ``dv,domega,r_v,r_omega@<stamp>``: the injected disturbance [m/s, rad/s, N, N*m];
-- pub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 10): in lockstep, or in
+- pub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 1000): in lockstep, or in
   realtime with ``publish_clock: true``;
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 

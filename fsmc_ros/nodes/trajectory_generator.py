@@ -3,12 +3,12 @@ Trajectory generator node: ``/reference`` (nav_msgs/Odometry) and ``/reference_p
 
 Topics (names remappable):
 
-- pub ``/reference`` (nav_msgs/Odometry, reliable, volatile, depth 10): reference pose
+- pub ``/reference`` (nav_msgs/Odometry, reliable, volatile, depth 1000): reference pose
   (x_r [m], y_r [m], theta_r [rad] as a quaternion) in ``frame_id`` and the feed-forward
   v_r [m/s] (``twist.linear.x``) and omega_r [rad/s] (``twist.angular.z``);
 - pub ``/reference_path`` (nav_msgs/Path, reliable, transient local, depth 1): the whole
   path over ``scenario.duration`` every ``path_step`` seconds, for RViz and Foxglove;
-- sub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 10), lockstep only;
+- sub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 1000), lockstep only;
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 
 The trajectory is ``scenario.trajectory`` in the ``scenario.reference`` form, with
