@@ -96,7 +96,8 @@ def _node_section(name: str, params: Dict[str, Any]) -> str:
 
 
 def graph_params_file(config: Config, mode: str, directory: Path,
-                      node_params: Optional[Dict[str, Dict[str, Any]]] = None) -> Path:
+                      node_params: Optional[Dict[str, Dict[str, Any]]] = None,
+                      record: bool = False) -> Path:
     """Write the ROS 2 params file of a run: the config for all nodes, then per-node values."""
     sections = {name: {'mode': mode} for name in NODES}
     sections['simulated_plant']['start_time'] = -1.0
@@ -106,6 +107,9 @@ def graph_params_file(config: Config, mode: str, directory: Path,
         for name in ('kinematic_controller', 'dynamic_controller'):
             sections[name]['use_stamped_cmd_vel'] = True
         sections['simulated_plant']['lockstep_retry_period'] = LOCKSTEP_RETRY
+        # /odom: both controllers, the collector (and the recorder); /clock has more
+        sections['simulated_plant']['start_subscribers'] = 3 + (1 if record else 0)
+        sections['simulated_plant']['start_state_subscribers'] = 1 if record else 0
     else:
         sections['trajectory_generator']['start_time'] = -1.0
     for name, extra in (node_params or {}).items():
@@ -310,7 +314,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     domain = pick_domain_id() if domain_id is None else int(domain_id)
     logs = Path(log_dir or tempfile.mkdtemp(prefix='fsmc_bringup_'))
     logs.mkdir(parents=True, exist_ok=True)
-    params = graph_params_file(config, mode, logs, node_params)
+    params = graph_params_file(config, mode, logs, node_params, bool(record))
     from fsmc_ros.nodes.common import localhost_env
     env = localhost_env()
     env['ROS_DOMAIN_ID'] = str(domain)

@@ -25,8 +25,11 @@ time t = 0 is ``start_time`` (0: when the node starts; -1: wait until it is set)
 Lockstep: the plant is the clock. It publishes ``/clock`` = t_k = k dt, then the state at t_k,
 and advances one step only when torques labelled with stamp t_k arrive (unlabelled torques are
 taken for t_k). Until then it re-sends t_k every ``lockstep_retry_period`` (the other nodes
-answer a repeat with the same values), so start-up and discovery order do not matter. It stops
-after ``scenario.duration`` (the state at t_n is published, like ``simulate``).
+answer a repeat with the same values), so start-up and discovery order do not matter. With
+``start_subscribers`` (/odom, /clock) and ``start_state_subscribers`` (/joint_states,
+/disturbance) it publishes t_0 only once its publishers have matched that many readers
+(``fsmc bringup``: a recorder gets t_0 too, which a re-send would duplicate). It stops after
+``scenario.duration`` (the state at t_n is published, like ``simulate``).
 """
 
 from __future__ import annotations
@@ -70,6 +73,13 @@ def node_params() -> Dict[str, NodeParam]:
         'lockstep_retry_period': NodeParam(0.25, 'lockstep: re-send t_k after this wall time '
                                            'without torques', 's', 0.0, 60.0, lo_open=True,
                                            read_only=True),
+        'start_subscribers': NodeParam(0, 'lockstep: before t_0, wait until /odom and /clock '
+                                       'each have this many matched subscriptions', '', 0,
+                                       1000, read_only=True),
+        'start_state_subscribers': NodeParam(0, 'lockstep: before t_0, wait until '
+                                             '/joint_states and /disturbance each have this '
+                                             'many matched subscriptions', '', 0, 1000,
+                                             read_only=True),
         'frame_id': NodeParam('odom', 'frame of the pose', read_only=True),
         'child_frame_id': NodeParam('base_link', 'frame of the twist', read_only=True),
     }
@@ -211,12 +221,23 @@ class SimulatedPlantNode(FsmcNode):
         self._last_progress_ns = self.steady_clock.now().nanoseconds
         self._publish(self._cached)
 
+    def _subscribers_matched(self) -> bool:
+        """Return whether every reader of the state is matched (``start_subscribers``)."""
+        need = int(self.values['start_subscribers'])
+        state = int(self.values['start_state_subscribers'])
+        assert self.clock_pub is not None
+        return (self.odom_pub.get_subscription_count() >= need
+                and self.clock_pub.get_subscription_count() >= need
+                and self.joint_pub.get_subscription_count() >= state
+                and self.dist_pub.get_subscription_count() >= state)
+
     def lockstep_tick(self) -> None:
         """Start when due; re-send t_k while its torques have not arrived."""
         if self.finished:
             return
         if not self.started:
-            if self._start_reached(self.get_clock().now().nanoseconds):
+            if self._subscribers_matched() and \
+                    self._start_reached(self.get_clock().now().nanoseconds):
                 self._lockstep_publish()
             return
         now = self.steady_clock.now().nanoseconds
