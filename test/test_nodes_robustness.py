@@ -244,8 +244,10 @@ def test_invalid_parameter_is_refused_and_old_value_kept(graph):
     assert node.controller.g_hat == 1.5
     result = call(Parameter('kinematic.g_hat_max', value=1.0))
     assert result.successful and node.controller.g_hat == 1.0
-    # read-only and descriptor-range refusals come from rclpy before the validation callback
-    assert node.rejected_parameters == 3
+    # read-only and descriptor-range refusals (fuzzy.s2_range, odom_timeout = -1 and
+    # kinematic.k = -1, outside its FloatingPointRange (0, 1e6]) come from rclpy before the
+    # validation callback, which refused kinematic.q and kinematic.law
+    assert node.rejected_parameters == 2
     _remove(graph, node)
 
 
