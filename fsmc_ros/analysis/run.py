@@ -118,11 +118,13 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
     t_ref = ref.get('stamp', ref['t'])
     origin = float(t_odom[0]) if t_odom[0] > WALL_CLOCK_S else 0.0
     order = np.argsort(t_odom, kind='stable')
+    # A lockstep plant re-sends a state it has no torques for yet: keep one per stamp.
+    order = order[np.r_[True, np.diff(t_odom[order]) > 0]]
     t = t_odom[order] - origin
     x, y, yaw = odom['x'][order], odom['y'][order], odom['yaw'][order]
-    if _same_times(t_ref, t_odom):
-        x_r, y_r, th_r = ref['x'][order], ref['y'][order], ref['yaw'][order]
-        v_r, w_r = ref['v'][order], ref['omega'][order]
+    if _same_times(t_ref, t_odom[order]):
+        x_r, y_r, th_r = ref['x'], ref['y'], ref['yaw']
+        v_r, w_r = ref['v'], ref['omega']
     else:
         ro = np.argsort(t_ref, kind='stable')
         tr = t_ref[ro] - origin
@@ -145,8 +147,8 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
         cmd = arrays[tp.CMD_VEL]
         tc = cmd.get('stamp', cmd['t'])
         extra['cmd_vel'] = {'t': tc - origin, 'v_c': cmd['v'], 'omega_c': cmd['omega']}
-        if _same_times(tc, t_odom):
-            series['v_c'], series['omega_c'] = cmd['v'][order], cmd['omega'][order]
+        if _same_times(tc, t_odom[order]):
+            series['v_c'], series['omega_c'] = cmd['v'], cmd['omega']
     for topic, key in ((tp.KINEMATIC_STATE, 'kinematic'), (tp.DYNAMIC_STATE, 'dynamic'),
                        (tp.DISTURBANCE, 'disturbance')):
         if topic in arrays and arrays[topic].get('data') is not None:
