@@ -317,6 +317,11 @@ class BagReader:
                     info = self._channels.get((chunk.file, cid))
                     if info is None:  # the counts came from the index: never skip silently
                         raise BagError(f'{self.path}: message on unknown channel {cid}')
+                    if not chunk.start <= log_time <= chunk.end:
+                        # The merge relies on the declared range: a message outside it would
+                        # come out of order.
+                        raise BagError(f'{self.path}: a chunk holds a message at {log_time} ns '
+                                       f'outside its declared time range (corrupt file)')
                     if wanted is not None and info.name not in wanted:
                         continue
                     heapq.heappush(heap, (log_time, serial, chunk.file, cid, pub,
