@@ -111,7 +111,7 @@ def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | No
         node = None
         try:
             node = Replay(reader, rate, topics, clock)
-            node.wait_for_subscribers(5.0)
+            node.wait_for_subscribers(10.0)
             while not stop:
                 node.play_once(stop)
                 if not loop:
