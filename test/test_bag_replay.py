@@ -42,7 +42,7 @@ def test_replay_republishes_with_timing_and_clock(tmp_path):
     executor.add_node(node)
     proc = subprocess.Popen(
         [sys.executable, '-m', 'fsmc_ros.nodes.replay', str(tmp_path / 'bag'), '--rate', '2',
-         '--topics', TOPIC, '--clock'], env=dict(os.environ),
+         '--topics', TOPIC, '--clock'], env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID)),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 20
