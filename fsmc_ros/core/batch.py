@@ -23,7 +23,7 @@ from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
 from fsmc_ros.core.plant import Plant
-from fsmc_ros.core.simulation import SIGNALS, step_count
+from fsmc_ros.core.simulation import closed_loop, SIGNALS, step_count
 from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
 
 SHAPES = ('none', 'sine', 'step', 'noise')
@@ -317,29 +317,14 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
     err = spec.initial_error
     plant.reset(ref0.x_r - err[:, 0], ref0.y_r - err[:, 1], ref0.theta_r - err[:, 2])
     times = np.arange(n + 1) * dt
-    refs = [a.tolist() for a in traj.evaluate(times)[:5]]
     order = [s for s in SIGNALS if s in names and s != 't']
     data = {s: np.empty((n + 1, size)) for s in order}
-    columns = [(SIGNALS.index(s) - 1, data[s]) for s in order]
+    columns = [(SIGNALS.index(s), data[s]) for s in order]
     every = max(1, (n + 1) // 100)
-    kin_step, dyn_step, plant_step = kin.step, dyn.step, plant.step
-    for k in range(n + 1):
-        t = k * dt
-        x, y, theta, v, omega, phi_r, phi_l = plant.state
-        if noise.enabled:
-            nx, ny, nth = noise.sample()
-            x, y, theta = x + nx, y + ny, theta + nth
-        x_r, y_r, th_r, v_r, w_r = refs[0][k], refs[1][k], refs[2][k], refs[3][k], refs[4][k]
-        ko = kin_step(t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r, w_r)
-        do = dyn_step(t, dt, ko[0], ko[1], v, omega)
-        d = dist(t)
-        row = (x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
-               ko[2], ko[3], ko[4], ko[5], ko[6], ko[7], ko[8], ko[9], ko[0], ko[1],
-               do[4], do[5], do[2], do[3], do[0], do[1], d[0], d[1], d[2], d[3])
+    steps = closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt)
+    for k, row in enumerate(steps):
         for i, arr in columns:
             arr[k] = row[i]
-        if k < n:
-            plant_step(t, dt, do[0], do[1])
         if progress is not None and (k % every == 0 or k == n):
             progress(k, n)
     data['t'] = times

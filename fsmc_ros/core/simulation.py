@@ -10,7 +10,7 @@ ROS topics, and must give the same result.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Iterator, Optional, Tuple
 
 import numpy as np
 
@@ -75,6 +75,35 @@ def step_count(duration: float, dt: float) -> int:
     return int(round(duration / dt))
 
 
+def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, dist: Any,
+                noise: Any, refs: Any, n: int, dt: float) -> Iterator[Tuple[Any, ...]]:
+    """
+    Advance the loop over steps 0..n and yield each step's signals in :data:`SIGNALS` order.
+
+    The one step sequence of the offline runs, single (floats) and batch (arrays): at
+    t_k = k dt the controllers see the measured state, then the plant integrates over
+    [t_k, t_k + dt] with the torques held. ``refs`` holds the reference over the steps.
+    """
+    ref_lists = [a.tolist() for a in refs[:5]]
+    kin_step, dyn_step, plant_step = kin.step, dyn.step, plant.step
+    for k in range(n + 1):
+        t = k * dt
+        x, y, theta, v, omega, phi_r, phi_l = plant.state
+        if noise.enabled:
+            nx, ny, nth = noise.sample()
+            x, y, theta = x + nx, y + ny, theta + nth
+        x_r, y_r, th_r = ref_lists[0][k], ref_lists[1][k], ref_lists[2][k]
+        v_r, w_r = ref_lists[3][k], ref_lists[4][k]
+        ko = kin_step(t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r, w_r)
+        do = dyn_step(t, dt, ko[0], ko[1], v, omega)
+        d = dist(t)
+        yield (t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
+               ko[2], ko[3], ko[4], ko[5], ko[6], ko[7], ko[8], ko[9], ko[0], ko[1],
+               do[4], do[5], do[2], do[3], do[0], do[1], d[0], d[1], d[2], d[3])
+        if k < n:
+            plant_step(t, dt, do[0], do[1])
+
+
 def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None) -> SimResult:
     """Run the closed loop of ``config`` (scenario, gains, plant, disturbances)."""
     sc = config.scenario
@@ -88,26 +117,7 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
     noise = OdometryNoise(config.plant)
     plant.reset(*traj.initial_pose(sc.initial_error))
     times = np.arange(n + 1) * dt
-    ref_arrays = traj.evaluate(times)
-    refs = [a.tolist() for a in ref_arrays[:5]]
-    rows = []
-    append = rows.append
-    kin_step, dyn_step, plant_step = kin.step, dyn.step, plant.step
-    for k in range(n + 1):
-        t = k * dt
-        x, y, theta, v, omega, phi_r, phi_l = plant.state
-        if noise.enabled:
-            nx, ny, nth = noise.sample()
-            x, y, theta = x + nx, y + ny, theta + nth
-        x_r, y_r, th_r, v_r, w_r = refs[0][k], refs[1][k], refs[2][k], refs[3][k], refs[4][k]
-        ko = kin_step(t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r, w_r)
-        do = dyn_step(t, dt, ko[0], ko[1], v, omega)
-        d = dist(t)
-        append((t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
-                ko[2], ko[3], ko[4], ko[5], ko[6], ko[7], ko[8], ko[9], ko[0], ko[1],
-                do[4], do[5], do[2], do[3], do[0], do[1], d[0], d[1], d[2], d[3]))
-        if k < n:
-            plant_step(t, dt, do[0], do[1])
+    rows = list(closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt))
     table = np.array(rows, dtype=float)
     data = {name: table[:, i].copy() for i, name in enumerate(SIGNALS)}
     return SimResult(data, config, traj.name, traj.form)
