@@ -40,6 +40,8 @@ def test_tolerant_reader_keeps_every_complete_chunk(tmp_path):
     data = mcap_file.read_bytes()
     ends = chunk_ends(mcap_file)
     assert len(ends) == len(msgs) // PER_CHUNK
+    with BagReader(mcap_file) as reader:
+        assert reader.chunk_count == len(ends)
     rng = np.random.default_rng(0)
     cuts = sorted(set(rng.integers(ends[0] - 50, len(data) - 1, 60).tolist()) | {
         e for e in ends} | {e - 1 for e in ends})
@@ -53,7 +55,9 @@ def test_tolerant_reader_keeps_every_complete_chunk(tmp_path):
             continue
         with BagReader(broken, tolerant=True) as reader:
             got = [bytes(m[2]) for m in reader.messages()]
+            chunks = reader.chunk_count
         assert got == msgs[:expected], f'cut at {cut}'
+        assert chunks == expected // PER_CHUNK, f'cut at {cut}'
         with pytest.raises(BagError, match='truncated|unfinished'):
             BagReader(broken)
 

@@ -35,7 +35,7 @@ class _Progress:
     def __init__(self, reader: BagReader, label: str) -> None:
         self._reader = reader
         self._label = label
-        self.total = len(getattr(reader, '_chunks', ()))
+        self.total = reader.chunk_count
 
     def __getattr__(self, name: str):
         return getattr(self._reader, name)
@@ -108,7 +108,7 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
                                     tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.DISTURBANCE)
                   if name in reader.topics]
         source = reader
-        if len(getattr(reader, '_chunks', ())) > PROGRESS_MIN_CHUNKS:
+        if reader.chunk_count > PROGRESS_MIN_CHUNKS:
             source = _Progress(reader, f'reading {path.name}')
         arrays = read_arrays(source, wanted)
     odom, ref = arrays[tp.ODOM], arrays[tp.REFERENCE]

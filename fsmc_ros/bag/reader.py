@@ -268,6 +268,11 @@ class BagReader:
         return sum(t.count for t in self.topics.values())
 
     @property
+    def chunk_count(self) -> int:
+        """Return the number of readable chunks (after tolerant-mode skipping)."""
+        return len(self._chunks)
+
+    @property
     def duration_ns(self) -> int:
         """Time from the first to the last message log time [ns]."""
         return self.end_ns - self.start_ns
