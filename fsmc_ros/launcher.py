@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -60,6 +60,10 @@ LOCKSTEP_SETTLE = 0.5
 # so a re-send only answers a slow step (a loaded machine), never a lost message; each one
 # is a duplicate state in a recorded bag
 LOCKSTEP_RETRY = 2.0
+# [s] wall time without a new controller state after which a lockstep run has stalled (the
+# plant re-sends every LOCKSTEP_RETRY, so a live graph is never this quiet)
+LOCKSTEP_STALL = 30.0
+COLLECTOR_DEPTH = 10_000  # reader queue of the collector's per-step subscriptions [messages]
 
 
 class GraphError(RuntimeError):
@@ -137,7 +141,7 @@ class _Collector:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
-        from fsmc_ros.nodes.common import STATE_QOS, keep_discovery_local
+        from fsmc_ros.nodes.common import keep_discovery_local, reliable_qos
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
         from std_msgs.msg import Float64MultiArray
@@ -158,7 +162,10 @@ class _Collector:
         self.raw: Dict[str, List[bytes]] = {'odom': [], 'kin': [], 'dyn': []}
         self._decoded = {'odom': 0, 'kin': 0, 'dyn': 0}
         self._types = {'odom': Odometry, 'kin': Float64MultiArray, 'dyn': Float64MultiArray}
-        depth = STATE_QOS
+        # A deep reader queue: Fast DDS stores (and acknowledges) samples as they arrive, so
+        # this queue, not the publisher's, is what overflows when this Python process falls
+        # behind the graph for a moment; 10 000 steps is 30 s of a lockstep run here.
+        depth = reliable_qos(COLLECTOR_DEPTH)
         self.subs = [
             self.node.create_subscription(Odometry, '/odom', self.raw['odom'].append, depth,
                                           raw=True),
@@ -301,12 +308,14 @@ def _series(collector: _Collector, t0_ns: int, stamps: List[int]) -> Dict[str, n
 def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] = None,
               record: Optional[str] = None, connect_timeout: float = 60.0,
               node_params: Optional[Dict[str, Dict[str, Any]]] = None,
-              log_dir: Optional[str] = None, python: str = sys.executable) -> GraphResult:
+              log_dir: Optional[str] = None, python: str = sys.executable,
+              on_collector: Optional[Callable[[Any], None]] = None) -> GraphResult:
     """
     Run the graph of ``config`` in ``mode`` for ``config.scenario.duration``; return its result.
 
     Raises :class:`GraphError` naming the node if a node dies, never connects or the run
-    does not finish; every process started is stopped in any case.
+    does not finish; every process started is stopped in any case. ``on_collector`` is
+    called with the in-process collector once it exists (for benchmarks that watch it).
     """
     if mode not in ('realtime', 'lockstep'):
         raise ValueError(f'mode = {mode!r}: expected realtime or lockstep')
@@ -320,6 +329,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     env['ROS_DOMAIN_ID'] = str(domain)
     env.setdefault('PYTHONUNBUFFERED', '1')
     collector = _Collector(domain)
+    if on_collector is not None:
+        on_collector(collector)
     procs: Dict[str, subprocess.Popen] = {}
     files = []
     names = list(NODES) + (['recorder'] if record else [])
@@ -358,23 +369,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
                                     'start_time', 0.0)
             t0_ns = 0
             n = step_count(config.scenario.duration, config.scenario.dt)
-            from fsmc_ros.nodes.common import seconds_to_ns
-            last = seconds_to_ns(n * config.scenario.dt)
-            budget = 30.0 + 0.05 * n
-            end = time.monotonic() + budget
-            while True:
-                if (len(collector.raw['kin']) > n and len(collector.raw['dyn']) > n):
-                    collector.decode()
-                    if last in collector.kin and last in collector.dyn:
-                        break
-                _check_alive(procs, logs)
-                if time.monotonic() > end:
-                    collector.decode()
-                    raise GraphError(
-                        f'lockstep run stalled: {len(collector.kin)} kinematic and '
-                        f'{len(collector.dyn)} dynamic controller states of {n + 1} steps '
-                        f'after {budget:g} s')
-                collector.spin(0.05)
+            _wait_lockstep_end(collector, procs, logs, n, config.scenario.dt)
             if record:
                 _wait_recorder(collector, procs, logs, n)
         else:
@@ -404,6 +399,9 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     if failed:
         name, code = next(iter(failed.items()))
         raise GraphError(f'{name} exited with code {code} (log: {logs / (name + ".log")})')
+    if mode == 'lockstep':
+        _check_lockstep_complete(collected, step_count(config.scenario.duration,
+                                                       config.scenario.dt), config.scenario.dt)
     stamps = sorted(s for s in collected.kin if s >= t0_ns)
     if mode == 'realtime':
         stamps = [s for s in stamps if s <= t0_ns + int(config.scenario.duration * 1e9)]
@@ -414,6 +412,63 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     metrics = compute_metrics(series, config.disturbance.window(), config.scenario.threshold)
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
                        run_wall, str(logs), collected.diagnostics, t0_ns)
+
+
+def _newest_stamp(raw: List[bytes]) -> Optional[int]:
+    """Stamp [ns] of the newest serialized controller state in ``raw`` (None if none)."""
+    if not raw:
+        return None
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    from fsmc_ros.nodes.common import array_stamp_ns
+    return array_stamp_ns(deserialize_message(raw[-1], Float64MultiArray))
+
+
+def _wait_lockstep_end(collector: _Collector, procs: Dict[str, subprocess.Popen], logs: Path,
+                       n: int, dt: float) -> None:
+    """
+    Spin until both controller states of the last step t_n arrived.
+
+    Only the newest message of each is decoded while the run goes (the collector shares the
+    CPUs with the graph). Raise :class:`GraphError` if a node dies or no new state arrives
+    for ``LOCKSTEP_STALL`` s.
+    """
+    from fsmc_ros.nodes.common import seconds_to_ns
+    last = seconds_to_ns(n * dt)
+    kin, dyn = collector.raw['kin'], collector.raw['dyn']
+    seen, quiet_since = -1, time.monotonic()
+    while True:
+        count = len(kin) + len(dyn)
+        if count != seen:
+            seen, quiet_since = count, time.monotonic()
+            if _newest_stamp(kin) == last and _newest_stamp(dyn) == last:
+                return
+        elif time.monotonic() - quiet_since > LOCKSTEP_STALL:
+            stamp = _newest_stamp(kin)
+            at = 'before t_0' if stamp is None else f'at t = {stamp / 1e9:g} s'
+            raise GraphError(f'lockstep run stalled {at} of {n * dt:g} s: no controller '
+                             f'state for {LOCKSTEP_STALL:g} s')
+        _check_alive(procs, logs)
+        collector.spin(0.05)
+
+
+def _check_lockstep_complete(collector: _Collector, n: int, dt: float) -> None:
+    """
+    Raise :class:`GraphError` unless every step t_0 .. t_n was received on every topic.
+
+    A lockstep run has exactly one /odom and one state per controller per step; a gap means
+    this process fell more than the QoS depth behind the graph and the run cannot be
+    analysed (it is never filled in).
+    """
+    from fsmc_ros.nodes.common import seconds_to_ns
+    want = [seconds_to_ns(k * dt) for k in range(n + 1)]
+    for topic, store in (('/odom', collector.odom),
+                         ('/kinematic_controller/state', collector.kin),
+                         ('/dynamic_controller/state', collector.dyn)):
+        lost = [s for s in want if s not in store]
+        if lost:
+            raise GraphError(f'{topic}: {len(lost)} of {n + 1} steps not received, first at '
+                             f't = {lost[0] / 1e9:g} s (bringup fell behind the graph)')
 
 
 def _wait_recorder(collector: _Collector, procs: Dict[str, subprocess.Popen], logs: Path,
@@ -481,21 +536,11 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     except GraphError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 1
-    metrics = dict(result.metrics)
-    metrics.update(trajectory=config.scenario.trajectory, reference=config.scenario.reference,
-                   controller=config.kinematic.law, dt=config.scenario.dt,
-                   duration=config.scenario.duration, mode=args.mode)
-    if args.record:
-        metrics['bag'] = str(args.record)
-    if args.json:
-        print(json.dumps(metrics, sort_keys=True))
-    else:
-        from fsmc_ros.cli import print_metrics
-        print_metrics(metrics, f'fsmc bringup ({args.mode}): {config.scenario.trajectory} '
-                               f'({config.scenario.reference} reference), '
-                               f'{config.kinematic.law} law, {config.scenario.duration:g} s at '
-                               f'dt = {config.scenario.dt:g} s; nodes exited '
-                               + ', '.join(f'{n}={c}' for n, c in result.exit_codes.items()))
+    from fsmc_ros.cli import report_run
+    report_run('fsmc bringup', config, result.metrics, args.json, bag=args.record,
+               suffix='; nodes exited ' + ', '.join(
+                   f'{n}={c}' for n, c in result.exit_codes.items()),
+               mode=args.mode)
     return 0
 
 

@@ -158,3 +158,49 @@ def test_lockstep_bringup_record_keeps_every_message_and_analyze_equals_sim(tmp_
                 assert got == expected, (key, got, expected)
     assert set(analyzed) == set(simulated) - {'trajectory', 'reference', 'controller', 'dt',
                                               'duration'}
+
+
+class _FakeCollector:
+    """The collector's stores without DDS: raw serialized states, decoded stores by stamp."""
+
+    def __init__(self, stamps_ns):
+        from rclpy.serialization import serialize_message
+        from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+        self.raw = {'odom': [], 'kin': [], 'dyn': []}
+        for stamp in stamps_ns:
+            msg = Float64MultiArray()
+            msg.layout.dim = [MultiArrayDimension(
+                label=f'x@{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d}')]
+            for key in ('kin', 'dyn'):
+                self.raw[key].append(serialize_message(msg))
+        self.odom = {s: (0.0,) * 5 for s in stamps_ns}
+        self.kin = {s: [] for s in stamps_ns}
+        self.dyn = {s: [] for s in stamps_ns}
+        self.spins = 0
+
+    def spin(self, seconds):
+        self.spins += 1
+
+
+def test_lockstep_end_is_found_from_the_newest_state(tmp_path, monkeypatch):
+    from fsmc_ros import launcher
+    collector = _FakeCollector([k * 10_000_000 for k in range(301)])  # t_0 .. t_300 at 10 ms
+    launcher._wait_lockstep_end(collector, {}, tmp_path, 300, 0.01)
+    assert collector.spins == 0
+    short = _FakeCollector([k * 10_000_000 for k in range(300)])  # t_300 never comes
+    monkeypatch.setattr(launcher, 'LOCKSTEP_STALL', 0.2)
+    with pytest.raises(GraphError, match=r'stalled at t = 2\.99 s of 3 s'):
+        launcher._wait_lockstep_end(short, {}, tmp_path, 300, 0.01)
+    assert short.spins > 0
+
+
+def test_a_lost_step_is_an_error_not_a_nan():
+    from fsmc_ros import launcher
+    stamps = [k * 10_000_000 for k in range(301)]
+    launcher._check_lockstep_complete(_FakeCollector(stamps), 300, 0.01)
+    for store in ('odom', 'kin', 'dyn'):
+        collector = _FakeCollector(stamps)
+        del getattr(collector, store)[stamps[123]]
+        with pytest.raises(GraphError, match=r'1 of 301 steps not received, first at '
+                                             r't = 1\.23 s'):
+            launcher._check_lockstep_complete(collector, 300, 0.01)

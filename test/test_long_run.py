@@ -7,7 +7,7 @@ Not in the default run (``-m "not long"`` in setup.cfg). The documented command:
 
 ``scenario.dt`` is 0.01 s (360 000 lockstep steps for 3600 s; at the paper's 1 ms it would
 be 3.6 M steps, many hours on a 2-core machine). ``FSMC_LONG_RUN_S`` sets another simulated
-duration, e.g. ``FSMC_LONG_RUN_S=60`` for a one-minute check of the same test.
+duration, e.g. ``FSMC_LONG_RUN_S=120`` for a two-minute check of the same test.
 The test samples each node process's RSS and the plant's step count every
 ``SAMPLE_PERIOD`` s of wall time, and checks: every node's RSS at the end within
 ``RSS_GROWTH_KB`` of its value after the first quarter; the step rate of the last quarter at
@@ -60,7 +60,10 @@ def test_one_hour_lockstep_no_growth_and_equal_to_simulate():
               f'{end.rss_kb[name] / 1024:.1f} MB at the end, peak '
               f'{end.hwm_kb[name] / 1024:.1f} MB')
     print(f'  collector (this process, keeps every message by design): '
-          f'{end.self_rss_kb / 1024:.1f} MB')
+          f'{end.self_rss_kb / 1024:.1f} MB; its lag behind the plant (steps, sampled '
+          f'from the 1 Hz diagnostics): first quarter max '
+          f'{max(s.steps - s.received for s in _quarter(samples, "first"))}, last quarter max '
+          f'{max(s.steps - s.received for s in _quarter(samples, "last"))}')
     for name in end.rss_kb:
         assert end.rss_kb[name] - base.rss_kb[name] < RSS_GROWTH_KB, name
     assert rate_last >= RATE_KEEP * rate_first, (rate_first, rate_last)

@@ -52,10 +52,16 @@ def node_children(parent: Optional[int] = None) -> Dict[str, int]:
 
 @dataclasses.dataclass
 class Sample:
-    """One sample of a long run: wall time [s], plant steps, RSS and peak RSS [kB] by node."""
+    """
+    One sample of a long run: wall time [s], plant steps, RSS and peak RSS [kB] by node.
+
+    ``received`` is the number of kinematic controller states the bringup collector had
+    received; ``steps - received`` is how far it lags behind the plant.
+    """
 
     wall_s: float
     steps: int
+    received: int
     rss_kb: Dict[str, int]
     hwm_kb: Dict[str, int]
     self_rss_kb: int
@@ -89,7 +95,8 @@ def long_run(config: Config, domain_id: int, sample_period: float = 5.0) -> Long
 
     def target() -> None:
         try:
-            box['result'] = run_graph(config, 'lockstep', domain_id=domain_id)
+            box['result'] = run_graph(config, 'lockstep', domain_id=domain_id,
+                                      on_collector=lambda c: box.setdefault('collector', c))
         except BaseException as exc:  # re-raised in the caller's thread
             box['error'] = exc
 
@@ -126,7 +133,9 @@ def long_run(config: Config, domain_id: int, sample_period: float = 5.0) -> Long
                     hwm[name] = proc_status_kb(pid, 'VmHWM')
                 except (OSError, KeyError):
                     pass
-            samples.append(Sample(time.monotonic() - t0, steps[0], rss, hwm,
+            collector = box.get('collector')
+            received = len(collector.raw['kin']) if collector is not None else 0
+            samples.append(Sample(time.monotonic() - t0, steps[0], received, rss, hwm,
                                   proc_status_kb(os.getpid(), 'VmRSS')))
         thread.join()
     finally:
