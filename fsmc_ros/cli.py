@@ -77,25 +77,41 @@ def print_metrics(metrics: Dict[str, Any], title: str) -> None:
           f"{_fmt(metrics['disturbance_start_s'], 2)} s; {metrics['samples']} samples)")
 
 
+def report_run(command: str, config: Any, metrics: Dict[str, Any], as_json: bool,
+               bag: Optional[Any] = None, suffix: str = '', **extra: Any) -> None:
+    """
+    Print the metrics of one run of ``fsmc sim`` or ``fsmc bringup``, as a table or JSON.
+
+    The scenario (trajectory, reference, law, dt, duration) is added to the metrics from
+    ``config``; ``extra`` adds or overrides keys; ``suffix`` ends the table's title.
+    """
+    sc = config.scenario
+    metrics = dict(metrics)
+    metrics.update(trajectory=sc.trajectory, reference=sc.reference,
+                   controller=config.kinematic.law, dt=sc.dt, duration=sc.duration)
+    metrics.update(extra)
+    if bag:
+        metrics['bag'] = str(bag)
+    if as_json:
+        print(json.dumps(metrics, sort_keys=True))
+        return
+    mode = f' ({metrics["mode"]})' if 'mode' in metrics else ''
+    print_metrics(metrics, f'{command}{mode}: {metrics["trajectory"]} '
+                           f'({metrics["reference"]} reference), {metrics["controller"]} law, '
+                           f'{sc.duration:g} s at dt = {sc.dt:g} s{suffix}')
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
     from fsmc_ros.core.simulation import simulate
     config = _config(args)
     result = simulate(config)
-    metrics = result.metrics()
-    metrics.update(trajectory=result.trajectory, reference=result.reference,
-                   controller=config.kinematic.law, dt=config.scenario.dt,
-                   duration=config.scenario.duration)
-    if getattr(args, 'out', None):
+    out = getattr(args, 'out', None)
+    if out:
         from fsmc_ros.bag.simbag import write_sim_bag
-        write_sim_bag(result, args.out)
-        metrics['bag'] = str(args.out)
-    if args.json:
-        print(json.dumps(metrics, sort_keys=True))
-    else:
-        print_metrics(metrics, f'fsmc sim: {result.trajectory} ({result.reference} reference), '
-                               f'{config.kinematic.law} law, {config.scenario.duration:g} s at '
-                               f'dt = {config.scenario.dt:g} s')
+        write_sim_bag(result, out)
+    report_run('fsmc sim', config, result.metrics(), args.json, bag=out,
+               trajectory=result.trajectory, reference=result.reference)
     return 0
 
 
