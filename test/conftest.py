@@ -2,7 +2,10 @@
 
 import os
 import sys
+import time
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -11,3 +14,58 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(90 + os.getpid() % 10))
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+
+@pytest.fixture(scope='module')
+def node(request):
+    """
+    A publisher node with its own context and executor on the module's ``DOMAIN_ID``.
+
+    ``node.executor_for_test`` spins it (for tests that also subscribe).
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=request.module.DOMAIN_ID)
+    name = 'fsmc_' + request.module.__name__.rsplit('.', 1)[-1] + '_publisher'
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    node.executor_for_test = executor
+    yield node
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def wait_subscribed(pub, proc, timeout: float = 20.0) -> None:
+    """Wait until the subprocess ``proc`` subscribed to ``pub``'s topic (fail if it died)."""
+    deadline = time.monotonic() + timeout
+    while pub.get_subscription_count() == 0:
+        assert proc.poll() is None, proc.communicate()[1].decode()
+        assert time.monotonic() < deadline, 'recorder never subscribed'
+        time.sleep(0.05)
+    time.sleep(0.3)  # let discovery settle on the reader's side too
+
+
+TWIST_T0 = 1_700_000_000_000_000_000  # log time of the first message of write_twist_bag [ns]
+TWIST_PER_CHUNK = 10  # messages per chunk of write_twist_bag
+
+
+def write_twist_bag(path, n: int = 200) -> list:
+    """
+    Write ``/cmd_vel`` Twists at 100 Hz with a 0.1 s chunk period to the bag ``path``.
+
+    Exactly ``TWIST_PER_CHUNK`` messages a chunk; ``linear.x`` is the message index.
+    Return ``[(topic, cdr bytes, log time [ns])]`` in order.
+    """
+    from fsmc_ros.bag import BagWriter, cdr
+    msgs = []
+    with BagWriter(path, chunk_period=0.1) as writer:
+        writer.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
+        for i in range(n):
+            data = cdr.encode('geometry_msgs/msg/Twist', {'linear': {'x': float(i)}})
+            stamp = TWIST_T0 + i * 10_000_000
+            writer.write('/cmd_vel', data, stamp)
+            msgs.append(('/cmd_vel', data, stamp))
+    return msgs

@@ -13,10 +13,10 @@ import time  # noqa: E402
 
 from nav_msgs.msg import Odometry, Path  # noqa: E402
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
+from conftest import wait_subscribed  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr, recover  # noqa: E402
 from fsmc_ros.bag.bench import bench_recorder, start_recorder  # noqa: E402
 
@@ -26,25 +26,6 @@ ODOM = '/fsmc_bag_recorder_test/odom'
 LATCHED_TOPIC = '/fsmc_bag_recorder_test/reference_path'
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-@pytest.fixture(scope='module')
-def node():
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    node = rclpy.create_node('bag_test_publisher', context=context)
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-
-def wait_subscribed(pub, proc, timeout=20.0):
-    deadline = time.monotonic() + timeout
-    while pub.get_subscription_count() == 0:
-        assert proc.poll() is None, proc.communicate()[1].decode()
-        assert time.monotonic() < deadline, 'recorder never subscribed'
-        time.sleep(0.05)
-    time.sleep(0.3)
 
 
 def publish_odom(pub, seconds, rate_hz=100.0):

@@ -7,24 +7,17 @@ import shutil
 import numpy as np
 import pytest
 
-from fsmc_ros.bag import BagError, BagReader, BagWriter, cdr, recover
+from conftest import TWIST_PER_CHUNK, TWIST_T0 as T0, write_twist_bag
+from fsmc_ros.bag import BagError, BagReader, BagWriter, recover
 from fsmc_ros.bag.commands import add_bag_parser, add_replay_parser
 from fsmc_ros.bag.mcap_io import MAGIC, McapWriter
 
-T0 = 1_700_000_000_000_000_000  # [ns]
-PER_CHUNK = 10
+PER_CHUNK = TWIST_PER_CHUNK
 
 
 def write_bag(path, n=200):
-    """One topic at 100 Hz with a 0.1 s chunk period: exactly PER_CHUNK messages a chunk."""
-    msgs = []
-    with BagWriter(path, chunk_period=0.1) as writer:
-        writer.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
-        for i in range(n):
-            data = cdr.encode('geometry_msgs/msg/Twist', {'linear': {'x': float(i)}})
-            writer.write('/cmd_vel', data, T0 + i * 10_000_000)
-            msgs.append(data)
-    return msgs
+    """Write the shared Twist bag; return its messages' CDR bytes."""
+    return [data for _, data, _ in write_twist_bag(path, n)]
 
 
 def chunk_ends(mcap_file):

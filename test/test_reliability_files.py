@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import TWIST_T0, write_twist_bag
 from fsmc_ros import cli
 from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError, BagReader, BagWriter, cdr
@@ -31,7 +32,7 @@ from fsmc_ros.bag import mcap_io as mio
 from fsmc_ros.core.config import ConfigError, load_config, values_from_yaml_text
 
 FSMC = str(Path(sys.executable).with_name('fsmc'))
-T0 = 1_700_000_000_000_000_000  # [ns]
+T0 = TWIST_T0  # [ns]
 TIME_LIMIT = 5.0  # per case, generous for a slow CI machine [s]
 MEMORY_LIMIT = 64 << 20  # tracemalloc peak per case, for inputs under 100 kB [bytes]
 FUZZ = settings(max_examples=20, deadline=None, derandomize=True,
@@ -79,18 +80,6 @@ def assert_cli_outcome(code, err):
 
 
 # -- sample bags --------------------------------------------------------------------------
-
-def write_twist_bag(path, n=200):
-    """One topic at 100 Hz in 0.1 s chunks (20 zstd chunks); return the messages."""
-    msgs = []
-    with BagWriter(path, chunk_period=0.1) as writer:
-        writer.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
-        for i in range(n):
-            data = cdr.encode('geometry_msgs/msg/Twist', {'linear': {'x': float(i)}})
-            writer.write('/cmd_vel', data, T0 + i * 10_000_000)
-            msgs.append(('/cmd_vel', data, T0 + i * 10_000_000))
-    return msgs
-
 
 def write_uncompressed(src, dst, per_chunk=20):
     """

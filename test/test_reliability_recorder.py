@@ -23,11 +23,11 @@ import time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 import yaml  # noqa: E402
 
+from conftest import wait_subscribed  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr  # noqa: E402
 
 ENV = dict(os.environ)
@@ -38,35 +38,12 @@ DEEP = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                   reliability=ReliabilityPolicy.RELIABLE)
 
 
-@pytest.fixture(scope='module')
-def node():
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    node = rclpy.create_node('fsmc_rel_rec_publisher', context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    node.executor_for_test = executor
-    yield node
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-
 def start(output, topic, env=ENV, preexec_fn=None, flush=0.5):
     args = [sys.executable, '-m', 'fsmc_ros.nodes.recorder', '--ros-args',
             '-p', f'output:={output}', '-p', f'topics:=[{topic}]',
             '-p', f'chunk_flush_period:={flush}']
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             preexec_fn=preexec_fn)
-
-
-def wait_subscribed(pub, proc, timeout=20.0):
-    deadline = time.monotonic() + timeout
-    while pub.get_subscription_count() == 0:
-        assert proc.poll() is None, proc.communicate()[1].decode()
-        assert time.monotonic() < deadline, 'recorder never subscribed'
-        time.sleep(0.05)
-    time.sleep(0.3)
 
 
 def publish(node, pub, seconds, rate_hz=100.0, width=1, spin=False, rng=None):
