@@ -478,10 +478,13 @@ def _wait_recorder(collector: _Collector, procs: Dict[str, subprocess.Popen], lo
 
     That is: at least ``n + 1`` on each per-step topic, at least what the collector itself
     received on ``/odom`` and the ``~/state`` topics (re-sends included), and per-step counts
-    that no longer grow over two of its reports.
+    that no longer grow over two of its reports. Raise :class:`GraphError` once the counts
+    have not grown for ``LOCKSTEP_STALL`` s while some are short (a lost message), or after
+    a budget that grows with ``n``.
     """
     budget = 30.0 + 0.01 * n
-    deadline = time.monotonic() + budget
+    start = time.monotonic()
+    grew = start
     previous: Optional[Dict[str, int]] = None
     seen = 0
     short: Dict[str, Tuple[int, int]] = {}
@@ -498,10 +501,13 @@ def _wait_recorder(collector: _Collector, procs: Dict[str, subprocess.Popen], lo
             short = {t: (have[t], k) for t, k in need.items() if have[t] < k}
             if not short and have == previous:
                 return
+            if have != previous:
+                grew = time.monotonic()
             previous = have
-        if time.monotonic() > deadline:
+        now = time.monotonic()
+        if now - start > budget or (short and now - grew > LOCKSTEP_STALL):
             text = ', '.join(f'{t} {have} of {want}' for t, (have, want) in short.items())
-            raise GraphError(f'recorder did not receive every message after {budget:g} s'
+            raise GraphError(f'recorder did not receive every message after {now - start:.0f} s'
                              + (f': {text}' if text else ''))
         collector.spin(0.05)
 

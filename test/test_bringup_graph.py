@@ -204,3 +204,33 @@ def test_a_lost_step_is_an_error_not_a_nan():
         with pytest.raises(GraphError, match=r'1 of 301 steps not received, first at '
                                              r't = 1\.23 s'):
             launcher._check_lockstep_complete(collector, 300, 0.01)
+
+
+class _FakeRecorderReports(_FakeCollector):
+    """A collector whose recorder reports the same per-topic counts on every spin."""
+
+    def __init__(self, stamps_ns, counts):
+        super().__init__(stamps_ns)
+        self.counts = counts
+        self.recorder_counts = []
+
+    def recorder_reports(self, start=0):
+        return [self.counts] * (len(self.recorder_counts) - start)
+
+    def spin(self, seconds):
+        super().spin(seconds)
+        self.recorder_counts.append(self.counts)
+
+
+def test_recorder_wait_ends_when_complete_and_fails_fast_on_a_lost_message(tmp_path,
+                                                                           monkeypatch):
+    from fsmc_ros import launcher
+    stamps = [k * 10_000_000 for k in range(301)]
+    full = {topic: 301 for topic in launcher.PER_STEP_TOPICS}
+    done = _FakeRecorderReports(stamps, full)
+    launcher._wait_recorder(done, {}, tmp_path, 300)
+    assert done.spins == 2   # returns on the second equal report
+    monkeypatch.setattr(launcher, 'LOCKSTEP_STALL', 0.2)
+    lost = _FakeRecorderReports(stamps, dict(full, **{'/odom': 300}))
+    with pytest.raises(GraphError, match=r'/odom 300 of 301'):
+        launcher._wait_recorder(lost, {}, tmp_path, 300)   # budget 33 s: the stall ends it
