@@ -125,6 +125,25 @@ def graph_params_file(config: Config, mode: str, directory: Path,
     return path
 
 
+def expected_subscribers(mode: str, record: bool) -> Dict[Tuple[str, str], int]:
+    """Subscriptions each publisher of the graph must have matched before t_0, by (node, topic)."""
+    extra = 1 if record else 0
+    need = {('trajectory_generator', '/reference'): 1 + extra,     # kinematic controller
+            ('kinematic_controller', '/cmd_vel'): 1 + extra,        # dynamic controller
+            ('kinematic_controller', '/kinematic_controller/state'): 1 + extra,  # bringup
+            ('dynamic_controller', '/wheel_torques'): 1 + extra,     # plant
+            ('dynamic_controller', '/dynamic_controller/state'): 1 + extra,      # bringup
+            ('simulated_plant', '/odom'): 3 + extra}                 # controllers, bringup
+    if mode == 'lockstep':
+        # the generator twice (its lockstep input and its sim time), both controllers; the
+        # recorder twice (a recorded topic and its sim time)
+        need[('simulated_plant', '/clock')] = 4 + 2 * extra
+    if record:
+        need[('simulated_plant', '/joint_states')] = 1
+        need[('simulated_plant', '/disturbance')] = 1
+    return need
+
+
 def pick_domain_id() -> int:
     """Return ROS_DOMAIN_ID from the environment, or a random one in [1, 100]."""
     value = os.environ.get('ROS_DOMAIN_ID')
@@ -222,7 +241,30 @@ class _Collector:
         for sub in self.subs[:3]:
             if sub.get_publisher_count() < 1:
                 missing.append(f'{sub.topic_name} publisher')
+        if missing:
+            return missing
+        # The graph view above is this process's; a publisher only sends to the readers it
+        # has matched itself, which every node reports on /diagnostics.
+        matched = self.matched()
+        for (owner, topic), want in expected_subscribers(mode, record).items():
+            have = matched.get(owner, {}).get(topic, 0)
+            if have < want:
+                missing.append(f'{owner} ({topic}: {have} of {want} subscribers matched)')
         return missing
+
+    def matched(self) -> Dict[str, Dict[str, int]]:
+        """Subscriptions matched by each node's publishers, by topic, as last reported."""
+        out: Dict[str, Dict[str, int]] = {}
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name in out or status.name not in NODES:
+                    continue
+                out[status.name] = {kv.key[:-len(' subscribers')]: int(kv.value)
+                                    for kv in status.values
+                                    if kv.key.endswith(' subscribers') and kv.value.isdigit()}
+            if len(out) == len(NODES):
+                break
+        return out
 
     def parameter_client(self, node_name: str, timeout: float = 10.0) -> Any:
         """Return a parameter client of ``node_name`` once its services are available."""

@@ -234,3 +234,25 @@ def test_recorder_wait_ends_when_complete_and_fails_fast_on_a_lost_message(tmp_p
     lost = _FakeRecorderReports(stamps, dict(full, **{'/odom': 300}))
     with pytest.raises(GraphError, match=r'/odom 300 of 301'):
         launcher._wait_recorder(lost, {}, tmp_path, 300)   # budget 33 s: the stall ends it
+
+
+def test_start_waits_for_every_publisher_to_match_its_readers():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from fsmc_ros import launcher
+
+    def report(name, **counts):
+        values = [KeyValue(key='mode', value='lockstep')] + [
+            KeyValue(key=f'{topic} subscribers', value=str(n)) for topic, n in counts.items()]
+        return DiagnosticArray(status=[DiagnosticStatus(name=name, values=values)])
+
+    class Graph:
+        diagnostics = [report('kinematic_controller', **{'/cmd_vel': 1}),
+                       report('recorder', **{'/cmd_vel': 9}),
+                       report('kinematic_controller', **{'/cmd_vel': 2})]
+
+    matched = launcher._Collector.matched(Graph())
+    assert matched == {'kinematic_controller': {'/cmd_vel': 2}}   # the newest report wins
+    need = launcher.expected_subscribers('lockstep', record=True)
+    assert need[('kinematic_controller', '/cmd_vel')] == 2
+    assert need[('simulated_plant', '/clock')] == 6
+    assert ('simulated_plant', '/clock') not in launcher.expected_subscribers('realtime', False)

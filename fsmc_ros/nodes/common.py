@@ -531,11 +531,23 @@ class FsmcNode(Node):
         """Level, message and key/values of this node; overridden by each node."""
         return DiagnosticStatus.OK, 'ok', []
 
+    def matched_subscribers(self) -> Dict[str, int]:
+        """
+        Subscriptions matched by each data publisher of this node, by topic.
+
+        As the publisher sees them: a reader is only sent samples once this count includes
+        it, whatever the graph view of another node says.
+        """
+        return {pub.topic_name: pub.get_subscription_count() for pub in self.publishers
+                if pub.topic_name not in ('/diagnostics', '/parameter_events', '/rosout')}
+
     def publish_diagnostics(self) -> None:
         """Publish one DiagnosticArray with this node's status."""
         now = self.now_ns()
         level, message, values = self.diagnostic_status(now)
         values = [KeyValue(key='mode', value=self.mode)] + values
+        values += [KeyValue(key=f'{topic} subscribers', value=str(count))
+                   for topic, count in self.matched_subscribers().items()]
         if self.rejected_parameters:
             values.append(KeyValue(key='parameter changes refused',
                                    value=str(self.rejected_parameters)))

@@ -44,7 +44,9 @@ from rclpy.signals import SignalHandlerOptions
 DEFAULT_TOPICS = ['/reference', '/reference_path', '/odom', '/cmd_vel', '/wheel_torques',
                   '/joint_states', '/disturbance', '/kinematic_controller/state',
                   '/dynamic_controller/state', '/diagnostics', '/clock']
-QUEUE_DEPTH = 1000  # deep enough for 1 kHz topics while a chunk is compressed
+# Reader queue per topic: Fast DDS stores samples as they arrive, so this queue is what
+# overflows while this process is busy (compressing a chunk, a loaded machine): 10 s at 1 kHz.
+QUEUE_DEPTH = 10_000
 
 
 def message_class(type_name: str) -> Any:
