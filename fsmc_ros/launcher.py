@@ -292,13 +292,23 @@ class _Collector:
             raise GraphError(f'{node_name}: {name} refused: {result.reason}')
 
     def recorder_reports(self, start: int = 0) -> List[Dict[str, int]]:
-        """Messages written per topic, in each /recorder/counts report from ``start``."""
+        """
+        Messages written per topic, in each /recorder/counts report from ``start``.
+
+        Raise :class:`GraphError` if a report says the middleware lost messages.
+        """
         out = []
         for array in self.recorder_counts[start:]:
             for status in array.status:
-                if status.name == 'recorder' and status.values:
-                    out.append({kv.key[:-len(' messages')]: int(kv.value)
-                                for kv in status.values if kv.key.endswith(' messages')})
+                if status.name != 'recorder' or not status.values:
+                    continue
+                lost = [f'{kv.key[:-len(" lost")]} {kv.value}' for kv in status.values
+                        if kv.key.endswith(' lost')]
+                if lost:
+                    raise GraphError('recorder: messages lost by the middleware: '
+                                     + ', '.join(lost))
+                out.append({kv.key[:-len(' messages')]: int(kv.value)
+                            for kv in status.values if kv.key.endswith(' messages')})
         return out
 
     def close(self) -> None:

@@ -256,3 +256,20 @@ def test_start_waits_for_every_publisher_to_match_its_readers():
     assert need[('kinematic_controller', '/cmd_vel')] == 2
     assert need[('simulated_plant', '/clock')] == 6
     assert ('simulated_plant', '/clock') not in launcher.expected_subscribers('realtime', False)
+
+
+def test_a_recorder_report_of_lost_messages_fails_the_run():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from fsmc_ros import launcher
+
+    def report(**values):
+        return DiagnosticArray(status=[DiagnosticStatus(name='recorder', values=[
+            KeyValue(key=k, value=str(v)) for k, v in values.items()])])
+
+    class Graph:
+        recorder_counts = [report(**{'/odom messages': 10})]
+
+    assert launcher._Collector.recorder_reports(Graph()) == [{'/odom': 10}]
+    Graph.recorder_counts.append(report(**{'/odom messages': 12, '/odom lost': 3}))
+    with pytest.raises(GraphError, match='lost by the middleware: /odom 3'):
+        launcher._Collector.recorder_reports(Graph(), 1)

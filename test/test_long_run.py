@@ -53,6 +53,10 @@ def test_one_hour_lockstep_no_growth_and_equal_to_simulate():
           f'{result.series["t"].size - 1} steps, '
           f'{(result.series["t"].size - 1) / result.run_wall_s:.0f} steps/s overall; '
           f'first quarter {rate_first:.0f} steps/s, last quarter {rate_last:.0f} steps/s')
+    tenth = max(1, len(rates) // 10)
+    print('  step rate by tenth of the run [steps/s]: ' + ' '.join(
+        f'{sum(rates[i:i + tenth]) / len(rates[i:i + tenth]):.0f}'
+        for i in range(0, len(rates), tenth)))
     base = samples[max(1, len(samples) // 4) - 1]
     end = samples[-1]
     for name in sorted(end.rss_kb):

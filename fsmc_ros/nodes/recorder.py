@@ -36,6 +36,7 @@ from fsmc_ros.bag.writer import INFINITE_DURATION, timestamped_name
 from fsmc_ros.nodes.common import make_executor
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -93,6 +94,7 @@ class Recorder(Node):
         self.output = output
         self.failed: str | None = None
         self.counts: dict[str, int] = {}
+        self.lost: dict[str, int] = {}   # messages the middleware reports lost, by topic
         self._subs: dict[str, Any] = {}
         self._stamped: dict[str, bool] = {}
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -136,9 +138,11 @@ class Recorder(Node):
                 self._fail(str(exc))
                 return
             self.counts[topic] = 0
+            events = SubscriptionEventCallbacks(
+                message_lost=lambda info, t=topic: self._on_lost(t, info.total_count_change))
             self._subs[topic] = self.create_subscription(
                 msg_type, topic, lambda data, t=topic: self._on_message(t, data), qos,
-                raw=True)
+                raw=True, event_callbacks=events)
             self.get_logger().info(f'recording {topic} ({type_name})')
 
     def _on_message(self, topic: str, data: bytes) -> None:
@@ -155,6 +159,12 @@ class Recorder(Node):
             return
         self.counts[topic] += 1
 
+    def _on_lost(self, topic: str, count: int) -> None:
+        """Count messages the middleware lost before this node took them (never silent)."""
+        self.lost[topic] = self.lost.get(topic, 0) + int(count)
+        self.get_logger().error(f'{topic}: {count} message(s) lost by the middleware '
+                                f'({self.lost[topic]} in all)')
+
     def _flush(self) -> None:
         if self.failed:
             self._publish_failure()  # keep saying so: a monitor may connect later
@@ -169,12 +179,19 @@ class Recorder(Node):
     def _publish_counts(self) -> None:
         values = [KeyValue(key=f'{topic} messages', value=str(n))
                   for topic, n in sorted(self.counts.items())]
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='recorder',
-                                  message=f'recording {len(self.counts)} topics',
-                                  hardware_id=self.output, values=values)
+        values += [KeyValue(key=f'{topic} lost', value=str(n))
+                   for topic, n in sorted(self.lost.items())]
+        lost = sum(self.lost.values())
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.ERROR if lost else DiagnosticStatus.OK, name='recorder',
+            message=(f'recording {len(self.counts)} topics'
+                     + (f'; {lost} messages lost by the middleware' if lost else '')),
+            hardware_id=self.output, values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._counts.publish(msg)
+        if lost:
+            self._diag.publish(msg)   # a loss is an error a monitor must see
 
     def _fail(self, reason: str) -> None:
         self.failed = reason
