@@ -273,3 +273,14 @@ def test_a_recorder_report_of_lost_messages_fails_the_run():
     Graph.recorder_counts.append(report(**{'/odom messages': 12, '/odom lost': 3}))
     with pytest.raises(GraphError, match='lost by the middleware: /odom 3'):
         launcher._Collector.recorder_reports(Graph(), 1)
+
+
+def test_long_run_step_rates_leave_out_the_samples_after_the_last_step():
+    from fsmc_ros.nodes.bench_reliability import LongRun, Sample
+
+    def sample(wall_s, steps):
+        return Sample(wall_s, steps, steps, {}, {}, 0)
+
+    run = LongRun(None, [sample(0, 0), sample(5, 100), sample(10, 300), sample(15, 500),
+                         sample(20, 500), sample(25, 500)])
+    assert run.step_rates() == [40.0, 40.0]   # not ..., 0.0, 0.0 while bringup stops

@@ -75,8 +75,16 @@ class LongRun:
     samples: List[Sample]
 
     def step_rates(self) -> List[float]:
-        """Plant steps per wall second between successive samples."""
+        """
+        Plant steps per wall second between successive samples while the run was going.
+
+        Samples after the plant reached its last step (bringup decoding and stopping the
+        graph) are left out: they would read as a rate of zero.
+        """
         s = [x for x in self.samples if x.steps > 0]
+        if s:
+            final = max(x.steps for x in s)
+            s = s[:next(i for i, x in enumerate(s) if x.steps == final) + 1]
         return [(b.steps - a.steps) / (b.wall_s - a.wall_s) for a, b in zip(s, s[1:])
                 if b.wall_s > a.wall_s]
 
