@@ -111,9 +111,12 @@ def graph_params_file(config: Config, mode: str, directory: Path,
         for name in ('kinematic_controller', 'dynamic_controller'):
             sections[name]['use_stamped_cmd_vel'] = True
         sections['simulated_plant']['lockstep_retry_period'] = LOCKSTEP_RETRY
-        # /odom: both controllers, the collector (and the recorder); /clock has more
-        sections['simulated_plant']['start_subscribers'] = 3 + (1 if record else 0)
-        sections['simulated_plant']['start_state_subscribers'] = 1 if record else 0
+        # the plant's own start condition: /odom (and /clock, which has more) and the state
+        # topics matched as bringup expects
+        need = expected_subscribers(mode, record)
+        sections['simulated_plant']['start_subscribers'] = need[('simulated_plant', '/odom')]
+        sections['simulated_plant']['start_state_subscribers'] = need.get(
+            ('simulated_plant', '/joint_states'), 0)
     else:
         sections['trajectory_generator']['start_time'] = -1.0
     for name, extra in (node_params or {}).items():
@@ -228,15 +231,9 @@ class _Collector:
         missing = [n for n in NODES if n not in names]
         if record and 'recorder' not in names:
             missing.append('recorder')
-        extra = 1 if record else 0
-        need = [('/odom', 1, 3 + extra, 'simulated_plant'),
-                ('/reference', 1, 1 + extra, 'trajectory_generator'),
-                ('/cmd_vel', 1, 1 + extra, 'kinematic_controller'),
-                ('/wheel_torques', 1, 1 + extra, 'dynamic_controller')]
-        if mode == 'lockstep':
-            need.append(('/clock', 1, 4 + extra, 'simulated_plant'))
-        for topic, pubs, subs, owner in need:
-            if node.count_publishers(topic) < pubs or node.count_subscribers(topic) < subs:
+        need = expected_subscribers(mode, record)
+        for (owner, topic), want in need.items():
+            if node.count_publishers(topic) < 1 or node.count_subscribers(topic) < want:
                 missing.append(f'{owner} ({topic})')
         for sub in self.subs[:3]:
             if sub.get_publisher_count() < 1:
@@ -246,7 +243,7 @@ class _Collector:
         # The graph view above is this process's; a publisher only sends to the readers it
         # has matched itself, which every node reports on /diagnostics.
         matched = self.matched()
-        for (owner, topic), want in expected_subscribers(mode, record).items():
+        for (owner, topic), want in need.items():
             have = matched.get(owner, {}).get(topic, 0)
             if have < want:
                 missing.append(f'{owner} ({topic}: {have} of {want} subscribers matched)')
@@ -380,6 +377,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     env = localhost_env()
     env['ROS_DOMAIN_ID'] = str(domain)
     env.setdefault('PYTHONUNBUFFERED', '1')
+    n = step_count(config.scenario.duration, config.scenario.dt)  # steps t_1 .. t_n
     collector = _Collector(domain)
     if on_collector is not None:
         on_collector(collector)
@@ -420,7 +418,6 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
             collector.set_parameter(clients['simulated_plant'], 'simulated_plant',
                                     'start_time', 0.0)
             t0_ns = 0
-            n = step_count(config.scenario.duration, config.scenario.dt)
             _wait_lockstep_end(collector, procs, logs, n, config.scenario.dt)
             if record:
                 _wait_recorder(collector, procs, logs, n)
@@ -452,8 +449,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
         name, code = next(iter(failed.items()))
         raise GraphError(f'{name} exited with code {code} (log: {logs / (name + ".log")})')
     if mode == 'lockstep':
-        _check_lockstep_complete(collected, step_count(config.scenario.duration,
-                                                       config.scenario.dt), config.scenario.dt)
+        _check_lockstep_complete(collected, n, config.scenario.dt)
     stamps = sorted(s for s in collected.kin if s >= t0_ns)
     if mode == 'realtime':
         stamps = [s for s in stamps if s <= t0_ns + int(config.scenario.duration * 1e9)]

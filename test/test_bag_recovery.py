@@ -7,12 +7,10 @@ import shutil
 import numpy as np
 import pytest
 
-from conftest import TWIST_PER_CHUNK, TWIST_T0 as T0, write_twist_bag
+from conftest import TWIST_PER_CHUNK as PER_CHUNK, TWIST_T0 as T0, write_twist_bag
 from fsmc_ros.bag import BagError, BagReader, BagWriter, recover
 from fsmc_ros.bag.commands import add_bag_parser, add_replay_parser
 from fsmc_ros.bag.mcap_io import MAGIC, McapWriter
-
-PER_CHUNK = TWIST_PER_CHUNK
 
 
 def write_bag(path, n=200):

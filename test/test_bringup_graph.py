@@ -236,7 +236,7 @@ def test_recorder_wait_ends_when_complete_and_fails_fast_on_a_lost_message(tmp_p
         launcher._wait_recorder(lost, {}, tmp_path, 300)   # budget 33 s: the stall ends it
 
 
-def test_start_waits_for_every_publisher_to_match_its_readers():
+def test_matched_subscribers_come_from_the_newest_report_and_expectations_count_all():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from fsmc_ros import launcher
 

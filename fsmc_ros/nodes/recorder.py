@@ -16,9 +16,11 @@ is subscribed.
 
 Every flush period it publishes on ``~/counts`` (``/recorder/counts``, a
 diagnostic_msgs/DiagnosticArray, not recorded) one status ``recorder`` with the number of
-messages written per topic (key ``<topic> messages``): ``fsmc bringup`` waits for these
+messages written per topic (key ``<topic> messages``) and of messages the middleware
+reported lost (``message_lost`` event, key ``<topic> lost``): ``fsmc bringup`` waits for these
 counts to reach what the graph published before it stops the nodes. ``/diagnostics`` carries
-only a write failure (ERROR, repeated every flush period).
+only errors, repeated every flush period: a write failure, or that same status once a
+message was lost.
 """
 
 from __future__ import annotations
