@@ -98,6 +98,14 @@ class Replay(Node):
             self.pubs[topic].publish(data)
             self.published += 1
 
+    def flush(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s until reliable readers acknowledged every message."""
+        from rclpy.duration import Duration
+        deadline = time.monotonic() + timeout
+        pubs = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
+        return all(p.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
+                   for p in pubs)
+
 
 def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | None = None,
                clock: bool = False, loop: bool = False) -> int:
@@ -116,6 +124,9 @@ def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | No
                 node.play_once(stop)
                 if not loop:
                     break
+            # Destroying a writer drops what its readers have not acknowledged yet: without
+            # this the last message of a bag was lost (seen under load in test_bag_replay).
+            node.flush(5.0)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
