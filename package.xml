@@ -30,7 +30,6 @@
   <exec_depend>python3-zstandard</exec_depend>
   <!-- scikit-fuzzy and mcap have no rosdep keys in Jazzy: pip install scikit-fuzzy mcap -->
 
-  <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -8,9 +8,11 @@ the comma-separated field names (size = stride = number of fields), optionally f
 accept one dimension per field, each labelled with its name.
 """
 
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+NS_PER_S = 1_000_000_000
 
 REFERENCE = '/reference'
 REFERENCE_PATH = '/reference_path'
@@ -23,6 +25,7 @@ KINEMATIC_STATE = '/kinematic_controller/state'
 DYNAMIC_STATE = '/dynamic_controller/state'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
+RECORDER_COUNTS = '/recorder/counts'
 
 TYPES: Dict[str, str] = {
     REFERENCE: 'nav_msgs/msg/Odometry',
@@ -44,6 +47,28 @@ DYNAMIC_STATE_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
 DISTURBANCE_FIELDS = ('dv', 'domega', 'r_v', 'r_omega')
 TORQUE_FIELDS = ('tau_r', 'tau_l')
 WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
+
+
+def format_label(fields: Sequence[str], stamp_ns: Optional[int] = None) -> str:
+    """Label of a labelled array: field names, and ``@sec.nanosec`` when stamped."""
+    names = ','.join(fields)
+    if stamp_ns is None:
+        return names
+    sec, nsec = divmod(int(stamp_ns), NS_PER_S)
+    return f'{names}@{sec}.{nsec:09d}'
+
+
+def parse_label(label: str) -> Tuple[Tuple[str, ...], Optional[int]]:
+    """Field names and stamp [ns] (None if absent or malformed) of a label."""
+    names, sep, stamp = label.partition('@')
+    fields = tuple(names.split(',')) if names else ()
+    if not sep:
+        return fields, None
+    sec, dot, nsec = stamp.partition('.')
+    try:
+        return fields, int(sec) * NS_PER_S + (int(nsec.ljust(9, '0')[:9]) if dot else 0)
+    except ValueError:
+        return fields, None
 
 
 def layout_dims(fields: Sequence[str]) -> List[Dict[str, object]]:

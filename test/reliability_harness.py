@@ -1,7 +1,7 @@
 """
 Reliability benchmarks: a long lockstep run sampled over time, and process memory.
 
-:func:`long_run` runs :func:`fsmc_ros.launcher.run_graph` in lockstep in a thread and, every
+:func:`long_run` runs :func:`fsmc_ros.graph.run_graph` in lockstep in a thread and, every
 ``sample_period`` seconds of wall time, samples the resident memory of each node process
 (``VmRSS`` and its peak ``VmHWM`` from ``/proc/<pid>/status``) and the step count of the
 plant (from its ``/diagnostics``), so growth of memory or of the step time over the run
@@ -96,8 +96,9 @@ def long_run(config: Config, domain_id: int, sample_period: float = 5.0) -> Long
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from diagnostic_msgs.msg import DiagnosticArray
-    from fsmc_ros.launcher import run_graph
-    from fsmc_ros.nodes.common import DIAGNOSTICS_QOS, keep_discovery_local
+    from fsmc_ros.graph import run_graph
+    from fsmc_ros.nodes.process import keep_discovery_local
+    from fsmc_ros.nodes.qos import DIAGNOSTICS_QOS
     keep_discovery_local()
     box: Dict[str, Any] = {}
 

@@ -18,7 +18,7 @@ from rclpy.serialization import serialize_message  # noqa: E402
 
 from conftest import wait_subscribed  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr, recover  # noqa: E402
-from fsmc_ros.bag.bench import bench_recorder, start_recorder  # noqa: E402
+from fsmc_ros.bench.bag import bench_recorder, start_recorder  # noqa: E402
 
 ENV = dict(os.environ)
 # names no other test of the tree publishes, so parallel runs cannot add messages

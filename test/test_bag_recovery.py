@@ -9,7 +9,7 @@ import pytest
 
 from conftest import TWIST_PER_CHUNK as PER_CHUNK, TWIST_T0 as T0, write_twist_bag
 from fsmc_ros.bag import BagError, BagReader, BagWriter, recover
-from fsmc_ros.bag.commands import add_bag_parser, add_replay_parser
+from fsmc_ros.commands.bag import add_bag_parser, add_replay_parser
 from fsmc_ros.bag.mcap_io import MAGIC, McapWriter
 
 

@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from fsmc_ros.bag import BagError, BagReader, BagWriter, cdr, read_arrays, read_topic_arrays
-from fsmc_ros.bag.bench import STATE_LABELS
+from fsmc_ros.bench.bag import STATE_LABELS
 
 T0 = 1_700_000_000_000_000_000  # [ns]
 
@@ -160,7 +160,7 @@ def test_columnar_arrays(bag):
     np.testing.assert_allclose(arrays['stamp'], [m[4] * 1e-9 for m in odom])
     state = read_arrays(path)['/kinematic_controller/state']
     assert list(state['labels']) == STATE_LABELS
-    assert state['data'].shape == (300, 12)
+    assert state['data'].shape == (300, len(STATE_LABELS))
     np.testing.assert_array_equal(state['data'][7], [m for m in msgs if m[0].startswith(
         '/kin')][7][2]['data'])
 

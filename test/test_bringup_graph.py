@@ -12,7 +12,7 @@ pytest.importorskip('rclpy')
 
 from fsmc_ros.core.config import load_config  # noqa: E402
 from fsmc_ros.core.simulation import simulate  # noqa: E402
-from fsmc_ros.launcher import GraphError, run_graph  # noqa: E402
+from fsmc_ros.graph import GraphError, run_graph  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -183,7 +183,7 @@ class _FakeCollector:
 
 
 def test_lockstep_end_is_found_from_the_newest_state(tmp_path, monkeypatch):
-    from fsmc_ros import launcher
+    from fsmc_ros.graph import run as launcher
     collector = _FakeCollector([k * 10_000_000 for k in range(301)])  # t_0 .. t_300 at 10 ms
     launcher._wait_lockstep_end(collector, {}, tmp_path, 300, 0.01)
     assert collector.spins == 0
@@ -195,7 +195,7 @@ def test_lockstep_end_is_found_from_the_newest_state(tmp_path, monkeypatch):
 
 
 def test_a_lost_step_is_an_error_not_a_nan():
-    from fsmc_ros import launcher
+    from fsmc_ros.graph import run as launcher
     stamps = [k * 10_000_000 for k in range(301)]
     launcher._check_lockstep_complete(_FakeCollector(stamps), 300, 0.01)
     for store in ('odom', 'kin', 'dyn'):
@@ -224,9 +224,9 @@ class _FakeRecorderReports(_FakeCollector):
 
 def test_recorder_wait_ends_when_complete_and_fails_fast_on_a_lost_message(tmp_path,
                                                                            monkeypatch):
-    from fsmc_ros import launcher
+    from fsmc_ros.graph import plan, run as launcher
     stamps = [k * 10_000_000 for k in range(301)]
-    full = {topic: 301 for topic in launcher.PER_STEP_TOPICS}
+    full = {topic: 301 for topic in plan.PER_STEP_TOPICS}
     done = _FakeRecorderReports(stamps, full)
     launcher._wait_recorder(done, {}, tmp_path, 300)
     assert done.spins == 2   # returns on the second equal report
@@ -238,7 +238,7 @@ def test_recorder_wait_ends_when_complete_and_fails_fast_on_a_lost_message(tmp_p
 
 def test_matched_subscribers_come_from_the_newest_report_and_expectations_count_all():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from fsmc_ros import launcher
+    from fsmc_ros.graph import collector as graph_collector, plan
 
     def report(name, **counts):
         values = [KeyValue(key='mode', value='lockstep')] + [
@@ -250,17 +250,17 @@ def test_matched_subscribers_come_from_the_newest_report_and_expectations_count_
                        report('recorder', **{'/cmd_vel': 9}),
                        report('kinematic_controller', **{'/cmd_vel': 2})]
 
-    matched = launcher._Collector.matched(Graph())
+    matched = graph_collector.Collector.matched(Graph())
     assert matched == {'kinematic_controller': {'/cmd_vel': 2}}   # the newest report wins
-    need = launcher.expected_subscribers('lockstep', record=True)
+    need = plan.expected_subscribers('lockstep', record=True)
     assert need[('kinematic_controller', '/cmd_vel')] == 2
     assert need[('simulated_plant', '/clock')] == 6
-    assert ('simulated_plant', '/clock') not in launcher.expected_subscribers('realtime', False)
+    assert ('simulated_plant', '/clock') not in plan.expected_subscribers('realtime', False)
 
 
 def test_a_recorder_report_of_lost_messages_fails_the_run():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from fsmc_ros import launcher
+    from fsmc_ros.graph import collector as graph_collector
 
     def report(**values):
         return DiagnosticArray(status=[DiagnosticStatus(name='recorder', values=[
@@ -269,14 +269,14 @@ def test_a_recorder_report_of_lost_messages_fails_the_run():
     class Graph:
         recorder_counts = [report(**{'/odom messages': 10})]
 
-    assert launcher._Collector.recorder_reports(Graph()) == [{'/odom': 10}]
+    assert graph_collector.Collector.recorder_reports(Graph()) == [{'/odom': 10}]
     Graph.recorder_counts.append(report(**{'/odom messages': 12, '/odom lost': 3}))
     with pytest.raises(GraphError, match='lost by the middleware: /odom 3'):
-        launcher._Collector.recorder_reports(Graph(), 1)
+        graph_collector.Collector.recorder_reports(Graph(), 1)
 
 
 def test_long_run_step_rates_leave_out_the_samples_after_the_last_step():
-    from fsmc_ros.nodes.bench_reliability import LongRun, Sample
+    from reliability_harness import LongRun, Sample
 
     def sample(wall_s, steps):
         return Sample(wall_s, steps, steps, {}, {}, 0)

@@ -69,3 +69,27 @@ def test_console_script_no_traceback():
     proc = subprocess.run([sys.executable, '-m', 'fsmc_ros.cli', 'sim', '--trajectory', 'x'],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and 'Traceback' not in proc.stderr
+
+
+def test_a_bug_prints_its_traceback_and_asks_to_report_it(monkeypatch, capsys):
+    from fsmc_ros.commands import sim
+
+    def broken(args):
+        raise ZeroDivisionError('a bug, not a user error')
+
+    monkeypatch.setattr(sim, 'cmd_sim', broken)
+    assert main(['sim']) == 3
+    err = capsys.readouterr().err
+    assert 'Traceback (most recent call last)' in err and 'ZeroDivisionError' in err
+    assert 'please report it' in err.splitlines()[-1]
+
+
+def test_a_plain_value_error_is_a_bug_not_a_usage_error(monkeypatch, capsys):
+    from fsmc_ros.commands import sim
+
+    def broken(args):
+        raise ValueError('internal inconsistency')
+
+    monkeypatch.setattr(sim, 'cmd_sim', broken)
+    assert main(['sim']) == 3
+    assert 'Traceback' in capsys.readouterr().err

@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from fsmc_ros.nodes import common  # noqa: E402
+from fsmc_ros.nodes.process import localhost_env  # noqa: E402
 from test_nodes_units import Graph  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -41,7 +41,7 @@ def install(tmp_path_factory):
     out = subprocess.run([str(COLCON), 'build', '--base-paths', str(ws / 'src'),
                           '--build-base', str(ws / 'build'), '--install-base',
                           str(ws / 'install')], cwd=ws, capture_output=True, text=True,
-                         timeout=240, env=common.localhost_env())
+                         timeout=240, env=localhost_env())
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     return ws / 'install'
 
@@ -60,7 +60,7 @@ def test_colcon_installs_every_node_executable(install):
 def test_installed_nodes_start_and_stop_on_sigint(install):
     lib = install / 'fsmc_ros' / 'lib' / 'fsmc_ros'
     site = next((install / 'fsmc_ros' / 'lib').glob('python3*/site-packages'))
-    env = common.localhost_env()
+    env = localhost_env()
     env['ROS_DOMAIN_ID'] = '170'
     env['PYTHONPATH'] = str(site)
     env['AMENT_PREFIX_PATH'] = str(install / 'fsmc_ros')

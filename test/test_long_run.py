@@ -23,7 +23,7 @@ pytest.importorskip('rclpy')
 
 from fsmc_ros.core.config import load_config  # noqa: E402
 from fsmc_ros.core.simulation import simulate  # noqa: E402
-from fsmc_ros.nodes.bench_reliability import long_run  # noqa: E402
+from reliability_harness import long_run  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.long]
 

@@ -10,7 +10,11 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from fsmc_ros.nodes import common  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from fsmc_ros.nodes.messages import (array_stamp_ns, make_odometry, ns_to_stamp,  # noqa: E402
+                                     odometry_to_floats)
+from fsmc_ros.nodes.process import localhost_env  # noqa: E402
+from fsmc_ros.nodes.qos import DIAGNOSTICS_QOS  # noqa: E402
 from test_nodes_units import Graph  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -74,23 +78,23 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     odom_pub = graph.publisher(Odometry, '/odom')
     ref_pub = graph.publisher(Odometry, '/reference')
     cmds = graph.collect(TwistStamped, '/cmd_vel')
-    diags = graph.collect(DiagnosticArray, '/diagnostics', common.DIAGNOSTICS_QOS)
+    diags = graph.collect(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
     assert graph.connected(odom_pub) and graph.connected(ref_pub)
     now = graph.probe.get_clock().now().nanoseconds
-    ref_pub.publish(common.make_odometry(now, 'odom', 'r', 1.0, 0.0, 0.0, 1.0, 1.0))
+    ref_pub.publish(make_odometry(now, 'odom', 'r', 1.0, 0.0, 0.0, 1.0, 1.0))
     assert graph.spin_until(lambda: node.ref is not None)
-    odom_pub.publish(common.make_odometry(now, 'odom', 'b', 0.5, 0.0, 0.0, 0.0, 0.0))
+    odom_pub.publish(make_odometry(now, 'odom', 'b', 0.5, 0.0, 0.0, 0.0, 0.0))
     assert graph.spin_until(lambda: len(cmds) >= 1)
     good = len(cmds)
-    bad = [common.make_odometry(now + 1000, 'odom', 'b', math.nan, 0.0, 0.0, 0.0, 0.0),
-           common.make_odometry(now + 2000, 'odom', 'b', 0.0, 0.0, 0.0, math.inf, 0.0),
-           common.make_odometry(now - 5_000_000, 'odom', 'b', 0.4, 0.0, 0.0, 0.0, 0.0)]
-    zero_q = common.make_odometry(now + 3000, 'odom', 'b', 0.4, 0.0, 0.0, 0.0, 0.0)
+    bad = [make_odometry(now + 1000, 'odom', 'b', math.nan, 0.0, 0.0, 0.0, 0.0),
+           make_odometry(now + 2000, 'odom', 'b', 0.0, 0.0, 0.0, math.inf, 0.0),
+           make_odometry(now - 5_000_000, 'odom', 'b', 0.4, 0.0, 0.0, 0.0, 0.0)]
+    zero_q = make_odometry(now + 3000, 'odom', 'b', 0.4, 0.0, 0.0, 0.0, 0.0)
     zero_q.pose.pose.orientation.w = 0.0
     bad.append(zero_q)
     _send_each(graph, odom_pub, bad, node.odom_in)
-    _send_each(graph, ref_pub, [common.make_odometry(now + 10, 'odom', 'r', 1.0, math.nan, 0.0,
-                                                     1.0, 1.0)], node.ref_in)
+    _send_each(graph, ref_pub, [make_odometry(now + 10, 'odom', 'r', 1.0, math.nan, 0.0,
+                                              1.0, 1.0)], node.ref_in)
     assert graph.spin_until(lambda: node.odom_in.rejected.get('nan_or_inf', 0) >= 3
                             and node.odom_in.rejected.get('out_of_order', 0) >= 1
                             and node.ref_in.rejected.get('nan_or_inf', 0) >= 1)
@@ -99,7 +103,7 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     values, status = _diag_values(diags, 'kinematic_controller')
     assert values['/odom rejected out_of_order'] == '1'
     assert values['/reference rejected nan_or_inf'] == '1'
-    assert status.level >= common.DiagnosticStatus.WARN
+    assert status.level >= DiagnosticStatus.WARN
     # no bad message produced a command
     assert len(cmds) == good and _finite_twists(cmds)
     # stale input: a zero command within the timeout (plus one watchdog period)
@@ -111,7 +115,7 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     assert graph.spin_until(lambda: (_diag_values(diags, 'kinematic_controller')[0] or {})
                             .get('watchdog') == 'zero command')
     _, status = _diag_values(diags, 'kinematic_controller')
-    assert status.level == common.DiagnosticStatus.ERROR and 'stale' in status.message
+    assert status.level == DiagnosticStatus.ERROR and 'stale' in status.message
     assert _finite_twists(cmds)
     _remove(graph, node)
 
@@ -132,16 +136,16 @@ def test_dynamic_controller_brakes_when_cmd_vel_stale_zero_torque_when_odom_stal
     assert graph.connected(cmd_pub) and graph.connected(odom_pub)
     now = graph.probe.get_clock().now().nanoseconds
     v_meas = 0.2
-    odom_pub.publish(common.make_odometry(now, 'odom', 'b', 0.0, 0.0, 0.0, v_meas, 0.0))
+    odom_pub.publish(make_odometry(now, 'odom', 'b', 0.0, 0.0, 0.0, v_meas, 0.0))
     assert graph.spin_until(lambda: node.odom is not None)
     cmd = TwistStamped()
-    cmd.header.stamp = common.ns_to_stamp(now)
+    cmd.header.stamp = ns_to_stamp(now)
     cmd.twist.linear.x = 1.0
     cmd_pub.publish(cmd)
     assert graph.spin_until(lambda: len(torques) >= 1)
     assert torques[0].data[0] > 0.0   # accelerating towards 1 m/s
     nan_cmd = TwistStamped()
-    nan_cmd.header.stamp = common.ns_to_stamp(now + 1000)
+    nan_cmd.header.stamp = ns_to_stamp(now + 1000)
     nan_cmd.twist.linear.x = math.nan
     _send_each(graph, cmd_pub, [nan_cmd], node.cmd_in)
     assert node.cmd_in.rejected.get('nan_or_inf') == 1
@@ -159,14 +163,14 @@ def test_dynamic_controller_brakes_when_cmd_vel_stale_zero_torque_when_odom_stal
     for i in range(1, 4):
         stamp = now + i * 10_000_000
         count = len(torques)
-        odom_pub.publish(common.make_odometry(stamp, 'odom', 'b', 0.0, 0.0, 0.0, v_meas, 0.0))
+        odom_pub.publish(make_odometry(stamp, 'odom', 'b', 0.0, 0.0, 0.0, v_meas, 0.0))
         assert graph.spin_until(lambda: len(torques) > count)
         assert torques[-1].data[0] < 0.0 and torques[-1].data[1] < 0.0
-        assert common.array_stamp_ns(torques[-1]) == stamp
+        assert array_stamp_ns(torques[-1]) == stamp
     assert graph.spin_until(lambda: (_diag_values(diags, 'dynamic_controller')[0] or {})
                             .get('watchdog') == 'brake')
     values, status = _diag_values(diags, 'dynamic_controller')
-    assert status.level == common.DiagnosticStatus.ERROR
+    assert status.level == DiagnosticStatus.ERROR
     assert '/cmd_vel stale: braking to zero velocity' in status.message
     # /odom stale as well: nothing to brake against -> exactly zero torques
     assert graph.spin_until(lambda: list(torques[-1].data) == [0.0, 0.0], timeout=2.0)
@@ -186,7 +190,7 @@ def test_plant_ignores_bad_torques(graph):
     node = graph.add(SimulatedPlantNode, diagnostic_period=0.1, rate=100.0)
     pub = graph.publisher(Float64MultiArray, '/wheel_torques')
     odoms = graph.collect(Odometry, '/odom')
-    diags = graph.collect(DiagnosticArray, '/diagnostics', common.DIAGNOSTICS_QOS)
+    diags = graph.collect(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
     assert graph.connected(pub)
     bad = []
     for data in ([], [1.0], [1.0, 2.0, 3.0], [math.nan, 0.0], [0.0, -math.inf]):
@@ -203,7 +207,7 @@ def test_plant_ignores_bad_torques(graph):
     assert values['/wheel_torques rejected wrong_size'] == '2'
     assert graph.spin_until(lambda: len(odoms) >= 5)
     for o in odoms:
-        assert all(math.isfinite(v) for v in common.odometry_to_floats(o))
+        assert all(math.isfinite(v) for v in odometry_to_floats(o))
     _remove(graph, node)
 
 
@@ -252,7 +256,7 @@ def test_invalid_parameter_is_refused_and_old_value_kept(graph):
 
 
 def _start(module, domain):
-    env = common.localhost_env()
+    env = localhost_env()
     env['ROS_DOMAIN_ID'] = str(domain)
     return subprocess.Popen([sys.executable, '-m', f'fsmc_ros.nodes.{module}'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -282,7 +286,7 @@ def test_nodes_exit_cleanly_on_signal(sig):
 
 
 def test_node_refuses_invalid_parameter_at_start():
-    env = common.localhost_env()
+    env = localhost_env()
     env['ROS_DOMAIN_ID'] = '154'
     out = subprocess.run([sys.executable, '-m', 'fsmc_ros.nodes.kinematic_controller',
                           '--ros-args', '-p', 'kinematic.q:=11.0'], env=env,

@@ -13,7 +13,12 @@ from fsmc_ros.core.dynamic import DynamicController  # noqa: E402
 from fsmc_ros.core.kinematic import KinematicController  # noqa: E402
 from fsmc_ros.core.plant import Plant  # noqa: E402
 from fsmc_ros.core.trajectory import trajectory_from_scenario  # noqa: E402
-from fsmc_ros.nodes import common  # noqa: E402
+from fsmc_ros.nodes.messages import (array_fields, array_stamp_ns, make_array,  # noqa: E402
+                                     make_odometry, ns_to_stamp, odometry_to_floats,
+                                     quaternion_to_yaw, seconds_to_ns, stamp_to_ns,
+                                     yaw_to_quaternion)
+from fsmc_ros.nodes.process import keep_discovery_local  # noqa: E402
+from fsmc_ros.nodes.qos import DATA_QOS, LATCHED_QOS, STATE_QOS  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -28,7 +33,7 @@ class Graph:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
-        common.keep_discovery_local()
+        keep_discovery_local()
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -45,10 +50,10 @@ class Graph:
         self.nodes.append(node)
         return node
 
-    def publisher(self, msg_type, topic, qos=common.DATA_QOS):
+    def publisher(self, msg_type, topic, qos=DATA_QOS):
         return self.probe.create_publisher(msg_type, topic, qos)
 
-    def collect(self, msg_type, topic, qos=common.DATA_QOS):
+    def collect(self, msg_type, topic, qos=DATA_QOS):
         got = []
         self.probe.create_subscription(msg_type, topic, got.append, qos)
         return got
@@ -87,7 +92,7 @@ def graph():
 
 
 def odom(stamp_ns, x, y, theta, v, omega):
-    return common.make_odometry(stamp_ns, 'odom', 'base_link', x, y, theta, v, omega)
+    return make_odometry(stamp_ns, 'odom', 'base_link', x, y, theta, v, omega)
 
 
 def test_kinematic_controller_equals_core(graph):
@@ -101,7 +106,7 @@ def test_kinematic_controller_equals_core(graph):
     ref_pub = graph.publisher(Odometry, '/reference')
     cmds = graph.collect(TwistStamped, '/cmd_vel')
     states = graph.collect(Float64MultiArray, '/kinematic_controller/state',
-                           common.STATE_QOS)
+                           STATE_QOS)
     assert graph.connected(odom_pub) and graph.connected(ref_pub)
     assert graph.spin_until(lambda: graph.probe.count_publishers('/cmd_vel') >= 1)
     config = load_config(None, {'limits.v_max': 3.0, 'kinematic.k': 20.0})
@@ -117,17 +122,17 @@ def test_kinematic_controller_equals_core(graph):
         odom_pub.publish(odom(stamp, *pose))
         assert graph.spin_until(lambda: len(cmds) > k and len(states) > k), k
         # what the node saw after the quaternion round trip
-        theta = common.quaternion_to_yaw(*common.yaw_to_quaternion(pose[2]))
-        theta_r = common.quaternion_to_yaw(*common.yaw_to_quaternion(ref.theta_r))
+        theta = quaternion_to_yaw(*yaw_to_quaternion(pose[2]))
+        theta_r = quaternion_to_yaw(*yaw_to_quaternion(ref.theta_r))
         out = core.step(t, dt_ns / 1e9 if k else config.scenario.dt, pose[0], pose[1], theta,
                         pose[3], pose[4], ref.x_r, ref.y_r, theta_r, ref.v_r, ref.omega_r)
         cmd = cmds[k]
-        assert common.stamp_to_ns(cmd.header.stamp) == stamp
+        assert stamp_to_ns(cmd.header.stamp) == stamp
         assert cmd.twist.linear.x == out.v_c and cmd.twist.angular.z == out.omega_c
         assert list(states[k].data) == [out.x_e, out.y_e, out.theta_e, out.s1, out.s2,
                                         out.s2_dot, out.g, out.g_hat, out.v_c, out.omega_c]
-        assert common.array_stamp_ns(states[k]) == stamp
-        assert common.array_fields(states[k])[0] == 'x_e'
+        assert array_stamp_ns(states[k]) == stamp
+        assert array_fields(states[k])[0] == 'x_e'
     # limits.v_max is applied by the node (through the core limiter) and was active
     assert max(abs(c.twist.linear.x) for c in cmds) == pytest.approx(3.0, abs=1e-9)
 
@@ -142,7 +147,7 @@ def test_dynamic_controller_equals_core(graph):
     cmd_pub = graph.publisher(TwistStamped, '/cmd_vel')
     odom_pub = graph.publisher(Odometry, '/odom')
     torques = graph.collect(Float64MultiArray, '/wheel_torques')
-    states = graph.collect(Float64MultiArray, '/dynamic_controller/state', common.STATE_QOS)
+    states = graph.collect(Float64MultiArray, '/dynamic_controller/state', STATE_QOS)
     assert graph.connected(cmd_pub) and graph.connected(odom_pub)
     config = load_config(None, {'dynamic.tau_max': 5.0})
     core = DynamicController(config.dynamic, config.robot)
@@ -155,7 +160,7 @@ def test_dynamic_controller_equals_core(graph):
         assert graph.spin_until(
             lambda: graph.nodes[-1].odom is not None and graph.nodes[-1].odom[0] == stamp)
         cmd = TwistStamped()
-        cmd.header.stamp = common.ns_to_stamp(stamp)
+        cmd.header.stamp = ns_to_stamp(stamp)
         cmd.twist.linear.x = 1.0 + 0.3 * math.sin(k)
         cmd.twist.angular.z = 0.5 * math.cos(k)
         cmd_pub.publish(cmd)
@@ -163,7 +168,7 @@ def test_dynamic_controller_equals_core(graph):
         out = core.step(stamp / 1e9, dt_ns / 1e9 if k else config.scenario.dt,
                         cmd.twist.linear.x, cmd.twist.angular.z, v, w)
         assert list(torques[k].data) == [out.tau_r, out.tau_l]
-        assert common.array_stamp_ns(torques[k]) == stamp
+        assert array_stamp_ns(torques[k]) == stamp
         assert list(states[k].data) == [out.s3, out.s4, out.v_c_dot, out.omega_c_dot,
                                         out.tau_r, out.tau_l]
     assert max(abs(t.data[0]) for t in torques) <= 5.0 + 1e-12
@@ -191,29 +196,29 @@ def test_plant_equals_core_in_lockstep(graph):
     traj = trajectory_from_scenario(config.scenario)
     core.reset(*traj.initial_pose(config.scenario.initial_error))
     for k in range(10):
-        stamp = common.seconds_to_ns(k * 0.01)
-        assert graph.spin_until(lambda: any(common.stamp_to_ns(o.header.stamp) == stamp
+        stamp = seconds_to_ns(k * 0.01)
+        assert graph.spin_until(lambda: any(stamp_to_ns(o.header.stamp) == stamp
                                             for o in odoms)), k
-        o = [o for o in odoms if common.stamp_to_ns(o.header.stamp) == stamp][-1]
+        o = [o for o in odoms if stamp_to_ns(o.header.stamp) == stamp][-1]
         x, y, theta, v, w, phi_r, phi_l = core.state
-        assert common.odometry_to_floats(o)[:2] == (x, y)
-        assert common.odometry_to_floats(o)[3:] == (v, w)
-        assert abs(common.odometry_to_floats(o)[2] - theta) < 1e-15
+        assert odometry_to_floats(o)[:2] == (x, y)
+        assert odometry_to_floats(o)[3:] == (v, w)
+        assert abs(odometry_to_floats(o)[2] - theta) < 1e-15
         assert o.header.frame_id == 'odom' and o.child_frame_id == 'base_link'
-        assert graph.spin_until(lambda: any(common.stamp_to_ns(c.clock) == stamp
+        assert graph.spin_until(lambda: any(stamp_to_ns(c.clock) == stamp
                                             for c in clocks))
         tau = (0.3 * math.sin(k), -0.2 + 0.01 * k)
-        torque_pub.publish(common.make_array(('tau_r', 'tau_l'), tau, stamp))
+        torque_pub.publish(make_array(('tau_r', 'tau_l'), tau, stamp))
         core.step(k * 0.01, 0.01, *tau)
     assert graph.spin_until(lambda: len(joints) >= 11 and len(dists) >= 11)
     j = joints[10]  # the state after ten steps (no re-send: torques came in time)
     assert list(j.name) == ['right_wheel_joint', 'left_wheel_joint']
-    assert common.stamp_to_ns(j.header.stamp) == common.seconds_to_ns(0.1)
+    assert stamp_to_ns(j.header.stamp) == seconds_to_ns(0.1)
     assert list(j.position) == list(core.state[5:7])
     assert list(j.velocity) == list(core.wheel_speeds())
-    assert common.array_fields(dists[10]) == ['dv', 'domega', 'r_v', 'r_omega']
+    assert array_fields(dists[10]) == ['dv', 'domega', 'r_v', 'r_omega']
     d = dists[10]
-    t = common.array_stamp_ns(d) / 1e9
+    t = array_stamp_ns(d) / 1e9
     assert list(d.data) == list(Disturbance(config.disturbance)(t))
     assert d.data[0] != 0.0  # dv is active from t = 0 here
 
@@ -222,7 +227,7 @@ def test_trajectory_generator_realtime_and_path(graph):
     from nav_msgs.msg import Odometry, Path
     from fsmc_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
     refs = graph.collect(Odometry, '/reference')
-    paths = graph.collect(Path, '/reference_path', common.LATCHED_QOS)
+    paths = graph.collect(Path, '/reference_path', LATCHED_QOS)
     graph.add(TrajectoryGeneratorNode, mode='realtime', rate=100.0, **{
         'scenario.trajectory': 'sine', 'scenario.reference': 'consistent'})
     node = graph.nodes[-1]
@@ -231,9 +236,9 @@ def test_trajectory_generator_realtime_and_path(graph):
                                 'scenario.reference': 'consistent'})
     traj = trajectory_from_scenario(config.scenario)
     for msg in refs[-5:]:
-        t = (common.stamp_to_ns(msg.header.stamp) - node.start_ns) / 1e9
+        t = (stamp_to_ns(msg.header.stamp) - node.start_ns) / 1e9
         ref = traj.evaluate(t)
-        x, y, theta, v, w = common.odometry_to_floats(msg)
+        x, y, theta, v, w = odometry_to_floats(msg)
         assert (x, y, v, w) == (ref.x_r, ref.y_r, ref.v_r, ref.omega_r)
         assert abs(math.remainder(theta - ref.theta_r, 2 * math.pi)) < 1e-12
     path = paths[-1]

@@ -28,8 +28,12 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from fsmc_ros.core.config import load_config  # noqa: E402
-from fsmc_ros.launcher import graph_params_file, stop_processes  # noqa: E402
-from fsmc_ros.nodes import common  # noqa: E402
+from fsmc_ros.graph.plan import graph_params_file  # noqa: E402
+from fsmc_ros.graph.processes import stop_processes  # noqa: E402
+from fsmc_ros.nodes.base import common_node_params  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from fsmc_ros.nodes.process import localhost_env  # noqa: E402
+from fsmc_ros.nodes.qos import DATA_QOS, DIAGNOSTICS_QOS, STATE_QOS  # noqa: E402
 from test_nodes_units import Graph  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -69,7 +73,7 @@ class LiveGraph:
         from std_msgs.msg import Float64MultiArray
         self.logs = Path(tempfile.mkdtemp(prefix='fsmc_reliability_'))
         self.params = graph_params_file(config, 'realtime', self.logs, node_params)
-        self.env = common.localhost_env()
+        self.env = localhost_env()
         self.env['ROS_DOMAIN_ID'] = str(domain)
         self.env['PYTHONUNBUFFERED'] = '1'
         self.procs = {}
@@ -79,16 +83,16 @@ class LiveGraph:
         now = time.monotonic
         probe = self.g.probe
         probe.create_subscription(TwistStamped, '/cmd_vel', lambda m: self.cmds.append(
-            (now(), m.twist.linear.x, m.twist.angular.z)), common.DATA_QOS)
+            (now(), m.twist.linear.x, m.twist.angular.z)), DATA_QOS)
         probe.create_subscription(Float64MultiArray, '/wheel_torques', lambda m: self.torques
-                                  .append((now(), tuple(m.data))), common.DATA_QOS)
+                                  .append((now(), tuple(m.data))), DATA_QOS)
         probe.create_subscription(Float64MultiArray, '/kinematic_controller/state',
                                   lambda m: self.states.append((now(), m.data[0], m.data[1])),
-                                  common.STATE_QOS)
+                                  STATE_QOS)
         probe.create_subscription(Odometry, '/odom', lambda m: self.odoms.append(
-            (now(), m.twist.twist.linear.x)), common.DATA_QOS)
+            (now(), m.twist.twist.linear.x)), DATA_QOS)
         probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
-                                  common.DIAGNOSTICS_QOS)
+                                  DIAGNOSTICS_QOS)
 
     def _on_diag(self, msg):
         t = time.monotonic()
@@ -192,7 +196,7 @@ def _resume_and_converge(live, name, t_restart):
     for node in ('kinematic_controller', 'dynamic_controller'):
         assert live.spin_until(lambda: live.diag(
             node, t_resumed, lambda lv, msg, v: v.get('watchdog') == 'armed'
-            and lv < common.DiagnosticStatus.ERROR and 'stale' not in msg), 10.0), node
+            and lv < DiagnosticStatus.ERROR and 'stale' not in msg), 10.0), node
     t_conv = live.wait_converged(t_resumed, timeout=40.0)
     print(f'\n{name}: restart -> commands {t_resumed - t_restart:.2f} s, '
           f'-> converged (< {CONVERGED} m) {t_conv - t_resumed:.2f} s later')
@@ -214,7 +218,7 @@ def test_plant_sigkill_zero_commands_then_restart_converges(live):
                         ('dynamic_controller', 'zero torque')):
         assert live.spin_until(lambda: live.diag(
             node, t_kill, lambda lv, msg, v: v.get('watchdog') == value
-            and lv == common.DiagnosticStatus.ERROR and '/odom stale' in msg), 2.0), node
+            and lv == DiagnosticStatus.ERROR and '/odom stale' in msg), 2.0), node
     live.g.spin_for(1.0)   # the plant stays dead: nothing but zeros from both controllers
     assert all(_is_zero_cmd(c) for c in live.cmds if c[0] > t_cmd)
     assert all(_is_zero_torque(t) for t in live.torques if t[0] > t_tq)
@@ -232,7 +236,7 @@ def test_generator_sigkill_robot_brakes_then_restart_converges(live):
     assert t_cmd - t_kill < WATCHDOG + SLACK
     assert live.spin_until(lambda: live.diag(
         'kinematic_controller', t_kill, lambda lv, msg, v: v.get('watchdog') == 'zero command'
-        and lv == common.DiagnosticStatus.ERROR and '/reference stale' in msg), 2.0)
+        and lv == DiagnosticStatus.ERROR and '/reference stale' in msg), 2.0)
     # /odom is alive: the dynamic controller follows the zero velocity demand and brakes
     live.g.spin_for(1.5)
     assert all(_is_zero_cmd(c) for c in live.cmds if c[0] > t_cmd)
@@ -257,7 +261,7 @@ def test_kinematic_sigkill_robot_brakes_to_rest_then_restart_converges(live):
     t_kill = live.kill('kinematic_controller')
     assert live.spin_until(lambda: live.diag(
         'dynamic_controller', t_kill, lambda lv, msg, v: v.get('watchdog') == 'brake'
-        and lv == common.DiagnosticStatus.ERROR
+        and lv == DiagnosticStatus.ERROR
         and '/cmd_vel stale: braking to zero velocity' in msg), WATCHDOG + SLACK + 2.0)
     t_brake = live.diag('dynamic_controller', t_kill,
                         lambda lv, msg, v: v.get('watchdog') == 'brake')[0]
@@ -293,7 +297,7 @@ def _node_meta(module):
     import importlib
     from fsmc_ros.core.config import parameter_specs
     meta = dict(parameter_specs())
-    own = dict(common.common_node_params(),
+    own = dict(common_node_params(),
                **importlib.import_module(f'fsmc_ros.nodes.{module}').node_params())
     for name, p in own.items():
         meta[name] = {'lo': p.lo, 'hi': p.hi, 'lo_open': p.lo_open, 'hi_open': False,
@@ -358,7 +362,7 @@ def test_hostile_parameters_refused_with_reason_nodes_unaffected():
     for topic, c in counts.items():
         lg.g.probe.create_subscription(types[topic], topic,
                                        lambda _m, c=c: c.__setitem__(0, c[0] + 1),
-                                       common.DATA_QOS)
+                                       DATA_QOS)
     t_start = time.monotonic()
     try:
         for name in NODE_OUTPUT:
@@ -439,12 +443,13 @@ import rclpy
 from nav_msgs.msg import Odometry
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.trajectory import trajectory_from_scenario
-from fsmc_ros.nodes import common
+from fsmc_ros.nodes.messages import make_odometry
+from fsmc_ros.nodes.qos import DATA_QOS
 seconds, rate = float(sys.argv[1]), float(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node('odom_flood')
-odom_pub = node.create_publisher(Odometry, '/odom', common.DATA_QOS)
-ref_pub = node.create_publisher(Odometry, '/reference', common.DATA_QOS)
+odom_pub = node.create_publisher(Odometry, '/odom', DATA_QOS)
+ref_pub = node.create_publisher(Odometry, '/reference', DATA_QOS)
 deadline = time.monotonic() + 60.0
 while odom_pub.get_subscription_count() < 1 or ref_pub.get_subscription_count() < 1:
     assert time.monotonic() < deadline, 'kinematic_controller never subscribed'
@@ -462,7 +467,7 @@ while True:
     r = traj.evaluate(el)
     if now >= ref_due:   # /reference at its normal rate, 200 Hz
         ns = clock.now().nanoseconds
-        ref_pub.publish(common.make_odometry(ns, 'odom', 'reference', r.x_r, r.y_r, r.theta_r,
+        ref_pub.publish(make_odometry(ns, 'odom', 'reference', r.x_r, r.y_r, r.theta_r,
                                              r.v_r, r.omega_r))
         refs += 1
         ref_due += 0.005
@@ -470,7 +475,7 @@ while True:
         continue
     ns = max(clock.now().nanoseconds, last_ns + 1)
     last_ns = ns
-    odom_pub.publish(common.make_odometry(ns, 'odom', 'base_link', r.x_r - 0.1, r.y_r + 0.05,
+    odom_pub.publish(make_odometry(ns, 'odom', 'base_link', r.x_r - 0.1, r.y_r + 0.05,
                                           r.theta_r, r.v_r, r.omega_r))
     n += 1
 end = time.monotonic()

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from fsmc_ros import study_commands
-from fsmc_ros.study import draw_samples, run_study, run_success, write_study
+from fsmc_ros.commands import study as study_commands
+from fsmc_ros.studies.study import draw_samples, run_study, run_success, write_study
 from fsmc_ros.core.config import load_config
 
 SMALL = dict(runs=4, duration=0.4, dt=0.002, laws=('coupled', 'kanayama'), progress=False)

@@ -1,5 +1,8 @@
 """
-``fsmc bench``: the one benchmark entry point.
+The benchmarks, all in this package: ``fsmc bench`` runs :data:`BENCHMARKS`.
+
+``bag`` (decode and recorder), ``nodes`` (callbacks, latency, realtime and lockstep graph),
+``study`` (the Monte-Carlo study); the offline loop and the fuzzy surface are here.
 
 Each benchmark is a function returning a flat dict of figures; ratios are always taken
 against a reference measured in the same run on the same machine.
@@ -61,7 +64,7 @@ def bench_fuzzy(points: int = 300) -> Dict[str, Any]:
 def bench_bag_decode() -> Dict[str, Any]:
     """Time decoding for analysis: this package, rosbags, mcap_ros2 on one 1 h, 100 Hz bag."""
     import tempfile
-    from fsmc_ros.bag.bench import bench_decode
+    from fsmc_ros.bench.bag import bench_decode
     with tempfile.TemporaryDirectory(prefix='fsmc_bench_') as tmp:
         return bench_decode(tmp)
 
@@ -69,7 +72,7 @@ def bench_bag_decode() -> Dict[str, Any]:
 def bench_recorder() -> Dict[str, Any]:
     """Count what the recorder keeps of a 1 kHz publisher over localhost DDS."""
     import tempfile
-    from fsmc_ros.bag.bench import bench_recorder as run
+    from fsmc_ros.bench.bag import bench_recorder as run
     with tempfile.TemporaryDirectory(prefix='fsmc_bench_') as tmp:
         return run(seconds=5.0, rate_hz=1000.0, tmpdir=tmp)
 
@@ -86,16 +89,11 @@ def _lazy(module: str, name: str) -> Callable[[], Dict[str, Any]]:
 BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
     'sim': bench_simulation,
     'fuzzy': bench_fuzzy,
-    'nodes_callback': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_controller_callback'),
-    'nodes_latency': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_odom_to_cmd_latency'),
-    'nodes_realtime': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_realtime_missed_periods'),
-    'nodes_lockstep': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_lockstep'),
+    'nodes_callback': _lazy('fsmc_ros.bench.nodes', 'bench_controller_callback'),
+    'nodes_latency': _lazy('fsmc_ros.bench.nodes', 'bench_odom_to_cmd_latency'),
+    'nodes_realtime': _lazy('fsmc_ros.bench.nodes', 'bench_realtime_missed_periods'),
+    'nodes_lockstep': _lazy('fsmc_ros.bench.nodes', 'bench_lockstep'),
     'bag_decode': bench_bag_decode,
     'recorder': bench_recorder,
-    'study': _lazy('fsmc_ros.study', 'bench_study'),
+    'study': _lazy('fsmc_ros.bench.study', 'bench_study'),
 }
-
-
-def register(name: str, fn: Callable[[], Dict[str, Any]]) -> None:
-    """Add a benchmark (used by the node, bag and study modules)."""
-    BENCHMARKS[name] = fn

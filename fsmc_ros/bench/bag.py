@@ -9,14 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from . import cdr
-from .arrays import read_arrays
-from .reader import BagReader
-from .writer import BagWriter
+from fsmc_ros import topics as tp
+from fsmc_ros.bag import BagReader, BagWriter, cdr, read_arrays
 
 BENCH_TOPIC = '/fsmc_bench/recorder'
-STATE_LABELS = ['s1', 's2', 's3', 's4', 'G', 'g_hat', 'x_e', 'y_e', 'theta_e', 'v_c',
-                'omega_c', 's2_dot']
+# The kinematic state labelled one dimension per field (the second labelling readers accept).
+STATE_LABELS = list(tp.KINEMATIC_STATE_FIELDS)
 
 
 def _stamped(msg: dict[str, Any], frame: str) -> dict[str, Any]:
@@ -37,7 +35,7 @@ def _templates() -> dict[str, tuple[str, dict[str, Any]]]:
                                 for label in STATE_LABELS], 'data_offset': 0},
              'data': [0.0] * len(STATE_LABELS)}
     joints = _stamped(cdr.zero_message('sensor_msgs/msg/JointState'), '')
-    joints['name'] = ['wheel_right_joint', 'wheel_left_joint']
+    joints['name'] = list(tp.WHEEL_JOINTS)
     joints['position'] = joints['velocity'] = joints['effort'] = [0.0, 0.0]
     return {
         '/odom': ('nav_msgs/msg/Odometry', odom),

@@ -12,7 +12,7 @@ Benchmarks of the node graph, for ``fsmc bench`` (each returns a flat dict of fi
   the next tick;
 - :func:`bench_lockstep`: lockstep steps per second of the whole graph.
 
-``python -m fsmc_ros.nodes.bench_nodes echo`` runs the ping-pong echo node.
+``python -m fsmc_ros.bench.nodes echo`` runs the ping-pong echo node.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def _percentiles(samples: List[float]) -> Dict[str, float]:
 
 
 def _odom_msg(stamp_ns: int, x: float) -> Any:
-    from fsmc_ros.nodes.common import make_odometry
+    from fsmc_ros.nodes.messages import make_odometry
     return make_odometry(stamp_ns, 'odom', 'base_link', x, 0.1, 0.2, 1.0, 0.5)
 
 
@@ -42,7 +42,7 @@ def bench_controller_callback(samples: int = 3000) -> Dict[str, Any]:
     """Compute time of the kinematic controller callback (direct calls) [us]."""
     import rclpy
     from rclpy.context import Context
-    from fsmc_ros.nodes.common import keep_discovery_local
+    from fsmc_ros.nodes.process import keep_discovery_local
     from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
     keep_discovery_local()
     ctx = Context()
@@ -82,8 +82,9 @@ def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
     from rclpy.executors import SingleThreadedExecutor
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
-    from fsmc_ros.launcher import stop_processes
-    from fsmc_ros.nodes.common import DATA_QOS, keep_discovery_local, localhost_env
+    from fsmc_ros.graph.processes import stop_processes
+    from fsmc_ros.nodes.process import keep_discovery_local, localhost_env
+    from fsmc_ros.nodes.qos import DATA_QOS
     keep_discovery_local()
     env = localhost_env()
     env['ROS_DOMAIN_ID'] = str(BENCH_DOMAIN_ID)
@@ -91,7 +92,7 @@ def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
         'kinematic_controller': _start(
             ['fsmc_ros.nodes.kinematic_controller', '--ros-args', '-p', 'odom_timeout:=0.0',
              '-p', 'reference_timeout:=0.0'], env),
-        'echo': _start(['fsmc_ros.nodes.bench_nodes', 'echo'], env),
+        'echo': _start(['fsmc_ros.bench.nodes', 'echo'], env),
     }
     ctx = Context()
     rclpy.init(context=ctx, domain_id=BENCH_DOMAIN_ID)
@@ -157,7 +158,7 @@ def _plant_figures(diagnostics: List[Any]) -> Dict[str, str]:
 def bench_realtime_missed_periods(duration: float = 5.0) -> Dict[str, Any]:
     """Share of the plant's 200 Hz periods whose torques came late, in a realtime run."""
     from fsmc_ros.core.config import load_config
-    from fsmc_ros.launcher import run_graph
+    from fsmc_ros.graph import run_graph
     config = load_config(None, {'scenario.duration': duration, 'scenario.dt': 0.001,
                                 'scenario.reference': 'consistent'})
     result = run_graph(config, 'realtime', domain_id=BENCH_DOMAIN_ID,
@@ -174,7 +175,7 @@ def bench_realtime_missed_periods(duration: float = 5.0) -> Dict[str, Any]:
 def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> Dict[str, Any]:
     """Lockstep steps per second of the whole graph (wall time from start to last state)."""
     from fsmc_ros.core.config import load_config
-    from fsmc_ros.launcher import run_graph
+    from fsmc_ros.graph import run_graph
     config = load_config(None, {'scenario.duration': duration, 'scenario.dt': dt})
     result = run_graph(config, 'lockstep', domain_id=BENCH_DOMAIN_ID)
     steps = len(result.series['t'])
@@ -199,7 +200,7 @@ class EchoNode:
         import rclpy
         from geometry_msgs.msg import TwistStamped
         from nav_msgs.msg import Odometry
-        from fsmc_ros.nodes.common import LATEST_QOS
+        from fsmc_ros.nodes.qos import LATEST_QOS
         node = rclpy.create_node(cls.NODE_NAME)
         pub = node.create_publisher(TwistStamped, '/pong', LATEST_QOS)
 
@@ -215,7 +216,7 @@ class EchoNode:
 
 def echo_main(args: Optional[List[str]] = None) -> int:
     """Run the ping-pong echo with the same executor and QoS as the controller nodes."""
-    from fsmc_ros.nodes.common import run_node
+    from fsmc_ros.nodes.process import run_node
     return run_node(EchoNode, args)
 
 

@@ -10,11 +10,11 @@ from typing import Any, Dict
 from fsmc_ros.analysis.plots import plot_runs
 from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError
+from fsmc_ros.commands.report import print_metrics
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Analyse one or several bags."""
-    from fsmc_ros.cli import print_metrics
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.metrics import DEFINITIONS
     config = load_config(args.config)
@@ -56,7 +56,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parsers(subparsers: Any) -> None:
+def add_parser(subparsers: Any) -> None:
     """Add the ``analyze`` sub-command."""
     p = subparsers.add_parser('analyze', help='metrics and figures of recorded bags')
     p.add_argument('bags', nargs='+', help='bag directories or .mcap files')

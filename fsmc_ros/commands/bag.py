@@ -13,9 +13,8 @@ from datetime import datetime, timezone
 import sys
 from typing import Any, Callable
 
-from .errors import BagError
-from .reader import BagReader
-from .recover import recover
+from fsmc_ros.bag import BagError, BagReader, recover
+from fsmc_ros.bag.playback import add_replay_arguments
 
 
 def _guarded(handler: Callable[[argparse.Namespace], int]
@@ -74,7 +73,7 @@ def bag_recover(args: argparse.Namespace) -> int:
 @_guarded
 def replay(args: argparse.Namespace) -> int:
     """Republish a bag over ROS 2 (see fsmc_ros.nodes.replay)."""
-    from fsmc_ros.nodes.replay import run_replay
+    from fsmc_ros.nodes.replay import run_replay  # rclpy: only when replaying
     return run_replay(args.bag, rate=args.rate, topics=args.topics, clock=args.clock,
                       loop=args.loop)
 
@@ -95,20 +94,9 @@ def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
-def _rate(text: str) -> float:
-    value = float(text)
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError('rate must be > 0')
-    return value
-
-
 def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``replay BAG [--rate R] [--topics ...] [--clock] [--loop]``."""
     parser = subparsers.add_parser('replay', help='republish a bag with its timing and QoS')
-    parser.add_argument('bag', help='bag directory or .mcap file')
-    parser.add_argument('--rate', type=_rate, default=1.0, help='time scale (default 1)')
-    parser.add_argument('--topics', nargs='+', default=None, help='only these topics')
-    parser.add_argument('--clock', action='store_true', help='publish /clock')
-    parser.add_argument('--loop', action='store_true', help='start again at the end')
+    add_replay_arguments(parser)
     parser.set_defaults(func=replay)
     return parser

@@ -11,25 +11,15 @@ import json
 from pathlib import Path
 from typing import Any, Dict
 
+from fsmc_ros.commands.report import fmt, UsageError
+from fsmc_ros.core.params import LAWS
 from fsmc_ros.core.trajectory import PATHS
-
-LAW_CHOICES = ('paper', 'coupled', 'kanayama', 'smc_sign')
-
-
-def _fmt(x: Any, digits: int = 4) -> str:
-    if x is None:
-        return 'never'
-    if isinstance(x, bool):
-        return 'yes' if x else 'NO'
-    if isinstance(x, float):
-        return f'{x:.{digits}g}' if abs(x) >= 1e4 else f'{x:.{digits}f}'
-    return str(x)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Simulate one scenario with every law; print a side-by-side table, write figures."""
-    from fsmc_ros.study import COMPARE_KEYS, compare_laws, compare_report, plot_compare
-    laws = args.laws or list(LAW_CHOICES)
+    from fsmc_ros.studies.study import COMPARE_KEYS, compare_laws, compare_report, plot_compare
+    laws = args.laws or list(LAWS)
     results = compare_laws(args.trajectory, args.config, args.reference, laws)
     report = compare_report(args.trajectory, results)
     if args.plots:
@@ -43,14 +33,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     width = max(len(k) for k in COMPARE_KEYS)
     print(f"  {'':<{width}}" + ''.join(f'{law:>12}' for law in laws))
     for key in COMPARE_KEYS:
-        cells = ''.join(f"{_fmt(report['laws'][law].get(key)):>12}" for law in laws)
+        cells = ''.join(f"{fmt(report['laws'][law].get(key)):>12}" for law in laws)
         print(f'  {key:<{width}}' + cells)
     t1, bound = report['table1'], report['third_of_table1']
     print(f"  Table 1 ({t1['of']}): mean |x_e| {t1['mean_abs_xe']}, mean |y_e| "
           f"{t1['mean_abs_ye']}; a third: {bound['mean_abs_xe']:.4f}, "
           f"{bound['mean_abs_ye']:.4f}")
     for key, value in report['checks'].items():
-        print(f'  {key}: {_fmt(value)}')
+        print(f'  {key}: {fmt(value)}')
     print('Definitions:')
     for key in COMPARE_KEYS:
         print(f'  {key}: {DEFINITIONS[key]}')
@@ -62,11 +52,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_study(args: argparse.Namespace) -> int:
     """Run the Monte-Carlo study; print success rates; write CSV, JSON and PNGs with --out."""
     from fsmc_ros.core.config import load_config
-    from fsmc_ros.study import LAWS, SUCCESS_DEFINITION, run_study, write_study
+    from fsmc_ros.studies.study import LAWS, SUCCESS_DEFINITION, run_study, write_study
     if args.runs < 1:
-        raise ValueError(f'--runs = {args.runs}: need at least 1 run')
+        raise UsageError(f'--runs = {args.runs}: need at least 1 run')
     if args.duration <= 0.0 or args.dt <= 0.0:
-        raise ValueError('--duration and --dt must be > 0')
+        raise UsageError('--duration and --dt must be > 0')
     config = load_config(args.config) if args.config else None
     result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
                        laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
@@ -90,7 +80,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         for key, q in (('mean_abs_xe', 'median'), ('mean_abs_xe', 'p95'),
                        ('mean_abs_ye', 'median'), ('mean_abs_ye', 'p95'),
                        ('tv_rate_tau', 'median')):
-            cells.append(_fmt(m[key].get(q)))
+            cells.append(fmt(m[key].get(q)))
         print(f'  {law:<10}' + ''.join(f'{c:>15}' for c in cells))
     print(f'Success: {SUCCESS_DEFINITION} (recovery '
           f"{s['ranges']['recovery']:g} s, threshold {s['threshold_m']:g} m).")
@@ -107,7 +97,7 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('--reference', choices=('paper', 'consistent'), default='consistent',
                    help='reference form (default consistent)')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
-    p.add_argument('--laws', nargs='+', choices=LAW_CHOICES, help='laws (default all)')
+    p.add_argument('--laws', nargs='+', choices=LAWS, help='laws (default all)')
     p.add_argument('--plots', help='write overlaid figures (PNG) into this directory')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_compare)
@@ -120,7 +110,7 @@ def add_parsers(subparsers: Any) -> None:
                    help='reference trajectory (default sine)')
     p.add_argument('--reference', choices=('paper', 'consistent'), default='consistent')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
-    p.add_argument('--laws', nargs='+', choices=LAW_CHOICES, help='laws (default all)')
+    p.add_argument('--laws', nargs='+', choices=LAWS, help='laws (default all)')
     p.add_argument('--jobs', type=int, help='worker processes (default: one per law, at most '
                                             'the CPU count)')
     p.add_argument('--out', help='write runs.csv, summary.json and PNG figures here')

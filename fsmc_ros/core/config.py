@@ -9,7 +9,6 @@ defaults of the dataclasses in :mod:`fsmc_ros.core.params`, which are the paper'
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import sys
@@ -18,17 +17,14 @@ from typing import Any, Dict, Mapping, Optional, Union
 
 import yaml
 
-from fsmc_ros.core.params import (ChannelParams, Config, DisturbanceParams, Params,
-                                  SECTION_CLASSES)
+# flatten, config_from_flat, parameter_specs and ConfigError live with the parameter classes;
+# they are re-exported here, beside the loader, for the callers that read files.
+from fsmc_ros.core.params import (Config, config_from_flat, ConfigError, flatten,  # noqa: F401
+                                  parameter_specs, shorten)
 
 MAX_CONFIG_BYTES = 256 << 10  # a parameter file is a few kB; 1 MB took PyYAML seconds
 MAX_PARAMETERS = 10_000  # flattened entries; aliases can repeat a mapping exponentially
 MAX_DEPTH = 64  # nesting levels; a parameter file needs about five
-MAX_MESSAGE = 300  # characters of an error message (values can be long lists)
-
-
-class ConfigError(ValueError):
-    """A parameter file or value that cannot be used; the message names the problem."""
 
 
 class _DepthLimitedLoader(yaml.SafeLoader):
@@ -48,10 +44,6 @@ class _DepthLimitedLoader(yaml.SafeLoader):
 
 # libyaml is much faster and refuses deep nesting early; both construct only plain data
 _SAFE_LOADER = getattr(yaml, 'CSafeLoader', None) or _DepthLimitedLoader
-
-
-def _short(text: str) -> str:
-    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE] + '...'
 
 
 def config_dirs() -> list:
@@ -75,87 +67,20 @@ def find_config(name: str = 'paper.yaml') -> Path:
     raise ConfigError(f'config file not found: {name}')
 
 
-def flatten(config: Config) -> Dict[str, Any]:
-    """Every parameter of a config as ``{'section.name': value}`` (lists for tuples)."""
-    flat: Dict[str, Any] = {}
-    for section in dataclasses.fields(Config):
-        obj = getattr(config, section.name)
-        if isinstance(obj, DisturbanceParams):
-            for ch in DisturbanceParams.CHANNELS:
-                _flatten_params(getattr(obj, ch), f'disturbance.{ch}', flat)
-        else:
-            _flatten_params(obj, section.name, flat)
-    return flat
-
-
-def _flatten_params(obj: Params, prefix: str, flat: Dict[str, Any]) -> None:
-    for f in dataclasses.fields(obj):
-        if f.metadata:
-            value = getattr(obj, f.name)
-            flat[f'{prefix}.{f.name}'] = list(value) if isinstance(value, tuple) else value
-
-
-def parameter_specs() -> Dict[str, Dict[str, Any]]:
-    """Metadata (desc, unit, range, default) of every parameter, keyed by dotted name."""
-    specs: Dict[str, Dict[str, Any]] = {}
-    defaults = flatten(Config())
-    for section, cls in SECTION_CLASSES.items():
-        for name, _, meta in cls.field_specs():
-            key = f'{section}.{name}'
-            specs[key] = dict(meta, default=defaults[key])
-    for ch in DisturbanceParams.CHANNELS:
-        for name, _, meta in ChannelParams.field_specs():
-            if meta:
-                key = f'disturbance.{ch}.{name}'
-                unit = meta['unit'] or DisturbanceParams.UNITS[ch]
-                specs[key] = dict(meta, unit=unit, default=defaults[key])
-    return specs
-
-
-def config_from_flat(flat: Mapping[str, Any]) -> Config:
-    """Build a validated ``Config`` from dotted keys; unknown keys raise ``ConfigError``."""
-    known = flatten(Config())
-    values: Dict[str, Any] = dict(known)
-    for key, value in flat.items():
-        if key not in known:
-            raise ConfigError(f'unknown parameter: {key}')
-        values[key] = value
-    grouped: Dict[str, Dict[str, Any]] = {}
-    for key, value in values.items():
-        section, _, name = key.partition('.')
-        if isinstance(value, list):
-            value = tuple(value)
-        grouped.setdefault(section, {})[name] = value
-    try:
-        sections: Dict[str, Any] = {name: cls(**grouped[name])
-                                    for name, cls in SECTION_CLASSES.items()}
-        channels = {}
-        for ch in DisturbanceParams.CHANNELS:
-            kw = {k.split('.', 1)[1]: v for k, v in grouped['disturbance'].items()
-                  if k.split('.', 1)[0] == ch}
-            channels[ch] = DisturbanceParams.channel(ch, **kw)
-        sections['disturbance'] = DisturbanceParams(**channels)
-    except TypeError as exc:  # a wrong type reached a comparison
-        raise ConfigError(_short(str(exc))) from None
-    except ValueError as exc:
-        raise ConfigError(_short(str(exc))) from None
-    return Config(**sections)
-
-
 def _flatten_mapping(data: Mapping[str, Any], prefix: str, out: Dict[str, Any],
                      depth: int = 0) -> None:
     if depth > MAX_DEPTH:
         raise ConfigError(f'sections nested more than {MAX_DEPTH} levels')
     for key, value in data.items():
         if not isinstance(key, str):
-            raise ConfigError(_short(f'parameter names must be strings, got {key!r}'))
+            raise ConfigError(shorten(f'parameter names must be strings, got {key!r}'))
         name = f'{prefix}.{key}' if prefix else key
         if isinstance(value, Mapping):
             _flatten_mapping(value, name, out, depth + 1)
             continue
         if isinstance(value, list) and any(isinstance(v, (list, Mapping)) for v in value):
-            raise ConfigError(_short(f'{name}: a list of lists or mappings is not a '
-                                     'parameter value'))
+            raise ConfigError(shorten(f'{name}: a list of lists or mappings is not a '
+                                      'parameter value'))
         out[name] = value
         if len(out) > MAX_PARAMETERS:
             raise ConfigError(f'more than {MAX_PARAMETERS} parameters (aliases repeating '
@@ -191,11 +116,11 @@ def values_from_yaml_text(text: str, source: str = '<string>') -> Dict[str, Any]
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark is not None else ''
         problem = getattr(exc, 'problem', None) or type(exc).__name__
-        raise ConfigError(_short(f'{source}: malformed YAML{where}: {problem}')) from None
+        raise ConfigError(shorten(f'{source}: malformed YAML{where}: {problem}')) from None
     except (RecursionError, ConfigError) as exc:
         raise ConfigError(f'{source}: {exc or "YAML nested too deeply"}') from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits
-        raise ConfigError(_short(f'{source}: unreadable value: {exc}')) from None
+        raise ConfigError(shorten(f'{source}: unreadable value: {exc}')) from None
     if data is None:
         return {}
     if not isinstance(data, Mapping):

@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Dict, Iterator, Optional, Tuple
+from typing import Any, Dict, Iterator, Mapping, Optional, Tuple
 
 INF = math.inf
 # Upper (and lower) bound of parameters that have no physical one: refuses extreme values
 # such as 1e308 that overflow the arithmetic, while no sensible setting comes near it.
 FINITE_MAX = 1e6
+MAX_MESSAGE = 300  # characters of an error message (values can be long lists)
+# The kinematic laws (core/laws.py, core/kinematic.py), by their parameter name.
+LAWS: Tuple[str, ...] = ('paper', 'coupled', 'kanayama', 'smc_sign')
 
 
 def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = INF,
@@ -111,8 +114,7 @@ class KinematicParams(Params):
     """Gains of the kinematic controller: GFTSM, eq. (15)-(18), and fuzzy ERL, eq. (25)-(36)."""
 
     SECTION = 'kinematic'
-    law: str = spec('paper', 'kinematic law', choices=('paper', 'coupled', 'kanayama',
-                                                       'smc_sign'))
+    law: str = spec('paper', 'kinematic law', choices=LAWS)
     p: float = spec(10.0, 'denominator p of the terminal power q/p (p > q)', '', 0.0,
                     lo_open=True)
     q: float = spec(9.0, 'numerator q of the terminal power q/p (q < p)', '', 0.0, lo_open=True)
@@ -320,7 +322,6 @@ class Config:
 
     def with_values(self, **dotted: Any) -> 'Config':
         """Return a copy with values changed by dotted name, e.g. ``kinematic__k=20``."""
-        from fsmc_ros.core.config import config_from_flat, flatten
         flat = flatten(self)
         for key, value in dotted.items():
             flat[key.replace('__', '.')] = value
@@ -337,3 +338,79 @@ SECTION_CLASSES = {
     'plant': PlantParams,
     'scenario': ScenarioParams,
 }
+
+
+class ConfigError(ValueError):
+    """A parameter file or value that cannot be used; the message names the problem."""
+
+
+def shorten(text: str) -> str:
+    """Cut an error message to ``MAX_MESSAGE`` characters (values can be long lists)."""
+    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE] + '...'
+
+
+def flatten(config: Config) -> Dict[str, Any]:
+    """Every parameter of a config as ``{'section.name': value}`` (lists for tuples)."""
+    flat: Dict[str, Any] = {}
+    for section in dataclasses.fields(Config):
+        obj = getattr(config, section.name)
+        if isinstance(obj, DisturbanceParams):
+            for ch in DisturbanceParams.CHANNELS:
+                _flatten_params(getattr(obj, ch), f'disturbance.{ch}', flat)
+        else:
+            _flatten_params(obj, section.name, flat)
+    return flat
+
+
+def _flatten_params(obj: Params, prefix: str, flat: Dict[str, Any]) -> None:
+    for f in dataclasses.fields(obj):
+        if f.metadata:
+            value = getattr(obj, f.name)
+            flat[f'{prefix}.{f.name}'] = list(value) if isinstance(value, tuple) else value
+
+
+def parameter_specs() -> Dict[str, Dict[str, Any]]:
+    """Metadata (desc, unit, range, default) of every parameter, keyed by dotted name."""
+    specs: Dict[str, Dict[str, Any]] = {}
+    defaults = flatten(Config())
+    for section, cls in SECTION_CLASSES.items():
+        for name, _, meta in cls.field_specs():
+            key = f'{section}.{name}'
+            specs[key] = dict(meta, default=defaults[key])
+    for ch in DisturbanceParams.CHANNELS:
+        for name, _, meta in ChannelParams.field_specs():
+            if meta:
+                key = f'disturbance.{ch}.{name}'
+                unit = meta['unit'] or DisturbanceParams.UNITS[ch]
+                specs[key] = dict(meta, unit=unit, default=defaults[key])
+    return specs
+
+
+def config_from_flat(flat: Mapping[str, Any]) -> Config:
+    """Build a validated ``Config`` from dotted keys; unknown keys raise ``ConfigError``."""
+    known = flatten(Config())
+    values: Dict[str, Any] = dict(known)
+    for key, value in flat.items():
+        if key not in known:
+            raise ConfigError(f'unknown parameter: {key}')
+        values[key] = value
+    grouped: Dict[str, Dict[str, Any]] = {}
+    for key, value in values.items():
+        section, _, name = key.partition('.')
+        if isinstance(value, list):
+            value = tuple(value)
+        grouped.setdefault(section, {})[name] = value
+    try:
+        sections: Dict[str, Any] = {name: cls(**grouped[name])
+                                    for name, cls in SECTION_CLASSES.items()}
+        channels = {}
+        for ch in DisturbanceParams.CHANNELS:
+            kw = {k.split('.', 1)[1]: v for k, v in grouped['disturbance'].items()
+                  if k.split('.', 1)[0] == ch}
+            channels[ch] = DisturbanceParams.channel(ch, **kw)
+        sections['disturbance'] = DisturbanceParams(**channels)
+    except TypeError as exc:  # a wrong type reached a comparison
+        raise ConfigError(shorten(str(exc))) from None
+    except ValueError as exc:
+        raise ConfigError(shorten(str(exc))) from None
+    return Config(**sections)

@@ -40,10 +40,12 @@ from typing import Any, Dict, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.params import Config
-from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, NodeParam,
-                                   STATE_QOS, fill_array, inputs_status, make_array,
-                                   ns_to_seconds, odometry_to_floats, run_node, stamp_to_ns,
-                                   twist_to_floats)
+from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
+                                     odometry_to_floats, stamp_to_ns, twist_to_floats)
+from fsmc_ros.nodes.process import run_node
+from fsmc_ros.nodes.qos import DATA_QOS, STATE_QOS
+from fsmc_ros.nodes.watchdog import InputMonitor, inputs_status
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray

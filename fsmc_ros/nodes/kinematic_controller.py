@@ -37,10 +37,13 @@ from typing import Any, Dict, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import Config
-from fsmc_ros.nodes.common import (BadInput, DATA_QOS, FsmcNode, InputMonitor, NodeParam,
-                                   NS_PER_S, STATE_QOS, fill_array, inputs_status, make_array,
-                                   ns_to_seconds, odometry_to_floats, run_node, set_stamp,
-                                   stamp_to_ns)
+from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
+                                     odometry_to_floats, set_stamp, stamp_to_ns)
+from fsmc_ros.nodes.process import run_node
+from fsmc_ros.nodes.qos import DATA_QOS, STATE_QOS
+from fsmc_ros.topics import NS_PER_S
+from fsmc_ros.nodes.watchdog import InputMonitor, inputs_status
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 

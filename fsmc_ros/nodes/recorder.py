@@ -35,7 +35,7 @@ from fsmc_ros.bag import BagError, BagWriter
 from fsmc_ros.bag.cdr import header_stamp_ns
 from fsmc_ros.bag.msgdefs import fields_of
 from fsmc_ros.bag.writer import INFINITE_DURATION, timestamped_name
-from fsmc_ros.nodes.common import make_executor
+from fsmc_ros.nodes.process import make_executor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks

@@ -15,6 +15,7 @@ import time
 from typing import Any
 
 from fsmc_ros.bag import BagError, BagReader
+from fsmc_ros.bag.playback import add_replay_arguments
 from fsmc_ros.nodes.recorder import message_class
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -140,13 +141,15 @@ def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | No
 
 def main(args: list[str] | None = None) -> int:
     """Console entry point: ``replay BAG [--rate R] [--topics ...] [--clock] [--loop]``."""
-    from fsmc_ros.bag.commands import add_replay_parser
     parser = argparse.ArgumentParser(prog='replay')
-    sub = parser.add_subparsers(dest='command', required=True)
-    add_replay_parser(sub)
-    argv = ['replay'] + list(sys.argv[1:] if args is None else args)
-    ns = parser.parse_args(rclpy.utilities.remove_ros_args(argv))
-    return ns.func(ns)
+    add_replay_arguments(parser)
+    argv = list(sys.argv[1:] if args is None else args)
+    ns = parser.parse_args(rclpy.utilities.remove_ros_args(['replay'] + argv)[1:])
+    try:
+        return run_replay(ns.bag, ns.rate, ns.topics, ns.clock, ns.loop)
+    except BagError as exc:
+        print(f'replay: error: {exc}', file=sys.stderr)
+        return 2
 
 
 if __name__ == '__main__':

@@ -45,10 +45,14 @@ from fsmc_ros.core.params import Config
 from fsmc_ros.core.plant import OdometryNoise, Plant, wheel_speeds
 from fsmc_ros.core.simulation import step_count
 from fsmc_ros.core.trajectory import trajectory_from_scenario
-from fsmc_ros.nodes.common import (BadInput, CLOCK_QOS, DATA_QOS, FsmcNode, InputMonitor,
-                                   NS_PER_S, NodeParam, array_stamp_ns, fill_array,
-                                   inputs_status, make_array, make_odometry, require_finite,
-                                   run_node, seconds_to_ns, set_stamp, yaw_to_quaternion)
+from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.messages import (array_stamp_ns, BadInput, fill_array, make_array,
+                                     make_odometry, require_finite, seconds_to_ns, set_stamp,
+                                     yaw_to_quaternion)
+from fsmc_ros.nodes.process import run_node
+from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS
+from fsmc_ros.topics import NS_PER_S
+from fsmc_ros.nodes.watchdog import InputMonitor, inputs_status
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState

@@ -28,9 +28,11 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.simulation import step_count
 from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
-from fsmc_ros.nodes.common import (CLOCK_QOS, DATA_QOS, FsmcNode, LATCHED_QOS, NodeParam,
-                                   make_odometry, ns_to_seconds, ns_to_stamp, run_node,
-                                   seconds_to_ns, stamp_to_ns, yaw_to_quaternion)
+from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.messages import (make_odometry, ns_to_seconds, ns_to_stamp, seconds_to_ns,
+                                     stamp_to_ns, yaw_to_quaternion)
+from fsmc_ros.nodes.process import run_node
+from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock as ClockMsg

@@ -29,9 +29,8 @@ from fsmc_ros.core.batch import (BatchSpec, ChannelArrays, METRIC_SIGNALS, SHAPE
                                  simulate_batch)
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
-from fsmc_ros.core.params import Config, DisturbanceParams
+from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
 
-LAWS = ('paper', 'coupled', 'kanayama', 'smc_sign')
 STUDY_SHAPES = ('sine', 'step', 'noise')
 # Metrics summarised per law (distributions, box plots).
 SUMMARY_KEYS = ('convergence_time_before_s', 'convergence_time_after_s', 'mean_abs_xe',
@@ -370,7 +369,7 @@ def plot_study(result: StudyResult, out: Path) -> List[Path]:
 def compare_laws(trajectory: str, config_path: Optional[str] = None,
                  reference: str = 'consistent', laws: Sequence[str] = LAWS) -> Dict[str, Any]:
     """Simulate one scenario with every law; the paper's initial error on its trajectories."""
-    from fsmc_ros.cli import PAPER_INITIAL_ERROR
+    from fsmc_ros.core.paper import PAPER_INITIAL_ERROR
     from fsmc_ros.core.simulation import simulate
     overrides: Dict[str, Any] = {'scenario.trajectory': trajectory,
                                  'scenario.reference': reference}
@@ -385,7 +384,7 @@ def compare_laws(trajectory: str, config_path: Optional[str] = None,
 
 def compare_report(trajectory: str, results: Dict[str, Any]) -> Dict[str, Any]:
     """Metrics per law and the check of ``coupled`` against a third of Table 1."""
-    from fsmc_ros.cli import PAPER_TABLE1
+    from fsmc_ros.core.paper import PAPER_TABLE1
     metrics = {law: r.metrics() for law, r in results.items()}
     ref_name = trajectory if trajectory in PAPER_TABLE1 else 'circle'
     paper = PAPER_TABLE1[ref_name]
@@ -452,32 +451,3 @@ def plot_compare(results: Dict[str, Any], out: Path) -> List[Path]:
         fig.savefig(paths[-1], dpi=100)
         plt.close(fig)
     return paths
-
-
-def bench_study(runs: int = 1000, serial_runs: int = 5) -> Dict[str, Any]:
-    """
-    Wall time of the default study with ``runs`` runs of 10 s at dt = 1 ms, and its speed-up.
-
-    The serial reference runs the single simulation on the first ``serial_runs`` scenarios of
-    every law and extrapolates the mean time per run to ``runs`` runs x laws.
-    """
-    from fsmc_ros.core.simulation import simulate
-    result = run_study(runs=runs, seed=0, duration=10.0, dt=0.001, progress=False)
-    base = load_config().with_values(scenario__duration=10.0, scenario__dt=0.001,
-                                     scenario__trajectory='sine',
-                                     scenario__reference='consistent')
-    spec = result.samples.spec
-    per_run = []
-    for law in LAWS:
-        cfg_law = base.with_values(kinematic__law=law)
-        t0 = time.perf_counter()
-        for i in range(min(serial_runs, runs)):
-            simulate(spec.run_config(cfg_law, i))
-        per_run.append((time.perf_counter() - t0) / min(serial_runs, runs))
-    serial = float(np.mean(per_run)) * runs * len(LAWS)
-    return {'study_1000_runs_s': result.wall_s,
-            'study_runs': runs, 'study_laws': len(LAWS),
-            'study_serial_estimate_s': serial,
-            'study_speedup_vs_serial': serial / result.wall_s,
-            'study_serial_note': f'serial = mean time of simulate() over {serial_runs} runs '
-                                 f'per law, extrapolated to {runs} runs x {len(LAWS)} laws'}

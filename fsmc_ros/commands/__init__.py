@@ -1,0 +1,1 @@
+"""One module per ``fsmc`` command group; ``report`` is what they print."""

@@ -1,0 +1,54 @@
+"""``fsmc bringup``: run the ROS 2 node graph and print the metrics of the run."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Dict
+
+from fsmc_ros.commands.report import report_run, UsageError
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.trajectory import PATHS
+from fsmc_ros.graph import GraphError, run_graph
+
+
+def cmd_bringup(args: argparse.Namespace) -> int:
+    """Run the node graph and print the Table 1 metrics of the run."""
+    overrides: Dict[str, Any] = {}
+    for name in ('trajectory', 'reference', 'duration', 'dt'):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[f'scenario.{name}'] = value
+    if args.controller is not None:
+        overrides['kinematic.law'] = args.controller
+    config = load_config(args.config, overrides)
+    if args.record and Path(args.record).exists():
+        raise UsageError(f'--record {args.record}: already exists')
+    try:
+        result = run_graph(config, args.mode, record=args.record)
+    except GraphError as exc:
+        print(f'fsmc: error: {exc}', file=sys.stderr)
+        return 1
+    report_run('fsmc bringup', config, result.metrics, args.json, bag=args.record,
+               suffix='; nodes exited ' + ', '.join(
+                   f'{n}={c}' for n, c in result.exit_codes.items()),
+               mode=args.mode)
+    return 0
+
+
+def add_parser(subparsers: Any) -> None:
+    """Add the ``bringup`` sub-command to the ``fsmc`` CLI."""
+    p = subparsers.add_parser('bringup', help='run the ROS 2 node graph and print its metrics')
+    p.add_argument('--mode', choices=('realtime', 'lockstep'), default='lockstep',
+                   help='lockstep (plant is the clock, deterministic) or realtime')
+    p.add_argument('--trajectory', choices=PATHS, help='reference trajectory (default circle)')
+    p.add_argument('--reference', choices=('paper', 'consistent'),
+                   help='reference form (default paper)')
+    p.add_argument('--controller', help='kinematic law (kinematic.law)')
+    p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
+    p.add_argument('--duration', type=float, help='run duration [s] (sim time in lockstep)')
+    p.add_argument('--dt', type=float, help='control step [s]')
+    p.add_argument('--record', metavar='BAG_DIR', help='also record the run to a bag')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.set_defaults(func=cmd_bringup)

@@ -1,0 +1,58 @@
+"""What every command prints: values, metric tables and the report of one run."""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Dict, Optional
+
+from fsmc_ros.core.metrics import DEFINITIONS
+
+
+class UsageError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def fmt(x: Any, digits: int = 4) -> str:
+    """Format a metric for a table: ``never`` for None, fixed digits (``g`` past 1e4)."""
+    if x is None:
+        return 'never'
+    if isinstance(x, bool):
+        return 'yes' if x else 'NO'
+    if isinstance(x, float):
+        return f'{x:.{digits}g}' if abs(x) >= 1e4 else f'{x:.{digits}f}'
+    return str(x)
+
+
+def print_metrics(metrics: Dict[str, Any], title: str) -> None:
+    """Print the metrics of one run as a two-column table with their definitions."""
+    print(title)
+    width = max(len(k) for k in DEFINITIONS)
+    for key in DEFINITIONS:
+        if key in metrics:
+            print(f'  {key:<{width}}  {fmt(metrics[key]):>10}')
+    print(f"  (threshold {metrics['threshold_m']} m; disturbance from "
+          f"{fmt(metrics['disturbance_start_s'], 2)} s; {metrics['samples']} samples)")
+
+
+def report_run(command: str, config: Any, metrics: Dict[str, Any], as_json: bool,
+               bag: Optional[Any] = None, suffix: str = '', **extra: Any) -> None:
+    """
+    Print the metrics of one run of ``fsmc sim`` or ``fsmc bringup``, as a table or JSON.
+
+    The scenario (trajectory, reference, law, dt, duration) is added to the metrics from
+    ``config``; ``extra`` adds or overrides keys; ``suffix`` ends the table's title.
+    """
+    sc = config.scenario
+    metrics = dict(metrics)
+    metrics.update(trajectory=sc.trajectory, reference=sc.reference,
+                   controller=config.kinematic.law, dt=sc.dt, duration=sc.duration)
+    metrics.update(extra)
+    if bag:
+        metrics['bag'] = str(bag)
+    if as_json:
+        print(json.dumps(metrics, sort_keys=True))
+        return
+    mode = f' ({metrics["mode"]})' if 'mode' in metrics else ''
+    print_metrics(metrics, f'{command}{mode}: {metrics["trajectory"]} '
+                           f'({metrics["reference"]} reference), {metrics["controller"]} law, '
+                           f'{sc.duration:g} s at dt = {sc.dt:g} s{suffix}')

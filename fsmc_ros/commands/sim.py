@@ -1,0 +1,137 @@
+"""``fsmc sim``, ``fsmc table1`` and ``fsmc params``: offline runs and the parameter list."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any, Dict, List, Optional
+
+from fsmc_ros.commands.report import fmt, report_run
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.paper import PAPER_INITIAL_ERROR, PAPER_TABLE1, TABLE1_KEYS
+from fsmc_ros.core.params import Config, LAWS
+from fsmc_ros.core.trajectory import PAPER_PATHS, PATHS
+
+
+def config_from_args(args: argparse.Namespace, **extra: Any) -> Config:
+    overrides: Dict[str, Any] = {}
+    for name in ('trajectory', 'reference', 'duration', 'dt', 'threshold'):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[f'scenario.{name}'] = value
+    controller = getattr(args, 'controller', None)
+    if controller is not None:
+        overrides['kinematic.law'] = controller
+    overrides.update(extra)
+    return load_config(args.config, overrides)
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """Run one offline simulation and print its metrics."""
+    from fsmc_ros.core.simulation import simulate
+    config = config_from_args(args)
+    result = simulate(config)
+    out = getattr(args, 'out', None)
+    if out:
+        from fsmc_ros.bag.simbag import write_sim_bag
+        write_sim_bag(result, out)
+    report_run('fsmc sim', config, result.metrics(), args.json, bag=out,
+               trajectory=result.trajectory, reference=result.reference)
+    return 0
+
+
+def table1_rows(config_path: Optional[str], reference: str,
+                dt: Optional[float] = None) -> Dict[str, Dict[str, Any]]:
+    """Metrics of the paper's three scenarios in one reference form."""
+    from fsmc_ros.core.simulation import simulate
+    rows = {}
+    for name in PAPER_PATHS:
+        overrides = {'scenario.trajectory': name, 'scenario.reference': reference,
+                     'scenario.initial_error': list(PAPER_INITIAL_ERROR[name])}
+        if dt is not None:
+            overrides['scenario.dt'] = dt
+        rows[name] = simulate(load_config(config_path, overrides)).metrics()
+    return rows
+
+
+def cmd_table1(args: argparse.Namespace) -> int:
+    """Reproduce Table 1 in both reference forms, beside the paper's."""
+    forms = ['paper', 'consistent'] if args.reference == 'both' else [args.reference]
+    results = {form: table1_rows(args.config, form, args.dt) for form in forms}
+    if args.json:
+        print(json.dumps({'paper': {k: dict(zip(
+            TABLE1_KEYS, v)) for k, v in PAPER_TABLE1.items()},
+            **results}, sort_keys=True))
+        return 0
+    labels = ('Convergence time before disturbances (s)',
+              'Convergence time after disturbances (s)',
+              'Mean position error of x_e (m)', 'Mean position error of y_e (m)',
+              'Mean orientation error of theta_e (rad)')
+    keys = TABLE1_KEYS
+
+    def table(title: str, cells: Dict[str, List[Any]]) -> None:
+        print(title)
+        print(f"  {'':<42}" + ''.join(f'{n:>11}' for n in PAPER_PATHS))
+        for i, label in enumerate(labels):
+            digits = 1 if i < 2 else 4
+            cols = ''.join(f'{fmt(cells[n][i], digits):>11}' for n in PAPER_PATHS)
+            print(f'  {label:<42}' + cols)
+        print()
+
+    table('Table 1 of the paper', {n: list(v) for n, v in PAPER_TABLE1.items()})
+    for form, rows in results.items():
+        table(f'Reproduced, {form} reference (fsmc_ros)',
+              {n: [rows[n][k] for k in keys] for n in PAPER_PATHS})
+    print('Definitions: convergence time = first time after which |(x_e, y_e)| stays below '
+          '0.05 m ("before": on [0, 4 s); "after": absolute time from t = 4 s to the end); '
+          'mean error = mean of |e| over all N samples, eq. (62).')
+    print('Reference forms: paper = theta_r = omega_r t with constant v_r, omega_r as printed; '
+          'consistent = heading and velocities from the path derivatives (DESIGN.md §3).')
+    return 0
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    """Print every parameter of config/*.yaml with its unit, default and range."""
+    from fsmc_ros.core.config import yaml_value, parameter_specs
+    from fsmc_ros.core.params import range_text
+    rows = [(key, meta['unit'] or '-', yaml_value(meta['default']), range_text(meta),
+             meta['desc']) for key, meta in parameter_specs().items()]
+    if args.markdown:
+        print('| parameter | unit | default | range | meaning |')
+        print('|---|---|---|---|---|')
+        for row in rows:
+            print('| ' + ' | '.join(f'`{row[0]}`' if i == 0 else row[i].replace('|', '\\|')
+                                    for i in range(5)) + ' |')
+    else:
+        for key, unit, default, rng, desc in rows:
+            print(f'{key:<36} {default:>10} {unit:<10} {rng:<22} {desc}')
+    return 0
+
+
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--trajectory', choices=PATHS, help='reference trajectory (default circle)')
+    p.add_argument('--reference', choices=('paper', 'consistent'),
+                   help='reference form (default paper)')
+    p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
+    p.add_argument('--duration', type=float, help='simulated duration [s]')
+    p.add_argument('--dt', type=float, help='control step [s]')
+    p.add_argument('--threshold', type=float, help='convergence threshold [m] (default 0.05)')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+
+
+def add_parsers(sub: Any) -> None:
+    """Add ``sim``, ``params`` and ``table1``."""
+    p = sub.add_parser('sim', help='run one offline closed-loop simulation')
+    add_scenario_args(p)
+    p.add_argument('--controller', choices=LAWS, help='kinematic law (default paper)')
+    p.add_argument('--out', help='also write the run as a rosbag2 MCAP bag directory')
+    p.set_defaults(func=cmd_sim)
+    p = sub.add_parser('params', help='list every parameter with unit, default and range')
+    p.add_argument('--markdown', action='store_true', help='print a Markdown table')
+    p.set_defaults(func=cmd_params)
+    p = sub.add_parser('table1', help="reproduce the paper's Table 1")
+    p.add_argument('--reference', choices=('paper', 'consistent', 'both'), default='both')
+    p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
+    p.add_argument('--dt', type=float, help='control step [s]')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_table1)

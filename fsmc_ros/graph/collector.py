@@ -1,0 +1,197 @@
+"""
+The collector: an in-process node that watches the graph and records its time series.
+
+It subscribes to ``/odom``, both ``~/state`` topics, ``/diagnostics`` and
+``/recorder/counts``; it tells when every node is up and every publisher has matched its
+readers, sets parameters through the nodes' services, and turns what it received into the
+time series of the run.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Dict, List, Tuple
+
+import numpy as np
+
+from fsmc_ros import topics as tp
+from fsmc_ros.graph.plan import COLLECTOR_DEPTH, expected_subscribers, GraphError, NODES
+
+
+class Collector:
+    """In-process node that watches the graph and records /odom and the controller states."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from fsmc_ros.nodes.process import keep_discovery_local
+        from fsmc_ros.nodes.qos import reliable_qos
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry
+        from std_msgs.msg import Float64MultiArray
+        keep_discovery_local()
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('fsmc_bringup', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.odom: Dict[int, Tuple[float, ...]] = {}
+        self.kin: Dict[int, List[float]] = {}
+        self.dyn: Dict[int, List[float]] = {}
+        self.diagnostics: List[Any] = []
+        self.recorder_counts: List[Any] = []   # DiagnosticArrays from /recorder/counts
+        # Raw (serialized) while the run goes: this process shares the CPUs with the graph,
+        # so it only appends bytes and decodes them when asked (see decode()).
+        self.raw: Dict[str, List[bytes]] = {'odom': [], 'kin': [], 'dyn': []}
+        self._decoded = {'odom': 0, 'kin': 0, 'dyn': 0}
+        self._types = {'odom': Odometry, 'kin': Float64MultiArray, 'dyn': Float64MultiArray}
+        # A deep reader queue: Fast DDS stores (and acknowledges) samples as they arrive, so
+        # this queue, not the publisher's, is what overflows when this Python process falls
+        # behind the graph for a moment; 10 000 steps is 30 s of a lockstep run here.
+        depth = reliable_qos(COLLECTOR_DEPTH)
+        self.subs = [
+            self.node.create_subscription(Odometry, tp.ODOM, self.raw['odom'].append, depth,
+                                          raw=True),
+            self.node.create_subscription(Float64MultiArray, tp.KINEMATIC_STATE,
+                                          self.raw['kin'].append, depth, raw=True),
+            self.node.create_subscription(Float64MultiArray, tp.DYNAMIC_STATE,
+                                          self.raw['dyn'].append, depth, raw=True),
+            self.node.create_subscription(DiagnosticArray, tp.DIAGNOSTICS,
+                                          self.diagnostics.append, 100),
+            self.node.create_subscription(DiagnosticArray, tp.RECORDER_COUNTS,
+                                          self.recorder_counts.append, 100),
+        ]
+
+    def decode(self) -> None:
+        """Decode the raw messages received since the last call into the stores by stamp."""
+        from rclpy.serialization import deserialize_message
+        from fsmc_ros.nodes.messages import array_stamp_ns, odometry_to_floats, stamp_to_ns
+        for key, raw in self.raw.items():
+            start, self._decoded[key] = self._decoded[key], len(raw)
+            for data in raw[start:self._decoded[key]]:
+                msg = deserialize_message(data, self._types[key])
+                if key == 'odom':
+                    self.odom[stamp_to_ns(msg.header.stamp)] = odometry_to_floats(msg)
+                    continue
+                stamp = array_stamp_ns(msg)
+                if stamp is not None:
+                    (self.kin if key == 'kin' else self.dyn)[stamp] = list(msg.data)
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def missing(self, mode: str, record: bool) -> List[str]:
+        """Nodes and connections not there yet, by name."""
+        node = self.node
+        names = {n for n, _ in node.get_node_names_and_namespaces()}
+        missing = [n for n in NODES if n not in names]
+        if record and 'recorder' not in names:
+            missing.append('recorder')
+        need = expected_subscribers(mode, record)
+        for (owner, topic), want in need.items():
+            if node.count_publishers(topic) < 1 or node.count_subscribers(topic) < want:
+                missing.append(f'{owner} ({topic})')
+        for sub in self.subs[:3]:
+            if sub.get_publisher_count() < 1:
+                missing.append(f'{sub.topic_name} publisher')
+        if missing:
+            return missing
+        # The graph view above is this process's; a publisher only sends to the readers it
+        # has matched itself, which every node reports on /diagnostics.
+        matched = self.matched()
+        for (owner, topic), want in need.items():
+            have = matched.get(owner, {}).get(topic, 0)
+            if have < want:
+                missing.append(f'{owner} ({topic}: {have} of {want} subscribers matched)')
+        return missing
+
+    def matched(self) -> Dict[str, Dict[str, int]]:
+        """Subscriptions matched by each node's publishers, by topic, as last reported."""
+        out: Dict[str, Dict[str, int]] = {}
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name in out or status.name not in NODES:
+                    continue
+                out[status.name] = {kv.key[:-len(' subscribers')]: int(kv.value)
+                                    for kv in status.values
+                                    if kv.key.endswith(' subscribers') and kv.value.isdigit()}
+            if len(out) == len(NODES):
+                break
+        return out
+
+    def parameter_client(self, node_name: str, timeout: float = 10.0) -> Any:
+        """Return a parameter client of ``node_name`` once its services are available."""
+        from rclpy.parameter_client import AsyncParameterClient
+        client = AsyncParameterClient(self.node, node_name)
+        deadline = time.monotonic() + timeout
+        while not client.wait_for_services(timeout_sec=0.1):
+            if time.monotonic() > deadline:
+                raise GraphError(f'{node_name}: parameter service not available')
+            self.spin(0.01)
+        return client
+
+    def set_parameter(self, client: Any, node_name: str, name: str, value: float,
+                      timeout: float = 10.0) -> None:
+        """Set one parameter of a node through its service; raise GraphError if refused."""
+        from rclpy.parameter import Parameter
+        deadline = time.monotonic() + timeout
+        future = client.set_parameters([Parameter(name, value=value)])
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise GraphError(f'{node_name}: setting {name} timed out')
+            self.executor.spin_once(timeout_sec=0.05)
+        result = future.result().results[0]
+        if not result.successful:
+            raise GraphError(f'{node_name}: {name} refused: {result.reason}')
+
+    def recorder_reports(self, start: int = 0) -> List[Dict[str, int]]:
+        """
+        Messages written per topic, in each /recorder/counts report from ``start``.
+
+        Raise :class:`GraphError` if a report says the middleware lost messages.
+        """
+        out = []
+        for array in self.recorder_counts[start:]:
+            for status in array.status:
+                if status.name != 'recorder' or not status.values:
+                    continue
+                lost = [f'{kv.key[:-len(" lost")]} {kv.value}' for kv in status.values
+                        if kv.key.endswith(' lost')]
+                if lost:
+                    raise GraphError('recorder: messages lost by the middleware: '
+                                     + ', '.join(lost))
+                out.append({kv.key[:-len(' messages')]: int(kv.value)
+                            for kv in status.values if kv.key.endswith(' messages')})
+        return out
+
+    def close(self) -> None:
+        import rclpy
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def collected_series(collector: Collector, t0_ns: int, stamps: List[int]) -> Dict[str, np.ndarray]:
+    width = len(tp.KINEMATIC_STATE_FIELDS)
+    kin = np.array([collector.kin[s] for s in stamps], dtype=float).reshape(-1, width)
+    out = {'t': (np.array(stamps, dtype=np.int64) - t0_ns) / 1e9}
+    out.update({name: kin[:, i] for i, name in enumerate(tp.KINEMATIC_STATE_FIELDS)})
+    dyn_stamps = sorted(collector.dyn)
+    if dyn_stamps:
+        dyn = np.array([collector.dyn[s] for s in dyn_stamps], dtype=float)
+        idx = np.searchsorted(np.array(dyn_stamps), np.array(stamps), side='right') - 1
+        idx = np.clip(idx, 0, len(dyn_stamps) - 1)
+        out.update({name: dyn[idx, i] for i, name in enumerate(tp.DYNAMIC_STATE_FIELDS)})
+    odom = [collector.odom.get(s, (np.nan,) * 5) for s in stamps]
+    arr = np.array(odom, dtype=float).reshape(-1, 5)
+    for i, name in enumerate(('x', 'y', 'theta', 'v', 'omega')):
+        out[name] = arr[:, i]
+    return out

@@ -1,0 +1,114 @@
+"""
+The plan of a graph run: which nodes, their parameter file, the connections to wait for.
+
+The constants here are the timing contract of ``fsmc bringup`` (how long a node gets to
+exit, how long a lockstep run may be quiet before it has stalled).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+from pathlib import Path
+from typing import Any, Dict, Optional, Tuple
+
+from fsmc_ros import topics as tp
+from fsmc_ros.core.config import render_yaml
+from fsmc_ros.core.params import Config
+
+NODES = ('trajectory_generator', 'kinematic_controller', 'dynamic_controller',
+         'simulated_plant')
+SIGINT_TIMEOUT = 5.0    # [s] wall time a node gets to exit after SIGINT
+SIGTERM_TIMEOUT = 3.0   # [s] then after SIGTERM, before SIGKILL
+RECORDER_SIGINT_TIMEOUT = 30.0  # [s] the recorder finishes the bag (summary, indexes) first
+# topics on which the lockstep graph publishes at least one message per step t_0 .. t_n
+PER_STEP_TOPICS = (tp.CLOCK, tp.ODOM, tp.JOINT_STATES, tp.DISTURBANCE, tp.REFERENCE,
+                   tp.CMD_VEL, tp.WHEEL_TORQUES, tp.KINEMATIC_STATE,
+                   tp.DYNAMIC_STATE)
+REALTIME_LEAD = 0.5     # [s] between "connected" and t = 0 of a realtime run
+# [s] between "connected" (as this process sees the graph) and the start of a lockstep run:
+# a publisher matches a subscription it has discovered a little later, and t_0 sent before
+# would only reach that reader in a re-send (a duplicate t_0 in a recorded bag)
+LOCKSTEP_SETTLE = 0.5
+# [s] lockstep re-send period of the plant under bringup: the graph is reliable and matched,
+# so a re-send only answers a slow step (a loaded machine), never a lost message; each one
+# is a duplicate state in a recorded bag
+LOCKSTEP_RETRY = 2.0
+# [s] wall time without a new controller state after which a lockstep run has stalled (the
+# plant re-sends every LOCKSTEP_RETRY, so a live graph is never this quiet)
+LOCKSTEP_STALL = 30.0
+COLLECTOR_DEPTH = 10_000  # reader queue of the collector's per-step subscriptions [messages]
+
+
+class GraphError(RuntimeError):
+    """A node died, never connected, or the run did not finish; the message names it."""
+
+
+def _node_section(name: str, params: Dict[str, Any]) -> str:
+    lines = [f'/{name}:', '  ros__parameters:']
+    for key, value in params.items():
+        if isinstance(value, bool):
+            text = 'true' if value else 'false'
+        elif isinstance(value, str):
+            text = json.dumps(value)
+        else:
+            text = repr(value)
+        lines.append(f'    {key}: {text}')
+    return '\n'.join(lines) + '\n'
+
+
+def graph_params_file(config: Config, mode: str, directory: Path,
+                      node_params: Optional[Dict[str, Dict[str, Any]]] = None,
+                      record: bool = False) -> Path:
+    """Write the ROS 2 params file of a run: the config for all nodes, then per-node values."""
+    sections = {name: {'mode': mode} for name in NODES}
+    sections['simulated_plant']['start_time'] = -1.0
+    if mode == 'lockstep':
+        for name in ('trajectory_generator', 'kinematic_controller', 'dynamic_controller'):
+            sections[name]['use_sim_time'] = True
+        for name in ('kinematic_controller', 'dynamic_controller'):
+            sections[name]['use_stamped_cmd_vel'] = True
+        sections['simulated_plant']['lockstep_retry_period'] = LOCKSTEP_RETRY
+        # the plant's own start condition: /odom (and /clock, which has more) and the state
+        # topics matched as bringup expects
+        need = expected_subscribers(mode, record)
+        sections['simulated_plant']['start_subscribers'] = need[('simulated_plant', tp.ODOM)]
+        sections['simulated_plant']['start_state_subscribers'] = need.get(
+            ('simulated_plant', tp.JOINT_STATES), 0)
+    else:
+        sections['trajectory_generator']['start_time'] = -1.0
+    for name, extra in (node_params or {}).items():
+        sections.setdefault(name, {}).update(extra)
+    text = render_yaml(config, 'fsmc bringup run parameters')
+    text += ''.join(_node_section(n, p) for n, p in sections.items())
+    path = directory / 'run.yaml'
+    path.write_text(text, encoding='utf-8')
+    return path
+
+
+def expected_subscribers(mode: str, record: bool) -> Dict[Tuple[str, str], int]:
+    """Subscriptions each publisher of the graph must have matched before t_0, by (node, topic)."""
+    extra = 1 if record else 0
+    need = {('trajectory_generator', tp.REFERENCE): 1 + extra,     # kinematic controller
+            ('kinematic_controller', tp.CMD_VEL): 1 + extra,        # dynamic controller
+            ('kinematic_controller', tp.KINEMATIC_STATE): 1 + extra,  # bringup
+            ('dynamic_controller', tp.WHEEL_TORQUES): 1 + extra,     # plant
+            ('dynamic_controller', tp.DYNAMIC_STATE): 1 + extra,      # bringup
+            ('simulated_plant', tp.ODOM): 3 + extra}                 # controllers, bringup
+    if mode == 'lockstep':
+        # the generator twice (its lockstep input and its sim time), both controllers; the
+        # recorder twice (a recorded topic and its sim time)
+        need[('simulated_plant', tp.CLOCK)] = 4 + 2 * extra
+    if record:
+        need[('simulated_plant', tp.JOINT_STATES)] = 1
+        need[('simulated_plant', tp.DISTURBANCE)] = 1
+    return need
+
+
+def pick_domain_id() -> int:
+    """Return ROS_DOMAIN_ID from the environment, or a random one in [1, 100]."""
+    value = os.environ.get('ROS_DOMAIN_ID')
+    if value:
+        return int(value)
+    return random.SystemRandom().randint(1, 100)

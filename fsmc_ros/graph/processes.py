@@ -1,0 +1,46 @@
+"""Node processes of a graph run: start each one, watch it, stop it (SIGINT, TERM, KILL)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+from pathlib import Path
+from typing import Dict, Optional
+
+from fsmc_ros.graph.plan import GraphError, SIGINT_TIMEOUT, SIGTERM_TIMEOUT
+
+
+def stop_processes(procs: Dict[str, subprocess.Popen],
+                   sigint_timeout: float = SIGINT_TIMEOUT) -> Dict[str, Optional[int]]:
+    """SIGINT every process, then SIGTERM, then SIGKILL after timeouts; return exit codes."""
+    for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, SIGTERM_TIMEOUT),
+                         (signal.SIGKILL, 5.0)):
+        alive = [p for p in procs.values() if p.poll() is None]
+        if not alive:
+            break
+        for p in alive:
+            try:
+                p.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + timeout
+        for p in alive:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    return {name: p.poll() for name, p in procs.items()}
+
+
+def check_alive(procs: Dict[str, subprocess.Popen], logs: Path) -> None:
+    for name, p in procs.items():
+        code = p.poll()
+        if code is not None:
+            tail = ''
+            try:
+                lines = (logs / f'{name}.log').read_text(errors='replace').strip().splitlines()
+                tail = f': {lines[-1]}' if lines else ''
+            except OSError:
+                pass
+            raise GraphError(f'{name} died (exit code {code}){tail}')

@@ -1,0 +1,96 @@
+"""
+The process side of every fsmc_ros node: loopback-only discovery, executor, main loop.
+
+:func:`run_node` is the Jazzy ``main()`` idiom shared by the four graph nodes, the recorder
+and the replay node.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from typing import Any, Callable, Dict, List, Mapping, Optional
+
+from fsmc_ros.core.config import ConfigError
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+
+def localhost_env(env: Optional[Mapping[str, str]] = None) -> Dict[str, str]:
+    """Copy of ``env`` (default os.environ) with DDS discovery kept on loopback unless set."""
+    out = dict(os.environ if env is None else env)
+    out.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return out
+
+
+def keep_discovery_local() -> None:
+    """Set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in this process unless the user set it."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None) -> int:
+    """
+    Run one node until SIGINT or SIGTERM: the Jazzy ``main()`` idiom; return the exit code.
+
+    The signal handlers only set a flag; the spin loop (0.1 s timeout) sees it, then the node
+    is destroyed and the context shut down outside any callback, so a signal arriving in the
+    middle of a callback or of the executor cannot leave the process hanging. A parameter set
+    that fails validation at start is a user error: one line on stderr and exit code 2.
+    """
+    keep_discovery_local()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: List[int] = []
+
+    def request_stop(signum: int, _frame: Any) -> None:
+        stop.append(signum)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    executor = None
+    code = 0
+    try:
+        node = node_class()
+        executor = make_executor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, ValueError, ParameterException) as exc:
+        name = getattr(node_class, 'NODE_NAME', 'fsmc_ros')
+        print(f'{name}: error: {str(exc).splitlines()[0] if str(exc) else exc!r}',
+              file=sys.stderr)
+        code = 2
+    finally:
+        if executor is not None and node is not None:
+            executor.remove_node(node)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
+
+
+def make_executor(context: Any = None) -> Any:
+    """
+    Return the executor of a node process.
+
+    rclpy's C++ EventsExecutor where available, else the SingleThreadedExecutor
+    (``FSMC_EXECUTOR=single`` forces the latter).
+
+    The events executor dispatches without rebuilding a wait set per callback, which takes
+    about a millisecond off every hop of the control chain on a loaded machine.
+    """
+    if os.environ.get('FSMC_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)

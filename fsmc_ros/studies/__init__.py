@@ -1,0 +1,1 @@
+"""Offline studies over many runs: Monte-Carlo robustness and law comparisons."""
