@@ -14,6 +14,10 @@ import numpy as np
 
 NS_PER_S = 1_000_000_000
 
+# The graph's topics as they resolve without a namespace (and appear in a bag). The nodes
+# create them with relative(name) ('odom', 'cmd_vel', ...), so that a namespace or a remap
+# moves the whole graph; /diagnostics and /clock stay absolute, as in every ROS 2 graph (a
+# namespaced lockstep graph remaps /clock into its namespace: see fsmc_ros.graph.plan).
 REFERENCE = '/reference'
 REFERENCE_PATH = '/reference_path'
 ODOM = '/odom'
@@ -26,6 +30,10 @@ DYNAMIC_STATE = '/dynamic_controller/state'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 RECORDER_COUNTS = '/recorder/counts'
+
+# What the recorder records by default: every topic of the graph.
+RECORDED: Tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TORQUES, JOINT_STATES,
+                             DISTURBANCE, KINEMATIC_STATE, DYNAMIC_STATE, DIAGNOSTICS, CLOCK)
 
 TYPES: Dict[str, str] = {
     REFERENCE: 'nav_msgs/msg/Odometry',
@@ -47,6 +55,19 @@ DYNAMIC_STATE_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
 DISTURBANCE_FIELDS = ('dv', 'domega', 'r_v', 'r_omega')
 TORQUE_FIELDS = ('tau_r', 'tau_l')
 WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
+
+
+def relative(name: str) -> str:
+    """The relative form of a topic name (``/odom`` -> ``odom``), resolved in a namespace."""
+    return name.lstrip('/')
+
+
+def resolve(name: str, namespace: str = '/') -> str:
+    """The fully qualified name of ``name`` in ``namespace`` (absolute names unchanged)."""
+    if name.startswith('/'):
+        return name
+    ns = '/' + namespace.strip('/')
+    return (ns.rstrip('/') + '/' + name) if ns != '/' else '/' + name
 
 
 def format_label(fields: Sequence[str], stamp_ns: Optional[int] = None) -> str:

@@ -284,3 +284,39 @@ def test_long_run_step_rates_leave_out_the_samples_after_the_last_step():
     run = LongRun(None, [sample(0, 0), sample(5, 100), sample(10, 300), sample(15, 500),
                          sample(20, 500), sample(25, 500)])
     assert run.step_rates() == [40.0, 40.0]   # not ..., 0.0, 0.0 while bringup stops
+
+
+def test_two_namespaced_lockstep_graphs_share_a_domain_and_both_equal_sim():
+    """Two graphs at once in one domain, /robot1 and /robot2: neither sees the other."""
+    import os
+    scenario = ['--reference', 'consistent', '--duration', '0.5', '--dt', '0.01', '--json']
+    env = dict(os.environ, ROS_DOMAIN_ID='166')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    procs = {ns: subprocess.Popen(
+        [sys.executable, '-m', 'fsmc_ros.cli', 'bringup', '--mode', 'lockstep', *scenario,
+         '--controller', law, '--namespace', ns], stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, env=env)
+        for ns, law in (('/robot1', 'paper'), ('/robot2', 'coupled'))}
+    outs = {}
+    for ns, proc in procs.items():
+        try:
+            out, err = proc.communicate(timeout=240)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert proc.returncode == 0, (ns, err)
+        outs[ns] = json.loads(out)
+    for ns, law in (('/robot1', 'paper'), ('/robot2', 'coupled')):
+        offline = simulate(load_config(None, {
+            'scenario.reference': 'consistent', 'scenario.duration': 0.5,
+            'scenario.dt': 0.01, 'kinematic.law': law})).metrics()
+        assert outs[ns]['samples'] == 51, ns
+        for key in ('mean_abs_xe', 'mean_abs_ye', 'mean_abs_theta_e', 'final_position_error'):
+            assert outs[ns][key] == pytest.approx(offline[key], abs=1e-9), (ns, key)
+    # the two laws differ, so a graph that had read the other's topics could not match both
+    assert outs['/robot1']['mean_abs_xe'] != pytest.approx(outs['/robot2']['mean_abs_xe'])
+
+
+def test_namespace_argument_is_checked():
+    from fsmc_ros.cli import main
+    assert main(['bringup', '--namespace', '1robot']) == 2

@@ -13,6 +13,19 @@ from fsmc_ros.core.trajectory import PATHS
 from fsmc_ros.graph import GraphError, run_graph
 
 
+def _namespace(text: str) -> str:
+    """A ROS namespace: ``/`` or ``/name[/name...]`` of letters, digits and underscores."""
+    ns = '/' + text.strip('/')
+    tokens = ns.strip('/').split('/') if ns != '/' else []
+    for token in tokens:
+        if not token or not (token[0].isalpha() or token[0] == '_') or not all(
+                c.isalnum() or c == '_' for c in token):
+            raise argparse.ArgumentTypeError(
+                f'{text!r} is not a ROS namespace (names of letters, digits and _, not '
+                'starting with a digit)')
+    return ns
+
+
 def cmd_bringup(args: argparse.Namespace) -> int:
     """Run the node graph and print the Table 1 metrics of the run."""
     overrides: Dict[str, Any] = {}
@@ -26,7 +39,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     if args.record and Path(args.record).exists():
         raise UsageError(f'--record {args.record}: already exists')
     try:
-        result = run_graph(config, args.mode, record=args.record)
+        result = run_graph(config, args.mode, record=args.record, namespace=args.namespace)
     except GraphError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 1
@@ -50,5 +63,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--duration', type=float, help='run duration [s] (sim time in lockstep)')
     p.add_argument('--dt', type=float, help='control step [s]')
     p.add_argument('--record', metavar='BAG_DIR', help='also record the run to a bag')
+    p.add_argument('--namespace', default='/', type=_namespace,
+                   help='ROS namespace of every node and topic (default /): two graphs with '
+                        'different namespaces can share a domain')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_bringup)

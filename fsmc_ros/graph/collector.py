@@ -15,13 +15,14 @@ from typing import Any, Dict, List, Tuple
 import numpy as np
 
 from fsmc_ros import topics as tp
-from fsmc_ros.graph.plan import COLLECTOR_DEPTH, expected_subscribers, GraphError, NODES
+from fsmc_ros.graph.plan import (COLLECTOR_DEPTH, expected_subscribers, graph_topic, GraphError,
+                                 NODES)
 
 
 class Collector:
     """In-process node that watches the graph and records /odom and the controller states."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, namespace: str = '/') -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -35,7 +36,10 @@ class Collector:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node('fsmc_bringup', context=self.context)
+        # in the graph's namespace: its relative names resolve as the graph's nodes do
+        self.namespace = '/' + namespace.strip('/')
+        self.node = rclpy.create_node('fsmc_bringup', context=self.context,
+                                      namespace=self.namespace)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.odom: Dict[int, Tuple[float, ...]] = {}
@@ -53,15 +57,15 @@ class Collector:
         # behind the graph for a moment; 10 000 steps is 30 s of a lockstep run here.
         depth = reliable_qos(COLLECTOR_DEPTH)
         self.subs = [
-            self.node.create_subscription(Odometry, tp.ODOM, self.raw['odom'].append, depth,
-                                          raw=True),
-            self.node.create_subscription(Float64MultiArray, tp.KINEMATIC_STATE,
+            self.node.create_subscription(Odometry, tp.relative(tp.ODOM), self.raw['odom'].append,
+                                          depth, raw=True),
+            self.node.create_subscription(Float64MultiArray, tp.relative(tp.KINEMATIC_STATE),
                                           self.raw['kin'].append, depth, raw=True),
-            self.node.create_subscription(Float64MultiArray, tp.DYNAMIC_STATE,
+            self.node.create_subscription(Float64MultiArray, tp.relative(tp.DYNAMIC_STATE),
                                           self.raw['dyn'].append, depth, raw=True),
             self.node.create_subscription(DiagnosticArray, tp.DIAGNOSTICS,
                                           self.diagnostics.append, 100),
-            self.node.create_subscription(DiagnosticArray, tp.RECORDER_COUNTS,
+            self.node.create_subscription(DiagnosticArray, tp.relative(tp.RECORDER_COUNTS),
                                           self.recorder_counts.append, 100),
         ]
 
@@ -88,14 +92,19 @@ class Collector:
                 return
             self.executor.spin_once(timeout_sec=min(left, 0.05))
 
+    def resolve(self, topic: str) -> str:
+        """A graph topic (:mod:`fsmc_ros.topics`) as the graph's nodes resolve it."""
+        return graph_topic(topic, self.namespace)
+
     def missing(self, mode: str, record: bool) -> List[str]:
         """Nodes and connections not there yet, by name."""
         node = self.node
-        names = {n for n, _ in node.get_node_names_and_namespaces()}
+        names = {n for n, ns in node.get_node_names_and_namespaces() if ns == self.namespace}
         missing = [n for n in NODES if n not in names]
         if record and 'recorder' not in names:
             missing.append('recorder')
-        need = expected_subscribers(mode, record)
+        need = {(owner, self.resolve(topic)): want
+                for (owner, topic), want in expected_subscribers(mode, record).items()}
         for (owner, topic), want in need.items():
             if node.count_publishers(topic) < 1 or node.count_subscribers(topic) < want:
                 missing.append(f'{owner} ({topic})')
@@ -116,13 +125,17 @@ class Collector:
     def matched(self) -> Dict[str, Dict[str, int]]:
         """Subscriptions matched by each node's publishers, by topic, as last reported."""
         out: Dict[str, Dict[str, int]] = {}
+        # a node reports under its name with its namespace ('robot1/kinematic_controller')
+        prefix = getattr(self, 'namespace', '/').strip('/')
+        prefix = prefix + '/' if prefix else ''
         for array in reversed(self.diagnostics):
             for status in array.status:
-                if status.name in out or status.name not in NODES:
+                name = status.name[len(prefix):] if status.name.startswith(prefix) else ''
+                if name in out or name not in NODES:
                     continue
-                out[status.name] = {kv.key[:-len(' subscribers')]: int(kv.value)
-                                    for kv in status.values
-                                    if kv.key.endswith(' subscribers') and kv.value.isdigit()}
+                out[name] = {kv.key[:-len(' subscribers')]: int(kv.value)
+                             for kv in status.values
+                             if kv.key.endswith(' subscribers') and kv.value.isdigit()}
             if len(out) == len(NODES):
                 break
         return out

@@ -11,7 +11,7 @@ import json
 import os
 import random
 from pathlib import Path
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 from fsmc_ros import topics as tp
 from fsmc_ros.core.config import render_yaml
@@ -45,8 +45,29 @@ class GraphError(RuntimeError):
     """A node died, never connected, or the run did not finish; the message names it."""
 
 
+def graph_topic(topic: str, namespace: str = '/') -> str:
+    """
+    A graph topic of :mod:`fsmc_ros.topics` as the nodes of a graph in ``namespace`` see it.
+
+    Relative names move into the namespace; /clock too, since :func:`node_arguments` remaps
+    it there (two lockstep graphs in one domain each need their own clock); /diagnostics
+    stays shared.
+    """
+    if topic == tp.DIAGNOSTICS:
+        return topic
+    return tp.resolve(tp.relative(topic), namespace)
+
+
+def node_arguments(namespace: str = '/') -> List[str]:
+    """ROS arguments that put a node process in ``namespace`` (none for the root)."""
+    ns = '/' + namespace.strip('/')
+    if ns == '/':
+        return []
+    return ['-r', f'__ns:={ns}', '-r', f'{tp.CLOCK}:={graph_topic(tp.CLOCK, ns)}']
+
+
 def _node_section(name: str, params: Dict[str, Any]) -> str:
-    lines = [f'/{name}:', '  ros__parameters:']
+    lines = [f'{name}:', '  ros__parameters:']
     for key, value in params.items():
         if isinstance(value, bool):
             text = 'true' if value else 'false'
@@ -60,8 +81,12 @@ def _node_section(name: str, params: Dict[str, Any]) -> str:
 
 def graph_params_file(config: Config, mode: str, directory: Path,
                       node_params: Optional[Dict[str, Dict[str, Any]]] = None,
-                      record: bool = False) -> Path:
-    """Write the ROS 2 params file of a run: the config for all nodes, then per-node values."""
+                      record: bool = False, namespace: str = '/') -> Path:
+    """
+    Write the ROS 2 params file of a run: the config for all nodes, then per-node values.
+
+    Node sections are keyed by the fully qualified node name (in ``namespace``).
+    """
     sections = {name: {'mode': mode} for name in NODES}
     sections['simulated_plant']['start_time'] = -1.0
     if mode == 'lockstep':
@@ -81,7 +106,11 @@ def graph_params_file(config: Config, mode: str, directory: Path,
     for name, extra in (node_params or {}).items():
         sections.setdefault(name, {}).update(extra)
     text = render_yaml(config, 'fsmc bringup run parameters')
-    text += ''.join(_node_section(n, p) for n, p in sections.items())
+    ns = '/' + namespace.strip('/')
+    if record and ns != '/':
+        sections.setdefault('recorder', {})['topics'] = [
+            graph_topic(t, ns) for t in tp.RECORDED]
+    text += ''.join(_node_section(tp.resolve(n, ns), p) for n, p in sections.items())
     path = directory / 'run.yaml'
     path.write_text(text, encoding='utf-8')
     return path

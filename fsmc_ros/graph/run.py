@@ -35,8 +35,8 @@ from fsmc_ros.core.params import Config
 from fsmc_ros.core.simulation import step_count
 from fsmc_ros.graph.collector import collected_series, Collector
 from fsmc_ros.graph.plan import (GraphError, graph_params_file, LOCKSTEP_SETTLE, LOCKSTEP_STALL,
-                                 NODES, PER_STEP_TOPICS, pick_domain_id, RECORDER_SIGINT_TIMEOUT,
-                                 REALTIME_LEAD)
+                                 node_arguments, NODES, PER_STEP_TOPICS, pick_domain_id,
+                                 RECORDER_SIGINT_TIMEOUT, REALTIME_LEAD)
 from fsmc_ros.graph.processes import check_alive, stop_processes
 
 
@@ -60,9 +60,13 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
               record: Optional[str] = None, connect_timeout: float = 60.0,
               node_params: Optional[Dict[str, Dict[str, Any]]] = None,
               log_dir: Optional[str] = None, python: str = sys.executable,
-              on_collector: Optional[Callable[[Any], None]] = None) -> GraphResult:
+              on_collector: Optional[Callable[[Any], None]] = None,
+              namespace: str = '/') -> GraphResult:
     """
     Run the graph of ``config`` in ``mode`` for ``config.scenario.duration``; return its result.
+
+    Every node runs in ``namespace`` (their topics with it; /clock remapped into it), so two
+    graphs can share a domain.
 
     Raises :class:`GraphError` naming the node if a node dies, never connects or the run
     does not finish; every process started is stopped in any case. ``on_collector`` is
@@ -74,13 +78,13 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     domain = pick_domain_id() if domain_id is None else int(domain_id)
     logs = Path(log_dir or tempfile.mkdtemp(prefix='fsmc_bringup_'))
     logs.mkdir(parents=True, exist_ok=True)
-    params = graph_params_file(config, mode, logs, node_params, bool(record))
+    params = graph_params_file(config, mode, logs, node_params, bool(record), namespace)
     from fsmc_ros.nodes.process import localhost_env
     env = localhost_env()
     env['ROS_DOMAIN_ID'] = str(domain)
     env.setdefault('PYTHONUNBUFFERED', '1')
     n = step_count(config.scenario.duration, config.scenario.dt)  # steps t_1 .. t_n
-    collector = Collector(domain)
+    collector = Collector(domain, namespace)
     if on_collector is not None:
         on_collector(collector)
     procs: Dict[str, subprocess.Popen] = {}
@@ -91,7 +95,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     try:
         for name in names:
             cmd = [python, '-m', f'fsmc_ros.nodes.{name}', '--ros-args', '--params-file',
-                   str(params)]
+                   str(params)] + node_arguments(namespace)
             if name == 'recorder':
                 # on sim time in lockstep: log_time = t_k (its timers are on the steady clock)
                 cmd += ['-p', f'output:={record}']
@@ -233,6 +237,7 @@ def _wait_recorder(collector: Collector, procs: Dict[str, subprocess.Popen], log
     a budget that grows with ``n``.
     """
     budget = 30.0 + 0.01 * n
+    resolve = getattr(collector, 'resolve', lambda topic: topic)
     start = time.monotonic()
     grew = start
     previous: Optional[Dict[str, int]] = None
@@ -247,6 +252,8 @@ def _wait_recorder(collector: Collector, procs: Dict[str, subprocess.Popen], log
             need[tp.ODOM] = max(n + 1, len(collector.raw['odom']))
             need[tp.KINEMATIC_STATE] = max(n + 1, len(collector.raw['kin']))
             need[tp.DYNAMIC_STATE] = max(n + 1, len(collector.raw['dyn']))
+            # the recorder counts by the names it recorded: resolved in the graph's namespace
+            need = {resolve(t): k for t, k in need.items()}
             have = {t: counts.get(t, 0) for t in need}   # not /diagnostics: it never stops
             short = {t: (have[t], k) for t, k in need.items() if have[t] < k}
             if not short and have == previous:

@@ -18,7 +18,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fsmc_ros.core.config import ConfigError, config_from_flat, flatten, load_config
 from fsmc_ros.core.config import parameter_specs
 from fsmc_ros.core.params import Config, range_text
+from fsmc_ros import topics as tp
 from fsmc_ros.nodes.messages import ns_to_stamp
+from fsmc_ros.nodes.watchdog import InputMonitor
 from fsmc_ros.nodes.qos import DATA_QOS, DIAGNOSTICS_QOS, LATEST_QOS
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -128,9 +130,14 @@ class FsmcNode(Node):
         self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.rejected_parameters = 0
         self.last_parameter_rejection = ''
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+        self._diag_pub = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS,
                                                DIAGNOSTICS_QOS)
         self._diag_timer = None
+
+    def input_monitor(self, topic: str, timeout_param: str) -> InputMonitor:
+        """Watchdog of the input ``topic`` (a :mod:`fsmc_ros.topics` name), named as resolved."""
+        return InputMonitor(self.resolve_topic_name(tp.relative(topic)),
+                            self.values[timeout_param])
 
     @property
     def input_qos(self) -> QoSProfile:
@@ -200,7 +207,7 @@ class FsmcNode(Node):
         it, whatever the graph view of another node says.
         """
         return {pub.topic_name: pub.get_subscription_count() for pub in self.publishers
-                if pub.topic_name not in ('/diagnostics', '/parameter_events', '/rosout')}
+                if pub.topic_name not in (tp.DIAGNOSTICS, '/parameter_events', '/rosout')}
 
     def publish_diagnostics(self) -> None:
         """Publish one DiagnosticArray with this node's status."""
@@ -214,7 +221,9 @@ class FsmcNode(Node):
                                    value=str(self.rejected_parameters)))
             values.append(KeyValue(key='last refused parameter change',
                                    value=self.last_parameter_rejection))
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}', message=message,
+        # the node's name with its namespace ('kinematic_controller', 'robot1/kinematic_...')
+        name = self.get_fully_qualified_name().lstrip('/')
+        status = DiagnosticStatus(level=level, name=name, message=message,
                                   hardware_id='fsmc_ros', values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = ns_to_stamp(now)

@@ -40,18 +40,19 @@ from typing import Any, Dict, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.params import Config
+from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
                                      odometry_to_floats, stamp_to_ns, twist_to_floats)
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.qos import DATA_QOS, STATE_QOS
-from fsmc_ros.nodes.watchdog import InputMonitor, inputs_status
+from fsmc_ros.nodes.watchdog import inputs_status
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 
 TORQUE_FIELDS = ('tau_r', 'tau_l')
-STATE_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
+STATE_FIELDS = tp.DYNAMIC_STATE_FIELDS
 
 
 def node_params() -> Dict[str, NodeParam]:
@@ -78,8 +79,8 @@ class DynamicControllerNode(FsmcNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
         self.controller: Optional[DynamicController] = None
-        self.cmd_in = InputMonitor('/cmd_vel', self.values['cmd_vel_timeout'])
-        self.odom_in = InputMonitor('/odom', self.values['odom_timeout'])
+        self.cmd_in = self.input_monitor(tp.CMD_VEL, 'cmd_vel_timeout')
+        self.odom_in = self.input_monitor(tp.ODOM, 'odom_timeout')
         self.cmd: Optional[Tuple[int, Tuple[float, float]]] = None
         self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
         self.last_step_ns: Optional[int] = None
@@ -96,11 +97,12 @@ class DynamicControllerNode(FsmcNode):
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
         self._torque_msg = make_array(TORQUE_FIELDS, (0.0, 0.0))
         self._state_msg = make_array(STATE_FIELDS, (0.0,) * len(STATE_FIELDS))
-        self.torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques', DATA_QOS)
+        self.torque_pub = self.create_publisher(Float64MultiArray, tp.relative(tp.WHEEL_TORQUES),
+                                                DATA_QOS)
         self.state_pub = self.create_publisher(Float64MultiArray, '~/state', STATE_QOS)
-        self.create_subscription(TwistStamped if self.stamped else Twist, '/cmd_vel',
+        self.create_subscription(TwistStamped if self.stamped else Twist, tp.relative(tp.CMD_VEL),
                                  self.on_cmd, self.input_qos)
-        self.create_subscription(Odometry, '/odom', self.on_odom, self.input_qos)
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
         self.finish_setup()
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
@@ -230,7 +232,7 @@ class DynamicControllerNode(FsmcNode):
             self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
             return
         if not self.braking:
-            self.get_logger().warning('/cmd_vel stale: braking to zero velocity')
+            self.get_logger().warning(f'{self.cmd_in.topic} stale: braking to zero velocity')
             self.braking = True
             self.watchdog_active = True
             self.controller.reset()   # V_c' = 0: the filter restarts from V_c = (0, 0)
@@ -253,19 +255,20 @@ class DynamicControllerNode(FsmcNode):
         self.braking = False
         self.controller.reset()
         self.last_step_ns = None
-        self.get_logger().info('/cmd_vel fresh again: braking ended')
+        self.get_logger().info(f'{self.cmd_in.topic} fresh again: braking ended')
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
         """Report the inputs, the watchdog and the torque saturation."""
         level, problems, values = inputs_status((self.cmd_in, self.odom_in), now_ns,
                                                 self.lockstep)
-        odom_stale = '/odom stale: zero command' in problems
+        cmd, odom = self.cmd_in.topic, self.odom_in.topic
+        odom_stale = f'{odom} stale: zero command' in problems
         for i, text in enumerate(problems):
-            if text == '/cmd_vel stale: zero command':
-                problems[i] = ('/cmd_vel stale: zero torque' if odom_stale or self.odom is None
-                               else '/cmd_vel stale: braking to zero velocity')
-            elif text == '/odom stale: zero command':
-                problems[i] = '/odom stale: zero torque'
+            if text == f'{cmd} stale: zero command':
+                problems[i] = (f'{cmd} stale: zero torque' if odom_stale or self.odom is None
+                               else f'{cmd} stale: braking to zero velocity')
+            elif text == f'{odom} stale: zero command':
+                problems[i] = f'{odom} stale: zero torque'
         if self.saturated_steps:
             level = max(level, DiagnosticStatus.WARN)
             problems.append(f'torque limited on {self.saturated_steps} steps')

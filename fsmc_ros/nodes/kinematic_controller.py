@@ -37,6 +37,7 @@ from typing import Any, Dict, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import Config
+from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
                                      odometry_to_floats, set_stamp, stamp_to_ns)
@@ -48,8 +49,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
 REFERENCE_BUFFER = 8  # lockstep: references kept by stamp (the generator sends ahead)
-STATE_FIELDS = ('x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c',
-                'omega_c')
+STATE_FIELDS = tp.KINEMATIC_STATE_FIELDS
 
 
 def node_params() -> Dict[str, NodeParam]:
@@ -83,8 +83,8 @@ class KinematicControllerNode(FsmcNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
         self.controller: Optional[KinematicController] = None
-        self.odom_in = InputMonitor('/odom', self.values['odom_timeout'])
-        self.ref_in = InputMonitor('/reference', self.values['reference_timeout'])
+        self.odom_in = self.input_monitor(tp.ODOM, 'odom_timeout')
+        self.ref_in = self.input_monitor(tp.REFERENCE, 'reference_timeout')
         self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
         self.ref: Optional[Tuple[int, Tuple[float, ...]]] = None
         self.refs: Dict[int, Tuple[int, Tuple[float, ...]]] = {}  # lockstep, by stamp
@@ -102,10 +102,11 @@ class KinematicControllerNode(FsmcNode):
             self._cmd_msg.header.frame_id = self.values['frame_id']
         self._state_msg = make_array(STATE_FIELDS, (0.0,) * len(STATE_FIELDS))
         self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
-                                             '/cmd_vel', DATA_QOS)
+                                             tp.relative(tp.CMD_VEL), DATA_QOS)
         self.state_pub = self.create_publisher(type(make_array((), ())), '~/state', STATE_QOS)
-        self.create_subscription(Odometry, '/odom', self.on_odom, self.input_qos)
-        self.create_subscription(Odometry, '/reference', self.on_reference, self.input_qos)
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
+        self.create_subscription(Odometry, tp.relative(tp.REFERENCE), self.on_reference,
+                                 self.input_qos)
         self.finish_setup()
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)

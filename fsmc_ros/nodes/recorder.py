@@ -31,6 +31,7 @@ import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from fsmc_ros import topics as tp
 from fsmc_ros.bag import BagError, BagWriter
 from fsmc_ros.bag.cdr import header_stamp_ns
 from fsmc_ros.bag.msgdefs import fields_of
@@ -44,9 +45,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-DEFAULT_TOPICS = ['/reference', '/reference_path', '/odom', '/cmd_vel', '/wheel_torques',
-                  '/joint_states', '/disturbance', '/kinematic_controller/state',
-                  '/dynamic_controller/state', '/diagnostics', '/clock']
+DEFAULT_TOPICS = list(tp.RECORDED)
 # Reader queue per topic: Fast DDS stores samples as they arrive, so this queue is what
 # overflows while this process is busy (compressing a chunk, a loaded machine): 10 s at 1 kHz.
 QUEUE_DEPTH = 10_000

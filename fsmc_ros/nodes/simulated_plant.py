@@ -45,6 +45,7 @@ from fsmc_ros.core.params import Config
 from fsmc_ros.core.plant import OdometryNoise, Plant, wheel_speeds
 from fsmc_ros.core.simulation import step_count
 from fsmc_ros.core.trajectory import trajectory_from_scenario
+from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (array_stamp_ns, BadInput, fill_array, make_array,
                                      make_odometry, require_finite, seconds_to_ns, set_stamp,
@@ -52,7 +53,7 @@ from fsmc_ros.nodes.messages import (array_stamp_ns, BadInput, fill_array, make_
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS
 from fsmc_ros.topics import NS_PER_S
-from fsmc_ros.nodes.watchdog import InputMonitor, inputs_status
+from fsmc_ros.nodes.watchdog import inputs_status
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -99,7 +100,7 @@ class SimulatedPlantNode(FsmcNode):
         super().__init__(node_params(), **kwargs)
         self.plant: Optional[Plant] = None
         self.noise: Optional[OdometryNoise] = None
-        self.torque_in = InputMonitor('/wheel_torques', self.values['torque_timeout'])
+        self.torque_in = self.input_monitor(tp.WHEEL_TORQUES, 'torque_timeout')
         self.k = 0                       # step index: simulated t = k dt
         self.tau = (0.0, 0.0)            # held torques [N*m]
         self.started = False
@@ -120,12 +121,13 @@ class SimulatedPlantNode(FsmcNode):
         self._joint_msg = JointState(name=list(JOINT_NAMES))
         self._clock_msg = ClockMsg()
         self._dist_msg = make_array(DISTURBANCE_FIELDS, (0.0,) * 4)
-        self.odom_pub = self.create_publisher(Odometry, '/odom', DATA_QOS)
-        self.joint_pub = self.create_publisher(JointState, '/joint_states', DATA_QOS)
-        self.dist_pub = self.create_publisher(Float64MultiArray, '/disturbance', DATA_QOS)
-        self.clock_pub = (self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+        self.odom_pub = self.create_publisher(Odometry, tp.relative(tp.ODOM), DATA_QOS)
+        self.joint_pub = self.create_publisher(JointState, tp.relative(tp.JOINT_STATES), DATA_QOS)
+        self.dist_pub = self.create_publisher(Float64MultiArray, tp.relative(tp.DISTURBANCE),
+                                              DATA_QOS)
+        self.clock_pub = (self.create_publisher(ClockMsg, tp.CLOCK, CLOCK_QOS)
                           if self.lockstep or self.values['publish_clock'] else None)
-        self.create_subscription(Float64MultiArray, '/wheel_torques', self.on_torques,
+        self.create_subscription(Float64MultiArray, tp.relative(tp.WHEEL_TORQUES), self.on_torques,
                                  self.input_qos)
         self.finish_setup()
         if self.lockstep:

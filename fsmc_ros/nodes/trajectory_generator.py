@@ -28,6 +28,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.simulation import step_count
 from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
+from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (make_odometry, ns_to_seconds, ns_to_stamp, seconds_to_ns,
                                      stamp_to_ns, yaw_to_quaternion)
@@ -69,11 +70,11 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.finished = False
         self.last_tick_ns: Optional[int] = None
         self.sent: Dict[int, Odometry] = {}   # lockstep: references of t_k and t_k+1
-        self.ref_pub = self.create_publisher(Odometry, '/reference', DATA_QOS)
-        self.path_pub = self.create_publisher(Path, '/reference_path', LATCHED_QOS)
+        self.ref_pub = self.create_publisher(Odometry, tp.relative(tp.REFERENCE), DATA_QOS)
+        self.path_pub = self.create_publisher(Path, tp.relative(tp.REFERENCE_PATH), LATCHED_QOS)
         self.finish_setup()
         if self.lockstep:
-            self.create_subscription(ClockMsg, '/clock', self.on_clock, CLOCK_QOS)
+            self.create_subscription(ClockMsg, tp.CLOCK, self.on_clock, CLOCK_QOS)
         else:
             self.create_timer(1.0 / float(self.values['rate']), self.tick)
 
