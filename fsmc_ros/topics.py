@@ -58,12 +58,12 @@ WHEEL_JOINTS = ('right_wheel_joint', 'left_wheel_joint')
 
 
 def relative(name: str) -> str:
-    """The relative form of a topic name (``/odom`` -> ``odom``), resolved in a namespace."""
+    """Return the relative form of a topic name (``/odom`` -> ``odom``)."""
     return name.lstrip('/')
 
 
 def resolve(name: str, namespace: str = '/') -> str:
-    """The fully qualified name of ``name`` in ``namespace`` (absolute names unchanged)."""
+    """Return the fully qualified name of ``name`` in ``namespace`` (absolute: unchanged)."""
     if name.startswith('/'):
         return name
     ns = '/' + namespace.strip('/')

@@ -69,5 +69,5 @@ def test_compare_command_json_and_plots(tmp_path, capsys):
 
 def test_study_command_rejects_bad_runs():
     args = _parser().parse_args(['study', '--runs', '0'])
-    with pytest.raises(ValueError, match='--runs'):
+    with pytest.raises(study_commands.UsageError, match='--runs'):
         args.func(args)

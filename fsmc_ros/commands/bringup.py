@@ -14,7 +14,7 @@ from fsmc_ros.graph import GraphError, run_graph
 
 
 def _namespace(text: str) -> str:
-    """A ROS namespace: ``/`` or ``/name[/name...]`` of letters, digits and underscores."""
+    """Check a ROS namespace: ``/`` or ``/name[/name...]`` of letters, digits and ``_``."""
     ns = '/' + text.strip('/')
     tokens = ns.strip('/').split('/') if ns != '/' else []
     for token in tokens:

@@ -93,7 +93,7 @@ class Collector:
             self.executor.spin_once(timeout_sec=min(left, 0.05))
 
     def resolve(self, topic: str) -> str:
-        """A graph topic (:mod:`fsmc_ros.topics`) as the graph's nodes resolve it."""
+        """Return a graph topic (:mod:`fsmc_ros.topics`) as the graph's nodes resolve it."""
         return graph_topic(topic, self.namespace)
 
     def missing(self, mode: str, record: bool) -> List[str]:

@@ -47,7 +47,7 @@ class GraphError(RuntimeError):
 
 def graph_topic(topic: str, namespace: str = '/') -> str:
     """
-    A graph topic of :mod:`fsmc_ros.topics` as the nodes of a graph in ``namespace`` see it.
+    Return a graph topic of :mod:`fsmc_ros.topics` as the nodes in ``namespace`` see it.
 
     Relative names move into the namespace; /clock too, since :func:`node_arguments` remaps
     it there (two lockstep graphs in one domain each need their own clock); /diagnostics
