@@ -302,6 +302,55 @@ class ScenarioParams(Params):
 
 
 @dataclasses.dataclass(frozen=True)
+class PathParams(Params):
+    """Following a route (waypoint file or nav_msgs/Path): speed profile and arrival."""
+
+    SECTION = 'path'
+    v_cruise: float = spec(0.0, "cruise speed along a path (0: the scenario's v_r); a file's "
+                           'v column caps it per waypoint', 'm/s', 0.0, 100.0)
+    accel_max: float = spec(0.5, 'tangential acceleration and deceleration of a path '
+                            'reference (also at most limit_fraction * limits.accel_v_max)',
+                            'm/s^2', 0.0, lo_open=True)
+    lateral_accel_max: float = spec(1.0, 'lateral acceleration v^2 |kappa| of a path reference',
+                                    'm/s^2', 0.0, lo_open=True)
+    angular_accel_max: float = spec(2.0, 'angular acceleration of a path reference (also at '
+                                    'most limit_fraction * limits.accel_omega_max)', 'rad/s^2',
+                                    0.0, lo_open=True)
+    turn_rate_max: float = spec(1.0, 'angular speed of a turn in place (also within limits.*)',
+                                'rad/s', 0.0, lo_open=True)
+    limit_fraction: float = spec(0.9, 'share of limits.* (v, omega, wheel speed, accelerations) '
+                                 'a path reference may use: headroom for the feedback', '',
+                                 0.0, 1.0, lo_open=True)
+    cusp: str = spec('turn_in_place', 'at a cusp (the route reverses): stop and turn in place, '
+                     'or refuse the path', choices=('turn_in_place', 'refuse'))
+    cusp_angle: float = spec(2.0, 'a waypoint where the route turns by more than this is a '
+                             'cusp', 'rad', 0.0, math.pi, lo_open=True)
+    goal_tolerance: float = spec(0.05, 'distance to the goal within which it is reached', 'm',
+                                 0.0, lo_open=True)
+    yaw_goal_tolerance: float = spec(0.1, 'heading error within which the goal yaw (when the '
+                                     'path gives one) is reached', 'rad', 0.0, math.pi,
+                                     lo_open=True)
+    goal_speed_tolerance: float = spec(0.02, 'robot speed below which it is at rest at the goal',
+                                       'm/s', 0.0, lo_open=True)
+    k_rho: float = spec(1.0, 'arrival: distance gain of the point-stabilizing law', '1/s', 0.0,
+                        lo_open=True)
+    k_alpha: float = spec(3.0, 'arrival: bearing gain of the point-stabilizing law', '1/s',
+                          0.0, lo_open=True)
+    k_yaw: float = spec(2.0, 'arrival: gain of the final turn to the goal yaw', '1/s', 0.0,
+                        lo_open=True)
+    settle_time: float = spec(0.5, 'a path run ends this long after the goal is reached', 's',
+                              0.0)
+    goal_timeout: float = spec(30.0, 'a path run gives up this long after the reference ends',
+                               's', 0.0, lo_open=True)
+
+    def validate(self) -> None:
+        """Require the k_alpha > k_rho condition of the arrival law (doc/paths.md)."""
+        if not self.k_alpha > self.k_rho:
+            raise ValueError(f'path.k_alpha = {self.k_alpha!r}: must be > path.k_rho = '
+                             f'{self.k_rho!r}')
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     """A complete parameter set: everything a simulation or the node graph needs."""
 
@@ -313,6 +362,7 @@ class Config:
     plant: PlantParams = dataclasses.field(default_factory=PlantParams)
     disturbance: DisturbanceParams = dataclasses.field(default_factory=DisturbanceParams)
     scenario: ScenarioParams = dataclasses.field(default_factory=ScenarioParams)
+    path: PathParams = dataclasses.field(default_factory=PathParams)
 
     def replace(self, **sections: Any) -> 'Config':
         """Return a copy with whole sections replaced."""
@@ -336,4 +386,5 @@ SECTION_CLASSES = {
     'limits': LimitParams,
     'plant': PlantParams,
     'scenario': ScenarioParams,
+    'path': PathParams,
 }
