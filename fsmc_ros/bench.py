@@ -99,3 +99,22 @@ BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
 def register(name: str, fn: Callable[[], Dict[str, Any]]) -> None:
     """Add a benchmark (used by the node, bag and study modules)."""
     BENCHMARKS[name] = fn
+
+
+def bench_path(poses: int = 10_000, repeats: int = 5) -> Dict[str, Any]:
+    """Parameterize a 10 000-pose route (a planner's dense path) within the limits."""
+    from fsmc_ros.core.path import parameterize, waypoints_from_arrays
+    from fsmc_ros.core.params import LimitParams
+    s = np.linspace(0.0, 0.05 * poses, poses)  # [m] 5 cm apart, as a grid planner's
+    xy = np.column_stack([s, 2.0 * np.sin(s / 4.0)])
+    limits = LimitParams(v_max=0.5, omega_max=1.5, accel_v_max=1.0, accel_omega_max=3.0,
+                         wheel_speed_max=20.0)
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        parameterize(waypoints_from_arrays(xy), limits=limits, v_cruise=0.5)
+        best = min(best, time.perf_counter() - t0)
+    return {'path_parameterize_10k_ms': best * 1e3}
+
+
+BENCHMARKS['path'] = bench_path

@@ -153,3 +153,85 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
     out['disturbance_start_s'] = _json_float(t_d)
     out['samples'] = int(len(t))
     return {k: (_json_float(v) if isinstance(v, float) else v) for k, v in out.items()}
+
+
+# Metrics of a path run (issue 12); the goal condition is also the arrival controller's.
+PATH_DEFINITIONS: Dict[str, str] = {
+    'goal_reached_s': 'first time, once the reference has stopped at the goal, with the robot '
+                      'within path.goal_tolerance of it (and of the goal yaw, when given), '
+                      'slower than path.goal_speed_tolerance; null if never [s]',
+    'final_position_error': 'distance from the robot to the goal at the last sample [m]',
+    'final_speed': '|v| of the robot at the last sample [m/s]',
+    'final_yaw_error': '|wrap(goal yaw - theta)| at the last sample (null: no goal yaw) [rad]',
+    'mean_cross_track_error': 'mean over the samples of the distance to the path curve [m]',
+    'max_cross_track_error': 'max over the samples of the distance to the path curve [m]',
+    'path_length_m': 'arc length of the path curve [m]',
+    'path_duration_s': 'time at which the reference stops at the goal [s]',
+}
+
+
+def at_goal(distance: Any, speed: Any, yaw_error: Any, goal_tolerance: float,
+            speed_tolerance: float, yaw_tolerance: float) -> Any:
+    """
+    Whether the robot is at rest at the goal: distance [m], |v| [m/s], |yaw error| [rad].
+
+    ``yaw_error`` is None (or NaN) when the path gives no goal yaw. Floats or arrays.
+    """
+    ok = (np.asarray(distance) < goal_tolerance) & (np.abs(np.asarray(speed)) < speed_tolerance)
+    if yaw_error is not None:
+        ye = np.abs(np.asarray(yaw_error, dtype=float))
+        ok = ok & ((ye < yaw_tolerance) | np.isnan(ye))
+    return ok
+
+
+def cross_track_errors(polyline: np.ndarray, x: Any, y: Any) -> np.ndarray:
+    """
+    Distance [m] of each point (x, y) to the polyline (M, 2).
+
+    The nearest vertex is found with a k-d tree, then the distance to its two adjacent
+    segments is exact; on a densely sampled smooth curve that is the distance to the curve.
+    """
+    from scipy.spatial import cKDTree
+    pts = np.column_stack([np.asarray(x, dtype=float).ravel(),
+                           np.asarray(y, dtype=float).ravel()])
+    poly = np.asarray(polyline, dtype=float)
+    if len(poly) == 1:
+        return np.hypot(*(pts - poly[0]).T)
+    _, j = cKDTree(poly).query(pts)
+    best = np.full(len(pts), np.inf)
+    for a_idx in (np.maximum(j - 1, 0), np.minimum(j, len(poly) - 2)):
+        a, b = poly[a_idx], poly[a_idx + 1]
+        ab = b - a
+        den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+        lam = np.clip(np.sum((pts - a) * ab, axis=1) / den, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(*(pts - a - lam[:, None] * ab).T))
+    return best
+
+
+def path_metrics(series: Mapping[str, np.ndarray], polyline: np.ndarray,
+                 goal: Tuple[float, float], goal_yaw: Optional[float], path_duration_s: float,
+                 path_length_m: float, goal_tolerance: float = 0.05,
+                 speed_tolerance: float = 0.02, yaw_tolerance: float = 0.1) -> Dict[str, Any]:
+    """Path metrics of a run (keys of :data:`PATH_DEFINITIONS`) from ``t, x, y, theta, v``."""
+    t = np.asarray(series['t'], dtype=float)
+    x = np.asarray(series['x'], dtype=float)
+    y = np.asarray(series['y'], dtype=float)
+    v = np.asarray(series['v'], dtype=float)
+    dist = np.hypot(x - goal[0], y - goal[1])
+    yaw_err = None
+    if goal_yaw is not None:
+        theta = np.asarray(series['theta'], dtype=float)
+        yaw_err = np.abs(math.pi - (math.pi - (goal_yaw - theta)) % (2.0 * math.pi))
+    ok = at_goal(dist, v, yaw_err, goal_tolerance, speed_tolerance, yaw_tolerance)
+    ok &= t >= path_duration_s
+    cte = cross_track_errors(polyline, x, y)
+    return {
+        'goal_reached_s': float(t[np.argmax(ok)]) if ok.any() else None,
+        'final_position_error': float(dist[-1]),
+        'final_speed': float(abs(v[-1])),
+        'final_yaw_error': float(yaw_err[-1]) if yaw_err is not None else None,
+        'mean_cross_track_error': float(np.mean(cte)),
+        'max_cross_track_error': float(np.max(cte)),
+        'path_length_m': float(path_length_m),
+        'path_duration_s': float(path_duration_s),
+    }

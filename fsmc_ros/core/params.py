@@ -343,12 +343,6 @@ class PathParams(Params):
     goal_timeout: float = spec(30.0, 'a path run gives up this long after the reference ends',
                                's', 0.0, lo_open=True)
 
-    def validate(self) -> None:
-        """Require the k_alpha > k_rho condition of the arrival law (doc/paths.md)."""
-        if not self.k_alpha > self.k_rho:
-            raise ValueError(f'path.k_alpha = {self.k_alpha!r}: must be > path.k_rho = '
-                             f'{self.k_rho!r}')
-
 
 @dataclasses.dataclass(frozen=True)
 class Config:

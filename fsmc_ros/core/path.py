@@ -1,6 +1,8 @@
 """
-Routes: waypoints from a file or a planner, a C2 curve through them, a speed profile within
-the limits, and the time reference of the whole route (DESIGN.md §8, doc/paths.md).
+Routes: waypoints, a C2 curve through them, a speed profile within the limits.
+
+Waypoints come from a file or a planner; the result is the time reference of the whole
+route (DESIGN.md §8, doc/paths.md).
 
 Pipeline:
 
@@ -130,7 +132,7 @@ def waypoints_from_arrays(xy: Any, yaw: Any = None, v: Any = None, frame_id: str
     nonpos = v_a <= 0.0
     if nonpos.any():
         i = int(np.argmax(nonpos))
-        raise PathError(f'{source}: v of waypoint {i} is {v_a[i]!r}: must be > 0 m/s')
+        raise PathError(f'{source}: v of waypoint {i} is {float(v_a[i])!r}: must be > 0 m/s')
     if n == 0:
         raise PathError(f'{source}: no waypoints (a route needs at least two distinct points)')
     step = np.hypot(*np.diff(pts, axis=0).T) if n > 1 else np.zeros(0)
@@ -302,6 +304,7 @@ class _Drive:
     t: np.ndarray        # time at the samples, from the start of the segment [s]
     theta: np.ndarray    # unwrapped tangent heading at the samples [rad]
     kappa: np.ndarray    # curvature at the samples [1/m]
+    du_ds: np.ndarray    # 1 / |r'(u)| at the samples
     t0: float = 0.0      # start time [s]
 
     @property
@@ -389,7 +392,7 @@ class ProfileLimits:
 
 
 def _dense_u(u: np.ndarray) -> np.ndarray:
-    """Samples of the chord parameter: k per waypoint span, at least MIN_SAMPLES_PER_SPAN."""
+    """Sample the chord parameter: k per waypoint span, at least MIN_SAMPLES_PER_SPAN."""
     spans = len(u) - 1
     length = float(u[-1])
     k = max(MIN_SAMPLES_PER_SPAN, int(math.ceil(length / SAMPLE_SPACING / spans)))
@@ -429,8 +432,10 @@ def _passes(w_cap: np.ndarray, ds: np.ndarray, accel: np.ndarray, w_start: float
     w = p + np.minimum.accumulate(w - p)
     q = np.concatenate(([0.0], np.cumsum(c[::-1])))
     wr = w[::-1]
-    w = (q + np.minimum.accumulate(wr - q))[::-1]
-    return np.maximum(w, 0.0)
+    w = np.maximum((q + np.minimum.accumulate(wr - q))[::-1], 0.0)
+    if w_end == 0.0:
+        w[-1] = 0.0  # exactly at rest, not a rounding residue of the cumulative sums
+    return w
 
 
 def _drive_segment(xy: np.ndarray, v_pts: np.ndarray, lim: ProfileLimits,
@@ -456,9 +461,9 @@ def _drive_segment(xy: np.ndarray, v_pts: np.ndarray, lim: ProfileLimits,
     aks = np.maximum(aks, np.maximum(np.concatenate(([0.0], aks[:-1])),
                                      np.concatenate((aks[1:], [0.0]))))
     v_cap = np.full_like(s, lim.v_cruise)
-    given = np.isfinite(v_pts)
-    if given.any():
-        v_cap = np.minimum(v_cap, np.interp(u, u_knots[given], v_pts[given]))
+    if np.isfinite(v_pts).any():  # linear in u between waypoints; no v: the cruise speed
+        filled = np.where(np.isfinite(v_pts), v_pts, lim.v_cruise)
+        v_cap = np.minimum(v_cap, np.interp(u, u_knots, filled))
     v_cap = np.minimum(v_cap, lim.v_max)
     with np.errstate(divide='ignore'):
         v_cap = np.minimum(v_cap, lim.omega_max / ak)
@@ -476,7 +481,7 @@ def _drive_segment(xy: np.ndarray, v_pts: np.ndarray, lim: ProfileLimits,
         raise PathError('the speed profile is zero inside a segment (curvature too high)')
     t = np.concatenate(([0.0], np.cumsum(2.0 * ds / vsum)))
     theta = np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))
-    return _Drive(spline, u, s, v, a, t, theta, kappa)
+    return _Drive(spline, u, s, v, a, t, theta, kappa, 1.0 / speed_u)
 
 
 class PathReference:
@@ -528,6 +533,13 @@ class PathReference:
                     else _turn_piece_eval(piece, tau))
             for o, val in zip(out, vals):
                 o[m] = val
+        if len(self.pieces) and hasattr(self, 'goal'):
+            held = tt >= self.duration  # exactly at rest on the goal
+            if held.any():
+                for o, val in zip(out, (self.goal[0], self.goal[1], self._end_theta)):
+                    o[held] = val
+                for o in out[3:]:
+                    o[held] = 0.0
         if scalar:
             return Reference(*(float(o[0]) for o in out))
         return Reference(*out)
@@ -544,7 +556,7 @@ class PathReference:
 
 
 def _drive_eval(d: _Drive, tau: np.ndarray) -> Tuple[np.ndarray, ...]:
-    """Reference (x, y, theta, v, omega, v_dot, omega_dot) of a drive segment at tau [s]."""
+    """Return (x, y, theta, v, omega, v_dot, omega_dot) of a drive segment at tau [s]."""
     n = len(d.t) - 1
     tau = np.clip(tau, 0.0, d.duration)
     i = np.clip(np.searchsorted(d.t, tau, side='right') - 1, 0, n - 1)
@@ -552,7 +564,13 @@ def _drive_eval(d: _Drive, tau: np.ndarray) -> Tuple[np.ndarray, ...]:
     a = d.a[i]
     v = np.maximum(d.v[i] + a * h, 0.0)
     s = np.minimum(d.s[i] + d.v[i] * h + 0.5 * a * h * h, d.s[i + 1])
-    u = d.u[i] + (s - d.s[i]) * (d.u[i + 1] - d.u[i]) / (d.s[i + 1] - d.s[i])
+    # u(s): cubic Hermite with du/ds = 1/|r'(u)| at the samples, so that |dr/dt| = v to
+    # O(h^4) in the sample spacing h (a linear u(s) would be off by the change of |r'|)
+    hs = d.s[i + 1] - d.s[i]
+    x = (s - d.s[i]) / hs
+    x2, x3 = x * x, x * x * x
+    u = ((2 * x3 - 3 * x2 + 1) * d.u[i] + (x3 - 2 * x2 + x) * hs * d.du_ds[i]
+         + (-2 * x3 + 3 * x2) * d.u[i + 1] + (x3 - x2) * hs * d.du_ds[i + 1])
     r = d.spline(u)
     d1, d2, d3 = d.spline(u, 1), d.spline(u, 2), d.spline(u, 3)
     _, kappa, kappa_s = _curvature(d1, d2, d3)
@@ -628,34 +646,11 @@ def path_reference_from_config(waypoints: Waypoints, config: Config,
                         start_speed)
 
 
-def cross_track_errors(polyline: np.ndarray, x: Any, y: Any) -> np.ndarray:
-    """
-    Distance [m] of each point (x, y) to the polyline (M, 2).
-
-    The nearest vertex is found with a k-d tree, then the distance to its two adjacent
-    segments is exact; on a densely sampled smooth curve that is the distance to it.
-    """
-    from scipy.spatial import cKDTree
-    pts = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
-    poly = np.asarray(polyline, dtype=float)
-    if len(poly) == 1:
-        return np.hypot(*(pts - poly[0]).T)
-    _, j = cKDTree(poly).query(pts)
-    best = np.full(len(pts), np.inf)
-    for a_idx in (np.maximum(j - 1, 0), np.minimum(j, len(poly) - 2)):
-        a, b = poly[a_idx], poly[a_idx + 1]
-        ab = b - a
-        den = np.maximum(np.sum(ab * ab, axis=1), _TINY)
-        lam = np.clip(np.sum((pts - a) * ab, axis=1) / den, 0.0, 1.0)
-        best = np.minimum(best, np.hypot(*(pts - a - lam[:, None] * ab).T))
-    return best
-
-
 def polyline_length(polyline: np.ndarray) -> float:
     """Length of a polyline (M, 2) [m]."""
     return float(np.sum(np.hypot(*np.diff(np.asarray(polyline), axis=0).T)))
 
 
-__all__ = ['PathError', 'PathReference', 'ProfileLimits', 'Waypoints', 'cross_track_errors',
+__all__ = ['PathError', 'PathReference', 'ProfileLimits', 'Waypoints',
            'load_waypoints', 'parameterize', 'path_reference_from_config', 'polyline_length',
            'split_at_cusps', 'waypoints_from_arrays']
