@@ -67,10 +67,11 @@ def _fmt(x: Any, digits: int = 4) -> str:
 
 def print_metrics(metrics: Dict[str, Any], title: str) -> None:
     """Print the metrics of one run as a two-column table with their definitions."""
-    from fsmc_ros.core.metrics import DEFINITIONS
+    from fsmc_ros.core.metrics import DEFINITIONS, PATH_DEFINITIONS
     print(title)
-    width = max(len(k) for k in DEFINITIONS)
-    for key in DEFINITIONS:
+    definitions = {**DEFINITIONS, **PATH_DEFINITIONS}
+    width = max(len(k) for k in definitions)
+    for key in definitions:
         if key in metrics:
             print(f'  {key:<{width}}  {_fmt(metrics[key]):>10}')
     print(f"  (threshold {metrics['threshold_m']} m; disturbance from "
@@ -105,6 +106,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
     from fsmc_ros.core.simulation import simulate
     config = _config(args)
+    if getattr(args, 'path', None):
+        return _sim_path(args, config)
     result = simulate(config)
     out = getattr(args, 'out', None)
     if out:
@@ -112,6 +115,21 @@ def cmd_sim(args: argparse.Namespace) -> int:
         write_sim_bag(result, out)
     report_run('fsmc sim', config, result.metrics(), args.json, bag=out,
                trajectory=result.trajectory, reference=result.reference)
+    return 0
+
+
+def _sim_path(args: argparse.Namespace, config: Config) -> int:
+    """``fsmc sim --path FILE``: follow the route from its start until settled at the goal."""
+    from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+    from fsmc_ros.core.path_sim import simulate_path
+    if getattr(args, 'out', None):
+        raise UsageError('--out is not yet available with --path')
+    reference = path_reference_from_config(load_waypoints(args.path), config)
+    run = simulate_path(config, reference, duration=args.duration)
+    duration = float(run.result.t[-1])
+    report_run('fsmc sim', config.with_values(scenario__duration=duration), run.metrics(),
+               args.json, trajectory='path', reference='consistent', path=str(args.path),
+               goal_reached=run.status.message() or None)
     return 0
 
 
@@ -226,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p)
     p.add_argument('--controller', choices=LAWS, help='kinematic law (default paper)')
     p.add_argument('--out', help='also write the run as a rosbag2 MCAP bag directory')
+    p.add_argument('--path', help='follow the route of a waypoint file (CSV x,y[,yaw][,v] '
+                   'or YAML frame_id, waypoints) and stop at its goal')
     p.set_defaults(func=cmd_sim)
     p = sub.add_parser('params', help='list every parameter with unit, default and range')
     p.add_argument('--markdown', action='store_true', help='print a Markdown table')

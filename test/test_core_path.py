@@ -334,3 +334,38 @@ def test_closed_loop_reaches_a_goal_yaw():
     assert m['goal_reached_s'] is not None
     assert m['final_yaw_error'] < config.path.yaw_goal_tolerance
     assert m['final_position_error'] < 0.05
+
+
+def test_fsmc_sim_path_reaches_the_goal_and_bad_files_exit_2(tmp_path, capsys):
+    import json
+    from fsmc_ros.cli import main
+    f = tmp_path / 'turns.csv'
+    f.write_text('x,y\n' + '\n'.join(f'{x},{y}' for x, y in ROUTES['left_right']) + '\n')
+    assert main(['sim', '--path', str(f), '--controller', 'coupled', '--json']) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m['goal_reached_s'] is not None
+    assert m['final_position_error'] < 0.05 and m['final_speed'] < 0.02
+    assert m['trajectory'] == 'path' and m['path_length_m'] > 7.0
+    bad = tmp_path / 'map.yaml'
+    bad.write_text('frame_id: map\nwaypoints: [[0, 0], [1, 0]]\n')
+    assert main(['sim', '--path', str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('fsmc: error: ') and "'map'" in err and "'odom'" in err
+    assert err.count('\n') == 1
+
+
+@pytest.mark.parametrize('law', ['coupled', 'kanayama'])
+def test_arrival_takes_out_a_disturbance_at_the_end(law):
+    # eq. (58)-(59) disturbances moved to [T - 0.7 s, T + 0.3 s]: the robot is pushed off
+    # while the reference stops, and the terminal phase has to bring it back.
+    c0 = load_config(None, {'kinematic.law': law})
+    ref = path_reference_from_config(waypoints_from_arrays(ROUTES['left_right']), c0)
+    end = ref.duration
+    over = {f'disturbance.{ch}.{k}': v for ch in ('dv', 'domega', 'r_v', 'r_omega')
+            for k, v in (('start', end - 0.7), ('end', end + 0.3))}
+    config = load_config(None, dict(over, **{'kinematic.law': law}))
+    run = simulate_path(config, ref)
+    m = run.path_metrics()
+    assert m['goal_reached_s'] is not None
+    assert m['final_position_error'] < 0.05 and m['final_speed'] < 0.02
+    assert run.result.t[-1] >= end + 0.3  # the run outlasts the disturbance
