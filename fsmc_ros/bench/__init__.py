@@ -77,6 +77,22 @@ def bench_recorder() -> Dict[str, Any]:
         return run(seconds=5.0, rate_hz=1000.0, tmpdir=tmp)
 
 
+def bench_path(poses: int = 10_000, repeats: int = 5) -> Dict[str, Any]:
+    """Parameterize a 10 000-pose route (a planner's dense path) within the limits."""
+    from fsmc_ros.core.path import parameterize, waypoints_from_arrays
+    from fsmc_ros.core.params import LimitParams
+    s = np.linspace(0.0, 0.05 * poses, poses)  # [m] 5 cm apart, as a grid planner's
+    xy = np.column_stack([s, 2.0 * np.sin(s / 4.0)])
+    limits = LimitParams(v_max=0.5, omega_max=1.5, accel_v_max=1.0, accel_omega_max=3.0,
+                         wheel_speed_max=20.0)
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        parameterize(waypoints_from_arrays(xy), limits=limits, v_cruise=0.5)
+        best = min(best, time.perf_counter() - t0)
+    return {'path_parameterize_10k_ms': best * 1e3}
+
+
 def _lazy(module: str, name: str) -> Callable[[], Dict[str, Any]]:
     """Return a benchmark that imports its module only when it runs (rclpy is slow)."""
     def run() -> Dict[str, Any]:
@@ -96,4 +112,5 @@ BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
     'bag_decode': bench_bag_decode,
     'recorder': bench_recorder,
     'study': _lazy('fsmc_ros.bench.study', 'bench_study'),
+    'path': bench_path,
 }

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from typing import Any, Dict, Optional
 
-from fsmc_ros.core.metrics import DEFINITIONS
+from fsmc_ros.core.metrics import DEFINITIONS, PATH_DEFINITIONS
 
 
 class UsageError(Exception):
@@ -26,8 +26,9 @@ def fmt(x: Any, digits: int = 4) -> str:
 def print_metrics(metrics: Dict[str, Any], title: str) -> None:
     """Print the metrics of one run as a two-column table with their definitions."""
     print(title)
-    width = max(len(k) for k in DEFINITIONS)
-    for key in DEFINITIONS:
+    definitions = {**DEFINITIONS, **PATH_DEFINITIONS}
+    width = max(len(k) for k in definitions)
+    for key in definitions:
         if key in metrics:
             print(f'  {key:<{width}}  {fmt(metrics[key]):>10}')
     print(f"  (threshold {metrics['threshold_m']} m; disturbance from "

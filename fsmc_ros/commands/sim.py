@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any, Dict, List, Optional
 
-from fsmc_ros.commands.report import fmt, report_run
+from fsmc_ros.commands.report import fmt, report_run, UsageError
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.paper import PAPER_INITIAL_ERROR, PAPER_TABLE1, TABLE1_KEYS
 from fsmc_ros.core.params import Config, LAWS
@@ -30,6 +30,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
     from fsmc_ros.core.simulation import simulate
     config = config_from_args(args)
+    if getattr(args, 'path', None):
+        return _sim_path(args, config)
     result = simulate(config)
     out = getattr(args, 'out', None)
     if out:
@@ -37,6 +39,21 @@ def cmd_sim(args: argparse.Namespace) -> int:
         write_sim_bag(result, out)
     report_run('fsmc sim', config, result.metrics(), args.json, bag=out,
                trajectory=result.trajectory, reference=result.reference)
+    return 0
+
+
+def _sim_path(args: argparse.Namespace, config: Config) -> int:
+    """``fsmc sim --path FILE``: follow the route from its start until settled at the goal."""
+    from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+    from fsmc_ros.core.path_sim import simulate_path
+    if getattr(args, 'out', None):
+        raise UsageError('--out is not yet available with --path')
+    reference = path_reference_from_config(load_waypoints(args.path), config)
+    run = simulate_path(config, reference, duration=args.duration)
+    duration = float(run.result.t[-1])
+    report_run('fsmc sim', config.with_values(scenario__duration=duration), run.metrics(),
+               args.json, trajectory='path', reference='consistent', path=str(args.path),
+               goal_reached=run.status.message() or None)
     return 0
 
 
@@ -125,6 +142,8 @@ def add_parsers(sub: Any) -> None:
     add_scenario_args(p)
     p.add_argument('--controller', choices=LAWS, help='kinematic law (default paper)')
     p.add_argument('--out', help='also write the run as a rosbag2 MCAP bag directory')
+    p.add_argument('--path', help='follow the route of a waypoint file (CSV x,y[,yaw][,v] '
+                   'or YAML frame_id, waypoints) and stop at its goal')
     p.set_defaults(func=cmd_sim)
     p = sub.add_parser('params', help='list every parameter with unit, default and range')
     p.add_argument('--markdown', action='store_true', help='print a Markdown table')
