@@ -3,10 +3,10 @@ Law comparison on one scenario and Monte-Carlo robustness study (``fsmc compare`
 
 The study draws N scenarios from a seed (initial errors, disturbance amplitude, shape and
 timing, mass and inertia mismatch, odometry noise; ranges in :class:`StudyRanges`) and runs
-them for every law with the batch simulation of :mod:`fsmc_ros.core.batch`, one law per
-worker process. A run succeeds when it converged before the disturbance and, after the
-disturbance, settled again within ``recovery`` seconds of its end and stayed within the
-threshold to the end of the run (:func:`run_success`). Computing returns result objects;
+them for every law with the batch simulation of :mod:`fsmc_ros.core.batch`, in chunks of
+runs (:mod:`fsmc_ros.studies.cluster`: local worker processes, or a Dask cluster). A run
+succeeds when it converged before the disturbance and, after the disturbance, settled again
+within ``recovery`` seconds of its end and stayed within the threshold to the end of the run (:func:`run_success`). Computing returns result objects;
 files and figures are written by separate functions that only consume them.
 """
 
@@ -16,7 +16,6 @@ import csv
 import dataclasses
 import json
 import math
-import multiprocessing
 import os
 import sys
 import time
@@ -30,6 +29,7 @@ from fsmc_ros.core.batch import (BatchSpec, ChannelArrays, METRIC_SIGNALS, SHAPE
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
+from fsmc_ros.studies.cluster import chunks, Executor
 
 STUDY_SHAPES = ('sine', 'step', 'noise')
 # Metrics summarised per law (distributions, box plots).
@@ -123,25 +123,32 @@ def run_success(metrics: Dict[str, Any], window: Tuple[float, float],
     return after is not None and after <= window[1] + recovery
 
 
-# Progress of the tasks of a study, shared with the worker processes (steps done per task).
-_PROGRESS: Any = None
+def slice_spec(spec: BatchSpec, part: slice) -> BatchSpec:
+    """Return the runs ``part`` of a batch spec (every per-run array sliced alike)."""
+    values: Dict[str, Any] = {}
+    for f in dataclasses.fields(spec):
+        value = getattr(spec, f.name)
+        if isinstance(value, dict):
+            value = {k: dataclasses.replace(
+                ch, **{g.name: getattr(ch, g.name)[part] for g in dataclasses.fields(ch)})
+                for k, ch in value.items()}
+        elif isinstance(value, np.ndarray):
+            value = value[part]
+        values[f.name] = value
+    return dataclasses.replace(spec, **values)
 
 
-def _init_worker(progress: Any) -> None:
-    global _PROGRESS
-    _PROGRESS = progress
+def _run_chunk(task: Tuple[Config, BatchSpec]) -> List[Dict[str, Any]]:
+    """Metrics of one chunk of runs of one law (a task of :class:`cluster.Executor`)."""
+    config, spec = task
+    return simulate_batch(config, spec, record=METRIC_SIGNALS).metrics()
 
 
-def _run_law(task: Tuple[int, Config, BatchSpec, str]) -> List[Dict[str, Any]]:
-    index, base, spec, law = task
-    config = base.with_values(kinematic__law=law)
-
-    def report(k: int, n: int) -> None:
-        if _PROGRESS is not None:
-            _PROGRESS[index] = k
-
-    result = simulate_batch(config, spec, record=METRIC_SIGNALS, progress=report)
-    return result.metrics()
+def study_tasks(base: Config, spec: BatchSpec, laws: Sequence[str]
+                ) -> List[Tuple[Config, BatchSpec]]:
+    """One task per law and chunk of :data:`cluster.CHUNK_RUNS` runs, laws outermost."""
+    parts = [slice_spec(spec, part) for part in chunks(spec.size)]
+    return [(base.with_values(kinematic__law=law), part) for law in laws for part in parts]
 
 
 class ProgressBar:
@@ -162,6 +169,10 @@ class ProgressBar:
         elapsed = time.perf_counter() - self.t0
         self.stream.write(f'\r{self.label} [{bar}] {100 * frac:5.1f}% {elapsed:6.1f} s {note}')
         self.stream.flush()
+
+    def callback(self, done: int, total: int) -> None:
+        """Redraw with ``done`` tasks finished (the progress callback of an Executor)."""
+        self.update(done)
 
     def close(self) -> None:
         """End the line."""
@@ -214,8 +225,14 @@ def run_study(runs: int = 500, seed: int = 0, duration: float = 10.0, dt: float 
               laws: Sequence[str] = LAWS, config: Optional[Config] = None,
               trajectory: str = 'sine', reference: str = 'consistent',
               ranges: StudyRanges = StudyRanges(), jobs: Optional[int] = None,
-              progress: bool = True) -> StudyResult:
-    """Run the Monte-Carlo study for every law; reproducible from ``seed``."""
+              progress: bool = True, scheduler: Optional[str] = None) -> StudyResult:
+    """
+    Run the Monte-Carlo study for every law; reproducible from ``seed``.
+
+    The runs go in chunks of :data:`cluster.CHUNK_RUNS` per law to ``jobs`` local processes
+    (default: the CPU count) or, with ``scheduler``
+    (``tcp://HOST:PORT``), to a Dask cluster: the same chunks, so the same numbers.
+    """
     for law in laws:
         if law not in LAWS:
             raise ValueError(f'unknown law {law!r}; known: {", ".join(LAWS)}')
@@ -226,23 +243,19 @@ def run_study(runs: int = 500, seed: int = 0, duration: float = 10.0, dt: float 
         scenario__reference=reference)
     samples = draw_samples(runs, seed, base, ranges)
     laws = list(laws)
-    steps = int(round(duration / dt))
     t0 = time.perf_counter()
-    jobs = min(len(laws), os.cpu_count() or 1) if jobs is None else max(1, jobs)
-    bar = ProgressBar(steps * len(laws), f'study {runs} runs x {len(laws)} laws') \
+    tasks = study_tasks(base, samples.spec, laws)
+    jobs = min(len(tasks), os.cpu_count() or 1) if jobs is None else max(1, jobs)
+    bar = ProgressBar(len(tasks), f'study {runs} runs x {len(laws)} laws') \
         if progress else None
-    tasks = [(i, base, samples.spec, law) for i, law in enumerate(laws)]
-    if jobs == 1 or 'fork' not in multiprocessing.get_all_start_methods():
-        _init_worker(_BarList([0] * len(laws), bar) if bar is not None else None)
-        try:
-            outputs = [_run_law(task) for task in tasks]
-        finally:
-            _init_worker(None)
-    else:
-        outputs = _run_parallel(tasks, jobs, bar)
+    with Executor(scheduler, jobs) as executor:
+        outputs = executor.map(_run_chunk, tasks, bar.callback if bar is not None else None)
     if bar is not None:
-        bar.update(steps * len(laws))
+        bar.update(len(tasks))
         bar.close()
+    per_law = len(tasks) // len(laws)
+    outputs = [[m for chunk in outputs[i * per_law:(i + 1) * per_law] for m in chunk]
+               for i in range(len(laws))]
     wall = time.perf_counter() - t0
     windows = samples.spec.windows()
     metrics = dict(zip(laws, outputs))
@@ -252,33 +265,6 @@ def run_study(runs: int = 500, seed: int = 0, duration: float = 10.0, dt: float 
                 'trajectory': trajectory, 'reference': reference, 'laws': laws,
                 'threshold_m': base.scenario.threshold, 'ranges': ranges.describe()}
     return StudyResult(samples, metrics, success, settings, wall)
-
-
-class _BarList(list):
-    """Progress slots that redraw the bar when written (the in-process path)."""
-
-    def __init__(self, slots: List[int], bar: ProgressBar) -> None:
-        super().__init__(slots)
-        self.bar = bar
-
-    def __setitem__(self, i: Any, k: Any) -> None:
-        super().__setitem__(i, k)
-        self.bar.update(sum(self))
-
-
-def _run_parallel(tasks: List[Any], jobs: int, bar: Optional[ProgressBar]) -> List[Any]:
-    from concurrent.futures import ProcessPoolExecutor, wait
-    ctx = multiprocessing.get_context('fork')
-    shared = ctx.Array('l', len(tasks), lock=False)
-    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(shared,)) as pool:
-        futures = [pool.submit(_run_law, t) for t in tasks]
-        pending = set(futures)
-        while pending:
-            _, pending = wait(pending, timeout=0.25)
-            if bar is not None:
-                bar.update(sum(shared[:]))
-        return [f.result() for f in futures]
 
 
 def write_study(result: StudyResult, out: Path) -> List[Path]:

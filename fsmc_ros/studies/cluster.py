@@ -1,0 +1,142 @@
+"""
+Where the independent tasks of a study, a tuning or an analysis run: here, or on Dask.
+
+A job is split into tasks *before* it is given to an executor (a study: one task per law and
+chunk of :data:`CHUNK_RUNS` runs; a tuning: one per candidate and chunk; an analysis: one
+per bag), and every task carries all it needs (its config, its slice of the drawn samples,
+its seeds). The executor only decides where the tasks run and returns their results in task
+order, so a result never depends on where, or on how many workers, it ran.
+
+- ``scheduler=None`` (the default): in this process, or in ``jobs`` forked worker processes
+  of this machine (no cluster to start).
+- ``scheduler='tcp://HOST:PORT'``: on a running Dask cluster (``dask scheduler`` and
+  ``dask worker`` processes with this package installed), through ``dask.distributed``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import re
+from typing import Any, Callable, List, Optional, Sequence
+
+from fsmc_ros.core.params import ConfigError
+
+# Runs of one batch task: fixed, so the chunks (and their results) are the same everywhere.
+CHUNK_RUNS = 50
+SCHEDULER_PATTERN = re.compile(r'^(tcp|tls|inproc|ucx)://[^\s/:]+(:\d{1,5})?$')
+CONNECT_TIMEOUT_S = 10.0  # [s] to reach the scheduler before giving up
+
+
+class ClusterError(ConfigError):
+    """A scheduler address that cannot be used, or a cluster that failed a task."""
+
+
+def check_scheduler(address: Optional[str]) -> Optional[str]:
+    """Return ``address`` if it reads as ``tcp://HOST:PORT``; raise ``ClusterError`` if not."""
+    if address is None:
+        return None
+    if not SCHEDULER_PATTERN.match(address):
+        raise ClusterError(f'--scheduler {address!r}: expected a Dask scheduler address '
+                           'such as tcp://127.0.0.1:8786')
+    return address
+
+
+def chunks(total: int, size: int = CHUNK_RUNS) -> List[slice]:
+    """Split ``range(total)`` into consecutive slices of ``size`` (the last may be shorter)."""
+    return [slice(i, min(i + size, total)) for i in range(0, total, size)]
+
+
+Progress = Callable[[int, int], None]
+
+
+class Executor:
+    """Run a list of picklable tasks with a module-level function; results in task order."""
+
+    def __init__(self, scheduler: Optional[str] = None, jobs: Optional[int] = None) -> None:
+        self.scheduler = check_scheduler(scheduler)
+        self.jobs = 1 if jobs is None else max(1, int(jobs))
+        self._client: Any = None
+
+    @property
+    def where(self) -> str:
+        """Say where the tasks run, for the reports."""
+        if self.scheduler:
+            return f'dask cluster {self.scheduler}'
+        return 'this process' if self.jobs == 1 else f'{self.jobs} local processes'
+
+    def _dask_client(self) -> Any:
+        if self._client is None:
+            try:
+                from distributed import Client
+            except ImportError as exc:
+                raise ClusterError(f'--scheduler needs dask.distributed ({exc})') from None
+            try:
+                self._client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S,
+                                      set_as_default=False)
+            except (OSError, TimeoutError) as exc:
+                msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ClusterError(f'cannot reach the Dask scheduler {self.scheduler}: '
+                                   f'{msg}') from None
+        return self._client
+
+    def map(self, func: Callable[[Any], Any], tasks: Sequence[Any],
+            progress: Optional[Progress] = None) -> List[Any]:
+        """Return ``[func(t) for t in tasks]``, run here, in local processes or on Dask."""
+        tasks = list(tasks)
+        if not tasks:
+            return []
+        if self.scheduler:
+            return self._map_dask(func, tasks, progress)
+        if self.jobs == 1 or len(tasks) == 1 or \
+                'fork' not in multiprocessing.get_all_start_methods():
+            out = []
+            for i, task in enumerate(tasks):
+                out.append(func(task))
+                if progress is not None:
+                    progress(i + 1, len(tasks))
+            return out
+        return self._map_local(func, tasks, progress)
+
+    def _map_local(self, func: Callable[[Any], Any], tasks: List[Any],
+                   progress: Optional[Progress]) -> List[Any]:
+        from concurrent.futures import as_completed, ProcessPoolExecutor
+        ctx = multiprocessing.get_context('fork')
+        with ProcessPoolExecutor(min(self.jobs, len(tasks)), mp_context=ctx) as pool:
+            futures = [pool.submit(func, t) for t in tasks]
+            for done, _ in enumerate(as_completed(futures), 1):
+                if progress is not None:
+                    progress(done, len(tasks))
+            return [f.result() for f in futures]
+
+    def _map_dask(self, func: Callable[[Any], Any], tasks: List[Any],
+                  progress: Optional[Progress]) -> List[Any]:
+        from distributed import as_completed
+        client = self._dask_client()
+        # pure=False: a task is never skipped as a duplicate of another of the same inputs.
+        futures = client.map(func, tasks, pure=False)
+        try:
+            for done, future in enumerate(as_completed(futures), 1):
+                if future.status == 'error':
+                    exc = future.exception()
+                    raise ClusterError(f'a task failed on the cluster: '
+                                       f'{type(exc).__name__}: {exc}')
+                if progress is not None:
+                    progress(done, len(tasks))
+            return client.gather(futures)
+        finally:
+            for f in futures:
+                f.release()
+
+    def close(self) -> None:
+        """Disconnect from the cluster (the cluster itself keeps running)."""
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    def __enter__(self) -> 'Executor':
+        """Enter a with block."""
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        """Disconnect on leaving a with block."""
+        self.close()
