@@ -245,3 +245,44 @@ def test_trajectory_generator_realtime_and_path(graph):
     assert path.header.frame_id == 'odom'
     assert len(path.poses) == round(config.scenario.duration / 0.02) + 1
     assert path.poses[10].pose.position.y == traj.evaluate(10 * 0.02).y_r
+
+
+def test_parameters_validated_on_set_and_applied_post_set(graph):
+    """Jazzy's idiom: the on-set callback only validates; configure() runs once values are set."""
+    from rclpy.parameter import Parameter
+    from fsmc_ros.nodes.dynamic_controller import DynamicControllerNode
+    node = graph.add(DynamicControllerNode, node_name='dyn_post_set')
+    seen = []
+    original = node.configure
+
+    def spy(config, values, initial):
+        # in the post-set callback the parameter already holds its new value
+        seen.append((node.get_parameter('dynamic.mu_v').value, config.dynamic.mu_v, initial))
+        original(config, values, initial)
+
+    node.configure = spy
+    result = node.set_parameters([Parameter('dynamic.mu_v', value=12.5)])[0]
+    assert result.successful
+    assert seen == [(12.5, 12.5, False)]
+    assert node.controller.params.mu_v == 12.5 and node.config.dynamic.mu_v == 12.5
+    # a refused change never reaches configure() and changes nothing
+    refused = node.set_parameters([Parameter('dynamic.mu_v', value=-1.0)])[0]
+    assert not refused.successful and 'mu_v' in refused.reason
+    assert seen == [(12.5, 12.5, False)]
+    assert node.get_parameter('dynamic.mu_v').value == 12.5
+    assert node.controller.params.mu_v == 12.5
+
+
+def test_nodes_take_their_defaults_from_the_parameter_classes(graph, monkeypatch):
+    """One source of defaults: a node never re-reads config/paper.yaml."""
+    from fsmc_ros.core import config as config_module
+    from fsmc_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
+
+    def no_file(*args, **kwargs):
+        raise AssertionError('a node read a parameter file')
+
+    monkeypatch.setattr(config_module, 'load_config', no_file)
+    monkeypatch.setattr(config_module, 'find_config', no_file)
+    node = graph.add(TrajectoryGeneratorNode, node_name='gen_defaults')
+    from fsmc_ros.core.params import Config
+    assert node.config == Config()

@@ -15,7 +15,7 @@ import math
 from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from fsmc_ros.core.config import ConfigError, config_from_flat, flatten, load_config
+from fsmc_ros.core.config import ConfigError, config_from_flat, flatten
 from fsmc_ros.core.config import parameter_specs
 from fsmc_ros.core.params import Config, range_text
 from fsmc_ros import topics as tp
@@ -93,8 +93,10 @@ class FsmcNode(Node):
 
     Subclasses name the core ``SECTIONS`` they use and their node-specific parameters, and
     implement :meth:`configure`, which builds the core objects from a ``Config`` and the
-    node-specific values. A change is accepted only if ``config_from_flat`` and ``configure``
-    both succeed; otherwise it is refused with the reason and nothing changes.
+    node-specific values, and may add :meth:`validate`. A runtime change is validated in the
+    on-set callback (the parameter ranges, ``config_from_flat`` and :meth:`validate`) and
+    refused with the reason, nothing changed, if any fails; an accepted change is applied by
+    :meth:`configure` in the post-set callback (the Jazzy idiom).
     """
 
     NODE_NAME = 'fsmc_node'
@@ -105,7 +107,9 @@ class FsmcNode(Node):
     def __init__(self, node_params: Dict[str, NodeParam], **kwargs: Any) -> None:
         super().__init__(kwargs.pop('node_name', self.NODE_NAME), **kwargs)
         self.node_params = dict(common_node_params(), **node_params)
-        base = flatten(load_config(None))
+        # one source of defaults: the parameter classes (config/paper.yaml is their rendering);
+        # a params file or fsmc bringup sets the rest through ROS parameters
+        base = flatten(Config())
         specs = parameter_specs()
         self.config_keys = [k for k in base if k.split('.')[0] in self.SECTIONS
                             or k in self.EXTRA_KEYS]
@@ -148,6 +152,7 @@ class FsmcNode(Node):
         """Configure from the declared values, then accept validated runtime changes."""
         self.configure(self.config, self.values, initial=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
         self._diag_timer = self.create_timer(float(self.values['diagnostic_period']),
                                              self.publish_diagnostics, clock=self.steady_clock)
 
@@ -158,23 +163,35 @@ class FsmcNode(Node):
         local = {name: self.get_parameter(name).value for name in self.node_params}
         return flat, local
 
-    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+    def _candidate(self, params: List[Parameter]) -> Tuple[Config, Dict[str, Any]]:
+        """The Config and node values the node would have with ``params`` set."""
         flat, local = self._current()
+        for p in params:
+            if p.name in local:
+                self.node_params[p.name].check(p.name, p.value)
+                local[p.name] = p.value
+            elif p.name in flat:
+                flat[p.name] = p.value
+        return config_from_flat(flat), local
+
+    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        """Validate a change (Jazzy: on-set validates, post-set applies); refuse with why."""
         try:
-            for p in params:
-                if p.name in local:
-                    self.node_params[p.name].check(p.name, p.value)
-                    local[p.name] = p.value
-                elif p.name in flat:
-                    flat[p.name] = p.value
-            config = config_from_flat(flat)
-            self.configure(config, local, initial=False)
+            config, local = self._candidate(params)
+            self.validate(config, local)
         except (ConfigError, ValueError, TypeError) as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             self.rejected_parameters += 1
             self.last_parameter_rejection = reason
             self.get_logger().warning(f'parameter change refused: {reason}')
             return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params: List[Parameter]) -> None:
+        """Apply a change the on-set callback accepted (the values are set by now)."""
+        flat, local = self._current()
+        config = config_from_flat(flat)
+        self.configure(config, local, initial=False)
         self.config = config
         if self._diag_timer is not None and local['diagnostic_period'] != \
                 self.values['diagnostic_period']:
@@ -183,10 +200,17 @@ class FsmcNode(Node):
                                                  self.publish_diagnostics,
                                                  clock=self.steady_clock)
         self.values = local
-        return SetParametersResult(successful=True)
+
+    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+        """
+        Raise ValueError to refuse a runtime change to ``config`` and ``values``.
+
+        Called in the on-set callback, before anything changes; the parameter ranges and the
+        Config's own checks have passed already. Nodes add what only they can check.
+        """
 
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
-        """Build (or rebuild) the core objects; raise ValueError to refuse a change."""
+        """Build (or rebuild) the core objects from a validated ``config`` and ``values``."""
         raise NotImplementedError
 
     # -- time and diagnostics

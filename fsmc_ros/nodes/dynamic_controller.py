@@ -107,12 +107,15 @@ class DynamicControllerNode(FsmcNode):
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
 
+    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+        """Refuse what the core controller refuses."""
+        DynamicController(config.dynamic, config.robot)
+
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
         """Swap in the new gains; the V_c derivative filter keeps its state."""
         if self.controller is None:
             self.controller = DynamicController(config.dynamic, config.robot)
         else:
-            DynamicController(config.dynamic, config.robot)  # refuses what the core refuses
             self.controller.params = config.dynamic
             self.controller.robot = config.robot
         if not initial:

@@ -111,9 +111,20 @@ class KinematicControllerNode(FsmcNode):
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
 
+    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+        """Build the candidate controller (what the core refuses is refused); kept to apply."""
+        self._candidate_controller = (config, KinematicController(
+            config.kinematic, config.fuzzy, config.limits, config.robot))
+
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
         """Build the controller; keep G_hat (clamped) and the limiter's last command."""
-        new = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot)
+        built = getattr(self, '_candidate_controller', None)
+        self._candidate_controller = None
+        if built is not None and built[0] == config:
+            new = built[1]
+        else:
+            new = KinematicController(config.kinematic, config.fuzzy, config.limits,
+                                      config.robot)
         old = self.controller
         if old is not None:
             new.g_hat = min(old.g_hat, new.params.g_hat_max)

@@ -136,6 +136,13 @@ class SimulatedPlantNode(FsmcNode):
         else:
             self.create_timer(1.0 / float(self.values['rate']), self.realtime_tick)
 
+    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+        """Refuse a new step in lockstep and what the core plant refuses."""
+        if self.lockstep and config.scenario.dt != self.config.scenario.dt:
+            raise ValueError('scenario.dt cannot change during a lockstep run')
+        trajectory_from_scenario(config.scenario)
+        Plant(config.robot, config.plant, Disturbance(config.disturbance))
+
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
         """Build the plant; at runtime keep its state (and the noise sequence)."""
         traj = trajectory_from_scenario(config.scenario)
@@ -147,8 +154,6 @@ class SimulatedPlantNode(FsmcNode):
             plant.state = self.plant.state
             if config.plant != self.config.plant:
                 self.noise = OdometryNoise(config.plant)
-        if not initial and self.lockstep and config.scenario.dt != self.config.scenario.dt:
-            raise ValueError('scenario.dt cannot change during a lockstep run')
         self.plant = plant
         if not initial:
             self.torque_in.timeout = float(values['torque_timeout'])

@@ -78,6 +78,10 @@ class TrajectoryGeneratorNode(FsmcNode):
         else:
             self.create_timer(1.0 / float(self.values['rate']), self.tick)
 
+    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+        """Refuse a scenario the core cannot build a trajectory of."""
+        trajectory_from_scenario(config.scenario)
+
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
         """Build the trajectory and publish its path."""
         self.trajectory = trajectory_from_scenario(config.scenario)
