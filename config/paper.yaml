@@ -50,12 +50,26 @@
       accel_omega_max: .inf  # angular acceleration limit [rad/s^2], (0, inf]
       wheel_speed_max: .inf  # wheel angular speed limit (scales v and omega together) [rad/s], (0, inf]
     plant:
+      model: torque  # plant model: torque (the paper's robot, eq. 3 and 40) or velocity (a velocity-controlled base, base.*), one of torque, velocity
       mass_scale: 1.0  # true mass / nominal mass (model mismatch), (0, 1e+06]
       inertia_scale: 1.0  # true inertia / nominal inertia, (0, 1e+06]
-      substeps: 1  # RK4 sub-steps per control step, [1, 1000]
+      substeps: 1  # RK4 sub-steps per control step (velocity model: also the resolution dt/substeps of base.delay), [1, 1000]
       odom_noise_xy: 0.0  # std of the position noise on odometry [m], [0, 1e+06]
       odom_noise_theta: 0.0  # std of the heading noise on odometry [rad], [0, 1e+06]
       noise_seed: 0  # seed of the odometry noise, [0, 2.14748e+09]
+    base:
+      v_max: .inf  # base speed limiter: |v| (diff_drive's linear.x.max_velocity) [m/s], (0, inf]
+      accel_v_max: .inf  # base speed limiter: |dv/dt| (linear.x.max_acceleration) [m/s^2], (0, inf]
+      jerk_v_max: .inf  # base speed limiter: |d2v/dt2| (linear.x.max_jerk) [m/s^3], (0, inf]
+      omega_max: .inf  # base speed limiter: |omega| (angular.z.max_velocity) [rad/s], (0, inf]
+      accel_omega_max: .inf  # base speed limiter: |d omega/dt| (angular.z.max_acceleration) [rad/s^2], (0, inf]
+      jerk_omega_max: .inf  # base speed limiter: |d2 omega/dt2| (angular.z.max_jerk) [rad/s^3], (0, inf]
+      delay_steps: 0  # command delay in whole control steps, [0, 100]
+      delay: 0.0  # further command delay (rounded to dt / plant.substeps) [s], [0, 1]
+      wheel_time_constant: 0.0  # time constant of the first-order wheel-speed lag (0: none) [s], [0, 10]
+      slip_right: 0.0  # right wheel slip ratio: ground speed = (1 - slip) R w, [0, 0.9]
+      slip_left: 0.0  # left wheel slip ratio, [0, 0.9]
+      encoder_ticks_per_rev: 0  # encoder resolution of the odometry (0: exact wheel angles) [1/rev], [0, 1e+07]
     disturbance:
       dv:
         shape: sine  # shape [m/s], one of none, sine, step, noise
@@ -98,7 +112,9 @@
       reference: paper  # reference form: paper (theta_r = omega_r t) or consistent, one of paper, consistent
       duration: 10.0  # simulated duration [s], (0, 1e+06]
       dt: 0.001  # control step [s], (0, 1]
-      initial_error: [2.0, 1.0, 0.5235987755982988]  # initial error (x_r - x, y_r - y, theta_r - theta) at t = 0, world frame [m, m, rad], [-1000, 1000]
+      initial_error: auto  # initial error (x_r - x, y_r - y, theta_r - theta) at t = 0, world frame; auto: the paper's Sec. 5, (2, 1, pi/6), and (3, 2, pi/6) for specific [m, m, rad], auto or [-1000, 1000]
       threshold: 0.05  # position-error threshold of the convergence time [m], (0, 1e+06]
       v_r: 2.0  # reference linear velocity of the paper references [m/s], [0, 100]
       omega_r: 2.0  # reference angular velocity of the paper references [rad/s], [-100, 100]
+      time_scale: auto  # slow the reference down by this factor (same path, t -> t / time_scale); auto: the smallest >= 1 that keeps it within time_scale_margin of the limits, auto or (0, 1000]
+      time_scale_margin: 0.8  # share of the velocity, wheel-speed and acceleration limits an auto-timed reference may use, (0, 1]

@@ -11,13 +11,12 @@ import argparse
 import importlib
 import importlib.util
 import json
-import math
 import sys
 from typing import Any, Dict, List, Optional
 
 from fsmc_ros.core.config import ConfigError, load_config
 from fsmc_ros.core.params import Config, KinematicParams
-from fsmc_ros.core.trajectory import PAPER_PATHS, PATHS
+from fsmc_ros.core.trajectory import PAPER_INITIAL_ERROR, PAPER_PATHS, PATHS  # noqa: F401
 
 EXIT_USAGE = 2
 LAWS = next(meta['choices'] for name, _, meta in KinematicParams.field_specs() if name == 'law')
@@ -27,11 +26,6 @@ PAPER_TABLE1 = {
     'circle': (2.0, 7.0, 0.1216, 0.0682, 0.0293),
     'sine': (3.0, 7.0, 0.1218, 0.0685, 0.0292),
     'specific': (2.0, 7.0, 0.1893, 0.1315, 0.0282),
-}
-# Initial errors of Sec. 5 (x [m], y [m], theta [rad]).
-PAPER_INITIAL_ERROR = {
-    'circle': (2.0, 1.0, math.pi / 6), 'sine': (2.0, 1.0, math.pi / 6),
-    'specific': (3.0, 2.0, math.pi / 6),
 }
 
 

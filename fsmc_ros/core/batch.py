@@ -17,21 +17,29 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tupl
 
 import numpy as np
 
+from fsmc_ros.core.base import delay_substeps, VelocityBase
 from fsmc_ros.core.config import flatten
 from fsmc_ros.core.disturbance import NOISE_COMPONENTS
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
 from fsmc_ros.core.plant import Plant
-from fsmc_ros.core.simulation import closed_loop, SIGNALS, step_count
-from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
+from fsmc_ros.core.simulation import (build_trajectory, closed_loop, closed_loop_velocity,
+                                      metric_series, SIGNALS, step_count,
+                                      TRUTH_SIGNALS)
+from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajectory
 
 SHAPES = ('none', 'sine', 'step', 'noise')
 # Signals the metrics need; the default record of a batch.
 METRIC_SIGNALS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c', 'tau_r', 'tau_l')
 # Flat parameter names that may differ between the runs of one batch.
 PER_RUN_KEYS = ('scenario.initial_error', 'plant.mass_scale', 'plant.inertia_scale',
-                'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed')
+                'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed',
+                'base.wheel_time_constant', 'base.delay_steps', 'base.delay',
+                'base.slip_right', 'base.slip_left', 'base.encoder_ticks_per_rev')
+# BatchSpec fields of the velocity base (None: the shared config's value for every run).
+BASE_FIELDS = ('wheel_time_constant', 'delay_steps', 'delay', 'slip_right', 'slip_left',
+               'encoder_ticks_per_rev')
 _NOISE_CHUNK = 512  # control steps of odometry noise drawn at once per run
 
 
@@ -73,6 +81,13 @@ class BatchSpec:
     odom_noise_theta: np.ndarray   # [rad] std of the heading noise
     noise_seed: np.ndarray         # seed of the odometry noise
     disturbance: Dict[str, ChannelArrays]  # keyed by DisturbanceParams.CHANNELS
+    # Velocity base (plant.model: velocity), None for the shared config's value:
+    wheel_time_constant: Optional[np.ndarray] = None  # [s]
+    delay_steps: Optional[np.ndarray] = None           # whole control steps
+    delay: Optional[np.ndarray] = None                 # [s]
+    slip_right: Optional[np.ndarray] = None            # slip ratio
+    slip_left: Optional[np.ndarray] = None             # slip ratio
+    encoder_ticks_per_rev: Optional[np.ndarray] = None  # 0: exact angles
 
     @property
     def size(self) -> int:
@@ -81,13 +96,23 @@ class BatchSpec:
 
     def run_config(self, base: Config, i: int) -> Config:
         """Return the single-run Config of run i (base plus the per-run values)."""
+        err: Any = [float(v) for v in self.initial_error[i]]
+        sc = base.scenario
+        paper = resolve_initial_error(sc.trajectory, 'auto')
+        if sc.initial_error == 'auto' and tuple(err) == paper:
+            err = 'auto'
         dotted: Dict[str, Any] = {
-            'scenario.initial_error': [float(v) for v in self.initial_error[i]],
+            'scenario.initial_error': err,
             'plant.mass_scale': float(self.mass_scale[i]),
             'plant.inertia_scale': float(self.inertia_scale[i]),
             'plant.odom_noise_xy': float(self.odom_noise_xy[i]),
             'plant.odom_noise_theta': float(self.odom_noise_theta[i]),
             'plant.noise_seed': int(self.noise_seed[i])}
+        for name in BASE_FIELDS:
+            arr = getattr(self, name)
+            if arr is not None:
+                integer = name in ('delay_steps', 'encoder_ticks_per_rev')
+                dotted[f'base.{name}'] = int(arr[i]) if integer else float(arr[i])
         for ch, arr in self.disturbance.items():
             for f in dataclasses.fields(arr):
                 value = getattr(arr, f.name)[i]
@@ -100,12 +125,15 @@ class BatchSpec:
                 dotted[f'disturbance.{ch}.{f.name}'] = value
         return base.with_values(**dotted)
 
-    def windows(self) -> List[Tuple[float, float]]:
+    def windows(self, channels: Sequence[str] = DisturbanceParams.CHANNELS
+                ) -> List[Tuple[float, float]]:
         """Per run, (start, end) [s] of the active disturbance, as DisturbanceParams.window."""
         starts = np.full(self.size, math.inf)
         ends = np.full(self.size, -math.inf)
         any_on = np.zeros(self.size, dtype=bool)
-        for ch in self.disturbance.values():
+        for name, ch in self.disturbance.items():
+            if name not in channels:
+                continue
             on = ch.active()
             starts = np.where(on, np.minimum(starts, ch.start), starts)
             ends = np.where(on, np.maximum(ends, ch.end), ends)
@@ -133,8 +161,16 @@ def spec_from_configs(configs: Sequence[Config]) -> Tuple[Config, BatchSpec]:
                                  'only initial errors, plant mismatch, odometry noise and '
                                  'disturbances may differ in a batch')
     plants = [c.plant for c in configs]
+    bases = [c.base for c in configs]
+    base_arrays = {name: np.array([getattr(b, name) for b in bases],
+                                  dtype=np.int64 if name in ('delay_steps',
+                                                             'encoder_ticks_per_rev')
+                                  else float)
+                   for name in BASE_FIELDS}
     spec = BatchSpec(
-        initial_error=np.array([c.scenario.initial_error for c in configs], dtype=float),
+        initial_error=np.array([resolve_initial_error(c.scenario.trajectory,
+                                                      c.scenario.initial_error)
+                                for c in configs], dtype=float),
         mass_scale=np.array([p.mass_scale for p in plants], dtype=float),
         inertia_scale=np.array([p.inertia_scale for p in plants], dtype=float),
         odom_noise_xy=np.array([p.odom_noise_xy for p in plants], dtype=float),
@@ -142,7 +178,8 @@ def spec_from_configs(configs: Sequence[Config]) -> Tuple[Config, BatchSpec]:
         noise_seed=np.array([p.noise_seed for p in plants], dtype=np.int64),
         disturbance={ch: ChannelArrays.from_params([getattr(c.disturbance, ch)
                                                     for c in configs])
-                     for ch in DisturbanceParams.CHANNELS})
+                     for ch in DisturbanceParams.CHANNELS},
+        **base_arrays)
     return base, spec
 
 
@@ -262,6 +299,7 @@ class BatchResult:
     spec: BatchSpec
     trajectory: str
     reference: str
+    time_scale: TimeScale = TimeScale(1.0, '', False)
 
     @property
     def size(self) -> int:
@@ -278,8 +316,14 @@ class BatchResult:
         from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics
         thr = self.config.scenario.threshold if threshold is None else threshold
         fc = CHATTER_FREQUENCY_HZ if chatter_cutoff_hz is None else chatter_cutoff_hz
-        return [compute_metrics(self.run(i), w, thr, fc)
-                for i, w in enumerate(self.spec.windows())]
+        return [compute_metrics(metric_series(self.run(i), self.config), w, thr, fc)
+                for i, w in enumerate(self.windows())]
+
+    def windows(self) -> List[Tuple[float, float]]:
+        """Per run, the disturbance window the plant model feels (see disturbance_window)."""
+        if self.config.plant.model == 'velocity':
+            return self.spec.windows(DisturbanceParams.KINEMATIC)
+        return self.spec.windows()
 
 
 def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
@@ -296,39 +340,71 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
         config, spec = spec_from_configs(list(runs))
     else:
         config = runs
+    velocity = config.plant.model == 'velocity'
+    known = SIGNALS + TRUTH_SIGNALS if velocity else SIGNALS
     names = set(record) | {'t'}
-    unknown = names - set(SIGNALS)
+    unknown = names - set(known)
     if unknown:
         raise ValueError(f'unknown signals to record: {", ".join(sorted(unknown))}')
     sc = config.scenario
-    traj = trajectory if trajectory is not None else trajectory_from_scenario(sc)
+    if trajectory is not None:
+        traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
+    else:
+        traj, scale = build_trajectory(config)
     dt = sc.dt
     n = step_count(sc.duration, dt)
     size = spec.size
     kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot,
                               batch=True)
-    dyn = DynamicController(config.dynamic, config.robot, batch=True)
     dist = BatchDisturbance(spec.disturbance)
-    plant = Plant(config.robot, config.plant, dist, batch=True,
-                  mass=config.robot.mass * spec.mass_scale,
-                  inertia=config.robot.inertia * spec.inertia_scale)
     noise = BatchOdometryNoise(spec, n + 1)
     ref0 = traj.evaluate(0.0)
     err = spec.initial_error
-    plant.reset(ref0.x_r - err[:, 0], ref0.y_r - err[:, 1], ref0.theta_r - err[:, 2])
+    pose0 = (ref0.x_r - err[:, 0], ref0.y_r - err[:, 1], ref0.theta_r - err[:, 2])
     times = np.arange(n + 1) * dt
-    order = [s for s in SIGNALS if s in names and s != 't']
+    refs = traj.evaluate(times)
+    if velocity:
+        base = _batch_base(config, spec, dist, dt)
+        base.reset(*pose0)
+        steps = closed_loop_velocity(kin, base, dist, noise, refs, n, dt)
+    else:
+        dyn = DynamicController(config.dynamic, config.robot, batch=True)
+        plant = Plant(config.robot, config.plant, dist, batch=True,
+                      mass=config.robot.mass * spec.mass_scale,
+                      inertia=config.robot.inertia * spec.inertia_scale)
+        plant.reset(*pose0)
+        steps = closed_loop(kin, dyn, plant, dist, noise, refs, n, dt)
+    order = [s for s in known if s in names and s != 't']
     data = {s: np.empty((n + 1, size)) for s in order}
-    columns = [(SIGNALS.index(s), data[s]) for s in order]
+    columns = [(known.index(s), data[s]) for s in order]
     every = max(1, (n + 1) // 100)
-    steps = closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt)
     for k, row in enumerate(steps):
         for i, arr in columns:
             arr[k] = row[i]
         if progress is not None and (k % every == 0 or k == n):
             progress(k, n)
     data['t'] = times
-    return BatchResult(data, config, spec, traj.name, traj.form)
+    return BatchResult(data, config, spec, traj.name, traj.form, scale)
+
+
+def _batch_base(config: Config, spec: BatchSpec, dist: Any, dt: float) -> VelocityBase:
+    """The velocity base of a batch, with the per-run lag, delay, slip and encoders."""
+    b, size = config.base, spec.size
+
+    def per_run(name: str) -> np.ndarray:
+        arr = getattr(spec, name)
+        return np.full(size, getattr(b, name)) if arr is None else np.asarray(arr)
+
+    steps, delay = per_run('delay_steps'), per_run('delay')
+    delays = np.array([delay_substeps(dataclasses.replace(b, delay_steps=int(k),
+                                                          delay=float(d)),
+                                      config.plant, dt) for k, d in zip(steps, delay)],
+                      dtype=np.int64) if size else np.zeros(0, np.int64)
+    return VelocityBase(config.robot, b, config.plant, dist, dt, batch=True,
+                        time_constant=per_run('wheel_time_constant').astype(float),
+                        delay=delays, slip_right=per_run('slip_right').astype(float),
+                        slip_left=per_run('slip_left').astype(float),
+                        ticks=per_run('encoder_ticks_per_rev').astype(float))
 
 
 __all__ = ['BatchDisturbance', 'BatchResult', 'BatchSpec', 'ChannelArrays',

@@ -22,6 +22,10 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 import numpy as np
 
 THETA_THRESHOLD = 0.05  # [rad] threshold of the heading convergence times
+# A run has diverged when its final position error exceeds this many times the larger of
+# its initial error and DIVERGENCE_FLOOR, or when a value is not finite.
+DIVERGENCE_FACTOR = 10.0
+DIVERGENCE_FLOOR = 0.1  # [m]
 CHATTER_FREQUENCY_HZ = 5.0  # [Hz] default cut-off of the high-frequency energy share
 
 DEFINITIONS: Dict[str, str] = {
@@ -45,6 +49,15 @@ DEFINITIONS: Dict[str, str] = {
     'max_abs_tau': 'max over samples of max(|tau_r|, |tau_l|) [N*m]',
     'control_effort': 'integral of (tau_r^2 + tau_l^2) dt [N^2*m^2*s]',
     'final_position_error': '|(x_e, y_e)| at the last sample [m]',
+    'final_true_position_error':
+        'velocity model: |(x_r - x_true, y_r - y_true)| at the last sample, the true pose '
+        'rather than the odometry (they differ under slip) [m]; null for the torque model',
+    'diverged': f'the error grew without bound: a non-finite value, or a final position '
+                f'error above {DIVERGENCE_FACTOR:g} x max(initial error, '
+                f'{DIVERGENCE_FLOOR:g} m)',
+    'max_abs_v_c': 'max |v_c| over all samples [m/s]',
+    'max_abs_omega_c': 'max |omega_c| over all samples [rad/s]',
+    'final_speed': '|v| at the last sample, as measured [m/s]',
     'tv_rate_v_c': 'total variation of v_c per second, sum |v_c[k+1] - v_c[k]| / T [m/s^2]',
     'tv_rate_omega_c':
         'total variation of omega_c per second, sum |omega_c[k+1] - omega_c[k]| / T [rad/s^2]',
@@ -109,6 +122,21 @@ def _json_float(x: Optional[float]) -> Optional[float]:
     return float(x)
 
 
+def diverged(pos: np.ndarray) -> bool:
+    """Whether a position-error series [m] grew without bound (see :data:`DEFINITIONS`)."""
+    if len(pos) == 0:
+        return False
+    if not np.all(np.isfinite(pos)):
+        return True
+    return bool(pos[-1] > DIVERGENCE_FACTOR * max(float(pos[0]), DIVERGENCE_FLOOR))
+
+
+def _abs_max(series: Mapping[str, np.ndarray], name: str) -> Optional[float]:
+    if name not in series:
+        return None
+    return float(np.max(np.abs(np.asarray(series[name], dtype=float))))
+
+
 def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[float, float],
                     threshold: float = 0.05,
                     chatter_cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> Dict[str, Any]:
@@ -120,6 +148,15 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
     y_e = np.asarray(series['y_e'], dtype=float)
     th_e = np.asarray(series['theta_e'], dtype=float)
     pos = np.hypot(x_e, y_e)
+    out_extra: Dict[str, Any] = {
+        'diverged': diverged(pos),
+        'max_abs_v_c': _abs_max(series, 'v_c'),
+        'max_abs_omega_c': _abs_max(series, 'omega_c'),
+        'final_speed': (abs(float(np.asarray(series['v'])[-1])) if 'v' in series else None),
+        'final_true_position_error': None}
+    if all(k in series for k in ('x_true', 'y_true', 'x_r', 'y_r')):
+        out_extra['final_true_position_error'] = float(np.hypot(
+            series['x_r'][-1] - series['x_true'][-1], series['y_r'][-1] - series['y_true'][-1]))
     t_d = disturbance_window[0]
     before = t < t_d
     after = ~before
@@ -149,6 +186,7 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
         out['max_abs_tau'] = None
         out['control_effort'] = None
     out.update(chattering_metrics(series, chatter_cutoff_hz))
+    out.update(out_extra)
     out['threshold_m'] = float(threshold)
     out['disturbance_start_s'] = _json_float(t_d)
     out['samples'] = int(len(t))

@@ -21,14 +21,19 @@ FINITE_MAX = 1e6
 
 def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = INF,
          lo_open: bool = False, hi_open: bool = False, allow_inf: bool = False,
-         choices: Optional[Tuple[str, ...]] = None, integer: bool = False) -> Any:
-    """Declare a parameter field with its description, unit and allowed range."""
+         choices: Optional[Tuple[str, ...]] = None, integer: bool = False,
+         auto: bool = False) -> Any:
+    """
+    Declare a parameter field with its description, unit and allowed range.
+
+    ``auto=True`` also accepts the string ``'auto'`` (the value is then chosen by the code).
+    """
     if hi == INF and not allow_inf:
         hi = FINITE_MAX
     if lo == -INF:
         lo = -FINITE_MAX
     meta = dict(desc=desc, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
-                allow_inf=allow_inf, choices=choices, integer=integer)
+                allow_inf=allow_inf, choices=choices, integer=integer, auto=auto)
     if isinstance(default, (list, tuple)):
         return dataclasses.field(default_factory=lambda: tuple(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -40,7 +45,8 @@ def range_text(meta: Dict[str, Any]) -> str:
         return 'one of ' + ', '.join(meta['choices'])
     lo_b = '(' if meta['lo_open'] else '['
     hi_b = ')' if meta['hi_open'] or (meta['hi'] == INF and not meta['allow_inf']) else ']'
-    return f"{lo_b}{meta['lo']:g}, {meta['hi']:g}{hi_b}"
+    text = f"{lo_b}{meta['lo']:g}, {meta['hi']:g}{hi_b}"
+    return f'auto or {text}' if meta.get('auto') else text
 
 
 def _check_number(name: str, value: Any, meta: Dict[str, Any]) -> float:
@@ -69,10 +75,13 @@ class Params:
                 continue
             name = f'{prefix}.{f.name}'
             value = getattr(self, f.name)
+            if meta.get('auto') and value == 'auto':
+                continue
             if meta['choices']:
                 if value not in meta['choices']:
                     raise ValueError(f'{name} = {value!r}: expected {range_text(meta)}')
-            elif isinstance(f.default, tuple) or f.default is dataclasses.MISSING:
+            elif (isinstance(f.default, tuple) or f.default is dataclasses.MISSING
+                  or isinstance(value, (list, tuple))):
                 if not isinstance(value, (list, tuple)):
                     raise ValueError(f'{name} = {value!r}: expected a list of numbers')
                 checked = tuple(_check_number(f'{name}[{i}]', v, meta)
@@ -241,6 +250,7 @@ class DisturbanceParams:
     r_omega: ChannelParams = _channel('r_omega', 1.5)
 
     CHANNELS = ('dv', 'domega', 'r_v', 'r_omega')
+    KINEMATIC = ('dv', 'domega')  # the channels a velocity-controlled base feels
     UNITS = {'dv': 'm/s', 'domega': 'rad/s', 'r_v': 'N', 'r_omega': 'N*m'}
 
     @staticmethod
@@ -248,9 +258,9 @@ class DisturbanceParams:
         """Build one validated channel named ``disturbance.<section>``."""
         return ChannelParams(section=f'disturbance.{section}', **kw)
 
-    def window(self) -> Tuple[float, float]:
-        """Earliest start and latest end over the active channels [s]."""
-        active = [c for c in (self.dv, self.domega, self.r_v, self.r_omega)
+    def window(self, channels: Tuple[str, ...] = CHANNELS) -> Tuple[float, float]:
+        """Earliest start and latest end over the active ``channels`` [s]."""
+        active = [c for c in (getattr(self, ch) for ch in channels)
                   if c.shape != 'none' and c.amplitude != 0.0]
         if not active:
             return INF, INF
@@ -262,13 +272,56 @@ class PlantParams(Params):
     """The simulated plant: true model (may differ from the nominal one) and integration."""
 
     SECTION = 'plant'
+    model: str = spec('torque', "plant model: torque (the paper's robot, eq. 3 and 40) or "
+                      'velocity (a velocity-controlled base, base.*)',
+                      choices=('torque', 'velocity'))
     mass_scale: float = spec(1.0, 'true mass / nominal mass (model mismatch)', '', 0.0,
                              lo_open=True)
     inertia_scale: float = spec(1.0, 'true inertia / nominal inertia', '', 0.0, lo_open=True)
-    substeps: float = spec(1, 'RK4 sub-steps per control step', '', 1, 1000, integer=True)
+    substeps: float = spec(1, 'RK4 sub-steps per control step (velocity model: also the '
+                           'resolution dt/substeps of base.delay)', '', 1, 1000, integer=True)
     odom_noise_xy: float = spec(0.0, 'std of the position noise on odometry', 'm', 0.0)
     odom_noise_theta: float = spec(0.0, 'std of the heading noise on odometry', 'rad', 0.0)
     noise_seed: float = spec(0, 'seed of the odometry noise', '', 0, 2 ** 31 - 1, integer=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class BaseParams(Params):
+    """
+    A velocity-controlled base (``plant.model: velocity``): its own speed limiter, then wheels.
+
+    The limiter is that of diff_drive_controller (``linear.x.*``, ``angular.z.*``): jerk, then
+    acceleration, then velocity, once per control step. The wheel-speed set points are delayed
+    by ``delay_steps`` control steps plus ``delay`` seconds, then followed with a first-order
+    lag; the wheels may slip; odometry integrates quantized encoder readings.
+    """
+
+    SECTION = 'base'
+    v_max: float = spec(INF, "base speed limiter: |v| (diff_drive's linear.x.max_velocity)",
+                        'm/s', 0.0, lo_open=True, allow_inf=True)
+    accel_v_max: float = spec(INF, 'base speed limiter: |dv/dt| (linear.x.max_acceleration)',
+                              'm/s^2', 0.0, lo_open=True, allow_inf=True)
+    jerk_v_max: float = spec(INF, 'base speed limiter: |d2v/dt2| (linear.x.max_jerk)', 'm/s^3',
+                             0.0, lo_open=True, allow_inf=True)
+    omega_max: float = spec(INF, 'base speed limiter: |omega| (angular.z.max_velocity)',
+                            'rad/s', 0.0, lo_open=True, allow_inf=True)
+    accel_omega_max: float = spec(INF, 'base speed limiter: |d omega/dt| '
+                                  '(angular.z.max_acceleration)', 'rad/s^2', 0.0,
+                                  lo_open=True, allow_inf=True)
+    jerk_omega_max: float = spec(INF, 'base speed limiter: |d2 omega/dt2| '
+                                 '(angular.z.max_jerk)', 'rad/s^3', 0.0, lo_open=True,
+                                 allow_inf=True)
+    delay_steps: float = spec(0, 'command delay in whole control steps', '', 0, 100,
+                              integer=True)
+    delay: float = spec(0.0, 'further command delay (rounded to dt / plant.substeps)', 's',
+                        0.0, 1.0)
+    wheel_time_constant: float = spec(0.0, 'time constant of the first-order wheel-speed '
+                                      'lag (0: none)', 's', 0.0, 10.0)
+    slip_right: float = spec(0.0, 'right wheel slip ratio: ground speed = (1 - slip) R w',
+                             '', 0.0, 0.9)
+    slip_left: float = spec(0.0, 'left wheel slip ratio', '', 0.0, 0.9)
+    encoder_ticks_per_rev: float = spec(0, 'encoder resolution of the odometry (0: exact '
+                                        'wheel angles)', '1/rev', 0, 10_000_000, integer=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -282,19 +335,27 @@ class ScenarioParams(Params):
                           choices=('paper', 'consistent'))
     duration: float = spec(10.0, 'simulated duration', 's', 0.0, 1e6, lo_open=True)
     dt: float = spec(0.001, 'control step', 's', 0.0, 1.0, lo_open=True)
-    initial_error: Tuple[float, ...] = spec(
-        (2.0, 1.0, math.pi / 6), 'initial error (x_r - x, y_r - y, theta_r - theta) at t = 0, '
-        'world frame', 'm, m, rad', -1e3, 1e3)
+    initial_error: Any = spec(
+        'auto', 'initial error (x_r - x, y_r - y, theta_r - theta) at t = 0, world frame; '
+        "auto: the paper's Sec. 5, (2, 1, pi/6), and (3, 2, pi/6) for specific", 'm, m, rad',
+        -1e3, 1e3, auto=True)
     threshold: float = spec(0.05, 'position-error threshold of the convergence time', 'm', 0.0,
                             lo_open=True)
     v_r: float = spec(2.0, 'reference linear velocity of the paper references', 'm/s', 0.0,
                       100.0)
     omega_r: float = spec(2.0, 'reference angular velocity of the paper references',
                           'rad/s', -100.0, 100.0)
+    time_scale: Any = spec('auto', 'slow the reference down by this factor (same path, '
+                           't -> t / time_scale); auto: the smallest >= 1 that keeps it '
+                           'within time_scale_margin of the limits', '', 0.0, 1000.0,
+                           lo_open=True, auto=True)
+    time_scale_margin: float = spec(0.8, 'share of the velocity, wheel-speed and '
+                                    'acceleration limits an auto-timed reference may use',
+                                    '', 0.0, 1.0, lo_open=True)
 
     def validate(self) -> None:
         """Three initial errors; at least two steps."""
-        if len(self.initial_error) != 3:
+        if self.initial_error != 'auto' and len(self.initial_error) != 3:
             raise ValueError(f'scenario.initial_error = {list(self.initial_error)!r}: expected '
                              '3 numbers (x, y, theta)')
         if self.duration < 2 * self.dt:
@@ -311,6 +372,7 @@ class Config:
     dynamic: DynamicParams = dataclasses.field(default_factory=DynamicParams)
     limits: LimitParams = dataclasses.field(default_factory=LimitParams)
     plant: PlantParams = dataclasses.field(default_factory=PlantParams)
+    base: BaseParams = dataclasses.field(default_factory=BaseParams)
     disturbance: DisturbanceParams = dataclasses.field(default_factory=DisturbanceParams)
     scenario: ScenarioParams = dataclasses.field(default_factory=ScenarioParams)
 
@@ -335,5 +397,6 @@ SECTION_CLASSES = {
     'dynamic': DynamicParams,
     'limits': LimitParams,
     'plant': PlantParams,
+    'base': BaseParams,
     'scenario': ScenarioParams,
 }

@@ -5,6 +5,12 @@ At each step k (t_k = k dt) the controllers see the plant state at t_k (plus odo
 when configured), the torques are held over [t_k, t_k + dt] while the plant integrates, and
 every signal of the step is recorded. The node graph in lockstep runs the same sequence over
 ROS topics, and must give the same result.
+
+With ``plant.model: velocity`` there is no dynamic controller: the kinematic command goes to
+the velocity base of :mod:`fsmc_ros.core.base`, the controller steps at the odometry rate
+1/dt on the base's odometry (plus noise), and the torque signals are recorded as zero (their
+metrics are then undefined). The true pose is recorded as ``x_true``, ``y_true``,
+``theta_true`` beside the odometry's ``x``, ``y``, ``theta``.
 """
 
 from __future__ import annotations
@@ -14,12 +20,14 @@ from typing import Any, Dict, Iterator, Optional, Tuple
 
 import numpy as np
 
+from fsmc_ros.core.base import VelocityBase
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.plant import OdometryNoise, Plant
-from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
+from fsmc_ros.core.trajectory import (config_time_scale, TimeScale, Trajectory,
+                                      trajectory_from_scenario)
 
 # Recorded signals, in this order (units in SIGNAL_UNITS).
 SIGNALS: Tuple[str, ...] = (
@@ -36,6 +44,10 @@ SIGNAL_UNITS: Dict[str, str] = {
     'v_c_dot': 'm/s^2', 'omega_c_dot': 'rad/s^2', 's3': 'm/s', 's4': 'rad/s', 'tau_r': 'N*m',
     'tau_l': 'N*m', 'dv': 'm/s', 'domega': 'rad/s', 'r_v': 'N', 'r_omega': 'N*m',
 }
+# Recorded after SIGNALS by the velocity model: the true pose (x, y, theta are odometry).
+TRUTH_SIGNALS: Tuple[str, ...] = ('x_true', 'y_true', 'theta_true')
+# Signals that do not exist for the velocity model (recorded as zero, left out of metrics).
+TORQUE_ONLY = ('tau_r', 'tau_l')
 
 
 @dataclasses.dataclass
@@ -46,6 +58,7 @@ class SimResult:
     config: Config
     trajectory: str
     reference: str
+    time_scale: TimeScale = TimeScale(1.0, '', False)
 
     def __getattr__(self, name: str) -> np.ndarray:
         """Signal by attribute."""
@@ -61,13 +74,27 @@ class SimResult:
     @property
     def disturbance_window(self) -> Tuple[float, float]:
         """(start, end) of the injected disturbance [s] (inf, inf when none)."""
-        return self.config.disturbance.window()
+        return disturbance_window(self.config)
 
     def metrics(self, threshold: Optional[float] = None) -> Dict[str, Any]:
         """Table 1 metrics of this run (see :mod:`fsmc_ros.core.metrics`)."""
         from fsmc_ros.core.metrics import compute_metrics
         thr = self.config.scenario.threshold if threshold is None else threshold
-        return compute_metrics(self.data, self.disturbance_window, thr)
+        return compute_metrics(metric_series(self.data, self.config), self.disturbance_window,
+                               thr)
+
+
+def disturbance_window(config: Config) -> Tuple[float, float]:
+    """(start, end) [s] of the disturbances the plant model feels (dv, d_omega: velocity)."""
+    d = config.disturbance
+    return d.window(d.KINEMATIC) if config.plant.model == 'velocity' else d.window()
+
+
+def metric_series(data: Dict[str, np.ndarray], config: Config) -> Dict[str, np.ndarray]:
+    """The recorded series the metrics use (no torques for the velocity model)."""
+    if config.plant.model == 'velocity':
+        return {k: v for k, v in data.items() if k not in TORQUE_ONLY}
+    return data
 
 
 def step_count(duration: float, dt: float) -> int:
@@ -104,20 +131,68 @@ def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, 
             plant_step(t, dt, do[0], do[1])
 
 
+def closed_loop_velocity(kin: KinematicController, base: VelocityBase, dist: Any, noise: Any,
+                         refs: Any, n: int, dt: float) -> Iterator[Tuple[Any, ...]]:
+    """
+    The step sequence of the velocity model: :data:`SIGNALS` then :data:`TRUTH_SIGNALS`.
+
+    At t_k = k dt the base reports its odometry (plus noise), the kinematic controller
+    computes the command, and the base applies it over [t_k, t_k + dt] (after its limiter,
+    delay and lag). Single (floats) and batch (arrays) alike.
+    """
+    ref_lists = [a.tolist() for a in refs[:5]]
+    kin_step, base_step, odometry = kin.step, base.step, base.odometry
+    zero = 0.0 * base.state[0]
+    for k in range(n + 1):
+        t = k * dt
+        x, y, theta, v, omega = odometry(dt if k > 0 else None)
+        if noise.enabled:
+            nx, ny, nth = noise.sample()
+            x, y, theta = x + nx, y + ny, theta + nth
+        x_r, y_r, th_r = ref_lists[0][k], ref_lists[1][k], ref_lists[2][k]
+        v_r, w_r = ref_lists[3][k], ref_lists[4][k]
+        ko = kin_step(t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r, w_r)
+        d = dist(t)
+        xt, yt, tht, _, _, phi_r, phi_l = base.state
+        yield (t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
+               ko[2], ko[3], ko[4], ko[5], ko[6], ko[7], ko[8], ko[9], ko[0], ko[1],
+               zero, zero, ko[0] - v, ko[1] - omega, zero, zero, d[0], d[1], d[2], d[3],
+               xt, yt, tht)
+        if k < n:
+            base_step(t, dt, ko[0], ko[1])
+
+
+def build_trajectory(config: Config) -> Tuple[Trajectory, TimeScale]:
+    """The scenario's trajectory, re-timed to the limits (``scenario.time_scale``)."""
+    traj = trajectory_from_scenario(config.scenario)
+    scale = config_time_scale(config, traj)
+    return (traj.retimed(scale.scale) if scale.scale != 1.0 else traj), scale
+
+
 def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None) -> SimResult:
     """Run the closed loop of ``config`` (scenario, gains, plant, disturbances)."""
     sc = config.scenario
-    traj = trajectory if trajectory is not None else trajectory_from_scenario(sc)
+    if trajectory is not None:
+        traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
+    else:
+        traj, scale = build_trajectory(config)
     dt = sc.dt
     n = step_count(sc.duration, dt)
     kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot)
-    dyn = DynamicController(config.dynamic, config.robot)
     dist = Disturbance(config.disturbance)
-    plant = Plant(config.robot, config.plant, dist)
     noise = OdometryNoise(config.plant)
-    plant.reset(*traj.initial_pose(sc.initial_error))
     times = np.arange(n + 1) * dt
-    rows = list(closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt))
+    names = SIGNALS
+    if config.plant.model == 'velocity':
+        base = VelocityBase(config.robot, config.base, config.plant, dist, dt)
+        base.reset(*traj.initial_pose(sc.initial_error))
+        rows = list(closed_loop_velocity(kin, base, dist, noise, traj.evaluate(times), n, dt))
+        names = SIGNALS + TRUTH_SIGNALS
+    else:
+        dyn = DynamicController(config.dynamic, config.robot)
+        plant = Plant(config.robot, config.plant, dist)
+        plant.reset(*traj.initial_pose(sc.initial_error))
+        rows = list(closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt))
     table = np.array(rows, dtype=float)
-    data = {name: table[:, i].copy() for i, name in enumerate(SIGNALS)}
-    return SimResult(data, config, traj.name, traj.form)
+    data = {name: table[:, i].copy() for i, name in enumerate(names)}
+    return SimResult(data, config, traj.name, traj.form, scale)

@@ -11,11 +11,16 @@ reference sent to the controller is built from it in one of two forms (DESIGN.md
     omega_r = (x' y'' - y' x'') / v_r^2, and their time derivatives.
 
 The figure-eight and the line are not in the paper; they always use the consistent form.
+
+Re-timing (``time_scale`` s >= 1, :func:`auto_time_scale`): the same path driven slower,
+r_s(t) = r(t / s). Every derivative of order n is scaled by 1/s^n, so v_r, omega_r scale by
+1/s, v_r', omega_r' by 1/s^2 and theta_r, the path and the curvature stay the same.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, NamedTuple, Tuple
+import math
+from typing import Any, Callable, Dict, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -23,6 +28,19 @@ from fsmc_ros.core.mathlib import ARRAY, SCALAR
 
 PATHS = ('circle', 'sine', 'specific', 'figure8', 'line')
 PAPER_PATHS = ('circle', 'sine', 'specific')
+# Initial errors of Sec. 5 (x [m], y [m], theta [rad]): the one place that says them.
+PAPER_INITIAL_ERROR: Dict[str, Tuple[float, float, float]] = {
+    'circle': (2.0, 1.0, math.pi / 6), 'sine': (2.0, 1.0, math.pi / 6),
+    'specific': (3.0, 2.0, math.pi / 6),
+}
+DEFAULT_INITIAL_ERROR = (2.0, 1.0, math.pi / 6)
+
+
+def resolve_initial_error(trajectory: str, value: Any) -> Tuple[float, float, float]:
+    """``scenario.initial_error`` as three numbers: ``auto`` is the paper's for the path."""
+    if isinstance(value, str):
+        return PAPER_INITIAL_ERROR.get(trajectory, DEFAULT_INITIAL_ERROR)
+    return (float(value[0]), float(value[1]), float(value[2]))
 
 
 class Reference(NamedTuple):
@@ -99,11 +117,12 @@ class Trajectory:
     form : ``paper`` or ``consistent`` (ignored by figure8 and line, always consistent).
     v_r, omega_r : the paper's constant reference velocities [m/s], [rad/s]; the circle's
         radius is v_r / |omega_r| and its direction the sign of omega_r; the line's speed v_r.
+    time_scale : s > 0; the reference is r(t / s): the same path, s times slower.
 
     """
 
     def __init__(self, name: str = 'circle', form: str = 'paper', v_r: float = 2.0,
-                 omega_r: float = 2.0) -> None:
+                 omega_r: float = 2.0, time_scale: float = 1.0) -> None:
         if name not in _PATH_FNS:
             raise ValueError(f'trajectory = {name!r}: expected one of {", ".join(PATHS)}')
         if form not in ('paper', 'consistent'):
@@ -116,22 +135,38 @@ class Trajectory:
         self.form = form if name in PAPER_PATHS else 'consistent'
         self.v_r = float(v_r)
         self.omega_r = float(omega_r)
+        if not (math.isfinite(time_scale) and time_scale > 0.0):
+            raise ValueError(f'scenario.time_scale = {time_scale!r}: expected a number > 0')
+        self.time_scale = float(time_scale)
         self._path = _PATH_FNS[name]
+
+    def retimed(self, time_scale: float) -> 'Trajectory':
+        """The same path at another time scale (s times slower than the unscaled one)."""
+        return Trajectory(self.name, self.form, self.v_r, self.omega_r, time_scale)
+
+    def _scaled_path(self, t: Any, lib: Any) -> Tuple[Any, ...]:
+        """Path of r(t / s): derivative n multiplied by 1/s^n."""
+        s = self.time_scale
+        if s == 1.0:
+            return self._path(t, lib, self.v_r, self.omega_r)
+        x, dx, ddx, dddx, y, dy, ddy, dddy = self._path(t / s, lib, self.v_r, self.omega_r)
+        a, b, c = 1.0 / s, 1.0 / (s * s), 1.0 / (s * s * s)
+        return (x, a * dx, b * ddx, c * dddx, y, a * dy, b * ddy, c * dddy)
 
     def path(self, t: Any) -> Tuple[Any, ...]:
         """Path position and derivatives (x, x', x'', x''', y, y', y'', y''') at t."""
         lib = ARRAY if isinstance(t, np.ndarray) else SCALAR
-        return self._path(t, lib, self.v_r, self.omega_r)
+        return self._scaled_path(t, lib)
 
     def evaluate(self, t: Any) -> Reference:
         """Evaluate the reference at time t [s] (float or array)."""
         is_array = isinstance(t, np.ndarray)
         lib = ARRAY if is_array else SCALAR
-        x, dx, ddx, dddx, y, dy, ddy, dddy = self._path(t, lib, self.v_r, self.omega_r)
+        x, dx, ddx, dddx, y, dy, ddy, dddy = self._scaled_path(t, lib)
         if self.form == 'paper':
             zero = 0.0 * t
-            return Reference(x, y, self.omega_r * t, self.v_r + zero, self.omega_r + zero,
-                             zero, zero)
+            w_r, v_r = self.omega_r / self.time_scale, self.v_r / self.time_scale
+            return Reference(x, y, w_r * t, v_r + zero, w_r + zero, zero, zero)
         v = lib.sqrt(dx * dx + dy * dy)
         if is_array:
             v_safe = np.where(v > 1e-12, v, 1e-12)
@@ -143,19 +178,105 @@ class Trajectory:
         omega_dot = (dx * dddy - dy * dddx) / (v_safe * v_safe) - 2.0 * omega * v_dot / v_safe
         return Reference(x, y, lib.atan2(dy, dx), v, omega, v_dot, omega_dot)
 
-    def initial_pose(self, offsets: Tuple[float, float, float]) -> Tuple[float, float, float]:
+    def initial_pose(self, offsets: Any) -> Tuple[float, float, float]:
         """Robot pose at t = 0: reference pose minus the world-frame offsets (Sec. 5)."""
+        offsets = resolve_initial_error(self.name, offsets)
         ref = self.evaluate(0.0)
         return (ref.x_r - offsets[0], ref.y_r - offsets[1], ref.theta_r - offsets[2])
 
     def describe(self) -> str:
         """One line naming the path and the reference form."""
-        return f'{self.name} ({self.form} reference)'
+        slow = f', {self.time_scale:.3g}x slower' if self.time_scale != 1.0 else ''
+        return f'{self.name} ({self.form} reference{slow})'
 
 
-def trajectory_from_scenario(scenario: Any) -> Trajectory:
+class TimeScale(NamedTuple):
+    """The time scale chosen for a reference and what required it."""
+
+    scale: float     # s >= 1 (or the forced value)
+    limit: str       # the limit that set it ('' when none was exceeded or s was forced)
+    forced: bool     # s was given as a number rather than chosen
+
+
+def reference_peaks(traj: Trajectory, duration: float, half_track: float,
+                    wheel_radius: float, samples: int = 4001) -> Dict[str, float]:
+    """
+    Peaks over [0, duration] of the unscaled reference, sampled on ``samples`` points.
+
+    Keys ``v`` [m/s], ``omega`` [rad/s], ``wheel`` (|v| + L |omega|) / R [rad/s], ``accel_v``
+    [m/s^2], ``accel_omega`` [rad/s^2]. A reference slowed by s has the first three divided
+    by s and the last two by s^2 (over a duration s times longer).
+    """
+    t = np.linspace(0.0, duration, samples)
+    ref = traj.retimed(1.0).evaluate(t)
+    v, w = np.abs(ref.v_r), np.abs(ref.omega_r)
+    return {'v': float(v.max()), 'omega': float(w.max()),
+            'wheel': float(((v + half_track * w) / wheel_radius).max()),
+            'accel_v': float(np.abs(ref.v_r_dot).max()),
+            'accel_omega': float(np.abs(ref.omega_r_dot).max())}
+
+
+def auto_time_scale(traj: Trajectory, limits: Dict[str, float], duration: float,
+                    half_track: float, wheel_radius: float, margin: float = 0.8,
+                    forced: Optional[float] = None) -> TimeScale:
+    """
+    The smallest time scale s >= 1 that keeps the reference within ``margin`` of the limits.
+
+    ``limits`` maps the keys of :func:`reference_peaks` to limits (inf: none). Velocity-like
+    peaks need s >= peak / (margin limit), accelerations s >= sqrt(peak / (margin limit)).
+    Only the part of the path a run of ``duration`` [s] covers at scale s is checked (the
+    peaks over [0, duration / s] of the unscaled path, found by a fixed-point iteration).
+    A number in ``forced`` is returned as it is.
+    """
+    if forced is not None:
+        return TimeScale(float(forced), '', True)
+    s, limit = 1.0, ''
+    for _ in range(8):
+        peaks = reference_peaks(traj, duration / s, half_track, wheel_radius)
+        need, which = 1.0, ''
+        for key, peak in peaks.items():
+            lim = limits.get(key, math.inf)
+            if not math.isfinite(lim) or peak <= 0.0:
+                continue
+            r = peak / (margin * lim)
+            req = math.sqrt(r) if key.startswith('accel') else r
+            if req > need:
+                need, which = req, key
+        if need <= s * (1.0 + 1e-9):
+            break
+        s, limit = need, which
+    return TimeScale(s, limit, False)
+
+
+def trajectory_from_scenario(scenario: Any, time_scale: float = 1.0) -> Trajectory:
     """Build the trajectory of a :class:`~fsmc_ros.core.params.ScenarioParams`."""
-    return Trajectory(scenario.trajectory, scenario.reference, scenario.v_r, scenario.omega_r)
+    return Trajectory(scenario.trajectory, scenario.reference, scenario.v_r, scenario.omega_r,
+                      time_scale)
 
 
-__all__ = ['PATHS', 'PAPER_PATHS', 'Reference', 'Trajectory', 'trajectory_from_scenario']
+__all__ = ['PATHS', 'PAPER_PATHS', 'PAPER_INITIAL_ERROR', 'Reference', 'TimeScale',
+           'config_time_scale',
+           'Trajectory', 'auto_time_scale', 'reference_peaks', 'resolve_initial_error',
+           'trajectory_from_scenario']
+
+
+def config_time_scale(config: Any, traj: Optional[Trajectory] = None) -> TimeScale:
+    """
+    The time scale of a :class:`~fsmc_ros.core.params.Config`'s reference.
+
+    ``scenario.time_scale`` as a number is used as it is; ``auto`` re-times against the
+    tightest of the controller's ``limits.*`` and (velocity model) the base's ``base.*``.
+    """
+    sc = config.scenario
+    traj = traj if traj is not None else trajectory_from_scenario(sc)
+    lim = config.limits
+    limits = {'v': lim.v_max, 'omega': lim.omega_max, 'wheel': lim.wheel_speed_max,
+              'accel_v': lim.accel_v_max, 'accel_omega': lim.accel_omega_max}
+    if config.plant.model == 'velocity':
+        b = config.base
+        for key, value in (('v', b.v_max), ('omega', b.omega_max), ('accel_v', b.accel_v_max),
+                           ('accel_omega', b.accel_omega_max)):
+            limits[key] = min(limits[key], value)
+    forced = None if sc.time_scale == 'auto' else float(sc.time_scale)
+    return auto_time_scale(traj, limits, sc.duration, config.robot.half_track,
+                           config.robot.wheel_radius, sc.time_scale_margin, forced)

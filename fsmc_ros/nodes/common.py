@@ -449,9 +449,11 @@ class FsmcNode(Node):
         self._base_flat = base
         for key in self.config_keys:
             meta = specs[key]
-            self.declare_parameter(key, _ros_value(base[key]), _descriptor(
-                key, meta['desc'], meta['unit'], meta['lo'], meta['hi'], meta['integer'],
-                key in self.READ_ONLY, range_text(meta)))
+            descriptor = _descriptor(key, meta['desc'], meta['unit'], meta['lo'], meta['hi'],
+                                     meta['integer'], key in self.READ_ONLY, range_text(meta))
+            # 'auto' or a number / a list: the type of the value decides.
+            descriptor.dynamic_typing = bool(meta.get('auto'))
+            self.declare_parameter(key, _ros_value(base[key]), descriptor)
         for name, p in self.node_params.items():
             constraints = ('one of ' + ', '.join(p.choices)) if p.choices else ''
             integer = isinstance(p.default, int) and not isinstance(p.default, bool)
