@@ -157,7 +157,7 @@ class VelocityBase:
         self.limited = (zero, zero)
 
     def limit(self, v_cmd: Any, omega_cmd: Any, dt: float) -> Tuple[Any, Any]:
-        """The base's speed limiter on one command (v [m/s], omega [rad/s]); keeps history."""
+        """Apply the base's speed limiter to (v [m/s], omega [rad/s]); keep the history."""
         v = self.linear.limit(v_cmd, self._v_hist[0], self._v_hist[1], dt)
         w = self.angular.limit(omega_cmd, self._w_hist[0], self._w_hist[1], dt)
         self._v_hist = (v, self._v_hist[0])

@@ -388,7 +388,7 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
 
 
 def _batch_base(config: Config, spec: BatchSpec, dist: Any, dt: float) -> VelocityBase:
-    """The velocity base of a batch, with the per-run lag, delay, slip and encoders."""
+    """Build the velocity base of a batch, with the per-run lag, delay, slip and encoders."""
     b, size = config.base, spec.size
 
     def per_run(name: str) -> np.ndarray:

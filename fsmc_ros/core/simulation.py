@@ -91,7 +91,7 @@ def disturbance_window(config: Config) -> Tuple[float, float]:
 
 
 def metric_series(data: Dict[str, np.ndarray], config: Config) -> Dict[str, np.ndarray]:
-    """The recorded series the metrics use (no torques for the velocity model)."""
+    """Return the recorded series the metrics use (no torques for the velocity model)."""
     if config.plant.model == 'velocity':
         return {k: v for k, v in data.items() if k not in TORQUE_ONLY}
     return data
@@ -134,7 +134,7 @@ def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, 
 def closed_loop_velocity(kin: KinematicController, base: VelocityBase, dist: Any, noise: Any,
                          refs: Any, n: int, dt: float) -> Iterator[Tuple[Any, ...]]:
     """
-    The step sequence of the velocity model: :data:`SIGNALS` then :data:`TRUTH_SIGNALS`.
+    Advance the velocity model over steps 0..n; yield SIGNALS, then TRUTH_SIGNALS.
 
     At t_k = k dt the base reports its odometry (plus noise), the kinematic controller
     computes the command, and the base applies it over [t_k, t_k + dt] (after its limiter,
@@ -163,7 +163,7 @@ def closed_loop_velocity(kin: KinematicController, base: VelocityBase, dist: Any
 
 
 def build_trajectory(config: Config) -> Tuple[Trajectory, TimeScale]:
-    """The scenario's trajectory, re-timed to the limits (``scenario.time_scale``)."""
+    """Build the scenario's trajectory, re-timed to the limits (``scenario.time_scale``)."""
     traj = trajectory_from_scenario(config.scenario)
     scale = config_time_scale(config, traj)
     return (traj.retimed(scale.scale) if scale.scale != 1.0 else traj), scale

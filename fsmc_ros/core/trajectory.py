@@ -141,7 +141,7 @@ class Trajectory:
         self._path = _PATH_FNS[name]
 
     def retimed(self, time_scale: float) -> 'Trajectory':
-        """The same path at another time scale (s times slower than the unscaled one)."""
+        """Return the same path at another time scale (s times slower than the unscaled one)."""
         return Trajectory(self.name, self.form, self.v_r, self.omega_r, time_scale)
 
     def _scaled_path(self, t: Any, lib: Any) -> Tuple[Any, ...]:
@@ -220,7 +220,7 @@ def auto_time_scale(traj: Trajectory, limits: Dict[str, float], duration: float,
                     half_track: float, wheel_radius: float, margin: float = 0.8,
                     forced: Optional[float] = None) -> TimeScale:
     """
-    The smallest time scale s >= 1 that keeps the reference within ``margin`` of the limits.
+    Return the smallest time scale s >= 1 that keeps the reference within ``margin`` of the limits.
 
     ``limits`` maps the keys of :func:`reference_peaks` to limits (inf: none). Velocity-like
     peaks need s >= peak / (margin limit), accelerations s >= sqrt(peak / (margin limit)).
@@ -262,7 +262,7 @@ __all__ = ['PATHS', 'PAPER_PATHS', 'PAPER_INITIAL_ERROR', 'Reference', 'TimeScal
 
 def config_time_scale(config: Any, traj: Optional[Trajectory] = None) -> TimeScale:
     """
-    The time scale of a :class:`~fsmc_ros.core.params.Config`'s reference.
+    Return the time scale of a :class:`~fsmc_ros.core.params.Config`'s reference.
 
     ``scenario.time_scale`` as a number is used as it is; ``auto`` re-times against the
     tightest of the controller's ``limits.*`` and (velocity model) the base's ``base.*``.
