@@ -97,15 +97,19 @@ def report_run(command: str, config: Any, metrics: Dict[str, Any], as_json: bool
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
-    from fsmc_ros.core.simulation import simulate
+    from fsmc_ros.core.simulation import run_warnings, simulate
     config = _config(args)
     result = simulate(config)
     out = getattr(args, 'out', None)
     if out:
         from fsmc_ros.bag.simbag import write_sim_bag
         write_sim_bag(result, out)
-    report_run('fsmc sim', config, result.metrics(), args.json, bag=out,
-               trajectory=result.trajectory, reference=result.reference)
+    metrics = result.metrics()
+    for line in run_warnings(result, metrics):
+        print(f'fsmc: warning: {line}', file=sys.stderr)
+    report_run('fsmc sim', config, metrics, args.json, bag=out,
+               trajectory=result.trajectory, reference=result.reference,
+               plant_model=config.plant.model, time_scale=result.time_scale.scale)
     return 0
 
 

@@ -22,6 +22,7 @@ from fsmc_ros.core.config import flatten
 from fsmc_ros.core.disturbance import NOISE_COMPONENTS
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
 from fsmc_ros.core.plant import Plant
 from fsmc_ros.core.simulation import (build_trajectory, closed_loop, closed_loop_velocity,
@@ -354,7 +355,8 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
     dt = sc.dt
     n = step_count(sc.duration, dt)
     size = spec.size
-    kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot,
+    kin = KinematicController(config.kinematic, config.fuzzy, controller_limits(config),
+                              config.robot,
                               batch=True)
     dist = BatchDisturbance(spec.disturbance)
     noise = BatchOdometryNoise(spec, n + 1)

@@ -169,5 +169,9 @@ class KinematicController:
         v_c, omega_c, s1, s2, s2_dot, g, g_hat = self._law(x_e, y_e, theta_e, v, omega, v_r,
                                                            omega_r, dt)
         v_l, omega_l, saturated = self.limiter.apply(v_c, omega_c, dt)
+        if not self.limiter.unlimited:
+            # Anti-windup (conditional integration): while a limit cuts the command, the
+            # error it leaves is not the law's to remove, so G_hat does not grow.
+            self.g_hat = self.lib.where(saturated, g_hat, self.g_hat)
         return KinematicOutput(v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat,
                                saturated)

@@ -8,6 +8,7 @@ With every limit infinite (the paper's scenario) the command passes through bit 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Tuple
 
 from fsmc_ros.core.mathlib import SCALAR
@@ -63,3 +64,22 @@ class CommandLimiter:
         self.prev_v, self.prev_omega = v_l, omega_l
         saturated = (v_l != v) | (omega_l != omega)
         return v_l, omega_l, saturated
+
+
+def controller_limits(config: Any) -> LimitParams:
+    """
+    The limits the kinematic controller applies: ``limits.*``, tightened by the base's.
+
+    With ``plant.model: velocity`` the base's own speed limiter (``base.v_max``,
+    ``omega_max``, ``accel_*``) cuts what it is sent; the controller applies the tighter of
+    the two so that it knows when its command is cut (anti-windup) instead of the base
+    silently cutting it.
+    """
+    lim = config.limits
+    if config.plant.model != 'velocity':
+        return lim
+    b = config.base
+    return dataclasses.replace(lim, v_max=min(lim.v_max, b.v_max),
+                               omega_max=min(lim.omega_max, b.omega_max),
+                               accel_v_max=min(lim.accel_v_max, b.accel_v_max),
+                               accel_omega_max=min(lim.accel_omega_max, b.accel_omega_max))

@@ -21,12 +21,13 @@ SCALAR = SimpleNamespace(
     name='scalar', cos=math.cos, sin=math.sin, atan2=math.atan2, atan=math.atan,
     sqrt=math.sqrt, fabs=abs, copysign=math.copysign, minimum=min, maximum=max,
     tanh=math.tanh, exp=math.exp, floor=math.floor, isfinite=math.isfinite,
+    where=lambda cond, a, b: a if cond else b,
 )
 
 ARRAY = SimpleNamespace(
     name='array', cos=np.cos, sin=np.sin, atan2=np.arctan2, atan=np.arctan, sqrt=np.sqrt,
     fabs=np.abs, copysign=np.copysign, minimum=np.minimum, maximum=np.maximum, tanh=np.tanh,
-    exp=np.exp, floor=np.floor, isfinite=np.isfinite,
+    exp=np.exp, floor=np.floor, isfinite=np.isfinite, where=np.where,
 )
 
 

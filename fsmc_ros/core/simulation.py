@@ -24,6 +24,7 @@ from fsmc_ros.core.base import VelocityBase
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.plant import OdometryNoise, Plant
 from fsmc_ros.core.trajectory import (config_time_scale, TimeScale, Trajectory,
@@ -178,7 +179,8 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
         traj, scale = build_trajectory(config)
     dt = sc.dt
     n = step_count(sc.duration, dt)
-    kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot)
+    kin = KinematicController(config.kinematic, config.fuzzy, controller_limits(config),
+                              config.robot)
     dist = Disturbance(config.disturbance)
     noise = OdometryNoise(config.plant)
     times = np.arange(n + 1) * dt
@@ -196,3 +198,37 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
     table = np.array(rows, dtype=float)
     data = {name: table[:, i].copy() for i, name in enumerate(names)}
     return SimResult(data, config, traj.name, traj.form, scale)
+
+
+def time_scale_note(scale: TimeScale, traj: Trajectory) -> Optional[str]:
+    """One line saying that (and why) the reference was re-timed, or None."""
+    if scale.scale == 1.0:
+        return None
+    why = (f'scenario.time_scale = {scale.scale:g}' if scale.forced else
+           f'its {_LIMIT_NAMES.get(scale.limit, scale.limit)} exceeds the margin of the '
+           'limits (scenario.time_scale: auto)')
+    return (f'reference {traj.name} re-timed {scale.scale:.3g}x slower (same path): {why}')
+
+
+_LIMIT_NAMES = {'v': 'speed v_r', 'omega': 'turn rate omega_r', 'wheel': 'wheel speed',
+                'accel_v': 'acceleration v_r\'', 'accel_omega': 'angular acceleration omega_r\''}
+
+
+def run_warnings(result: SimResult, metrics: Dict[str, Any]) -> list:
+    """Lines to print once for a run: the re-timing, unstable gains, a diverged run."""
+    from fsmc_ros.core.discrete import stability_warnings
+    config = result.config
+    lines = []
+    traj = trajectory_from_scenario(config.scenario, result.time_scale.scale)
+    note = time_scale_note(result.time_scale, traj)
+    if note:
+        lines.append(note)
+    v_r = float(np.max(np.abs(result.data['v_r'])))
+    lines.extend(stability_warnings(config, v_r))
+    if metrics.get('diverged'):
+        lines.append(f"the run diverged: final position error "
+                     f"{metrics['final_position_error']:.3g} m (max "
+                     f"{metrics['max_position_error']:.3g} m)" if metrics.get(
+                         'final_position_error') is not None else
+                     'the run diverged: the error is not finite')
+    return lines
