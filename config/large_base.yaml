@@ -1,5 +1,5 @@
 # A larger, faster velocity-controlled base: 1.5 m/s, 20 Hz odometry, 40 ms command delay,
-# a 100 ms wheel-speed lag, 2048-tick encoders on 0.1 m wheels. Same laws and gains as
+# a 50 ms wheel-speed lag, 2048-tick encoders on 0.1 m wheels. Same laws and gains as
 # config/real_base.yaml (chosen for 20-100 Hz with the delay and lag: doc/real_bases.md).
 #   fsmc sim --config config/large_base.yaml --trajectory sine
 /**:
@@ -36,7 +36,7 @@
       accel_omega_max: 3.0  # [rad/s^2]
       jerk_omega_max: 60.0  # [rad/s^3]
       delay: 0.04  # command delay [s]
-      wheel_time_constant: 0.1  # [s]
+      wheel_time_constant: 0.05  # [s]
       encoder_ticks_per_rev: 2048
     disturbance:
       dv: {amplitude: 0.2, start: 30.0, end: 32.0}  # [m/s]

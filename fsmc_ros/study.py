@@ -36,7 +36,9 @@ STUDY_SHAPES = ('sine', 'step', 'noise')
 # Metrics summarised per law (distributions, box plots).
 SUMMARY_KEYS = ('convergence_time_before_s', 'convergence_time_after_s', 'mean_abs_xe',
                 'mean_abs_ye', 'mean_abs_theta_e', 'max_position_error', 'max_abs_tau',
-                'tv_rate_v_c', 'tv_rate_omega_c', 'tv_rate_tau', 'hf_share_tau')
+                'tv_rate_v_c', 'tv_rate_omega_c', 'tv_rate_tau', 'hf_share_tau',
+                'max_abs_v_c', 'max_abs_omega_c', 'final_position_error',
+                'final_true_position_error')
 COMPARE_KEYS = ('convergence_time_before_s', 'convergence_time_after_s', 'mean_abs_xe',
                 'mean_abs_ye', 'mean_abs_theta_e', 'max_position_error', 'max_abs_tau',
                 'control_effort', 'tv_rate_v_c', 'tv_rate_omega_c', 'tv_rate_tau',
@@ -57,10 +59,28 @@ class StudyRanges:
     odom_noise_xy: float = 0.005         # [m] std in [0, r]
     odom_noise_theta: float = 0.005      # [rad] std in [0, r]
     recovery: float = 1.0                # [s] allowed to settle after the disturbance
+    # Velocity base only (plant.model: velocity):
+    lag_scale: Tuple[float, float] = (0.7, 1.3)    # x base.wheel_time_constant
+    delay_scale: Tuple[float, float] = (0.7, 1.3)  # x (delay_steps dt + delay)
+    slip: float = 0.02                   # slip ratio of each wheel in [0, r]
+    ticks_scale: Tuple[float, float] = (0.5, 1.0)  # x base.encoder_ticks_per_rev
 
     def describe(self) -> Dict[str, Any]:
         """Return the ranges as a JSON-ready dict."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def for_config(cls, config: Config) -> 'StudyRanges':
+        """
+        The ranges for a config: the defaults, or those of a velocity base.
+
+        A velocity base is slow (v_max of the order of 1 m/s): initial errors up to 1 m and
+        pi/4, the disturbance between 25 and 40 s of the run, and 10 s to settle after it.
+        """
+        if config.plant.model != 'velocity':
+            return cls()
+        return cls(position_error=1.0, heading_error=math.pi / 4, start=(25.0, 40.0),
+                   mismatch=0.0, recovery=10.0)
 
 
 @dataclasses.dataclass
@@ -100,15 +120,29 @@ def draw_samples(runs: int, seed: int, base: Config,
             phase=rng.uniform(-math.pi, math.pi, n),
             bandwidth=np.full(n, float(cp.bandwidth)),
             seed=rng.integers(0, 2 ** 31 - 1, n))
-    spec = BatchSpec(initial_error=np.column_stack([e_xy, e_th]), mass_scale=mass,
-                     inertia_scale=inertia, odom_noise_xy=noise_xy, odom_noise_theta=noise_th,
-                     noise_seed=noise_seed, disturbance=channels)
     columns = {'initial_error_x_m': e_xy[:, 0], 'initial_error_y_m': e_xy[:, 1],
                'initial_error_theta_rad': e_th, 'mass_scale': mass, 'inertia_scale': inertia,
                'disturbance_shape': np.array([STUDY_SHAPES[i] for i in shape_idx]),
                'disturbance_scale': scale, 'disturbance_start_s': start,
                'disturbance_end_s': end, 'odom_noise_xy_m': noise_xy,
                'odom_noise_theta_rad': noise_th}
+    extra: Dict[str, Any] = {}
+    if base.plant.model == 'velocity':
+        # Drawn after everything else, so a torque study draws what it always drew.
+        b, dt = base.base, base.scenario.dt
+        lag = b.wheel_time_constant * rng.uniform(*ranges.lag_scale, n)
+        delay = (b.delay_steps * dt + b.delay) * rng.uniform(*ranges.delay_scale, n)
+        slip_r = rng.uniform(0.0, ranges.slip, n)
+        slip_l = rng.uniform(0.0, ranges.slip, n)
+        ticks = np.round(b.encoder_ticks_per_rev * rng.uniform(*ranges.ticks_scale, n))
+        extra = dict(wheel_time_constant=lag, delay_steps=np.zeros(n, np.int64),
+                     delay=np.minimum(delay, 1.0), slip_right=slip_r, slip_left=slip_l,
+                     encoder_ticks_per_rev=ticks.astype(np.int64))
+        columns.update(wheel_time_constant_s=lag, delay_s=extra['delay'], slip_right=slip_r,
+                       slip_left=slip_l, encoder_ticks_per_rev=extra['encoder_ticks_per_rev'])
+    spec = BatchSpec(initial_error=np.column_stack([e_xy, e_th]), mass_scale=mass,
+                     inertia_scale=inertia, odom_noise_xy=noise_xy, odom_noise_theta=noise_th,
+                     noise_seed=noise_seed, disturbance=channels, **extra)
     return StudySamples(spec, columns)
 
 
@@ -211,18 +245,32 @@ def _distribution(values: np.ndarray, runs: int) -> Dict[str, Any]:
             'p95': float(q[3]), 'max': float(q[4])}
 
 
-def run_study(runs: int = 500, seed: int = 0, duration: float = 10.0, dt: float = 0.001,
-              laws: Sequence[str] = LAWS, config: Optional[Config] = None,
-              trajectory: str = 'sine', reference: str = 'consistent',
-              ranges: StudyRanges = StudyRanges(), jobs: Optional[int] = None,
-              progress: bool = True) -> StudyResult:
-    """Run the Monte-Carlo study for every law; reproducible from ``seed``."""
+def run_study(runs: int = 500, seed: int = 0, duration: Optional[float] = None,
+              dt: Optional[float] = None, laws: Sequence[str] = LAWS,
+              config: Optional[Config] = None, trajectory: str = 'sine',
+              reference: str = 'consistent', ranges: Optional[StudyRanges] = None,
+              jobs: Optional[int] = None, progress: bool = True) -> StudyResult:
+    """
+    Run the Monte-Carlo study for every law; reproducible from ``seed``.
+
+    ``duration`` and ``dt`` default to 10 s at 1 ms for the torque robot and to the
+    config's own for a velocity base (its odometry rate); ``ranges`` to
+    :meth:`StudyRanges.for_config`.
+    """
     for law in laws:
         if law not in LAWS:
             raise ValueError(f'unknown law {law!r}; known: {", ".join(LAWS)}')
     if not laws:
         raise ValueError('--laws: name at least one law')
-    base = (config if config is not None else load_config()).with_values(
+    config = config if config is not None else load_config()
+    velocity = config.plant.model == 'velocity'
+    if duration is None:
+        duration = config.scenario.duration if velocity else 10.0
+    if dt is None:
+        dt = config.scenario.dt if velocity else 0.001
+    if ranges is None:
+        ranges = StudyRanges.for_config(config)
+    base = config.with_values(
         scenario__duration=duration, scenario__dt=dt, scenario__trajectory=trajectory,
         scenario__reference=reference)
     samples = draw_samples(runs, seed, base, ranges)
@@ -245,11 +293,13 @@ def run_study(runs: int = 500, seed: int = 0, duration: float = 10.0, dt: float 
         bar.update(steps * len(laws))
         bar.close()
     wall = time.perf_counter() - t0
-    windows = samples.spec.windows()
+    windows = samples.spec.windows(DisturbanceParams.KINEMATIC if velocity
+                                   else DisturbanceParams.CHANNELS)
     metrics = dict(zip(laws, outputs))
     success = {law: np.array([run_success(m, w, ranges.recovery)
                               for m, w in zip(rows, windows)]) for law, rows in metrics.items()}
     settings = {'runs': runs, 'seed': seed, 'duration_s': duration, 'dt_s': dt,
+                'plant_model': base.plant.model,
                 'trajectory': trajectory, 'reference': reference, 'laws': laws,
                 'threshold_m': base.scenario.threshold, 'ranges': ranges.describe()}
     return StudyResult(samples, metrics, success, settings, wall)
@@ -370,12 +420,10 @@ def plot_study(result: StudyResult, out: Path) -> List[Path]:
 def compare_laws(trajectory: str, config_path: Optional[str] = None,
                  reference: str = 'consistent', laws: Sequence[str] = LAWS) -> Dict[str, Any]:
     """Simulate one scenario with every law; the paper's initial error on its trajectories."""
-    from fsmc_ros.cli import PAPER_INITIAL_ERROR
     from fsmc_ros.core.simulation import simulate
+    # scenario.initial_error: auto (the default) is the paper's for its trajectories.
     overrides: Dict[str, Any] = {'scenario.trajectory': trajectory,
                                  'scenario.reference': reference}
-    if trajectory in PAPER_INITIAL_ERROR:
-        overrides['scenario.initial_error'] = list(PAPER_INITIAL_ERROR[trajectory])
     results = {}
     for law in laws:
         results[law] = simulate(load_config(config_path, dict(overrides,

@@ -26,6 +26,21 @@ def _fmt(x: Any, digits: int = 4) -> str:
     return str(x)
 
 
+def _note_time_scale(config: Any, settings: Dict[str, Any]) -> None:
+    """Say once on stderr when the study's reference is re-timed to the limits."""
+    import sys
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.core.simulation import time_scale_note
+    from fsmc_ros.core.trajectory import config_time_scale, trajectory_from_scenario
+    cfg = (config if config is not None else load_config()).with_values(
+        scenario__trajectory=settings['trajectory'], scenario__reference=settings['reference'],
+        scenario__duration=settings['duration_s'], scenario__dt=settings['dt_s'])
+    traj = trajectory_from_scenario(cfg.scenario)
+    note = time_scale_note(config_time_scale(cfg, traj), traj)
+    if note:
+        print(f'fsmc: note: {note}', file=sys.stderr)
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     """Simulate one scenario with every law; print a side-by-side table, write figures."""
     from fsmc_ros.study import COMPARE_KEYS, compare_laws, compare_report, plot_compare
@@ -65,13 +80,15 @@ def cmd_study(args: argparse.Namespace) -> int:
     from fsmc_ros.study import LAWS, SUCCESS_DEFINITION, run_study, write_study
     if args.runs < 1:
         raise ValueError(f'--runs = {args.runs}: need at least 1 run')
-    if args.duration <= 0.0 or args.dt <= 0.0:
+    if (args.duration is not None and args.duration <= 0.0) or (args.dt is not None
+                                                                and args.dt <= 0.0):
         raise ValueError('--duration and --dt must be > 0')
     config = load_config(args.config) if args.config else None
     result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
                        laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
                        reference=args.reference, jobs=args.jobs,
                        progress=not args.no_progress)
+    _note_time_scale(config, result.settings)
     summary: Dict[str, Any] = result.summary()
     if args.out:
         summary['files'] = [str(p) for p in write_study(result, Path(args.out))]
@@ -82,14 +99,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     print(f"fsmc study: {s['runs']} runs of {s['duration_s']:g} s at dt = {s['dt_s']:g} s, "
           f"{s['trajectory']} ({s['reference']} reference), seed {s['seed']}, "
           f"{result.wall_s:.1f} s wall")
-    head = ('success', 'mean|x_e| p50', 'p95', 'mean|y_e| p50', 'p95', 'TV(tau)/s p50')
+    velocity = s.get('plant_model') == 'velocity'
+    tv_key = 'tv_rate_omega_c' if velocity else 'tv_rate_tau'  # no torques on a velocity base
+    head = ('success', 'mean|x_e| p50', 'p95', 'mean|y_e| p50', 'p95',
+            'TV(w_c)/s p50' if velocity else 'TV(tau)/s p50')
     print(f"  {'law':<10}" + ''.join(f'{h:>15}' for h in head))
     for law, row in summary['laws'].items():
         m = row['metrics']
         cells = [f"{100 * row['success_rate']:.1f} %"]
         for key, q in (('mean_abs_xe', 'median'), ('mean_abs_xe', 'p95'),
                        ('mean_abs_ye', 'median'), ('mean_abs_ye', 'p95'),
-                       ('tv_rate_tau', 'median')):
+                       (tv_key, 'median')):
             cells.append(_fmt(m[key].get(q)))
         print(f'  {law:<10}' + ''.join(f'{c:>15}' for c in cells))
     print(f'Success: {SUCCESS_DEFINITION} (recovery '
@@ -114,8 +134,10 @@ def add_parsers(subparsers: Any) -> None:
     p = subparsers.add_parser('study', help='Monte-Carlo robustness study of every law')
     p.add_argument('--runs', type=int, default=500, help='number of runs (default 500)')
     p.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
-    p.add_argument('--duration', type=float, default=10.0, help='run duration [s]')
-    p.add_argument('--dt', type=float, default=0.001, help='control step [s]')
+    p.add_argument('--duration', type=float,
+                   help="run duration [s] (default 10; a velocity base: the config's)")
+    p.add_argument('--dt', type=float,
+                   help="control step [s] (default 0.001; a velocity base: the config's)")
     p.add_argument('--trajectory', choices=PATHS, default='sine',
                    help='reference trajectory (default sine)')
     p.add_argument('--reference', choices=('paper', 'consistent'), default='consistent')

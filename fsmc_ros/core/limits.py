@@ -61,6 +61,11 @@ class CommandLimiter:
             dw_max = lim.accel_omega_max * dt
             omega_l = self.prev_omega + lib.minimum(lib.maximum(omega_l - self.prev_omega,
                                                                 -dw_max), dw_max)
+        # The last word is the velocity limit: v * (v_max / |v|) can round above v_max.
+        if lim.v_max != _INF:
+            v_l = lib.minimum(lib.maximum(v_l, -lim.v_max), lim.v_max)
+        if lim.omega_max != _INF:
+            omega_l = lib.minimum(lib.maximum(omega_l, -lim.omega_max), lim.omega_max)
         self.prev_v, self.prev_omega = v_l, omega_l
         saturated = (v_l != v) | (omega_l != omega)
         return v_l, omega_l, saturated
