@@ -51,3 +51,6 @@
       duration: 60.0  # [s]
       dt: 0.05  # 20 Hz odometry [s]
       time_scale: auto
+      # 90 ms of delay and lag: tight curves (the sine's 0.25 m radius) are driven at
+      # half the limits, or the lateral error exceeds 5 cm at their apex.
+      time_scale_margin: 0.5

@@ -72,7 +72,7 @@ class StudyRanges:
     @classmethod
     def for_config(cls, config: Config) -> 'StudyRanges':
         """
-        The ranges for a config: the defaults, or those of a velocity base.
+        Return the ranges for a config: the defaults, or those of a velocity base.
 
         A velocity base is slow (v_max of the order of 1 m/s): initial errors up to 1 m and
         pi/4, the disturbance between 25 and 40 s of the run, and 10 s to settle after it.

@@ -122,6 +122,7 @@ class VelocityBase:
             self._decay = math.exp(-self.h / tc) if tc > 0.0 else 0.0
             self._decay_half = math.exp(-0.5 * self.h / tc) if tc > 0.0 else 0.0
             self._angle_gain = tc * (1.0 - self._decay)  # integral of e^(-s/T) over [0, h]
+            self._cont = 1.0 if tc > 0.0 else 0.0  # 0: the speed jumps to the set point
             max_delay = int(self.delay)
         else:
             tc = np.asarray(tc, dtype=float)
@@ -130,6 +131,7 @@ class VelocityBase:
             self._decay = np.where(pos, np.exp(-self.h / safe), 0.0)
             self._decay_half = np.where(pos, np.exp(-0.5 * self.h / safe), 0.0)
             self._angle_gain = np.where(pos, tc * (1.0 - self._decay), 0.0)
+            self._cont = np.where(pos, 1.0, 0.0)
             self.delay = np.asarray(self.delay, dtype=np.int64)
             max_delay = int(np.max(self.delay))
         # Set points of the last `depth` control steps (index k mod depth).
@@ -204,8 +206,9 @@ class VelocityBase:
             # Exact wheel speeds at s = 0, h/2, h of the lag, then the ground speeds.
             wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
             wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
+            wr_0, wl_0 = ur + (wr - ur) * self._cont, ul + (wl - ul) * self._cont
             speeds = []
-            for (a, b), tt in (((wr, wl), t0), ((wr_m, wl_m), t0 + 0.5 * h),
+            for (a, b), tt in (((wr_0, wl_0), t0), ((wr_m, wl_m), t0 + 0.5 * h),
                                ((wr_e, wl_e), t0 + h)):
                 v = c_v * (gr * a + gl * b)
                 w = c_w * (gr * a - gl * b)

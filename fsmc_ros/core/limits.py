@@ -73,7 +73,7 @@ class CommandLimiter:
 
 def controller_limits(config: Any) -> LimitParams:
     """
-    The limits the kinematic controller applies: ``limits.*``, tightened by the base's.
+    Return the limits the kinematic controller applies: ``limits.*`` and the base's.
 
     With ``plant.model: velocity`` the base's own speed limiter (``base.v_max``,
     ``omega_max``, ``accel_*``) cuts what it is sent; the controller applies the tighter of
