@@ -83,8 +83,24 @@ def _lazy(module: str, name: str) -> Callable[[], Dict[str, Any]]:
     return run
 
 
+def bench_velocity_base(repeats: int = 3) -> Dict[str, Any]:
+    """10 s of config/real_base.yaml (velocity base, 50 Hz) against real time (best of)."""
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.core.simulation import simulate
+    config = load_config('real_base.yaml', {'scenario.duration': 10.0})
+    simulate(config.with_values(scenario__duration=0.1))  # build the fuzzy surface once
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        simulate(config)
+        best = min(best, time.perf_counter() - t0)
+    return {'velocity_base_sim_10s_wall_s': best,
+            'velocity_base_sim_realtime_factor': 10.0 / best}
+
+
 BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
     'sim': bench_simulation,
+    'velocity_base_sim': bench_velocity_base,
     'fuzzy': bench_fuzzy,
     'nodes_callback': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_controller_callback'),
     'nodes_latency': _lazy('fsmc_ros.nodes.bench_nodes', 'bench_odom_to_cmd_latency'),
