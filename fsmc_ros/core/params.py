@@ -81,7 +81,8 @@ class Params:
                 if value not in meta['choices']:
                     raise ValueError(f'{name} = {value!r}: expected {range_text(meta)}')
             elif (isinstance(f.default, tuple) or f.default is dataclasses.MISSING
-                  or isinstance(value, (list, tuple))):
+                  or (meta.get('auto') and f.name == 'initial_error'
+                      and isinstance(value, (list, tuple)))):
                 if not isinstance(value, (list, tuple)):
                     raise ValueError(f'{name} = {value!r}: expected a list of numbers')
                 checked = tuple(_check_number(f'{name}[{i}]', v, meta)
