@@ -14,7 +14,7 @@ import traceback
 from typing import List, Optional
 
 from fsmc_ros.bag import BagError
-from fsmc_ros.commands import analyze, bag, bench, bringup, report, sim, study
+from fsmc_ros.commands import analyze, bag, bench, bringup, report, sim, study, tune
 from fsmc_ros.core.config import ConfigError
 from fsmc_ros.graph import GraphError
 
@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_parser(sub)
     bringup.add_parser(sub)
     study.add_parsers(sub)
+    tune.add_parser(sub)
     return parser
 
 

@@ -17,7 +17,8 @@ PAPER_TABLE1: Dict[str, Tuple[float, ...]] = {
 # Keys of Table 1's rows in the metrics of :mod:`fsmc_ros.core.metrics`, in the same order.
 TABLE1_KEYS: Tuple[str, ...] = ('convergence_time_before_s', 'convergence_time_after_s',
                                 'mean_abs_xe', 'mean_abs_ye', 'mean_abs_theta_e')
-# Initial errors of Sec. 5 (x [m], y [m], theta [rad]).
+# Initial errors of Sec. 5 (x [m], y [m], theta [rad]): the one place that says them
+# (scenario.initial_error: auto takes them for these trajectories).
 PAPER_INITIAL_ERROR: Dict[str, Tuple[float, float, float]] = {
     'circle': (2.0, 1.0, math.pi / 6), 'sine': (2.0, 1.0, math.pi / 6),
     'specific': (3.0, 2.0, math.pi / 6),

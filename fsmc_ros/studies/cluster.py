@@ -56,6 +56,7 @@ class Executor:
         self.scheduler = check_scheduler(scheduler)
         self.jobs = 1 if jobs is None else max(1, int(jobs))
         self._client: Any = None
+        self._pool: Any = None
 
     @property
     def where(self) -> str:
@@ -63,6 +64,11 @@ class Executor:
         if self.scheduler:
             return f'dask cluster {self.scheduler}'
         return 'this process' if self.jobs == 1 else f'{self.jobs} local processes'
+
+    def connect(self) -> None:
+        """Reach the scheduler now (if any), so that a wrong address fails first."""
+        if self.scheduler:
+            self._dask_client()
 
     def _dask_client(self) -> Any:
         if self._client is None:
@@ -100,13 +106,16 @@ class Executor:
     def _map_local(self, func: Callable[[Any], Any], tasks: List[Any],
                    progress: Optional[Progress]) -> List[Any]:
         from concurrent.futures import as_completed, ProcessPoolExecutor
-        ctx = multiprocessing.get_context('fork')
-        with ProcessPoolExecutor(min(self.jobs, len(tasks)), mp_context=ctx) as pool:
-            futures = [pool.submit(func, t) for t in tasks]
-            for done, _ in enumerate(as_completed(futures), 1):
-                if progress is not None:
-                    progress(done, len(tasks))
-            return [f.result() for f in futures]
+        if self._pool is None:
+            # Kept for the executor's life: a tuning maps once per generation, and forked
+            # workers keep what they built (the fuzzy control surface) between the maps.
+            self._pool = ProcessPoolExecutor(self.jobs,
+                                             mp_context=multiprocessing.get_context('fork'))
+        futures = [self._pool.submit(func, t) for t in tasks]
+        for done, _ in enumerate(as_completed(futures), 1):
+            if progress is not None:
+                progress(done, len(tasks))
+        return [f.result() for f in futures]
 
     def _map_dask(self, func: Callable[[Any], Any], tasks: List[Any],
                   progress: Optional[Progress]) -> List[Any]:
@@ -128,7 +137,10 @@ class Executor:
                 f.release()
 
     def close(self) -> None:
-        """Disconnect from the cluster (the cluster itself keeps running)."""
+        """Stop the local workers; disconnect from the cluster (which keeps running)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
         if self._client is not None:
             self._client.close()
             self._client = None

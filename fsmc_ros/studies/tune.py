@@ -1,0 +1,440 @@
+"""
+Gains for a base, tuned over the study's distribution (``fsmc tune``; doc/tuning.md).
+
+For each law, the kinematic gains of :data:`TUNED_GAINS` are searched by scipy's
+``differential_evolution`` in log space, within :func:`gain_bounds` (a decade either side of
+the config's value, inside the parameter's range of :mod:`fsmc_ros.core.params` and below the
+discrete stability bound of the base's rate and delay, :mod:`fsmc_ros.core.discrete`). One
+evaluation of the cost simulates a batch of drawn scenarios (the study's distribution of
+initial errors, disturbances, model mismatch, odometry noise, and for a velocity base its
+lag, delay, slip and encoders, :func:`fsmc_ros.studies.study.draw_samples`) with the
+candidate's gains, at the config's rate and limits. The training scenarios are the same
+for every evaluation (common random numbers); the before / after comparison uses scenarios
+drawn from a validation seed that the search never sees. Everything derives from one seed,
+and the tasks are the same chunks wherever they run (:mod:`fsmc_ros.studies.cluster`), so
+the same seed gives the same gains here, in local processes or on a Dask cluster.
+
+The cost of a set of runs (doc/tuning.md)::
+
+    J = W_FAIL F + W_ERROR E + W_CHATTER C + W_EFFORT U
+
+- F: the share of runs that fail the study's success definition (or diverge);
+- E: mean over runs of (mean|x_e| + mean|y_e|) / r_xy + mean|theta_e| / r_theta, with r_xy,
+  r_theta the study's initial-error ranges [m], [rad];
+- C: mean over runs of TV(v_c) / T / a_v + TV(omega_c) / T / a_omega (total variation per
+  second of the commands, eq. of :mod:`fsmc_ros.core.metrics`), a_v, a_omega the
+  acceleration limits (the tighter of limits.* and base.*), or v_s / 1 s, omega_s / 1 s
+  when unlimited;
+- U: mean over runs and samples of ((v_c / v_s)^2 + (omega_c / omega_s)^2) / 2, v_s,
+  omega_s the velocity limits, or twice the reference's peaks when unlimited.
+
+Each per-run term is clipped to [0, TERM_CAP] (a diverging run counts as failed and capped).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from fsmc_ros.core.batch import BatchSpec, METRIC_SIGNALS, simulate_batch
+from fsmc_ros.core.discrete import discrete_gain_bound, gain_checks, loop_delay_steps
+from fsmc_ros.core.params import Config, ConfigError, flatten, LAWS, parameter_specs
+from fsmc_ros.core.trajectory import config_time_scale, reference_peaks, \
+    trajectory_from_scenario
+from fsmc_ros.studies.cluster import chunks, Executor
+from fsmc_ros.studies.study import (draw_samples, ProgressBar, run_success, slice_spec,
+                                    StudyRanges, StudySamples)
+
+# The gains tuned per law (kinematic.*): the ones its command uses.
+TUNED_GAINS: Dict[str, Tuple[str, ...]] = {
+    'paper': ('k', 'alpha', 'beta', 'k1', 'g_hat_max'),
+    'coupled': ('k', 'alpha', 'beta', 'k1', 'g_hat_max', 'k_phi'),
+    'kanayama': ('k_x', 'k_y', 'k_theta'),
+    'smc_sign': ('k', 'alpha', 'smc_gain_v', 'smc_gain_omega', 'k_phi'),
+}
+W_FAIL, W_ERROR, W_CHATTER, W_EFFORT = 1.0, 1.0, 0.1, 0.05
+TERM_CAP = 10.0
+SPAN = 10.0            # the search spans [value / SPAN, value x SPAN] of the config's gain
+DEFAULT_BUDGET = 120   # cost evaluations per law
+DEFAULT_RUNS = 50      # runs per evaluation (training scenarios)
+DEFAULT_VALIDATION_RUNS = 200
+TERMS = ('failure_rate', 'error', 'chattering', 'effort')
+
+
+@dataclasses.dataclass(frozen=True)
+class CostScales:
+    """The normalisers of the cost terms (module docstring), resolved once per tuning."""
+
+    position: float     # [m]
+    heading: float      # [rad]
+    accel_v: float      # [m/s^2]
+    accel_omega: float  # [rad/s^2]
+    v: float            # [m/s]
+    omega: float        # [rad/s]
+
+
+def study_settings(config: Config) -> Tuple[float, float, StudyRanges]:
+    """Duration [s], step [s] and ranges of the study for a base (its own rate)."""
+    velocity = config.plant.model == 'velocity'
+    duration = config.scenario.duration if velocity else 10.0
+    return duration, config.scenario.dt, StudyRanges.for_config(config)
+
+
+def cost_scales(config: Config, ranges: StudyRanges) -> CostScales:
+    """Resolve the cost's normalisers from the base's limits and reference."""
+    lim = config.limits
+    v_max, w_max, a_v, a_w = lim.v_max, lim.omega_max, lim.accel_v_max, lim.accel_omega_max
+    if config.plant.model == 'velocity':
+        b = config.base
+        v_max, w_max = min(v_max, b.v_max), min(w_max, b.omega_max)
+        a_v, a_w = min(a_v, b.accel_v_max), min(a_w, b.accel_omega_max)
+    traj = trajectory_from_scenario(config.scenario)
+    scale = config_time_scale(config, traj).scale
+    peaks = reference_peaks(traj, config.scenario.duration / scale, config.robot.half_track,
+                            config.robot.wheel_radius)
+    v_s = v_max if math.isfinite(v_max) else max(2.0 * peaks['v'] / scale, 0.1)
+    w_s = w_max if math.isfinite(w_max) else max(2.0 * peaks['omega'] / scale, 0.1)
+    return CostScales(position=ranges.position_error, heading=ranges.heading_error,
+                      accel_v=a_v if math.isfinite(a_v) else v_s,
+                      accel_omega=a_w if math.isfinite(a_w) else w_s, v=v_s, omega=w_s)
+
+
+def peak_speed(config: Config) -> float:
+    """Peak |v_r| [m/s] of the (re-timed) reference over the run."""
+    traj = trajectory_from_scenario(config.scenario)
+    scale = config_time_scale(config, traj).scale
+    peaks = reference_peaks(traj, config.scenario.duration / scale, config.robot.half_track,
+                            config.robot.wheel_radius)
+    return max(peaks['v'] / scale, 1e-3)
+
+
+def gain_bounds(config: Config, law: str) -> List[Tuple[str, float, float]]:
+    """
+    (name, low, high) of every tuned gain of ``law``: the search box.
+
+    A decade either side of the config's value (the paper's default where the config has 0),
+    inside the parameter's range, and the rate gains below the discrete stability bound
+    a_max = bound(d) / dt of the base's rate and loop delay d (:mod:`fsmc_ros.core.discrete`):
+    k, alpha, beta, k_x <= a_max; g_hat_max <= a_max delta; k_theta <= a_max / v;
+    k_y <= (a_max / v)^2; k_phi <= a_max / v^2, v the reference's peak speed.
+    """
+    specs = parameter_specs()
+    defaults = Config().kinematic
+    a_max = discrete_gain_bound(loop_delay_steps(config)) / config.scenario.dt
+    v = peak_speed(config)
+    p = config.kinematic
+    caps = {'k': a_max, 'alpha': a_max, 'beta': a_max, 'k_x': a_max,
+            'g_hat_max': a_max * p.delta, 'k_theta': a_max / v, 'k_y': (a_max / v) ** 2,
+            'k_phi': a_max / (v * v)}
+    out = []
+    for name in TUNED_GAINS[law]:
+        meta = specs[f'kinematic.{name}']
+        value = float(getattr(p, name)) or float(getattr(defaults, name))
+        lo = max(value / SPAN, meta['lo'] if meta['lo'] > 0.0 else 0.0, 1e-6)
+        hi = min(value * SPAN, meta['hi'], caps.get(name, math.inf))
+        if hi <= lo:  # the config's value is past its cap: search a decade below the cap
+            lo = hi / SPAN
+        out.append((name, lo, hi))
+    return out
+
+
+def run_terms(config: Config, spec: BatchSpec, recovery: float,
+              scales: CostScales) -> np.ndarray:
+    """Per-run cost terms (N, 4): failure, error, chattering, effort (module docstring)."""
+    result = simulate_batch(config, spec, record=METRIC_SIGNALS)
+    metrics = result.metrics()
+    windows = result.windows()
+    v_c, w_c = result.data['v_c'], result.data['omega_c']
+    with np.errstate(all='ignore'):
+        effort = 0.5 * np.mean((v_c / scales.v) ** 2 + (w_c / scales.omega) ** 2, axis=0)
+    terms = np.empty((len(metrics), 4))
+    for i, (m, w) in enumerate(zip(metrics, windows)):
+        parts = [(m.get('mean_abs_xe'), scales.position), (m.get('mean_abs_ye'),
+                                                           scales.position),
+                 (m.get('mean_abs_theta_e'), scales.heading)]
+        error = sum(x / s if x is not None else math.inf for x, s in parts)
+        tv_v, tv_w = m.get('tv_rate_v_c'), m.get('tv_rate_omega_c')
+        chatter = ((tv_v if tv_v is not None else math.inf) / scales.accel_v
+                   + (tv_w if tv_w is not None else math.inf) / scales.accel_omega)
+        bad = bool(m.get('diverged')) or not run_success(m, w, recovery)
+        terms[i] = (1.0 if bad else 0.0, error, chatter, effort[i])
+    terms[~np.isfinite(terms)] = TERM_CAP
+    return np.clip(terms, 0.0, TERM_CAP)
+
+
+def _terms_task(task: Tuple[Config, BatchSpec, float, CostScales]) -> np.ndarray:
+    """One task of an :class:`Executor`: the cost terms of one chunk of runs."""
+    return run_terms(*task)
+
+
+def combine(terms: np.ndarray) -> Dict[str, float]:
+    """Return the cost J and the mean terms of a set of runs (terms as :func:`run_terms`)."""
+    mean = terms.mean(axis=0)
+    cost = W_FAIL * mean[0] + W_ERROR * mean[1] + W_CHATTER * mean[2] + W_EFFORT * mean[3]
+    return {'cost': float(cost), **{k: float(v) for k, v in zip(TERMS, mean)}}
+
+
+class Evaluator:
+    """The cost of gain sets over fixed scenarios, each set split in chunks of runs."""
+
+    def __init__(self, base: Config, law: str, samples: StudySamples, recovery: float,
+                 scales: CostScales, executor: Executor, screen: bool = True) -> None:
+        self.screen = screen  # skip (worst cost) gain sets past the stability bound
+        self.base = base.with_values(kinematic__law=law)
+        self.names = TUNED_GAINS[law]
+        self.parts = [slice_spec(samples.spec, part) for part in chunks(samples.spec.size)]
+        self.recovery = recovery
+        self.scales = scales
+        self.executor = executor
+        self.count = 0  # gain sets evaluated
+        self.on_done: Any = None  # called with the count after every set
+
+    def config(self, gains: Sequence[float]) -> Config:
+        """Return the base config with ``gains`` (in :data:`TUNED_GAINS` order)."""
+        return self.base.with_values(**{f'kinematic__{n}': float(g)
+                                        for n, g in zip(self.names, gains)})
+
+    def unstable(self, config: Config) -> bool:
+        """Whether a tuned gain's loop rate is past the discrete stability bound."""
+        return any(not c.stable for c in gain_checks(config, peak_speed(config))
+                   if 'kinematic.' in c.name)
+
+    def evaluate(self, gain_sets: Sequence[Sequence[float]]) -> List[Dict[str, float]]:
+        """Cost and terms of every gain set (one batch of runs each, all sets at once)."""
+        configs = [self.config(g) for g in gain_sets]
+        run = [i for i, c in enumerate(configs) if not (self.screen and self.unstable(c))]
+        tasks = [(configs[i], part, self.recovery, self.scales)
+                 for i in run for part in self.parts]
+        done0 = self.count
+
+        def progress(done: int, total: int) -> None:
+            if self.on_done is not None:
+                self.on_done(done0 + len(gain_sets) * done / max(total, 1))
+
+        results = self.executor.map(_terms_task, tasks, progress)
+        out: List[Dict[str, float]] = []
+        per = len(self.parts)
+        for i in range(len(configs)):
+            if i in run:
+                k = run.index(i)
+                out.append(combine(np.concatenate(results[k * per:(k + 1) * per])))
+            else:  # past its stability bound: not simulated, the worst cost
+                worst = np.array([[1.0, TERM_CAP, TERM_CAP, TERM_CAP]])
+                out.append(dict(combine(worst), unstable=1.0))
+        self.count += len(gain_sets)
+        if self.on_done is not None:
+            self.on_done(self.count)
+        return out
+
+
+@dataclasses.dataclass
+class LawTuning:
+    """The outcome of tuning one law."""
+
+    law: str
+    gains_before: Dict[str, float]
+    gains: Dict[str, float]
+    bounds: Dict[str, Tuple[float, float]]
+    training_before: Dict[str, float]
+    training_after: Dict[str, float]
+    validation_before: Dict[str, float]
+    validation_after: Dict[str, float]
+    evaluations: int
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """Every tuned law, the chosen one and the config to write."""
+
+    laws: Dict[str, LawTuning]
+    best: str
+    config: Config
+    settings: Dict[str, Any]
+    wall_s: float
+
+    def summary(self) -> Dict[str, Any]:
+        """JSON-ready: the chosen law's figures at the top, every law under ``laws``."""
+        b = self.laws[self.best]
+        return {
+            'law': self.best, 'gains': b.gains, 'gains_before': b.gains_before,
+            'validation_cost_before': b.validation_before['cost'],
+            'validation_cost_after': b.validation_after['cost'],
+            'success_rate_before': 1.0 - b.validation_before['failure_rate'],
+            'success_rate_after': 1.0 - b.validation_after['failure_rate'],
+            'validation_before': b.validation_before, 'validation_after': b.validation_after,
+            'laws': {law: dataclasses.asdict(t) for law, t in self.laws.items()},
+            'settings': self.settings, 'wall_s': self.wall_s,
+            'cost': {'formula': 'J = %g F + %g E + %g C + %g U' % (W_FAIL, W_ERROR, W_CHATTER,
+                                                                   W_EFFORT),
+                     'doc': 'doc/tuning.md'}}
+
+
+def tuning_seeds(seed: int) -> Tuple[int, int, int]:
+    """Return the training, validation and optimizer seeds, all derived from ``seed``."""
+    train, val, opt = np.random.SeedSequence(seed).generate_state(3)
+    return int(train), int(val), int(opt)
+
+
+def population_size(budget: int, dims: int) -> int:
+    """Return the population of the differential evolution for a budget of evaluations."""
+    return max(5, min(3 * dims, budget // 8))
+
+
+def tune(config: Config, laws: Optional[Sequence[str]] = None,
+         budget: int = DEFAULT_BUDGET, seed: int = 0, runs: int = DEFAULT_RUNS,
+         validation_runs: int = DEFAULT_VALIDATION_RUNS, scheduler: Optional[str] = None,
+         jobs: Optional[int] = None, progress: bool = True) -> TuneResult:
+    """
+    Tune the gains of every law of ``laws`` (default: the config's) for the base ``config``.
+
+    ``budget`` cost evaluations per law, each a batch of ``runs`` training scenarios;
+    before and after are compared on ``validation_runs`` scenarios of the validation seed.
+    The law with the lowest validation cost after tuning is chosen.
+    """
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+    laws = list(laws) if laws else [config.kinematic.law]
+    for law in laws:
+        if law not in LAWS:
+            raise ValueError(f'unknown law {law!r}; known: {", ".join(LAWS)}')
+    if budget < 5:
+        raise ValueError(f'--budget = {budget}: need at least 5 evaluations')
+    if runs < 1 or validation_runs < 1:
+        raise ValueError('--runs and --validation-runs must be at least 1')
+    duration, dt, ranges = study_settings(config)
+    base = config.with_values(scenario__duration=duration, scenario__dt=dt)
+    train_seed, val_seed, opt_seed = tuning_seeds(seed)
+    train = draw_samples(runs, train_seed, base, ranges)
+    valid = draw_samples(validation_runs, val_seed, base, ranges)
+    scales = cost_scales(base, ranges)
+    t0 = time.perf_counter()
+    jobs = (os.cpu_count() or 1) if jobs is None else max(1, jobs)
+    out: Dict[str, LawTuning] = {}
+    with Executor(scheduler, jobs) as executor:
+        executor.connect()
+        for law in laws:
+            out[law] = _tune_law(base, law, train, valid, ranges, scales, executor, budget,
+                                 opt_seed, progress, differential_evolution, qmc)
+    best = min(laws, key=lambda law: (out[law].validation_after['cost'], laws.index(law)))
+    tuned = config.with_values(kinematic__law=best,
+                               **{f'kinematic__{n}': g for n, g in out[best].gains.items()})
+    settings = {'seed': seed, 'training_seed': train_seed, 'validation_seed': val_seed,
+                'budget': budget, 'runs': runs, 'validation_runs': validation_runs,
+                'duration_s': duration, 'dt_s': dt, 'plant_model': base.plant.model,
+                'trajectory': base.scenario.trajectory, 'reference': base.scenario.reference,
+                'laws': laws, 'ranges': ranges.describe(),
+                'scales': dataclasses.asdict(scales),
+                'weights': {'failure': W_FAIL, 'error': W_ERROR, 'chattering': W_CHATTER,
+                            'effort': W_EFFORT}}
+    return TuneResult(out, best, tuned, settings, time.perf_counter() - t0)
+
+
+def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
+              ranges: StudyRanges, scales: CostScales, executor: Executor, budget: int,
+              opt_seed: int, progress: bool, differential_evolution: Any,
+              qmc: Any) -> LawTuning:
+    bounds = gain_bounds(base, law)
+    names = [b[0] for b in bounds]
+    lo = np.log10([b[1] for b in bounds])
+    hi = np.log10([b[2] for b in bounds])
+    trainer = Evaluator(base, law, train, ranges.recovery, scales, executor)
+    validator = Evaluator(base, law, valid, ranges.recovery, scales, executor, screen=False)
+    before = {n: float(getattr(base.kinematic, n)) for n in names}
+    size = population_size(budget, len(names))
+    rng = np.random.default_rng([opt_seed, LAWS.index(law)])
+    init = qmc.LatinHypercube(d=len(names), rng=rng).random(size) * (hi - lo) + lo
+    # The config's own gains (clipped into the box) are a member of the first population:
+    # the search can only improve on them (on the training scenarios).
+    init[0] = np.clip(np.log10([max(v, 1e-12) for v in before.values()]), lo, hi)
+    bar = ProgressBar(budget, f'tune {law}: {budget} evaluations x {train.spec.size} runs') \
+        if progress else None
+    best = [math.inf]
+
+    def on_done(count: float) -> None:
+        if bar is not None:
+            bar.update(int(count), f'best J {best[0]:.4f}' if math.isfinite(best[0]) else '')
+
+    trainer.on_done = on_done
+    first: Dict[str, Any] = {}
+    # The best gain set evaluated (DE's selection is greedy: it is its result) and its terms.
+    found: Dict[str, Any] = {}
+
+    def cost(x: np.ndarray) -> np.ndarray:
+        # vectorized: x is (dims, population), in log10 of the gains
+        sets = [10.0 ** x[:, j] for j in range(x.shape[1])]
+        results = trainer.evaluate(sets)
+        if not first:
+            first['baseline'] = results[0]
+        values = np.array([r['cost'] for r in results])
+        j = int(np.argmin(values))
+        if values[j] < best[0]:
+            best[0] = float(values[j])
+            found.update(gains=sets[j], result=results[j])
+        return values
+
+    maxiter = max(budget // size - 1, 0)
+    try:
+        differential_evolution(cost, list(zip(lo, hi)), init=init, maxiter=maxiter,
+                               polish=False, vectorized=True, updating='deferred', tol=0.0,
+                               atol=0.0, rng=np.random.default_rng([opt_seed, 99]))
+    except RuntimeError as exc:  # scipy wraps what the cost raised: give the cause back
+        if isinstance(exc.__cause__, ConfigError):
+            raise exc.__cause__ from None
+        raise
+    if bar is not None:
+        bar.update(budget, f'best J {best[0]:.4f}')
+        bar.close()
+    gains = {n: float(g) for n, g in zip(names, found['gains'])}
+    training_after = found['result']
+    val_before, val_after = validator.evaluate([list(before.values()),
+                                                list(gains.values())])
+    return LawTuning(law, before, gains, {n: (b[1], b[2]) for n, b in zip(names, bounds)},
+                     first.get('baseline', {}), training_after, val_before, val_after,
+                     trainer.count)
+
+
+def render_params(result: TuneResult, source: Optional[str] = None) -> str:
+    """
+    Render the tuned parameter file: ``/**: ros__parameters:`` with the whole tuned config.
+
+    The node sections of the ``source`` file (``kinematic_controller: ros__parameters:``
+    ...) follow unchanged, so the file replaces the source for ``fsmc sim --config``,
+    ``fsmc bringup --config`` and ``ros2 run ... --params-file``.
+    """
+    import yaml
+    from fsmc_ros.core.config import find_config, render_yaml
+    b = result.laws[result.best]
+    s = result.settings
+    gains = ', '.join(f'{n} = {g:.6g}' for n, g in b.gains.items())
+    header = '\n'.join([
+        f'Gains tuned by fsmc tune from {source or "the default config"} (seed {s["seed"]}, '
+        f'budget {s["budget"]} x {s["runs"]} runs).',
+        f'law {result.best}: {gains}',
+        f'validation ({s["validation_runs"]} runs, seed {s["validation_seed"]}): cost '
+        f'{b.validation_before["cost"]:.4f} -> {b.validation_after["cost"]:.4f}, success '
+        f'{100 * (1 - b.validation_before["failure_rate"]):.1f} % -> '
+        f'{100 * (1 - b.validation_after["failure_rate"]):.1f} %',
+        'Cost and search: doc/tuning.md.'])
+    text = render_yaml(result.config, header)
+    if source is not None:
+        data = yaml.safe_load(find_config(source).read_text(encoding='utf-8'))
+        # The config's own sections are all in /** (load_config merged them into the
+        # tuned config): a copy under a node section would override the tuned gains.
+        sections = {key.split('.', 1)[0] for key in flatten(Config())}
+        nodes = {}
+        for node, body in (data or {}).items():
+            if node == '/**' or not (isinstance(body, dict)
+                                     and isinstance(body.get('ros__parameters'), dict)):
+                continue
+            own = {k: v for k, v in body['ros__parameters'].items()
+                   if k.split('.', 1)[0] not in sections}
+            if own:
+                nodes[node] = {'ros__parameters': own}
+        if nodes:
+            text += '\n' + yaml.safe_dump(nodes, sort_keys=False, default_flow_style=False)
+    return text
