@@ -29,6 +29,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <!-- scikit-fuzzy and mcap have no rosdep keys in Jazzy: pip install scikit-fuzzy mcap -->
+  <!-- dask.distributed: fsmc study / tune / analyze on a Dask cluster (scheduler and workers
+       started by the user, see the README); imported only when a scheduler is given, so the
+       nodes never need it. Not an exec_depend: no rosdep key for it was verified (Debian
+       ships python3-distributed); pip install 'dask[distributed]', as setup.py does. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -31,7 +31,7 @@ setup(
     install_requires=[
         'setuptools',
         'numpy',
-        'scipy',
+        'scipy>=1.15',  # differential_evolution(rng=..., vectorized=True) of fsmc tune
         'scikit-fuzzy',
         'networkx',
         'packaging',
@@ -39,6 +39,9 @@ setup(
         'mcap',
         'zstandard',
         'matplotlib',
+        # fsmc study / tune / analyze --scheduler tcp://HOST:PORT run their tasks on a Dask
+        # cluster (dask.distributed: scheduler, workers, futures); imported only then.
+        'dask[distributed]>=2024.1',
     ],
     extras_require={
         'ros': [

@@ -14,7 +14,7 @@ import dataclasses
 import os
 import sys
 from pathlib import Path
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
@@ -157,3 +157,16 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
             cols['t'] = ts - origin if len(ts) and ts[0] > WALL_CLOCK_S else ts
             extra[key] = cols
     return Run(path.name, series, extra)
+
+
+def bag_metrics(task: Tuple[str, bool, Tuple[float, float], float, bool]
+                ) -> Tuple[Dict, Optional[Run]]:
+    """
+    Metrics of one bag, and its :class:`Run` if asked: one task of ``fsmc analyze``.
+
+    ``task`` = (bag path, tolerant, disturbance window [s], threshold [m], keep the run);
+    module-level so that it runs in another process or on a Dask worker.
+    """
+    path, tolerant, window, threshold, keep = task
+    run = load_run(path, tolerant=tolerant)
+    return run.metrics(window, threshold), (run if keep else None)

@@ -8,29 +8,40 @@ import sys
 from typing import Any, Dict
 
 from fsmc_ros.analysis.plots import plot_runs
-from fsmc_ros.analysis.run import load_run
+from fsmc_ros.analysis.run import bag_metrics
 from fsmc_ros.bag import BagError
-from fsmc_ros.commands.report import print_metrics
+from fsmc_ros.commands.report import print_metrics, UsageError
+from fsmc_ros.studies.cluster import check_scheduler, Executor
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Analyse one or several bags."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.metrics import DEFINITIONS
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f'--jobs = {args.jobs}: need at least 1')
     config = load_config(args.config)
     threshold = args.threshold if args.threshold is not None else config.scenario.threshold
     window = config.disturbance.window()
     runs, results = [], {}
+    tasks = [(str(bag), args.tolerant, window, threshold, bool(args.plots))
+             for bag in args.bags]
+    quiet = len(args.bags) == 1 or args.json
+
+    def progress(done: int, total: int) -> None:
+        if not quiet:
+            print(f'[{done}/{total}] analysed', file=sys.stderr)
+
     try:
-        for i, bag in enumerate(args.bags):
-            if len(args.bags) > 1 and not args.json:
-                print(f'[{i + 1}/{len(args.bags)}] reading {bag}', file=sys.stderr)
-            run = load_run(bag, tolerant=args.tolerant)
-            runs.append(run)
-            results[str(bag)] = run.metrics(window, threshold)
+        with Executor(check_scheduler(args.scheduler), args.jobs or 1) as executor:
+            outputs = executor.map(bag_metrics, tasks, progress)
     except BagError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 2
+    for bag, (metrics, run) in zip(args.bags, outputs):
+        results[str(bag)] = metrics
+        if run is not None:
+            runs.append(run)
     if args.plots:
         written = plot_runs(runs, args.plots)
         if not args.json:
@@ -66,4 +77,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--config', help='parameter file of the run (disturbance window)')
     p.add_argument('--tolerant', action='store_true',
                    help='read unfinished bags (recover complete chunks)')
+    p.add_argument('--jobs', type=int, help='local worker processes (default 1)')
+    p.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                   help='read the bags on this Dask cluster (the workers must see the '
+                        'same paths)')
     p.set_defaults(func=cmd_analyze)

@@ -67,6 +67,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_study(args: argparse.Namespace) -> int:
     """Run the Monte-Carlo study; print success rates; write CSV, JSON and PNGs with --out."""
     from fsmc_ros.core.config import load_config
+    from fsmc_ros.studies.cluster import check_scheduler
     from fsmc_ros.studies.study import LAWS, SUCCESS_DEFINITION, run_study, write_study
     if args.runs < 1:
         raise UsageError(f'--runs = {args.runs}: need at least 1 run')
@@ -77,7 +78,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
                        laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
                        reference=args.reference, jobs=args.jobs,
-                       progress=not args.no_progress)
+                       progress=not args.no_progress,
+                       scheduler=check_scheduler(args.scheduler))
     _note_time_scale(config, result.settings)
     summary: Dict[str, Any] = result.summary()
     if args.out:
@@ -135,6 +137,8 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('--laws', nargs='+', choices=LAWS, help='laws (default all)')
     p.add_argument('--jobs', type=int, help='worker processes (default: one per law, at most '
                                             'the CPU count)')
+    p.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                   help='run on this Dask cluster instead of this machine')
     p.add_argument('--out', help='write runs.csv, summary.json and PNG figures here')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')

@@ -124,13 +124,16 @@ class Executor:
         # pure=False: a task is never skipped as a duplicate of another of the same inputs.
         futures = client.map(func, tasks, pure=False)
         try:
-            for done, future in enumerate(as_completed(futures), 1):
-                if future.status == 'error':
-                    exc = future.exception()
-                    raise ClusterError(f'a task failed on the cluster: '
-                                       f'{type(exc).__name__}: {exc}')
-                if progress is not None:
-                    progress(done, len(tasks))
+            with client.as_current():  # as_completed finds the client as the current one
+                for done, future in enumerate(as_completed(futures, raise_errors=False), 1):
+                    if future.status == 'error':
+                        exc = future.exception()
+                        if type(exc).__module__.startswith('fsmc_ros'):
+                            raise exc  # the package's own (user) errors, as in this process
+                        raise ClusterError(f'a task failed on the cluster: '
+                                           f'{type(exc).__name__}: {exc}')
+                    if progress is not None:
+                        progress(done, len(tasks))
             return client.gather(futures)
         finally:
             for f in futures:

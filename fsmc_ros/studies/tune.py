@@ -288,13 +288,15 @@ def population_size(budget: int, dims: int) -> int:
 def tune(config: Config, laws: Optional[Sequence[str]] = None,
          budget: int = DEFAULT_BUDGET, seed: int = 0, runs: int = DEFAULT_RUNS,
          validation_runs: int = DEFAULT_VALIDATION_RUNS, scheduler: Optional[str] = None,
-         jobs: Optional[int] = None, progress: bool = True) -> TuneResult:
+         jobs: Optional[int] = None, progress: bool = True,
+         duration: Optional[float] = None) -> TuneResult:
     """
     Tune the gains of every law of ``laws`` (default: the config's) for the base ``config``.
 
     ``budget`` cost evaluations per law, each a batch of ``runs`` training scenarios;
     before and after are compared on ``validation_runs`` scenarios of the validation seed.
-    The law with the lowest validation cost after tuning is chosen.
+    The law with the lowest validation cost after tuning is chosen. ``duration`` [s]
+    overrides the study's run length (:func:`study_settings`).
     """
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
@@ -306,7 +308,8 @@ def tune(config: Config, laws: Optional[Sequence[str]] = None,
         raise ValueError(f'--budget = {budget}: need at least 5 evaluations')
     if runs < 1 or validation_runs < 1:
         raise ValueError('--runs and --validation-runs must be at least 1')
-    duration, dt, ranges = study_settings(config)
+    study_duration, dt, ranges = study_settings(config)
+    duration = study_duration if duration is None else float(duration)
     base = config.with_values(scenario__duration=duration, scenario__dt=dt)
     train_seed, val_seed, opt_seed = tuning_seeds(seed)
     train = draw_samples(runs, train_seed, base, ranges)
