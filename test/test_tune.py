@@ -1,0 +1,134 @@
+"""``fsmc tune``: seeded, within its bounds, a parameter file that loads, one-line errors."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fsmc_ros.cli import main
+from fsmc_ros.core.config import find_config, load_config, values_from_yaml_text
+from fsmc_ros.core.discrete import discrete_gain_bound, loop_delay_steps
+from fsmc_ros.studies.study import draw_samples, StudyRanges
+from fsmc_ros.studies.tune import (combine, cost_scales, gain_bounds, run_terms, TERM_CAP,
+                                   tune, TUNED_GAINS)
+
+SMALL = dict(budget=10, runs=6, validation_runs=6, progress=False, jobs=1, duration=0.6)
+
+
+@pytest.fixture(scope='module')
+def short_base(tmp_path_factory):
+    """config/real_base.yaml with 4 s runs (the velocity base tunes over its own duration)."""
+    text = find_config('real_base.yaml').read_text(encoding='utf-8')
+    assert 'duration: 60.0' in text
+    path = tmp_path_factory.mktemp('tune') / 'short_base.yaml'
+    path.write_text(text.replace('duration: 60.0', 'duration: 4.0'), encoding='utf-8')
+    return path
+
+
+def test_same_seed_same_gains_other_seed_other_gains():
+    config = load_config(None, {'scenario.dt': 0.005})
+    a = tune(config, laws=['kanayama'], seed=1, **SMALL).summary()
+    b = tune(config, laws=['kanayama'], seed=1, **SMALL).summary()
+    c = tune(config, laws=['kanayama'], seed=2, **SMALL).summary()
+    assert a['gains'] == b['gains']
+    assert a['validation_cost_after'] == b['validation_cost_after']
+    assert a['gains'] != c['gains']
+    assert set(a['gains']) == set(TUNED_GAINS['kanayama'])
+    t = a['laws']['kanayama']
+    assert t['evaluations'] <= 10
+    # the config's gains are in the first population: training never gets worse
+    assert t['training_after']['cost'] <= t['training_before']['cost']
+
+
+def test_bounds_respect_parameter_ranges_and_the_discrete_stability_bound():
+    config = load_config('real_base.yaml')
+    a_max = discrete_gain_bound(loop_delay_steps(config)) / config.scenario.dt
+    for law, names in TUNED_GAINS.items():
+        bounds = gain_bounds(config.with_values(kinematic__law=law), law)
+        assert [b[0] for b in bounds] == list(names)
+        for name, lo, hi in bounds:
+            assert 0.0 < lo < hi, (law, name)
+            if name in ('k', 'alpha', 'beta', 'k_x'):
+                assert hi <= a_max * (1 + 1e-12), (law, name)
+    # at 1 kHz with no delay the paper's k = 30 gets a decade either side
+    paper = dict((n, (lo, hi)) for n, lo, hi in gain_bounds(load_config(), 'paper'))
+    assert paper['k'] == pytest.approx((3.0, 300.0))
+
+
+def test_cost_counts_a_failing_run_and_caps_its_terms():
+    base = load_config('real_base.yaml')  # its 60 s runs at 50 Hz: its gains succeed
+    ranges = StudyRanges.for_config(base)
+    spec = draw_samples(4, 0, base, ranges).spec
+    scales = cost_scales(base, ranges)
+    good = run_terms(base, spec, ranges.recovery, scales)
+    assert np.all(good[:, 0] == 0.0)
+    # gains far too small to converge: every run fails, errors grow
+    slow = base.with_values(kinematic__k=1e-3, kinematic__alpha=1e-3, kinematic__beta=1e-3)
+    bad = run_terms(slow, spec, ranges.recovery, scales)
+    assert good.shape == bad.shape == (4, 4)
+    assert np.all(bad[:, 0] == 1.0)
+    assert np.all((bad >= 0.0) & (bad <= TERM_CAP))
+    assert combine(bad)['cost'] > combine(good)['cost']
+    assert combine(bad)['failure_rate'] == 1.0
+
+
+def test_tune_command_writes_a_parameter_file_that_loads(short_base, tmp_path, capsys):
+    out = tmp_path / 'tuned.yaml'
+    assert main(['tune', '--config', str(short_base), '--budget', '10', '--runs', '4',
+                 '--validation-runs', '4', '--seed', '5', '--jobs', '1', '--no-progress',
+                 '--json', '--out', str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ('validation_cost_before', 'validation_cost_after', 'gains',
+                'success_rate_before', 'success_rate_after'):
+        assert key in report
+    assert all(math.isfinite(v) for v in report['gains'].values())
+    tuned = load_config(str(out))
+    assert tuned.kinematic.law == report['law'] == 'coupled'
+    for name, value in report['gains'].items():
+        assert getattr(tuned.kinematic, name) == value
+    base = load_config(str(short_base))
+    assert tuned.plant == base.plant and tuned.limits == base.limits
+    assert tuned.base == base.base
+    text = out.read_text(encoding='utf-8')
+    assert text.splitlines()[0].startswith('# Gains tuned by fsmc tune')
+    assert '/**:' in text and 'kinematic_controller:' in text
+    # the node sections of the source follow, and none of them overrides a tuned gain
+    flat = values_from_yaml_text(text)
+    assert flat['kinematic.k'] == report['gains']['k']
+    # fsmc sim takes the file as it is
+    assert main(['sim', '--config', str(out), '--json']) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert sim['controller'] == 'coupled'
+
+
+def test_tune_command_prints_before_and_after(short_base, capsys):
+    assert main(['tune', '--config', str(short_base), '--budget', '5', '--runs', '2',
+                 '--validation-runs', '3', '--jobs', '1', '--no-progress']) == 0
+    out = capsys.readouterr().out
+    assert 'Validation: 3 runs' in out
+    for row in ('success rate', 'cost J', 'failure rate F', 'chattering C', 'effort U'):
+        assert row in out
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--budget', '3'], '--budget = 3'),
+    (['--runs', '0'], '--runs'),
+    (['--jobs', '0'], '--jobs = 0'),
+    (['--scheduler', 'not-an-address'], '--scheduler'),
+    (['--laws', 'nope'], 'invalid choice'),
+])
+def test_bad_arguments_are_one_line_exit_2(short_base, capsys, args, message):
+    assert main(['tune', '--config', str(short_base), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('fsmc: error:') and message in err and err.count('\n') == 1
+
+
+def test_missing_config_and_out_directory(tmp_path, short_base, capsys):
+    assert main(['tune', '--config', str(tmp_path / 'none.yaml')]) == 2
+    assert 'not found' in capsys.readouterr().err
+    assert main(['tune', '--config', str(short_base), '--out', str(tmp_path)]) == 2
+    assert 'is a directory' in capsys.readouterr().err
+    assert main(['tune']) == 2  # --config is required
+    assert Path(tmp_path).is_dir()
