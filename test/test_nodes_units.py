@@ -286,3 +286,75 @@ def test_nodes_take_their_defaults_from_the_parameter_classes(graph, monkeypatch
     node = graph.add(TrajectoryGeneratorNode, node_name='gen_defaults')
     from fsmc_ros.core.params import Config
     assert node.config == Config()
+
+
+def _lifecycle_call(graph, client, request):
+    assert client.wait_for_service(timeout_sec=TIMEOUT)
+    future = client.call_async(request)
+    assert graph.spin_until(future.done)
+    return future.result()
+
+
+def test_kinematic_controller_lifecycle_through_its_services(graph):
+    """configure / activate / deactivate / cleanup over lifecycle_msgs services."""
+    from geometry_msgs.msg import TwistStamped
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    node = KinematicControllerNode(
+        context=graph.ctx, namespace='/lifecycle_test', parameter_overrides=[
+            Parameter('autostart', value=False), Parameter('mode', value='lockstep')])
+    graph.ex.add_node(node)
+    graph.nodes.append(node)
+    base = '/lifecycle_test/kinematic_controller'
+    get_state = graph.probe.create_client(GetState, f'{base}/get_state')
+    change = graph.probe.create_client(ChangeState, f'{base}/change_state')
+    odom_pub = graph.publisher(Odometry, '/lifecycle_test/odom')
+    ref_pub = graph.publisher(Odometry, '/lifecycle_test/reference')
+    cmds = graph.collect(TwistStamped, '/lifecycle_test/cmd_vel')
+    assert graph.connected(odom_pub) and graph.connected(ref_pub)
+    assert graph.spin_until(lambda: graph.probe.count_publishers('/lifecycle_test/cmd_vel'))
+
+    def state():
+        return _lifecycle_call(graph, get_state, GetState.Request()).current_state.id
+
+    def transition(tid):
+        return _lifecycle_call(graph, change, ChangeState.Request(
+            transition=Transition(id=tid))).success
+
+    stamp = [0]
+
+    def send_pair():
+        stamp[0] += 10_000_000
+        ref_pub.publish(odom(stamp[0], 1.0, 0.5, 0.2, 1.0, 0.5))
+        odom_pub.publish(odom(stamp[0], 0.0, 0.0, 0.0, 0.0, 0.0))
+        graph.spin_until(lambda: False, 0.3)   # let a command come, if one would
+
+    assert state() == State.PRIMARY_STATE_UNCONFIGURED and node.controller is None
+    send_pair()
+    assert cmds == []                                    # unconfigured: nothing
+    assert transition(Transition.TRANSITION_CONFIGURE)
+    assert state() == State.PRIMARY_STATE_INACTIVE and node.controller is not None
+    send_pair()
+    assert cmds == []                                    # inactive: nothing
+    assert transition(Transition.TRANSITION_ACTIVATE)
+    assert state() == State.PRIMARY_STATE_ACTIVE
+    send_pair()
+    assert len(cmds) == 1 and cmds[0].twist.linear.x != 0.0   # active: it commands
+    assert transition(Transition.TRANSITION_DEACTIVATE)
+    assert graph.spin_until(lambda: len(cmds) == 2)
+    assert cmds[1].twist.linear.x == 0.0 and cmds[1].twist.angular.z == 0.0  # zero, once
+    send_pair()
+    assert len(cmds) == 2                                # inactive again: nothing more
+    assert transition(Transition.TRANSITION_CLEANUP)
+    assert state() == State.PRIMARY_STATE_UNCONFIGURED and node.controller is None
+    # a transition the state machine does not allow from here is refused
+    assert not transition(Transition.TRANSITION_ACTIVATE)
+
+
+def test_controllers_autostart_active(graph):
+    from fsmc_ros.nodes.dynamic_controller import DynamicControllerNode
+    node = graph.add(DynamicControllerNode, node_name='dyn_autostart')
+    assert node.lifecycle_state == 'active' and node.active and node.controller is not None

@@ -25,6 +25,9 @@ from fsmc_ros.nodes.qos import DATA_QOS, DIAGNOSTICS_QOS, LATEST_QOS
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle.node import LifecycleNodeMixin
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -152,7 +155,7 @@ class FsmcNode(Node):
 
     def finish_setup(self) -> None:
         """Configure from the declared values, then accept validated runtime changes."""
-        self.configure(self.config, self.values, initial=True)
+        self.configure_at_start()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._diag_timer = self.create_timer(float(self.values['diagnostic_period']),
@@ -164,6 +167,10 @@ class FsmcNode(Node):
             flat[key] = self.get_parameter(key).value
         local = {name: self.get_parameter(name).value for name in self.node_params}
         return flat, local
+
+    def configure_at_start(self) -> None:
+        """Build the core objects from the declared values (a lifecycle node: on configure)."""
+        self.configure(self.config, self.values, initial=True)
 
     def _candidate(self, params: List[Parameter]) -> Tuple[Config, Dict[str, Any]]:
         """Return the Config and node values the node would have with ``params`` set."""
@@ -254,3 +261,91 @@ class FsmcNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = ns_to_stamp(now)
         self._diag_pub.publish(msg)
+
+
+class FsmcLifecycleNode(FsmcNode, LifecycleNode):
+    """
+    A managed fsmc node (the two controllers), as Nav2's servers and ros2_control's are.
+
+    configure (re)builds the core objects from the current parameters; activate starts the
+    control output; deactivate commands zero once (``publish_zero``) and then publishes
+    nothing, so the next stage's watchdog takes over (the dynamic controller brakes on a
+    silent ``cmd_vel``, the plant or the base stops on silent torques or commands); cleanup
+    drops the controller state. With ``autostart`` (default true) the node configures and
+    activates itself at start, so ``ros2 run`` and ``fsmc bringup`` need no lifecycle
+    manager. Inputs, parameters and ``/diagnostics`` work in every state.
+    """
+
+    def __init__(self, node_params: Dict[str, NodeParam], **kwargs: Any) -> None:
+        node_params = dict(node_params, autostart=NodeParam(
+            True, 'configure and activate at start (false: wait for a lifecycle manager)',
+            read_only=True))
+        self.active = False
+        super().__init__(node_params, **kwargs)
+
+    def configure_at_start(self) -> None:
+        """Nothing: the core objects are built on the configure transition."""
+
+    def finish_setup(self) -> None:
+        """Set up as every fsmc node, then configure and activate with ``autostart``."""
+        super().finish_setup()
+        if self.values['autostart']:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    def _LifecycleNodeMixin__change_state(self, transition_id: int) -> TransitionCallbackReturn:
+        # rclpy (Jazzy) raises RCLError out of the change_state service callback when a
+        # transition is requested by id that the current state does not have, which ends the
+        # executor and the process; a lifecycle manager's mistake must only be refused.
+        try:
+            return LifecycleNodeMixin._LifecycleNodeMixin__change_state(self, transition_id)
+        except _rclpy.RCLError as exc:
+            self.get_logger().warning(f'lifecycle transition {transition_id} refused from '
+                                      f'{self.lifecycle_state}: {str(exc).splitlines()[0]}')
+            return TransitionCallbackReturn.FAILURE
+
+    @property
+    def lifecycle_state(self) -> str:
+        """Label of the current lifecycle state (``unconfigured``, ``inactive``, ...)."""
+        return self._state_machine.current_state[1]
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the core objects from the current parameters."""
+        self.reset_control()
+        self.configure(self.config, self.values, initial=True)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start publishing the control output."""
+        self.active = True
+        self.publish_diagnostics()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Command zero once, then publish no control output."""
+        self.active = False
+        self.publish_zero()
+        self.publish_diagnostics()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the controller and its state."""
+        self.reset_control()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the output; the process ends as usual."""
+        if self.active:
+            self.active = False
+            self.publish_zero()
+        return TransitionCallbackReturn.SUCCESS
+
+    def reset_control(self) -> None:
+        """Forget the controller and every step state (overridden by each controller)."""
+
+    def publish_zero(self) -> None:
+        """Publish one zero control output (overridden by each controller)."""
+
+    def lifecycle_key_values(self) -> List[KeyValue]:
+        """The lifecycle state for /diagnostics."""
+        return [KeyValue(key='lifecycle', value=self.lifecycle_state)]

@@ -41,7 +41,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.params import Config
 from fsmc_ros import topics as tp
-from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
                                      odometry_to_floats, stamp_to_ns, twist_to_floats)
 from fsmc_ros.nodes.process import run_node
@@ -69,7 +69,7 @@ def node_params() -> Dict[str, NodeParam]:
     }
 
 
-class DynamicControllerNode(FsmcNode):
+class DynamicControllerNode(FsmcLifecycleNode):
     """Translate /cmd_vel and /odom to floats, call the core torque law, publish torques."""
 
     NODE_NAME = 'dynamic_controller'
@@ -166,6 +166,8 @@ class DynamicControllerNode(FsmcNode):
 
     def _lockstep_try(self, resend: bool = False) -> None:
         """Step on a new matching pair; answer a repeated /odom (the plant re-sent t_k) again."""
+        if not self.active:
+            return
         if self.odom is None or self.cmd is None or self.odom[0] != self.cmd[0]:
             return
         stamp = self.odom[0]
@@ -181,6 +183,8 @@ class DynamicControllerNode(FsmcNode):
     def _step(self, stamp: int, odom_stamp: int,
               command: Optional[Tuple[float, float]] = None) -> None:
         """One torque-law step with ``command`` (default: the last /cmd_vel) and /odom."""
+        if not self.active:
+            return
         assert self.odom is not None and self.controller is not None
         if command is None:
             assert self.cmd is not None
@@ -215,6 +219,8 @@ class DynamicControllerNode(FsmcNode):
 
     def watchdog(self) -> None:
         """Brake (stale /cmd_vel, fresh /odom) or zero the torques (stale /odom)."""
+        if not self.active:
+            return
         now = self.now_ns()
         odom_stale = self.odom_in.state(now) == 'stale'
         cmd_stale = self.cmd_in.state(now) == 'stale'
@@ -252,6 +258,19 @@ class DynamicControllerNode(FsmcNode):
         self.brake_steps += 1
         self._step(stamp, stamp, (0.0, 0.0))
 
+    def reset_control(self) -> None:
+        """Forget the controller, the inputs' last values and the step state."""
+        self.controller = None
+        self.cmd = self.odom = None
+        self.last_step_ns = self.last_pair_ns = None
+        self.last_torque = self.last_state = None
+        self.watchdog_active = self.braking = False
+
+    def publish_zero(self) -> None:
+        """Command zero torques once (on deactivation), stamped as the latest /odom."""
+        stamp = self.odom[0] if self.odom is not None else self.now_ns()
+        self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
+
     def _end_brake(self) -> None:
         """Stop braking on a fresh /cmd_vel; the derivative filter restarts from it."""
         assert self.controller is not None
@@ -264,6 +283,9 @@ class DynamicControllerNode(FsmcNode):
         """Report the inputs, the watchdog and the torque saturation."""
         level, problems, values = inputs_status((self.cmd_in, self.odom_in), now_ns,
                                                 self.lockstep)
+        values += self.lifecycle_key_values()
+        if not self.active:
+            return level, f'{self.lifecycle_state}: no torques', values
         cmd, odom = self.cmd_in.topic, self.odom_in.topic
         odom_stale = f'{odom} stale: zero command' in problems
         for i, text in enumerate(problems):

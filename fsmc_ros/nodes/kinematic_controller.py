@@ -38,7 +38,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.params import Config
 from fsmc_ros import topics as tp
-from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
                                      odometry_to_floats, set_stamp, stamp_to_ns)
 from fsmc_ros.nodes.process import run_node
@@ -70,7 +70,7 @@ def node_params() -> Dict[str, NodeParam]:
     }
 
 
-class KinematicControllerNode(FsmcNode):
+class KinematicControllerNode(FsmcLifecycleNode):
     """Translate /odom and /reference to floats, call the core controller, publish /cmd_vel."""
 
     NODE_NAME = 'kinematic_controller'
@@ -183,6 +183,8 @@ class KinematicControllerNode(FsmcNode):
 
     def _lockstep_try(self, resend: bool = False) -> None:
         """Step on a new matching pair; answer a repeated /odom (the plant re-sent t_k) again."""
+        if not self.active:
+            return
         if self.odom is None or self.odom[0] not in self.refs:
             return
         stamp = self.odom[0]
@@ -197,6 +199,8 @@ class KinematicControllerNode(FsmcNode):
     # -- control
 
     def _step(self, stamp: int, now: int) -> None:
+        if not self.active:
+            return
         assert self.odom is not None and self.ref is not None and self.controller is not None
         x, y, theta, v, omega = self.odom[1]
         x_r, y_r, theta_r, v_r, omega_r = self.ref[1]
@@ -223,6 +227,20 @@ class KinematicControllerNode(FsmcNode):
         self.last_state = fill_array(self._state_msg, STATE_FIELDS, state, stamp)
         self.state_pub.publish(self.last_state)
 
+    def reset_control(self) -> None:
+        """Forget the controller, the inputs' last values and the step state."""
+        self.controller = None
+        self.odom = self.ref = None
+        self.refs = {}
+        self.last_step_ns = None
+        self.last_cmd = self.last_state = None
+        self.watchdog_active = False
+
+    def publish_zero(self) -> None:
+        """Command zero velocity once (on deactivation)."""
+        now = self.now_ns()
+        self._publish_cmd(0.0, 0.0, now, now)
+
     def _publish_cmd(self, v: float, omega: float, stamp: int, now: int) -> None:
         """Publish (v [m/s], omega [rad/s]); stamped t_k in lockstep, ``now`` in realtime."""
         msg = self._cmd_msg  # refilled in place: building a message costs more than the law
@@ -236,6 +254,8 @@ class KinematicControllerNode(FsmcNode):
 
     def watchdog(self) -> None:
         """Publish a zero command while an input that was received has gone stale."""
+        if not self.active:
+            return
         now = self.now_ns()
         stale = [m.topic for m in (self.odom_in, self.ref_in) if m.state(now) == 'stale']
         if not stale:
@@ -254,6 +274,9 @@ class KinematicControllerNode(FsmcNode):
         """Report the inputs, the watchdog and the command saturation."""
         level, problems, values = inputs_status((self.odom_in, self.ref_in), now_ns,
                                                 self.lockstep)
+        values += self.lifecycle_key_values()
+        if not self.active:
+            return level, f'{self.lifecycle_state}: no commands', values
         if self.saturated_steps:
             level = max(level, DiagnosticStatus.WARN)
             problems.append(f'command limited on {self.saturated_steps} steps')
