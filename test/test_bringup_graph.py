@@ -147,7 +147,8 @@ def test_lockstep_bringup_record_keeps_every_message_and_analyze_equals_sim(tmp_
         capture_output=True, text=True, timeout=120, check=True).stdout)
     bringup = json.loads(out.stdout)
     for key, expected in simulated.items():
-        if key in ('trajectory', 'reference', 'controller', 'dt', 'duration'):
+        if key in ('trajectory', 'reference', 'controller', 'dt', 'duration', 'plant_model',
+                   'time_scale'):
             assert bringup[key] == expected, key   # analyze has no scenario labels
             continue
         for got in (analyzed[key], bringup[key]):
@@ -157,7 +158,7 @@ def test_lockstep_bringup_record_keeps_every_message_and_analyze_equals_sim(tmp_
             else:
                 assert got == expected, (key, got, expected)
     assert set(analyzed) == set(simulated) - {'trajectory', 'reference', 'controller', 'dt',
-                                              'duration'}
+                                              'duration', 'plant_model', 'time_scale'}
 
 
 class _FakeCollector:

@@ -319,6 +319,10 @@ def hostile_values(value, meta, read_only):
     """NaN, inf, negative, zero, wrong type and extreme values the parameter's range excludes."""
     if isinstance(value, bool):
         return ['true', 1]
+    if isinstance(value, str) and meta and meta.get('auto'):
+        # 'auto' or a number in the range (dynamically typed): another word, or a number out
+        numbers = [math.nan, math.inf, -1.0, 0.0, 1e308]
+        return ['nonsense', ''] + [v for v in numbers if not _allowed(meta, v)]
     if isinstance(value, str):
         bad = [1.5]
         if read_only or (meta and meta.get('choices')):

@@ -25,6 +25,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from fsmc_ros import topics as tp
+
 BENCH_DOMAIN_ID = 181  # outside the tests' 140-180
 
 
@@ -101,16 +103,16 @@ def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
     ex.add_node(node)
     got: Dict[str, List[float]] = {'cmd': [], 'pong': []}
     try:
-        odom_pub = node.create_publisher(Odometry, '/odom', DATA_QOS)
-        ref_pub = node.create_publisher(Odometry, '/reference', DATA_QOS)
+        odom_pub = node.create_publisher(Odometry, tp.ODOM, DATA_QOS)
+        ref_pub = node.create_publisher(Odometry, tp.REFERENCE, DATA_QOS)
         ping_pub = node.create_publisher(Odometry, '/ping', DATA_QOS)
-        node.create_subscription(TwistStamped, '/cmd_vel',
+        node.create_subscription(TwistStamped, tp.CMD_VEL,
                                  lambda m: got['cmd'].append(time.perf_counter()), DATA_QOS)
         node.create_subscription(TwistStamped, '/pong',
                                  lambda m: got['pong'].append(time.perf_counter()), DATA_QOS)
         deadline = time.monotonic() + 60.0
         while (odom_pub.get_subscription_count() < 1 or ref_pub.get_subscription_count() < 1
-               or ping_pub.get_subscription_count() < 1 or node.count_publishers('/cmd_vel') < 1
+               or ping_pub.get_subscription_count() < 1 or node.count_publishers(tp.CMD_VEL) < 1
                or node.count_publishers('/pong') < 1):
             if time.monotonic() > deadline:
                 raise RuntimeError('latency benchmark: nodes did not connect')

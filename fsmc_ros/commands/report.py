@@ -40,14 +40,19 @@ def report_run(command: str, config: Any, metrics: Dict[str, Any], as_json: bool
     """
     Print the metrics of one run of ``fsmc sim`` or ``fsmc bringup``, as a table or JSON.
 
-    The scenario (trajectory, reference, law, dt, duration) is added to the metrics from
-    ``config``; ``extra`` adds or overrides keys; ``suffix`` ends the table's title.
+    The scenario (trajectory, reference, law, dt, duration, plant model, time scale) is added
+    to the metrics from ``config``; ``extra`` adds or overrides keys; ``suffix`` ends the
+    table's title.
     """
+    from fsmc_ros.core.trajectory import config_time_scale
     sc = config.scenario
     metrics = dict(metrics)
     metrics.update(trajectory=sc.trajectory, reference=sc.reference,
-                   controller=config.kinematic.law, dt=sc.dt, duration=sc.duration)
+                   controller=config.kinematic.law, dt=sc.dt, duration=sc.duration,
+                   plant_model=config.plant.model)
     metrics.update(extra)
+    if 'time_scale' not in metrics:
+        metrics['time_scale'] = config_time_scale(config).scale
     if bag:
         metrics['bag'] = str(bag)
     if as_json:

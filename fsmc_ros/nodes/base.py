@@ -347,5 +347,5 @@ class FsmcLifecycleNode(FsmcNode, LifecycleNode):
         """Publish one zero control output (overridden by each controller)."""
 
     def lifecycle_key_values(self) -> List[KeyValue]:
-        """The lifecycle state for /diagnostics."""
+        """Return the lifecycle state as /diagnostics key/values."""
         return [KeyValue(key='lifecycle', value=self.lifecycle_state)]
