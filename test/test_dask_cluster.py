@@ -17,13 +17,14 @@ import pytest
 
 from fsmc_ros.cli import main
 from fsmc_ros.core.config import load_config
+from fsmc_ros.studies.cluster import chunks
 from fsmc_ros.studies.study import run_study
 from fsmc_ros.studies.tune import tune
 
 distributed = pytest.importorskip('distributed')
 
-# 60 runs: a chunk of 50 and one of 10 (cluster.CHUNK_RUNS), so two tasks per law.
-STUDY = dict(runs=60, seed=7, duration=0.4, dt=0.002, laws=('coupled', 'kanayama'),
+# 520 runs: a chunk of 500 and one of 20 (cluster.CHUNK_RUNS), so two tasks per law.
+STUDY = dict(runs=520, seed=7, duration=0.4, dt=0.002, laws=('coupled', 'kanayama'),
              progress=False)
 TUNE = dict(laws=['paper'], budget=10, seed=3, runs=6, validation_runs=6, progress=False,
             duration=0.6)
@@ -73,9 +74,10 @@ def cluster(tmp_path_factory):
 
 
 def test_study_on_the_cluster_equals_in_process(cluster):
+    assert len(chunks(STUDY['runs'])) == 2
     here = run_study(jobs=1, **STUDY)
     there = run_study(scheduler=cluster, **STUDY)
-    assert len(there.metrics['coupled']) == 60
+    assert len(there.metrics['coupled']) == 520
     assert there.metrics == here.metrics
     for law in here.success:
         assert np.array_equal(there.success[law], here.success[law])

@@ -128,5 +128,6 @@ BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
     'bag_decode': bench_bag_decode,
     'recorder': bench_recorder,
     'study': _lazy('fsmc_ros.bench.study', 'bench_study'),
+    'tune': _lazy('fsmc_ros.bench.tune', 'bench_tune'),
     'path': bench_path,
 }

@@ -22,7 +22,8 @@ from typing import Any, Callable, List, Optional, Sequence
 from fsmc_ros.core.params import ConfigError
 
 # Runs of one batch task: fixed, so the chunks (and their results) are the same everywhere.
-CHUNK_RUNS = 50
+# Large, because the numpy loop costs per step nearly as much for 50 runs as for 500.
+CHUNK_RUNS = 500
 SCHEDULER_PATTERN = re.compile(r'^(tcp|tls|inproc|ucx)://[^\s/:]+(:\d{1,5})?$')
 CONNECT_TIMEOUT_S = 10.0  # [s] to reach the scheduler before giving up
 
