@@ -47,7 +47,40 @@ def chunks(total: int, size: int = CHUNK_RUNS) -> List[slice]:
     return [slice(i, min(i + size, total)) for i in range(0, total, size)]
 
 
-Progress = Callable[[int, int], None]
+Progress = Callable[[float, int], None]
+
+# How far the task running in this process is (0..1), seen by the process that maps the
+# tasks: a slot of a shared array in a local worker process, a callback in this process,
+# nothing on a Dask worker. Set by the executor; written by report_progress.
+_SLOTS: Any = None
+_SLOT = -1
+_HOOK: Optional[Callable[[float], None]] = None
+
+
+def report_progress(fraction: float) -> None:
+    """Say how far (0..1) the current task is, for the progress bar of whoever mapped it."""
+    if _HOOK is not None:
+        _HOOK(fraction)
+    elif _SLOTS is not None and _SLOT >= 0:
+        _SLOTS[_SLOT] = fraction
+
+
+def _init_worker(slots: Any, counter: Any) -> None:
+    """Give a local worker process its slot in the shared progress array."""
+    global _SLOTS, _SLOT
+    with counter.get_lock():
+        _SLOT = counter.value
+        counter.value += 1
+    _SLOTS = slots
+
+
+def _run_reporting(func: Callable[[Any], Any], task: Any) -> Any:
+    """Run one task in a local worker, its slot at 0 before and after."""
+    report_progress(0.0)
+    try:
+        return func(task)
+    finally:
+        report_progress(0.0)
 
 
 class Executor:
@@ -58,13 +91,7 @@ class Executor:
         self.jobs = 1 if jobs is None else max(1, int(jobs))
         self._client: Any = None
         self._pool: Any = None
-
-    @property
-    def where(self) -> str:
-        """Say where the tasks run, for the reports."""
-        if self.scheduler:
-            return f'dask cluster {self.scheduler}'
-        return 'this process' if self.jobs == 1 else f'{self.jobs} local processes'
+        self._slots: Any = None
 
     def connect(self) -> None:
         """Reach the scheduler now (if any), so that a wrong address fails first."""
@@ -96,26 +123,44 @@ class Executor:
             return self._map_dask(func, tasks, progress)
         if self.jobs == 1 or len(tasks) == 1 or \
                 'fork' not in multiprocessing.get_all_start_methods():
-            out = []
-            for i, task in enumerate(tasks):
-                out.append(func(task))
-                if progress is not None:
-                    progress(i + 1, len(tasks))
-            return out
+            return self._map_here(func, tasks, progress)
         return self._map_local(func, tasks, progress)
+
+    @staticmethod
+    def _map_here(func: Callable[[Any], Any], tasks: List[Any],
+                  progress: Optional[Progress]) -> List[Any]:
+        global _HOOK
+        out: List[Any] = []
+        for i, task in enumerate(tasks):
+            if progress is not None:
+                _HOOK = lambda f, i=i: progress(i + f, len(tasks))  # noqa: E731
+            try:
+                out.append(func(task))
+            finally:
+                _HOOK = None
+            if progress is not None:
+                progress(i + 1, len(tasks))
+        return out
 
     def _map_local(self, func: Callable[[Any], Any], tasks: List[Any],
                    progress: Optional[Progress]) -> List[Any]:
-        from concurrent.futures import as_completed, ProcessPoolExecutor
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         if self._pool is None:
             # Kept for the executor's life: a tuning maps once per generation, and forked
             # workers keep what they built (the fuzzy control surface) between the maps.
-            self._pool = ProcessPoolExecutor(self.jobs,
-                                             mp_context=multiprocessing.get_context('fork'))
-        futures = [self._pool.submit(func, t) for t in tasks]
-        for done, _ in enumerate(as_completed(futures), 1):
+            ctx = multiprocessing.get_context('fork')
+            self._slots = ctx.Array('d', self.jobs, lock=False)
+            self._pool = ProcessPoolExecutor(self.jobs, mp_context=ctx,
+                                             initializer=_init_worker,
+                                             initargs=(self._slots, ctx.Value('i', 0)))
+        futures = [self._pool.submit(_run_reporting, func, t) for t in tasks]
+        pending = set(futures)
+        while pending:
+            _, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
             if progress is not None:
-                progress(done, len(tasks))
+                done = len(futures) - len(pending)
+                partial = sum(self._slots[:]) if pending else 0.0
+                progress(min(done + partial, len(tasks)), len(tasks))
         return [f.result() for f in futures]
 
     def _map_dask(self, func: Callable[[Any], Any], tasks: List[Any],

@@ -30,7 +30,7 @@ from fsmc_ros.core.batch import (BatchSpec, ChannelArrays, METRIC_SIGNALS, SHAPE
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
-from fsmc_ros.studies.cluster import chunks, Executor
+from fsmc_ros.studies.cluster import chunks, Executor, report_progress
 
 STUDY_SHAPES = ('sine', 'step', 'noise')
 # Metrics summarised per law (distributions, box plots).
@@ -176,7 +176,8 @@ def slice_spec(spec: BatchSpec, part: slice) -> BatchSpec:
 def _run_chunk(task: Tuple[Config, BatchSpec]) -> List[Dict[str, Any]]:
     """Metrics of one chunk of runs of one law (a task of :class:`cluster.Executor`)."""
     config, spec = task
-    return simulate_batch(config, spec, record=METRIC_SIGNALS).metrics()
+    return simulate_batch(config, spec, record=METRIC_SIGNALS,
+                          progress=lambda k, n: report_progress(k / max(n, 1))).metrics()
 
 
 def study_tasks(base: Config, spec: BatchSpec, laws: Sequence[str]
@@ -196,7 +197,7 @@ class ProgressBar:
         self.width = width
         self.t0 = time.perf_counter()
 
-    def update(self, done: int, note: str = '') -> None:
+    def update(self, done: float, note: str = '') -> None:
         """Redraw with ``done`` of ``total`` finished."""
         frac = min(max(done / self.total, 0.0), 1.0)
         fill = int(round(frac * self.width))
@@ -205,7 +206,7 @@ class ProgressBar:
         self.stream.write(f'\r{self.label} [{bar}] {100 * frac:5.1f}% {elapsed:6.1f} s {note}')
         self.stream.flush()
 
-    def callback(self, done: int, total: int) -> None:
+    def callback(self, done: float, total: int) -> None:
         """Redraw with ``done`` tasks finished (the progress callback of an Executor)."""
         self.update(done)
 

@@ -46,7 +46,7 @@ from fsmc_ros.core.discrete import discrete_gain_bound, gain_checks, loop_delay_
 from fsmc_ros.core.params import Config, ConfigError, flatten, LAWS, parameter_specs
 from fsmc_ros.core.trajectory import config_time_scale, reference_peaks, \
     trajectory_from_scenario
-from fsmc_ros.studies.cluster import chunks, Executor
+from fsmc_ros.studies.cluster import chunks, Executor, report_progress
 from fsmc_ros.studies.study import (draw_samples, ProgressBar, run_success, slice_spec,
                                     StudyRanges, StudySamples)
 
@@ -146,7 +146,8 @@ def gain_bounds(config: Config, law: str) -> List[Tuple[str, float, float]]:
 def run_terms(config: Config, spec: BatchSpec, recovery: float,
               scales: CostScales) -> np.ndarray:
     """Per-run cost terms (N, 4): failure, error, chattering, effort (module docstring)."""
-    result = simulate_batch(config, spec, record=METRIC_SIGNALS)
+    result = simulate_batch(config, spec, record=METRIC_SIGNALS,
+                            progress=lambda k, n: report_progress(k / max(n, 1)))
     metrics = result.metrics()
     windows = result.windows()
     v_c, w_c = result.data['v_c'], result.data['omega_c']
@@ -360,7 +361,7 @@ def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
 
     def on_done(count: float) -> None:
         if bar is not None:
-            bar.update(int(count), f'best J {best[0]:.4f}' if math.isfinite(best[0]) else '')
+            bar.update(count, f'best J {best[0]:.4f}' if math.isfinite(best[0]) else '')
 
     trainer.on_done = on_done
     first: Dict[str, Any] = {}
