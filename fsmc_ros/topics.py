@@ -26,6 +26,8 @@ WHEEL_TORQUES = '/wheel_torques'
 JOINT_STATES = '/joint_states'
 DISTURBANCE = '/disturbance'
 KINEMATIC_STATE = '/kinematic_controller/state'
+# The velocity base's true pose (its /odom is integrated from the encoders and drifts).
+GROUND_TRUTH = '/simulated_plant/ground_truth'
 DYNAMIC_STATE = '/dynamic_controller/state'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
@@ -33,7 +35,8 @@ RECORDER_COUNTS = '/recorder/counts'
 
 # What the recorder records by default: every topic of the graph.
 RECORDED: Tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TORQUES, JOINT_STATES,
-                             DISTURBANCE, KINEMATIC_STATE, DYNAMIC_STATE, DIAGNOSTICS, CLOCK)
+                             DISTURBANCE, KINEMATIC_STATE, DYNAMIC_STATE, GROUND_TRUTH,
+                             DIAGNOSTICS, CLOCK)
 
 TYPES: Dict[str, str] = {
     REFERENCE: 'nav_msgs/msg/Odometry',
@@ -44,6 +47,7 @@ TYPES: Dict[str, str] = {
     JOINT_STATES: 'sensor_msgs/msg/JointState',
     DISTURBANCE: 'std_msgs/msg/Float64MultiArray',
     KINEMATIC_STATE: 'std_msgs/msg/Float64MultiArray',
+    GROUND_TRUTH: 'geometry_msgs/msg/PoseStamped',
     DYNAMIC_STATE: 'std_msgs/msg/Float64MultiArray',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',

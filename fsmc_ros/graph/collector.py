@@ -1,7 +1,8 @@
 """
 The collector: an in-process node that watches the graph and records its time series.
 
-It subscribes to ``/odom``, both ``~/state`` topics, ``/diagnostics`` and
+It subscribes to ``/odom``, both ``~/state`` topics (the kinematic one only on a velocity
+base, with the plant's ``~/ground_truth`` and ``/reference`` instead), ``/diagnostics`` and
 ``/recorder/counts``; it tells when every node is up and every publisher has matched its
 readers, sets parameters through the nodes' services, and turns what it received into the
 time series of the run.
@@ -16,13 +17,13 @@ import numpy as np
 
 from fsmc_ros import topics as tp
 from fsmc_ros.graph.plan import (COLLECTOR_DEPTH, expected_subscribers, graph_topic, GraphError,
-                                 NODES)
+                                 NODES, VELOCITY_NODES)
 
 
 class Collector:
     """In-process node that watches the graph and records /odom and the controller states."""
 
-    def __init__(self, domain_id: int, namespace: str = '/') -> None:
+    def __init__(self, domain_id: int, namespace: str = '/', model: str = 'torque') -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -30,6 +31,7 @@ class Collector:
         from fsmc_ros.nodes.process import keep_discovery_local
         from fsmc_ros.nodes.qos import reliable_qos
         from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Odometry
         from std_msgs.msg import Float64MultiArray
         keep_discovery_local()
@@ -42,27 +44,37 @@ class Collector:
                                       namespace=self.namespace)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.model = model
+        self.nodes = VELOCITY_NODES if model == 'velocity' else NODES
         self.odom: Dict[int, Tuple[float, ...]] = {}
+        self.truth: Dict[int, Tuple[float, ...]] = {}   # velocity base: true pose by stamp
+        self.ref: Dict[int, Tuple[float, ...]] = {}     # velocity base: reference by stamp
         self.kin: Dict[int, List[float]] = {}
         self.dyn: Dict[int, List[float]] = {}
         self.diagnostics: List[Any] = []
         self.recorder_counts: List[Any] = []   # DiagnosticArrays from /recorder/counts
         # Raw (serialized) while the run goes: this process shares the CPUs with the graph,
         # so it only appends bytes and decodes them when asked (see decode()).
-        self.raw: Dict[str, List[bytes]] = {'odom': [], 'kin': [], 'dyn': []}
-        self._decoded = {'odom': 0, 'kin': 0, 'dyn': 0}
-        self._types = {'odom': Odometry, 'kin': Float64MultiArray, 'dyn': Float64MultiArray}
+        self.raw: Dict[str, List[bytes]] = {'odom': [], 'kin': [], 'dyn': [], 'truth': [],
+                                            'ref': []}
+        self._decoded = {key: 0 for key in self.raw}
+        self._types = {'odom': Odometry, 'kin': Float64MultiArray, 'dyn': Float64MultiArray,
+                       'truth': PoseStamped, 'ref': Odometry}
         # A deep reader queue: Fast DDS stores (and acknowledges) samples as they arrive, so
         # this queue, not the publisher's, is what overflows when this Python process falls
         # behind the graph for a moment; 10 000 steps is 30 s of a lockstep run here.
         depth = reliable_qos(COLLECTOR_DEPTH)
-        self.subs = [
-            self.node.create_subscription(Odometry, tp.relative(tp.ODOM), self.raw['odom'].append,
-                                          depth, raw=True),
-            self.node.create_subscription(Float64MultiArray, tp.relative(tp.KINEMATIC_STATE),
-                                          self.raw['kin'].append, depth, raw=True),
-            self.node.create_subscription(Float64MultiArray, tp.relative(tp.DYNAMIC_STATE),
-                                          self.raw['dyn'].append, depth, raw=True),
+        data = [('odom', Odometry, tp.ODOM), ('kin', Float64MultiArray, tp.KINEMATIC_STATE)]
+        if model == 'velocity':
+            data += [('truth', PoseStamped, tp.GROUND_TRUTH), ('ref', Odometry, tp.REFERENCE)]
+        else:
+            data.append(('dyn', Float64MultiArray, tp.DYNAMIC_STATE))
+        # the subscriptions whose publishers must be there before a run (not /reference: the
+        # kinematic controller's expectations cover it)
+        self.data_subs = [self.node.create_subscription(
+            kind, tp.relative(topic), self.raw[key].append, depth, raw=True)
+            for key, kind, topic in data]
+        self.subs = self.data_subs + [
             self.node.create_subscription(DiagnosticArray, tp.DIAGNOSTICS,
                                           self.diagnostics.append, 100),
             self.node.create_subscription(DiagnosticArray, tp.relative(tp.RECORDER_COUNTS),
@@ -72,13 +84,21 @@ class Collector:
     def decode(self) -> None:
         """Decode the raw messages received since the last call into the stores by stamp."""
         from rclpy.serialization import deserialize_message
-        from fsmc_ros.nodes.messages import array_stamp_ns, odometry_to_floats, stamp_to_ns
+        from fsmc_ros.nodes.messages import (array_stamp_ns, odometry_to_floats,
+                                             quaternion_to_yaw, stamp_to_ns)
         for key, raw in self.raw.items():
             start, self._decoded[key] = self._decoded[key], len(raw)
             for data in raw[start:self._decoded[key]]:
                 msg = deserialize_message(data, self._types[key])
-                if key == 'odom':
-                    self.odom[stamp_to_ns(msg.header.stamp)] = odometry_to_floats(msg)
+                if key in ('odom', 'ref'):
+                    (self.odom if key == 'odom' else self.ref)[
+                        stamp_to_ns(msg.header.stamp)] = odometry_to_floats(msg)
+                    continue
+                if key == 'truth':
+                    q = msg.pose.orientation
+                    self.truth[stamp_to_ns(msg.header.stamp)] = (
+                        msg.pose.position.x, msg.pose.position.y,
+                        quaternion_to_yaw(q.x, q.y, q.z, q.w))
                     continue
                 stamp = array_stamp_ns(msg)
                 if stamp is not None:
@@ -100,15 +120,15 @@ class Collector:
         """Nodes and connections not there yet, by name."""
         node = self.node
         names = {n for n, ns in node.get_node_names_and_namespaces() if ns == self.namespace}
-        missing = [n for n in NODES if n not in names]
+        missing = [n for n in self.nodes if n not in names]
         if record and 'recorder' not in names:
             missing.append('recorder')
-        need = {(owner, self.resolve(topic)): want
-                for (owner, topic), want in expected_subscribers(mode, record).items()}
+        need = {(owner, self.resolve(topic)): want for (owner, topic), want in
+                expected_subscribers(mode, record, self.model).items()}
         for (owner, topic), want in need.items():
             if node.count_publishers(topic) < 1 or node.count_subscribers(topic) < want:
                 missing.append(f'{owner} ({topic})')
-        for sub in self.subs[:3]:
+        for sub in self.data_subs:
             if sub.get_publisher_count() < 1:
                 missing.append(f'{sub.topic_name} publisher')
         if missing:
@@ -125,18 +145,19 @@ class Collector:
     def matched(self) -> Dict[str, Dict[str, int]]:
         """Subscriptions matched by each node's publishers, by topic, as last reported."""
         out: Dict[str, Dict[str, int]] = {}
+        nodes = getattr(self, 'nodes', NODES)
         # a node reports under its name with its namespace ('robot1/kinematic_controller')
         prefix = getattr(self, 'namespace', '/').strip('/')
         prefix = prefix + '/' if prefix else ''
         for array in reversed(self.diagnostics):
             for status in array.status:
                 name = status.name[len(prefix):] if status.name.startswith(prefix) else ''
-                if name in out or name not in NODES:
+                if name in out or name not in nodes:
                     continue
                 out[name] = {kv.key[:-len(' subscribers')]: int(kv.value)
                              for kv in status.values
                              if kv.key.endswith(' subscribers') and kv.value.isdigit()}
-            if len(out) == len(NODES):
+            if len(out) == len(nodes):
                 break
         return out
 
@@ -207,4 +228,17 @@ def collected_series(collector: Collector, t0_ns: int, stamps: List[int]) -> Dic
     arr = np.array(odom, dtype=float).reshape(-1, 5)
     for i, name in enumerate(('x', 'y', 'theta', 'v', 'omega')):
         out[name] = arr[:, i]
+    truth = getattr(collector, 'truth', {})
+    if truth:   # the velocity base: its true pose at the odometry stamps
+        arr = np.array([truth.get(s, (np.nan,) * 3) for s in stamps], dtype=float)
+        for i, name in enumerate(('x_true', 'y_true', 'theta_true')):
+            out[name] = arr[:, i]
+    ref = getattr(collector, 'ref', {})
+    if ref:     # the reference in force at each stamp (lockstep: of that stamp)
+        ref_stamps = sorted(ref)
+        idx = np.searchsorted(np.array(ref_stamps), np.array(stamps), side='right') - 1
+        rows = np.array([ref[ref_stamps[i]] if i >= 0 else (np.nan,) * 5 for i in idx],
+                        dtype=float).reshape(-1, 5)
+        for i, name in enumerate(('x_r', 'y_r', 'theta_r', 'v_r', 'omega_r')):
+            out[name] = rows[:, i]
     return out

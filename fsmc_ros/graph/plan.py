@@ -17,8 +17,11 @@ from fsmc_ros import topics as tp
 from fsmc_ros.core.config import render_yaml
 from fsmc_ros.core.params import Config
 
+# the torque graph (plant.model: torque); graph_nodes(config) gives the graph of a config
 NODES = ('trajectory_generator', 'kinematic_controller', 'dynamic_controller',
          'simulated_plant')
+# a velocity-controlled base takes /cmd_vel itself: no dynamic controller
+VELOCITY_NODES = ('trajectory_generator', 'kinematic_controller', 'simulated_plant')
 SIGINT_TIMEOUT = 5.0    # [s] wall time a node gets to exit after SIGINT
 SIGTERM_TIMEOUT = 3.0   # [s] then after SIGTERM, before SIGKILL
 RECORDER_SIGINT_TIMEOUT = 30.0  # [s] the recorder finishes the bag (summary, indexes) first
@@ -26,6 +29,8 @@ RECORDER_SIGINT_TIMEOUT = 30.0  # [s] the recorder finishes the bag (summary, in
 PER_STEP_TOPICS = (tp.CLOCK, tp.ODOM, tp.JOINT_STATES, tp.DISTURBANCE, tp.REFERENCE,
                    tp.CMD_VEL, tp.WHEEL_TORQUES, tp.KINEMATIC_STATE,
                    tp.DYNAMIC_STATE)
+VELOCITY_PER_STEP_TOPICS = (tp.CLOCK, tp.ODOM, tp.GROUND_TRUTH, tp.JOINT_STATES,
+                            tp.DISTURBANCE, tp.REFERENCE, tp.CMD_VEL, tp.KINEMATIC_STATE)
 REALTIME_LEAD = 0.5     # [s] between "connected" and t = 0 of a realtime run
 # [s] between "connected" (as this process sees the graph) and the start of a lockstep run:
 # a publisher matches a subscription it has discovered a little later, and t_0 sent before
@@ -43,6 +48,21 @@ COLLECTOR_DEPTH = 10_000  # reader queue of the collector's per-step subscriptio
 
 class GraphError(RuntimeError):
     """A node died, never connected, or the run did not finish; the message names it."""
+
+
+def graph_model(config: Optional[Config]) -> str:
+    """Return the plant model of a graph run (``plant.model``; torque without a config)."""
+    return config.plant.model if config is not None else 'torque'
+
+
+def graph_nodes(config: Optional[Config] = None) -> Tuple[str, ...]:
+    """Return the nodes of the graph of ``config``: no dynamic controller on a velocity base."""
+    return VELOCITY_NODES if graph_model(config) == 'velocity' else NODES
+
+
+def per_step_topics(config: Optional[Config] = None) -> Tuple[str, ...]:
+    """Return the topics with one message per lockstep step t_0 .. t_n for ``config``."""
+    return VELOCITY_PER_STEP_TOPICS if graph_model(config) == 'velocity' else PER_STEP_TOPICS
 
 
 def graph_topic(topic: str, namespace: str = '/') -> str:
@@ -87,20 +107,29 @@ def graph_params_file(config: Config, mode: str, directory: Path,
 
     Node sections are keyed by the fully qualified node name (in ``namespace``).
     """
-    sections = {name: {'mode': mode} for name in NODES}
+    nodes = graph_nodes(config)
+    velocity = graph_model(config) == 'velocity'
+    sections = {name: {'mode': mode} for name in nodes}
     sections['simulated_plant']['start_time'] = -1.0
     if mode == 'lockstep':
-        for name in ('trajectory_generator', 'kinematic_controller', 'dynamic_controller'):
-            sections[name]['use_sim_time'] = True
-        for name in ('kinematic_controller', 'dynamic_controller'):
-            sections[name]['use_stamped_cmd_vel'] = True
+        for name in nodes:
+            if name != 'simulated_plant':
+                sections[name]['use_sim_time'] = True
+        # the lockstep handshake needs the stamp t_k on /cmd_vel
+        for name in ('kinematic_controller', 'dynamic_controller') + (
+                ('simulated_plant',) if velocity else ()):
+            if name in sections:
+                sections[name]['use_stamped_cmd_vel'] = True
         sections['simulated_plant']['lockstep_retry_period'] = LOCKSTEP_RETRY
         # the plant's own start condition: /odom (and /clock, which has more) and the state
         # topics matched as bringup expects
-        need = expected_subscribers(mode, record)
+        need = expected_subscribers(mode, record, graph_model(config))
         sections['simulated_plant']['start_subscribers'] = need[('simulated_plant', tp.ODOM)]
         sections['simulated_plant']['start_state_subscribers'] = need.get(
             ('simulated_plant', tp.JOINT_STATES), 0)
+        if velocity:
+            sections['simulated_plant']['start_truth_subscribers'] = need[
+                ('simulated_plant', tp.GROUND_TRUTH)]
     else:
         sections['trajectory_generator']['start_time'] = -1.0
     for name, extra in (node_params or {}).items():
@@ -116,9 +145,12 @@ def graph_params_file(config: Config, mode: str, directory: Path,
     return path
 
 
-def expected_subscribers(mode: str, record: bool) -> Dict[Tuple[str, str], int]:
+def expected_subscribers(mode: str, record: bool,
+                         model: str = 'torque') -> Dict[Tuple[str, str], int]:
     """Subscriptions each publisher of the graph must have matched before t_0, by (node, topic)."""
     extra = 1 if record else 0
+    if model == 'velocity':
+        return _velocity_expected_subscribers(mode, record)
     need = {('trajectory_generator', tp.REFERENCE): 1 + extra,     # kinematic controller
             ('kinematic_controller', tp.CMD_VEL): 1 + extra,        # dynamic controller
             ('kinematic_controller', tp.KINEMATIC_STATE): 1 + extra,  # bringup
@@ -129,6 +161,24 @@ def expected_subscribers(mode: str, record: bool) -> Dict[Tuple[str, str], int]:
         # the generator twice (its lockstep input and its sim time), both controllers; the
         # recorder twice (a recorded topic and its sim time)
         need[('simulated_plant', tp.CLOCK)] = 4 + 2 * extra
+    if record:
+        need[('simulated_plant', tp.JOINT_STATES)] = 1
+        need[('simulated_plant', tp.DISTURBANCE)] = 1
+    return need
+
+
+def _velocity_expected_subscribers(mode: str, record: bool) -> Dict[Tuple[str, str], int]:
+    """Return the expectations of the velocity base graph (generator, kinematic, plant)."""
+    extra = 1 if record else 0
+    need = {('trajectory_generator', tp.REFERENCE): 1 + extra,     # kinematic controller
+            ('kinematic_controller', tp.CMD_VEL): 1 + extra,        # plant
+            ('kinematic_controller', tp.KINEMATIC_STATE): 1 + extra,  # bringup
+            ('simulated_plant', tp.ODOM): 2 + extra,                 # controller, bringup
+            ('simulated_plant', tp.GROUND_TRUTH): 1 + extra}         # bringup
+    if mode == 'lockstep':
+        # the generator twice (its lockstep input and its sim time), the controller; the
+        # recorder twice (a recorded topic and its sim time)
+        need[('simulated_plant', tp.CLOCK)] = 3 + 2 * extra
     if record:
         need[('simulated_plant', tp.JOINT_STATES)] = 1
         need[('simulated_plant', tp.DISTURBANCE)] = 1

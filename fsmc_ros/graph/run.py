@@ -1,7 +1,9 @@
 """
 A graph run: the whole node graph, each node in its own OS process, without ``ros2``.
 
-:func:`run_graph` starts the four nodes (and the recorder with ``record``) as
+:func:`run_graph` starts the four nodes (three on a velocity base, ``plant.model:
+velocity``: no dynamic controller; the plant takes ``/cmd_vel``), and the recorder with
+``record``, as
 ``python -m fsmc_ros.nodes.<name> --ros-args --params-file <run.yaml>``, in a fresh
 ``ROS_DOMAIN_ID`` unless one is set, with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless
 set. A collector node in this process subscribes to ``/odom`` and both ``~/state`` topics,
@@ -32,10 +34,11 @@ import numpy as np
 
 from fsmc_ros import topics as tp
 from fsmc_ros.core.params import Config
-from fsmc_ros.core.simulation import step_count
+from fsmc_ros.core.simulation import disturbance_window, step_count
 from fsmc_ros.graph.collector import collected_series, Collector
-from fsmc_ros.graph.plan import (GraphError, graph_params_file, LOCKSTEP_SETTLE, LOCKSTEP_STALL,
-                                 node_arguments, NODES, PER_STEP_TOPICS, pick_domain_id,
+from fsmc_ros.graph.plan import (graph_model, graph_nodes, GraphError, graph_params_file,
+                                 LOCKSTEP_SETTLE, LOCKSTEP_STALL, node_arguments,
+                                 PER_STEP_TOPICS, per_step_topics, pick_domain_id,
                                  RECORDER_SIGINT_TIMEOUT, REALTIME_LEAD)
 from fsmc_ros.graph.processes import check_alive, stop_processes
 
@@ -84,12 +87,12 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     env['ROS_DOMAIN_ID'] = str(domain)
     env.setdefault('PYTHONUNBUFFERED', '1')
     n = step_count(config.scenario.duration, config.scenario.dt)  # steps t_1 .. t_n
-    collector = Collector(domain, namespace)
+    collector = Collector(domain, namespace, graph_model(config))
     if on_collector is not None:
         on_collector(collector)
     procs: Dict[str, subprocess.Popen] = {}
     files = []
-    names = list(NODES) + (['recorder'] if record else [])
+    names = list(graph_nodes(config)) + (['recorder'] if record else [])
     codes: Dict[str, Optional[int]] = {}
     run_wall = 0.0
     try:
@@ -126,7 +129,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
             t0_ns = 0
             _wait_lockstep_end(collector, procs, logs, n, config.scenario.dt)
             if record:
-                _wait_recorder(collector, procs, logs, n)
+                _wait_recorder(collector, procs, logs, n, per_step_topics(config))
         else:
             start = time.time() + REALTIME_LEAD
             t0_ns = int(round(start * 1e9))
@@ -163,7 +166,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
         raise GraphError('kinematic_controller published fewer than two states')
     series = collected_series(collected, t0_ns, stamps)
     from fsmc_ros.core.metrics import compute_metrics
-    metrics = compute_metrics(series, config.disturbance.window(), config.scenario.threshold)
+    metrics = compute_metrics(series, disturbance_window(config), config.scenario.threshold)
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
                        run_wall, str(logs), collected.diagnostics, t0_ns)
 
@@ -190,12 +193,14 @@ def _wait_lockstep_end(collector: Collector, procs: Dict[str, subprocess.Popen],
     from fsmc_ros.nodes.messages import seconds_to_ns
     last = seconds_to_ns(n * dt)
     kin, dyn = collector.raw['kin'], collector.raw['dyn']
+    # a velocity base has no dynamic controller: the kinematic state ends the run
+    velocity = getattr(collector, 'model', 'torque') == 'velocity'
     seen, quiet_since = -1, time.monotonic()
     while True:
         count = len(kin) + len(dyn)
         if count != seen:
             seen, quiet_since = count, time.monotonic()
-            if _newest_stamp(kin) == last and _newest_stamp(dyn) == last:
+            if _newest_stamp(kin) == last and (velocity or _newest_stamp(dyn) == last):
                 return
         elif time.monotonic() - quiet_since > LOCKSTEP_STALL:
             stamp = _newest_stamp(kin)
@@ -216,9 +221,12 @@ def _check_lockstep_complete(collector: Collector, n: int, dt: float) -> None:
     """
     from fsmc_ros.nodes.messages import seconds_to_ns
     want = [seconds_to_ns(k * dt) for k in range(n + 1)]
-    for topic, store in ((tp.ODOM, collector.odom),
-                         (tp.KINEMATIC_STATE, collector.kin),
-                         (tp.DYNAMIC_STATE, collector.dyn)):
+    stores = [(tp.ODOM, collector.odom), (tp.KINEMATIC_STATE, collector.kin)]
+    if getattr(collector, 'model', 'torque') == 'velocity':
+        stores.append((tp.GROUND_TRUTH, collector.truth))
+    else:
+        stores.append((tp.DYNAMIC_STATE, collector.dyn))
+    for topic, store in stores:
         lost = [s for s in want if s not in store]
         if lost:
             raise GraphError(f'{topic}: {len(lost)} of {n + 1} steps not received, first at '
@@ -226,7 +234,7 @@ def _check_lockstep_complete(collector: Collector, n: int, dt: float) -> None:
 
 
 def _wait_recorder(collector: Collector, procs: Dict[str, subprocess.Popen], logs: Path,
-                   n: int) -> None:
+                   n: int, topics: Tuple[str, ...] = PER_STEP_TOPICS) -> None:
     """
     Wait until the recorder has written every message of the lockstep run.
 
@@ -248,10 +256,11 @@ def _wait_recorder(collector: Collector, procs: Dict[str, subprocess.Popen], log
         reports = collector.recorder_reports(seen)
         seen = len(collector.recorder_counts)
         for counts in reports:
-            need = {topic: n + 1 for topic in PER_STEP_TOPICS}
+            need = {topic: n + 1 for topic in topics}
             need[tp.ODOM] = max(n + 1, len(collector.raw['odom']))
             need[tp.KINEMATIC_STATE] = max(n + 1, len(collector.raw['kin']))
-            need[tp.DYNAMIC_STATE] = max(n + 1, len(collector.raw['dyn']))
+            if tp.DYNAMIC_STATE in need:
+                need[tp.DYNAMIC_STATE] = max(n + 1, len(collector.raw['dyn']))
             # the recorder counts by the names it recorded: resolved in the graph's namespace
             need = {resolve(t): k for t, k in need.items()}
             have = {t: counts.get(t, 0) for t in need}   # not /diagnostics: it never stops

@@ -26,6 +26,12 @@ last few references are kept by stamp, since the generator sends one tick ahead)
 ``/cmd_vel`` is stamped t_k; a repeated pair (the plant re-sent t_k) re-sends the same command.
 
 NaN/inf, zero quaternions and out-of-order stamps are ignored and counted on /diagnostics.
+
+On a velocity base (``plant.model: velocity``) the command limits are the tighter of
+``limits.*`` and the base's ``base.*`` (:func:`fsmc_ros.core.limits.controller_limits`, as
+``fsmc sim``). A gain whose rate times ``scenario.dt`` is past its discrete stability bound
+(:func:`fsmc_ros.core.discrete.stability_warnings`, with the base's delay and lag and the
+largest |v_r| received so far) is logged once and reported WARN on /diagnostics.
 """
 
 from __future__ import annotations
@@ -35,7 +41,9 @@ import sys
 from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from fsmc_ros.core.discrete import gain_checks
 from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import Config
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
@@ -74,8 +82,8 @@ class KinematicControllerNode(FsmcNode):
     """Translate /odom and /reference to floats, call the core controller, publish /cmd_vel."""
 
     NODE_NAME = 'kinematic_controller'
-    SECTIONS = ('robot', 'kinematic', 'fuzzy', 'limits')
-    EXTRA_KEYS = ('scenario.dt',)
+    SECTIONS = ('robot', 'kinematic', 'fuzzy', 'limits', 'base')
+    EXTRA_KEYS = ('scenario.dt', 'plant.model')
     # The fuzzy control surface is precomputed at start (about a second): not at runtime.
     READ_ONLY = ('fuzzy.s2_range', 'fuzzy.s2_dot_range', 'fuzzy.g_range',
                  'fuzzy.universe_points', 'fuzzy.surface_points')
@@ -96,6 +104,9 @@ class KinematicControllerNode(FsmcNode):
         self.zero_commands = 0
         self.nan_outputs = 0
         self.watchdog_active = False
+        self.peak_v_r = 0.0                     # largest |v_r| received [m/s]
+        self.stability: List[str] = []          # gains past their discrete bound
+        self._stability_logged: set = set()
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
         self._cmd_msg: Any = TwistStamped() if self.stamped else Twist()
         if self.stamped:
@@ -114,7 +125,7 @@ class KinematicControllerNode(FsmcNode):
     def validate(self, config: Config, values: Dict[str, Any]) -> None:
         """Build the candidate controller (what the core refuses is refused); kept to apply."""
         self._candidate_controller = (config, KinematicController(
-            config.kinematic, config.fuzzy, config.limits, config.robot))
+            config.kinematic, config.fuzzy, controller_limits(config), config.robot))
 
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
         """Build the controller; keep G_hat (clamped) and the limiter's last command."""
@@ -123,13 +134,14 @@ class KinematicControllerNode(FsmcNode):
         if built is not None and built[0] == config:
             new = built[1]
         else:
-            new = KinematicController(config.kinematic, config.fuzzy, config.limits,
-                                      config.robot)
+            new = KinematicController(config.kinematic, config.fuzzy,
+                                      controller_limits(config), config.robot)
         old = self.controller
         if old is not None:
             new.g_hat = min(old.g_hat, new.params.g_hat_max)
             new.limiter.reset(old.limiter.prev_v, old.limiter.prev_omega)
         self.controller = new
+        self.check_stability(config)
         if not initial:
             self.odom_in.timeout = float(values['odom_timeout'])
             self.ref_in.timeout = float(values['reference_timeout'])
@@ -175,6 +187,9 @@ class KinematicControllerNode(FsmcNode):
         if got is None:
             return
         self.ref = got
+        if abs(got[1][3]) > self.peak_v_r:
+            self.peak_v_r = abs(got[1][3])
+            self.check_stability(self.config)
         if self.lockstep:
             self.refs[got[0]] = got
             while len(self.refs) > REFERENCE_BUFFER:
@@ -193,6 +208,21 @@ class KinematicControllerNode(FsmcNode):
                 self.state_pub.publish(self.last_state)
         elif self.last_step_ns is None or stamp > self.last_step_ns:
             self._step(stamp, stamp)
+
+    def check_stability(self, config: Config) -> None:
+        """
+        Check each gain times ``scenario.dt`` against its discrete stability bound.
+
+        The kinematic law's loops only (the dynamic controller checks its own), with the
+        largest |v_r| received so far; each new line is logged once.
+        """
+        dt = config.scenario.dt
+        self.stability = [c.message(dt) for c in gain_checks(config, self.peak_v_r)
+                          if not c.stable and not c.name.startswith('dynamic.')]
+        for line in self.stability:
+            if line not in self._stability_logged:
+                self._stability_logged.add(line)
+                self.get_logger().warning(line)
 
     # -- control
 
@@ -257,6 +287,9 @@ class KinematicControllerNode(FsmcNode):
         if self.saturated_steps:
             level = max(level, DiagnosticStatus.WARN)
             problems.append(f'command limited on {self.saturated_steps} steps')
+        if self.stability:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.extend(self.stability)
         if self.nan_outputs:
             level = max(level, DiagnosticStatus.ERROR)
             problems.append(f'{self.nan_outputs} non-finite commands replaced by zero')

@@ -1,15 +1,25 @@
 """
-Simulated plant node: ``/wheel_torques`` -> ``/odom``, ``/joint_states``, ``/disturbance``.
+Simulated plant node: ``/wheel_torques`` (or ``/cmd_vel``) -> ``/odom``, ``/joint_states``.
+
+Two models (``plant.model``, read-only): ``torque``, the paper's robot driven by wheel
+torques, and ``velocity``, a velocity-controlled base (:mod:`fsmc_ros.core.base`: its own
+speed limiter, command delay, wheel-speed lag, slip, encoder odometry) driven by
+``/cmd_vel`` as a base driver or diff_drive_controller is.
 
 Topics (names remappable):
 
-- sub ``/wheel_torques`` (std_msgs/Float64MultiArray [tau_r, tau_l] N*m, reliable, volatile,
-  depth 10); exactly two finite values, else ignored and counted on /diagnostics;
+- sub ``/wheel_torques`` (torque model; std_msgs/Float64MultiArray [tau_r, tau_l] N*m,
+  reliable, volatile, depth 10); exactly two finite values, else ignored and counted on
+  /diagnostics;
+- sub ``/cmd_vel`` (velocity model; geometry_msgs/TwistStamped, or Twist with
+  ``use_stamped_cmd_vel: false``): (v [m/s], omega [rad/s]); NaN/inf ignored and counted;
 - pub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 1000): pose in ``frame_id``
   (``odom``), body twist of ``child_frame_id`` (``base_link``);
 - pub ``/joint_states`` (sensor_msgs/JointState, reliable, volatile, depth 1000):
   ``right_wheel_joint``, ``left_wheel_joint``: angle [rad], speed [rad/s], applied torque
-  [N*m];
+  [N*m] (velocity model: true wheel angles and speeds, no effort);
+- pub ``~/ground_truth`` (velocity model; geometry_msgs/PoseStamped, reliable, volatile,
+  depth 1000): the true pose, stamped like ``/odom`` (the odometry drifts from it);
 - pub ``/disturbance`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
   ``dv,domega,r_v,r_omega@<stamp>``: the injected disturbance [m/s, rad/s, N, N*m];
 - pub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 1000): in lockstep, or in
@@ -21,13 +31,19 @@ Realtime: a timer at ``rate`` integrates the elapsed time in fixed RK4 steps of
 ``torque_timeout``), then publishes the state stamped with its time on the node clock. Simulated
 time t = 0 is ``start_time`` (0: when the node starts; -1: wait until it is set). A period is
 *missed* when the torques computed from the published state have not arrived by the next tick.
+The velocity model publishes at the odometry rate 1 / ``scenario.dt`` instead (``rate`` is
+not used): each tick integrates the steps due with the latest ``/cmd_vel`` (zero velocity
+set point once it is older than ``cmd_vel_timeout``), reading the encoders once per step as
+the core does, and publishes the odometry of the last step stamped with its time.
 
 Lockstep: the plant is the clock. It publishes ``/clock`` = t_k = k dt, then the state at t_k,
 and advances one step only when torques labelled with stamp t_k arrive (unlabelled torques are
-taken for t_k). Until then it re-sends t_k every ``lockstep_retry_period`` (the other nodes
+taken for t_k); the velocity model likewise on a ``/cmd_vel`` stamped t_k (a Twist is taken
+for t_k). Until then it re-sends t_k every ``lockstep_retry_period`` (the other nodes
 answer a repeat with the same values), so start-up and discovery order do not matter. With
 ``start_subscribers`` (/odom, /clock) and ``start_state_subscribers`` (/joint_states,
-/disturbance) it publishes t_0 only once its publishers have matched that many readers
+/disturbance) and ``start_truth_subscribers`` (``~/ground_truth``, velocity model) it
+publishes t_0 only once its publishers have matched that many readers
 (``fsmc bringup``: a recorder gets t_0 too, which a re-send would duplicate). It stops after
 ``scenario.duration`` (the state at t_n is published, like ``simulate``).
 """
@@ -40,20 +56,22 @@ import sys
 from typing import Any, Deque, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from fsmc_ros.core.base import VelocityBase
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.plant import OdometryNoise, Plant, wheel_speeds
-from fsmc_ros.core.simulation import step_count
+from fsmc_ros.core.simulation import build_trajectory, step_count
 from fsmc_ros.core.trajectory import trajectory_from_scenario
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (array_stamp_ns, BadInput, fill_array, make_array,
                                      make_odometry, require_finite, seconds_to_ns, set_stamp,
-                                     yaw_to_quaternion)
+                                     stamp_to_ns, twist_to_floats, yaw_to_quaternion)
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS
 from fsmc_ros.topics import NS_PER_S
 from fsmc_ros.nodes.watchdog import inputs_status
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -85,24 +103,38 @@ def node_params() -> Dict[str, NodeParam]:
                                              '/joint_states and /disturbance each have this '
                                              'many matched subscriptions', '', 0, 1000,
                                              read_only=True),
+        'start_truth_subscribers': NodeParam(0, 'lockstep, velocity model: before t_0, wait '
+                                             'until ~/ground_truth has this many matched '
+                                             'subscriptions', '', 0, 1000, read_only=True),
+        'use_stamped_cmd_vel': NodeParam(True, 'velocity model: subscribe to TwistStamped '
+                                         '(true) or Twist on /cmd_vel', read_only=True),
+        'cmd_vel_timeout': NodeParam(0.5, 'realtime, velocity model: a /cmd_vel older than '
+                                     'this is replaced by a zero velocity set point (0 '
+                                     'disables)', 's', 0.0, 3600.0),
         'frame_id': NodeParam('odom', 'frame of the pose', read_only=True),
         'child_frame_id': NodeParam('base_link', 'frame of the twist', read_only=True),
     }
 
 
 class SimulatedPlantNode(FsmcNode):
-    """Hold the core plant; integrate it on a timer (realtime) or per torque (lockstep)."""
+    """Hold the core plant; integrate it on a timer (realtime) or per command (lockstep)."""
 
     NODE_NAME = 'simulated_plant'
-    SECTIONS = ('robot', 'plant', 'disturbance', 'scenario')
+    SECTIONS = ('robot', 'plant', 'base', 'disturbance', 'scenario')
+    READ_ONLY = ('plant.model',)   # the node's input topic depends on it
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
+        self.velocity = self.config.plant.model == 'velocity'
         self.plant: Optional[Plant] = None
+        self.base: Optional[VelocityBase] = None
         self.noise: Optional[OdometryNoise] = None
-        self.torque_in = self.input_monitor(tp.WHEEL_TORQUES, 'torque_timeout')
+        # the input watchdog: /wheel_torques (torque model) or /cmd_vel (velocity model)
+        self.torque_in = (self.input_monitor(tp.CMD_VEL, 'cmd_vel_timeout') if self.velocity
+                          else self.input_monitor(tp.WHEEL_TORQUES, 'torque_timeout'))
         self.k = 0                       # step index: simulated t = k dt
-        self.tau = (0.0, 0.0)            # held torques [N*m]
+        self.tau = (0.0, 0.0)            # held torques [N*m] (velocity model: (v, omega))
+        self._odometry: Tuple[float, ...] = (0.0,) * 5  # velocity model: last reading
         self.started = False
         self.finished = False
         self.published_ns: Optional[int] = None  # stamp of the last published state
@@ -127,24 +159,49 @@ class SimulatedPlantNode(FsmcNode):
                                               DATA_QOS)
         self.clock_pub = (self.create_publisher(ClockMsg, tp.CLOCK, CLOCK_QOS)
                           if self.lockstep or self.values['publish_clock'] else None)
-        self.create_subscription(Float64MultiArray, tp.relative(tp.WHEEL_TORQUES), self.on_torques,
-                                 self.input_qos)
+        self.truth_pub = None
+        if self.velocity:
+            self.stamped = bool(self.values['use_stamped_cmd_vel'])
+            self._truth_msg = PoseStamped()
+            self._truth_msg.header.frame_id = self.values['frame_id']
+            self.truth_pub = self.create_publisher(PoseStamped, '~/ground_truth', DATA_QOS)
+            self.create_subscription(TwistStamped if self.stamped else Twist,
+                                     tp.relative(tp.CMD_VEL), self.on_cmd_vel, self.input_qos)
+        else:
+            self.create_subscription(Float64MultiArray, tp.relative(tp.WHEEL_TORQUES),
+                                     self.on_torques, self.input_qos)
         self.finish_setup()
         if self.lockstep:
             self.create_timer(min(0.05, float(self.values['lockstep_retry_period'])),
                               self.lockstep_tick, clock=self.steady_clock)
         else:
-            self.create_timer(1.0 / float(self.values['rate']), self.realtime_tick)
+            # the velocity base publishes at its odometry rate
+            period = (self.config.scenario.dt if self.velocity
+                      else 1.0 / float(self.values['rate']))
+            self.create_timer(period, self.realtime_tick)
 
     def validate(self, config: Config, values: Dict[str, Any]) -> None:
-        """Refuse a new step in lockstep and what the core plant refuses."""
-        if self.lockstep and config.scenario.dt != self.config.scenario.dt:
-            raise ValueError('scenario.dt cannot change during a lockstep run')
+        """Refuse a new step in lockstep (or for the velocity base) and what the core refuses."""
+        if (self.lockstep or self.velocity) and config.scenario.dt != self.config.scenario.dt:
+            raise ValueError('scenario.dt cannot change during a lockstep run' if self.lockstep
+                             else 'scenario.dt (the odometry period) cannot change at runtime')
         trajectory_from_scenario(config.scenario)
-        Plant(config.robot, config.plant, Disturbance(config.disturbance))
+        if self.velocity:
+            VelocityBase(config.robot, config.base, config.plant,
+                         Disturbance(config.disturbance), config.scenario.dt)
+        else:
+            Plant(config.robot, config.plant, Disturbance(config.disturbance))
 
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
         """Build the plant; at runtime keep its state (and the noise sequence)."""
+        if not initial:
+            self.torque_in.timeout = float(values['cmd_vel_timeout' if self.velocity
+                                                  else 'torque_timeout'])
+            if values['start_time'] != self.values['start_time'] and not self.started:
+                self.start_ns = None  # re-read on the next tick
+        if self.velocity:
+            self._configure_base(config, initial)
+            return
         traj = trajectory_from_scenario(config.scenario)
         plant = Plant(config.robot, config.plant, Disturbance(config.disturbance))
         if initial or self.plant is None:
@@ -155,10 +212,38 @@ class SimulatedPlantNode(FsmcNode):
             if config.plant != self.config.plant:
                 self.noise = OdometryNoise(config.plant)
         self.plant = plant
-        if not initial:
-            self.torque_in.timeout = float(values['torque_timeout'])
-            if values['start_time'] != self.values['start_time'] and not self.started:
-                self.start_ns = None  # re-read on the next tick
+
+    def _configure_base(self, config: Config, initial: bool) -> None:
+        """
+        Build the velocity base at the start pose of the (re-timed) reference, as simulate().
+
+        At runtime a new base keeps the true state, the odometry and the step count (its
+        command history restarts: a parameter change is not a lockstep-exact event).
+        """
+        traj, _ = build_trajectory(config)
+        dist = Disturbance(config.disturbance)
+        base = VelocityBase(config.robot, config.base, config.plant, dist, config.scenario.dt)
+        self.plant = None
+        if initial or self.base is None:
+            base.reset(*traj.initial_pose(config.scenario.initial_error))
+            self.noise = OdometryNoise(config.plant)
+            self._read_odometry(base, first=True)
+        else:
+            old = self.base
+            base.state, base.odom, base._enc, base._k = old.state, old.odom, old._enc, old._k
+            if config.plant != self.config.plant:
+                self.noise = OdometryNoise(config.plant)
+        self.base = base
+        self._disturbance = dist
+
+    def _read_odometry(self, base: VelocityBase, first: bool = False) -> None:
+        """Read the encoders once for the step just reached, as closed_loop_velocity does."""
+        assert self.noise is not None
+        x, y, theta, v, omega = base.odometry(None if first else self.config.scenario.dt)
+        if self.noise.enabled:
+            nx, ny, nth = self.noise.sample()
+            x, y, theta = x + nx, y + ny, theta + nth
+        self._odometry = (x, y, theta, v, omega)
 
     # -- time
 
@@ -181,7 +266,13 @@ class SimulatedPlantNode(FsmcNode):
 
     # -- publishing
 
+    def _state_finite(self) -> bool:
+        state = self.base.state if self.base is not None else self.plant.state
+        return all(math.isfinite(s) for s in state)
+
     def _build_state(self, stamp_ns: int, t: float) -> List[Tuple[Any, Any]]:
+        if self.velocity:
+            return self._build_base_state(stamp_ns, t)
         assert self.plant is not None and self.noise is not None
         x, y, theta, v, omega, phi_r, phi_l = self.plant.state
         if self.noise.enabled:
@@ -211,9 +302,50 @@ class SimulatedPlantNode(FsmcNode):
                                            self.plant.disturbance(t), stamp_ns))]
         return out
 
-    def _publish(self, messages: List[Tuple[Any, Any]]) -> None:
+    def _build_base_state(self, stamp_ns: int, t: float) -> List[Tuple[Any, Any]]:
+        """Velocity model: the last odometry reading, the true wheels and pose, at t_k."""
+        assert self.base is not None
+        x, y, theta, v, omega = self._odometry
+        odom = self._odom_msg
+        set_stamp(odom.header.stamp, stamp_ns)
+        pose = odom.pose.pose
+        pose.position.x, pose.position.y = float(x), float(y)
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(theta))
+        odom.twist.twist.linear.x, odom.twist.twist.angular.z = float(v), float(omega)
+        xt, yt, tht, w_r, w_l, phi_r, phi_l = self.base.state
+        joints = self._joint_msg
+        set_stamp(joints.header.stamp, stamp_ns)
+        joints.position = [float(phi_r), float(phi_l)]
+        joints.velocity = [float(w_r), float(w_l)]
+        joints.effort = []   # the base's driver closes the wheel loops: no torque to report
+        truth = self._truth_msg
+        set_stamp(truth.header.stamp, stamp_ns)
+        truth.pose.position.x, truth.pose.position.y = float(xt), float(yt)
+        o = truth.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(tht))
+        out: List[Tuple[Any, Any]] = []
+        if self.clock_pub is not None:
+            set_stamp(self._clock_msg.clock, stamp_ns)
+            out.append((self.clock_pub, self._clock_msg))
+        out += [(self.odom_pub, odom), (self.truth_pub, truth), (self.joint_pub, joints),
+                (self.dist_pub, fill_array(self._dist_msg, DISTURBANCE_FIELDS,
+                                           self._disturbance(t), stamp_ns))]
+        return out
+
+    def _step_model(self, dt: float) -> None:
+        """Advance the plant one step of dt [s] from t_k with the held command."""
+        if self.base is not None:
+            self.base.step(self.t_k(), dt, self.tau[0], self.tau[1])
+            self.k += 1
+            self._read_odometry(self.base)
+            return
         assert self.plant is not None
-        if not all(math.isfinite(s) for s in self.plant.state):
+        self.plant.step(self.t_k(), dt, self.tau[0], self.tau[1])
+        self.k += 1
+
+    def _publish(self, messages: List[Tuple[Any, Any]]) -> None:
+        if not self._state_finite():
             if not self.diverged:
                 self.diverged = True
                 self.get_logger().error('the simulated state is no longer finite: not '
@@ -237,10 +369,13 @@ class SimulatedPlantNode(FsmcNode):
         need = int(self.values['start_subscribers'])
         state = int(self.values['start_state_subscribers'])
         assert self.clock_pub is not None
+        truth = int(self.values['start_truth_subscribers'])
         return (self.odom_pub.get_subscription_count() >= need
                 and self.clock_pub.get_subscription_count() >= need
                 and self.joint_pub.get_subscription_count() >= state
-                and self.dist_pub.get_subscription_count() >= state)
+                and self.dist_pub.get_subscription_count() >= state
+                and (self.truth_pub is None
+                     or self.truth_pub.get_subscription_count() >= truth))
 
     def lockstep_tick(self) -> None:
         """Start when due; re-send t_k while its torques have not arrived."""
@@ -261,7 +396,6 @@ class SimulatedPlantNode(FsmcNode):
         if not self.started or self.finished or (stamp is not None
                                                  and stamp != self.published_ns):
             return  # an answer to an earlier re-send, or before the start
-        assert self.plant is not None
         n = step_count(self.config.scenario.duration, self.config.scenario.dt)
         self.tau = tau
         if self.k >= n:
@@ -269,22 +403,23 @@ class SimulatedPlantNode(FsmcNode):
             self.get_logger().info(f'lockstep run finished at t = {self.t_k():g} s')
             self.publish_diagnostics()
             return
-        self.plant.step(self.t_k(), self.config.scenario.dt, tau[0], tau[1])
-        self.k += 1
+        self._step_model(self.config.scenario.dt)
         self._lockstep_publish()
 
     # -- realtime
 
     def realtime_tick(self) -> None:
         """Integrate up to now, then publish the state."""
-        assert self.plant is not None
         now = self.now_ns()
         if not self._start_reached(now):
             self._publish(self._build_state(now, 0.0))
             return
         if self.torque_in.state(now) == 'stale':
-            self.tau = (0.0, 0.0)
+            self.tau = (0.0, 0.0)   # zero torques, or a zero velocity set point
+        k = self.k
         self._advance_to(now)
+        if self.velocity and k == self.k and self.published_ns is not None:
+            return   # a tick before the next odometry step: nothing new to report
         if self.published_ns is not None and self.torque_in.accepted:
             self.periods += 1
             if not self.answered:
@@ -297,12 +432,11 @@ class SimulatedPlantNode(FsmcNode):
 
     def _advance_to(self, now_ns: int) -> None:
         """Integrate whole steps of ``scenario.dt`` up to ``now_ns``, torques held."""
-        assert self.plant is not None and self.start_ns is not None
+        assert self.start_ns is not None
         dt = self.config.scenario.dt
         target = (now_ns - self.start_ns) / NS_PER_S
         while (self.k + 1) * dt <= target + 1e-12:
-            self.plant.step(self.t_k(), dt, self.tau[0], self.tau[1])
-            self.k += 1
+            self._step_model(dt)
 
     # -- input
 
@@ -337,12 +471,39 @@ class SimulatedPlantNode(FsmcNode):
             if stamp is not None and self.published_wall_ns is not None:
                 self.latencies.append(now - self.published_wall_ns)
 
+    def on_cmd_vel(self, msg: Any) -> None:
+        """Velocity model: accept a finite (v [m/s], omega [rad/s]); hold it for the next step."""
+        try:
+            cmd = twist_to_floats(msg.twist if self.stamped else msg)
+        except BadInput as exc:
+            self.torque_in.reject(exc)
+            return
+        stamp = stamp_to_ns(msg.header.stamp) if self.stamped else None
+        now = self.now_ns()
+        self.torque_in.last_receive_ns = now
+        self.torque_in.accepted += 1
+        if stamp is not None:
+            self.torque_in.last_stamp_ns = stamp
+        if self.lockstep:
+            self._lockstep_torques(stamp, cmd)
+            return
+        # Realtime: the base applies it from the step after the one it was computed on, as
+        # simulate() does (the step [t_k, t_k + dt] is integrated at the tick of t_k + dt).
+        self.tau = cmd
+        # realtime commands are stamped with the controller's clock: newer than the state
+        if stamp is None or (self.published_ns is not None and stamp >= self.published_ns):
+            self.answered = True
+            if self.published_wall_ns is not None:
+                self.latencies.append(now - self.published_wall_ns)
+
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
         """Input, run state, missed periods."""
         level, problems, values = inputs_status((self.torque_in,), now_ns, self.lockstep)
+        topic = self.torque_in.topic
         if self.torque_in.state(now_ns) == 'stale' and not self.lockstep:
-            problems[problems.index('/wheel_torques stale: zero command')] = \
-                '/wheel_torques stale: zero torque applied'
+            problems[problems.index(f'{topic} stale: zero command')] = (
+                f'{topic} stale: zero velocity set point' if self.velocity
+                else f'{topic} stale: zero torque applied')
         share = self.missed_periods / self.periods if self.periods else 0.0
         state = ('finished' if self.finished else 'running' if self.started else 'waiting '
                  'for start')
@@ -354,12 +515,14 @@ class SimulatedPlantNode(FsmcNode):
                    KeyValue(key='periods', value=str(self.periods)),
                    KeyValue(key='missed periods', value=str(self.missed_periods)),
                    KeyValue(key='missed period share', value=f'{share:.6g}'),
-                   KeyValue(key='re-sends', value=str(self.resends))]
+                   KeyValue(key='re-sends', value=str(self.resends)),
+                   KeyValue(key='plant model', value=self.config.plant.model)]
         if self.latencies:
             lat = sorted(self.latencies)
-            values += [KeyValue(key='odom to torques latency p50 [ms]',
+            what = 'cmd_vel' if self.velocity else 'torques'
+            values += [KeyValue(key=f'odom to {what} latency p50 [ms]',
                                 value=f'{lat[len(lat) // 2] / 1e6:.3f}'),
-                       KeyValue(key='odom to torques latency max [ms]',
+                       KeyValue(key=f'odom to {what} latency max [ms]',
                                 value=f'{lat[-1] / 1e6:.3f}')]
         if self.diverged:
             level = max(level, DiagnosticStatus.ERROR)

@@ -17,6 +17,12 @@ reference at t = now - ``start_time`` (0: when the node starts; -1: wait until i
 from t = 0 to ``scenario.duration`` (then it stops, and the controller's watchdog stops the
 robot). Lockstep: the reference of each ``/clock`` tick, stamped with the tick, at t = the
 tick; the reference of the predicted next tick is sent one tick ahead.
+
+A reference faster or more curved than the limits allow is re-timed as ``fsmc sim`` does
+(``scenario.time_scale``: ``auto`` against the tighter of ``limits.*`` and, with
+``plant.model: velocity``, the base's ``base.*``; a number forces a scale): the same path,
+s times slower. The node says so once in its log and on /diagnostics (WARN when the scale
+was chosen for the limits, OK when forced).
 """
 
 from __future__ import annotations
@@ -26,8 +32,8 @@ from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.params import Config
-from fsmc_ros.core.simulation import step_count
-from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
+from fsmc_ros.core.simulation import build_trajectory, step_count, time_scale_note
+from fsmc_ros.core.trajectory import TimeScale, Trajectory, trajectory_from_scenario
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (make_odometry, ns_to_seconds, ns_to_stamp, seconds_to_ns,
@@ -60,11 +66,14 @@ class TrajectoryGeneratorNode(FsmcNode):
     """Evaluate the core trajectory on a timer (realtime) or per /clock tick (lockstep)."""
 
     NODE_NAME = 'trajectory_generator'
-    SECTIONS = ('scenario',)
+    SECTIONS = ('scenario', 'robot', 'limits', 'base')   # the last three: the re-timing
+    EXTRA_KEYS = ('plant.model',)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
         self.trajectory: Optional[Trajectory] = None
+        self.time_scale = TimeScale(1.0, '', False)
+        self.retiming = ''   # the one line that says the reference was re-timed
         self.start_ns: Optional[int] = None
         self.published = 0
         self.finished = False
@@ -83,14 +92,25 @@ class TrajectoryGeneratorNode(FsmcNode):
         trajectory_from_scenario(config.scenario)
 
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
-        """Build the trajectory and publish its path."""
-        self.trajectory = trajectory_from_scenario(config.scenario)
+        """Build the trajectory (re-timed as fsmc sim does) and publish its path."""
+        self._retime(config)
         if not initial and values['start_time'] != self.values['start_time']:
             self.start_ns = None
             self.finished = False
         self.path_pub.publish(self._path(config, values))
         if not initial:
             self.get_logger().info(f'reference now {self.trajectory.describe()}')
+
+    def _retime(self, config: Config) -> None:
+        """Build the scenario's trajectory at the time scale of ``scenario.time_scale``."""
+        self.trajectory, self.time_scale = build_trajectory(config)
+        note = time_scale_note(self.time_scale, self.trajectory) or ''
+        if note and note != self.retiming:
+            if self.time_scale.forced:
+                self.get_logger().info(note)
+            else:
+                self.get_logger().warning(note)
+        self.retiming = note
 
     def _path(self, config: Config, values: Dict[str, Any]) -> Path:
         assert self.trajectory is not None
@@ -179,7 +199,11 @@ class TrajectoryGeneratorNode(FsmcNode):
             run = 'running'
         values = [KeyValue(key='trajectory', value=self.trajectory.describe()),
                   KeyValue(key='run', value=run),
-                  KeyValue(key='published', value=str(self.published))]
+                  KeyValue(key='published', value=str(self.published)),
+                  KeyValue(key='time scale', value=f'{self.time_scale.scale:.6g}')]
+        if self.retiming:   # chosen for the limits: WARN; forced by the user: OK
+            level = DiagnosticStatus.OK if self.time_scale.forced else DiagnosticStatus.WARN
+            return level, f'{run}; {self.retiming}', values
         return DiagnosticStatus.OK, run, values
 
 
