@@ -5,7 +5,9 @@ Time base: the header stamps. Sim-time bags (lockstep graph, ``fsmc sim --out``)
 0 and are used as they are; wall-clock stamps (a realtime graph, a robot) are shifted so
 that t = 0 at the first ``/odom`` message. The tracking errors are recomputed from
 ``/odom`` and ``/reference`` with eq. (8) (the reference interpolated at the odometry
-stamps), so a bag without the controllers' ``~/state`` topics can still be analysed.
+stamps), so a bag without the controllers' ``~/state`` topics can still be analysed. A
+velocity base's ``/simulated_plant/ground_truth`` gives ``x_true``, ``y_true``,
+``theta_true`` on the same time base.
 """
 
 from __future__ import annotations
@@ -105,7 +107,8 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
             raise BagError(f'{path}: no {" or ".join(missing)} topic; analysis needs '
                            f'{", ".join(REQUIRED)}')
         wanted = [name for name in (tp.ODOM, tp.REFERENCE, tp.CMD_VEL, tp.WHEEL_TORQUES,
-                                    tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.DISTURBANCE)
+                                    tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.DISTURBANCE,
+                                    tp.GROUND_TRUTH)
                   if name in reader.topics]
         source = reader
         if reader.chunk_count > PROGRESS_MIN_CHUNKS:
@@ -137,6 +140,13 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
         'omega': odom['omega'][order], 'x_r': x_r, 'y_r': y_r, 'theta_r': th_r, 'v_r': v_r,
         'omega_r': w_r, 'x_e': x_e, 'y_e': y_e, 'theta_e': th_e}
     extra: Dict[str, Dict[str, np.ndarray]] = {}
+    if tp.GROUND_TRUTH in arrays and len(arrays[tp.GROUND_TRUTH]['t']):
+        gt = arrays[tp.GROUND_TRUTH]
+        tg = gt.get('stamp', gt['t'])
+        go = np.argsort(tg, kind='stable')
+        go = go[np.r_[True, np.diff(tg[go]) > 0]]   # one per stamp (lockstep re-sends)
+        series['x_true'], series['y_true'], series['theta_true'] = _on_time_base(
+            t, tg[go] - origin, np.column_stack([gt['x'][go], gt['y'][go], gt['yaw'][go]]))
     if tp.WHEEL_TORQUES in arrays:
         tq = arrays[tp.WHEEL_TORQUES]
         data = tq.get('data')

@@ -13,6 +13,7 @@ Keys returned per type (times in s, lengths in m, angles in rad):
   ``v`` (twist.linear.x) [m/s], ``omega`` (twist.angular.z) [rad/s];
 - geometry_msgs/msg/TwistStamped: ``stamp``, ``v``, ``omega``; geometry_msgs/msg/Twist:
   ``v``, ``omega``;
+- geometry_msgs/msg/PoseStamped: ``stamp``, ``x``, ``y``, ``yaw``;
 - std_msgs/msg/Float64MultiArray: ``data`` (N, M) (rows padded with NaN when lengths differ)
   and ``labels`` (the dim labels of the first message, numpy str array);
 - sensor_msgs/msg/JointState: ``stamp``, ``name`` (of the first message), ``position``,
@@ -47,6 +48,11 @@ _SCALARS = {
         'stamp_sec': 'header.stamp.sec', 'stamp_nsec': 'header.stamp.nanosec',
         'v': 'twist.linear.x', 'omega': 'twist.angular.z'},
     'geometry_msgs/msg/Twist': {'v': 'linear.x', 'omega': 'angular.z'},
+    'geometry_msgs/msg/PoseStamped': {
+        'stamp_sec': 'header.stamp.sec', 'stamp_nsec': 'header.stamp.nanosec',
+        'x': 'pose.position.x', 'y': 'pose.position.y',
+        'qx': 'pose.orientation.x', 'qy': 'pose.orientation.y',
+        'qz': 'pose.orientation.z', 'qw': 'pose.orientation.w'},
     'rosgraph_msgs/msg/Clock': {'clock_sec': 'clock.sec', 'clock_nsec': 'clock.nanosec'},
     'sensor_msgs/msg/JointState': {
         'stamp_sec': 'header.stamp.sec', 'stamp_nsec': 'header.stamp.nanosec'},

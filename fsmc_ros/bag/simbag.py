@@ -3,6 +3,11 @@ Write an offline simulation as a bag with the graph's topics and types.
 
 ``fsmc sim --out`` and the node graph produce the same topics, so every analysis reads one
 kind of file. Times are sim time: log time = publish time = header stamp = t_k.
+
+A velocity base (``plant.model: velocity``) has the topics of its graph: no
+``/wheel_torques`` and no ``/dynamic_controller/state`` (its driver closes the wheel loops;
+``/joint_states`` carries no effort), and ``/simulated_plant/ground_truth`` with the true
+pose beside the encoder odometry on ``/odom``.
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ from fsmc_ros.bag.writer import BagWriter, default_qos
 
 SIM_TOPICS = (tp.REFERENCE, tp.ODOM, tp.CMD_VEL, tp.WHEEL_TORQUES, tp.JOINT_STATES,
               tp.DISTURBANCE, tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.CLOCK)
+VELOCITY_SIM_TOPICS = (tp.REFERENCE, tp.ODOM, tp.GROUND_TRUTH, tp.CMD_VEL, tp.JOINT_STATES,
+                       tp.DISTURBANCE, tp.KINEMATIC_STATE, tp.CLOCK)
 
 
 def _stamp(ns: int) -> Dict[str, int]:
@@ -46,9 +53,11 @@ def write_sim_bag(result: Any, path: str | os.PathLike) -> int:
     d = result.data
     n = len(d['t'])
     robot = result.config.robot
+    velocity = 'x_true' in d
+    topics = VELOCITY_SIM_TOPICS if velocity else SIM_TOPICS
     count = 0
     with BagWriter(path) as bag:
-        for name in SIM_TOPICS:
+        for name in topics:
             bag.add_topic(name, tp.TYPES[name], [default_qos()])
         enc = cdr.encode
         for k in range(n):
@@ -66,19 +75,30 @@ def write_sim_bag(result: Any, path: str | os.PathLike) -> int:
                              'twist': {'linear': {'x': d['v_c'][k], 'y': 0.0, 'z': 0.0},
                                        'angular': {'x': 0.0, 'y': 0.0,
                                                    'z': d['omega_c'][k]}}})
-            put(tp.WHEEL_TORQUES, _array(tp.TORQUE_FIELDS, (d['tau_r'][k], d['tau_l'][k])))
+            if not velocity:
+                put(tp.WHEEL_TORQUES, _array(tp.TORQUE_FIELDS, (d['tau_r'][k],
+                                                                d['tau_l'][k])))
+            else:
+                yaw = d['theta_true'][k]
+                put(tp.GROUND_TRUTH, {
+                    'header': {'stamp': _stamp(ns), 'frame_id': 'odom'},
+                    'pose': {'position': {'x': d['x_true'][k], 'y': d['y_true'][k], 'z': 0.0},
+                             'orientation': {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw),
+                                             'w': math.cos(0.5 * yaw)}}})
             w_r = (d['v'][k] + robot.half_track * d['omega'][k]) / robot.wheel_radius
             w_l = (d['v'][k] - robot.half_track * d['omega'][k]) / robot.wheel_radius
             put(tp.JOINT_STATES, {'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
                                   'name': list(tp.WHEEL_JOINTS),
                                   'position': [d['phi_r'][k], d['phi_l'][k]],
-                                  'velocity': [w_r, w_l], 'effort': [d['tau_r'][k],
-                                                                     d['tau_l'][k]]})
+                                  'velocity': [w_r, w_l],
+                                  'effort': [] if velocity else [d['tau_r'][k],
+                                                                 d['tau_l'][k]]})
             put(tp.DISTURBANCE, _array(tp.DISTURBANCE_FIELDS,
                                        [d[f][k] for f in tp.DISTURBANCE_FIELDS]))
             put(tp.KINEMATIC_STATE, _array(tp.KINEMATIC_STATE_FIELDS,
                                            [d[f][k] for f in tp.KINEMATIC_STATE_FIELDS]))
-            put(tp.DYNAMIC_STATE, _array(tp.DYNAMIC_STATE_FIELDS,
-                                         [d[f][k] for f in tp.DYNAMIC_STATE_FIELDS]))
-            count += len(SIM_TOPICS)
+            if not velocity:
+                put(tp.DYNAMIC_STATE, _array(tp.DYNAMIC_STATE_FIELDS,
+                                             [d[f][k] for f in tp.DYNAMIC_STATE_FIELDS]))
+            count += len(topics)
     return count

@@ -17,9 +17,10 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     """Analyse one or several bags."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.metrics import DEFINITIONS
+    from fsmc_ros.core.simulation import disturbance_window
     config = load_config(args.config)
     threshold = args.threshold if args.threshold is not None else config.scenario.threshold
-    window = config.disturbance.window()
+    window = disturbance_window(config)   # a velocity base feels only dv, d_omega
     runs, results = [], {}
     try:
         for i, bag in enumerate(args.bags):

@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any, Dict
 
+import numpy as np
+
 from fsmc_ros.commands.report import report_run, UsageError
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.trajectory import PATHS
@@ -43,11 +45,26 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     except GraphError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 1
+    scale = _warn(config, result)
     report_run('fsmc bringup', config, result.metrics, args.json, bag=args.record,
                suffix='; nodes exited ' + ', '.join(
                    f'{n}={c}' for n, c in result.exit_codes.items()),
-               mode=args.mode)
+               mode=args.mode, plant_model=config.plant.model, time_scale=scale)
     return 0
+
+
+def _warn(config: Any, result: Any) -> float:
+    """Print the warning lines fsmc sim prints for the run (re-timing, gains, divergence)."""
+    from types import SimpleNamespace
+    from fsmc_ros.core.simulation import build_trajectory, run_warnings
+    traj, scale = build_trajectory(config)
+    v_r = result.series.get('v_r')   # the torque graph's collector has no reference
+    if v_r is None:
+        v_r = traj.evaluate(np.asarray(result.series['t'], dtype=float)).v_r
+    run = SimpleNamespace(config=config, time_scale=scale, data={'v_r': v_r})
+    for line in run_warnings(run, result.metrics):
+        print(f'fsmc: warning: {line}', file=sys.stderr)
+    return scale.scale
 
 
 def add_parser(subparsers: Any) -> None:
