@@ -49,7 +49,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     report_run('fsmc bringup', config, result.metrics, args.json, bag=args.record,
                suffix='; nodes exited ' + ', '.join(
                    f'{n}={c}' for n, c in result.exit_codes.items()),
-               mode=args.mode, plant_model=config.plant.model, time_scale=scale)
+               mode=args.mode, time_scale=scale)
     return 0
 
 
