@@ -58,9 +58,9 @@ def _warn(config: Any, result: Any) -> float:
     from types import SimpleNamespace
     from fsmc_ros.core.simulation import build_trajectory, run_warnings
     traj, scale = build_trajectory(config)
-    v_r = result.series.get('v_r')   # the torque graph's collector has no reference
-    if v_r is None:
-        v_r = traj.evaluate(np.asarray(result.series['t'], dtype=float)).v_r
+    # the reference the generator published (the collector's misses the first stamps of a
+    # realtime run, and the torque graph's has none)
+    v_r = traj.evaluate(np.asarray(result.series['t'], dtype=float)).v_r
     run = SimpleNamespace(config=config, time_scale=scale, data={'v_r': v_r})
     for line in run_warnings(run, result.metrics):
         print(f'fsmc: warning: {line}', file=sys.stderr)

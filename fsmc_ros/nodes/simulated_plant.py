@@ -32,9 +32,10 @@ Realtime: a timer at ``rate`` integrates the elapsed time in fixed RK4 steps of
 time t = 0 is ``start_time`` (0: when the node starts; -1: wait until it is set). A period is
 *missed* when the torques computed from the published state have not arrived by the next tick.
 The velocity model publishes at the odometry rate 1 / ``scenario.dt`` instead (``rate`` is
-not used): each tick integrates the steps due with the latest ``/cmd_vel`` (zero velocity
-set point once it is older than ``cmd_vel_timeout``), reading the encoders once per step as
-the core does, and publishes the odometry of the last step stamped with its time.
+not used; it ticks every half step): each tick integrates the steps due with the latest
+``/cmd_vel`` (zero velocity set point once it is older than ``cmd_vel_timeout``), reading
+the encoders once per step as the core does, and publishes the odometry of the last step
+stamped with its time.
 
 Lockstep: the plant is the clock. It publishes ``/clock`` = t_k = k dt, then the state at t_k,
 and advances one step only when torques labelled with stamp t_k arrive (unlabelled torques are
@@ -175,8 +176,9 @@ class SimulatedPlantNode(FsmcNode):
             self.create_timer(min(0.05, float(self.values['lockstep_retry_period'])),
                               self.lockstep_tick, clock=self.steady_clock)
         else:
-            # the velocity base publishes at its odometry rate
-            period = (self.config.scenario.dt if self.velocity
+            # the velocity base publishes at its odometry rate: a tick every half step, so
+            # that a step boundary close to a tick does not skip a reading under jitter
+            period = (0.5 * self.config.scenario.dt if self.velocity
                       else 1.0 / float(self.values['rate']))
             self.create_timer(period, self.realtime_tick)
 
