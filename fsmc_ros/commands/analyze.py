@@ -18,11 +18,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     """Analyse one or several bags."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.metrics import DEFINITIONS
+    from fsmc_ros.core.simulation import disturbance_window
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f'--jobs = {args.jobs}: need at least 1')
     config = load_config(args.config)
     threshold = args.threshold if args.threshold is not None else config.scenario.threshold
-    window = config.disturbance.window()
+    window = disturbance_window(config)   # a velocity base feels only dv, d_omega
     runs, results = [], {}
     tasks = [(str(bag), args.tolerant, window, threshold, bool(args.plots))
              for bag in args.bags]
