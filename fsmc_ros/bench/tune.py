@@ -18,7 +18,8 @@ def bench_tune(runs: int = 200, evaluations: int = 2) -> Dict[str, Any]:
 
     The paper's torque robot at dt = 1 ms (``config/paper.yaml``) over the study's
     distribution, ``evaluations`` gain sets evaluated together as in one generation of the
-    differential evolution, on the local worker processes (one per CPU). The load average
+    differential evolution, on the local worker processes (one per CPU, warmed by a short
+    evaluation first, as after a tuning's first generation). The load average
     at the start is reported beside it: the machine may be shared.
     """
     load = os.getloadavg()[0]
@@ -30,9 +31,13 @@ def bench_tune(runs: int = 200, evaluations: int = 2) -> Dict[str, Any]:
     gains = [float(getattr(base.kinematic, n)) for n in TUNED_GAINS[law]]
     sets = [[g * (1.0 + 0.1 * j) for g in gains] for j in range(evaluations)]
     jobs = os.cpu_count() or 1
+    scales = cost_scales(base, ranges)
     with Executor(None, jobs) as executor:
-        ev = Evaluator(base, law, samples, ranges.recovery, cost_scales(base, ranges),
-                       executor, screen=False)
+        # Warm the workers as a tuning's first generation does (fuzzy surface, imports).
+        short = base.with_values(scenario__duration=0.01)
+        Evaluator(short, law, draw_samples(4, 0, short, ranges), ranges.recovery, scales,
+                  executor, screen=False).evaluate([gains] * jobs)
+        ev = Evaluator(base, law, samples, ranges.recovery, scales, executor, screen=False)
         t0 = time.perf_counter()
         ev.evaluate(sets)
         wall = time.perf_counter() - t0
