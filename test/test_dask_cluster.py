@@ -46,11 +46,10 @@ def _stop(procs):
 def cluster(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('dask')
     info = tmp / 'scheduler.json'
-    env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON='False')
     dask = [sys.executable, '-m', 'dask']
     procs = [subprocess.Popen(dask + ['scheduler', '--host', '127.0.0.1', '--port', '0',
                                       '--no-dashboard', '--scheduler-file', str(info)],
-                              cwd=tmp, env=env, stdout=subprocess.DEVNULL,
+                              cwd=tmp, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)]
     try:
         deadline = time.monotonic() + 30.0
@@ -64,7 +63,7 @@ def cluster(tmp_path_factory):
             procs.append(subprocess.Popen(
                 dask + ['worker', address, '--host', '127.0.0.1', '--no-dashboard',
                         '--no-nanny', '--nthreads', '1', '--name', f'w{i}'],
-                cwd=tmp, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with distributed.Client(address, timeout=30) as client:
             client.wait_for_workers(2, timeout=30)
             assert len(client.scheduler_info()['workers']) == 2

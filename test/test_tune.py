@@ -132,3 +132,14 @@ def test_missing_config_and_out_directory(tmp_path, short_base, capsys):
     assert 'is a directory' in capsys.readouterr().err
     assert main(['tune']) == 2  # --config is required
     assert Path(tmp_path).is_dir()
+
+
+def test_several_laws_the_best_on_validation_is_chosen():
+    config = load_config(None, {'scenario.dt': 0.005})
+    result = tune(config, laws=['paper', 'kanayama'], seed=4, **SMALL)
+    after = {law: t.validation_after['cost'] for law, t in result.laws.items()}
+    assert set(after) == {'paper', 'kanayama'}
+    assert result.best == min(after, key=after.get)
+    assert result.config.kinematic.law == result.best
+    for name, value in result.laws[result.best].gains.items():
+        assert getattr(result.config.kinematic, name) == value

@@ -29,9 +29,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
              for bag in args.bags]
     quiet = len(args.bags) == 1 or args.json
 
-    def progress(done: int, total: int) -> None:
-        if not quiet:
-            print(f'[{done}/{total}] analysed', file=sys.stderr)
+    printed = [0]
+
+    def progress(done: float, total: int) -> None:
+        if not quiet and int(done) > printed[0]:
+            printed[0] = int(done)
+            print(f'[{printed[0]}/{total}] analysed', file=sys.stderr)
 
     try:
         with Executor(check_scheduler(args.scheduler), args.jobs or 1) as executor:
