@@ -6,7 +6,6 @@ thread each) on 127.0.0.1 with no dashboard, and stops exactly those processes b
 """
 
 import json
-import os
 import signal
 import subprocess
 import sys
