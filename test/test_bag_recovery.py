@@ -10,7 +10,8 @@ import pytest
 from conftest import TWIST_PER_CHUNK as PER_CHUNK, TWIST_T0 as T0, write_twist_bag
 from fsmc_ros.bag import BagError, BagReader, BagWriter, recover
 from fsmc_ros.bag.commands import add_bag_parser, add_replay_parser
-from fsmc_ros.bag.mcap_io import MAGIC, McapWriter
+from fsmc_ros.bag.mcap_io import MAGIC
+from mcap.writer import Writer as McapWriter
 
 
 def write_bag(path, n=200):
@@ -105,18 +106,17 @@ def bad_inputs(tmp_path):
     (tmp_path / 'huge.mcap').write_bytes(MAGIC + b'\x01' + b'\xff' * 8 + b'\x00' * 30 + MAGIC)
     yield tmp_path / 'huge.mcap', 'corrupt'
     with open(tmp_path / 'profile.mcap', 'wb') as stream:
-        writer = McapWriter(stream, 'ros1', 'test')
+        writer = McapWriter(stream)
+        writer.start(profile='ros1', library='test')
         writer.finish()
     yield tmp_path / 'profile.mcap', 'profile'
     with open(tmp_path / 'noschema.mcap', 'wb') as stream:
-        writer = McapWriter(stream, 'ros2', 'test')
-        writer.add_channel(0, 3, '/odom', 'cdr', {})
-        writer.add_message(0, 1, T0, T0, b'\x00\x01\x00\x00')
+        writer = McapWriter(stream)
+        writer.start(profile='ros2', library='test')
+        channel = writer.register_channel('/odom', 'cdr', 3)
+        writer.add_message(channel, T0, b'\x00\x01\x00\x00', T0, 1)
         writer.finish()
-    yield tmp_path / 'noschema.mcap', 'missing schema'
-    with BagWriter(tmp_path / 'empty') as writer:
-        writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
-    yield tmp_path / 'empty', 'empty bag'
+    yield tmp_path / 'noschema.mcap', 'missing schema 3'
     (tmp_path / 'nothing').mkdir()
     yield tmp_path / 'nothing', 'no metadata.yaml'
     yield tmp_path / 'does_not_exist', 'no such bag'
@@ -136,6 +136,16 @@ def test_bad_inputs_give_one_line_errors(tmp_path, capsys):
         assert code == 2, path
         assert err.startswith('fsmc: error: ') and err.count('\n') == 1, err
         assert words in err
+
+
+def test_bag_with_topics_and_no_messages_is_read(tmp_path, capsys):
+    with BagWriter(tmp_path / 'empty') as writer:
+        writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
+    with BagReader(tmp_path / 'empty') as reader:
+        assert reader.message_count == 0 and reader.topics['/odom'].count == 0
+        assert list(reader.messages()) == []
+    code, out, err = run_cli(['bag', 'info', str(tmp_path / 'empty')], capsys)
+    assert code == 0 and 'Messages:          0' in out and '/odom' in out, err
 
 
 def test_directory_without_metadata_reads_its_mcap(tmp_path):

@@ -197,7 +197,7 @@ def test_full_disk_raises(tmp_path):
     writer = BagWriter(tmp_path / 'full')
     writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
     writer._file = open('/dev/full', 'wb', buffering=0)
-    writer._mcap.stream = writer._file
+    writer._mcap._Writer__stream = writer._file  # the mcap library writer's output
     data = cdr.encode('nav_msgs/msg/Odometry', {})
     with pytest.raises(BagError, match='disk full'):
         for i in range(100):

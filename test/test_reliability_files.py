@@ -29,6 +29,8 @@ from fsmc_ros import cli
 from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError, BagReader, BagWriter, cdr
 from fsmc_ros.bag import mcap_io as mio
+from fsmc_ros.bag.mcap_io import Opcode
+from mcap.writer import CompressionType, IndexType, Writer as McapWriter
 from fsmc_ros.core.config import ConfigError, load_config, values_from_yaml_text
 
 FSMC = str(Path(sys.executable).with_name('fsmc'))
@@ -81,41 +83,38 @@ def assert_cli_outcome(code, err):
 
 # -- sample bags --------------------------------------------------------------------------
 
+def record(opcode, body):
+    """Return one framed MCAP record: opcode u8, length u64, body."""
+    return struct.pack('<BQ', opcode, len(body)) + body
+
+
 def write_uncompressed(src, dst, per_chunk=20):
     """
-    Rewrite a bag as one MCAP file with uncompressed, CRC-less chunks.
+    Rewrite a bag as one MCAP file with uncompressed, CRC-less chunks and no summary.
 
     Without compression and CRC a flipped bit reaches the message records and the message
     indexes themselves, which the zstd frames and CRCs of the normal writer would catch.
+    The mcap library writes it, with the Schema and Channel records inside the chunks.
     """
     with BagReader(src) as reader:
         topics = list(reader.topics.values())
         msgs = list(reader.messages())
-    ids = {t.name: i for i, t in enumerate(topics)}
-    out = bytearray(mio.MAGIC + mio.record(mio.OP_HEADER, struct.pack('<I', 4) + b'ros2'
-                                           + struct.pack('<I', 4) + b'test'))
-    for i, info in enumerate(topics):
-        out += mio.schema_record(i + 1, info.type, 'ros2msg', info.definition.encode())
-        out += mio.channel_record(i, i + 1, info.name, 'cdr', {
-            'offered_qos_profiles': yaml.safe_dump(info.qos)})
-    for first in range(0, len(msgs), per_chunk):
-        part = msgs[first:first + per_chunk]
-        raw = bytearray()
-        index = {}
-        for seq, (topic, _, data, log_time, pub) in enumerate(part):
-            index.setdefault(ids[topic], []).append((log_time, len(raw)))
-            raw += mio.record(mio.OP_MESSAGE, struct.pack('<HIQQ', ids[topic], seq,
-                                                          log_time, pub) + data)
-        start, end = part[0][3], part[-1][3]
-        out += mio.record(mio.OP_CHUNK, struct.pack('<QQQI', start, end, len(raw), 0)
-                          + struct.pack('<I', 0) + struct.pack('<Q', len(raw)) + raw)
-        for cid, entries in sorted(index.items()):
-            arr = np.array(entries, dtype=mio.INDEX_DTYPE)
-            out += mio.record(mio.OP_MESSAGE_INDEX, struct.pack('<HI', cid, arr.nbytes)
-                              + arr.tobytes())
-    out += mio.record(mio.OP_DATA_END, struct.pack('<I', 0))
-    out += mio.record(mio.OP_FOOTER, struct.pack('<QQI', 0, 0, 0)) + mio.MAGIC
-    Path(dst).write_bytes(bytes(out))
+    with open(dst, 'wb') as stream:
+        writer = McapWriter(stream, compression=CompressionType.NONE, enable_crcs=False,
+                            index_types=IndexType.MESSAGE, repeat_channels=False,
+                            repeat_schemas=False, use_statistics=False,
+                            use_summary_offsets=False, chunk_size=1 << 30)
+        writer.start(profile='ros2', library='test')
+        ids = {}
+        for info in topics:
+            schema = writer.register_schema(info.type, 'ros2msg', info.definition.encode())
+            ids[info.name] = writer.register_channel(info.name, 'cdr', schema, {
+                'offered_qos_profiles': yaml.safe_dump(info.qos)})
+        for i, (topic, _, data, log_time, pub) in enumerate(msgs):
+            writer.add_message(ids[topic], log_time, data, pub, i)
+            if (i + 1) % per_chunk == 0:
+                writer.flush()
+        writer.finish()
     return [(m[0], m[2], m[3]) for m in msgs]
 
 
@@ -123,7 +122,7 @@ def payload_ranges(data):
     """(start, end) byte ranges of the compressed payloads of the chunks of an MCAP file."""
     ranges = []
     for opcode, offset, body in mio.iter_records(data, 8, tolerant=False):
-        if opcode == mio.OP_CHUNK:
+        if opcode == Opcode.CHUNK:
             (name_len,) = struct.unpack_from('<I', body, 28)
             head = 9 + 28 + 4 + name_len + 8
             ranges.append((offset + head, offset + 9 + len(body)))
@@ -262,8 +261,8 @@ def test_random_bytes_are_refused(tmp_path, body, head, tail):
 
 
 RECORDS = st.tuples(
-    st.sampled_from([mio.OP_SCHEMA, mio.OP_CHANNEL, mio.OP_MESSAGE, mio.OP_CHUNK,
-                     mio.OP_MESSAGE_INDEX, mio.OP_METADATA, mio.OP_DATA_END, 0x00, 0x7F]),
+    st.sampled_from([Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.CHUNK,
+                     Opcode.MESSAGE_INDEX, Opcode.METADATA, Opcode.DATA_END, 0x00, 0x7F]),
     st.binary(max_size=200),
     st.one_of(st.none(), st.sampled_from(HUGE_LENGTHS)))
 
@@ -274,7 +273,7 @@ def test_record_soup_after_a_valid_header(samples, tmp_path, records):
     """Well-framed records with random bodies (and lying lengths) after the sim schemas."""
     data = samples['raw']
     first_chunk = next(off for op, off, _ in mio.iter_records(data, 8, False)
-                       if op == mio.OP_CHUNK)
+                       if op == Opcode.CHUNK)
     buf = bytearray(data[:first_chunk])
     for opcode, body, length in records:
         buf += struct.pack('<BQ', opcode, len(body) if length is None else length) + body
@@ -292,13 +291,13 @@ def test_decompression_bomb_is_refused_without_allocating(tmp_path):
     inflated = b'\x00' * (200 << 20)
     for compression, payload in (('zstd', zstandard.ZstdCompressor().compress(inflated)),
                                  ('lz4', lz4.frame.compress(inflated))):
-        buf = bytearray(mio.MAGIC + mio.record(mio.OP_HEADER, struct.pack('<I', 4) + b'ros2'
-                                               + struct.pack('<I', 0)))
+        buf = bytearray(mio.MAGIC + record(Opcode.HEADER, struct.pack('<I', 4) + b'ros2'
+                                           + struct.pack('<I', 0)))
         name = compression.encode()
-        buf += mio.record(mio.OP_CHUNK, struct.pack('<QQQI', T0, T0, 1000, 0)
-                          + struct.pack('<I', len(name)) + name
-                          + struct.pack('<Q', len(payload)) + payload)
-        buf += mio.record(mio.OP_DATA_END, struct.pack('<I', 0)) + mio.MAGIC
+        buf += record(Opcode.CHUNK, struct.pack('<QQQI', T0, T0, 1000, 0)
+                      + struct.pack('<I', len(name)) + name
+                      + struct.pack('<Q', len(payload)) + payload)
+        buf += record(Opcode.DATA_END, struct.pack('<I', 0)) + mio.MAGIC
         path = tmp_path / f'{compression}.mcap'
         path.write_bytes(bytes(buf))
         for tolerant in (False, True):
@@ -382,19 +381,18 @@ def test_bags_that_are_not_bags(samples, tmp_path):
         writer.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
         writer.write('/cmd_vel', cdr.encode('geometry_msgs/msg/Twist', {}), T0)
     with open(tmp_path / 'profile.mcap', 'wb') as stream:
-        writer = mio.McapWriter(stream, 'ros1', 'test')
-        writer.add_channel(0, 0, '/odom', 'cdr', {})
+        writer = McapWriter(stream)
+        writer.start(profile='ros1', library='test')
+        writer.register_channel('/odom', 'cdr', 0)
         writer.finish()
     cases.append((tmp_path / 'profile.mcap', 'wrong MCAP profile'))
     with open(tmp_path / 'noschema.mcap', 'wb') as stream:
-        writer = mio.McapWriter(stream, 'ros2', 'test')
-        writer.add_channel(0, 7, '/odom', 'cdr', {})
-        writer.add_message(0, 1, T0, T0, b'\x00\x01\x00\x00')
+        writer = McapWriter(stream)
+        writer.start(profile='ros2', library='test')
+        channel = writer.register_channel('/odom', 'cdr', 7)
+        writer.add_message(channel, T0, b'\x00\x01\x00\x00', T0, 1)
         writer.finish()
     cases.append((tmp_path / 'noschema.mcap', 'missing schema 7'))
-    with BagWriter(tmp_path / 'empty') as writer:
-        writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
-    cases.append((tmp_path / 'empty', 'empty bag'))
     shutil.copytree(samples['sim_dir'], tmp_path / 'hostile_meta')
     side_effect = tmp_path / 'pwned'
     (tmp_path / 'hostile_meta' / 'metadata.yaml').write_text(

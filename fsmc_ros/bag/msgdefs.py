@@ -163,3 +163,25 @@ def fields_from_schema(type_name: str, schema: str) -> dict[str, tuple[Field, ..
         dep = normalize_type(header[5:].strip())
         out[dep] = parse_fields(body, dep.split('/')[0])
     return out
+
+
+@lru_cache(maxsize=None)
+def type_hash(type_name: str) -> str:
+    """
+    Return the ``RIHS01_...`` type description hash of a type, '' when not installed.
+
+    It is the hash rclpy and rosbag2 use (``topic_type_hash``), read from the
+    ``share/<pkg>/msg/<Type>.json`` type description that rosidl installs beside the .msg.
+    """
+    import json
+    pkg, ns, name = normalize_type(type_name).split('/')
+    for share in _share_dirs(pkg):
+        path = share / ns / f'{name}.json'
+        if path.is_file():
+            try:
+                for entry in json.loads(path.read_text(encoding='utf-8'))['type_hashes']:
+                    if entry.get('type_name') == f'{pkg}/{ns}/{name}':
+                        return str(entry['hash_string'])
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
+                return ''
+    return ''

@@ -1,4 +1,14 @@
-"""Bag reader: rosbag2 bag directories and bare ``.mcap`` files, strict or tolerant."""
+"""
+Bag reader: rosbag2 bag directories and bare ``.mcap`` files, strict or tolerant.
+
+Records are parsed by the ``mcap`` library (see ``mcap_io`` for the framing and bounds kept
+here). A finished file is read through its summary: schemas, channels, statistics, chunk
+indexes and message indexes, without decompressing a chunk; the Footer's summary CRC and
+the Data End's data-section CRC are checked. A file without a usable summary (no chunk or
+message indexes, Schema and Channel records only inside chunks, top-level messages), and
+every file in tolerant mode, is read linearly, record by record, decompressing each chunk
+once to index its records (Schema and Channel records inside chunks included).
+"""
 
 from __future__ import annotations
 
@@ -9,12 +19,14 @@ import os
 from pathlib import Path
 import struct
 from typing import Any, Iterator
+import zlib
 
 import numpy as np
 import yaml
 
 from . import mcap_io as mio
 from .errors import BagError
+from .mcap_io import Opcode
 
 
 MAX_METADATA_BYTES = 1 << 20  # rosbag2 writes a few kB; PyYAML needs seconds per MB
@@ -22,10 +34,43 @@ MAX_METADATA_BYTES = 1 << 20  # rosbag2 writes a few kB; PyYAML needs seconds pe
 # 50 000 nested brackets and then overflowed the stack
 _SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 _YAML_ERRORS = (yaml.YAMLError, RecursionError, ValueError)
+# rmw enum values, as rosbag2 before version 9 wrote them in the QoS YAML
+_QOS_ENUMS = {
+    'history': ('system_default', 'keep_last', 'keep_all', 'unknown'),
+    'reliability': ('system_default', 'reliable', 'best_effort', 'unknown',
+                    'best_available'),
+    'durability': ('system_default', 'transient_local', 'volatile', 'unknown',
+                   'best_available'),
+    'liveliness': ('system_default', 'automatic', 'manual_by_node', 'manual_by_topic',
+                   'unknown', 'best_available'),
+}
 
 
 def _safe_yaml(text: str) -> Any:
     return yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
+
+
+def normalize_qos(profiles: Any) -> list[dict[str, Any]]:
+    """Return QoS profiles (a list, or its YAML text) with every policy as a name."""
+    if isinstance(profiles, str):
+        try:
+            profiles = _safe_yaml(profiles)
+        except _YAML_ERRORS:
+            return []
+    if not isinstance(profiles, list):
+        return []
+    out = []
+    for profile in profiles:
+        if not isinstance(profile, dict):
+            continue
+        profile = dict(profile)
+        for key, names in _QOS_ENUMS.items():
+            value = profile.get(key)
+            if isinstance(value, int) and not isinstance(value, bool) \
+                    and 0 <= value < len(names):
+                profile[key] = names[value]
+        out.append(profile)
+    return out
 
 
 class _Fatal(BagError):
@@ -34,7 +79,7 @@ class _Fatal(BagError):
 
 @dataclass
 class TopicInfo:
-    """What a bag holds for one topic."""
+    """What a bag holds for one topic (a service-event topic has ``service`` True)."""
 
     name: str
     type: str
@@ -42,6 +87,14 @@ class TopicInfo:
     qos: list[dict[str, Any]] = field(default_factory=list)
     definition: str = ''
     channel_ids: list[tuple[int, int]] = field(default_factory=list)  # (file, channel)
+    serialization_format: str = 'cdr'
+    type_hash: str = ''
+    service: bool = False
+
+
+def is_service_event(topic: str, type_name: str) -> bool:
+    """Return True for a service-event topic (``.../_service_event``, ``pkg/srv/X_Event``)."""
+    return topic.endswith('/_service_event') or '/srv/' in type_name
 
 
 @dataclass
@@ -49,8 +102,32 @@ class _ChunkRef:
     file: int
     start: int
     end: int
-    body: memoryview
+    offset: int  # of the Chunk record in its file [bytes]
     index: dict[int, np.ndarray] | None  # channel -> record offsets, None when not indexed
+
+
+@dataclass
+class _FileScan:
+    """The records of one file that describe its content (ids are per file)."""
+
+    schemas: dict[int, Any] = field(default_factory=dict)
+    channels: dict[int, Any] = field(default_factory=dict)
+
+
+def _message_index(body: memoryview) -> tuple[int, np.ndarray]:
+    """
+    Parse a Message Index body into (channel id, record offsets).
+
+    Hand-written for speed: ``MessageIndex.read`` builds a Python tuple per entry, seconds
+    for the millions of messages of a long run; this is one ``np.frombuffer``.
+    """
+    if len(body) < 6:
+        raise BagError('corrupt MCAP message index record (too short)')
+    cid, size = struct.unpack_from('<HI', body, 0)
+    if size % mio.INDEX_DTYPE.itemsize or 6 + size > len(body):
+        raise BagError('corrupt MCAP message index record (a field runs past its end)')
+    entries = np.frombuffer(body, mio.INDEX_DTYPE, size // mio.INDEX_DTYPE.itemsize, 6)
+    return cid, entries['offset'].astype(np.int64)
 
 
 class BagReader:
@@ -59,15 +136,20 @@ class BagReader:
 
     ``tolerant=True`` reads an unfinished file (no summary, no footer, a truncated last
     chunk, as a killed recorder leaves it) and keeps every complete chunk and record.
-    All problems raise BagError with a one-line message.
+    A bag with topics and no messages is valid. All problems raise BagError with a
+    one-line message. ``metadata_records`` lists the MCAP Metadata records (name, dict).
     """
 
     def __init__(self, path: str | os.PathLike, tolerant: bool = False) -> None:
         self.path = Path(path)
         self.tolerant = tolerant
         self.metadata: dict[str, Any] | None = None
+        self.metadata_records: list[tuple[str, dict[str, str]]] = []
+        self.attachment_count = 0
+        self.libraries: list[str] = []
         self.skipped_chunks = 0
         self._maps: list[mmap.mmap] = []
+        self._views: list[memoryview] = []
         self._files = self._find_files()
         self.topics: dict[str, TopicInfo] = {}
         self._channels: dict[tuple[int, int], TopicInfo] = {}
@@ -80,9 +162,11 @@ class BagReader:
             self.close()
             raise
         self._count()
-        if self.message_count == 0:
-            self.close()
-            raise BagError(f'{self.path}: empty bag (no messages)')
+
+    @property
+    def files(self) -> list[Path]:
+        """Return the .mcap files of the bag, in order."""
+        return list(self._files)
 
     # -- opening ------------------------------------------------------------------------
 
@@ -99,7 +183,7 @@ class BagReader:
                 meta = _safe_yaml(meta_path.read_text(encoding='utf-8'))
                 info = meta['rosbag2_bagfile_information']
                 storage = info.get('storage_identifier', '')
-                files = [self.path / f for f in info['relative_file_paths']]
+                files = [self.path / str(f) for f in info['relative_file_paths']]
             except (*_YAML_ERRORS, KeyError, TypeError, AttributeError, OSError):
                 raise BagError(f'{meta_path}: not a rosbag2 metadata file') from None
             if storage != 'mcap':
@@ -108,6 +192,8 @@ class BagReader:
             if missing:
                 raise BagError(f'{self.path}: files listed in metadata.yaml are missing: '
                                f'{", ".join(missing)}')
+            if not files:
+                raise BagError(f'{meta_path}: lists no files')
             self.metadata = info
             return files
         files = sorted(self.path.glob('*.mcap'))
@@ -125,140 +211,223 @@ class BagReader:
         except OSError as exc:
             raise BagError(f'cannot read {file}: {exc.strerror}') from None
         self._maps.append(mapped)
-        return memoryview(mapped)
+        view = memoryview(mapped)
+        self._views.append(view)
+        return view
 
     def _scan(self, number: int, file: Path) -> None:
         data = self._map(file)
         if bytes(data[:8]) != mio.MAGIC:
             raise BagError(f'{file}: not an MCAP file (bad magic)')
-        finished = len(data) >= 16 and bytes(data[-8:]) == mio.MAGIC
+        finished = len(data) >= 16 + mio.FOOTER_SIZE and bytes(data[-8:]) == mio.MAGIC
         if not finished and not self.tolerant:
             raise BagError(f'{file}: MCAP file truncated or unfinished (no footer); '
                            'use `fsmc bag recover` to rescue it')
-        state = {'schemas': {}, 'chunk': None, 'header': False}
-        records = mio.iter_records(data, 8, tolerant=self.tolerant)
-        while True:
-            try:
-                opcode, _, body = next(records)
-                if not self._record(number, file, opcode, body, state):
-                    break
-            except StopIteration:
-                break
-            except _Fatal:
-                raise
-            except (BagError, struct.error) as exc:
-                if self.tolerant:
-                    break  # keep everything complete before the damage
-                if isinstance(exc, struct.error):
-                    raise BagError(f'{file}: corrupt MCAP record ({exc})') from None
-                raise
-        if not state['header']:
-            raise BagError(f'{file}: MCAP file truncated before its header')
+        scan = _FileScan()
+        first = len(self._chunks), len(self._loose), len(self.metadata_records)
+        try:
+            self._header(file, data)
+            indexed = finished and not self.tolerant and self._scan_summary(
+                number, file, data, scan)
+        except _Fatal:
+            raise
+        except BagError as exc:
+            if self.tolerant:
+                raise _Fatal(str(exc)) from None
+            raise BagError(f'{file}: {exc}') from None
+        if not indexed:
+            # start again from the data section: nothing of the summary attempt is kept
+            del self._chunks[first[0]:], self._loose[first[1]:]
+            del self.metadata_records[first[2]:]
+            scan = _FileScan()
+            self._scan_linear(number, file, data, scan)
+        self._resolve(number, file, scan)
 
-    def _record(self, number: int, file: Path, opcode: int, body: memoryview,
-                state: dict[str, Any]) -> bool:
-        """Take one data-section record; False at the end of the data section."""
-        if not state['header']:
-            if opcode != mio.OP_HEADER:
-                raise _Fatal(f'{file}: MCAP file does not start with a header')
-            profile, _ = mio.parse_header(body)
-            if profile != 'ros2':
-                raise _Fatal(f"{file}: wrong MCAP profile {profile!r} (expected 'ros2')")
-            state['header'] = True
-        elif opcode == mio.OP_SCHEMA:
-            schema = mio.parse_schema(body)
-            state['schemas'][schema.id] = schema
-        elif opcode == mio.OP_CHANNEL:
-            self._add_channel(number, file, mio.parse_channel(body), state['schemas'])
-        elif opcode == mio.OP_CHUNK:
-            start, end = struct.unpack_from('<QQ', body, 0)
-            state['chunk'] = _ChunkRef(number, start, end, body, None)
-            self._chunks.append(state['chunk'])
-        elif opcode == mio.OP_MESSAGE_INDEX and state['chunk'] is not None:
-            cur = mio.Cursor(body, 'message index')
-            (cid,) = cur.unpack('H')
-            entries = np.frombuffer(cur.bytes32(), mio.INDEX_DTYPE)
-            chunk = state['chunk']
-            if chunk.index is None:
-                chunk.index = {}
-            chunk.index[cid] = entries['offset'].astype(np.int64)
-        elif opcode == mio.OP_MESSAGE:
-            cid, _, log_time, pub_time = struct.unpack_from('<HIQQ', body, 0)
-            self._loose.append((log_time, number, cid, pub_time, bytes(body[22:])))
-        elif opcode == mio.OP_DATA_END:
-            return False  # the summary repeats what the data section said
+    def _header(self, file: Path, data: memoryview) -> None:
+        first = next(mio.iter_records(data, 8, tolerant=False), None)
+        if first is None:
+            raise _Fatal(f'{file}: MCAP file truncated before its header')
+        opcode, _, body = first
+        if opcode != Opcode.HEADER:
+            raise _Fatal(f'{file}: MCAP file does not start with a header')
+        header = mio.parse(opcode, body)
+        if header.profile != 'ros2':
+            raise _Fatal(f"{file}: wrong MCAP profile {header.profile!r} (expected 'ros2')")
+        self.libraries.append(header.library)
+
+    def _scan_summary(self, number: int, file: Path, data: memoryview,
+                      scan: _FileScan) -> bool:
+        """Index a finished file from its summary; False when the summary cannot do it."""
+        footer_at = len(data) - 8 - mio.FOOTER_SIZE
+        footer = mio.record_at(data, footer_at, Opcode.FOOTER)
+        if not footer.summary_start:
+            return False
+        if not footer.summary_start < footer_at \
+                or not mio.summary_crc_ok(data, footer_at, footer):
+            raise BagError('corrupt MCAP summary (CRC mismatch or bad offset)')
+        stats, chunk_indexes, metadata_indexes = None, [], []
+        for opcode, _, body in mio.iter_records(data[:footer_at], footer.summary_start,
+                                                tolerant=False):
+            rec = mio.parse(opcode, body)
+            if opcode == Opcode.SCHEMA:
+                scan.schemas[rec.id] = rec
+            elif opcode == Opcode.CHANNEL:
+                scan.channels[rec.id] = rec
+            elif opcode == Opcode.STATISTICS:
+                stats = rec
+            elif opcode == Opcode.CHUNK_INDEX:
+                chunk_indexes.append(rec)
+            elif opcode == Opcode.METADATA_INDEX:
+                metadata_indexes.append(rec)
+            elif opcode == Opcode.ATTACHMENT_INDEX:
+                self.attachment_count += 1
+        if stats is None:
+            return False
+        end_at = footer.summary_start - 13  # the Data End record: head + crc u32
+        data_end = mio.record_at(data, end_at, Opcode.DATA_END) if end_at >= 8 else None
+        if data_end is None or (data_end.data_section_crc
+                                and zlib.crc32(data[:end_at]) != data_end.data_section_crc):
+            raise BagError('corrupt MCAP data section (CRC mismatch)')
+        indexed = 0
+        for ci in chunk_indexes:
+            if not ci.message_index_offsets or \
+                    ci.chunk_start_offset + ci.chunk_length > end_at:
+                return False
+            index = {}
+            for cid, offset in ci.message_index_offsets.items():
+                found = next(mio.iter_records(data[:end_at], offset, tolerant=False))
+                if found[0] != Opcode.MESSAGE_INDEX:
+                    raise BagError(f'corrupt MCAP chunk index (no message index at {offset})')
+                got, index[cid] = _message_index(found[2])
+                if got != cid or cid not in scan.channels:
+                    return False
+                indexed += len(index[cid])
+            self._chunks.append(_ChunkRef(number, ci.message_start_time, ci.message_end_time,
+                                          ci.chunk_start_offset, index))
+        if indexed != stats.message_count:
+            return False  # top-level messages, or indexes that do not cover every message
+        for mi in metadata_indexes:
+            rec = mio.record_at(data[:end_at], mi.offset, Opcode.METADATA)
+            self.metadata_records.append((rec.name, rec.metadata))
         return True
 
-    def _add_channel(self, number: int, file: Path, channel: mio.Channel,
-                     schemas: dict[int, mio.Schema]) -> None:
-        schema = schemas.get(channel.schema_id)
-        if schema is None:
-            raise _Fatal(f'{file}: channel {channel.topic} refers to missing schema '
-                         f'{channel.schema_id}')
-        if channel.message_encoding != 'cdr':
-            raise _Fatal(f'{file}: channel {channel.topic} has message encoding '
-                         f'{channel.message_encoding!r} (expected cdr)')
-        info = self.topics.get(channel.topic)
-        if info is None:
-            try:
-                qos = _safe_yaml(channel.metadata.get('offered_qos_profiles', '')) or []
-            except _YAML_ERRORS:
-                qos = []
-            info = TopicInfo(channel.topic, schema.name, qos=qos if isinstance(qos, list)
-                             else [], definition=schema.data.decode('utf-8', 'replace'))
-            self.topics[channel.topic] = info
-        elif info.type != schema.name:
-            raise BagError(f'{file}: topic {channel.topic} has two types, {info.type} and '
-                           f'{schema.name}')
-        info.channel_ids.append((number, channel.id))
-        self._channels[(number, channel.id)] = info
+    def _scan_linear(self, number: int, file: Path, data: memoryview,
+                     scan: _FileScan) -> None:
+        """Read the file record by record (tolerant: up to the first damage)."""
+        in_summary = False
+        try:
+            for opcode, offset, body in mio.iter_records(data, 8, tolerant=self.tolerant):
+                if in_summary:
+                    if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                        rec = mio.parse(opcode, body)
+                        table = scan.schemas if opcode == Opcode.SCHEMA else scan.channels
+                        table.setdefault(rec.id, rec)
+                    continue
+                if opcode == Opcode.DATA_END:
+                    in_summary = True
+                    continue
+                if opcode not in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK,
+                                  Opcode.MESSAGE, Opcode.METADATA, Opcode.ATTACHMENT):
+                    continue
+                rec = mio.parse(opcode, body)
+                if opcode == Opcode.SCHEMA:
+                    scan.schemas[rec.id] = rec
+                elif opcode == Opcode.CHANNEL:
+                    scan.channels[rec.id] = rec
+                elif opcode == Opcode.CHUNK:
+                    self._take_chunk(number, offset, rec, scan)
+                elif opcode == Opcode.MESSAGE:
+                    self._loose.append((rec.log_time, number, rec.channel_id,
+                                        rec.publish_time, rec.data))
+                elif opcode == Opcode.METADATA:
+                    self.metadata_records.append((rec.name, rec.metadata))
+                else:
+                    self.attachment_count += 1
+        except _Fatal:
+            raise
+        except BagError as exc:
+            if not self.tolerant:
+                raise BagError(f'{file}: {exc}') from None
+            # tolerant: keep everything complete before the damage
+
+    def _take_chunk(self, number: int, offset: int, chunk: Any, scan: _FileScan) -> None:
+        try:
+            raw = mio.decompress_chunk(chunk)
+        except BagError:
+            if not self.tolerant:
+                raise
+            self.skipped_chunks += 1
+            return
+        index: dict[int, list[int]] = {}
+        for opcode, at, body in mio.chunk_records(raw):
+            if opcode == Opcode.MESSAGE:
+                if len(body) < mio.MESSAGE_HEAD.size:
+                    raise BagError('corrupt MCAP message record (too short)')
+                index.setdefault(struct.unpack_from('<H', body, 0)[0], []).append(at)
+            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                rec = mio.parse(opcode, body)
+                table = scan.schemas if opcode == Opcode.SCHEMA else scan.channels
+                table[rec.id] = rec
+        self._chunks.append(_ChunkRef(number, chunk.message_start_time,
+                                      chunk.message_end_time, offset,
+                                      {k: np.array(v, np.int64) for k, v in index.items()}))
+
+    def _resolve(self, number: int, file: Path, scan: _FileScan) -> None:
+        """Turn the file's channels into topics (the same topic may span several files)."""
+        for channel in scan.channels.values():
+            schema = scan.schemas.get(channel.schema_id)
+            if schema is None:
+                raise _Fatal(f'{file}: channel {channel.topic} refers to missing schema '
+                             f'{channel.schema_id}')
+            if channel.message_encoding != 'cdr':
+                raise _Fatal(f'{file}: channel {channel.topic} has message encoding '
+                             f'{channel.message_encoding!r} (expected cdr)')
+            info = self.topics.get(channel.topic)
+            if info is None:
+                info = TopicInfo(
+                    channel.topic, schema.name,
+                    qos=normalize_qos(channel.metadata.get('offered_qos_profiles', '')),
+                    definition=schema.data.decode('utf-8', 'replace'),
+                    type_hash=channel.metadata.get('topic_type_hash', ''),
+                    service=is_service_event(channel.topic, schema.name))
+                self.topics[channel.topic] = info
+            elif info.type != schema.name:
+                raise BagError(f'{file}: topic {channel.topic} has two types, {info.type} '
+                               f'and {schema.name}')
+            info.channel_ids.append((number, channel.id))
+            self._channels[(number, channel.id)] = info
 
     def _chunk_raw(self, chunk: _ChunkRef) -> bytes | None:
         try:
-            return mio.decompress_chunk(chunk.body)[2]
+            rec = mio.record_at(self._views[chunk.file], chunk.offset, Opcode.CHUNK)
+            return mio.decompress_chunk(rec)
         except BagError:
             if self.tolerant:
                 return None
             raise
 
-    def _chunk_index(self, chunk: _ChunkRef, raw: bytes) -> dict[int, np.ndarray]:
-        """Record offsets per channel, from the message indexes or by scanning the chunk."""
-        if chunk.index is not None:
-            return chunk.index
-        found: dict[int, list[int]] = {}
-        for opcode, offset, body in mio.iter_records(raw, 0, tolerant=False):
-            if opcode == mio.OP_MESSAGE and len(body) >= 22:
-                found.setdefault(struct.unpack_from('<H', body, 0)[0], []).append(offset)
-        chunk.index = {k: np.array(v, np.int64) for k, v in found.items()}
-        return chunk.index
-
     def _count(self) -> None:
-        keep = []
+        if self.tolerant and not self._channels:
+            raise BagError(f'{self.path}: nothing readable (no complete record names a '
+                           'channel)')
         for chunk in self._chunks:
-            if chunk.index is None or self.tolerant:
-                raw = self._chunk_raw(chunk)
-                if raw is None:
-                    self.skipped_chunks += 1
-                    continue
-                chunk.index = None if self.tolerant else chunk.index
-                self._chunk_index(chunk, raw)
-            keep.append(chunk)
             for cid, offsets in chunk.index.items():
                 info = self._channels.get((chunk.file, cid))
                 if info is None:
-                    raise BagError(f'{self.path}: message on unknown channel {cid}')
+                    raise BagError(f'{self._files[chunk.file]}: message on unknown channel '
+                                   f'{cid}')
                 info.count += len(offsets)
-        self._chunks = sorted(keep, key=lambda c: c.start)
+        self._chunks.sort(key=lambda c: c.start)
         for _, number, cid, _, _ in self._loose:
             info = self._channels.get((number, cid))
             if info is None:
-                raise BagError(f'{self.path}: message on unknown channel {cid}')
+                raise BagError(f'{self._files[number]}: message on unknown channel {cid}')
             info.count += 1
         self._loose.sort(key=lambda m: m[0])
-        self.start_ns = min([c.start for c in self._chunks] + [m[0] for m in self._loose],
-                            default=0)
-        self.end_ns = max([c.end for c in self._chunks] + [m[0] for m in self._loose],
-                          default=0)
+        starts = [c.start for c in self._chunks if c.index] + [m[0] for m in self._loose]
+        ends = [c.end for c in self._chunks if c.index] + [m[0] for m in self._loose]
+        self.start_ns = min(starts, default=0)
+        self.end_ns = max(ends, default=0)
 
     # -- queries ------------------------------------------------------------------------
 
@@ -286,6 +455,12 @@ class BagReader:
     def close(self) -> None:
         """Release the mapped files."""
         self._chunks = []
+        views, self._views = self._views, []
+        for view in views:
+            try:
+                view.release()
+            except BufferError:
+                pass
         maps, self._maps = self._maps, []
         for mapped in maps:
             try:
@@ -318,10 +493,12 @@ class BagReader:
                 raw = self._chunk_raw(chunk)
                 if raw is None:
                     continue
+                found: dict[int, int] = {}
                 for cid, log_time, pub, data in mio.chunk_messages(raw):
                     info = self._channels.get((chunk.file, cid))
                     if info is None:  # the counts came from the index: never skip silently
                         raise BagError(f'{self.path}: message on unknown channel {cid}')
+                    found[cid] = found.get(cid, 0) + 1
                     if not chunk.start <= log_time <= chunk.end:
                         # The merge relies on the declared range: a message outside it would
                         # come out of order.
@@ -332,6 +509,9 @@ class BagReader:
                     heapq.heappush(heap, (log_time, serial, chunk.file, cid, pub,
                                           bytes(data)))
                     serial += 1
+                if found != {k: len(v) for k, v in chunk.index.items() if len(v)}:
+                    raise BagError(f'{self._files[chunk.file]}: a message index disagrees '
+                                   'with its chunk (corrupt file)')
                 continue
             log_time, _, number, cid, pub, data = heapq.heappop(heap)
             info = self._channels[(number, cid)]
@@ -346,13 +526,12 @@ class BagReader:
         messages come last as one pseudo-chunk per file.
         """
         for chunk in self._chunks:
-            if channels is not None and chunk.index is not None \
-                    and not channels.intersection(chunk.index):
+            if channels is not None and not channels.intersection(chunk.index):
                 continue
             raw = self._chunk_raw(chunk)
             if raw is None:
                 continue
-            yield chunk.file, np.frombuffer(raw, np.uint8), self._chunk_index(chunk, raw)
+            yield chunk.file, np.frombuffer(raw, np.uint8), chunk.index
         for number in range(len(self._files)):
             loose = [m for m in self._loose if m[1] == number]
             if not loose:
@@ -361,7 +540,7 @@ class BagReader:
             index: dict[int, list[int]] = {}
             for log_time, _, cid, pub, data in loose:
                 index.setdefault(cid, []).append(len(buf))
-                buf += struct.pack('<BQHIQQ', mio.OP_MESSAGE, 22 + len(data), cid, 0,
+                buf += struct.pack('<BQHIQQ', Opcode.MESSAGE, 22 + len(data), cid, 0,
                                    log_time, pub) + data
             yield number, np.frombuffer(bytes(buf), np.uint8), {
                 k: np.array(v, np.int64) for k, v in index.items()}

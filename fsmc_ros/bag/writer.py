@@ -1,4 +1,12 @@
-"""Bag writer: a rosbag2 bag directory (metadata.yaml version 9 + ``<name>_0.mcap``)."""
+"""
+Bag writer: a rosbag2 bag directory (metadata.yaml version 9 + ``<name>_0.mcap``).
+
+The MCAP file is written by ``mcap.writer.Writer`` as rosbag2 Jazzy writes it: profile
+``ros2``, zstd chunks with CRCs (closed at ``chunk_size`` bytes or ``chunk_period`` s of log
+time), chunk and message indexes, a summary with statistics, summary and data-section CRCs,
+channel and schema ids from 1, a sequence number per channel, ``topic_type_hash`` from the
+installed type description, and the ``rosbag2`` metadata record.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +16,13 @@ from pathlib import Path
 import time
 from typing import Any
 
+from mcap.writer import CompressionType, Writer
 import yaml
 
 from . import msgdefs
 from .errors import BagError
-from .mcap_io import McapWriter
 
-LIBRARY = 'fsmc_ros bag writer (rosbag2 mcap layout)'
+LIBRARY = 'fsmc_ros bag writer (mcap python library)'
 INFINITE_DURATION = {'sec': 9223372036, 'nsec': 854775807}
 
 
@@ -66,12 +74,18 @@ class BagWriter:
         except OSError as exc:
             raise BagError(f'cannot create bag {self.path}: {exc.strerror}') from None
         self._chunk_period_ns = int(chunk_period * 1e9)  # [ns]
-        self._mcap = McapWriter(self._file, 'ros2', LIBRARY, chunk_size=chunk_size)
+        self._mcap = Writer(self._file, chunk_size=chunk_size,
+                            compression=CompressionType.ZSTD, enable_crcs=True,
+                            enable_data_crcs=True)
         self._topics: dict[str, dict[str, Any]] = {}
         self._schemas: dict[str, int] = {}
+        self._records: list[tuple[str, dict[str, str]]] = []
+        self._chunk_start: int | None = None  # log time of the open chunk's first message
+        self._start: int | None = None
+        self._end = 0
         self._closed = False
         self._failed: BagError | None = None
-        self._guard(lambda: None)
+        self._guard(lambda: self._mcap.start(profile='ros2', library=LIBRARY))
 
     def __enter__(self) -> 'BagWriter':
         return self
@@ -120,16 +134,14 @@ class BagWriter:
         profiles = profiles if profiles is not None else [default_qos()]
         if type_name not in self._schemas:
             text = definition if definition is not None else msgdefs.schema_text(type_name)
-            schema_id = len(self._schemas) + 1
-            self._guard(lambda: self._mcap.add_schema(
-                schema_id, type_name, 'ros2msg', text.encode('utf-8')))
-            self._schemas[type_name] = schema_id
-        channel_id = len(self._topics)
-        self._guard(lambda: self._mcap.add_channel(
-            channel_id, self._schemas[type_name], name, 'cdr',
-            {'offered_qos_profiles': qos_yaml(profiles), 'topic_type_hash': ''}))
+            self._schemas[type_name] = self._guard(lambda: self._mcap.register_schema(
+                type_name, 'ros2msg', text.encode('utf-8')))
+        type_hash = msgdefs.type_hash(type_name)
+        channel_id = self._guard(lambda: self._mcap.register_channel(
+            name, 'cdr', self._schemas[type_name],
+            {'offered_qos_profiles': qos_yaml(profiles), 'topic_type_hash': type_hash}))
         self._topics[name] = {'type': type_name, 'id': channel_id, 'qos': profiles,
-                              'count': 0, 'seq': 0}
+                              'count': 0, 'seq': 0, 'hash': type_hash}
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
@@ -141,23 +153,36 @@ class BagWriter:
             raise BagError(f'topic {topic} was not added to bag {self.path}')
         log_time_ns = int(log_time_ns)
         pub = log_time_ns if publish_time_ns is None else int(publish_time_ns)
-        start = self._mcap.chunk_start_time
-        if start is not None and log_time_ns - start >= self._chunk_period_ns:
-            self._guard(self._mcap.flush_chunk)
+        start = self._chunk_start
+        if start is not None and abs(log_time_ns - start) >= self._chunk_period_ns:
+            self.flush()
         info['seq'] += 1
-        self._guard(lambda: self._mcap.add_message(info['id'], info['seq'], log_time_ns,
-                                                   pub, bytes(data)))
+        self._guard(lambda: self._mcap.add_message(
+            info['id'], log_time_ns, bytes(data), pub, sequence=info['seq'] & 0xFFFFFFFF))
+        if self._chunk_start is None:
+            self._chunk_start = log_time_ns
+        self._start = log_time_ns if self._start is None else min(self._start, log_time_ns)
+        self._end = max(self._end, log_time_ns)
         info['count'] += 1
+
+    def add_metadata(self, name: str, items: dict[str, str]) -> None:
+        """Add an MCAP Metadata record (name -> string map), e.g. the run's configuration."""
+        if self._closed:
+            raise BagError(f'bag {self.path} is closed')
+        items = {str(k): str(v) for k, v in items.items()}
+        self._guard(lambda: self._mcap.add_metadata(name, items))
+        self._records.append((name, items))
 
     def flush(self) -> None:
         """Write the open chunk to the file now (the recorder calls this on a timer)."""
         if not self._closed:
-            self._guard(self._mcap.flush_chunk)
+            self._guard(self._mcap.flush)
+            self._chunk_start = None
 
     def metadata(self) -> dict[str, Any]:
         """Return the rosbag2 version 9 metadata of what was written so far."""
-        start = self._mcap.start or 0
-        duration = (self._mcap.end - start) if self._mcap.start is not None else 0
+        start = self._start or 0
+        duration = (self._end - start) if self._start is not None else 0
         count = sum(t['count'] for t in self._topics.values())
         rel = self.mcap_path.name
         return {'rosbag2_bagfile_information': {
@@ -172,7 +197,7 @@ class BagWriter:
                     'type': t['type'],
                     'serialization_format': 'cdr',
                     'offered_qos_profiles': t['qos'],
-                    'type_description_hash': '',
+                    'type_description_hash': t['hash'],
                 },
                 'message_count': t['count'],
             } for name, t in self._topics.items()],
@@ -186,7 +211,7 @@ class BagWriter:
                 'message_count': count,
             }],
             'custom_data': {},
-            'ros_distro': 'jazzy',
+            'ros_distro': os.environ.get('ROS_DISTRO') or 'jazzy',
         }}
 
     def close(self) -> None:
@@ -200,6 +225,7 @@ class BagWriter:
                 self._mcap.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
                     meta['rosbag2_bagfile_information'], sort_keys=False)})
                 self._mcap.finish()
+                self._file.flush()
             self._file.close()
             tmp = self.path / 'metadata.yaml.tmp'
             tmp.write_text(yaml.safe_dump(meta, sort_keys=False), encoding='utf-8')
