@@ -187,7 +187,8 @@ class _TopicDecoder:
             _ARRAYS.get(self.type_name, ()))
 
     def add(self, buf: np.ndarray, offsets: np.ndarray) -> None:
-        if not (buf[offsets] == 5).all():
+        if len(offsets) and (offsets.min() < 0 or offsets.max() + _REC_HEAD > len(buf)) \
+                or not (buf[offsets] == 5).all():
             raise BagError(f'{self.path}: corrupt message index in topic {self.topic}')
         lengths = _u64_at(buf, offsets + 1).astype(np.int64) - 22
         if (lengths < 4).any() or (offsets + _REC_HEAD + lengths > len(buf)).any():

@@ -35,22 +35,44 @@ def _time(ns: int) -> str:
     return f'{stamp:%b %d %Y %H:%M:%S}.{ns % 10**9:09d} ({ns // 10**9}.{ns % 10**9:09d})'
 
 
+def _size(size: int) -> str:
+    value, unit = float(size), 0
+    units = ('B', 'KiB', 'MiB', 'GiB', 'TiB')
+    while value >= 1024 and unit < len(units) - 1:
+        value /= 1024
+        unit += 1
+    return f'{value:.0f} B' if unit == 0 else f'{value:.1f} {units[unit]}'
+
+
+def _strip(text: str, suffix: str) -> str:
+    return text[:-len(suffix)] if text.endswith(suffix) else text
+
+
 def format_info(reader: BagReader) -> str:
-    """Return a ``ros2 bag info`` style summary of an open bag."""
-    width = max((len(t) for t in reader.topics), default=0)
-    lines = [
-        f'Files:             {", ".join(str(f) for f in reader._files)}',
+    """Return what ``ros2 bag info`` prints for an open bag (services listed apart)."""
+    topics = [t for _, t in sorted(reader.topics.items()) if not t.service]
+    services = [t for _, t in sorted(reader.topics.items()) if t.service]
+    pad = ' ' * 19
+    files = [f.name if reader.metadata is not None else str(f) for f in reader.files]
+    lines = [f'Files:             {files[0]}'] + [pad + f for f in files[1:]]
+    lines += [
+        f'Bag size:          {_size(sum(f.stat().st_size for f in reader.files))}',
         'Storage id:        mcap',
+        f'ROS Distro:        {reader.ros_distro or "unknown"}',
         f'Duration:          {reader.duration_ns // 10**9}.{reader.duration_ns % 10**9:09d}s',
         f'Start:             {_time(reader.start_ns)}',
         f'End:               {_time(reader.end_ns)}',
-        f'Messages:          {reader.message_count}',
-        'Topic information:',
+        f'Messages:          {sum(t.count for t in topics)}',
     ]
-    for name, info in sorted(reader.topics.items()):
-        lines.append(f'  Topic: {name:<{width}} | Type: {info.type} | Count: {info.count} '
-                     '| Serialization Format: cdr')
-    return '\n'.join(lines)
+    rows = [f'Topic: {t.name} | Type: {t.type} | Count: {t.count} | '
+            f'Serialization Format: {t.serialization_format}' for t in topics]
+    lines.append('Topic information: ' + (f'\n{pad}'.join(rows)))
+    lines.append(f'Services:          {len(services)}')
+    rows = [f'Service: {_strip(t.name, "/_service_event")} | Type: {_strip(t.type, "_Event")}'
+            f' | Event Count: {t.count} | Serialization Format: {t.serialization_format}'
+            for t in services]
+    lines.append('Service information: ' + (f'\n{pad}  '.join(rows)))
+    return '\n'.join(line.rstrip() for line in lines)
 
 
 @_guarded

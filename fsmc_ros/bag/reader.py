@@ -4,7 +4,7 @@ Bag reader: rosbag2 bag directories and bare ``.mcap`` files, strict or tolerant
 Records are parsed by the ``mcap`` library (see ``mcap_io`` for the framing and bounds kept
 here). A finished file is read through its summary: schemas, channels, statistics, chunk
 indexes and message indexes, without decompressing a chunk; the Footer's summary CRC and
-the Data End's data-section CRC are checked. A file without a usable summary (no chunk or
+the chunk CRCs are checked. A file without a usable summary (no chunk or
 message indexes, Schema and Channel records only inside chunks, top-level messages), and
 every file in tolerant mode, is read linearly, record by record, decompressing each chunk
 once to index its records (Schema and Channel records inside chunks included).
@@ -19,7 +19,6 @@ import os
 from pathlib import Path
 import struct
 from typing import Any, Iterator
-import zlib
 
 import numpy as np
 import yaml
@@ -284,10 +283,12 @@ class BagReader:
         if stats is None:
             return False
         end_at = footer.summary_start - 13  # the Data End record: head + crc u32
-        data_end = mio.record_at(data, end_at, Opcode.DATA_END) if end_at >= 8 else None
-        if data_end is None or (data_end.data_section_crc
-                                and zlib.crc32(data[:end_at]) != data_end.data_section_crc):
-            raise BagError('corrupt MCAP data section (CRC mismatch)')
+        if end_at < 8:
+            raise BagError('corrupt MCAP footer (summary offset inside the header)')
+        mio.record_at(data, end_at, Opcode.DATA_END)
+        # Like the library's SeekingReader, the data-section CRC is not recomputed here (a
+        # whole-file pass); the chunk CRCs are checked on every decompression, and the
+        # message indexes against their chunks when messages() reads them.
         indexed = 0
         for ci in chunk_indexes:
             if not ci.message_index_offsets or \
@@ -430,6 +431,26 @@ class BagReader:
         self.end_ns = max(ends, default=0)
 
     # -- queries ------------------------------------------------------------------------
+
+    @property
+    def ros_distro(self) -> str:
+        """Return the ROS distribution that recorded the bag ('' when it does not say)."""
+        if self.metadata is not None and self.metadata.get('ros_distro'):
+            return str(self.metadata['ros_distro'])
+        for name, items in self.metadata_records:
+            if name == 'rosbag2':
+                try:
+                    meta = _safe_yaml(items.get('serialized_metadata', '')[:MAX_METADATA_BYTES])
+                    if isinstance(meta, dict) and meta.get('ros_distro'):
+                        return str(meta['ros_distro'])
+                except _YAML_ERRORS:
+                    pass
+        return ''
+
+    def metadata_record(self, name: str) -> dict[str, str] | None:
+        """Return the last MCAP Metadata record called ``name``, None when there is none."""
+        found = [items for n, items in self.metadata_records if n == name]
+        return found[-1] if found else None
 
     @property
     def message_count(self) -> int:
