@@ -139,7 +139,9 @@ def read_arrays(bag: str | os.PathLike | BagReader, topics: list[str] | None = N
     """Decode several topics (default: all) in one pass over the chunks; topic -> arrays."""
     reader = BagReader(bag, tolerant=tolerant) if isinstance(bag, (str, os.PathLike)) else bag
     try:
-        names = list(reader.topics) if topics is None else list(topics)
+        # service-event topics are listed by `bag info` and not decoded
+        names = [n for n, t in reader.topics.items() if not t.service] if topics is None \
+            else list(topics)
         decoders = {name: _TopicDecoder(reader, name) for name in names}
         by_channel = {}
         for name in names:

@@ -98,7 +98,12 @@ class _Encoder:
         self.add(_U32.pack(len(raw) + 1) + raw + b'\x00')
 
     def message(self, type_name: str, msg: dict[str, Any]) -> None:
-        for field in self.resolver(type_name):
+        fields = self.resolver(type_name)
+        if not fields:
+            # a structure with no fields is one uint8 in CDR (rosidl's placeholder member)
+            self.add(b'\x00')
+            return
+        for field in fields:
             value = msg.get(field.name) if isinstance(msg, dict) else getattr(msg, field.name)
             if value is None:
                 value = zero_message(type_name, self.resolver)[field.name]
@@ -138,10 +143,25 @@ class _Encoder:
             self.message(base, value)
 
 
+def is_plain(type_name: str, resolver: Resolver = fields_of) -> bool:
+    """Return True for a fixed-size type: no strings and no sequences, recursively."""
+    for field in resolver(normalize_type(type_name)):
+        if field.base in ('string', 'wstring') or (field.array is not None
+                                                   and field.array < 0):
+            return False
+        if field.base not in PRIMITIVES and not is_plain(field.base, resolver):
+            return False
+    return True
+
+
 def encode(type_name: str, msg: dict[str, Any], resolver: Resolver = fields_of) -> bytes:
     """Serialize a message dict of the given type to CDR bytes (with encapsulation header)."""
+    type_name = normalize_type(type_name)
     enc = _Encoder(resolver)
-    enc.message(normalize_type(type_name), msg)
+    enc.message(type_name, msg)
+    if is_plain(type_name, resolver):
+        # rmw sizes the buffer of a fixed-size type with its payload rounded up to 4 bytes
+        enc.calc = _align(max(enc.calc, len(enc.buf)), 4)
     return enc.finish()
 
 
@@ -182,8 +202,15 @@ class _Decoder:
         return raw.decode('utf-8', errors='replace')
 
     def message(self, type_name: str, path: str) -> dict[str, Any]:
-        out = {}
-        for field in self.resolver(type_name):
+        out: dict[str, Any] = {}
+        fields = self.resolver(type_name)
+        if not fields:
+            self.need(1, path or type_name)  # the one uint8 of a structure with no fields
+            if self.record:
+                self.structure.append((self.pos, 1))
+            self.pos += 1
+            return out
+        for field in fields:
             out[field.name] = self.field(field, f'{path}{field.name}')
         return out
 

@@ -43,6 +43,8 @@ class Field:
     base: str
     array: int | None
     default: str | None = None
+    bound: int | None = None  # the N of a bounded sequence ``T[<=N]``
+    string_bound: int | None = None  # the N of ``string<=N`` (the base or its elements)
 
 
 def normalize_type(type_name: str) -> str:
@@ -129,17 +131,21 @@ def parse_fields(text: str, package: str) -> tuple[Field, ...]:
         default = default.strip()
         if '=' in name or default.startswith('='):
             continue  # a constant, not part of the serialized message
-        array = None
+        array = bound = string_bound = None
         match = re.fullmatch(r'([^\[]+)\[(<=)?(\d*)\]', type_str)
         if match:
             type_str = match.group(1)
             array = int(match.group(3)) if match.group(3) and not match.group(2) else -1
+            bound = int(match.group(3)) if match.group(2) else None
+        limit = re.search(r'<=(\d+)$', type_str)
+        if limit:
+            string_bound = int(limit.group(1))
         base = re.sub(r'<=\d+$', '', type_str)
         if base not in PRIMITIVES and base not in STRING_TYPES:
             if '/' not in base:
                 base = f'{package}/{base}'
             base = normalize_type(base)
-        fields.append(Field(name, base, array, default or None))
+        fields.append(Field(name, base, array, default or None, bound, string_bound))
     return tuple(fields)
 
 
