@@ -44,7 +44,8 @@ INDEX_DTYPE = np.dtype([('log_time', '<u8'), ('offset', '<u8')])
 
 _PARSERS: dict[int, Any] = {
     Opcode.HEADER: Header, Opcode.FOOTER: Footer, Opcode.SCHEMA: Schema,
-    Opcode.CHANNEL: Channel, Opcode.CHUNK: Chunk, Opcode.MESSAGE_INDEX: MessageIndex,
+    Opcode.CHANNEL: Channel, Opcode.MESSAGE: Message, Opcode.CHUNK: Chunk,
+    Opcode.MESSAGE_INDEX: MessageIndex,
     Opcode.CHUNK_INDEX: ChunkIndex, Opcode.ATTACHMENT: Attachment,
     Opcode.ATTACHMENT_INDEX: AttachmentIndex, Opcode.STATISTICS: Statistics,
     Opcode.METADATA: Metadata, Opcode.METADATA_INDEX: MetadataIndex,

@@ -280,8 +280,8 @@ class BagReader:
                 metadata_indexes.append(rec)
             elif opcode == Opcode.ATTACHMENT_INDEX:
                 self.attachment_count += 1
-        if stats is None:
-            return False
+        if stats is None or stats.metadata_count != len(metadata_indexes):
+            return False  # counts unknown, or metadata records the summary does not index
         end_at = footer.summary_start - 13  # the Data End record: head + crc u32
         if end_at < 8:
             raise BagError('corrupt MCAP footer (summary offset inside the header)')
