@@ -392,7 +392,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
                    str(params)]
             if name == 'recorder':
                 # on sim time in lockstep: log_time = t_k (its timers are on the steady clock)
-                cmd += ['-p', f'output:={record}']
+                cmd += ['-p', f'output:={record}', '-p', 'run_config:=true']
                 if mode == 'lockstep':
                     cmd += ['-p', 'use_sim_time:=true']
             out = open(logs / f'{name}.log', 'wb')

@@ -5,37 +5,69 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, Dict
+from typing import Any, Dict, Tuple
 
-from fsmc_ros.analysis.plots import plot_runs
+from fsmc_ros.analysis.plots import plot_runs_report
 from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError
 
 
+def _config_for(run: Any, explicit: Any, overrides: Dict[str, Any]) -> Tuple[Any, str]:
+    """Return the Config a run is analysed with, and where it came from (one line)."""
+    from fsmc_ros.bag.runconfig import RECORD
+    from fsmc_ros.core.config import config_from_flat, flatten, load_config
+    if run.config is not None:
+        base, source = run.config, f'the bag\'s {RECORD} metadata record'
+    else:
+        base, source = load_config(None), 'the defaults (the bag records no run configuration)'
+    if explicit is None:
+        return base, source
+    flat = flatten(base)
+    flat.update(overrides)
+    return config_from_flat(flat), f'{source}, overridden by {explicit}'
+
+
+def _file_values(path: str) -> Dict[str, Any]:
+    """Return the parameters a --config file sets (after checking the whole file loads)."""
+    from fsmc_ros.core.config import find_config, load_config, values_from_yaml_text
+    load_config(path)  # every check, with its one-line ConfigError
+    file = find_config(path)
+    return values_from_yaml_text(file.read_text(encoding='utf-8'), str(file))
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Analyse one or several bags."""
+    from fsmc_ros.analysis.run import parse_remap
     from fsmc_ros.cli import print_metrics
-    from fsmc_ros.core.config import load_config
     from fsmc_ros.core.metrics import DEFINITIONS
-    config = load_config(args.config)
-    threshold = args.threshold if args.threshold is not None else config.scenario.threshold
-    window = config.disturbance.window()
-    runs, results = [], {}
+    overrides = _file_values(args.config) if args.config else {}
+    runs, results, sources = [], {}, {}
     try:
+        remap = parse_remap(getattr(args, 'remap', None))
         for i, bag in enumerate(args.bags):
             if len(args.bags) > 1 and not args.json:
                 print(f'[{i + 1}/{len(args.bags)}] reading {bag}', file=sys.stderr)
-            run = load_run(bag, tolerant=args.tolerant)
+            run = load_run(bag, tolerant=args.tolerant, remap=remap)
+            config, sources[str(bag)] = _config_for(run, args.config, overrides)
+            threshold = args.threshold if args.threshold is not None \
+                else config.scenario.threshold
             runs.append(run)
-            results[str(bag)] = run.metrics(window, threshold)
+            results[str(bag)] = run.metrics(config.disturbance.window(), threshold)
     except BagError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 2
+    if not args.json:
+        for bag, source in sources.items():
+            print(f'config of {bag}: {source}')
     if args.plots:
-        written = plot_runs(runs, args.plots)
+        written, skipped = plot_runs_report(runs, args.plots)
         if not args.json:
+            for line in skipped:
+                print(line)
             print(f'wrote {len(written)} figure files to {args.plots}')
     if args.json:
+        for bag, metrics in results.items():
+            metrics['config_source'] = sources[bag]
         out: Any = next(iter(results.values())) if len(results) == 1 else results
         print(json.dumps(out, sort_keys=True))
         return 0
@@ -63,7 +95,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('--json', action='store_true', help='print JSON (same keys as fsmc sim)')
     p.add_argument('--plots', metavar='DIR', help='write PNG and PDF figures into DIR')
     p.add_argument('--threshold', type=float, help='convergence threshold [m]')
-    p.add_argument('--config', help='parameter file of the run (disturbance window)')
+    p.add_argument('--config', help='parameter file whose values override the run\'s '
+                   'recorded configuration (disturbance window, threshold)')
+    p.add_argument('--remap', action='append', metavar='FROM:=TO',
+                   help='read the topic FROM (/odom, /reference, /cmd_vel, /wheel_torques, '
+                   '...) from the bag topic TO; repeatable')
     p.add_argument('--tolerant', action='store_true',
                    help='read unfinished bags (recover complete chunks)')
     p.set_defaults(func=cmd_analyze)

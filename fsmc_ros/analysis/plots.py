@@ -74,14 +74,31 @@ def _save(fig, out: Path, name: str) -> List[Path]:
     return paths
 
 
+# the topics a figure draws from, named in the line that says it was skipped
+NEEDS = {
+    'fig06_commands': '/cmd_vel', 'fig08_position_errors': '/odom and /reference',
+    'fig09_heading_error': '/odom and /reference',
+    'fig10_torques': '/wheel_torques or /dynamic_controller/state',
+    'fig11_velocity_errors': '/cmd_vel or /dynamic_controller/state',
+    'sliding_s2_g_hat': '/kinematic_controller/state',
+}
+
+
 def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> List[Path]:
     """Write every figure for the runs into ``out_dir``; return the files written."""
+    return plot_runs_report(runs, out_dir)[0]
+
+
+def plot_runs_report(runs: Sequence[Run], out_dir: str | os.PathLike
+                     ) -> Tuple[List[Path], List[str]]:
+    """Write the figures; return the files written and one line per figure skipped."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: List[Path] = []
+    skipped: List[str] = []
     overlay = len(runs) > 1
     fig, ax = plt.subplots(figsize=(6, 6))
     for run in runs:
@@ -118,5 +135,7 @@ def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> List[Path]:
         fig.tight_layout()
         if drawn:
             written += _save(fig, out, name)
+        else:
+            skipped.append(f'skipped {name}: needs {NEEDS[name]}, not in the bag')
         plt.close(fig)
-    return written
+    return written, skipped

@@ -6,6 +6,11 @@ Time base: the header stamps. Sim-time bags (lockstep graph, ``fsmc sim --out``)
 that t = 0 at the first ``/odom`` message. The tracking errors are recomputed from
 ``/odom`` and ``/reference`` with eq. (8) (the reference interpolated at the odometry
 stamps), so a bag without the controllers' ``~/state`` topics can still be analysed.
+
+A robot's log names its topics after the base (``/diff_drive_controller/odom``): ``remap``
+maps each topic the analysis reads (``/odom``, ``/reference``, ``/cmd_vel``, ...) to the
+bag's name for it, like a ROS remap. ``/cmd_vel`` may be Twist or TwistStamped; torques
+and controller states are used only where recorded; every other topic is ignored.
 """
 
 from __future__ import annotations
@@ -14,12 +19,14 @@ import dataclasses
 import os
 import sys
 from pathlib import Path
-from typing import Dict, Tuple
+from typing import Dict, Mapping, Optional, Tuple
 
 import numpy as np
 
 from fsmc_ros import topics as tp
 from fsmc_ros.bag import BagError, BagReader, read_arrays
+from fsmc_ros.bag.runconfig import bag_config
+from fsmc_ros.core.config import Config
 from fsmc_ros.core.kinematic import error_posture
 from fsmc_ros.core.mathlib import ARRAY
 from fsmc_ros.core.metrics import compute_metrics
@@ -27,6 +34,14 @@ from fsmc_ros.core.metrics import compute_metrics
 PROGRESS_MIN_CHUNKS = 50  # bags with more chunks than this show a progress bar on stderr
 WALL_CLOCK_S = 1e6  # stamps above this are wall-clock time, not sim time [s]
 REQUIRED = (tp.ODOM, tp.REFERENCE)
+OPTIONAL = (tp.CMD_VEL, tp.WHEEL_TORQUES, tp.KINEMATIC_STATE, tp.DYNAMIC_STATE,
+            tp.DISTURBANCE)
+TYPES = {tp.ODOM: ('nav_msgs/msg/Odometry',), tp.REFERENCE: ('nav_msgs/msg/Odometry',),
+         tp.CMD_VEL: ('geometry_msgs/msg/Twist', 'geometry_msgs/msg/TwistStamped'),
+         tp.WHEEL_TORQUES: ('std_msgs/msg/Float64MultiArray',),
+         tp.KINEMATIC_STATE: ('std_msgs/msg/Float64MultiArray',),
+         tp.DYNAMIC_STATE: ('std_msgs/msg/Float64MultiArray',),
+         tp.DISTURBANCE: ('std_msgs/msg/Float64MultiArray',)}
 
 
 class _Progress:
@@ -69,6 +84,8 @@ class Run:
     name: str
     series: Dict[str, np.ndarray]
     extra: Dict[str, Dict[str, np.ndarray]]
+    config: Optional[Config] = None  # the run's Config, when the bag records it
+    topics: Dict[str, str] = dataclasses.field(default_factory=dict)  # analysis -> bag name
 
     def metrics(self, disturbance_window: Tuple[float, float], threshold: float) -> Dict:
         """Compute the Table 1 metrics of this run (the one metrics module)."""
@@ -79,8 +96,11 @@ def _interp_angle(t: np.ndarray, tp_: np.ndarray, a: np.ndarray) -> np.ndarray:
     return np.interp(t, tp_, np.unwrap(a))
 
 
+SAME_TIME_S = 1e-6  # header stamps vs log times of one sample (float64 of epoch seconds) [s]
+
+
 def _same_times(a: np.ndarray, b: np.ndarray) -> bool:
-    return len(a) == len(b) and np.array_equal(a, b)
+    return len(a) == len(b) and bool(np.all(np.abs(a - b) <= SAME_TIME_S))
 
 
 def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> Tuple[np.ndarray, ...]:
@@ -96,21 +116,54 @@ def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> Tuple[np
     return tuple(values[:, i] for i in range(values.shape[1]))
 
 
-def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
+def parse_remap(items: Optional[list] = None) -> Dict[str, str]:
+    """Parse ``FROM:=TO`` remap arguments (ROS syntax) into {analysis topic: bag topic}."""
+    out: Dict[str, str] = {}
+    for item in items or ():
+        src, sep, dst = str(item).partition(':=')
+        if not sep or not src or not dst:
+            raise BagError(f'remap {item!r} is not FROM:=TO')
+        src, dst = ('/' + src.lstrip('/')), dst
+        if src not in REQUIRED + OPTIONAL:
+            raise BagError(f'remap {item!r}: the analysis reads no topic {src} (it reads '
+                           f'{", ".join(REQUIRED + OPTIONAL)})')
+        out[src] = dst
+    return out
+
+
+def _normal(type_name: str) -> str:
+    parts = type_name.split('/')
+    return f'{parts[0]}/msg/{parts[1]}' if len(parts) == 2 else type_name
+
+
+def load_run(path: str | os.PathLike, tolerant: bool = False,
+             remap: Optional[Mapping[str, str]] = None) -> Run:
     """Read a bag into a :class:`Run`; raises ``BagError`` naming what is missing."""
     path = Path(path)
+    names = {topic: dict(remap or {}).get(topic, topic) for topic in REQUIRED + OPTIONAL}
     with BagReader(path, tolerant=tolerant) as reader:
-        missing = [name for name in REQUIRED if name not in reader.topics]
+        missing = [names[t] + (f' (for {t})' if names[t] != t else '')
+                   for t in REQUIRED if names[t] not in reader.topics]
         if missing:
             raise BagError(f'{path}: no {" or ".join(missing)} topic; analysis needs '
-                           f'{", ".join(REQUIRED)}')
-        wanted = [name for name in (tp.ODOM, tp.REFERENCE, tp.CMD_VEL, tp.WHEEL_TORQUES,
-                                    tp.KINEMATIC_STATE, tp.DYNAMIC_STATE, tp.DISTURBANCE)
-                  if name in reader.topics]
+                           f'{", ".join(REQUIRED)} (use --remap FROM:=TO for other names)')
+        present = {}
+        for topic in REQUIRED + OPTIONAL:
+            info = reader.topics.get(names[topic])
+            if info is None:
+                continue
+            if _normal(info.type) not in TYPES[topic]:
+                if topic in REQUIRED:
+                    raise BagError(f'{path}: {names[topic]} is {info.type}, analysis needs '
+                                   f'{" or ".join(TYPES[topic])}')
+                continue  # an optional topic of another type is not this package's
+            present[topic] = names[topic]
+        config = bag_config(reader)
         source = reader
         if reader.chunk_count > PROGRESS_MIN_CHUNKS:
             source = _Progress(reader, f'reading {path.name}')
-        arrays = read_arrays(source, wanted)
+        raw = read_arrays(source, list(present.values()))
+    arrays = {topic: raw[name] for topic, name in present.items()}
     odom, ref = arrays[tp.ODOM], arrays[tp.REFERENCE]
     if len(odom['t']) < 2 or len(ref['t']) < 2:
         raise BagError(f'{path}: fewer than two /odom or /reference messages')
@@ -156,4 +209,4 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
             ts = arrays[topic]['t']
             cols['t'] = ts - origin if len(ts) and ts[0] > WALL_CLOCK_S else ts
             extra[key] = cols
-    return Run(path.name, series, extra)
+    return Run(path.name, series, extra, config, present)

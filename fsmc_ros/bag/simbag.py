@@ -2,7 +2,8 @@
 Write an offline simulation as a bag with the graph's topics and types.
 
 ``fsmc sim --out`` and the node graph produce the same topics, so every analysis reads one
-kind of file. Times are sim time: log time = publish time = header stamp = t_k.
+kind of file. Times are sim time: log time = publish time = header stamp = t_k. The run's
+Config goes in as the ``fsmc_ros`` Metadata record (see ``runconfig``).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any, Dict
 
 from fsmc_ros import topics as tp
 from fsmc_ros.bag import cdr
+from fsmc_ros.bag.runconfig import config_record, RECORD
 from fsmc_ros.bag.writer import BagWriter, default_qos
 
 SIM_TOPICS = (tp.REFERENCE, tp.ODOM, tp.CMD_VEL, tp.WHEEL_TORQUES, tp.JOINT_STATES,
@@ -48,6 +50,7 @@ def write_sim_bag(result: Any, path: str | os.PathLike) -> int:
     robot = result.config.robot
     count = 0
     with BagWriter(path) as bag:
+        bag.add_metadata(RECORD, config_record(result.config))
         for name in SIM_TOPICS:
             bag.add_topic(name, tp.TYPES[name], [default_qos()])
         enc = cdr.encode

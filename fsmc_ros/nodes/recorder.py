@@ -7,6 +7,9 @@ ROS parameters:
   chunk_flush_period (double, s, default 0.5, in (0, 1]): the open chunk is written to the
     file at least this often, so a SIGKILL loses at most about that much data.
   discovery_period (double, s, default 0.1): how often the graph is polled for new topics.
+  run_config (bool, default false): also declare every parameter of the run's Config (the
+    graph's parameters file carries them, as ``fsmc bringup --record`` passes it) and write
+    that Config into the bag as the ``fsmc_ros`` MCAP metadata record.
 
 log_time is the receive time on the node clock (sim time under use_sim_time, as ``fsmc
 bringup --mode lockstep --record`` runs it); publish_time is the header stamp for types with a
@@ -34,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fsmc_ros.bag import BagError, BagWriter
 from fsmc_ros.bag.cdr import header_stamp_ns
 from fsmc_ros.bag.msgdefs import fields_of
+from fsmc_ros.bag.runconfig import config_record, RECORD
 from fsmc_ros.bag.writer import INFINITE_DURATION, timestamped_name
 from fsmc_ros.nodes.common import make_executor
 import rclpy
@@ -91,8 +95,12 @@ class Recorder(Node):
         discovery = float(self.declare_parameter('discovery_period', 0.1).value)
         if not 0.0 < period <= 1.0:
             raise BagError(f'chunk_flush_period must be in (0, 1] s, got {period}')
+        record_config = bool(self.declare_parameter('run_config', False).value)
+        config = self._declared_config() if record_config else None
         # chunks also close on log time, so even a busy topic is flushed on time
         self.bag = BagWriter(output, chunk_period=period)
+        if config is not None:
+            self.bag.add_metadata(RECORD, config_record(config))
         self.output = output
         self.failed: str | None = None
         self.counts: dict[str, int] = {}
@@ -106,6 +114,19 @@ class Recorder(Node):
         self.create_timer(period, self._flush, clock=steady)
         self._discover()
         self.get_logger().info(f'recording to {output}')
+
+    def _declared_config(self) -> Any:
+        """Declare the Config's parameters (defaults: config/paper.yaml) and build it."""
+        from fsmc_ros.core.config import ConfigError, config_from_flat, flatten, load_config
+        base = flatten(load_config(None))
+        flat = {}
+        for key, value in base.items():
+            value = list(value) if isinstance(value, tuple) else value
+            flat[key] = self.declare_parameter(key, value).value
+        try:
+            return config_from_flat(flat)
+        except ConfigError as exc:
+            raise BagError(f'run_config: {exc}') from None
 
     def _discover(self) -> None:
         if self.failed:
