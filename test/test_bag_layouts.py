@@ -458,3 +458,43 @@ def test_files_that_are_not_mcap_exit_2_with_one_line(tmp_path):
             code, out, err = run_main(argv)
             assert code == 2 and err.startswith('fsmc: error: ') and err.count('\n') == 1
             assert 'not an MCAP file' in err, err
+
+
+def test_sim_bag_passes_the_mcap_library_with_crc_validation(tmp_path, monkeypatch):
+    """`fsmc sim --out`: CRCs everywhere, ids from 1, a sequence per channel, type hashes."""
+    monkeypatch.setenv('ROS_DISTRO', 'jazzy')
+    code, _, err = run_main(['sim', '--duration', '0.5', '--dt', '0.01', '--out',
+                             tmp_path / 'sim'])
+    assert code == 0, err
+    path = tmp_path / 'sim' / 'sim_0.mcap'
+    records = list(StreamReader(open(path, 'rb'), validate_crcs=True).records)
+    data_end = next(r for r in records if isinstance(r, DataEnd))
+    footer = next(r for r in records if isinstance(r, Footer))
+    assert data_end.data_section_crc != 0 and footer.summary_crc != 0
+    from fsmc_ros.bag import mcap_io
+    raw = path.read_bytes()
+    assert mcap_io.summary_crc_ok(raw, len(raw) - 8 - mcap_io.FOOTER_SIZE, footer)
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 0
+        assert all(c.message_index_offsets for c in summary.chunk_indexes)
+        assert sorted(summary.channels) == list(range(1, len(summary.channels) + 1))
+        sequences = collections.defaultdict(list)
+        for _, channel, message in reader.iter_messages():
+            sequences[channel.id].append(message.sequence)
+        for channel in summary.channels.values():
+            assert channel.metadata['topic_type_hash'].startswith('RIHS01_'), channel.topic
+            assert sequences[channel.id] == list(range(1, len(sequences[channel.id]) + 1))
+        names = [m.name for m in reader.iter_metadata()]
+        rosbag2 = next(m for m in reader.iter_metadata() if m.name == 'rosbag2')
+    assert names == ['fsmc_ros', 'rosbag2']
+    assert yaml.safe_load(rosbag2.metadata['serialized_metadata'])['ros_distro'] == 'jazzy'
+    code, out, err = run_main(['bag', 'info', tmp_path / 'sim'])
+    assert code == 0, err
+    for line in ('Files:             sim_0.mcap', 'Bag size:          ',
+                 'Storage id:        mcap', 'ROS Distro:        jazzy',
+                 'Duration:          0.500000000s', 'Messages:          459',
+                 'Topic information: Topic: /clock | Type: rosgraph_msgs/msg/Clock | '
+                 'Count: 51 | Serialization Format: cdr', 'Services:          0'):
+        assert line in out, line
