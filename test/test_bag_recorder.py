@@ -127,3 +127,32 @@ def test_unwritable_output_is_a_clear_error(tmp_path):
     err = proc.stderr.decode()
     assert proc.returncode != 0
     assert 'recorder: error: cannot create bag' in err and 'Traceback' not in err
+
+
+def test_run_config_goes_into_the_bag(node, tmp_path):
+    """run_config:=true with the run's parameters file: the Config as a metadata record."""
+    from fsmc_ros.bag.runconfig import bag_config
+    from fsmc_ros.core.config import load_config, render_yaml
+    config = load_config(None, {'kinematic.law': 'kanayama', 'scenario.threshold': 0.25})
+    params = tmp_path / 'run.yaml'
+    params.write_text(render_yaml(config, 'test run'))
+    odom_pub = node.create_publisher(Odometry, ODOM, 10)
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'fsmc_ros.nodes.recorder', '--ros-args', '--params-file',
+         str(params), '-p', f'output:={tmp_path / "bag"}', '-p', f'topics:=[{ODOM}]',
+         '-p', 'run_config:=true'], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        wait_subscribed(odom_pub, proc)
+        sent = publish_odom(odom_pub, 0.3)
+        time.sleep(0.5)
+        code, err = finish(proc, signal.SIGINT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        node.destroy_publisher(odom_pub)
+    assert code == 0, err
+    with BagReader(tmp_path / 'bag') as reader:
+        assert bag_config(reader) == config
+        assert reader.metadata_record('fsmc_ros')['law'] == 'kanayama'
+        assert 0 < reader.topics[ODOM].count <= len(sent)  # the start is not this test's
+        assert reader.topics[ODOM].type_hash.startswith('RIHS01_')

@@ -115,9 +115,12 @@ class BagWriter:
 
     def add_topic(self, name: str, type_name: str,
                   qos: list[dict[str, Any]] | str | None = None,
-                  definition: str | None = None) -> None:
+                  definition: str | None = None, type_hash: str | None = None) -> None:
         """
         Declare a topic; its schema comes from the installed .msg files unless given.
+
+        ``type_hash`` is the ``RIHS01_...`` type description hash (rclpy reports it for a
+        topic's publishers); by default it is read from the installed type description.
 
         ``qos`` is a list of QoS profiles in rosbag2's form (see ``default_qos``), or the
         YAML text of one; the default is one reliable, volatile, depth-10 profile.
@@ -136,7 +139,7 @@ class BagWriter:
             text = definition if definition is not None else msgdefs.schema_text(type_name)
             self._schemas[type_name] = self._guard(lambda: self._mcap.register_schema(
                 type_name, 'ros2msg', text.encode('utf-8')))
-        type_hash = msgdefs.type_hash(type_name)
+        type_hash = type_hash if type_hash else msgdefs.type_hash(type_name)
         channel_id = self._guard(lambda: self._mcap.register_channel(
             name, 'cdr', self._schemas[type_name],
             {'offered_qos_profiles': qos_yaml(profiles), 'topic_type_hash': type_hash}))

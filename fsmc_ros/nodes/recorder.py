@@ -156,7 +156,9 @@ class Recorder(Node):
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                 else DurabilityPolicy.VOLATILE)
             try:
-                self.bag.add_topic(topic, type_name, qos=offered or None)
+                hashes = [str(i.topic_type_hash) for i in infos]
+                self.bag.add_topic(topic, type_name, qos=offered or None, type_hash=next(
+                    (h for h in hashes if h.startswith('RIHS01_')), None))
             except BagError as exc:
                 self._fail(str(exc))
                 return

@@ -54,7 +54,9 @@ class Replay(Node):
         super().__init__('replay')
         self.reader = reader
         self.rate = rate
-        self.topics = [t for t in reader.topics if topics is None or t in topics]
+        # like ros2 bag play: service-event topics only when asked for
+        self.topics = [t for t, info in reader.topics.items()
+                       if (t in topics if topics is not None else not info.service)]
         missing = sorted(set(topics or ()) - set(reader.topics))
         if missing:
             raise BagError(f'{reader.path}: no topic {", ".join(missing)} in the bag')
