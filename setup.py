@@ -36,8 +36,9 @@ setup(
         'networkx',
         'packaging',
         'PyYAML',
-        'mcap',
+        'mcap>=1.6',
         'zstandard',
+        'lz4',
         'matplotlib',
     ],
     extras_require={

@@ -1,15 +1,17 @@
 """
-MCAP bags in the rosbag2 layout: writing, reading, recovery and fast columnar decoding.
+MCAP bags in the rosbag2 layout, on the ``mcap`` library: writing, reading, recovery, fast
+columnar decoding, and the run's configuration as a metadata record (``runconfig``).
 
 Public API::
 
     BagWriter(path, chunk_size=1 << 20, chunk_period=1.0)   context manager
-        .add_topic(name, type_name, qos=None, definition=None)
+        .add_topic(name, type_name, qos=None, definition=None, type_hash=None)
         .write(topic, cdr_bytes, log_time_ns, publish_time_ns=None)
-        .flush(), .close()
+        .add_metadata(name, items), .flush(), .close()
     BagReader(path, tolerant=False)                          context manager
-        .topics (name -> TopicInfo(name, type, count, qos, definition))
-        .message_count, .start_ns, .end_ns, .duration_ns
+        .topics (name -> TopicInfo(name, type, count, qos, definition, ..., service))
+        .message_count, .start_ns, .end_ns, .duration_ns, .files, .ros_distro
+        .metadata_records, .metadata_record(name)
         .messages(topics=None) -> (topic, type, bytes, log_time_ns, publish_time_ns)
     read_topic_arrays(bag, topic) -> dict[str, np.ndarray]
     recover(broken, out) -> dict[str, int]
