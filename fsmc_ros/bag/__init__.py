@@ -1,6 +1,8 @@
 """
-MCAP bags in the rosbag2 layout, on the ``mcap`` library: writing, reading, recovery, fast
-columnar decoding, and the run's configuration as a metadata record (``runconfig``).
+MCAP bags in the rosbag2 layout, on the ``mcap`` library.
+
+Writing, reading, recovery, fast columnar decoding, and the run's configuration as a
+metadata record (``runconfig``).
 
 Public API::
 
