@@ -286,11 +286,16 @@ def test_mcap_ros2_writer_file_is_read_and_recovered(tmp_path):
     assert min(lengths) < 40 and max(lengths) == 40, lengths
 
 
-def _records(*records):
-    builder = RecordBuilder()
+def _records(*records, pad=0):
+    """Serialize records; ``pad`` zero bytes after each body (later fields of a newer spec)."""
+    out = b''
     for record in records:
+        builder = RecordBuilder()
         record.write(builder)
-    return builder.end()
+        raw = builder.end()
+        opcode, length = struct.unpack_from('<BQ', raw)
+        out += struct.pack('<BQ', opcode, length + pad) + raw[9:] + b'\x00' * pad
+    return out
 
 
 def _chunk(msgs, ids, extra=()):
@@ -309,8 +314,8 @@ def _chunk(msgs, ids, extra=()):
     return chunk, [MessageIndex(cid, entries) for cid, entries in index.items()]
 
 
-@pytest.mark.parametrize('where', ['top level', 'only in summary',
-                                   'only in summary, no statistics'])
+@pytest.mark.parametrize('where', ['top level', 'top level, padded records',
+                                   'only in summary', 'only in summary, no statistics'])
 def test_schemas_and_channels_outside_chunks(tmp_path, where):
     """Hand-assembled from the library's record classes (its Writer cannot place them)."""
     msgs = sample_messages()
@@ -320,8 +325,9 @@ def test_schemas_and_channels_outside_chunks(tmp_path, where):
     qos = {'offered_qos_profiles': '- reliability: reliable\n  durability: volatile\n'}
     channels = [Channel(1, '/cmd_vel', 'cdr', qos, 1), Channel(2, '/chatter', 'cdr', {}, 2)]
     chunk, indexes = _chunk(msgs, ids)
-    head = MAGIC + _records(Header('ros2', 'test'))
-    top = _records(*schemas, *channels) if where == 'top level' else b''
+    pad = 5 if 'padded' in where else 0
+    head = MAGIC + _records(Header('ros2', 'test'), pad=pad)
+    top = _records(*schemas, *channels, pad=pad) if where.startswith('top level') else b''
     chunk_at = len(head) + len(top)
     chunk_bytes = _records(chunk)
     index_at = chunk_at + len(chunk_bytes)
@@ -331,9 +337,9 @@ def test_schemas_and_channels_outside_chunks(tmp_path, where):
         pos += len(_records(index))
     data = head + top + chunk_bytes + _records(*indexes)
     from mcap.records import Metadata
-    data += _records(Metadata('site', {'robot': 'base1'}), DataEnd(0))
+    data += _records(Metadata('site', {'robot': 'base1'}), DataEnd(0), pad=pad)
     summary_start = len(data)
-    summary = [] if where == 'top level' else [*schemas, *channels]
+    summary = [] if where.startswith('top level') else [*schemas, *channels]
     if where != 'only in summary, no statistics':
         summary.append(Statistics(
             message_count=len(msgs), schema_count=2, channel_count=2, attachment_count=0,
@@ -345,7 +351,7 @@ def test_schemas_and_channels_outside_chunks(tmp_path, where):
         chunk_start_offset=chunk_at, chunk_length=len(chunk_bytes),
         message_index_offsets=offsets, message_index_length=pos - index_at,
         compression='', compressed_size=len(chunk.data), uncompressed_size=len(chunk.data)))
-    data += _records(*summary) + _records(Footer(summary_start, 0, 0)) + MAGIC
+    data += _records(*summary, pad=pad) + _records(Footer(summary_start, 0, 0)) + MAGIC
     path = tmp_path / 'hand.mcap'
     path.write_bytes(data)
     with BagReader(path) as reader:

@@ -282,13 +282,11 @@ class BagReader:
                 self.attachment_count += 1
         if stats is None or stats.metadata_count != len(metadata_indexes):
             return False  # counts unknown, or metadata records the summary does not index
-        end_at = footer.summary_start - 13  # the Data End record: head + crc u32
-        if end_at < 8:
-            raise BagError('corrupt MCAP footer (summary offset inside the header)')
-        mio.record_at(data, end_at, Opcode.DATA_END)
-        # Like the library's SeekingReader, the data-section CRC is not recomputed here (a
-        # whole-file pass); the chunk CRCs are checked on every decompression, and the
-        # message indexes against their chunks when messages() reads them.
+        # Everything the summary points to lies in the data section, before it. Like the
+        # library's SeekingReader, the data-section CRC is not recomputed here (a whole-file
+        # pass); the chunk CRCs are checked on every decompression, and the message indexes
+        # against their chunks when messages() reads them.
+        end_at = footer.summary_start
         indexed = 0
         for ci in chunk_indexes:
             if not ci.message_index_offsets or \
