@@ -87,8 +87,11 @@ def test_a_bag_carries_its_run_config(tmp_path, capsys):
     from fsmc_ros.core.config import load_config
     assert config == load_config(conf) and config.disturbance.window()[0] == 2.0
     assert main(['analyze', str(out), '--json']) == 0
-    ana = json.loads(capsys.readouterr().out)
-    assert ana['config_source'] == "the bag's fsmc_ros metadata record"
+    captured = capsys.readouterr()
+    ana = json.loads(captured.out)
+    assert captured.err == f"config of {out}: the bag's fsmc_ros metadata record\n"
+    assert set(ana) == set(sim) - {'trajectory', 'reference', 'controller', 'dt', 'duration',
+                                   'bag'}
     for key in KEYS + ('threshold_m', 'disturbance_start_s'):
         assert ana[key] == pytest.approx(sim[key], rel=1e-9, abs=1e-9) \
             if sim[key] is not None else ana[key] is None, key
@@ -96,9 +99,10 @@ def test_a_bag_carries_its_run_config(tmp_path, capsys):
     over = tmp_path / 'threshold.yaml'
     over.write_text('scenario: {threshold: 0.5}\n')
     assert main(['analyze', str(out), '--json', '--config', str(over)]) == 0
-    ana = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    ana = json.loads(captured.out)
     assert ana['threshold_m'] == 0.5 and ana['disturbance_start_s'] == 2.0
-    assert 'overridden by' in ana['config_source']
+    assert f'overridden by {over}' in captured.err
     # the text output says where the configuration came from
     assert main(['analyze', str(out)]) == 0
     assert "config of " in capsys.readouterr().out

@@ -56,9 +56,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     except BagError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 2
-    if not args.json:
-        for bag, source in sources.items():
-            print(f'config of {bag}: {source}')
+    for bag, source in sources.items():
+        # with --json on stderr, so that stdout keeps the keys of `fsmc sim --json`
+        print(f'config of {bag}: {source}', file=sys.stderr if args.json else sys.stdout)
     if args.plots:
         written, skipped = plot_runs_report(runs, args.plots)
         if not args.json:
@@ -66,8 +66,6 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                 print(line)
             print(f'wrote {len(written)} figure files to {args.plots}')
     if args.json:
-        for bag, metrics in results.items():
-            metrics['config_source'] = sources[bag]
         out: Any = next(iter(results.values())) if len(results) == 1 else results
         print(json.dumps(out, sort_keys=True))
         return 0
