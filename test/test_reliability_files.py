@@ -574,3 +574,36 @@ def test_sim_config_cli_one_line_errors(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and proc.stderr.count('\n') == 1, proc.stderr
     assert not pwned.exists()
+
+
+def test_summary_offsets_past_the_data_section_are_one_line_errors(samples, tmp_path):
+    """Chunk and message index offsets that point outside the data section."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import ChunkIndex
+    data = samples['sim']
+    footer_at = len(data) - 8 - mio.FOOTER_SIZE
+    summary_start = struct.unpack_from('<Q', data, footer_at + 9)[0]
+    for opcode, offset, body in mio.iter_records(data, summary_start, tolerant=False):
+        if opcode == Opcode.CHUNK_INDEX:
+            index = mio.parse(opcode, body)
+            break
+    for change in ({'message_index_offsets': {1: summary_start + 3}},
+                   {'message_index_offsets': {1: len(data) + 100}},
+                   {'chunk_start_offset': 1 << 62}):
+        fields = dict(index.__dict__, **change)
+        builder = RecordBuilder()
+        ChunkIndex(**fields).write(builder)
+        record = builder.end()
+        if len(record) != 9 + len(body):
+            continue  # another number of offsets: the summary would shift
+        broken = bytearray(data)
+        broken[offset:offset + len(record)] = record
+        struct.pack_into('<I', broken, footer_at + 9 + 16, 0)  # no summary CRC to match
+        path = tmp_path / 'offsets.mcap'
+        path.write_bytes(bytes(broken))
+        for tolerant in (False, True):
+            result = outcome(path, tolerant)
+            if isinstance(result, BagError):
+                assert 'message index' in str(result) or 'chunk' in str(result), result
+            else:
+                assert result == samples['sim_msgs']

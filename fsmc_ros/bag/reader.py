@@ -294,8 +294,8 @@ class BagReader:
                 return False
             index = {}
             for cid, offset in ci.message_index_offsets.items():
-                found = next(mio.iter_records(data[:end_at], offset, tolerant=False))
-                if found[0] != Opcode.MESSAGE_INDEX:
+                found = next(mio.iter_records(data[:end_at], offset, tolerant=False), None)
+                if found is None or found[0] != Opcode.MESSAGE_INDEX:
                     raise BagError(f'corrupt MCAP chunk index (no message index at {offset})')
                 got, index[cid] = _message_index(found[2])
                 if got != cid or cid not in scan.channels:
