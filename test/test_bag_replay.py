@@ -62,3 +62,22 @@ def test_replay_republishes_with_timing_and_clock(tmp_path):
     span = got[-1][0] - got[0][0]
     assert 0.35 < span < 0.9, span
     assert clocks and all(c == T0 // 10**9 for c in clocks)
+
+
+def test_replay_of_a_bag_of_types_not_installed_is_one_line(tmp_path):
+    """rosbag2's cdr_test bag holds test_msgs types only: nothing to replay, exit 2."""
+    from pathlib import Path
+    bags = Path(__file__).resolve().parents[2] / 'shared' / 'bags'
+    if not bags.is_dir():
+        import pytest
+        pytest.skip(f'the shared rosbag2 test bags are not at {bags}')
+    fsmc = str(Path(sys.executable).with_name('fsmc'))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
+    proc = subprocess.run([fsmc, 'replay', str(bags / 'cdr_test')], capture_output=True,
+                          text=True, timeout=60, env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith('fsmc: error: ') and proc.stderr.count('\n') == 1
+    assert 'nothing to replay' in proc.stderr
+    proc = subprocess.run([fsmc, 'replay', str(bags / 'cdr_test'), '--topics', '/test_topic'],
+                          capture_output=True, text=True, timeout=60, env=env)
+    assert proc.returncode == 2 and 'test_msgs/msg/BasicTypes is not installed' in proc.stderr

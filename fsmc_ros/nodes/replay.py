@@ -15,6 +15,7 @@ import time
 from typing import Any
 
 from fsmc_ros.bag import BagError, BagReader
+from fsmc_ros.bag.msgdefs import normalize_type
 from fsmc_ros.nodes.recorder import message_class
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -61,15 +62,25 @@ class Replay(Node):
         if missing:
             raise BagError(f'{reader.path}: no topic {", ".join(missing)} in the bag')
         self.pubs = {}
-        for name in self.topics:
+        skipped = []
+        for name in list(self.topics):
             info = reader.topics[name]
             try:
-                msg_type = message_class(info.type)
-            except (ImportError, AttributeError, ValueError):
-                raise BagError(f'cannot replay {name}: message type {info.type} '
-                               'is not installed') from None
+                msg_type = message_class(normalize_type(info.type))
+            except (ImportError, AttributeError, ValueError, BagError):
+                if topics is not None:
+                    raise BagError(f'cannot replay {name}: message type {info.type} '
+                                   'is not installed') from None
+                # a robot's log holds types of packages not installed here: skip, say so
+                skipped.append(f'skipping {name}: message type {info.type} is not installed')
+                self.topics.remove(name)
+                continue
             self.pubs[name] = self.create_publisher(msg_type, name,
                                                     qos_from_profiles(info.qos))
+        if not self.topics:
+            raise BagError(f'{reader.path}: nothing to replay (no topic of an installed type)')
+        for line in skipped:
+            self.get_logger().warn(line)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if clock else None
         self.published = 0
 
