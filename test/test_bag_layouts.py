@@ -504,3 +504,36 @@ def test_sim_bag_passes_the_mcap_library_with_crc_validation(tmp_path, monkeypat
                  'Topic information: Topic: /clock | Type: rosgraph_msgs/msg/Clock | '
                  'Count: 51 | Serialization Format: cdr', 'Services:          0'):
         assert line in out, line
+
+
+def test_tolerant_read_survives_the_loss_of_the_chunk_with_the_channels(tmp_path):
+    """The mcap writers put Channel records in the first chunk that follows them."""
+    path = tmp_path / 'w.mcap'
+    with open(path, 'wb') as stream:
+        writer = mcap_ros2.writer.Writer(stream, chunk_size=200)
+        string = writer.register_msgdef('std_msgs/msg/String', 'string data')
+        for i in range(30):
+            writer.write_message('/a', string, {'data': f'a{i}'}, log_time=T0 + 2 * i)
+            if i >= 10:
+                if i == 10:
+                    number = writer.register_msgdef('std_msgs/msg/Int32', 'int32 data')
+                writer.write_message('/b', number, {'data': i}, log_time=T0 + 2 * i + 1)
+        writer.finish()
+    data = bytearray(path.read_bytes())
+    from fsmc_ros.bag import mcap_io
+    records = list(mcap_io.iter_records(data, 8, False))
+    off, body = next((o, b) for op, o, b in records if op == mcap_io.Opcode.CHUNK)
+    data[off + 9 + len(body) - 3] ^= 0xFF  # the first chunk's payload: CRC or zstd fails
+    end = next(o for op, o, _ in records if op == mcap_io.Opcode.DATA_END)
+    broken = tmp_path / 'broken.mcap'
+    broken.write_bytes(bytes(data[:end]))  # killed before the summary: no repeated channels
+    with BagReader(broken, tolerant=True) as reader:
+        # the /a messages of the later chunks (those of the lost chunk are not counted)
+        assert reader.skipped_chunks == 1 and 20 < reader.orphan_messages < 30
+        kept = [cdr.decode('std_msgs/msg/Int32', m[2])['data'] for m in reader.messages()]
+        assert list(reader.topics) == ['/b']
+    assert kept == list(range(10, 30))  # /b's Schema and Channel came in a later chunk
+    counts = recover(broken, tmp_path / 'fixed')
+    assert counts == {'/b': 20}
+    with pytest.raises(BagError):
+        BagReader(broken)

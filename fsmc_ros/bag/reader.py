@@ -147,6 +147,7 @@ class BagReader:
         self.attachment_count = 0
         self.libraries: list[str] = []
         self.skipped_chunks = 0
+        self.orphan_messages = 0  # tolerant: messages whose Channel record was lost
         self._maps: list[mmap.mmap] = []
         self._views: list[memoryview] = []
         self._files = self._find_files()
@@ -376,6 +377,8 @@ class BagReader:
         for channel in scan.channels.values():
             schema = scan.schemas.get(channel.schema_id)
             if schema is None:
+                if self.tolerant:
+                    continue  # the chunk with its Schema record was lost: orphan messages
                 raise _Fatal(f'{file}: channel {channel.topic} refers to missing schema '
                              f'{channel.schema_id}')
             if channel.message_encoding != 'cdr':
@@ -410,18 +413,30 @@ class BagReader:
             raise BagError(f'{self.path}: nothing readable (no complete record names a '
                            'channel)')
         for chunk in self._chunks:
-            for cid, offsets in chunk.index.items():
+            for cid, offsets in list(chunk.index.items()):
                 info = self._channels.get((chunk.file, cid))
                 if info is None:
-                    raise BagError(f'{self._files[chunk.file]}: message on unknown channel '
-                                   f'{cid}')
+                    if not self.tolerant:
+                        raise BagError(f'{self._files[chunk.file]}: message on unknown '
+                                       f'channel {cid}')
+                    # tolerant: the chunk that held its Channel record was lost
+                    self.orphan_messages += len(offsets)
+                    del chunk.index[cid]
+                    continue
                 info.count += len(offsets)
         self._chunks.sort(key=lambda c: c.start)
-        for _, number, cid, _, _ in self._loose:
-            info = self._channels.get((number, cid))
+        loose = []
+        for message in self._loose:
+            info = self._channels.get((message[1], message[2]))
             if info is None:
-                raise BagError(f'{self._files[number]}: message on unknown channel {cid}')
+                if not self.tolerant:
+                    raise BagError(f'{self._files[message[1]]}: message on unknown channel '
+                                   f'{message[2]}')
+                self.orphan_messages += 1
+                continue
             info.count += 1
+            loose.append(message)
+        self._loose = loose
         self._loose.sort(key=lambda m: m[0])
         starts = [c.start for c in self._chunks if c.index] + [m[0] for m in self._loose]
         ends = [c.end for c in self._chunks if c.index] + [m[0] for m in self._loose]
@@ -516,6 +531,8 @@ class BagReader:
                 for cid, log_time, pub, data in mio.chunk_messages(raw):
                     info = self._channels.get((chunk.file, cid))
                     if info is None:  # the counts came from the index: never skip silently
+                        if self.tolerant:
+                            continue  # counted in orphan_messages
                         raise BagError(f'{self.path}: message on unknown channel {cid}')
                     found[cid] = found.get(cid, 0) + 1
                     if not chunk.start <= log_time <= chunk.end:
