@@ -5,12 +5,14 @@ Every record body is parsed by ``mcap.records`` (``Schema.read``, ``Channel.read
 ``Chunk.read``, ``MessageIndex.read``, ``Footer.read``, ...) and every file is written by
 ``mcap.writer.Writer``. What stays hand-written here, and why the library cannot do it:
 
-- ``iter_records`` frames the records of a file (opcode, length) and hands each parser only
-  its record's declared body. ``mcap.StreamReader`` and ``SeekingReader.get_summary`` parse
-  the fields straight from the file stream: a lying string or data length inside a record
-  reads, and allocates, into the records that follow, up to the end of the file; and a
-  truncated tail raises before the reader can say which records were complete, which a
-  killed recording needs (``fsmc bag recover`` keeps every complete chunk).
+- ``iter_records`` frames the records of the data section (opcode, length) and hands each
+  parser only its record's declared body. ``mcap.StreamReader`` parses the fields straight
+  from the file stream: a lying string or data length inside a record reads, and
+  allocates, into the records that follow, up to the end of the file (for the summary,
+  which ``read_summary`` reads with the library's ``SeekingReader``, that is only the
+  summary and the footer); and a truncated tail raises before the reader can say which
+  records were complete, which a killed recording needs (``fsmc bag recover`` keeps every
+  complete chunk).
 - ``decompress_chunk`` inflates at most the uncompressed size that the Chunk record declares
   (+1 byte to see a lie) and checks the CRC: the library's ``get_chunk_data_stream`` trusts
   the zstd frame's own content size and inflates lz4 without a bound, so a few kB chunk can
@@ -27,10 +29,13 @@ from typing import Any, Iterator
 import zlib
 
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd,
                           Footer, Header, Message, MessageIndex, Metadata, MetadataIndex,
                           Schema, Statistics, SummaryOffset)
+from mcap.summary import Summary
 import numpy as np
 import zstandard
 
@@ -171,6 +176,25 @@ def chunk_messages(raw: bytes) -> Iterator[tuple[int, int, int, memoryview]]:
             yield cid, log_time, pub_time, body[MESSAGE_HEAD.size:]
 
 
+def read_summary(stream: Any) -> Summary:
+    """
+    Return the summary section of a finished file, read by the library's SeekingReader.
+
+    ``stream`` is the file's mmap: a read past its end returns what is left, so a lying
+    field inside a summary record allocates at most the summary and footer that follow.
+    """
+    stream.seek(0)
+    try:
+        summary = SeekingReader(stream, record_size_limit=len(stream)).get_summary()
+    except BagError:
+        raise
+    except (McapError, struct.error, UnicodeDecodeError, ValueError, KeyError,
+            OverflowError) as exc:
+        raise BagError(f'corrupt MCAP summary ({type(exc).__name__}: '
+                       f'{str(exc).splitlines()[0] if str(exc) else "?"})') from None
+    return summary if summary is not None else Summary()
+
+
 def summary_crc_ok(data: bytes | memoryview, footer_offset: int, footer: Footer) -> bool:
     """Check the Footer's summary CRC (0 means not computed) over the summary section."""
     if not footer.summary_crc or not footer.summary_start:
@@ -183,4 +207,4 @@ def summary_crc_ok(data: bytes | memoryview, footer_offset: int, footer: Footer)
 
 
 __all__ = ['MAGIC', 'Opcode', 'chunk_messages', 'chunk_records', 'decompress_chunk',
-           'iter_records', 'parse', 'record_at', 'summary_crc_ok']
+           'iter_records', 'parse', 'read_summary', 'record_at', 'summary_crc_ok']

@@ -2,12 +2,13 @@
 Bag reader: rosbag2 bag directories and bare ``.mcap`` files, strict or tolerant.
 
 Records are parsed by the ``mcap`` library (see ``mcap_io`` for the framing and bounds kept
-here). A finished file is read through its summary: schemas, channels, statistics, chunk
-indexes and message indexes, without decompressing a chunk; the Footer's summary CRC and
-the chunk CRCs are checked. A file without a usable summary (no chunk or
-message indexes, Schema and Channel records only inside chunks, top-level messages), and
-every file in tolerant mode, is read linearly, record by record, decompressing each chunk
-once to index its records (Schema and Channel records inside chunks included).
+here). A finished file is read through its summary (``SeekingReader.get_summary``):
+schemas, channels, statistics, chunk indexes and message indexes, without decompressing a
+chunk; the Footer's summary CRC and the chunk CRCs are checked. A file without a usable
+summary (no chunk or message indexes, Schema and Channel records only inside chunks,
+top-level messages), and every file in tolerant mode, is read linearly, record by record,
+decompressing each chunk once to index its records (Schema and Channel records inside
+chunks included).
 """
 
 from __future__ import annotations
@@ -265,22 +266,12 @@ class BagReader:
         if not footer.summary_start < footer_at \
                 or not mio.summary_crc_ok(data, footer_at, footer):
             raise BagError('corrupt MCAP summary (CRC mismatch or bad offset)')
-        stats, chunk_indexes, metadata_indexes = None, [], []
-        for opcode, _, body in mio.iter_records(data[:footer_at], footer.summary_start,
-                                                tolerant=False):
-            rec = mio.parse(opcode, body)
-            if opcode == Opcode.SCHEMA:
-                scan.schemas[rec.id] = rec
-            elif opcode == Opcode.CHANNEL:
-                scan.channels[rec.id] = rec
-            elif opcode == Opcode.STATISTICS:
-                stats = rec
-            elif opcode == Opcode.CHUNK_INDEX:
-                chunk_indexes.append(rec)
-            elif opcode == Opcode.METADATA_INDEX:
-                metadata_indexes.append(rec)
-            elif opcode == Opcode.ATTACHMENT_INDEX:
-                self.attachment_count += 1
+        summary = mio.read_summary(self._maps[number])
+        scan.schemas.update(summary.schemas)
+        scan.channels.update(summary.channels)
+        stats = summary.statistics
+        chunk_indexes, metadata_indexes = summary.chunk_indexes, summary.metadata_indexes
+        self.attachment_count += len(summary.attachment_indexes)
         if stats is None or stats.metadata_count != len(metadata_indexes):
             return False  # counts unknown, or metadata records the summary does not index
         # Everything the summary points to lies in the data section, before it. Like the
