@@ -5,14 +5,13 @@ Every record body is parsed by ``mcap.records`` (``Schema.read``, ``Channel.read
 ``Chunk.read``, ``MessageIndex.read``, ``Footer.read``, ...) and every file is written by
 ``mcap.writer.Writer``. What stays hand-written here, and why the library cannot do it:
 
-- ``iter_records`` frames the records of the data section (opcode, length) and hands each
-  parser only its record's declared body. ``mcap.StreamReader`` parses the fields straight
-  from the file stream: a lying string or data length inside a record reads, and
-  allocates, into the records that follow, up to the end of the file (for the summary,
-  which ``read_summary`` reads with the library's ``SeekingReader``, that is only the
-  summary and the footer); and a truncated tail raises before the reader can say which
-  records were complete, which a killed recording needs (``fsmc bag recover`` keeps every
-  complete chunk).
+- ``_RecordBounded`` is the stream ``stream_records`` gives the library's StreamReader:
+  StreamReader parses a record's fields straight from the file stream, so a lying string
+  or data length inside a record would read, and allocate, into the records that follow,
+  up to the end of the file; this stream ends every read at its record's declared end.
+  (The summary, read by ``read_summary`` with the library's ``SeekingReader``, needs no
+  such stream: past it there is only the footer.) ``iter_records`` frames the records of
+  a decompressed chunk the same way, for ``chunk_records``.
 - ``decompress_chunk`` inflates at most the uncompressed size that the Chunk record declares
   (+1 byte to see a lie) and checks the CRC: the library's ``get_chunk_data_stream`` trusts
   the zstd frame's own content size and inflates lz4 without a bound, so a few kB chunk can
@@ -32,6 +31,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
+from mcap.stream_reader import StreamReader
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd,
                           Footer, Header, Message, MessageIndex, Metadata, MetadataIndex,
                           Schema, Statistics, SummaryOffset)
@@ -176,6 +176,92 @@ def chunk_messages(raw: bytes) -> Iterator[tuple[int, int, int, memoryview]]:
             yield cid, log_time, pub_time, body[MESSAGE_HEAD.size:]
 
 
+class _RecordBounded:
+    """
+    A file as the input of the library's StreamReader, each read bounded by its record.
+
+    StreamReader reads a record as opcode (1 byte), length (8 bytes), then the fields. This
+    stream follows that order: a length that runs past the end of the file, and a field
+    read past the end of its record, raise BagError instead of reading (and allocating)
+    into what follows. ``record_start`` is the offset of the record being read.
+    """
+
+    def __init__(self, data: bytes | memoryview) -> None:
+        self.data = data
+        self.pos = 0
+        self.end = 0
+        self.expect = 'magic'
+        self.record_start = 0
+
+    def _take(self, size: int, limit: int) -> bytes:
+        size = max(0, min(size, limit - self.pos))
+        out = bytes(self.data[self.pos:self.pos + size])
+        self.pos += size
+        return out
+
+    def read(self, size: int) -> bytes:
+        if size < 0:
+            raise BagError(f'corrupt MCAP record at byte {self.record_start} (negative size)')
+        if self.expect == 'body' and self.pos >= self.end:
+            self.expect = 'opcode'
+        if self.expect == 'opcode' and size == 1:
+            self.record_start = self.pos
+            self.expect = 'length'
+            return self._take(1, len(self.data))
+        if self.expect == 'length' and size == 8:
+            raw = self._take(8, len(self.data))
+            if len(raw) == 8:
+                (length,) = struct.unpack('<Q', raw)
+                left = len(self.data) - self.pos
+                if length > left:
+                    raise BagError(f'MCAP file truncated or corrupt (record at byte '
+                                   f'{self.record_start} claims {length} bytes, {left} left)')
+                self.end = self.pos + length
+                self.expect = 'body'
+            return raw
+        if self.expect == 'body':
+            if self.pos + size > self.end:
+                name = _opcode_name(self.data[self.record_start])
+                raise BagError(f'corrupt MCAP {name} record at byte {self.record_start} '
+                               '(a field runs past its end)')
+            return self._take(size, self.end)
+        self.expect = 'opcode'  # the magic, at the start and after the footer
+        return self._take(size, len(self.data))
+
+
+def _opcode_name(opcode: int) -> str:
+    try:
+        return Opcode(opcode).name.lower().replace('_', ' ')
+    except ValueError:
+        return f'0x{opcode:02x}'
+
+
+def stream_records(data: bytes | memoryview, validate_crcs: bool) -> Iterator[tuple[int, Any]]:
+    """
+    Yield (offset, record) of a whole file, read by the library's StreamReader.
+
+    Chunks come as Chunk records (decompress them with ``decompress_chunk``). A truncated
+    or corrupt file ends in BagError after every complete record before the damage.
+    """
+    stream = _RecordBounded(data)
+    reader = StreamReader(stream, emit_chunks=True, validate_crcs=validate_crcs,
+                          record_size_limit=None)
+    records = reader.records
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except BagError:
+            raise
+        except (McapError, struct.error, UnicodeDecodeError, ValueError,
+                OverflowError) as exc:
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise BagError(f'corrupt MCAP file near byte {stream.record_start} ({text})') \
+                from None
+        yield stream.record_start, record
+
+
 def read_summary(stream: Any) -> Summary:
     """
     Return the summary section of a finished file, read by the library's SeekingReader.
@@ -207,4 +293,5 @@ def summary_crc_ok(data: bytes | memoryview, footer_offset: int, footer: Footer)
 
 
 __all__ = ['MAGIC', 'Opcode', 'chunk_messages', 'chunk_records', 'decompress_chunk',
-           'iter_records', 'parse', 'read_summary', 'record_at', 'summary_crc_ok']
+           'iter_records', 'parse', 'read_summary', 'record_at', 'stream_records',
+           'summary_crc_ok']

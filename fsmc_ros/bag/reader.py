@@ -1,14 +1,14 @@
 """
 Bag reader: rosbag2 bag directories and bare ``.mcap`` files, strict or tolerant.
 
-Records are parsed by the ``mcap`` library (see ``mcap_io`` for the framing and bounds kept
-here). A finished file is read through its summary (``SeekingReader.get_summary``):
-schemas, channels, statistics, chunk indexes and message indexes, without decompressing a
-chunk; the Footer's summary CRC and the chunk CRCs are checked. A file without a usable
-summary (no chunk or message indexes, Schema and Channel records only inside chunks,
-top-level messages), and every file in tolerant mode, is read linearly, record by record,
-decompressing each chunk once to index its records (Schema and Channel records inside
-chunks included).
+Records are parsed by the ``mcap`` library (see ``mcap_io`` for the bounds kept here). A
+finished file is read through its summary (``SeekingReader.get_summary``): schemas,
+channels, statistics, chunk indexes and message indexes, without decompressing a chunk;
+the Footer's summary CRC and the chunk CRCs are checked. A file without a usable summary
+(no chunk or message indexes, Schema and Channel records only inside chunks, top-level
+messages), and every file in tolerant mode, is read linearly by the library's
+StreamReader (data-section CRC checked when strict), decompressing each chunk once to
+index its records (Schema and Channel records inside chunks included).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from pathlib import Path
 import struct
 from typing import Any, Iterator
 
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Message, Metadata, Schema
 import numpy as np
 import yaml
 
@@ -307,32 +308,26 @@ class BagReader:
         """Read the file record by record (tolerant: up to the first damage)."""
         in_summary = False
         try:
-            for opcode, offset, body in mio.iter_records(data, 8, tolerant=self.tolerant):
+            for offset, rec in mio.stream_records(data, validate_crcs=not self.tolerant):
                 if in_summary:
-                    if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
-                        rec = mio.parse(opcode, body)
-                        table = scan.schemas if opcode == Opcode.SCHEMA else scan.channels
-                        table.setdefault(rec.id, rec)
-                    continue
-                if opcode == Opcode.DATA_END:
+                    if isinstance(rec, Schema):
+                        scan.schemas.setdefault(rec.id, rec)
+                    elif isinstance(rec, Channel):
+                        scan.channels.setdefault(rec.id, rec)
+                elif isinstance(rec, DataEnd):
                     in_summary = True
-                    continue
-                if opcode not in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK,
-                                  Opcode.MESSAGE, Opcode.METADATA, Opcode.ATTACHMENT):
-                    continue
-                rec = mio.parse(opcode, body)
-                if opcode == Opcode.SCHEMA:
+                elif isinstance(rec, Schema):
                     scan.schemas[rec.id] = rec
-                elif opcode == Opcode.CHANNEL:
+                elif isinstance(rec, Channel):
                     scan.channels[rec.id] = rec
-                elif opcode == Opcode.CHUNK:
+                elif isinstance(rec, Chunk):
                     self._take_chunk(number, offset, rec, scan)
-                elif opcode == Opcode.MESSAGE:
+                elif isinstance(rec, Message):
                     self._loose.append((rec.log_time, number, rec.channel_id,
                                         rec.publish_time, rec.data))
-                elif opcode == Opcode.METADATA:
+                elif isinstance(rec, Metadata):
                     self.metadata_records.append((rec.name, rec.metadata))
-                else:
+                elif isinstance(rec, Attachment):
                     self.attachment_count += 1
         except _Fatal:
             raise
