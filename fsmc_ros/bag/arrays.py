@@ -4,7 +4,10 @@ Fast columnar decoding of one topic into numpy arrays, for analysis.
 Messages of one topic usually share their byte length and their string fields, so the
 field offsets found by decoding the first message hold for all of them: the messages are
 gathered into one (N, length) byte matrix per chunk and read through a structured dtype.
-Messages whose layout differs fall back to the per-message decoder.
+Messages whose layout differs fall back to the per-message decoder. The message records are
+read by their offsets in the decompressed chunk (from the message indexes), not through
+the mcap library, whose readers build one Python object per message: that per-message
+cost is what this module exists to avoid (``fsmc bench --only bag_decode``).
 
 Keys returned per type (times in s, lengths in m, angles in rad):
 
