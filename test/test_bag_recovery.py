@@ -153,3 +153,24 @@ def test_directory_without_metadata_reads_its_mcap(tmp_path):
     os.remove(tmp_path / 'b' / 'metadata.yaml')
     with BagReader(tmp_path / 'b') as reader:
         assert [bytes(m[2]) for m in reader.messages()] == msgs
+
+
+def test_recover_keeps_the_run_config_record(tmp_path):
+    """A killed `fsmc sim`-style bag keeps its fsmc_ros metadata record through recovery."""
+    from fsmc_ros.bag import cdr
+    from fsmc_ros.bag.runconfig import bag_config, config_record, RECORD
+    from fsmc_ros.core.config import load_config
+    config = load_config(None, {'scenario.threshold': 0.3})
+    with BagWriter(tmp_path / 'run', chunk_period=0.1) as writer:
+        writer.add_metadata(RECORD, config_record(config))
+        writer.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
+        for i in range(100):
+            writer.write('/cmd_vel', cdr.encode('geometry_msgs/msg/Twist', {}),
+                         T0 + i * 10_000_000)
+    data = (tmp_path / 'run' / 'run_0.mcap').read_bytes()
+    (tmp_path / 'killed.mcap').write_bytes(data[:len(data) // 2])
+    counts = recover(tmp_path / 'killed.mcap', tmp_path / 'fixed')
+    assert 0 < counts['/cmd_vel'] < 100
+    with BagReader(tmp_path / 'fixed') as reader:
+        assert bag_config(reader) == config
+        assert [name for name, _ in reader.metadata_records] == [RECORD, 'rosbag2']
