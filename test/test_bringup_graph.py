@@ -12,6 +12,7 @@ pytest.importorskip('rclpy')
 
 from fsmc_ros.core.config import load_config  # noqa: E402
 from fsmc_ros.core.simulation import simulate  # noqa: E402
+from fsmc_ros.commands.report import RUN_LABELS  # noqa: E402
 from fsmc_ros.graph import GraphError, run_graph  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -147,8 +148,7 @@ def test_lockstep_bringup_record_keeps_every_message_and_analyze_equals_sim(tmp_
         capture_output=True, text=True, timeout=120, check=True).stdout)
     bringup = json.loads(out.stdout)
     for key, expected in simulated.items():
-        if key in ('trajectory', 'reference', 'controller', 'dt', 'duration', 'plant_model',
-                   'time_scale'):
+        if key in RUN_LABELS:
             assert bringup[key] == expected, key   # analyze has no scenario labels
             continue
         for got in (analyzed[key], bringup[key]):
@@ -157,8 +157,7 @@ def test_lockstep_bringup_record_keeps_every_message_and_analyze_equals_sim(tmp_
                     (key, got, expected)
             else:
                 assert got == expected, (key, got, expected)
-    assert set(analyzed) == set(simulated) - {'trajectory', 'reference', 'controller', 'dt',
-                                              'duration', 'plant_model', 'time_scale'}
+    assert set(analyzed) == set(simulated) - set(RUN_LABELS)
 
 
 class _FakeCollector:

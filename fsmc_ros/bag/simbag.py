@@ -7,7 +7,8 @@ kind of file. Times are sim time: log time = publish time = header stamp = t_k.
 A velocity base (``plant.model: velocity``) has the topics of its graph: no
 ``/wheel_torques`` and no ``/dynamic_controller/state`` (its driver closes the wheel loops;
 ``/joint_states`` carries no effort), and ``/simulated_plant/ground_truth`` with the true
-pose beside the encoder odometry on ``/odom``.
+pose beside the encoder odometry on ``/odom``. The run's
+Config goes in as the ``fsmc_ros`` Metadata record (see ``runconfig``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any, Dict
 
 from fsmc_ros import topics as tp
 from fsmc_ros.bag import cdr
+from fsmc_ros.bag.runconfig import config_record, RECORD
 from fsmc_ros.bag.writer import BagWriter, default_qos
 
 SIM_TOPICS = (tp.REFERENCE, tp.ODOM, tp.CMD_VEL, tp.WHEEL_TORQUES, tp.JOINT_STATES,
@@ -57,6 +59,7 @@ def write_sim_bag(result: Any, path: str | os.PathLike) -> int:
     topics = VELOCITY_SIM_TOPICS if velocity else SIM_TOPICS
     count = 0
     with BagWriter(path) as bag:
+        bag.add_metadata(RECORD, config_record(result.config))
         for name in topics:
             bag.add_topic(name, tp.TYPES[name], [default_qos()])
         enc = cdr.encode

@@ -8,6 +8,12 @@ from typing import Any, Dict, Optional
 from fsmc_ros.core.metrics import DEFINITIONS, PATH_DEFINITIONS
 
 
+# What report_run adds to a run's metrics about the run itself (fsmc analyze has no such
+# labels: a bag's metrics are the metrics alone).
+RUN_LABELS = ('trajectory', 'reference', 'controller', 'dt', 'duration', 'plant_model',
+              'time_scale')
+
+
 class UsageError(Exception):
     """A user error: printed as one line, exit code 2."""
 
