@@ -36,8 +36,9 @@ setup(
         'networkx',
         'packaging',
         'PyYAML',
-        'mcap',
+        'mcap>=1.6',
         'zstandard',
+        'lz4',
         'matplotlib',
         # fsmc study / tune / analyze --scheduler tcp://HOST:PORT run their tasks on a Dask
         # cluster (dask.distributed: scheduler, workers, futures); imported only then.

@@ -12,11 +12,11 @@ import pytest
 pytest.importorskip('rclpy')
 
 from fsmc_ros.core.config import flatten, load_config  # noqa: E402
+from fsmc_ros.commands.report import RUN_LABELS  # noqa: E402
 from fsmc_ros.core.simulation import build_trajectory, simulate  # noqa: E402
 
 REAL_BASE = os.path.join(os.path.dirname(__file__), '..', 'config', 'real_base.yaml')
-SCENARIO_KEYS = ('trajectory', 'reference', 'controller', 'dt', 'duration', 'plant_model',
-                 'time_scale')
+SCENARIO_KEYS = RUN_LABELS
 LOCKSTEP_DOMAIN = 47
 CLI_DOMAIN = 48
 NODES_DOMAIN = 49

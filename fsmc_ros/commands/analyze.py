@@ -5,30 +5,65 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, Dict
+from typing import Any, Dict, Tuple
 
-from fsmc_ros.analysis.plots import plot_runs
-from fsmc_ros.analysis.run import bag_metrics
+from fsmc_ros.analysis.plots import plot_runs_report
+from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError
 from fsmc_ros.commands.report import print_metrics, UsageError
 from fsmc_ros.studies.cluster import check_scheduler, Executor
 
 
+def _config_for(run: Any, explicit: Any, overrides: Dict[str, Any]) -> Tuple[Any, str]:
+    """Return the Config a run is analysed with, and where it came from (one line)."""
+    from fsmc_ros.bag.runconfig import RECORD
+    from fsmc_ros.core.config import config_from_flat, flatten, load_config
+    if run.config is not None:
+        base, source = run.config, f'the bag\'s {RECORD} metadata record'
+    else:
+        base, source = load_config(None), 'the defaults (the bag records no run configuration)'
+    if explicit is None:
+        return base, source
+    flat = flatten(base)
+    flat.update(overrides)
+    return config_from_flat(flat), f'{source}, overridden by {explicit}'
+
+
+def _file_values(path: str) -> Dict[str, Any]:
+    """Return the parameters a --config file sets (after checking the whole file loads)."""
+    from fsmc_ros.core.config import find_config, load_config, values_from_yaml_text
+    load_config(path)  # every check, with its one-line ConfigError
+    file = find_config(path)
+    return values_from_yaml_text(file.read_text(encoding='utf-8'), str(file))
+
+
+def analyze_bag(task: Tuple[Any, ...]) -> Tuple[Dict[str, Any], str, Any]:
+    """
+    Metrics of one bag, where its config came from, and its run if kept: one task.
+
+    ``task`` = (bag, tolerant, remap, --config path, its values, --threshold, keep the
+    run); module-level, so it runs alike here, in a local process or on a Dask worker.
+    """
+    from fsmc_ros.core.simulation import disturbance_window
+    bag, tolerant, remap, explicit, overrides, threshold, keep = task
+    run = load_run(bag, tolerant=tolerant, remap=remap)
+    config, source = _config_for(run, explicit, overrides)
+    if threshold is None:
+        threshold = config.scenario.threshold
+    # a velocity base feels only dv, d_omega: its model's disturbance window
+    metrics = run.metrics(disturbance_window(config), threshold)
+    return metrics, source, (run if keep else None)
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Analyse one or several bags."""
-    from fsmc_ros.core.config import load_config
+    from fsmc_ros.analysis.run import parse_remap
     from fsmc_ros.core.metrics import DEFINITIONS
-    from fsmc_ros.core.simulation import disturbance_window
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f'--jobs = {args.jobs}: need at least 1')
-    config = load_config(args.config)
-    threshold = args.threshold if args.threshold is not None else config.scenario.threshold
-    window = disturbance_window(config)   # a velocity base feels only dv, d_omega
-    runs, results = [], {}
-    tasks = [(str(bag), args.tolerant, window, threshold, bool(args.plots))
-             for bag in args.bags]
+    overrides = _file_values(args.config) if args.config else {}
+    runs, results, sources = [], {}, {}
     quiet = len(args.bags) == 1 or args.json
-
     printed = [0]
 
     def progress(done: float, total: int) -> None:
@@ -37,18 +72,27 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             print(f'[{printed[0]}/{total}] analysed', file=sys.stderr)
 
     try:
+        remap = parse_remap(getattr(args, 'remap', None))
+        tasks = [(str(bag), args.tolerant, remap, args.config, overrides, args.threshold,
+                  bool(args.plots)) for bag in args.bags]
         with Executor(check_scheduler(args.scheduler), args.jobs or 1) as executor:
-            outputs = executor.map(bag_metrics, tasks, progress)
+            outputs = executor.map(analyze_bag, tasks, progress)
     except BagError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 2
-    for bag, (metrics, run) in zip(args.bags, outputs):
+    for bag, (metrics, source, run) in zip(args.bags, outputs):
         results[str(bag)] = metrics
+        sources[str(bag)] = source
         if run is not None:
             runs.append(run)
+    for bag, source in sources.items():
+        # with --json on stderr, so that stdout keeps the keys of `fsmc sim --json`
+        print(f'config of {bag}: {source}', file=sys.stderr if args.json else sys.stdout)
     if args.plots:
-        written = plot_runs(runs, args.plots)
+        written, skipped = plot_runs_report(runs, args.plots)
         if not args.json:
+            for line in skipped:
+                print(line)
             print(f'wrote {len(written)} figure files to {args.plots}')
     if args.json:
         out: Any = next(iter(results.values())) if len(results) == 1 else results
@@ -78,7 +122,11 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--json', action='store_true', help='print JSON (same keys as fsmc sim)')
     p.add_argument('--plots', metavar='DIR', help='write PNG and PDF figures into DIR')
     p.add_argument('--threshold', type=float, help='convergence threshold [m]')
-    p.add_argument('--config', help='parameter file of the run (disturbance window)')
+    p.add_argument('--config', help='parameter file whose values override the run\'s '
+                   'recorded configuration (disturbance window, threshold)')
+    p.add_argument('--remap', action='append', metavar='FROM:=TO',
+                   help='read the topic FROM (/odom, /reference, /cmd_vel, /wheel_torques, '
+                   '...) from the bag topic TO; repeatable')
     p.add_argument('--tolerant', action='store_true',
                    help='read unfinished bags (recover complete chunks)')
     p.add_argument('--jobs', type=int, help='local worker processes (default 1)')
