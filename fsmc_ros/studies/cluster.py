@@ -57,6 +57,14 @@ _SLOT = -1
 _HOOK: Optional[Callable[[float], None]] = None
 
 
+_HERE = False  # True while this process runs the tasks itself (no worker)
+
+
+def task_threads() -> Optional[int]:
+    """Threads a task may use: every core when run here, one in a worker (one per core)."""
+    return None if _HERE else 1
+
+
 def report_progress(fraction: float) -> None:
     """Say how far (0..1) the current task is, for the progress bar of whoever mapped it."""
     if _HOOK is not None:
@@ -129,15 +137,16 @@ class Executor:
     @staticmethod
     def _map_here(func: Callable[[Any], Any], tasks: List[Any],
                   progress: Optional[Progress]) -> List[Any]:
-        global _HOOK
+        global _HOOK, _HERE
         out: List[Any] = []
         for i, task in enumerate(tasks):
             if progress is not None:
                 _HOOK = lambda f, i=i: progress(i + f, len(tasks))  # noqa: E731
+            _HERE = True
             try:
                 out.append(func(task))
             finally:
-                _HOOK = None
+                _HOOK, _HERE = None, False
             if progress is not None:
                 progress(i + 1, len(tasks))
         return out
