@@ -197,7 +197,7 @@ class Executor:
     def close(self) -> None:
         """Stop the local workers; disconnect from the cluster (which keeps running)."""
         if self._pool is not None:
-            self._pool.shutdown()
+            self._pool.shutdown(cancel_futures=True)
             self._pool = None
         if self._client is not None:
             self._client.close()
