@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing
 import re
+import signal
 from typing import Any, Callable, List, Optional, Sequence
 
 from fsmc_ros.core.params import ConfigError
@@ -76,6 +77,8 @@ def report_progress(fraction: float) -> None:
 def _init_worker(slots: Any, counter: Any) -> None:
     """Give a local worker process its slot in the shared progress array."""
     global _SLOTS, _SLOT
+    # Ctrl-C reaches the whole process group: the parent stops the workers (terminate).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     with counter.get_lock():
         _SLOT = counter.value
         counter.value += 1
@@ -153,24 +156,23 @@ class Executor:
 
     def _map_local(self, func: Callable[[Any], Any], tasks: List[Any],
                    progress: Optional[Progress]) -> List[Any]:
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         if self._pool is None:
             # Kept for the executor's life: a tuning maps once per generation, and forked
             # workers keep what they built (the fuzzy control surface) between the maps.
             ctx = multiprocessing.get_context('fork')
             self._slots = ctx.Array('d', self.jobs, lock=False)
-            self._pool = ProcessPoolExecutor(self.jobs, mp_context=ctx,
-                                             initializer=_init_worker,
-                                             initargs=(self._slots, ctx.Value('i', 0)))
-        futures = [self._pool.submit(_run_reporting, func, t) for t in tasks]
-        pending = set(futures)
-        while pending:
-            _, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            self._pool = ctx.Pool(self.jobs, initializer=_init_worker,
+                                  initargs=(self._slots, ctx.Value('i', 0)))
+        pending = [self._pool.apply_async(_run_reporting, (func, t)) for t in tasks]
+        while True:
+            done = sum(r.ready() for r in pending)
             if progress is not None:
-                done = len(futures) - len(pending)
-                partial = sum(self._slots[:]) if pending else 0.0
+                partial = sum(self._slots[:]) if done < len(tasks) else 0.0
                 progress(min(done + partial, len(tasks)), len(tasks))
-        return [f.result() for f in futures]
+            if done == len(tasks):
+                break
+            pending[next(i for i, r in enumerate(pending) if not r.ready())].wait(0.25)
+        return [r.get() for r in pending]
 
     def _map_dask(self, func: Callable[[Any], Any], tasks: List[Any],
                   progress: Optional[Progress]) -> List[Any]:
@@ -194,10 +196,14 @@ class Executor:
             for f in futures:
                 f.release()
 
-    def close(self) -> None:
-        """Stop the local workers; disconnect from the cluster (which keeps running)."""
+    def close(self, abort: bool = False) -> None:
+        """Stop the local workers (at once if ``abort``); disconnect from the cluster."""
         if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
+            if abort:
+                self._pool.terminate()
+            else:
+                self._pool.close()
+            self._pool.join()
             self._pool = None
         if self._client is not None:
             self._client.close()
@@ -207,6 +213,6 @@ class Executor:
         """Enter a with block."""
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        """Disconnect on leaving a with block."""
-        self.close()
+    def __exit__(self, kind: Any, *exc: Any) -> None:
+        """Stop the workers on leaving a with block: at once if it ended by an exception."""
+        self.close(abort=kind is not None)
