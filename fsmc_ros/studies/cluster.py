@@ -164,11 +164,13 @@ class Executor:
             self._pool = ctx.Pool(self.jobs, initializer=_init_worker,
                                   initargs=(self._slots, ctx.Value('i', 0)))
         pending = [self._pool.apply_async(_run_reporting, (func, t)) for t in tasks]
+        shown = 0.0  # the slots and the ready flags change apart: never show less than before
         while True:
             done = sum(r.ready() for r in pending)
             if progress is not None:
                 partial = sum(self._slots[:]) if done < len(tasks) else 0.0
-                progress(min(done + partial, len(tasks)), len(tasks))
+                shown = max(shown, min(done + partial, len(tasks)))
+                progress(shown, len(tasks))
             if done == len(tasks):
                 break
             pending[next(i for i, r in enumerate(pending) if not r.ready())].wait(0.25)
