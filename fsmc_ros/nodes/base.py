@@ -54,8 +54,8 @@ class NodeParam:
             if value not in self.choices:
                 raise ValueError(f'{name} = {value!r}: expected one of {", ".join(self.choices)}')
             return
-        if isinstance(self.default, bool) or isinstance(self.default, str):
-            return
+        if isinstance(self.default, (bool, str, tuple, list)):
+            return   # the type is the descriptor's (ROS refuses another)
         x = float(value)
         if math.isnan(x) or x < self.lo or x > self.hi or (self.lo_open and x == self.lo):
             lo_b = '(' if self.lo_open else '['
@@ -106,15 +106,31 @@ class FsmcNode(Node):
     SECTIONS: Tuple[str, ...] = ()
     EXTRA_KEYS: Tuple[str, ...] = ()   # single dotted config keys outside SECTIONS
     READ_ONLY: Tuple[str, ...] = ()    # config keys that cannot change at runtime
+    # the four graph nodes: the common parameters (mode, diagnostic_period) and a status on
+    # /diagnostics every diagnostic_period; the recorder and the replay node report their way
+    GRAPH_NODE = True
 
     def __init__(self, node_params: Dict[str, NodeParam], **kwargs: Any) -> None:
         super().__init__(kwargs.pop('node_name', self.NODE_NAME), **kwargs)
-        self.node_params = dict(common_node_params(), **node_params)
+        common = common_node_params() if self.GRAPH_NODE else {}
+        self.node_params = dict(common, **node_params)
+        for name, p in self.node_params.items():
+            constraints = ('one of ' + ', '.join(p.choices)) if p.choices else ''
+            integer = isinstance(p.default, int) and not isinstance(p.default, bool)
+            descriptor = _descriptor(name, p.desc, p.unit, p.lo, p.hi, integer, p.read_only,
+                                     constraints)
+            if isinstance(p.default, (tuple, list)) and not p.default:
+                # rclpy types an empty list as a byte array: a string array, which reads as
+                # the empty list while it is not set (_current)
+                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor)
+            else:
+                self.declare_parameter(name, _ros_value(p.default), descriptor)
         # one source of defaults: the parameter classes (config/paper.yaml is their rendering);
         # a params file or fsmc bringup sets the rest through ROS parameters
         base = flatten(Config())
         specs = parameter_specs()
-        self.config_keys = [k for k in base if k.split('.')[0] in self.SECTIONS
+        sections = self.config_sections()
+        self.config_keys = [k for k in base if k.split('.')[0] in sections
                             or k in self.EXTRA_KEYS]
         self._base_flat = base
         for key in self.config_keys:
@@ -124,24 +140,39 @@ class FsmcNode(Node):
             # 'auto' or a number / a list: the type of the value decides.
             descriptor.dynamic_typing = bool(meta.get('auto'))
             self.declare_parameter(key, _ros_value(base[key]), descriptor)
-        for name, p in self.node_params.items():
-            constraints = ('one of ' + ', '.join(p.choices)) if p.choices else ''
-            integer = isinstance(p.default, int) and not isinstance(p.default, bool)
-            self.declare_parameter(name, p.default, _descriptor(
-                name, p.desc, p.unit, p.lo, p.hi, integer, p.read_only, constraints))
         flat, local = self._current()
         for name, value in local.items():
             self.node_params[name].check(name, value)
         self.config: Config = config_from_flat(flat)
         self.values: Dict[str, Any] = local
-        self.mode: str = local['mode']
+        self.mode: str = local.get('mode', 'realtime')
         self.lockstep = self.mode == 'lockstep'
         self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.rejected_parameters = 0
         self.last_parameter_rejection = ''
+        # set by the node to end the process's spin loop (process.run_node), then finish()
+        self.exit_requested = False
         self._diag_pub = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS,
                                                DIAGNOSTICS_QOS)
         self._diag_timer = None
+
+    def config_sections(self) -> Tuple[str, ...]:
+        """
+        Return the core Config sections declared as parameters (default: ``SECTIONS``).
+
+        Called once the node-specific parameters are declared, so that one of them may
+        decide (the recorder's ``run_config``).
+        """
+        return self.SECTIONS
+
+    def finish(self) -> int:
+        """
+        Finish the node's work once the spin loop has ended; return the exit code.
+
+        :func:`fsmc_ros.nodes.process.run_node` calls it after SIGINT, SIGTERM or
+        ``exit_requested``, before the node is destroyed (the recorder finishes its bag).
+        """
+        return 0
 
     def input_monitor(self, topic: str, timeout_param: str) -> InputMonitor:
         """Watchdog of the input ``topic`` (a :mod:`fsmc_ros.topics` name), named as resolved."""
@@ -158,14 +189,17 @@ class FsmcNode(Node):
         self.configure_at_start()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
-        self._diag_timer = self.create_timer(float(self.values['diagnostic_period']),
-                                             self.publish_diagnostics, clock=self.steady_clock)
+        if self.GRAPH_NODE:
+            self._diag_timer = self.create_timer(float(self.values['diagnostic_period']),
+                                                 self.publish_diagnostics,
+                                                 clock=self.steady_clock)
 
     def _current(self) -> Tuple[Dict[str, Any], Dict[str, Any]]:
         flat = dict(self._base_flat)
         for key in self.config_keys:
             flat[key] = self.get_parameter(key).value
-        local = {name: self.get_parameter(name).value for name in self.node_params}
+        unset = Parameter('', Parameter.Type.STRING_ARRAY, [])
+        local = {name: self.get_parameter_or(name, unset).value for name in self.node_params}
         return flat, local
 
     def configure_at_start(self) -> None:

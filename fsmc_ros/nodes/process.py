@@ -12,6 +12,7 @@ import signal
 import sys
 from typing import Any, Callable, Dict, List, Mapping, Optional
 
+from fsmc_ros.bag.errors import BagError
 from fsmc_ros.core.config import ConfigError
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -32,14 +33,20 @@ def keep_discovery_local() -> None:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None) -> int:
+def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None,
+             prog: Optional[str] = None) -> int:
     """
     Run one node until SIGINT or SIGTERM: the Jazzy ``main()`` idiom; return the exit code.
 
     The signal handlers only set a flag; the spin loop (0.1 s timeout) sees it, then the node
     is destroyed and the context shut down outside any callback, so a signal arriving in the
-    middle of a callback or of the executor cannot leave the process hanging. A parameter set
-    that fails validation at start is a user error: one line on stderr and exit code 2.
+    middle of a callback or of the executor cannot leave the process hanging. A node ends
+    the loop itself by setting ``exit_requested`` (the replay node at the end of its bag).
+    After the loop, and before the node is destroyed, its ``finish()`` (if it has one)
+    completes its work and returns the exit code (the recorder finishes its bag: non-zero if
+    the recording failed). A parameter set that fails validation at start, or a bag that
+    cannot be read or written, is a user error: one line ``PROG: error: ...`` on stderr
+    (``prog``: default the node's ``NODE_NAME``) and exit code 2.
     """
     keep_discovery_local()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -56,23 +63,29 @@ def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None) -
         node = node_class()
         executor = make_executor()
         executor.add_node(node)
-        while not stop and rclpy.ok():
+        while not stop and rclpy.ok() and not getattr(node, 'exit_requested', False):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ConfigError, ValueError, ParameterException) as exc:
-        name = getattr(node_class, 'NODE_NAME', 'fsmc_ros')
-        print(f'{name}: error: {str(exc).splitlines()[0] if str(exc) else exc!r}',
-              file=sys.stderr)
+    except (BagError, ConfigError, ValueError, ParameterException) as exc:
+        name = prog or getattr(node_class, 'NODE_NAME', 'fsmc_ros')
+        # (a conditional expression before !r would repr the whole message)
+        reason = str(exc).splitlines()[0] if str(exc) else repr(exc)
+        print(f'{name}: error: {reason}', file=sys.stderr)
         code = 2
     finally:
-        if executor is not None and node is not None:
-            executor.remove_node(node)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        try:
+            if executor is not None and node is not None:
+                executor.remove_node(node)
+            finish = getattr(node, 'finish', None)
+            if finish is not None:
+                code = finish() or code
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     return code
 
 

@@ -1,15 +1,18 @@
 """
 Recorder node: writes the graph's topics, serialized, into a rosbag2-layout MCAP bag.
 
-ROS parameters:
+ROS parameters (declared with descriptors and ranges, validated at start: a bad value is one
+line ``recorder: error: ...`` and exit code 2; all read-only, they hold for the whole bag):
   output (string, default ``fsmc_YYYY_MM_DD-HH_MM_SS``): bag directory, must not exist.
   topics (string[], default: the graph's topics): topics recorded once they appear.
   chunk_flush_period (double, s, default 0.5, in (0, 1]): the open chunk is written to the
     file at least this often, so a SIGKILL loses at most about that much data.
-  discovery_period (double, s, default 0.1): how often the graph is polled for new topics.
+  discovery_period (double, s, default 0.1, in (0, 10]): how often the graph is polled for
+    new topics.
   run_config (bool, default false): also declare every parameter of the run's Config (the
-    graph's parameters file carries them, as ``fsmc bringup --record`` passes it) and write
-    that Config into the bag as the ``fsmc_ros`` MCAP metadata record.
+    graph's parameters file carries them, as ``fsmc bringup --record`` passes it; the
+    defaults are the parameter classes') and write that Config into the bag as the
+    ``fsmc_ros`` MCAP metadata record.
 
 log_time is the receive time on the node clock (sim time under use_sim_time, as ``fsmc
 bringup --mode lockstep --record`` runs it); publish_time is the header stamp for types with a
@@ -24,12 +27,15 @@ reported lost (``message_lost`` event, key ``<topic> lost``): ``fsmc bringup`` w
 counts to reach what the graph published before it stops the nodes. ``/diagnostics`` carries
 only errors, repeated every flush period: a write failure, or that same status once a
 message was lost.
+
+It runs on the main loop of every fsmc node (:func:`fsmc_ros.nodes.process.run_node`): on
+SIGINT or SIGTERM the loop ends and :meth:`Recorder.finish` finishes the bag (summary,
+indexes, metadata.yaml); the exit code is 1 if the recording failed.
 """
 
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 from typing import Any
 
@@ -40,14 +46,11 @@ from fsmc_ros.bag.cdr import header_stamp_ns
 from fsmc_ros.bag.msgdefs import fields_of
 from fsmc_ros.bag.runconfig import config_record, RECORD
 from fsmc_ros.bag.writer import INFINITE_DURATION, timestamped_name
-from fsmc_ros.nodes.process import make_executor
-import rclpy
-from rclpy.clock import Clock, ClockType
+from fsmc_ros.core.params import Config, flatten
+from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.process import run_node
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 DEFAULT_TOPICS = list(tp.RECORDED)
 # Reader queue per topic: Fast DDS stores samples as they arrive, so this queue is what
@@ -83,49 +86,67 @@ def qos_to_dict(qos: Any) -> dict[str, Any]:
     }
 
 
-class Recorder(Node):
+def node_params() -> dict[str, NodeParam]:
+    """Parameters of the recorder (all read-only: they hold for the whole bag)."""
+    return {
+        'output': NodeParam('', 'bag directory, must not exist (empty: '
+                            'fsmc_YYYY_MM_DD-HH_MM_SS)', read_only=True),
+        'topics': NodeParam(DEFAULT_TOPICS, 'topics recorded once they appear',
+                            read_only=True),
+        'chunk_flush_period': NodeParam(0.5, 'the open chunk is written at least this often '
+                                        '(what a SIGKILL loses at most)', 's', 0.0, 1.0,
+                                        lo_open=True, read_only=True),
+        'discovery_period': NodeParam(0.1, 'how often the graph is polled for new topics', 's',
+                                      0.0, 10.0, lo_open=True, read_only=True),
+        'run_config': NodeParam(False, "declare the run's Config as parameters and write it "
+                                'into the bag (fsmc_ros metadata record)', read_only=True),
+    }
+
+
+class Recorder(FsmcNode):
     """Subscribes (raw, no deserialization) to the configured topics and writes a bag."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
-        output = self.declare_parameter('output', '').value or timestamped_name()
-        self.wanted = list(self.declare_parameter('topics', DEFAULT_TOPICS).value)
-        period = float(self.declare_parameter('chunk_flush_period', 0.5).value)
-        discovery = float(self.declare_parameter('discovery_period', 0.1).value)
-        if not 0.0 < period <= 1.0:
-            raise BagError(f'chunk_flush_period must be in (0, 1] s, got {period}')
-        record_config = bool(self.declare_parameter('run_config', False).value)
-        config = self._declared_config() if record_config else None
-        # chunks also close on log time, so even a busy topic is flushed on time
-        self.bag = BagWriter(output, chunk_period=period)
-        if config is not None:
-            self.bag.add_metadata(RECORD, config_record(config))
-        self.output = output
+    NODE_NAME = 'recorder'
+    GRAPH_NODE = False
+    # with run_config: the Config written into the bag at start, so fixed
+    READ_ONLY = tuple(flatten(Config()))
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(node_params(), **kwargs)
+        self.output = ''
+        self.wanted: list[str] = []
         self.failed: str | None = None
         self.counts: dict[str, int] = {}
         self.lost: dict[str, int] = {}   # messages the middleware reports lost, by topic
         self._subs: dict[str, Any] = {}
         self._stamped: dict[str, bool] = {}
-        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.bag: BagWriter | None = None
+        self.finish_setup()
+
+    def config_sections(self) -> tuple[str, ...]:
+        """Every section of the Config with ``run_config``, none without."""
+        if self.get_parameter('run_config').value:
+            return tuple(dict.fromkeys(key.split('.')[0] for key in self.READ_ONLY))
+        return ()
+
+    def configure(self, config: Config, values: dict[str, Any], initial: bool) -> None:
+        """Open the bag and start discovery and flushing (once: every parameter is fixed)."""
+        if not initial:
+            return   # use_sim_time or another parameter of rclpy's: nothing to rebuild
+        output = values['output'] or timestamped_name()
+        self.wanted = list(values['topics'])
+        period = float(values['chunk_flush_period'])
+        # chunks also close on log time, so even a busy topic is flushed on time
+        self.bag = BagWriter(output, chunk_period=period)
+        if values['run_config']:
+            self.bag.add_metadata(RECORD, config_record(config))
+        self.output = output
         self._counts = self.create_publisher(DiagnosticArray, '~/counts', 10)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(discovery, self._discover, clock=steady)
-        self.create_timer(period, self._flush, clock=steady)
+        self.create_timer(float(values['discovery_period']), self._discover,
+                          clock=self.steady_clock)
+        self.create_timer(period, self._flush, clock=self.steady_clock)
         self._discover()
         self.get_logger().info(f'recording to {output}')
-
-    def _declared_config(self) -> Any:
-        """Declare the Config's parameters (defaults: config/paper.yaml) and build it."""
-        from fsmc_ros.core.config import ConfigError, config_from_flat, flatten, load_config
-        base = flatten(load_config(None))
-        flat = {}
-        for key, value in base.items():
-            value = list(value) if isinstance(value, tuple) else value
-            flat[key] = self.declare_parameter(key, value).value
-        try:
-            return config_from_flat(flat)
-        except ConfigError as exc:
-            raise BagError(f'run_config: {exc}') from None
 
     def _discover(self) -> None:
         if self.failed:
@@ -139,7 +160,7 @@ class Recorder(Node):
                 stamped = fields_of(type_name)[:1]
                 self._stamped[topic] = bool(stamped) and stamped[0].base == 'std_msgs/msg/Header'
             except (ImportError, AttributeError, ValueError, BagError) as exc:
-                self.get_logger().warn(f'cannot record {topic} ({type_name}): {exc}')
+                self.get_logger().warning(f'cannot record {topic} ({type_name}): {exc}')
                 self._subs[topic] = None
                 continue
             infos = self.get_publishers_info_by_topic(topic)
@@ -215,7 +236,7 @@ class Recorder(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self._counts.publish(msg)
         if lost:
-            self._diag.publish(msg)   # a loss is an error a monitor must see
+            self._diag_pub.publish(msg)   # a loss is an error a monitor must see
 
     def _fail(self, reason: str) -> None:
         self.failed = reason
@@ -228,50 +249,24 @@ class Recorder(Node):
                                   hardware_id=self.output)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag.publish(msg)
+        self._diag_pub.publish(msg)
 
-    def close(self) -> None:
-        """Finish the bag (summary, indexes, metadata.yaml)."""
-        try:
-            self.bag.close()
-        except BagError as exc:
-            self.failed = self.failed or str(exc)
+    def finish(self) -> int:
+        """Finish the bag (summary, indexes, metadata.yaml); return 1 if recording failed."""
+        if self.bag is not None:
+            try:
+                self.bag.close()
+            except BagError as exc:
+                self.failed = self.failed or str(exc)
+        if self.failed:
+            print(f'recorder: error: {self.failed}', file=sys.stderr)
+            return 1
+        return 0
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT or SIGTERM, then finish the bag; return exit code."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-
-    def request_stop(signum: int, _frame: Any) -> None:
-        stop.append(signum)  # the bag is finished outside the signal handler
-
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
-    node = None
-    code = 0
-    try:
-        node = Recorder()
-        # the events executor, like the graph's nodes: the SingleThreadedExecutor rebuilds a
-        # wait set per message, which took about a core's third from a 1 kHz lockstep graph
-        executor = make_executor()
-        executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except BagError as exc:
-        print(f'recorder: error: {exc}', file=sys.stderr)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            if node.failed:
-                print(f'recorder: error: {node.failed}', file=sys.stderr)
-                code = 1
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Run the recorder until SIGINT or SIGTERM, then finish the bag; return the exit code."""
+    return run_node(Recorder, args)
 
 
 if __name__ == '__main__':

@@ -2,28 +2,50 @@
 Replay node: republishes a bag's serialized messages with their timing and QoS.
 
 Like ``ros2 bag play``: each message is published when ``(log_time - first) / rate`` has
-elapsed on the wall clock; ``clock`` publishes rosgraph_msgs/Clock with the bag time.
+elapsed on the steady clock; ``clock`` publishes rosgraph_msgs/Clock with the bag time. The
+playback is a steady-clock timer of the executor (every ``TICK_PERIOD``: each message whose
+scaled time is due), on the main loop of every fsmc node
+(:func:`fsmc_ros.nodes.process.run_node`). It starts once every publisher has matched a
+subscriber (at most 10 s); at the end of the bag (without ``loop``) the node ends the loop,
+and :meth:`Replay.finish` waits until reliable readers acknowledged every message.
+
+ROS parameters (``replay BAG [--rate R] [--topics ...] [--clock] [--loop]`` and ``fsmc
+replay`` set them from their arguments; a bad value is one line ``PROG: error: ...`` and exit
+code 2):
+  bag (string, read-only): bag directory or .mcap file.
+  rate (double, default 1, in (0, 1000]): time scale; a change applies from the current
+    bag time on.
+  topics (string[], read-only, default empty: every topic but service events): only these.
+  clock (bool, read-only, default false): publish /clock with the bag time.
+  loop (bool, default false): start again at the end of the bag.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import time
-from typing import Any
+from functools import partial
+from typing import Any, Iterator
 
 from fsmc_ros.bag import BagError, BagReader
 from fsmc_ros.bag.playback import add_replay_arguments
 from fsmc_ros.bag.msgdefs import normalize_type
+from fsmc_ros.core.params import Config
+from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.recorder import message_class
 import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.duration import Duration
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
+
+TICK_PERIOD = 0.001          # [s] playback timer: a message is late by at most this
+SUBSCRIBER_TIMEOUT = 10.0    # [s] wait for every publisher to match a subscriber
+MATCH_GRACE = 0.3            # [s] the subscriber side may match the publisher a little later
+FLUSH_TIMEOUT = 5.0          # [s] wait for reliable readers to acknowledge, at the end
 
 
 def qos_from_profiles(profiles: list[dict[str, Any]]) -> QoSProfile:
@@ -48,14 +70,50 @@ def qos_from_profiles(profiles: list[dict[str, Any]]) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-class Replay(Node):
-    """Publishes the messages of an open bag in real time (scaled by ``rate``)."""
+def node_params() -> dict[str, NodeParam]:
+    """Parameters of the replay node."""
+    return {
+        'bag': NodeParam('', 'bag directory or .mcap file', read_only=True),
+        'rate': NodeParam(1.0, 'time scale of the playback (2: twice as fast)', '', 0.0,
+                          1000.0, lo_open=True),
+        'topics': NodeParam((), 'only these topics (empty: every topic but service events)',
+                            read_only=True),
+        'clock': NodeParam(False, 'publish /clock with the bag time', read_only=True),
+        'loop': NodeParam(False, 'start again at the end of the bag'),
+    }
 
-    def __init__(self, reader: BagReader, rate: float = 1.0, topics: list[str] | None = None,
-                 clock: bool = False) -> None:
-        super().__init__('replay')
-        self.reader = reader
-        self.rate = rate
+
+class Replay(FsmcNode):
+    """Publishes the messages of a bag in real time (scaled by ``rate``) from a timer."""
+
+    NODE_NAME = 'replay'
+    GRAPH_NODE = False
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(node_params(), **kwargs)
+        if not self.values['bag']:
+            raise BagError('no bag given (parameter bag)')
+        self.reader = BagReader(self.values['bag'])
+        try:
+            self._add_publishers(list(self.values['topics']) or None)
+        except BagError:
+            self.reader.close()
+            raise
+        self.rate = float(self.values['rate'])
+        self.published = 0
+        self._messages: Iterator[tuple[str, str, bytes, int, int]] | None = None
+        self._pending: tuple[str, bytes, int] | None = None
+        self._first = 0            # [ns] log time of the first message of the bag
+        self._anchor = (0, 0)      # (steady [ns], bag time since the first message [ns])
+        self._pass_published = 0
+        now = self.steady_clock.now().nanoseconds
+        self._wait_until = now + int(SUBSCRIBER_TIMEOUT * 1e9)
+        self._start_at: int | None = None
+        self.finish_setup()
+        self.create_timer(TICK_PERIOD, self._tick, clock=self.steady_clock)
+
+    def _add_publishers(self, topics: list[str] | None) -> None:
+        reader = self.reader
         # like ros2 bag play: service-event topics only when asked for
         self.topics = [t for t, info in reader.topics.items()
                        if (t in topics if topics is not None else not info.service)]
@@ -81,88 +139,114 @@ class Replay(Node):
         if not self.topics:
             raise BagError(f'{reader.path}: nothing to replay (no topic of an installed type)')
         for line in skipped:
-            self.get_logger().warn(line)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if clock else None
-        self.published = 0
+            self.get_logger().warning(line)
+        self.clock_pub = (self.create_publisher(Clock, '/clock', 10)
+                          if self.values['clock'] else None)
 
-    def wait_for_subscribers(self, timeout: float) -> None:
-        """Give discovery up to ``timeout`` s to match subscribers to every publisher."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and any(
-                p.get_subscription_count() == 0 for p in self.pubs.values()):
-            time.sleep(0.05)
-        time.sleep(0.3)  # the subscriber side may match the publisher a little later
+    def configure(self, config: Config, values: dict[str, Any], initial: bool) -> None:
+        """Apply ``rate`` (from the current bag time on) and ``loop``."""
+        rate = float(values['rate'])
+        if not initial and self._messages is not None and rate != self.rate:
+            now = self.steady_clock.now().nanoseconds
+            steady, bag = self._anchor
+            self._anchor = (now, bag + int((now - steady) * self.rate))
+        self.rate = rate
 
-    def play_once(self, stop: list[int]) -> None:
-        """Publish every selected message once, at its scaled time."""
-        start_wall = time.monotonic()
-        first = None
-        for topic, _, data, log_time, _ in self.reader.messages(self.topics):
-            if stop or not rclpy.ok():
+    def _ready(self, now: int) -> bool:
+        """Return True once subscribers matched (or the wait is over), after a grace."""
+        if self._start_at is None:
+            if now < self._wait_until and any(
+                    p.get_subscription_count() == 0 for p in self.pubs.values()):
+                return False
+            self._start_at = now + int(MATCH_GRACE * 1e9)
+        return now >= self._start_at
+
+    def _start_pass(self, now: int) -> None:
+        self._messages = self.reader.messages(self.topics)
+        self._pass_published = 0
+        self._pending = None
+        self._anchor = (now, 0)
+        self._first = -1
+
+    def _tick(self) -> None:
+        """Publish every message whose scaled time is due; at the end, loop or end the loop."""
+        now = self.steady_clock.now().nanoseconds
+        if self.exit_requested:
+            return
+        if self._messages is None:
+            if not self._ready(now):
                 return
-            first = log_time if first is None else first
-            due = start_wall + (log_time - first) * 1e-9 / self.rate
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            self._start_pass(now)
+        while True:
+            if self._pending is None:
+                item = next(self._messages, None)
+                if item is None:
+                    if self.values['loop'] and self._pass_published:
+                        self._start_pass(now)
+                        continue
+                    self.exit_requested = True
+                    return
+                topic, _, data, log_time, _ = item
+                self._first = log_time if self._first < 0 else self._first
+                self._pending = (topic, data, log_time)
+            topic, data, log_time = self._pending
+            steady, bag = self._anchor
+            if steady + (log_time - self._first - bag) / self.rate > now:
+                return
             if self.clock_pub is not None:
                 msg = Clock()
                 msg.clock.sec, msg.clock.nanosec = divmod(log_time, 10**9)
                 self.clock_pub.publish(msg)
             self.pubs[topic].publish(data)
             self.published += 1
+            self._pass_published += 1
+            self._pending = None
 
     def flush(self, timeout: float) -> bool:
         """Wait up to ``timeout`` s until reliable readers acknowledged every message."""
-        from rclpy.duration import Duration
         deadline = time.monotonic() + timeout
         pubs = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
         return all(p.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
                    for p in pubs)
 
-
-def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | None = None,
-               clock: bool = False, loop: bool = False) -> int:
-    """Replay a bag until its end (or forever with ``loop``); return an exit code."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    with BagReader(bag) as reader:
-        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-        stop: list[int] = []
-        previous = {s: signal.signal(s, lambda n, _f: stop.append(n))
-                    for s in (signal.SIGINT, signal.SIGTERM)}
-        node = None
+    def finish(self) -> int:
+        """Wait for the acknowledgements, then close the bag."""
         try:
-            node = Replay(reader, rate, topics, clock)
-            node.wait_for_subscribers(10.0)
-            while not stop:
-                node.play_once(stop)
-                if not loop:
-                    break
             # Destroying a writer drops what its readers have not acknowledged yet: without
             # this the last message of a bag was lost (seen under load in test_bag_replay).
-            node.flush(5.0)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+            if self.published and rclpy.ok(context=self.context):
+                self.flush(FLUSH_TIMEOUT)
         finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+            self.reader.close()
+        return 0
+
+
+def replay_overrides(bag: str | os.PathLike, rate: float = 1.0,
+                     topics: list[str] | None = None, clock: bool = False,
+                     loop: bool = False) -> list[Parameter]:
+    """Return the replay node's parameters for the arguments of ``replay BAG ...``."""
+    params = [Parameter('bag', value=os.fspath(bag)), Parameter('rate', value=float(rate)),
+              Parameter('clock', value=bool(clock)), Parameter('loop', value=bool(loop))]
+    if topics:
+        params.append(Parameter('topics', value=list(topics)))
+    return params
+
+
+def run_replay(bag: str | os.PathLike, rate: float = 1.0, topics: list[str] | None = None,
+               clock: bool = False, loop: bool = False, args: list[str] | None = None,
+               prog: str = 'fsmc') -> int:
+    """Replay a bag until its end (or forever with ``loop``); return an exit code."""
+    overrides = replay_overrides(bag, rate, topics, clock, loop)
+    return run_node(partial(Replay, parameter_overrides=overrides), args, prog=prog)
 
 
 def main(args: list[str] | None = None) -> int:
     """Console entry point: ``replay BAG [--rate R] [--topics ...] [--clock] [--loop]``."""
     parser = argparse.ArgumentParser(prog='replay')
     add_replay_arguments(parser)
-    argv = list(sys.argv[1:] if args is None else args)
-    ns = parser.parse_args(rclpy.utilities.remove_ros_args(['replay'] + argv)[1:])
-    try:
-        return run_replay(ns.bag, ns.rate, ns.topics, ns.clock, ns.loop)
-    except BagError as exc:
-        print(f'replay: error: {exc}', file=sys.stderr)
-        return 2
+    argv = ['replay'] + list(sys.argv[1:] if args is None else args)
+    ns = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    return run_replay(ns.bag, ns.rate, ns.topics, ns.clock, ns.loop, args=argv, prog='replay')
 
 
 if __name__ == '__main__':
