@@ -136,10 +136,13 @@ def test_run_config_goes_into_the_bag(node, tmp_path):
     config = load_config(None, {'kinematic.law': 'kanayama', 'scenario.threshold': 0.25})
     params = tmp_path / 'run.yaml'
     params.write_text(render_yaml(config, 'test run'))
-    odom_pub = node.create_publisher(Odometry, ODOM, 10)
+    # a topic of its own: the SIGKILLed recorder's reader of ODOM lingers in discovery, and
+    # wait_subscribed would take it for this recorder's (then the topic was never recorded)
+    topic = ODOM + '_run_config'
+    odom_pub = node.create_publisher(Odometry, topic, 10)
     proc = subprocess.Popen(
         [sys.executable, '-m', 'fsmc_ros.nodes.recorder', '--ros-args', '--params-file',
-         str(params), '-p', f'output:={tmp_path / "bag"}', '-p', f'topics:=[{ODOM}]',
+         str(params), '-p', f'output:={tmp_path / "bag"}', '-p', f'topics:=[{topic}]',
          '-p', 'run_config:=true'], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         wait_subscribed(odom_pub, proc)
@@ -155,5 +158,5 @@ def test_run_config_goes_into_the_bag(node, tmp_path):
         assert bag_config(reader) == config
         assert reader.metadata_record('fsmc_ros')['law'] == 'kanayama'
         # (how many of the first messages arrive is test_signal_gives_...'s subject)
-        assert reader.topics[ODOM].count <= len(sent)
-        assert reader.topics[ODOM].type_hash.startswith('RIHS01_')
+        assert reader.topics[topic].count <= len(sent)
+        assert reader.topics[topic].type_hash.startswith('RIHS01_')
