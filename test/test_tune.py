@@ -116,6 +116,7 @@ def test_tune_command_prints_before_and_after(short_base, capsys):
     (['--budget', '3'], '--budget = 3'),
     (['--runs', '0'], '--runs'),
     (['--jobs', '0'], '--jobs = 0'),
+    (['--seed', '-1'], '--seed = -1'),
     (['--scheduler', 'not-an-address'], '--scheduler'),
     (['--laws', 'nope'], 'invalid choice'),
 ])

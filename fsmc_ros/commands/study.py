@@ -71,6 +71,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     from fsmc_ros.studies.study import LAWS, SUCCESS_DEFINITION, run_study, write_study
     if args.runs < 1:
         raise UsageError(f'--runs = {args.runs}: need at least 1 run')
+    if args.seed < 0:
+        raise UsageError(f'--seed = {args.seed}: expected an integer >= 0')
     if (args.duration is not None and args.duration <= 0.0) or (args.dt is not None
                                                                 and args.dt <= 0.0):
         raise UsageError('--duration and --dt must be > 0')

@@ -26,6 +26,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise UsageError(f'--budget = {args.budget}: need at least 5 evaluations')
     if args.runs < 1 or args.validation_runs < 1:
         raise UsageError('--runs and --validation-runs must be at least 1')
+    if args.seed < 0:
+        raise UsageError(f'--seed = {args.seed}: expected an integer >= 0')
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f'--jobs = {args.jobs}: need at least 1')
     check_scheduler(args.scheduler)
