@@ -24,6 +24,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/routes', glob('config/routes/*.csv')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],
     # The ROS 2 wheels are deliberately not in install_requires: on a ROS install rclpy comes

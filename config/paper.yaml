@@ -102,6 +102,7 @@
       threshold: 0.05  # position-error threshold of the convergence time [m], (0, 1e+06]
       v_r: 2.0  # reference linear velocity of the paper references [m/s], [0, 100]
       omega_r: 2.0  # reference angular velocity of the paper references [rad/s], [-100, 100]
+      anchor: origin  # where an analytic trajectory starts: origin (its equations as written, the paper) or start_pose (moved rigidly to start at the robot's pose of the generator's first /odom; for a real base), one of origin, start_pose
     path:
       v_cruise: 0.0  # cruise speed along a path (0: the scenario's v_r); a file's v column caps it per waypoint [m/s], [0, 100]
       accel_max: 0.5  # tangential acceleration and deceleration of a path reference (also at most limit_fraction * limits.accel_v_max) [m/s^2], (0, 1e+06]

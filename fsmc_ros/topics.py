@@ -20,6 +20,8 @@ NS_PER_S = 1_000_000_000
 # namespaced lockstep graph remaps /clock into its namespace: see fsmc_ros.graph.plan).
 REFERENCE = '/reference'
 REFERENCE_PATH = '/reference_path'
+PLAN = '/plan'            # a route to follow (nav_msgs/Path), e.g. from Nav2's planner
+GOAL = '/goal'            # the goal of the route followed (geometry_msgs/PoseStamped, latched)
 ODOM = '/odom'
 CMD_VEL = '/cmd_vel'
 WHEEL_TORQUES = '/wheel_torques'
@@ -38,6 +40,8 @@ RECORDED: Tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TOR
 TYPES: Dict[str, str] = {
     REFERENCE: 'nav_msgs/msg/Odometry',
     REFERENCE_PATH: 'nav_msgs/msg/Path',
+    PLAN: 'nav_msgs/msg/Path',
+    GOAL: 'geometry_msgs/msg/PoseStamped',
     ODOM: 'nav_msgs/msg/Odometry',
     CMD_VEL: 'geometry_msgs/msg/TwistStamped',
     WHEEL_TORQUES: 'std_msgs/msg/Float64MultiArray',

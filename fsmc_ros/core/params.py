@@ -293,6 +293,10 @@ class ScenarioParams(Params):
                       100.0)
     omega_r: float = spec(2.0, 'reference angular velocity of the paper references',
                           'rad/s', -100.0, 100.0)
+    anchor: str = spec('origin', 'where an analytic trajectory starts: origin (its '
+                       'equations as written, the paper) or start_pose (moved rigidly to '
+                       "start at the robot's pose of the generator's first /odom; for a real "
+                       'base)', choices=('origin', 'start_pose'))
 
     def validate(self) -> None:
         """Three initial errors; at least two steps."""

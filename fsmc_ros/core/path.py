@@ -439,11 +439,21 @@ def _passes(w_cap: np.ndarray, ds: np.ndarray, accel: np.ndarray, w_start: float
 
 
 def _drive_segment(xy: np.ndarray, v_pts: np.ndarray, lim: ProfileLimits,
-                   v_start: float) -> _Drive:
-    """Spline, samples and speed profile of one drive segment (waypoints xy, caps v_pts)."""
+                   v_start: float, tangent0: Optional[float] = None) -> _Drive:
+    """
+    Spline, samples and speed profile of one drive segment (waypoints xy, caps v_pts).
+
+    ``tangent0`` [rad]: the curve leaves the first waypoint along this heading (a clamped
+    first derivative there instead of the natural end), for a plan taken over from a moving
+    reference.
+    """
     chord = np.hypot(*np.diff(xy, axis=0).T)
     u_knots = np.concatenate(([0.0], np.cumsum(chord)))
-    spline = CubicSpline(u_knots, xy, axis=0, bc_type='natural')
+    bc: Any = 'natural'
+    if tangent0 is not None:
+        # u is the chord length, so |r'(u)| is about 1: a unit tangent keeps it so
+        bc = ((1, np.array([math.cos(tangent0), math.sin(tangent0)])), (2, np.zeros(2)))
+    spline = CubicSpline(u_knots, xy, axis=0, bc_type=bc)
     u = _dense_u(u_knots)
     d1, d2, d3 = spline(u, 1), spline(u, 2), spline(u, 3)
     speed_u, kappa, kappa_s = _curvature(d1, d2, d3)
@@ -598,8 +608,10 @@ def parameterize(waypoints: Waypoints, path: PathParams = PathParams(),
     ``start_yaw`` [rad] (default: the first waypoint's yaw, if given) adds a turn in place
     from it to the curve's tangent when ``start_speed`` is 0; ``start_speed`` [m/s] starts
     the profile moving (a new plan taken over from a moving reference), capped by what the
-    first segment allows. The goal yaw, if given, adds a final turn in place. Raises
-    :class:`PathError` (cusp refused, degenerate curve, zero cruise speed).
+    first segment allows, and then the curve leaves the first waypoint along ``start_yaw``
+    (no turn in place: the heading stays continuous). The goal yaw, if given, adds a final
+    turn in place. Raises :class:`PathError` (cusp refused, degenerate curve, zero cruise
+    speed).
     """
     lim = ProfileLimits.from_params(path, limits, robot, v_cruise)
     xy = waypoints.xy
@@ -612,18 +624,20 @@ def parameterize(waypoints: Waypoints, path: PathParams = PathParams(),
     heading: Optional[float] = None
     if start_yaw is None:
         start_yaw = waypoints.start_yaw
+    moving = start_speed > 0.0 and start_yaw is not None
     for k, (i0, i1) in enumerate(segments):
         drive = _drive_segment(xy[i0:i1 + 1], waypoints.v[i0:i1 + 1], lim,
-                               start_speed if k == 0 else 0.0)
+                               start_speed if k == 0 else 0.0,
+                               float(start_yaw) if k == 0 and moving else None)
         first_heading = float(drive.theta[0])
-        if k == 0 and start_yaw is not None and start_speed == 0.0:
+        if k == 0 and start_yaw is not None:
             heading = float(start_yaw)
         if heading is not None:
             delta = float(wrap_angle(first_heading - heading))
             # align the drive's unwrapped heading with the running heading
             shift = heading + delta - first_heading
             drive.theta = drive.theta + shift
-            if abs(delta) > 1e-9:
+            if abs(delta) > 1e-9 and not (k == 0 and moving):
                 pieces.append(_make_turn(float(xy[i0, 0]), float(xy[i0, 1]), heading, delta,
                                          lim.turn_rate, lim.angular_accel))
         pieces.append(drive)

@@ -12,7 +12,7 @@ and lasts until the robot has been at rest at the goal for ``path.settle_time``,
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -20,8 +20,9 @@ from fsmc_ros.core.arrival import ArrivalStatus, GoalFollower
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
-from fsmc_ros.core.metrics import PATH_DEFINITIONS, path_metrics
-from fsmc_ros.core.params import Config
+from fsmc_ros.core.mathlib import wrap_angle
+from fsmc_ros.core.metrics import at_goal, PATH_DEFINITIONS, path_metrics
+from fsmc_ros.core.params import Config, PathParams
 from fsmc_ros.core.path import PathReference
 from fsmc_ros.core.plant import OdometryNoise, Plant
 from fsmc_ros.core.simulation import closed_loop, SIGNALS, SimResult, step_count
@@ -50,13 +51,48 @@ class PathRun:
         return out
 
 
-def path_follower(config: Config, reference: PathReference) -> GoalFollower:
-    """Build the kinematic controller of ``config`` wrapped for the route (tracking + arrival)."""
-    kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot)
+def arrival_caps(config: Config) -> Tuple[float, float]:
+    """Speed [m/s] and turn rate [rad/s] caps of the arrival phase: the path's, in the limits."""
     frac = config.path.limit_fraction
     v_cap = min(config.path.v_cruise or config.scenario.v_r, frac * config.limits.v_max)
     omega_cap = min(config.path.turn_rate_max, frac * config.limits.omega_max)
-    return GoalFollower(kin, reference, config.path, v_cap, omega_cap)
+    return v_cap, omega_cap
+
+
+def path_follower(config: Config, reference: PathReference) -> GoalFollower:
+    """Build the kinematic controller of ``config`` wrapped for the route (tracking + arrival)."""
+    kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot)
+    return GoalFollower(kin, reference, config.path, *arrival_caps(config))
+
+
+def settled_index(series: Mapping[str, np.ndarray], goal: Tuple[float, float],
+                  goal_yaw: Optional[float], end_time: float, path: PathParams) -> Optional[int]:
+    """
+    Index of the sample at which a path run ends, as :func:`simulate_path` ends it.
+
+    That is the first sample at t >= since + ``path.settle_time``, where ``since`` is the
+    start of the run of samples (at t >= ``end_time`` [s], when the reference has stopped)
+    over which :func:`~fsmc_ros.core.metrics.at_goal` holds for the measured ``t, x, y,
+    theta, v`` of ``series``; None if the run never settles. A graph run on a route uses it
+    to end where the offline run ends.
+    """
+    t = np.asarray(series['t'], dtype=float)
+    dist = np.hypot(np.asarray(series['x']) - goal[0], np.asarray(series['y']) - goal[1])
+    yaw_e = None
+    if goal_yaw is not None:
+        yaw_e = np.abs(wrap_angle(goal_yaw - np.asarray(series['theta'], dtype=float)))
+    ok = at_goal(dist, series['v'], yaw_e, path.goal_tolerance, path.goal_speed_tolerance,
+                 path.yaw_goal_tolerance) & (t >= end_time)
+    since = None
+    for i in range(len(t)):
+        if not ok[i]:
+            since = None
+            continue
+        if since is None:
+            since = t[i]
+        if t[i] >= since + path.settle_time - 1e-12:
+            return i
+    return None
 
 
 def simulate_path(config: Config, reference: PathReference,
@@ -88,4 +124,5 @@ def simulate_path(config: Config, reference: PathReference,
     return PathRun(result, reference, follower.status)
 
 
-__all__ = ['PATH_DEFINITIONS', 'PathRun', 'path_follower', 'simulate_path']
+__all__ = ['arrival_caps', 'PATH_DEFINITIONS', 'PathRun', 'path_follower', 'settled_index',
+           'simulate_path']

@@ -26,26 +26,40 @@ last few references are kept by stamp, since the generator sends one tick ahead)
 ``/cmd_vel`` is stamped t_k; a repeated pair (the plant re-sent t_k) re-sends the same command.
 
 NaN/inf, zero quaternions and out-of-order stamps are ignored and counted on /diagnostics.
+
+Routes (doc/paths.md): sub ``goal`` (geometry_msgs/PoseStamped, reliable, transient local,
+depth 1), published by the trajectory generator whenever a route starts. Its
+``header.stamp`` is the time at which the reference stops at the goal, its position the
+goal, its orientation the goal yaw (the all-zero quaternion: no goal heading). From the
+first goal on, the law is wrapped in :class:`~fsmc_ros.core.arrival.GoalFollower`: the
+tracking law until that time, then the arrival phase (approach, align, hold) with the
+``path.*`` gains and tolerances; once the robot is at rest within ``path.goal_tolerance``
+the command is zero and /diagnostics says "goal reached at t = ... s, position error ... m"
+(level OK; t is the odom stamp [s]). A new goal replaces the previous one.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+from types import SimpleNamespace
 from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from fsmc_ros.core.arrival import GoalFollower
 from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.path_sim import arrival_caps
 from fsmc_ros.core.params import Config
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
-                                     odometry_to_floats, set_stamp, stamp_to_ns)
+                                     odometry_to_floats, quaternion_to_yaw, set_stamp,
+                                     stamp_to_ns)
 from fsmc_ros.nodes.process import run_node
-from fsmc_ros.nodes.qos import DATA_QOS, STATE_QOS
+from fsmc_ros.nodes.qos import DATA_QOS, LATCHED_QOS, STATE_QOS
 from fsmc_ros.topics import NS_PER_S
 from fsmc_ros.nodes.watchdog import InputMonitor, inputs_status
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
 REFERENCE_BUFFER = 8  # lockstep: references kept by stamp (the generator sends ahead)
@@ -74,8 +88,8 @@ class KinematicControllerNode(FsmcNode):
     """Translate /odom and /reference to floats, call the core controller, publish /cmd_vel."""
 
     NODE_NAME = 'kinematic_controller'
-    SECTIONS = ('robot', 'kinematic', 'fuzzy', 'limits')
-    EXTRA_KEYS = ('scenario.dt',)
+    SECTIONS = ('robot', 'kinematic', 'fuzzy', 'limits', 'path')
+    EXTRA_KEYS = ('scenario.dt', 'scenario.v_r')  # v_r: the arrival speed cap of a route
     # The fuzzy control surface is precomputed at start (about a second): not at runtime.
     READ_ONLY = ('fuzzy.s2_range', 'fuzzy.s2_dot_range', 'fuzzy.g_range',
                  'fuzzy.universe_points', 'fuzzy.surface_points')
@@ -83,6 +97,7 @@ class KinematicControllerNode(FsmcNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
         self.controller: Optional[KinematicController] = None
+        self._init_goal()
         self.odom_in = self.input_monitor(tp.ODOM, 'odom_timeout')
         self.ref_in = self.input_monitor(tp.REFERENCE, 'reference_timeout')
         self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
@@ -107,6 +122,7 @@ class KinematicControllerNode(FsmcNode):
         self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
         self.create_subscription(Odometry, tp.relative(tp.REFERENCE), self.on_reference,
                                  self.input_qos)
+        self.create_subscription(PoseStamped, tp.relative(tp.GOAL), self.on_goal, LATCHED_QOS)
         self.finish_setup()
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
@@ -119,6 +135,7 @@ class KinematicControllerNode(FsmcNode):
             new.g_hat = min(old.g_hat, new.params.g_hat_max)
             new.limiter.reset(old.limiter.prev_v, old.limiter.prev_omega)
         self.controller = new
+        self._configure_goal(config)
         if not initial:
             self.odom_in.timeout = float(values['odom_timeout'])
             self.ref_in.timeout = float(values['reference_timeout'])
@@ -193,8 +210,9 @@ class KinematicControllerNode(FsmcNode):
               else self.config.scenario.dt)
         if dt <= 0.0:
             return
-        out = self.controller.step(ns_to_seconds(stamp), dt, x, y, theta, v, omega,
-                                   x_r, y_r, theta_r, v_r, omega_r)
+        law = self.follower if self.follower is not None else self.controller
+        out = law.step(ns_to_seconds(stamp), dt, x, y, theta, v, omega,
+                       x_r, y_r, theta_r, v_r, omega_r)
         state = (out.x_e, out.y_e, out.theta_e, out.s1, out.s2, out.s2_dot, out.g, out.g_hat,
                  out.v_c, out.omega_c)
         if not all(math.isfinite(s) for s in state):
@@ -211,6 +229,7 @@ class KinematicControllerNode(FsmcNode):
         self._publish_cmd(out.v_c, out.omega_c, stamp, now)
         self.last_state = fill_array(self._state_msg, STATE_FIELDS, state, stamp)
         self.state_pub.publish(self.last_state)
+        self._check_arrival()
 
     def _publish_cmd(self, v: float, omega: float, stamp: int, now: int) -> None:
         """Publish (v [m/s], omega [rad/s]); stamped t_k in lockstep, ``now`` in realtime."""
@@ -243,9 +262,12 @@ class KinematicControllerNode(FsmcNode):
         """Report the inputs, the watchdog and the command saturation."""
         level, problems, values = inputs_status((self.odom_in, self.ref_in), now_ns,
                                                 self.lockstep)
-        if self.saturated_steps:
+        reached = self._goal_values(values)
+        if self.saturated_steps and not reached:
             level = max(level, DiagnosticStatus.WARN)
             problems.append(f'command limited on {self.saturated_steps} steps')
+        if reached:
+            problems.insert(0, reached)  # OK unless an input or the output is at fault
         if self.nan_outputs:
             level = max(level, DiagnosticStatus.ERROR)
             problems.append(f'{self.nan_outputs} non-finite commands replaced by zero')
@@ -258,6 +280,78 @@ class KinematicControllerNode(FsmcNode):
                    KeyValue(key='g_hat [m/s]', value=f'{self.controller.g_hat:.6g}'),
                    KeyValue(key='law', value=self.config.kinematic.law)]
         return level, '; '.join(problems) or 'tracking', values
+
+    # -- routes: the goal and the arrival phase (doc/paths.md)
+
+    def _init_goal(self) -> None:
+        self.follower: Optional[GoalFollower] = None
+        self.goal: Optional[SimpleNamespace] = None   # goal, goal_yaw, duration (end time)
+        self.goals_received = 0
+        self.goals_refused = 0
+        self._announced: Optional[float] = None     # reached_t already on /diagnostics
+
+    def _configure_goal(self, config: Config) -> None:
+        """Wrap the (new) controller for the present goal, if any."""
+        if self.goal is None or self.controller is None:
+            return
+        old = self.follower
+        self.follower = GoalFollower(self.controller, self.goal, config.path,
+                                     *arrival_caps(config))
+        if old is not None:  # a parameter change: keep the phase and the status
+            self.follower.arrival.phase = old.arrival.phase
+            self.follower.arrival.direction = old.arrival.direction
+            self.follower.status = old.status
+
+    def on_goal(self, msg: PoseStamped) -> None:
+        """Follow a new route: track until its stamp, then the arrival phase."""
+        p, q = msg.pose.position, msg.pose.orientation
+        values = (p.x, p.y, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(v) for v in values):
+            self.goals_refused += 1
+            self.get_logger().error('goal refused: a non-finite value')
+            return
+        norm = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
+        yaw = quaternion_to_yaw(q.x, q.y, q.z, q.w) if norm > 1e-12 else None
+        end = ns_to_seconds(stamp_to_ns(msg.header.stamp))
+        self.goal = SimpleNamespace(goal=(p.x, p.y), goal_yaw=yaw, duration=end)
+        self.goals_received += 1
+        self.follower = None
+        self._announced = None
+        self._configure_goal(self.config)
+        where = '' if yaw is None else f', yaw {yaw:.3f} rad'
+        self.get_logger().info(f'goal ({p.x:.3f}, {p.y:.3f}){where}: arrival from t = '
+                               f'{end:.3f} s')
+
+    def _check_arrival(self) -> None:
+        """Say "goal reached" on /diagnostics as soon as it is (once per goal)."""
+        if self.follower is None:
+            return
+        reached = self.follower.status.reached_t
+        if reached is not None and reached != self._announced:
+            self._announced = reached
+            self.get_logger().info(self.follower.status.message())
+            self.publish_diagnostics()
+
+    def _goal_values(self, values: List[KeyValue]) -> str:
+        """Add the goal's key/values; return the "goal reached" message once reached."""
+        if self.follower is None or self.goal is None:
+            return ''
+        st = self.follower.status
+        values += [KeyValue(key='goal', value=f'({self.goal.goal[0]:.3f}, '
+                            f'{self.goal.goal[1]:.3f})'),
+                   KeyValue(key='arrival from [s]', value=f'{self.goal.duration:.3f}'),
+                   KeyValue(key='phase', value=st.phase)]
+        if st.reached_t is None:
+            return ''
+        values += [KeyValue(key='goal reached [s]', value=f'{st.reached_t:.6f}'),
+                   KeyValue(key='final position error [m]',
+                            value=f'{st.reached_position_error:.6f}')]
+        if st.reached_yaw_error is not None:
+            values.append(KeyValue(key='final yaw error [rad]',
+                                   value=f'{st.reached_yaw_error:.6f}'))
+        if st.settled_since is not None:
+            values.append(KeyValue(key='at goal since [s]', value=f'{st.settled_since:.6f}'))
+        return st.message()
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -11,34 +11,66 @@ Topics (names remappable):
 - sub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 1000), lockstep only;
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 
+- sub ``plan`` (nav_msgs/Path, reliable, volatile, depth 5): a route to follow, e.g. from
+  Nav2's planner (``-r plan:=/plan``);
+- sub ``odom`` (nav_msgs/Odometry): the robot's pose, for ``scenario.anchor: start_pose``
+  and for a plan that arrives before any reference;
+- pub ``goal`` (geometry_msgs/PoseStamped, reliable, transient local, depth 1): the goal of
+  the route being followed (below).
+
 The trajectory is ``scenario.trajectory`` in the ``scenario.reference`` form, with
-``scenario.v_r`` and ``scenario.omega_r``. Realtime: a timer at ``rate`` publishes the
-reference at t = now - ``start_time`` (0: when the node starts; -1: wait until it is set)
-from t = 0 to ``scenario.duration`` (then it stops, and the controller's watchdog stops the
-robot). Lockstep: the reference of each ``/clock`` tick, stamped with the tick, at t = the
-tick; the reference of the predicted next tick is sent one tick ahead.
+``scenario.v_r`` and ``scenario.omega_r``; with ``scenario.anchor: start_pose`` it is moved
+rigidly to start at the robot's pose of the first ``odom`` (nothing is published before).
+Realtime: a timer at ``rate`` publishes the reference at t = now - ``start_time`` (0: when
+the node starts; -1: wait until it is set) from t = 0 to ``scenario.duration`` (then it
+stops, and the controller's watchdog stops the robot). Lockstep: the reference of each
+``/clock`` tick, stamped with the tick, at t = the tick; the reference of the predicted next
+tick is sent one tick ahead.
+
+Routes (doc/paths.md). With ``path_file`` (a CSV or YAML waypoint file) the reference is
+that route, from t = 0 of the run, instead of the trajectory. A nav_msgs/Path on ``plan``
+replaces the present reference from its state at the time of arrival (position, heading,
+speed: the commanded velocity stays within the acceleration limits;
+:mod:`fsmc_ros.core.replan`); an empty path holds the present reference pose at rest. A
+path with fewer than two distinct points, a NaN or inf, or a frame other than ``frame_id``
+(the odometry frame; both named) is refused: ERROR on /diagnostics, the previous reference
+kept. A route's reference never ends: after its duration it holds the goal at rest.
+
+The goal convention with the kinematic controller: whenever a route starts, ``goal`` is
+published (latched) with ``header.stamp`` = the time at which the reference stops at the
+goal (the start of the arrival phase), the goal position, and as orientation the goal yaw,
+or the all-zero quaternion when the route requires none (``use_plan_goal_yaw: false``, or a
+zero quaternion on the last pose, or a file without a last yaw). The controller follows the
+reference until that time, then brings the robot to rest at the goal. The reference itself
+has the usual meaning throughout (v_r = omega_r = 0 while it holds the goal).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.params import Config
+from fsmc_ros.core.path import (load_waypoints, path_reference_from_config, PathError,
+                                waypoints_from_arrays)
+from fsmc_ros.core.replan import AnchoredTrajectory, Route, route_from_plan
 from fsmc_ros.core.simulation import step_count
-from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
+from fsmc_ros.core.trajectory import Reference, Trajectory, trajectory_from_scenario
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
-from fsmc_ros.nodes.messages import (make_odometry, ns_to_seconds, ns_to_stamp, seconds_to_ns,
+from fsmc_ros.nodes.messages import (BadInput, make_odometry, ns_to_seconds, ns_to_stamp,
+                                     odometry_to_floats, quaternion_to_yaw, seconds_to_ns,
                                      stamp_to_ns, yaw_to_quaternion)
 from fsmc_ros.nodes.process import run_node
-from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS
+from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS, reliable_qos
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 MAX_PATH_POSES = 20000
+PLAN_QOS = reliable_qos(5)   # what Nav2's planner server offers: reliable, volatile
 
 
 def node_params() -> Dict[str, NodeParam]:
@@ -53,6 +85,10 @@ def node_params() -> Dict[str, NodeParam]:
         'frame_id': NodeParam('odom', 'frame of the reference pose', read_only=True),
         'child_frame_id': NodeParam('reference', 'frame of the reference twist',
                                     read_only=True),
+        'path_file': NodeParam('', 'waypoint file (CSV x,y[,yaw][,v] or YAML) to follow '
+                               "instead of scenario.trajectory ('': none)"),
+        'use_plan_goal_yaw': NodeParam(True, 'a path on plan: reach the heading of its last '
+                                       'pose too (a zero quaternion there: no goal heading)'),
     }
 
 
@@ -60,7 +96,8 @@ class TrajectoryGeneratorNode(FsmcNode):
     """Evaluate the core trajectory on a timer (realtime) or per /clock tick (lockstep)."""
 
     NODE_NAME = 'trajectory_generator'
-    SECTIONS = ('scenario',)
+    # robot, limits and path: a route's speed profile is parameterized within the limits
+    SECTIONS = ('scenario', 'path', 'limits', 'robot')
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
@@ -70,8 +107,12 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.finished = False
         self.last_tick_ns: Optional[int] = None
         self.sent: Dict[int, Odometry] = {}   # lockstep: references of t_k and t_k+1
+        self._init_routes()
         self.ref_pub = self.create_publisher(Odometry, tp.relative(tp.REFERENCE), DATA_QOS)
         self.path_pub = self.create_publisher(Path, tp.relative(tp.REFERENCE_PATH), LATCHED_QOS)
+        self.goal_pub = self.create_publisher(PoseStamped, tp.relative(tp.GOAL), LATCHED_QOS)
+        self.create_subscription(Path, tp.relative(tp.PLAN), self.on_plan, PLAN_QOS)
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
         self.finish_setup()
         if self.lockstep:
             self.create_subscription(ClockMsg, tp.CLOCK, self.on_clock, CLOCK_QOS)
@@ -79,11 +120,21 @@ class TrajectoryGeneratorNode(FsmcNode):
             self.create_timer(1.0 / float(self.values['rate']), self.tick)
 
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
-        """Build the trajectory and publish its path."""
-        self.trajectory = trajectory_from_scenario(config.scenario)
+        """Build the trajectory (or the route of ``path_file``) and publish its path."""
+        trajectory = trajectory_from_scenario(config.scenario)
         if not initial and values['start_time'] != self.values['start_time']:
             self.start_ns = None
             self.finished = False
+        self.trajectory = trajectory
+        if self._configure_route(config, values, initial):
+            return
+        if config.scenario.anchor == 'start_pose':
+            if self.anchor_pose is None:
+                self._anchor_pending = True
+                return  # the reference and its path wait for the first /odom
+            self.trajectory = AnchoredTrajectory(trajectory, self.anchor_pose)
+        else:
+            self._anchor_pending = False
         self.path_pub.publish(self._path(config, values))
         if not initial:
             self.get_logger().info(f'reference now {self.trajectory.describe()}')
@@ -108,9 +159,16 @@ class TrajectoryGeneratorNode(FsmcNode):
             path.poses.append(pose)
         return path
 
-    def _reference(self, stamp_ns: int, t: float) -> Odometry:
+    def _reference(self, stamp_ns: int, t: float) -> Optional[Odometry]:
+        """Build the reference message at ``stamp_ns`` (t [s] of the run), None if not finite."""
         assert self.trajectory is not None
-        ref = self.trajectory.evaluate(t)
+        if self.route is not None:
+            ref = self.route.evaluate(self._route_time(stamp_ns, t))
+        else:
+            ref = self.trajectory.evaluate(t)
+        if not all(math.isfinite(float(v)) for v in ref[:5]):
+            self.nonfinite_references += 1  # never NaN on a topic
+            return None
         return make_odometry(stamp_ns, self.values['frame_id'], self.values['child_frame_id'],
                              ref.x_r, ref.y_r, ref.theta_r, ref.v_r, ref.omega_r)
 
@@ -124,6 +182,9 @@ class TrajectoryGeneratorNode(FsmcNode):
         was not sent before. A repeated tick (the plant re-sent t_k) repeats both.
         """
         stamp = stamp_to_ns(msg.clock)
+        if self._anchor_pending:
+            self._pending_tick = msg  # answered once the first /odom has anchored it
+            return
         if stamp == self.last_tick_ns:
             for ref in self.sent.values():
                 self.ref_pub.publish(ref)
@@ -139,6 +200,8 @@ class TrajectoryGeneratorNode(FsmcNode):
             ref = self.sent.get(when)
             if ref is None:
                 ref = self._reference(when, ns_to_seconds(when))
+                if ref is None:
+                    continue
                 self.published += 1
                 self.ref_pub.publish(ref)
             sent[when] = ref
@@ -152,21 +215,27 @@ class TrajectoryGeneratorNode(FsmcNode):
             if start == -1.0:
                 return
             self.start_ns = now if start == 0.0 else seconds_to_ns(start)
+            if self.route_t0_ns is None:
+                self._route_started(self.start_ns)  # path_file: its goal time is now known
         t = (now - self.start_ns) / 1e9
-        if t < 0.0 or self.finished:
+        if t < 0.0 or self.finished or self._anchor_pending:
             return
-        if t > self.config.scenario.duration:
+        if t > self.config.scenario.duration and self.route is None:
             self.finished = True
             self.get_logger().info('trajectory finished')
             return
-        self.published += 1
-        self.ref_pub.publish(self._reference(now, t))
+        ref = self._reference(now, t)
+        if ref is not None:
+            self.published += 1
+            self.ref_pub.publish(ref)
 
     def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
         """Report the trajectory and the progress of the run."""
         assert self.trajectory is not None
         if self.lockstep:
             run = 'lockstep'
+        elif self._anchor_pending:
+            run = 'waiting for /odom (scenario.anchor: start_pose)'
         elif self.finished:
             run = 'finished'
         elif self.start_ns is None or now_ns < self.start_ns:
@@ -176,7 +245,206 @@ class TrajectoryGeneratorNode(FsmcNode):
         values = [KeyValue(key='trajectory', value=self.trajectory.describe()),
                   KeyValue(key='run', value=run),
                   KeyValue(key='published', value=str(self.published))]
-        return DiagnosticStatus.OK, run, values
+        level, message = self._route_status(values)
+        return level, message or run, values
+
+    # -- routes: path_file, plan, anchor (doc/paths.md)
+
+    def _init_routes(self) -> None:
+        self.route: Optional[Route] = None
+        self.route_t0_ns: Optional[int] = None   # ROS time of route t = 0 (None: run start)
+        self.route_source = ''
+        self.robot_pose: Optional[Tuple[float, float, float]] = None
+        self.anchor_pose: Optional[Tuple[float, float, float]] = None
+        self._anchor_pending = False
+        self._pending_tick: Optional[ClockMsg] = None
+        self.plans_received = 0
+        self.plans_refused = 0
+        self.plan_error = ''          # reason of the last refusal, until a plan is accepted
+        self.nonfinite_references = 0
+
+    def _configure_route(self, config: Config, values: Dict[str, Any], initial: bool) -> bool:
+        """Follow ``path_file`` when set; return whether a route is the reference."""
+        file = str(values['path_file'])
+        if not file:
+            if self.route is not None and self.route_source.startswith('plan'):
+                return True  # a parameter change keeps the planner's route
+            self.route = None
+            return False
+        if initial or file != self.values.get('path_file'):
+            wps = load_waypoints(file, odom_frame=values['frame_id'])  # PathError: refused
+            if initial:
+                route = path_reference_from_config(wps, config)
+                self._set_route(route, None, f'path_file {file}')
+            else:
+                now = self._now_for_route()
+                route = route_from_plan(wps, self._current_reference(now), config)
+                self._set_route(route, now, f'path_file {file}')
+        return True
+
+    def _now_for_route(self) -> int:
+        """Time of a route switch [ns]: the last tick in lockstep, the node clock else."""
+        if self.lockstep:
+            return self.last_tick_ns or 0
+        return self.now_ns()
+
+    def _route_time(self, stamp_ns: int, t: float) -> float:
+        """Time on the route [s] at ``stamp_ns`` (t: time of the run)."""
+        if self.route_t0_ns is None:
+            return t
+        return (stamp_ns - self.route_t0_ns) / 1e9
+
+    def _current_reference(self, now_ns: int) -> Reference:
+        """
+        State of the reference at ``now_ns``, from which a new route starts.
+
+        When no reference is running (not started, finished, waiting for its anchor): the
+        robot's pose at rest (the origin before any /odom).
+        """
+        running = (self.route is not None or (
+            self.trajectory is not None and not self.finished and not self._anchor_pending
+            and (self.lockstep or self.start_ns is not None)))
+        if running:
+            if self.lockstep:
+                t = ns_to_seconds(now_ns)
+            else:
+                t = (now_ns - (self.start_ns if self.start_ns is not None else now_ns)) / 1e9
+            if self.route is not None:
+                ref = self.route.evaluate(self._route_time(now_ns, t))
+            else:
+                assert self.trajectory is not None
+                ref = self.trajectory.evaluate(t)
+            return Reference(*(float(v) for v in ref))
+        x, y, theta = self.robot_pose if self.robot_pose is not None else (0.0, 0.0, 0.0)
+        return Reference(x, y, theta, 0.0, 0.0, 0.0, 0.0)
+
+    def _set_route(self, route: Route, t0_ns: Optional[int], source: str) -> None:
+        """Make ``route`` the reference from ``t0_ns`` (None: from t = 0 of the run)."""
+        self.route = route
+        self.route_t0_ns = t0_ns
+        self.route_source = source
+        self.finished = False
+        self._anchor_pending = False
+        self.sent = {}  # lockstep: the reference sent ahead belongs to the old route
+        self.path_pub.publish(self._route_path(route))
+        if t0_ns is not None:
+            self._route_started(t0_ns)
+        elif self.lockstep:
+            self._route_started(0)
+        self.get_logger().info(f'following {source}: {route.describe()}')
+
+    def _route_started(self, t0_ns: int) -> None:
+        """Publish the goal of a route whose t = 0 is ``t0_ns`` (see the module docstring)."""
+        if self.route is None:
+            return
+        route = self.route
+        goal = PoseStamped()
+        goal.header.stamp = ns_to_stamp(t0_ns + seconds_to_ns(route.duration))
+        goal.header.frame_id = self.values['frame_id']
+        goal.pose.position.x, goal.pose.position.y = route.goal
+        o = goal.pose.orientation
+        if route.goal_yaw is not None:
+            o.x, o.y, o.z, o.w = yaw_to_quaternion(float(route.goal_yaw))
+        else:
+            o.x, o.y, o.z, o.w = 0.0, 0.0, 0.0, 0.0
+        self.goal_pub.publish(goal)
+
+    def _route_path(self, route: Route) -> Path:
+        """Build the route's curve as a nav_msgs/Path (at most MAX_PATH_POSES poses)."""
+        pts = route.polyline()
+        if len(pts) > MAX_PATH_POSES:
+            pts = pts[::-(-len(pts) // MAX_PATH_POSES)]
+        stamp = ns_to_stamp(self.now_ns())
+        frame = self.values['frame_id']
+        path = Path()
+        path.header.stamp = stamp
+        path.header.frame_id = frame
+        heading = [math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in zip(pts[:-1], pts[1:])]
+        heading.append(heading[-1] if heading else 0.0)
+        for (x, y), th in zip(pts.tolist(), heading):
+            pose = PoseStamped()
+            pose.header.stamp = stamp
+            pose.header.frame_id = frame
+            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+            o = pose.pose.orientation
+            o.x, o.y, o.z, o.w = yaw_to_quaternion(th)
+            path.poses.append(pose)
+        return path
+
+    def on_odom(self, msg: Odometry) -> None:
+        """Keep the robot's pose; anchor a start_pose trajectory on the first one."""
+        try:
+            x, y, theta, _, _ = odometry_to_floats(msg)
+        except BadInput:
+            return
+        self.robot_pose = (x, y, theta)
+        if self._anchor_pending and self.route is None:
+            self._anchor(self.robot_pose)
+            self.path_pub.publish(self._path(self.config, self.values))
+            self.get_logger().info(f'reference now {self.trajectory.describe()}')
+            if self._pending_tick is not None:
+                tick, self._pending_tick = self._pending_tick, None
+                self.on_clock(tick)
+
+    def _anchor(self, pose: Tuple[float, float, float]) -> None:
+        """Move the trajectory to start at ``pose`` (scenario.anchor: start_pose)."""
+        self.anchor_pose = pose
+        self.trajectory = AnchoredTrajectory(trajectory_from_scenario(self.config.scenario),
+                                             pose)
+        self._anchor_pending = False
+
+    def on_plan(self, msg: Path) -> None:
+        """Replace the reference by the planner's route (empty: hold the present pose)."""
+        self.plans_received += 1
+        now = self._now_for_route()
+        frame = self.values['frame_id']
+        try:
+            waypoints = None
+            if msg.poses:
+                frames = [msg.header.frame_id] + [p.header.frame_id for p in msg.poses]
+                other = next((f for f in frames if f and f.lstrip('/') != frame.lstrip('/')),
+                             '')
+                xy = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+                q = msg.poses[-1].pose.orientation
+                quat = (q.x, q.y, q.z, q.w)
+                if not all(math.isfinite(c) for c in quat):
+                    raise PathError('plan: the orientation of the last pose is not finite')
+                yaw = [math.nan] * len(xy)
+                if self.values['use_plan_goal_yaw'] and sum(c * c for c in quat) > 1e-12:
+                    yaw[-1] = quaternion_to_yaw(*quat)
+                waypoints = waypoints_from_arrays(xy, yaw, None, other, frame, 'plan')
+            route = route_from_plan(waypoints, self._current_reference(now), self.config)
+        except PathError as exc:
+            self.plans_refused += 1
+            self.plan_error = str(exc).splitlines()[0]
+            self.get_logger().error(f'plan refused, keeping the present reference: '
+                                    f'{self.plan_error}')
+            self.publish_diagnostics()
+            return
+        self.plan_error = ''
+        if self.start_ns is None and not self.lockstep:
+            self.start_ns = now   # a plan starts a run that waited for its start time
+        self._set_route(route, now, 'plan' if waypoints is not None else 'plan (empty: stop)')
+        self.publish_diagnostics()
+
+    def _route_status(self, values: List[KeyValue]) -> Tuple[Any, str]:
+        """Level and message of the route part of the diagnostics; add its key/values."""
+        if self.route is not None:
+            values.append(KeyValue(key='route', value=f'{self.route_source}: '
+                                   f'{self.route.describe()}'))
+        values += [KeyValue(key='plans received', value=str(self.plans_received)),
+                   KeyValue(key='plans refused', value=str(self.plans_refused))]
+        if self.nonfinite_references:
+            values.append(KeyValue(key='non-finite references dropped',
+                                   value=str(self.nonfinite_references)))
+        if self.plan_error:
+            values.append(KeyValue(key='last plan error', value=self.plan_error))
+            return DiagnosticStatus.ERROR, f'plan refused: {self.plan_error}'
+        if self.nonfinite_references:
+            return DiagnosticStatus.ERROR, 'non-finite reference dropped'
+        if self.route is not None:
+            return DiagnosticStatus.OK, f'following {self.route_source}'
+        return DiagnosticStatus.OK, ''
 
 
 def main(args: Optional[List[str]] = None) -> int:
