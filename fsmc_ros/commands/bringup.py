@@ -38,16 +38,46 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     config = load_config(args.config, overrides)
     if args.record and Path(args.record).exists():
         raise UsageError(f'--record {args.record}: already exists')
+    path = getattr(args, 'path', None)
+    if path:
+        config = _route_config(config, path, args.duration)
     try:
-        result = run_graph(config, args.mode, record=args.record, namespace=args.namespace)
+        result = run_graph(config, args.mode, record=args.record, namespace=args.namespace,
+                           path_file=path)
     except GraphError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 1
+    suffix = '; nodes exited ' + ', '.join(f'{n}={c}' for n, c in result.exit_codes.items())
+    if path:
+        report_run('fsmc bringup', config.with_values(
+            scenario__duration=float(result.series['t'][-1])), result.metrics, args.json,
+            bag=args.record, suffix=suffix, mode=args.mode, trajectory='path',
+            reference='consistent', path=str(path),
+            goal_reached=_goal_message(result.diagnostics))
+        return 0
     report_run('fsmc bringup', config, result.metrics, args.json, bag=args.record,
-               suffix='; nodes exited ' + ', '.join(
-                   f'{n}={c}' for n, c in result.exit_codes.items()),
-               mode=args.mode)
+               suffix=suffix, mode=args.mode)
     return 0
+
+
+def _route_config(config: Any, path: str, duration: Any) -> Any:
+    """A route run lasts until settled at the goal: at most its duration + path.goal_timeout."""
+    from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+    route = path_reference_from_config(load_waypoints(path), config)  # PathError: exit 2
+    if duration is not None:
+        return config
+    return config.with_values(scenario__duration=route.duration + config.path.goal_timeout)
+
+
+def _goal_message(diagnostics: Any) -> Any:
+    """The kinematic controller's last "goal reached" text on /diagnostics, or None."""
+    found = None
+    for array in diagnostics:
+        for status in array.status:
+            if status.name.endswith('kinematic_controller') and \
+                    status.message.startswith('goal reached'):
+                found = status.message.split(';')[0]
+    return found
 
 
 def add_parser(subparsers: Any) -> None:
@@ -66,5 +96,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--namespace', default='/', type=_namespace,
                    help='ROS namespace of every node and topic (default /): two graphs with '
                         'different namespaces can share a domain')
+    p.add_argument('--path', help='follow the route of a waypoint file (as fsmc sim --path) '
+                   'and end once at rest at its goal')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_bringup)

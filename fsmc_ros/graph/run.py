@@ -54,6 +54,7 @@ class GraphResult:
     log_dir: str
     diagnostics: List[Any] = dataclasses.field(default_factory=list)
     t0_ns: int = 0   # stamp of simulated t = 0 (the start of a realtime run) [ns]
+    route: Any = None   # the PathReference of a route run (path_file), else None
 
 
 def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] = None,
@@ -61,12 +62,18 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
               node_params: Optional[Dict[str, Dict[str, Any]]] = None,
               log_dir: Optional[str] = None, python: str = sys.executable,
               on_collector: Optional[Callable[[Any], None]] = None,
-              namespace: str = '/') -> GraphResult:
+              namespace: str = '/', path_file: Optional[str] = None) -> GraphResult:
     """
     Run the graph of ``config`` in ``mode`` for ``config.scenario.duration``; return its result.
 
     Every node runs in ``namespace`` (their topics with it; /clock remapped into it), so two
     graphs can share a domain.
+
+    With ``path_file`` the generator follows that route and the plant starts on its start;
+    the run ends as :func:`~fsmc_ros.core.path_sim.simulate_path` ends it (at rest at the
+    goal for ``path.settle_time``: :func:`~fsmc_ros.core.path_sim.settled_index` on the
+    collected series), or after ``config.scenario.duration``; the metrics include the path
+    metrics.
 
     Raises :class:`GraphError` naming the node if a node dies, never connects or the run
     does not finish; every process started is stopped in any case. ``on_collector`` is
@@ -78,6 +85,9 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     domain = pick_domain_id() if domain_id is None else int(domain_id)
     logs = Path(log_dir or tempfile.mkdtemp(prefix='fsmc_bringup_'))
     logs.mkdir(parents=True, exist_ok=True)
+    route = None
+    if path_file is not None:
+        route, node_params = _route_params(config, path_file, node_params)
     params = graph_params_file(config, mode, logs, node_params, bool(record), namespace)
     from fsmc_ros.nodes.process import localhost_env
     env = localhost_env()
@@ -92,6 +102,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     names = list(NODES) + (['recorder'] if record else [])
     codes: Dict[str, Optional[int]] = {}
     run_wall = 0.0
+    end_ns: List[int] = []   # a route run: stamp of its last step, once known
     try:
         for name in names:
             cmd = [python, '-m', f'fsmc_ros.nodes.{name}', '--ros-args', '--params-file',
@@ -124,7 +135,10 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
             collector.set_parameter(clients['simulated_plant'], 'simulated_plant',
                                     'start_time', 0.0)
             t0_ns = 0
-            _wait_lockstep_end(collector, procs, logs, n, config.scenario.dt)
+            early = _route_end(collector, route, config, 0, end_ns) if route else None
+            _wait_lockstep_end(collector, procs, logs, n, config.scenario.dt, early)
+            if end_ns:
+                n = int(round(end_ns[0] / 1e9 / config.scenario.dt))
             if record:
                 _wait_recorder(collector, procs, logs, n)
         else:
@@ -134,9 +148,15 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
                 collector.set_parameter(client, name, 'start_time', start)
             if time.time() > start:
                 raise GraphError(f'starting the run took longer than {REALTIME_LEAD} s')
+            early = _route_end(collector, route, config, t0_ns, end_ns) if route else None
+            checked = time.monotonic()
             while time.time() < start + config.scenario.duration:
                 check_alive(procs, logs)
                 collector.spin(0.05)
+                if early is not None and time.monotonic() - checked > 0.25:
+                    checked = time.monotonic()
+                    if early():
+                        break
         run_wall = time.monotonic() - run0
         collector.spin(0.1)
     finally:
@@ -159,13 +179,64 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     stamps = sorted(s for s in collected.kin if s >= t0_ns)
     if mode == 'realtime':
         stamps = [s for s in stamps if s <= t0_ns + int(config.scenario.duration * 1e9)]
+    if end_ns:
+        stamps = [s for s in stamps if s <= end_ns[0]]
     if len(stamps) < 2:
         raise GraphError('kinematic_controller published fewer than two states')
     series = collected_series(collected, t0_ns, stamps)
     from fsmc_ros.core.metrics import compute_metrics
     metrics = compute_metrics(series, config.disturbance.window(), config.scenario.threshold)
+    if route is not None:
+        from fsmc_ros.core.metrics import path_metrics
+        p = config.path
+        metrics.update(path_metrics(series, route.polyline(), route.goal, route.goal_yaw,
+                                    route.duration, route.length, p.goal_tolerance,
+                                    p.goal_speed_tolerance, p.yaw_goal_tolerance))
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
-                       run_wall, str(logs), collected.diagnostics, t0_ns)
+                       run_wall, str(logs), collected.diagnostics, t0_ns, route)
+
+
+def _route_params(config: Config, path_file: str,
+                  node_params: Optional[Dict[str, Dict[str, Any]]]
+                  ) -> Tuple[Any, Dict[str, Dict[str, Any]]]:
+    """Parameterize the route (PathError for a bad file) and hand the file to the nodes."""
+    from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+    route = path_reference_from_config(load_waypoints(path_file), config)
+    file = str(Path(path_file).resolve())
+    params = {k: dict(v) for k, v in (node_params or {}).items()}
+    for name in ('trajectory_generator', 'simulated_plant'):
+        params.setdefault(name, {})['path_file'] = file
+    return route, params
+
+
+def _route_end(collector: Collector, route: Any, config: Config, t0_ns: int,
+               end_ns: List[int]) -> Callable[[], bool]:
+    """
+    Return a check whether a route run is over (at rest at its goal for the settle time).
+
+    It decodes what the collector received so far, finds the end step with
+    :func:`~fsmc_ros.core.path_sim.settled_index` on /odom, stores its stamp in ``end_ns``
+    and says True once both controller states of that step are in.
+    """
+    from fsmc_ros.core.path_sim import settled_index
+
+    def over() -> bool:
+        collector.decode()
+        if not end_ns:
+            stamps = sorted(s for s in collector.odom if s >= t0_ns)
+            if not stamps:
+                return False
+            odom = np.array([collector.odom[s] for s in stamps], dtype=float).reshape(-1, 5)
+            series = {'t': (np.array(stamps, dtype=np.int64) - t0_ns) / 1e9,
+                      'x': odom[:, 0], 'y': odom[:, 1], 'theta': odom[:, 2], 'v': odom[:, 3]}
+            i = settled_index(series, route.goal, route.goal_yaw, route.duration, config.path)
+            if i is None:
+                return False
+            end_ns.append(stamps[i])
+        return (bool(collector.kin) and max(collector.kin) >= end_ns[0]
+                and bool(collector.dyn) and max(collector.dyn) >= end_ns[0])
+
+    return over
 
 
 def _newest_stamp(raw: List[bytes]) -> Optional[int]:
@@ -179,9 +250,9 @@ def _newest_stamp(raw: List[bytes]) -> Optional[int]:
 
 
 def _wait_lockstep_end(collector: Collector, procs: Dict[str, subprocess.Popen], logs: Path,
-                       n: int, dt: float) -> None:
+                       n: int, dt: float, early: Optional[Callable[[], bool]] = None) -> None:
     """
-    Spin until both controller states of the last step t_n arrived.
+    Spin until both controller states of the last step t_n arrived (or ``early()`` says so).
 
     Only the newest message of each is decoded while the run goes (the collector shares the
     CPUs with the graph). Raise :class:`GraphError` if a node dies or no new state arrives
@@ -191,12 +262,17 @@ def _wait_lockstep_end(collector: Collector, procs: Dict[str, subprocess.Popen],
     last = seconds_to_ns(n * dt)
     kin, dyn = collector.raw['kin'], collector.raw['dyn']
     seen, quiet_since = -1, time.monotonic()
+    checked = time.monotonic()
     while True:
         count = len(kin) + len(dyn)
         if count != seen:
             seen, quiet_since = count, time.monotonic()
             if _newest_stamp(kin) == last and _newest_stamp(dyn) == last:
                 return
+            if early is not None and time.monotonic() - checked > 0.5:
+                checked = time.monotonic()
+                if early():
+                    return
         elif time.monotonic() - quiet_since > LOCKSTEP_STALL:
             stamp = _newest_stamp(kin)
             at = 'before t_0' if stamp is None else f'at t = {stamp / 1e9:g} s'

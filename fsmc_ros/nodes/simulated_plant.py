@@ -87,6 +87,9 @@ def node_params() -> Dict[str, NodeParam]:
                                              read_only=True),
         'frame_id': NodeParam('odom', 'frame of the pose', read_only=True),
         'child_frame_id': NodeParam('base_link', 'frame of the twist', read_only=True),
+        'path_file': NodeParam('', "start on the start of this route (a waypoint file, as "
+                               "fsmc sim --path) instead of the trajectory's ('': none)",
+                               read_only=True),
     }
 
 
@@ -94,7 +97,8 @@ class SimulatedPlantNode(FsmcNode):
     """Hold the core plant; integrate it on a timer (realtime) or per torque (lockstep)."""
 
     NODE_NAME = 'simulated_plant'
-    SECTIONS = ('robot', 'plant', 'disturbance', 'scenario')
+    # path and limits: the start pose of a route (path_file) is that of its reference
+    SECTIONS = ('robot', 'plant', 'disturbance', 'scenario', 'path', 'limits')
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
@@ -141,7 +145,7 @@ class SimulatedPlantNode(FsmcNode):
         traj = trajectory_from_scenario(config.scenario)
         plant = Plant(config.robot, config.plant, Disturbance(config.disturbance))
         if initial or self.plant is None:
-            plant.reset(*traj.initial_pose(config.scenario.initial_error))
+            plant.reset(*self._initial_pose(config, values, traj))
             self.noise = OdometryNoise(config.plant)
         else:
             plant.state = self.plant.state
@@ -154,6 +158,16 @@ class SimulatedPlantNode(FsmcNode):
             self.torque_in.timeout = float(values['torque_timeout'])
             if values['start_time'] != self.values['start_time'] and not self.started:
                 self.start_ns = None  # re-read on the next tick
+
+    def _initial_pose(self, config: Config, values: Dict[str, Any],
+                      traj: Any) -> Tuple[float, float, float]:
+        """Start pose: the route's start (no initial error, as fsmc sim --path), else Sec. 5."""
+        if values['path_file']:
+            from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+            route = path_reference_from_config(
+                load_waypoints(values['path_file'], values['frame_id']), config)
+            return route.initial_pose((0.0, 0.0, 0.0))
+        return traj.initial_pose(config.scenario.initial_error)
 
     # -- time
 

@@ -259,6 +259,8 @@ class TrajectoryGeneratorNode(FsmcNode):
         self._anchor_pending = False
         self._pending_tick: Optional[ClockMsg] = None
         self.plans_received = 0
+        self.odom_received = 0
+        self._pending_plan: Optional[Path] = None
         self.plans_refused = 0
         self.plan_error = ''          # reason of the last refusal, until a plan is accepted
         self.nonfinite_references = 0
@@ -301,10 +303,7 @@ class TrajectoryGeneratorNode(FsmcNode):
         When no reference is running (not started, finished, waiting for its anchor): the
         robot's pose at rest (the origin before any /odom).
         """
-        running = (self.route is not None or (
-            self.trajectory is not None and not self.finished and not self._anchor_pending
-            and (self.lockstep or self.start_ns is not None)))
-        if running:
+        if self._running():
             if self.lockstep:
                 t = ns_to_seconds(now_ns)
             else:
@@ -378,6 +377,10 @@ class TrajectoryGeneratorNode(FsmcNode):
         except BadInput:
             return
         self.robot_pose = (x, y, theta)
+        self.odom_received += 1
+        if self._pending_plan is not None:
+            plan, self._pending_plan = self._pending_plan, None
+            self._apply_plan(plan)
         if self._anchor_pending and self.route is None:
             self._anchor(self.robot_pose)
             self.path_pub.publish(self._path(self.config, self.values))
@@ -393,9 +396,24 @@ class TrajectoryGeneratorNode(FsmcNode):
                                              pose)
         self._anchor_pending = False
 
+    def _running(self) -> bool:
+        """Whether a reference is running (a new route starts from its state)."""
+        return (self.route is not None or (
+            self.trajectory is not None and not self.finished and not self._anchor_pending
+            and (self.lockstep or self.start_ns is not None)))
+
     def on_plan(self, msg: Path) -> None:
         """Replace the reference by the planner's route (empty: hold the present pose)."""
         self.plans_received += 1
+        if not self._running() and self.robot_pose is None:
+            # nothing to start from yet: the route starts at the robot, on its first /odom
+            self._pending_plan = msg
+            self.get_logger().info('plan received: waiting for /odom to start it')
+            return
+        self._apply_plan(msg)
+
+    def _apply_plan(self, msg: Path) -> None:
+        """Check the plan and make it the reference, or refuse it (ERROR on /diagnostics)."""
         now = self._now_for_route()
         frame = self.values['frame_id']
         try:
@@ -432,7 +450,8 @@ class TrajectoryGeneratorNode(FsmcNode):
         if self.route is not None:
             values.append(KeyValue(key='route', value=f'{self.route_source}: '
                                    f'{self.route.describe()}'))
-        values += [KeyValue(key='plans received', value=str(self.plans_received)),
+        values += [KeyValue(key='odom received', value=str(self.odom_received)),
+                   KeyValue(key='plans received', value=str(self.plans_received)),
                    KeyValue(key='plans refused', value=str(self.plans_refused))]
         if self.nonfinite_references:
             values.append(KeyValue(key='non-finite references dropped',
