@@ -61,7 +61,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
 
 
 def _route_config(config: Any, path: str, duration: Any) -> Any:
-    """A route run lasts until settled at the goal: at most its duration + path.goal_timeout."""
+    """Set the duration of a route run: at most its duration + path.goal_timeout (settled)."""
     from fsmc_ros.core.path import load_waypoints, path_reference_from_config
     route = path_reference_from_config(load_waypoints(path), config)  # PathError: exit 2
     if duration is not None:
@@ -70,7 +70,7 @@ def _route_config(config: Any, path: str, duration: Any) -> Any:
 
 
 def _goal_message(diagnostics: Any) -> Any:
-    """The kinematic controller's last "goal reached" text on /diagnostics, or None."""
+    """Return the kinematic controller's last "goal reached" text on /diagnostics, or None."""
     found = None
     for array in diagnostics:
         for status in array.status:
