@@ -8,6 +8,7 @@ With every limit infinite (the paper's scenario) the command passes through bit 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Tuple
 
 from fsmc_ros.core.mathlib import SCALAR
@@ -60,6 +61,30 @@ class CommandLimiter:
             dw_max = lim.accel_omega_max * dt
             omega_l = self.prev_omega + lib.minimum(lib.maximum(omega_l - self.prev_omega,
                                                                 -dw_max), dw_max)
+        # The last word is the velocity limit: v * (v_max / |v|) can round above v_max.
+        if lim.v_max != _INF:
+            v_l = lib.minimum(lib.maximum(v_l, -lim.v_max), lim.v_max)
+        if lim.omega_max != _INF:
+            omega_l = lib.minimum(lib.maximum(omega_l, -lim.omega_max), lim.omega_max)
         self.prev_v, self.prev_omega = v_l, omega_l
         saturated = (v_l != v) | (omega_l != omega)
         return v_l, omega_l, saturated
+
+
+def controller_limits(config: Any) -> LimitParams:
+    """
+    Return the limits the kinematic controller applies: ``limits.*`` and the base's.
+
+    With ``plant.model: velocity`` the base's own speed limiter (``base.v_max``,
+    ``omega_max``, ``accel_*``) cuts what it is sent; the controller applies the tighter of
+    the two so that it knows when its command is cut (anti-windup) instead of the base
+    silently cutting it.
+    """
+    lim = config.limits
+    if config.plant.model != 'velocity':
+        return lim
+    b = config.base
+    return dataclasses.replace(lim, v_max=min(lim.v_max, b.v_max),
+                               omega_max=min(lim.omega_max, b.omega_max),
+                               accel_v_max=min(lim.accel_v_max, b.accel_v_max),
+                               accel_omega_max=min(lim.accel_omega_max, b.accel_omega_max))

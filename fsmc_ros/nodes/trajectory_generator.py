@@ -119,6 +119,11 @@ class TrajectoryGeneratorNode(FsmcNode):
         else:
             self.create_timer(1.0 / float(self.values['rate']), self.tick)
 
+    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+        """Refuse a scenario the core cannot build a trajectory of, or a bad path_file."""
+        trajectory_from_scenario(config.scenario)
+        self._validate_route(config, values)
+
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
         """Build the trajectory (or the route of ``path_file``) and publish its path."""
         trajectory = trajectory_from_scenario(config.scenario)
@@ -280,9 +285,22 @@ class TrajectoryGeneratorNode(FsmcNode):
                 self._set_route(route, None, f'path_file {file}')
             else:
                 now = self._now_for_route()
-                route = route_from_plan(wps, self._current_reference(now), config)
+                try:
+                    route = route_from_plan(wps, self._current_reference(now), config)
+                except PathError as exc:  # validated from rest; taken over while moving
+                    self.plans_refused += 1
+                    self.plan_error = str(exc).splitlines()[0]
+                    self.get_logger().error(f'path_file refused: {self.plan_error}')
+                    return self.route is not None
                 self._set_route(route, now, f'path_file {file}')
         return True
+
+    def _validate_route(self, config: Config, values: Dict[str, Any]) -> None:
+        """Refuse a new ``path_file`` that cannot be read or parameterized (PathError)."""
+        file = str(values['path_file'])
+        if file and file != self.values.get('path_file'):
+            path_reference_from_config(load_waypoints(file, odom_frame=values['frame_id']),
+                                       config)
 
     def _now_for_route(self) -> int:
         """Time of a route switch [ns]: the last tick in lockstep, the node clock else."""
