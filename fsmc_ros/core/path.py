@@ -654,10 +654,16 @@ def parameterize(waypoints: Waypoints, path: PathParams = PathParams(),
 def path_reference_from_config(waypoints: Waypoints, config: Config,
                                start_yaw: Optional[float] = None,
                                start_speed: float = 0.0) -> PathReference:
-    """Parameterize with a config's path.*, limits.*, robot; v_cruise 0 -> scenario.v_r."""
+    """
+    Parameterize with a config's path.*, limits, robot; v_cruise 0 -> scenario.v_r.
+
+    The limits are the kinematic controller's (``limits.*``, and with ``plant.model:
+    velocity`` the tighter of those and the base's own, ``base.*``).
+    """
+    from fsmc_ros.core.limits import controller_limits
     v = config.path.v_cruise or config.scenario.v_r
-    return parameterize(waypoints, config.path, config.limits, config.robot, v, start_yaw,
-                        start_speed)
+    return parameterize(waypoints, config.path, controller_limits(config), config.robot, v,
+                        start_yaw, start_speed)
 
 
 def polyline_length(polyline: np.ndarray) -> float:

@@ -12,20 +12,23 @@ and lasts until the robot has been at rest at the goal for ``path.settle_time``,
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict, Mapping, Optional, Tuple
+from typing import Any, Dict, Iterator, Mapping, Optional, Tuple
 
 import numpy as np
 
 from fsmc_ros.core.arrival import ArrivalStatus, GoalFollower
+from fsmc_ros.core.base import VelocityBase
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.mathlib import wrap_angle
 from fsmc_ros.core.metrics import at_goal, PATH_DEFINITIONS, path_metrics
 from fsmc_ros.core.params import Config, PathParams
 from fsmc_ros.core.path import PathReference
 from fsmc_ros.core.plant import OdometryNoise, Plant
-from fsmc_ros.core.simulation import closed_loop, SIGNALS, SimResult, step_count
+from fsmc_ros.core.simulation import (closed_loop, closed_loop_velocity, SIGNALS, SimResult,
+                                      step_count, TRUTH_SIGNALS)
 
 
 @dataclasses.dataclass
@@ -54,14 +57,16 @@ class PathRun:
 def arrival_caps(config: Config) -> Tuple[float, float]:
     """Speed [m/s] and turn rate [rad/s] caps of the arrival phase: the path's, in the limits."""
     frac = config.path.limit_fraction
-    v_cap = min(config.path.v_cruise or config.scenario.v_r, frac * config.limits.v_max)
-    omega_cap = min(config.path.turn_rate_max, frac * config.limits.omega_max)
+    lim = controller_limits(config)
+    v_cap = min(config.path.v_cruise or config.scenario.v_r, frac * lim.v_max)
+    omega_cap = min(config.path.turn_rate_max, frac * lim.omega_max)
     return v_cap, omega_cap
 
 
 def path_follower(config: Config, reference: PathReference) -> GoalFollower:
     """Build the kinematic controller of ``config`` wrapped for the route (tracking + arrival)."""
-    kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot)
+    kin = KinematicController(config.kinematic, config.fuzzy, controller_limits(config),
+                              config.robot)
     return GoalFollower(kin, reference, config.path, *arrival_caps(config))
 
 
@@ -104,22 +109,31 @@ def simulate_path(config: Config, reference: PathReference,
     total = duration if duration is not None else reference.duration + config.path.goal_timeout
     n = step_count(total, dt)
     follower = path_follower(config, reference)
-    dyn = DynamicController(config.dynamic, config.robot)
     dist = Disturbance(config.disturbance)
-    plant = Plant(config.robot, config.plant, dist)
     noise = OdometryNoise(config.plant)
-    plant.reset(*reference.initial_pose(initial_error))
     times = np.arange(n + 1) * dt
+    refs = reference.evaluate(times)
+    names = SIGNALS
+    loop: Iterator[Tuple[Any, ...]]
+    if config.plant.model == 'velocity':   # the velocity-controlled base: no torques
+        base = VelocityBase(config.robot, config.base, config.plant, dist, dt)
+        base.reset(*reference.initial_pose(initial_error))
+        loop = closed_loop_velocity(follower, base, dist, noise, refs, n, dt)
+        names = SIGNALS + TRUTH_SIGNALS
+    else:
+        dyn = DynamicController(config.dynamic, config.robot)
+        plant = Plant(config.robot, config.plant, dist)
+        plant.reset(*reference.initial_pose(initial_error))
+        loop = closed_loop(follower, dyn, plant, dist, noise, refs, n, dt)
     rows = []
     settle = config.path.settle_time
-    for row in closed_loop(follower, dyn, plant, dist, noise, reference.evaluate(times), n,
-                           dt):
+    for row in loop:
         rows.append(row)
         since = follower.status.settled_since
         if duration is None and since is not None and row[0] >= since + settle - 1e-12:
             break
     table = np.array(rows, dtype=float)
-    data = {name: table[:, i].copy() for i, name in enumerate(SIGNALS)}
+    data = {name: table[:, i].copy() for i, name in enumerate(names)}
     result = SimResult(data, config, reference.name, reference.form)
     return PathRun(result, reference, follower.status)
 
