@@ -22,6 +22,7 @@ REFERENCE = '/reference'
 REFERENCE_PATH = '/reference_path'
 PLAN = '/plan'            # a route to follow (nav_msgs/Path), e.g. from Nav2's planner
 GOAL = '/goal'            # the goal of the route followed (geometry_msgs/PoseStamped, latched)
+WAYPOINTS = '/route_waypoints'  # the waypoints of that route (nav_msgs/Path, latched)
 ODOM = '/odom'
 CMD_VEL = '/cmd_vel'
 WHEEL_TORQUES = '/wheel_torques'
@@ -35,13 +36,15 @@ RECORDER_COUNTS = '/recorder/counts'
 
 # What the recorder records by default: every topic of the graph.
 RECORDED: Tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TORQUES, JOINT_STATES,
-                             DISTURBANCE, KINEMATIC_STATE, DYNAMIC_STATE, DIAGNOSTICS, CLOCK)
+                             DISTURBANCE, KINEMATIC_STATE, DYNAMIC_STATE, DIAGNOSTICS, CLOCK,
+                             GOAL, WAYPOINTS)
 
 TYPES: Dict[str, str] = {
     REFERENCE: 'nav_msgs/msg/Odometry',
     REFERENCE_PATH: 'nav_msgs/msg/Path',
     PLAN: 'nav_msgs/msg/Path',
     GOAL: 'geometry_msgs/msg/PoseStamped',
+    WAYPOINTS: 'nav_msgs/msg/Path',
     ODOM: 'nav_msgs/msg/Odometry',
     CMD_VEL: 'geometry_msgs/msg/TwistStamped',
     WHEEL_TORQUES: 'std_msgs/msg/Float64MultiArray',

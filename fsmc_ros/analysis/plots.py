@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Callable, List, Sequence, Tuple
+from typing import Any, Callable, List, Sequence, Tuple
 
 import numpy as np
 
@@ -74,6 +74,17 @@ def _save(fig, out: Path, name: str) -> List[Path]:
     return paths
 
 
+def _draw_route(ax: Any, route: Any, label: str) -> None:
+    """Draw a path run's curve, its waypoints and its goal on the XY axes."""
+    ax.plot(route.polyline[:, 0], route.polyline[:, 1], ':', color='0.4', lw=1.5,
+            label=f'{label}path')
+    if len(route.waypoints):
+        ax.plot(route.waypoints[:, 0], route.waypoints[:, 1], 'o', ms=5, mfc='none',
+                color='0.2', label=f'{label}waypoints')
+    ax.plot([route.goal[0]], [route.goal[1]], '*', ms=12, color='tab:red',
+            label=f'{label}goal')
+
+
 def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> List[Path]:
     """Write every figure for the runs into ``out_dir``; return the files written."""
     import matplotlib
@@ -89,10 +100,13 @@ def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> List[Path]:
         label = f'{run.name}: ' if overlay else ''
         ax.plot(s['x_r'], s['y_r'], '--', lw=1, label=f'{label}reference')
         ax.plot(s['x'], s['y'], lw=1.2, label=f'{label}robot')
+        if run.route is not None:
+            _draw_route(ax, run.route, label)
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_aspect('equal', adjustable='datalim')
-    ax.set_title('Trajectory tracking (Fig. 7)')
+    ax.set_title('Path following' if any(r.route is not None for r in runs)
+                 else 'Trajectory tracking (Fig. 7)')
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -11,10 +11,11 @@ stamps), so a bag without the controllers' ``~/state`` topics can still be analy
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 from pathlib import Path
-from typing import Dict, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -22,7 +23,9 @@ from fsmc_ros import topics as tp
 from fsmc_ros.bag import BagError, BagReader, read_arrays
 from fsmc_ros.core.kinematic import error_posture
 from fsmc_ros.core.mathlib import ARRAY
-from fsmc_ros.core.metrics import compute_metrics
+from fsmc_ros.core.metrics import compute_metrics, path_metrics
+from fsmc_ros.core.params import PathParams
+from fsmc_ros.core.path import polyline_length
 
 PROGRESS_MIN_CHUNKS = 50  # bags with more chunks than this show a progress bar on stderr
 WALL_CLOCK_S = 1e6  # stamps above this are wall-clock time, not sim time [s]
@@ -69,10 +72,78 @@ class Run:
     name: str
     series: Dict[str, np.ndarray]
     extra: Dict[str, Dict[str, np.ndarray]]
+    route: Optional['BagRoute'] = None   # a path run: its route (the last one of the bag)
 
-    def metrics(self, disturbance_window: Tuple[float, float], threshold: float) -> Dict:
-        """Compute the Table 1 metrics of this run (the one metrics module)."""
-        return compute_metrics(self.series, disturbance_window, threshold)
+    def metrics(self, disturbance_window: Tuple[float, float], threshold: float,
+                path: PathParams = PathParams()) -> Dict:
+        """Compute the Table 1 metrics of this run, and of a path run the path metrics."""
+        out = compute_metrics(self.series, disturbance_window, threshold)
+        if self.route is not None:
+            r = self.route
+            m = path_metrics(self.series, r.polyline, r.goal, r.goal_yaw, r.end_s,
+                             polyline_length(r.polyline), path.goal_tolerance,
+                             path.goal_speed_tolerance, path.yaw_goal_tolerance)
+            m['path_duration_s'] = r.end_s - r.start_s
+            out.update(m)
+        return out
+
+
+@dataclasses.dataclass
+class BagRoute:
+    """
+    The route of a path run, from the latched topics of the trajectory generator.
+
+    ``polyline`` (M, 2) [m] from ``reference_path``, ``waypoints`` (N, 2) from
+    ``route_waypoints`` (empty if not recorded), ``goal`` and ``goal_yaw`` (None: the
+    all-zero quaternion) from ``goal``, whose stamp is ``end_s`` (when the reference stops
+    at the goal); ``start_s`` is the stamp of the ``reference_path`` [s, run time].
+    """
+
+    polyline: np.ndarray
+    waypoints: np.ndarray
+    goal: Tuple[float, float]
+    goal_yaw: Optional[float]
+    start_s: float
+    end_s: float
+
+
+def _last_messages(reader: BagReader, topics: List[str]) -> Dict[str, Dict[str, Any]]:
+    """Return the last message of each topic, decoded (the latched route topics are small)."""
+    from fsmc_ros.bag import cdr
+    last: Dict[str, Tuple[str, bytes]] = {}
+    for topic, type_name, data, _, _ in reader.messages(topics):
+        last[topic] = (type_name, data)
+    return {topic: cdr.decode(type_name, data) for topic, (type_name, data) in last.items()}
+
+
+def _ns(stamp: Dict[str, int]) -> int:
+    return int(stamp['sec']) * 1_000_000_000 + int(stamp['nanosec'])
+
+
+def _xy(path_msg: Optional[Dict[str, Any]]) -> np.ndarray:
+    if not path_msg:
+        return np.zeros((0, 2))
+    return np.array([(p['pose']['position']['x'], p['pose']['position']['y'])
+                     for p in path_msg['poses']], dtype=float).reshape(-1, 2)
+
+
+def _bag_route(reader: BagReader, origin_ns: float) -> Optional[BagRoute]:
+    """Return the route of a path run (a ``goal`` topic in the bag), else None."""
+    if tp.GOAL not in reader.topics:
+        return None
+    topics = [t for t in (tp.GOAL, tp.REFERENCE_PATH, tp.WAYPOINTS) if t in reader.topics]
+    msgs = _last_messages(reader, topics)
+    goal = msgs.get(tp.GOAL)
+    polyline = _xy(msgs.get(tp.REFERENCE_PATH))
+    if goal is None or len(polyline) == 0:
+        return None
+    p, q = goal['pose']['position'], goal['pose']['orientation']
+    norm = q['x'] ** 2 + q['y'] ** 2 + q['z'] ** 2 + q['w'] ** 2
+    yaw = (math.atan2(2.0 * (q['w'] * q['z'] + q['x'] * q['y']),
+                      1.0 - 2.0 * (q['y'] ** 2 + q['z'] ** 2)) if norm > 1e-12 else None)
+    start = _ns(msgs[tp.REFERENCE_PATH]['header']['stamp'])
+    return BagRoute(polyline, _xy(msgs.get(tp.WAYPOINTS)), (p['x'], p['y']), yaw,
+                    (start - origin_ns) / 1e9, (_ns(goal['header']['stamp']) - origin_ns) / 1e9)
 
 
 def _interp_angle(t: np.ndarray, tp_: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -111,6 +182,9 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
         if reader.chunk_count > PROGRESS_MIN_CHUNKS:
             source = _Progress(reader, f'reading {path.name}')
         arrays = read_arrays(source, wanted)
+        t_first = arrays[tp.ODOM].get('stamp', arrays[tp.ODOM]['t'])
+        first = float(t_first[0]) if len(t_first) else 0.0  # the origin, as below
+        route = _bag_route(reader, first * 1e9 if first > WALL_CLOCK_S else 0.0)
     odom, ref = arrays[tp.ODOM], arrays[tp.REFERENCE]
     if len(odom['t']) < 2 or len(ref['t']) < 2:
         raise BagError(f'{path}: fewer than two /odom or /reference messages')
@@ -156,4 +230,4 @@ def load_run(path: str | os.PathLike, tolerant: bool = False) -> Run:
             ts = arrays[topic]['t']
             cols['t'] = ts - origin if len(ts) and ts[0] > WALL_CLOCK_S else ts
             extra[key] = cols
-    return Run(path.name, series, extra)
+    return Run(path.name, series, extra, route)

@@ -41,13 +41,55 @@ def _array(fields: Any, values: Any) -> Dict[str, Any]:
             'data': [float(v) for v in values]}
 
 
-def write_sim_bag(result: Any, path: str | os.PathLike) -> int:
-    """Write a :class:`~fsmc_ros.core.simulation.SimResult` as a bag; return the count."""
+def _path(points: Any, goal_yaw: Any = None) -> Dict[str, Any]:
+    """Build a nav_msgs/Path at t = 0 through the points (N, 2) [m], headed along the polyline."""
+    poses = []
+    n = len(points)
+    for i in range(n):
+        a, b = (points[i], points[i + 1]) if i + 1 < n else (points[i - 1], points[i])
+        yaw = math.atan2(b[1] - a[1], b[0] - a[0]) if n > 1 else 0.0
+        if i == n - 1 and goal_yaw is not None:
+            yaw = goal_yaw
+        poses.append(_pose(0, float(points[i][0]), float(points[i][1]), yaw))
+    return {'header': {'stamp': _stamp(0), 'frame_id': 'odom'}, 'poses': poses}
+
+
+def _pose(ns: int, x: float, y: float, yaw: Any) -> Dict[str, Any]:
+    """Build a geometry_msgs/PoseStamped; yaw None gives the all-zero quaternion (no heading)."""
+    q = ({'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 0.0} if yaw is None else
+         {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw), 'w': math.cos(0.5 * yaw)})
+    return {'header': {'stamp': _stamp(ns), 'frame_id': 'odom'},
+            'pose': {'position': {'x': x, 'y': y, 'z': 0.0}, 'orientation': q}}
+
+
+def _write_route(bag: BagWriter, route: Any) -> int:
+    """Write the route's latched topics at t = 0, as the trajectory generator publishes them."""
+    latched = [default_qos(durability='transient_local')]
+    messages = ((tp.REFERENCE_PATH, _path(route.polyline())),
+                (tp.WAYPOINTS, _path(route.waypoints.xy, route.goal_yaw)),
+                (tp.GOAL, _pose(int(round(route.duration * 1e9)), route.goal[0],
+                                route.goal[1], route.goal_yaw)))
+    for topic, msg in messages:
+        bag.add_topic(topic, tp.TYPES[topic], latched)
+        bag.write(topic, cdr.encode(tp.TYPES[topic], msg), 0, 0)
+    return len(messages)
+
+
+def write_sim_bag(result: Any, path: str | os.PathLike, route: Any = None) -> int:
+    """
+    Write a :class:`~fsmc_ros.core.simulation.SimResult` as a bag; return the count.
+
+    With ``route`` (a :class:`~fsmc_ros.core.path.PathReference`) the bag also holds its
+    latched ``reference_path``, ``route_waypoints`` and ``goal``, so that ``fsmc analyze``
+    knows it is a path run.
+    """
     d = result.data
     n = len(d['t'])
     robot = result.config.robot
     count = 0
     with BagWriter(path) as bag:
+        if route is not None:
+            count += _write_route(bag, route)
         for name in SIM_TOPICS:
             bag.add_topic(name, tp.TYPES[name], [default_qos()])
         enc = cdr.encode

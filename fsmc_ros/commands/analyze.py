@@ -27,7 +27,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                 print(f'[{i + 1}/{len(args.bags)}] reading {bag}', file=sys.stderr)
             run = load_run(bag, tolerant=args.tolerant)
             runs.append(run)
-            results[str(bag)] = run.metrics(window, threshold)
+            results[str(bag)] = run.metrics(window, threshold, config.path)
     except BagError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 2

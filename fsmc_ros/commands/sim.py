@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any, Dict, List, Optional
 
-from fsmc_ros.commands.report import fmt, report_run, UsageError
+from fsmc_ros.commands.report import fmt, report_run
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.paper import PAPER_INITIAL_ERROR, PAPER_TABLE1, TABLE1_KEYS
 from fsmc_ros.core.params import Config, LAWS
@@ -51,14 +51,16 @@ def _sim_path(args: argparse.Namespace, config: Config) -> int:
     """``fsmc sim --path FILE``: follow the route from its start until settled at the goal."""
     from fsmc_ros.core.path import load_waypoints, path_reference_from_config
     from fsmc_ros.core.path_sim import simulate_path
-    if getattr(args, 'out', None):
-        raise UsageError('--out is not yet available with --path')
     reference = path_reference_from_config(load_waypoints(args.path), config)
     run = simulate_path(config, reference, duration=args.duration)
     duration = float(run.result.t[-1])
+    out = getattr(args, 'out', None)
+    if out:
+        from fsmc_ros.bag.simbag import write_sim_bag
+        write_sim_bag(run.result, out, route=reference)
     report_run('fsmc sim', config.with_values(scenario__duration=duration), run.metrics(),
-               args.json, trajectory='path', reference='consistent', path=str(args.path),
-               goal_reached=run.status.message() or None)
+               args.json, bag=out, trajectory='path', reference='consistent',
+               path=str(args.path), goal_reached=run.status.message() or None)
     return 0
 
 

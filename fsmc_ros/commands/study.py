@@ -35,6 +35,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     """Simulate one scenario with every law; print a side-by-side table, write figures."""
     from fsmc_ros.studies.study import COMPARE_KEYS, compare_laws, compare_report, plot_compare
     laws = args.laws or list(LAWS)
+    if getattr(args, 'path', None):
+        return _compare_path(args, laws)
     results = compare_laws(args.trajectory, args.config, args.reference, laws)
     report = compare_report(args.trajectory, results)
     if args.plots:
@@ -74,6 +76,8 @@ def cmd_study(args: argparse.Namespace) -> int:
                                                                 and args.dt <= 0.0):
         raise UsageError('--duration and --dt must be > 0')
     config = load_config(args.config) if args.config else None
+    if getattr(args, 'path', None):
+        return _study_path(args, config)
     result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
                        laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
                        reference=args.reference, jobs=args.jobs,
@@ -109,6 +113,67 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare_path(args: argparse.Namespace, laws: Any) -> int:
+    """``fsmc compare --path FILE``: every law follows the route; path metrics side by side."""
+    from fsmc_ros.studies.path_study import (compare_path_laws, PATH_COMPARE_KEYS,
+                                             path_compare_report)
+    from fsmc_ros.studies.study import plot_compare
+    results = compare_path_laws(args.path, args.config, laws)
+    report = path_compare_report(args.path, results)
+    if args.plots:
+        report['plots'] = [str(p) for p in plot_compare(
+            {law: run.result for law, run in results.items()}, Path(args.plots))]
+    if args.json:
+        print(json.dumps(report, sort_keys=True))
+        return 0
+    print(f"fsmc compare: path {args.path} ({report['path_length_m']:.2f} m, "
+          f"{report['path_duration_s']:.2f} s reference), {len(laws)} laws")
+    width = max(len(k) for k in PATH_COMPARE_KEYS)
+    print(f"  {'':<{width}}" + ''.join(f'{law:>12}' for law in laws))
+    for key in PATH_COMPARE_KEYS:
+        cells = ''.join(f"{fmt(report['laws'][law].get(key)):>12}" for law in laws)
+        print(f'  {key:<{width}}' + cells)
+    print('Definitions:')
+    for key, text in report['definitions'].items():
+        print(f'  {key}: {text}')
+    for p in report.get('plots', []):
+        print(f'  wrote {p}')
+    return 0
+
+
+def _study_path(args: argparse.Namespace, config: Any) -> int:
+    """``fsmc study --path FILE``: arrival from drawn initial errors, per law."""
+    from fsmc_ros.studies.path_study import run_path_study
+    from fsmc_ros.studies.study import LAWS as STUDY_LAWS
+    result = run_path_study(args.path, runs=args.runs, seed=args.seed,
+                            laws=args.laws or STUDY_LAWS, config=config, jobs=args.jobs)
+    summary: Dict[str, Any] = result.summary()
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / 'summary.json').write_text(json.dumps(summary, sort_keys=True, indent=1))
+        summary['files'] = [str(out / 'summary.json')]
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+        return 0
+    s = summary['settings']
+    print(f"fsmc study: {s['runs']} runs per law on path {s['path']}, seed {s['seed']}, "
+          f'{result.wall_s:.1f} s wall')
+    head = ('success', 'goal s p50', 'p95', 'final err p95', 'max xte p95')
+    print(f"  {'law':<10}" + ''.join(f'{h:>15}' for h in head))
+    for law, row in summary['laws'].items():
+        m = row['metrics']
+        cells = [f"{100 * row['success_rate']:.1f} %",
+                 fmt(m['goal_reached_s'].get('median')), fmt(m['goal_reached_s'].get('p95')),
+                 fmt(m['final_position_error'].get('p95')),
+                 fmt(m['max_cross_track_error'].get('p95'))]
+        print(f'  {law:<10}' + ''.join(f'{c:>15}' for c in cells))
+    print(f"Success: {summary['definitions']['success']}.")
+    for p in summary.get('files', []):
+        print(f'  wrote {p}')
+    return 0
+
+
 def add_parsers(subparsers: Any) -> None:
     """Add ``compare`` and ``study`` to the ``fsmc`` sub-command parsers."""
     p = subparsers.add_parser('compare', help='one scenario, every law, side by side')
@@ -119,6 +184,7 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--laws', nargs='+', choices=LAWS, help='laws (default all)')
     p.add_argument('--plots', help='write overlaid figures (PNG) into this directory')
+    p.add_argument('--path', help='follow the route of a waypoint file instead (path metrics)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_compare)
     p = subparsers.add_parser('study', help='Monte-Carlo robustness study of every law')
@@ -137,5 +203,7 @@ def add_parsers(subparsers: Any) -> None:
                                             'the CPU count)')
     p.add_argument('--out', help='write runs.csv, summary.json and PNG figures here')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    p.add_argument('--path', help='follow the route of a waypoint file from drawn initial '
+                   'errors (one run a second: use tens of --runs)')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     p.set_defaults(func=cmd_study)

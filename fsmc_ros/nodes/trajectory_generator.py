@@ -16,7 +16,9 @@ Topics (names remappable):
 - sub ``odom`` (nav_msgs/Odometry): the robot's pose, for ``scenario.anchor: start_pose``
   and for a plan that arrives before any reference;
 - pub ``goal`` (geometry_msgs/PoseStamped, reliable, transient local, depth 1): the goal of
-  the route being followed (below).
+  the route being followed (below);
+- pub ``route_waypoints`` (nav_msgs/Path, reliable, transient local, depth 1): that route's
+  waypoints (repeated points merged; the first is where the reference took over).
 
 The trajectory is ``scenario.trajectory`` in the ``scenario.reference`` form, with
 ``scenario.v_r`` and ``scenario.omega_r``; with ``scenario.anchor: start_pose`` it is moved
@@ -111,6 +113,8 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.ref_pub = self.create_publisher(Odometry, tp.relative(tp.REFERENCE), DATA_QOS)
         self.path_pub = self.create_publisher(Path, tp.relative(tp.REFERENCE_PATH), LATCHED_QOS)
         self.goal_pub = self.create_publisher(PoseStamped, tp.relative(tp.GOAL), LATCHED_QOS)
+        self.waypoints_pub = self.create_publisher(Path, tp.relative(tp.WAYPOINTS),
+                                                   LATCHED_QOS)
         self.create_subscription(Path, tp.relative(tp.PLAN), self.on_plan, PLAN_QOS)
         self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
         self.finish_setup()
@@ -344,6 +348,9 @@ class TrajectoryGeneratorNode(FsmcNode):
         self._anchor_pending = False
         self.sent = {}  # lockstep: the reference sent ahead belongs to the old route
         self.path_pub.publish(self._route_path(route))
+        wps = getattr(route, 'waypoints', None)   # a HeldPose has none: its one point
+        self.waypoints_pub.publish(self._poses_path(wps.xy if wps is not None
+                                                    else route.polyline()))
         if t0_ns is not None:
             self._route_started(t0_ns)
         elif self.lockstep:
@@ -371,6 +378,10 @@ class TrajectoryGeneratorNode(FsmcNode):
         pts = route.polyline()
         if len(pts) > MAX_PATH_POSES:
             pts = pts[::-(-len(pts) // MAX_PATH_POSES)]
+        return self._poses_path(pts)
+
+    def _poses_path(self, pts: Any) -> Path:
+        """Build a nav_msgs/Path through the points (N, 2) [m], headed along the polyline."""
         stamp = ns_to_stamp(self.now_ns())
         frame = self.values['frame_id']
         path = Path()

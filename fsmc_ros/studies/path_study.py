@@ -1,0 +1,144 @@
+"""
+Routes in the studies: ``fsmc compare --path`` and ``fsmc study --path``.
+
+Every law on one route (compare), and a Monte-Carlo study of arrival (study).
+
+Both run :func:`~fsmc_ros.core.path_sim.simulate_path` (the tracking law, then the arrival
+phase) and report the path metrics of :data:`~fsmc_ros.core.metrics.PATH_DEFINITIONS`.
+The study draws, per run, an initial error of the robot against the start of the route and
+the odometry noise, within :class:`~fsmc_ros.studies.study.StudyRanges` (those of a
+velocity base for ``plant.model: velocity``); everything else is the config's (disturbances
+included). The runs are independent single runs (the batch kernel has no arrival phase):
+about a second each, so a path study is for tens of runs, not thousands.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import os
+import time
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.metrics import PATH_DEFINITIONS
+from fsmc_ros.core.params import Config, LAWS
+from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+from fsmc_ros.core.path_sim import PathRun, simulate_path
+from fsmc_ros.studies.study import StudyRanges
+
+PATH_COMPARE_KEYS = ('goal_reached_s', 'final_position_error', 'final_speed',
+                     'final_yaw_error', 'mean_cross_track_error', 'max_cross_track_error',
+                     'max_abs_v_c', 'max_abs_omega_c', 'tv_rate_v_c', 'tv_rate_omega_c')
+PATH_SUMMARY_KEYS = ('goal_reached_s', 'final_position_error', 'mean_cross_track_error',
+                     'max_cross_track_error')
+PATH_SUCCESS_DEFINITION = (
+    'goal reached (at rest within path.goal_tolerance of the goal, and within '
+    'path.yaw_goal_tolerance of its heading where the route gives one) before '
+    'path.goal_timeout after the reference stopped')
+
+
+def compare_path_laws(path_file: str, config_path: Optional[str] = None,
+                      laws: Sequence[str] = LAWS) -> Dict[str, PathRun]:
+    """Follow the route of ``path_file`` with every law (no initial error, as fsmc sim)."""
+    results = {}
+    for law in laws:
+        config = load_config(config_path, {'kinematic.law': law})
+        route = path_reference_from_config(load_waypoints(path_file), config)
+        results[law] = simulate_path(config, route)
+    return results
+
+
+def path_compare_report(path_file: str, results: Dict[str, PathRun]) -> Dict[str, Any]:
+    """Metrics of every law on the route, the route's length and duration."""
+    first = next(iter(results.values()))
+    return {'path': str(path_file), 'path_length_m': first.reference.length,
+            'path_duration_s': first.reference.duration,
+            'laws': {law: run.metrics() for law, run in results.items()},
+            'definitions': {k: PATH_DEFINITIONS[k] for k in PATH_COMPARE_KEYS
+                            if k in PATH_DEFINITIONS}}
+
+
+@dataclasses.dataclass
+class PathStudyResult:
+    """Per-law path metrics and success of every run, with the drawn initial errors."""
+
+    initial_errors: np.ndarray              # (runs, 3) [m, m, rad]
+    noise: np.ndarray                       # (runs, 2) odometry noise std [m, rad]
+    metrics: Dict[str, List[Dict[str, Any]]]
+    settings: Dict[str, Any]
+    wall_s: float
+
+    def success(self, law: str) -> np.ndarray:
+        """Whether each run of ``law`` reached the goal (:data:`PATH_SUCCESS_DEFINITION`)."""
+        return np.array([m['goal_reached_s'] is not None for m in self.metrics[law]])
+
+    def summary(self) -> Dict[str, Any]:
+        """Success rates and metric distributions per law (JSON-ready)."""
+        from fsmc_ros.studies.study import _distribution
+        laws: Dict[str, Any] = {}
+        for law, rows in self.metrics.items():
+            ok = self.success(law)
+            dist = {}
+            for key in PATH_SUMMARY_KEYS:
+                values = np.array([r[key] for r in rows if r.get(key) is not None], float)
+                dist[key] = _distribution(values, len(rows))
+            laws[law] = {'runs': len(rows), 'successes': int(ok.sum()),
+                         'success_rate': float(ok.mean()), 'metrics': dist}
+        return {'settings': self.settings, 'laws': laws, 'wall_s': self.wall_s,
+                'definitions': {'success': PATH_SUCCESS_DEFINITION,
+                                **{k: PATH_DEFINITIONS[k] for k in PATH_SUMMARY_KEYS}}}
+
+
+def _path_runs(task: Any) -> List[Dict[str, Any]]:
+    """All runs of one law (a worker process)."""
+    path_file, base, law, errors, noise = task
+    config = base.with_values(kinematic__law=law)
+    route = path_reference_from_config(load_waypoints(path_file), config)
+    rows = []
+    for i, (e, (n_xy, n_th)) in enumerate(zip(errors, noise)):
+        cfg = config.with_values(plant__odom_noise_xy=float(n_xy),
+                                 plant__odom_noise_theta=float(n_th),
+                                 plant__noise_seed=i + 1)
+        rows.append(simulate_path(cfg, route, initial_error=tuple(float(v) for v in e))
+                    .metrics())
+    return rows
+
+
+def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
+                   laws: Sequence[str] = LAWS, config: Optional[Config] = None,
+                   ranges: Optional[StudyRanges] = None,
+                   jobs: Optional[int] = None) -> PathStudyResult:
+    """Follow the route ``runs`` times per law from drawn initial errors; see the module doc."""
+    if runs < 1:
+        raise ValueError(f'--runs = {runs}: need at least 1 run')
+    base = config if config is not None else load_config()
+    path_reference_from_config(load_waypoints(path_file), base)   # PathError before any run
+    r = ranges or StudyRanges.for_config(base)
+    rng = np.random.default_rng(seed)
+    errors = np.column_stack([rng.uniform(-r.position_error, r.position_error, (runs, 2)),
+                              rng.uniform(-r.heading_error, r.heading_error, runs)])
+    noise = np.column_stack([rng.uniform(0.0, r.odom_noise_xy, runs),
+                             rng.uniform(0.0, r.odom_noise_theta, runs)])
+    wall0 = time.monotonic()
+    tasks = [(str(path_file), base, law, errors, noise) for law in laws]
+    workers = max(1, min(jobs or len(laws), os.cpu_count() or 1, len(laws)))
+    if workers == 1:
+        rows = [_path_runs(t) for t in tasks]
+    else:
+        with concurrent.futures.ProcessPoolExecutor(workers) as pool:
+            rows = list(pool.map(_path_runs, tasks))
+    settings = {'runs': runs, 'seed': seed, 'path': str(path_file), 'laws': list(laws),
+                'dt_s': base.scenario.dt, 'plant_model': base.plant.model,
+                'ranges': {'position_error': r.position_error,
+                           'heading_error': r.heading_error,
+                           'odom_noise_xy': r.odom_noise_xy,
+                           'odom_noise_theta': r.odom_noise_theta}}
+    return PathStudyResult(errors, noise, dict(zip(laws, rows)), settings,
+                           time.monotonic() - wall0)
+
+
+__all__ = ['compare_path_laws', 'PATH_COMPARE_KEYS', 'path_compare_report',
+           'PATH_SUCCESS_DEFINITION', 'PathStudyResult', 'run_path_study']
