@@ -83,7 +83,7 @@ class Run:
             m = path_metrics(self.series, r.polyline, r.goal, r.goal_yaw, r.end_s,
                              polyline_length(r.polyline), path.goal_tolerance,
                              path.goal_speed_tolerance, path.yaw_goal_tolerance)
-            m['path_duration_s'] = r.end_s - r.start_s
+            m['path_duration_s'] = r.duration_s
             out.update(m)
         return out
 
@@ -96,7 +96,8 @@ class BagRoute:
     ``polyline`` (M, 2) [m] from ``reference_path``, ``waypoints`` (N, 2) from
     ``route_waypoints`` (empty if not recorded), ``goal`` and ``goal_yaw`` (None: the
     all-zero quaternion) from ``goal``, whose stamp is ``end_s`` (when the reference stops
-    at the goal); ``start_s`` is the stamp of the ``reference_path`` [s, run time].
+    at the goal); ``start_s`` is the stamp of the ``reference_path`` (the route's t = 0)
+    [s, on the run's time base: from the first /odom for wall-clock bags].
     """
 
     polyline: np.ndarray
@@ -105,6 +106,7 @@ class BagRoute:
     goal_yaw: Optional[float]
     start_s: float
     end_s: float
+    duration_s: float    # end - start, from the integer stamps [s]
 
 
 def _last_messages(reader: BagReader, topics: List[str]) -> Dict[str, Dict[str, Any]]:
@@ -142,8 +144,9 @@ def _bag_route(reader: BagReader, origin_ns: float) -> Optional[BagRoute]:
     yaw = (math.atan2(2.0 * (q['w'] * q['z'] + q['x'] * q['y']),
                       1.0 - 2.0 * (q['y'] ** 2 + q['z'] ** 2)) if norm > 1e-12 else None)
     start = _ns(msgs[tp.REFERENCE_PATH]['header']['stamp'])
+    end = _ns(goal['header']['stamp'])
     return BagRoute(polyline, _xy(msgs.get(tp.WAYPOINTS)), (p['x'], p['y']), yaw,
-                    (start - origin_ns) / 1e9, (_ns(goal['header']['stamp']) - origin_ns) / 1e9)
+                    (start - origin_ns) / 1e9, (end - origin_ns) / 1e9, (end - start) / 1e9)
 
 
 def _interp_angle(t: np.ndarray, tp_: np.ndarray, a: np.ndarray) -> np.ndarray:

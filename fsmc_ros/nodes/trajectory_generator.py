@@ -224,8 +224,11 @@ class TrajectoryGeneratorNode(FsmcNode):
             if start == -1.0:
                 return
             self.start_ns = now if start == 0.0 else seconds_to_ns(start)
-            if self.route_t0_ns is None:
-                self._route_started(self.start_ns)  # path_file: its goal time is now known
+            if self.route is not None and self.route_t0_ns is None:
+                # path_file: the route's start and goal time are known now; its curve goes
+                # out again stamped with the start, for a recorded bag
+                self._publish_route(self.route, self.start_ns)
+                self._route_started(self.start_ns)
         t = (now - self.start_ns) / 1e9
         if t < 0.0 or self.finished or self._anchor_pending:
             return
@@ -347,10 +350,9 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.finished = False
         self._anchor_pending = False
         self.sent = {}  # lockstep: the reference sent ahead belongs to the old route
-        self.path_pub.publish(self._route_path(route))
-        wps = getattr(route, 'waypoints', None)   # a HeldPose has none: its one point
-        self.waypoints_pub.publish(self._poses_path(wps.xy if wps is not None
-                                                    else route.polyline()))
+        # stamped with the route's t = 0 when known (a recorded bag holds when it started)
+        known = t0_ns if t0_ns is not None else (0 if self.lockstep else None)
+        self._publish_route(route, known if known is not None else self.now_ns())
         if t0_ns is not None:
             self._route_started(t0_ns)
         elif self.lockstep:
@@ -373,16 +375,23 @@ class TrajectoryGeneratorNode(FsmcNode):
             o.x, o.y, o.z, o.w = 0.0, 0.0, 0.0, 0.0
         self.goal_pub.publish(goal)
 
-    def _route_path(self, route: Route) -> Path:
+    def _publish_route(self, route: Route, stamp_ns: int) -> None:
+        """Publish the route's curve on reference_path and its waypoints, stamped."""
+        self.path_pub.publish(self._route_path(route, stamp_ns))
+        wps = getattr(route, 'waypoints', None)   # a HeldPose has none: its one point
+        self.waypoints_pub.publish(self._poses_path(
+            wps.xy if wps is not None else route.polyline(), stamp_ns))
+
+    def _route_path(self, route: Route, stamp_ns: int) -> Path:
         """Build the route's curve as a nav_msgs/Path (at most MAX_PATH_POSES poses)."""
         pts = route.polyline()
         if len(pts) > MAX_PATH_POSES:
             pts = pts[::-(-len(pts) // MAX_PATH_POSES)]
-        return self._poses_path(pts)
+        return self._poses_path(pts, stamp_ns)
 
-    def _poses_path(self, pts: Any) -> Path:
+    def _poses_path(self, pts: Any, stamp_ns: int) -> Path:
         """Build a nav_msgs/Path through the points (N, 2) [m], headed along the polyline."""
-        stamp = ns_to_stamp(self.now_ns())
+        stamp = ns_to_stamp(stamp_ns)
         frame = self.values['frame_id']
         path = Path()
         path.header.stamp = stamp
