@@ -1,4 +1,4 @@
-"""A path run as a bag: ``fsmc sim --path --out`` writes it, ``fsmc analyze`` knows it."""
+"""Routes in the commands: sim --out and analyze (a path run as a bag), compare, study, errors."""
 
 import json
 import subprocess
@@ -54,3 +54,30 @@ def test_an_analytic_run_has_no_path_metrics(tmp_path):
     analyzed = _fsmc('analyze', str(bag), '--json')
     assert load_run(bag).route is None
     assert 'goal_reached_s' not in analyzed and 'mean_abs_xe' in analyzed
+
+
+def test_compare_and_study_follow_the_route_with_each_law(tmp_path):
+    route = tmp_path / 'route.csv'
+    route.write_text(ROUTE)
+    report = _fsmc('compare', '--path', str(route), '--laws', 'coupled', 'kanayama', '--json')
+    assert set(report['laws']) == {'coupled', 'kanayama'}
+    for m in report['laws'].values():
+        assert m['goal_reached_s'] is not None and m['final_position_error'] < 0.05
+    summary = _fsmc('study', '--path', str(route), '--runs', '2', '--laws', 'coupled',
+                    '--json')
+    row = summary['laws']['coupled']
+    assert row['runs'] == 2 and 0.0 <= row['success_rate'] <= 1.0
+    assert row['successes'] == round(2 * row['success_rate'])
+    assert summary['settings']['path'] == str(route)
+
+
+@pytest.mark.parametrize('command', ['sim', 'bringup', 'compare', 'study'])
+def test_a_bad_route_file_is_one_line_and_exit_2(tmp_path, command):
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('x,y\n0,0\n0,0.0001\n')
+    out = subprocess.run([sys.executable, '-m', 'fsmc_ros.cli', command, '--path', str(bad)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        f'fsmc: error: {bad}: fewer than two distinct points (points closer than 0.001 m are '
+        'one)']
