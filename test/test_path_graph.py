@@ -3,6 +3,9 @@ Routes through the node graph: lockstep equals ``simulate_path``; a live graph f
 
 - Lockstep with ``path_file``: every step of the graph equals the offline closed loop of
   :func:`fsmc_ros.core.path_sim.simulate_path`, and the run ends on the same step.
+- The trajectory generator alone (in-process): an empty path holds the reference pose at
+  rest and publishes that goal; a path with a NaN is refused with an ERROR, the previous
+  reference kept.
 - Realtime, each node in its own process: the probe publishes a nav_msgs/Path on ``/plan``,
   then a refused one (another frame), then a second route mid-run; the robot reaches the
   second goal and stops, the controller says "goal reached" on /diagnostics and no topic
@@ -28,7 +31,7 @@ from test_reliability_nodes import LiveGraph  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
-DOMAIN_ID = 205          # this module: 205 (lockstep) and 206 (realtime)
+DOMAIN_ID = 205          # this module: 205 (lockstep), 206 (realtime), 207 (in-process)
 ROUTE = """x,y,yaw
 0.0,0.0,
 1.0,0.0,
@@ -185,3 +188,59 @@ def test_realtime_graph_follows_a_new_plan_and_stops_at_its_goal():
         assert t_plan1 < t_plan2
     finally:
         lg.close()
+
+
+def test_generator_empty_path_holds_and_a_nan_path_is_refused():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry, Path
+    from fsmc_ros.nodes.messages import make_odometry, odometry_to_floats, stamp_to_ns
+    from fsmc_ros.nodes.qos import DATA_QOS, DIAGNOSTICS_QOS
+    from fsmc_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
+    from test_nodes_units import Graph
+    g = Graph(DOMAIN_ID + 2)
+    try:
+        refs = g.collect(Odometry, '/reference')
+        goals = g.collect(PoseStamped, '/goal', reliable_qos(1, latched=True))
+        diags = g.collect(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        odom = g.publisher(Odometry, '/odom')
+        plan = g.publisher(Path, '/plan', reliable_qos(5))
+        node = g.add(TrajectoryGeneratorNode, mode='realtime', rate=100.0, start_time=-1.0,
+                     **{'path.v_cruise': 0.5})
+        assert g.connected(odom) and g.connected(plan)
+        odom.publish(make_odometry(0, 'odom', 'base_link', 1.0, 2.0, 0.3, 0.0, 0.0))
+        assert g.spin_until(lambda: node.robot_pose is not None)
+        plan.publish(_path_msg([(1.0, 2.0), (2.0, 2.0), (3.0, 2.5)]))
+        # a turn in place first (0.3 rad to the curve), then driving
+        assert g.spin_until(lambda: len(goals) >= 1 and len(refs) >= 150)
+        moving = odometry_to_floats(refs[-1])
+        assert moving[3] > 0.0   # driving on the first route
+        # an empty path: the reference stops where it is, at rest, and that is the goal
+        plan.publish(Path())
+        assert g.spin_until(lambda: len(goals) >= 2)
+        held = goals[-1].pose.position
+        n = len(refs)
+        assert g.spin_until(lambda: len(refs) >= n + 20)
+        for msg in refs[n + 2:]:
+            x, y, _, v, w = odometry_to_floats(msg)
+            assert (x, y, v, w) == (held.x, held.y, 0.0, 0.0)
+        assert math.hypot(held.x - moving[0], held.y - moving[1]) < 0.1
+        assert stamp_to_ns(goals[-1].header.stamp) <= stamp_to_ns(refs[n + 2].header.stamp)
+        q = goals[-1].pose.orientation
+        assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 0.0)   # no goal heading
+        # a NaN: refused, ERROR on /diagnostics, the held reference kept, nothing non-finite
+        plan.publish(_path_msg([(1.0, 2.0), (math.nan, 3.0), (2.0, 4.0)]))
+
+        def refused():
+            return any(s.name == 'trajectory_generator' and s.level == DiagnosticStatus.ERROR
+                       and 'not finite' in s.message for d in diags for s in d.status)
+        assert g.spin_until(refused)
+        n = len(refs)
+        assert g.spin_until(lambda: len(refs) >= n + 20)
+        assert len(goals) == 2
+        for msg in refs:
+            assert all(math.isfinite(v) for v in odometry_to_floats(msg))
+        x, y, _, v, _ = odometry_to_floats(refs[-1])
+        assert (x, y, v) == (held.x, held.y, 0.0)
+    finally:
+        g.close()
