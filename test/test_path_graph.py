@@ -195,7 +195,7 @@ def test_generator_empty_path_holds_and_a_nan_path_is_refused():
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry, Path
     from fsmc_ros.nodes.messages import make_odometry, odometry_to_floats, stamp_to_ns
-    from fsmc_ros.nodes.qos import DATA_QOS, DIAGNOSTICS_QOS
+    from fsmc_ros.nodes.qos import DIAGNOSTICS_QOS
     from fsmc_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
     from test_nodes_units import Graph
     g = Graph(DOMAIN_ID + 2)
