@@ -29,6 +29,12 @@ stops, and the controller's watchdog stops the robot). Lockstep: the reference o
 ``/clock`` tick, stamped with the tick, at t = the tick; the reference of the predicted next
 tick is sent one tick ahead.
 
+A reference faster or more curved than the limits allow is re-timed as ``fsmc sim`` does
+(``scenario.time_scale``: ``auto`` against the tighter of ``limits.*`` and, with
+``plant.model: velocity``, the base's ``base.*``; a number forces a scale): the same path,
+s times slower. The node says so once in its log and on /diagnostics (WARN when the scale
+was chosen for the limits, OK when forced).
+
 Routes (doc/paths.md). With ``path_file`` (a CSV or YAML waypoint file) the reference is
 that route, from t = 0 of the run, instead of the trajectory. A nav_msgs/Path on ``plan``
 replaces the present reference from its state at the time of arrival (position, heading,
@@ -58,8 +64,9 @@ from fsmc_ros.core.params import Config
 from fsmc_ros.core.path import (load_waypoints, path_reference_from_config, PathError,
                                 waypoints_from_arrays)
 from fsmc_ros.core.replan import AnchoredTrajectory, Route, route_from_plan
-from fsmc_ros.core.simulation import step_count
-from fsmc_ros.core.trajectory import Reference, Trajectory, trajectory_from_scenario
+from fsmc_ros.core.simulation import build_trajectory, step_count, time_scale_note
+from fsmc_ros.core.trajectory import (Reference, TimeScale, Trajectory,
+                                      trajectory_from_scenario)
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, make_odometry, ns_to_seconds, ns_to_stamp,
@@ -98,12 +105,15 @@ class TrajectoryGeneratorNode(FsmcNode):
     """Evaluate the core trajectory on a timer (realtime) or per /clock tick (lockstep)."""
 
     NODE_NAME = 'trajectory_generator'
-    # robot, limits and path: a route's speed profile is parameterized within the limits
-    SECTIONS = ('scenario', 'path', 'limits', 'robot')
+    # robot, limits, base: the re-timing, and a route's profile within the limits
+    SECTIONS = ('scenario', 'robot', 'limits', 'base', 'path')
+    EXTRA_KEYS = ('plant.model',)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
         self.trajectory: Optional[Trajectory] = None
+        self.time_scale = TimeScale(1.0, '', False)
+        self.retiming = ''   # the one line that says the reference was re-timed
         self.start_ns: Optional[int] = None
         self.published = 0
         self.finished = False
@@ -129,24 +139,34 @@ class TrajectoryGeneratorNode(FsmcNode):
         self._validate_route(config, values)
 
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
-        """Build the trajectory (or the route of ``path_file``) and publish its path."""
-        trajectory = trajectory_from_scenario(config.scenario)
+        """Build the trajectory (re-timed as fsmc sim does), or the route of ``path_file``."""
+        self._retime(config)
         if not initial and values['start_time'] != self.values['start_time']:
             self.start_ns = None
             self.finished = False
-        self.trajectory = trajectory
         if self._configure_route(config, values, initial):
             return
         if config.scenario.anchor == 'start_pose':
             if self.anchor_pose is None:
                 self._anchor_pending = True
                 return  # the reference and its path wait for the first /odom
-            self.trajectory = AnchoredTrajectory(trajectory, self.anchor_pose)
+            self.trajectory = AnchoredTrajectory(self.trajectory, self.anchor_pose)
         else:
             self._anchor_pending = False
         self.path_pub.publish(self._path(config, values))
         if not initial:
             self.get_logger().info(f'reference now {self.trajectory.describe()}')
+
+    def _retime(self, config: Config) -> None:
+        """Build the scenario's trajectory at the time scale of ``scenario.time_scale``."""
+        self.trajectory, self.time_scale = build_trajectory(config)
+        note = time_scale_note(self.time_scale, self.trajectory) or ''
+        if note and note != self.retiming:
+            if self.time_scale.forced:
+                self.get_logger().info(note)
+            else:
+                self.get_logger().warning(note)
+        self.retiming = note
 
     def _path(self, config: Config, values: Dict[str, Any]) -> Path:
         assert self.trajectory is not None
@@ -256,9 +276,15 @@ class TrajectoryGeneratorNode(FsmcNode):
             run = 'running'
         values = [KeyValue(key='trajectory', value=self.trajectory.describe()),
                   KeyValue(key='run', value=run),
-                  KeyValue(key='published', value=str(self.published))]
+                  KeyValue(key='published', value=str(self.published)),
+                  KeyValue(key='time scale', value=f'{self.time_scale.scale:.6g}')]
         level, message = self._route_status(values)
-        return level, message or run, values
+        if message:
+            return level, message, values
+        if self.retiming:   # chosen for the limits: WARN; forced by the user: OK
+            level = DiagnosticStatus.OK if self.time_scale.forced else DiagnosticStatus.WARN
+            return level, f'{run}; {self.retiming}', values
+        return DiagnosticStatus.OK, run, values
 
     # -- routes: path_file, plan, anchor (doc/paths.md)
 
@@ -430,8 +456,7 @@ class TrajectoryGeneratorNode(FsmcNode):
     def _anchor(self, pose: Tuple[float, float, float]) -> None:
         """Move the trajectory to start at ``pose`` (scenario.anchor: start_pose)."""
         self.anchor_pose = pose
-        self.trajectory = AnchoredTrajectory(trajectory_from_scenario(self.config.scenario),
-                                             pose)
+        self.trajectory = AnchoredTrajectory(build_trajectory(self.config)[0], pose)
         self._anchor_pending = False
 
     def _running(self) -> bool:
