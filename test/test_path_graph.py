@@ -1,8 +1,9 @@
 """
 Routes through the node graph: lockstep equals ``simulate_path``; a live graph follows plans.
 
-- Lockstep with ``path_file``: every step of the graph equals the offline closed loop of
-  :func:`fsmc_ros.core.path_sim.simulate_path`, and the run ends on the same step.
+- Lockstep with ``path_file``, on the torque robot and on the velocity base: every step of
+  the graph equals the offline closed loop of :func:`fsmc_ros.core.path_sim.simulate_path`,
+  and the run ends on the same step.
 - The trajectory generator alone (in-process): an empty path holds the reference pose at
   rest and publishes that goal; a path with a NaN is refused with an ERROR, the previous
   reference kept.
@@ -42,10 +43,15 @@ ROUTE = """x,y,yaw
 """
 
 
-def test_lockstep_route_graph_equals_simulate_path(tmp_path):
+@pytest.mark.parametrize('config_file, overrides', [
+    (None, {'scenario.dt': 0.01}),   # torque robot, the paper's law, disturbances on
+    ('real_base.yaml', {'kinematic.law': 'coupled'}),   # the velocity base at 50 Hz
+])
+def test_lockstep_route_graph_equals_simulate_path(tmp_path, config_file, overrides):
+    from fsmc_ros.core.config import find_config
     route_file = tmp_path / 'route.csv'
     route_file.write_text(ROUTE)
-    config = load_config(None, {'scenario.dt': 0.01})   # the paper's law, disturbances on
+    config = load_config(config_file and str(find_config(config_file)), overrides)
     route = path_reference_from_config(load_waypoints(route_file), config)
     offline = simulate_path(config, route)
     graph_config = config.with_values(scenario__duration=route.duration

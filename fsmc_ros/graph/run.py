@@ -236,9 +236,12 @@ def _route_end(collector: Collector, route: Any, config: Config, t0_ns: int,
             if i is None:
                 return False
             end_ns.append(stamps[i])
-        velocity = getattr(collector, 'model', 'torque') == 'velocity'  # no dynamic state
+        # the last per-step stores of the model: a velocity base has the true pose instead
+        # of the dynamic controller's state
+        velocity = getattr(collector, 'model', 'torque') == 'velocity'
+        last = collector.truth if velocity else collector.dyn
         return (bool(collector.kin) and max(collector.kin) >= end_ns[0]
-                and (velocity or (bool(collector.dyn) and max(collector.dyn) >= end_ns[0])))
+                and bool(last) and max(last) >= end_ns[0])
 
     return over
 
