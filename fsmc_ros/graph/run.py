@@ -217,31 +217,48 @@ def _route_end(collector: Collector, route: Any, config: Config, t0_ns: int,
     """
     Return a check whether a route run is over (at rest at its goal for the settle time).
 
-    It decodes what the collector received so far, finds the end step with
-    :func:`~fsmc_ros.core.path_sim.settled_index` on /odom, stores its stamp in ``end_ns``
-    and says True once both controller states of that step are in.
+    It decodes the /odom received since its last call (only /odom: the collector shares the
+    CPUs with the graph and decodes the rest at the end), finds the end step with
+    :func:`~fsmc_ros.core.path_sim.settled_index`, stores its stamp in ``end_ns`` and says
+    True once the last per-step messages of that step are in (the kinematic state, and the
+    dynamic state or, on a velocity base, the true pose).
     """
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
     from fsmc_ros.core.path_sim import settled_index
+    from fsmc_ros.nodes.messages import odometry_to_floats, stamp_to_ns
+    odom: Dict[int, Tuple[float, ...]] = {}
+    seen = [0]
+    velocity = getattr(collector, 'model', 'torque') == 'velocity'
+
+    def newest(key: str) -> Optional[int]:
+        raw = collector.raw[key]
+        if not raw:
+            return None
+        if key == 'truth':
+            return stamp_to_ns(deserialize_message(raw[-1], PoseStamped).header.stamp)
+        return _newest_stamp(raw)
 
     def over() -> bool:
-        collector.decode()
         if not end_ns:
-            stamps = sorted(s for s in collector.odom if s >= t0_ns)
+            raw = collector.raw['odom']
+            new, seen[0] = raw[seen[0]:], len(raw)
+            for data in new:
+                msg = deserialize_message(data, Odometry)
+                odom[stamp_to_ns(msg.header.stamp)] = odometry_to_floats(msg)
+            stamps = sorted(s for s in odom if s >= t0_ns)
             if not stamps:
                 return False
-            odom = np.array([collector.odom[s] for s in stamps], dtype=float).reshape(-1, 5)
+            rows = np.array([odom[s] for s in stamps], dtype=float).reshape(-1, 5)
             series = {'t': (np.array(stamps, dtype=np.int64) - t0_ns) / 1e9,
-                      'x': odom[:, 0], 'y': odom[:, 1], 'theta': odom[:, 2], 'v': odom[:, 3]}
+                      'x': rows[:, 0], 'y': rows[:, 1], 'theta': rows[:, 2], 'v': rows[:, 3]}
             i = settled_index(series, route.goal, route.goal_yaw, route.duration, config.path)
             if i is None:
                 return False
             end_ns.append(stamps[i])
-        # the last per-step stores of the model: a velocity base has the true pose instead
-        # of the dynamic controller's state
-        velocity = getattr(collector, 'model', 'torque') == 'velocity'
-        last = collector.truth if velocity else collector.dyn
-        return (bool(collector.kin) and max(collector.kin) >= end_ns[0]
-                and bool(last) and max(last) >= end_ns[0])
+        last = [newest('kin'), newest('truth' if velocity else 'dyn')]
+        return all(s is not None and s >= end_ns[0] for s in last)
 
     return over
 

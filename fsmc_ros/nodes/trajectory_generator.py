@@ -73,7 +73,7 @@ from fsmc_ros.nodes.messages import (BadInput, make_odometry, ns_to_seconds, ns_
                                      odometry_to_floats, quaternion_to_yaw, seconds_to_ns,
                                      stamp_to_ns, yaw_to_quaternion)
 from fsmc_ros.nodes.process import run_node
-from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS, reliable_qos
+from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS, LATEST_QOS, reliable_qos
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -126,7 +126,8 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.waypoints_pub = self.create_publisher(Path, tp.relative(tp.WAYPOINTS),
                                                    LATCHED_QOS)
         self.create_subscription(Path, tp.relative(tp.PLAN), self.on_plan, PLAN_QOS)
-        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
+        # only the robot's latest pose matters here (an anchor, a plan before any reference)
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, LATEST_QOS)
         self.finish_setup()
         if self.lockstep:
             self.create_subscription(ClockMsg, tp.CLOCK, self.on_clock, CLOCK_QOS)
