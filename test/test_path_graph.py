@@ -1,8 +1,9 @@
 """
 Routes through the node graph: lockstep equals ``simulate_path``; a live graph follows plans.
 
-- Lockstep with ``path_file``, on the torque robot: every step of the graph equals the offline closed loop of :func:`fsmc_ros.core.path_sim.simulate_path`,
-  and the run ends on the same step.
+- Lockstep with ``path_file``, on the torque robot: every step of the graph equals the
+  offline closed loop of :func:`fsmc_ros.core.path_sim.simulate_path`, and the run ends on
+  the same step.
 - The trajectory generator alone (in-process): an empty path holds the reference pose at
   rest and publishes that goal; a path with a NaN is refused with an ERROR, the previous
   reference kept.
