@@ -37,8 +37,9 @@ setup(
         'networkx',
         'packaging',
         'PyYAML',
-        'mcap',
+        'mcap>=1.6',
         'zstandard',
+        'lz4',
         'matplotlib',
     ],
     extras_require={

@@ -4,7 +4,10 @@ Fast columnar decoding of one topic into numpy arrays, for analysis.
 Messages of one topic usually share their byte length and their string fields, so the
 field offsets found by decoding the first message hold for all of them: the messages are
 gathered into one (N, length) byte matrix per chunk and read through a structured dtype.
-Messages whose layout differs fall back to the per-message decoder.
+Messages whose layout differs fall back to the per-message decoder. The message records are
+read by their offsets in the decompressed chunk (from the message indexes), not through
+the mcap library, whose readers build one Python object per message: that per-message
+cost is what this module exists to avoid (``fsmc bench --only bag_decode``).
 
 Keys returned per type (times in s, lengths in m, angles in rad):
 
@@ -145,7 +148,9 @@ def read_arrays(bag: str | os.PathLike | BagReader, topics: list[str] | None = N
     """Decode several topics (default: all) in one pass over the chunks; topic -> arrays."""
     reader = BagReader(bag, tolerant=tolerant) if isinstance(bag, (str, os.PathLike)) else bag
     try:
-        names = list(reader.topics) if topics is None else list(topics)
+        # service-event topics are listed by `bag info` and not decoded
+        names = [n for n, t in reader.topics.items() if not t.service] if topics is None \
+            else list(topics)
         decoders = {name: _TopicDecoder(reader, name) for name in names}
         by_channel = {}
         for name in names:
@@ -193,7 +198,8 @@ class _TopicDecoder:
             _ARRAYS.get(self.type_name, ()))
 
     def add(self, buf: np.ndarray, offsets: np.ndarray) -> None:
-        if not (buf[offsets] == 5).all():
+        if len(offsets) and (offsets.min() < 0 or offsets.max() + _REC_HEAD > len(buf)) \
+                or not (buf[offsets] == 5).all():
             raise BagError(f'{self.path}: corrupt message index in topic {self.topic}')
         lengths = _u64_at(buf, offsets + 1).astype(np.int64) - 22
         if (lengths < 4).any() or (offsets + _REC_HEAD + lengths > len(buf)).any():

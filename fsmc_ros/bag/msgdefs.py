@@ -43,6 +43,8 @@ class Field:
     base: str
     array: int | None
     default: str | None = None
+    bound: int | None = None  # the N of a bounded sequence ``T[<=N]``
+    string_bound: int | None = None  # the N of ``string<=N`` (the base or its elements)
 
 
 def normalize_type(type_name: str) -> str:
@@ -129,17 +131,21 @@ def parse_fields(text: str, package: str) -> tuple[Field, ...]:
         default = default.strip()
         if '=' in name or default.startswith('='):
             continue  # a constant, not part of the serialized message
-        array = None
+        array = bound = string_bound = None
         match = re.fullmatch(r'([^\[]+)\[(<=)?(\d*)\]', type_str)
         if match:
             type_str = match.group(1)
             array = int(match.group(3)) if match.group(3) and not match.group(2) else -1
+            bound = int(match.group(3)) if match.group(2) else None
+        limit = re.search(r'<=(\d+)$', type_str)
+        if limit:
+            string_bound = int(limit.group(1))
         base = re.sub(r'<=\d+$', '', type_str)
         if base not in PRIMITIVES and base not in STRING_TYPES:
             if '/' not in base:
                 base = f'{package}/{base}'
             base = normalize_type(base)
-        fields.append(Field(name, base, array, default or None))
+        fields.append(Field(name, base, array, default or None, bound, string_bound))
     return tuple(fields)
 
 
@@ -163,3 +169,25 @@ def fields_from_schema(type_name: str, schema: str) -> dict[str, tuple[Field, ..
         dep = normalize_type(header[5:].strip())
         out[dep] = parse_fields(body, dep.split('/')[0])
     return out
+
+
+@lru_cache(maxsize=None)
+def type_hash(type_name: str) -> str:
+    """
+    Return the ``RIHS01_...`` type description hash of a type, '' when not installed.
+
+    It is the hash rclpy and rosbag2 use (``topic_type_hash``), read from the
+    ``share/<pkg>/msg/<Type>.json`` type description that rosidl installs beside the .msg.
+    """
+    import json
+    pkg, ns, name = normalize_type(type_name).split('/')
+    for share in _share_dirs(pkg):
+        path = share / ns / f'{name}.json'
+        if path.is_file():
+            try:
+                for entry in json.loads(path.read_text(encoding='utf-8'))['type_hashes']:
+                    if entry.get('type_name') == f'{pkg}/{ns}/{name}':
+                        return str(entry['hash_string'])
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
+                return ''
+    return ''
