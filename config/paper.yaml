@@ -118,6 +118,7 @@
       omega_r: 2.0  # reference angular velocity of the paper references [rad/s], [-100, 100]
       time_scale: auto  # slow the reference down by this factor (same path, t -> t / time_scale); auto: the smallest >= 1 that keeps it within time_scale_margin of the limits, auto or (0, 1000]
       time_scale_margin: 0.8  # share of the velocity, wheel-speed and acceleration limits an auto-timed reference may use, (0, 1]
+      anchor: origin  # where an analytic trajectory starts: origin (its equations as written, the paper) or start_pose (moved rigidly to start at the robot's pose of the generator's first /odom; for a real base), one of origin, start_pose
     path:
       v_cruise: 0.0  # cruise speed along a path (0: the scenario's v_r); a file's v column caps it per waypoint [m/s], [0, 100]
       accel_max: 0.5  # tangential acceleration and deceleration of a path reference (also at most limit_fraction * limits.accel_v_max) [m/s^2], (0, 1e+06]

@@ -18,10 +18,11 @@ A velocity base's ``/simulated_plant/ground_truth`` gives ``x_true``, ``y_true``
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 from pathlib import Path
-from typing import Dict, Mapping, Optional, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -31,7 +32,9 @@ from fsmc_ros.bag.runconfig import bag_config
 from fsmc_ros.core.config import Config
 from fsmc_ros.core.kinematic import error_posture
 from fsmc_ros.core.mathlib import ARRAY
-from fsmc_ros.core.metrics import compute_metrics
+from fsmc_ros.core.metrics import compute_metrics, path_metrics
+from fsmc_ros.core.params import PathParams
+from fsmc_ros.core.path import polyline_length
 
 PROGRESS_MIN_CHUNKS = 50  # bags with more chunks than this show a progress bar on stderr
 WALL_CLOCK_S = 1e6  # stamps above this are wall-clock time, not sim time [s]
@@ -89,10 +92,83 @@ class Run:
     extra: Dict[str, Dict[str, np.ndarray]]
     config: Optional[Config] = None  # the run's Config, when the bag records it
     topics: Dict[str, str] = dataclasses.field(default_factory=dict)  # analysis -> bag name
+    route: Optional['BagRoute'] = None   # a path run: its route (the last one of the bag)
 
-    def metrics(self, disturbance_window: Tuple[float, float], threshold: float) -> Dict:
-        """Compute the Table 1 metrics of this run (the one metrics module)."""
-        return compute_metrics(self.series, disturbance_window, threshold)
+    def metrics(self, disturbance_window: Tuple[float, float], threshold: float,
+                path: PathParams = PathParams()) -> Dict:
+        """Compute the Table 1 metrics of this run, and of a path run the path metrics."""
+        out = compute_metrics(self.series, disturbance_window, threshold)
+        if self.route is not None:
+            r = self.route
+            m = path_metrics(self.series, r.polyline, r.goal, r.goal_yaw, r.end_s,
+                             polyline_length(r.polyline), path.goal_tolerance,
+                             path.goal_speed_tolerance, path.yaw_goal_tolerance)
+            m['path_duration_s'] = r.duration_s
+            out.update(m)
+        return out
+
+
+@dataclasses.dataclass
+class BagRoute:
+    """
+    The route of a path run, from the latched topics of the trajectory generator.
+
+    ``polyline`` (M, 2) [m] from ``reference_path``, ``waypoints`` (N, 2) from
+    ``route_waypoints`` (empty if not recorded), ``goal`` and ``goal_yaw`` (None: the
+    all-zero quaternion) from ``goal``, whose stamp is ``end_s`` (when the reference stops
+    at the goal); ``start_s`` is the stamp of the ``reference_path`` (the route's t = 0)
+    [s, on the run's time base: from the first /odom for wall-clock bags].
+    """
+
+    polyline: np.ndarray
+    waypoints: np.ndarray
+    goal: Tuple[float, float]
+    goal_yaw: Optional[float]
+    start_s: float
+    end_s: float
+    duration_s: float    # end - start, from the integer stamps [s]
+
+
+def _last_messages(reader: BagReader, topics: List[str]) -> Dict[str, Dict[str, Any]]:
+    """Return the last message of each topic, decoded (the latched route topics are small)."""
+    from fsmc_ros.bag import cdr
+    last: Dict[str, Tuple[str, bytes]] = {}
+    for topic, type_name, data, _, _ in reader.messages(topics):
+        last[topic] = (type_name, data)
+    return {topic: cdr.decode(type_name, data) for topic, (type_name, data) in last.items()}
+
+
+def _ns(stamp: Dict[str, int]) -> int:
+    return int(stamp['sec']) * 1_000_000_000 + int(stamp['nanosec'])
+
+
+def _xy(path_msg: Optional[Dict[str, Any]]) -> np.ndarray:
+    if not path_msg:
+        return np.zeros((0, 2))
+    return np.array([(p['pose']['position']['x'], p['pose']['position']['y'])
+                     for p in path_msg['poses']], dtype=float).reshape(-1, 2)
+
+
+def _bag_route(reader: BagReader, origin_ns: float) -> Optional[BagRoute]:
+    """Return the route of a path run (a ``goal`` topic in the bag), else None."""
+    # only this package's route topics (a robot's log may have a /goal of another kind)
+    topics = [t for t in (tp.GOAL, tp.REFERENCE_PATH, tp.WAYPOINTS) if t in reader.topics
+              and _normal(reader.topics[t].type) == tp.TYPES[t]]
+    if tp.GOAL not in topics or tp.REFERENCE_PATH not in topics:
+        return None
+    msgs = _last_messages(reader, topics)
+    goal = msgs.get(tp.GOAL)
+    polyline = _xy(msgs.get(tp.REFERENCE_PATH))
+    if goal is None or len(polyline) == 0:
+        return None
+    p, q = goal['pose']['position'], goal['pose']['orientation']
+    norm = q['x'] ** 2 + q['y'] ** 2 + q['z'] ** 2 + q['w'] ** 2
+    yaw = (math.atan2(2.0 * (q['w'] * q['z'] + q['x'] * q['y']),
+                      1.0 - 2.0 * (q['y'] ** 2 + q['z'] ** 2)) if norm > 1e-12 else None)
+    start = _ns(msgs[tp.REFERENCE_PATH]['header']['stamp'])
+    end = _ns(goal['header']['stamp'])
+    return BagRoute(polyline, _xy(msgs.get(tp.WAYPOINTS)), (p['x'], p['y']), yaw,
+                    (start - origin_ns) / 1e9, (end - origin_ns) / 1e9, (end - start) / 1e9)
 
 
 def _interp_angle(t: np.ndarray, tp_: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -166,6 +242,10 @@ def load_run(path: str | os.PathLike, tolerant: bool = False,
         if reader.chunk_count > PROGRESS_MIN_CHUNKS:
             source = _Progress(reader, f'reading {path.name}')
         raw = read_arrays(source, list(present.values()))
+        odom_raw = raw[present[tp.ODOM]]
+        t_first = odom_raw.get('stamp', odom_raw['t'])
+        first = float(t_first[0]) if len(t_first) else 0.0  # the origin, as below
+        route = _bag_route(reader, first * 1e9 if first > WALL_CLOCK_S else 0.0)
     arrays = {topic: raw[name] for topic, name in present.items()}
     odom, ref = arrays[tp.ODOM], arrays[tp.REFERENCE]
     if len(odom['t']) < 2 or len(ref['t']) < 2:
@@ -219,4 +299,4 @@ def load_run(path: str | os.PathLike, tolerant: bool = False,
             ts = arrays[topic]['t']
             cols['t'] = ts - origin if len(ts) and ts[0] > WALL_CLOCK_S else ts
             extra[key] = cols
-    return Run(path.name, series, extra, config, present)
+    return Run(path.name, series, extra, config, present, route)

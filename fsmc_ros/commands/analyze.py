@@ -54,7 +54,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                 else config.scenario.threshold
             runs.append(run)
             # a velocity base feels only dv, d_omega: its model's disturbance window
-            results[str(bag)] = run.metrics(disturbance_window(config), threshold)
+            results[str(bag)] = run.metrics(disturbance_window(config), threshold, config.path)
     except BagError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 2
