@@ -51,7 +51,7 @@ def analyze_bag(task: Tuple[Any, ...]) -> Tuple[Dict[str, Any], str, Any]:
     if threshold is None:
         threshold = config.scenario.threshold
     # a velocity base feels only dv, d_omega: its model's disturbance window
-    metrics = run.metrics(disturbance_window(config), threshold)
+    metrics = run.metrics(disturbance_window(config), threshold, config.path)
     return metrics, source, (run if keep else None)
 
 

@@ -355,6 +355,10 @@ class ScenarioParams(Params):
     time_scale_margin: float = spec(0.8, 'share of the velocity, wheel-speed and '
                                     'acceleration limits an auto-timed reference may use',
                                     '', 0.0, 1.0, lo_open=True)
+    anchor: str = spec('origin', 'where an analytic trajectory starts: origin (its '
+                       'equations as written, the paper) or start_pose (moved rigidly to '
+                       "start at the robot's pose of the generator's first /odom; for a real "
+                       'base)', choices=('origin', 'start_pose'))
 
     def validate(self) -> None:
         """Three initial errors; at least two steps."""

@@ -114,6 +114,9 @@ def node_params() -> Dict[str, NodeParam]:
                                      'disables)', 's', 0.0, 3600.0),
         'frame_id': NodeParam('odom', 'frame of the pose', read_only=True),
         'child_frame_id': NodeParam('base_link', 'frame of the twist', read_only=True),
+        'path_file': NodeParam('', "start on the start of this route (a waypoint file, as "
+                               "fsmc sim --path) instead of the trajectory's ('': none)",
+                               read_only=True),
     }
 
 
@@ -121,7 +124,8 @@ class SimulatedPlantNode(FsmcNode):
     """Hold the core plant; integrate it on a timer (realtime) or per command (lockstep)."""
 
     NODE_NAME = 'simulated_plant'
-    SECTIONS = ('robot', 'plant', 'base', 'disturbance', 'scenario')
+    # path and limits: the start pose of a route (path_file) is that of its reference
+    SECTIONS = ('robot', 'plant', 'base', 'disturbance', 'scenario', 'path', 'limits')
     READ_ONLY = ('plant.model',)   # the node's input topic depends on it
 
     def __init__(self, **kwargs: Any) -> None:
@@ -202,12 +206,12 @@ class SimulatedPlantNode(FsmcNode):
             if values['start_time'] != self.values['start_time'] and not self.started:
                 self.start_ns = None  # re-read on the next tick
         if self.velocity:
-            self._configure_base(config, initial)
+            self._configure_base(config, initial, values)
             return
         traj = trajectory_from_scenario(config.scenario)
         plant = Plant(config.robot, config.plant, Disturbance(config.disturbance))
         if initial or self.plant is None:
-            plant.reset(*traj.initial_pose(config.scenario.initial_error))
+            plant.reset(*self._initial_pose(config, values, traj))
             self.noise = OdometryNoise(config.plant)
         else:
             plant.state = self.plant.state
@@ -215,7 +219,7 @@ class SimulatedPlantNode(FsmcNode):
                 self.noise = OdometryNoise(config.plant)
         self.plant = plant
 
-    def _configure_base(self, config: Config, initial: bool) -> None:
+    def _configure_base(self, config: Config, initial: bool, values: Dict[str, Any]) -> None:
         """
         Build the velocity base at the start pose of the (re-timed) reference, as simulate().
 
@@ -227,7 +231,7 @@ class SimulatedPlantNode(FsmcNode):
         base = VelocityBase(config.robot, config.base, config.plant, dist, config.scenario.dt)
         self.plant = None
         if initial or self.base is None:
-            base.reset(*traj.initial_pose(config.scenario.initial_error))
+            base.reset(*self._initial_pose(config, values, traj))
             self.noise = OdometryNoise(config.plant)
             self._read_odometry(base, first=True)
         else:
@@ -246,6 +250,16 @@ class SimulatedPlantNode(FsmcNode):
             nx, ny, nth = self.noise.sample()
             x, y, theta = x + nx, y + ny, theta + nth
         self._odometry = (x, y, theta, v, omega)
+
+    def _initial_pose(self, config: Config, values: Dict[str, Any],
+                      traj: Any) -> Tuple[float, float, float]:
+        """Start pose: the route's start (no initial error, as fsmc sim --path), else Sec. 5."""
+        if values['path_file']:
+            from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+            route = path_reference_from_config(
+                load_waypoints(values['path_file'], values['frame_id']), config)
+            return route.initial_pose((0.0, 0.0, 0.0))
+        return traj.initial_pose(config.scenario.initial_error)
 
     # -- time
 
