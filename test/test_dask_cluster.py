@@ -115,3 +115,15 @@ def test_bad_scheduler_is_one_line(capsys):
     assert main(['study', '--runs', '2', '--scheduler', 'localhost:8786']) == 2
     err = capsys.readouterr().err
     assert err.startswith('fsmc: error: --scheduler') and err.count('\n') == 1
+
+
+def test_path_study_on_the_cluster_equals_in_process(cluster):
+    from fsmc_ros.core.config import find_config
+    from fsmc_ros.studies.path_study import run_path_study
+    route = str(find_config('paper.yaml').parent / 'routes' / 's_turns.csv')
+    config = load_config(None, {'scenario.dt': 0.005})
+    kw = dict(runs=2, seed=1, laws=('paper', 'kanayama'), config=config)
+    here = run_path_study(route, jobs=1, **kw).summary()
+    there = run_path_study(route, scheduler=cluster, **kw).summary()
+    assert there['laws'] == here['laws']
+    assert here['laws']['paper']['runs'] == 2

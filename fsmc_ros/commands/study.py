@@ -147,10 +147,12 @@ def _compare_path(args: argparse.Namespace, laws: Any) -> int:
 
 def _study_path(args: argparse.Namespace, config: Any) -> int:
     """``fsmc study --path FILE``: arrival from drawn initial errors, per law."""
+    from fsmc_ros.studies.cluster import check_scheduler
     from fsmc_ros.studies.path_study import run_path_study
     from fsmc_ros.studies.study import LAWS as STUDY_LAWS
     result = run_path_study(args.path, runs=args.runs, seed=args.seed,
-                            laws=args.laws or STUDY_LAWS, config=config, jobs=args.jobs)
+                            laws=args.laws or STUDY_LAWS, config=config, jobs=args.jobs,
+                            scheduler=check_scheduler(args.scheduler))
     summary: Dict[str, Any] = result.summary()
     if args.out:
         out = Path(args.out)

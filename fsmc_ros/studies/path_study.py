@@ -14,7 +14,6 @@ about a second each, so a path study is for tens of runs, not thousands.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import os
 import time
@@ -27,6 +26,7 @@ from fsmc_ros.core.metrics import PATH_DEFINITIONS
 from fsmc_ros.core.params import Config, LAWS
 from fsmc_ros.core.path import load_waypoints, path_reference_from_config
 from fsmc_ros.core.path_sim import PathRun, simulate_path
+from fsmc_ros.studies.cluster import Executor
 from fsmc_ros.studies.study import StudyRanges
 
 PATH_COMPARE_KEYS = ('goal_reached_s', 'final_position_error', 'final_speed',
@@ -110,8 +110,14 @@ def _path_runs(task: Any) -> List[Dict[str, Any]]:
 def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
                    laws: Sequence[str] = LAWS, config: Optional[Config] = None,
                    ranges: Optional[StudyRanges] = None,
-                   jobs: Optional[int] = None) -> PathStudyResult:
-    """Follow the route ``runs`` times per law from drawn initial errors; see the module doc."""
+                   jobs: Optional[int] = None,
+                   scheduler: Optional[str] = None) -> PathStudyResult:
+    """
+    Follow the route ``runs`` times per law from drawn initial errors; see the module doc.
+
+    One task per law, run here, in ``jobs`` local processes or on the Dask cluster of
+    ``scheduler`` (:mod:`fsmc_ros.studies.cluster`): the same numbers wherever.
+    """
     if runs < 1:
         raise ValueError(f'--runs = {runs}: need at least 1 run')
     base = config if config is not None else load_config()
@@ -125,11 +131,8 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
     wall0 = time.monotonic()
     tasks = [(str(path_file), base, law, errors, noise) for law in laws]
     workers = max(1, min(jobs or len(laws), os.cpu_count() or 1, len(laws)))
-    if workers == 1:
-        rows = [_path_runs(t) for t in tasks]
-    else:
-        with concurrent.futures.ProcessPoolExecutor(workers) as pool:
-            rows = list(pool.map(_path_runs, tasks))
+    with Executor(scheduler, workers) as executor:
+        rows = executor.map(_path_runs, tasks)
     settings = {'runs': runs, 'seed': seed, 'path': str(path_file), 'laws': list(laws),
                 'dt_s': base.scenario.dt, 'plant_model': base.plant.model,
                 'ranges': {'position_error': r.position_error,
