@@ -28,6 +28,8 @@
   <exec_depend>python3-packaging</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
+  <!-- the compiled closed loop (core/kernel.py); rosdep key python3-numba -->
+  <exec_depend>python3-numba</exec_depend>
   <!-- scikit-fuzzy and mcap have no rosdep keys in Jazzy: pip install scikit-fuzzy mcap -->
 
   <test_depend>ament_flake8</test_depend>

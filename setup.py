@@ -39,6 +39,8 @@ setup(
         'mcap',
         'zstandard',
         'matplotlib',
+        # the compiled closed loop (core/kernel.py): single runs, batches, studies
+        'numba>=0.60',
     ],
     extras_require={
         'ros': [

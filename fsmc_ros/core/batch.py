@@ -1,38 +1,36 @@
 """
-Batch closed loop: N runs of one scenario advanced together as numpy arrays.
+Batch closed loop: N runs of one scenario through the compiled kernel, over threads.
 
 The runs share the trajectory, the gains (and so the law), the step and the duration; each
 run has its own initial error, disturbance channels (shape, amplitude, timing, frequency,
-phase, noise seed), true mass and inertia, and odometry noise. Every step does exactly what
-:func:`fsmc_ros.core.simulation.simulate` does, on arrays of one entry per run, through the
-controllers and the plant in their ``batch=True`` form: run i of a batch equals the single
-simulation of the same parameters to rounding (the tests hold it to 1e-12).
+phase, noise seed), true mass and inertia, and odometry noise. Each run is the compiled loop
+of :func:`fsmc_ros.core.simulation.simulate` (:mod:`fsmc_ros.core.kernel`): run i of a batch
+equals the single simulation of the same parameters bit for bit (the tests hold it).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from fsmc_ros.core.config import flatten
-from fsmc_ros.core.disturbance import NOISE_COMPONENTS
-from fsmc_ros.core.dynamic import DynamicController
-from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.disturbance import (AMPLITUDE, END, FREQUENCY, NOISE_COMPONENTS, NOISE_GAIN,
+                                       PHASE, SHAPE, SHAPES, START)
+from fsmc_ros.core.fuzzy import FuzzyGain
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
-from fsmc_ros.core.plant import Plant
-from fsmc_ros.core.simulation import closed_loop, SIGNALS, step_count
+from fsmc_ros.core.simulation import SIGNALS, step_count
 from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
 
-SHAPES = ('none', 'sine', 'step', 'noise')
 # Signals the metrics need; the default record of a batch.
 METRIC_SIGNALS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c', 'tau_r', 'tau_l')
 # Flat parameter names that may differ between the runs of one batch.
 PER_RUN_KEYS = ('scenario.initial_error', 'plant.mass_scale', 'plant.inertia_scale',
                 'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed')
-_NOISE_CHUNK = 512  # control steps of odometry noise drawn at once per run
+_BLOCK = 64  # runs per call of the kernel (their odometry noise is drawn at once)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,111 +144,39 @@ def spec_from_configs(configs: Sequence[Config]) -> Tuple[Config, BatchSpec]:
     return base, spec
 
 
-class BatchChannel:
-    """A disturbance channel evaluated at one time t for all runs (the arithmetic of Channel)."""
+def disturbance_tables(spec: BatchSpec) -> Tuple[np.ndarray, ...]:
+    """
+    Per run, the arguments of :func:`fsmc_ros.core.disturbance.disturbance_value`.
 
-    def __init__(self, arrays: ChannelArrays) -> None:
-        on = arrays.active()
-        self.any = bool(on.any())
-        self.start = np.where(on, arrays.start, math.inf)
-        self.end = np.where(on, arrays.end, -math.inf)
-        self.t_min = float(self.start.min()) if self.any else math.inf
-        self.t_max = float(self.end.max()) if self.any else -math.inf
-        self.amplitude = arrays.amplitude
-        self.frequency = arrays.frequency
-        self.phase = arrays.phase
-        self.is_sine = on & (arrays.shape == SHAPES.index('sine'))
-        self.is_step = on & (arrays.shape == SHAPES.index('step'))
-        self.is_noise = on & (arrays.shape == SHAPES.index('noise'))
-        self.has_sine, self.has_step = bool(self.is_sine.any()), bool(self.is_step.any())
-        self.has_noise = bool(self.is_noise.any())
-        if self.has_noise:
-            # The same draws as disturbance.Channel: uniform frequencies, then phases.
-            self._noise_runs = np.flatnonzero(self.is_noise)
-            k = len(self._noise_runs)
-            omegas = np.zeros((NOISE_COMPONENTS, k))
-            phases = np.zeros((NOISE_COMPONENTS, k))
-            for j, i in enumerate(self._noise_runs):
-                rng = np.random.default_rng(int(arrays.seed[i]))
-                freqs = rng.uniform(0.0, arrays.bandwidth[i], NOISE_COMPONENTS)
-                omegas[:, j] = 2.0 * math.pi * freqs
-                phases[:, j] = rng.uniform(0.0, 2.0 * math.pi, NOISE_COMPONENTS)
-            self._omegas, self._phases = omegas, phases
-            self._noise_gain = arrays.amplitude[self._noise_runs] * math.sqrt(
+    (table (N, 4, 7), omegas (N, 4, 32), phases (N, 4, 32), start (N,), end (N,)): the rows
+    that :class:`fsmc_ros.core.disturbance.Disturbance` builds from each run's channels, with
+    the same noise draws (uniform frequencies, then phases, from the channel's seed).
+    """
+    size = spec.size
+    table = np.zeros((size, 4, 7))
+    omegas = np.zeros((size, 4, NOISE_COMPONENTS))
+    phases = np.zeros((size, 4, NOISE_COMPONENTS))
+    start = np.full(size, math.inf)
+    end = np.full(size, -math.inf)
+    for c, ch in enumerate(DisturbanceParams.CHANNELS):
+        arr = spec.disturbance[ch]
+        on = arr.active()
+        table[:, c, SHAPE] = np.where(on, arr.shape, 0)
+        table[:, c, AMPLITUDE] = arr.amplitude
+        table[:, c, START] = arr.start
+        table[:, c, END] = arr.end
+        table[:, c, FREQUENCY] = arr.frequency
+        table[:, c, PHASE] = arr.phase
+        start = np.where(on, np.minimum(start, arr.start), start)
+        end = np.where(on, np.maximum(end, arr.end), end)
+        for i in np.flatnonzero(on & (arr.shape == SHAPES.index('noise'))):
+            rng = np.random.default_rng(int(arr.seed[i]))
+            freqs = rng.uniform(0.0, arr.bandwidth[i], NOISE_COMPONENTS)
+            omegas[i, c] = 2.0 * math.pi * freqs
+            phases[i, c] = rng.uniform(0.0, 2.0 * math.pi, NOISE_COMPONENTS)
+            table[i, c, NOISE_GAIN] = float(arr.amplitude[i]) * math.sqrt(
                 2.0 / NOISE_COMPONENTS)
-            self._size = len(on)
-
-    def __call__(self, t: float) -> Any:
-        """Values at t [s] of every run (0 outside a run's window)."""
-        if not self.t_min < t < self.t_max:
-            return 0.0
-        on = (t > self.start) & (t < self.end)
-        value = 0.0
-        if self.has_sine:
-            value = value + np.where(self.is_sine,
-                                     self.amplitude * np.sin(self.frequency * t + self.phase),
-                                     0.0)
-        if self.has_step:
-            value = value + np.where(self.is_step, self.amplitude, 0.0)
-        if self.has_noise:
-            # cumsum adds the components one after the other, the order of Channel's loop.
-            acc = np.cumsum(np.sin(self._omegas * t + self._phases), axis=0)[-1]
-            noise = np.zeros(self._size)
-            noise[self._noise_runs] = self._noise_gain * acc
-            value = value + noise
-        return value * on
-
-
-class BatchDisturbance:
-    """The four channels of N runs: ``(dv, d_omega, R_v, R_omega) = d(t)`` as arrays."""
-
-    def __init__(self, channels: Dict[str, ChannelArrays]) -> None:
-        self.channels = [BatchChannel(channels[ch]) for ch in DisturbanceParams.CHANNELS]
-        self.start = min(c.t_min for c in self.channels)
-        self.end = max(c.t_max for c in self.channels)
-
-        self._cache: Dict[float, Tuple[Any, Any, Any, Any]] = {}
-
-    def __call__(self, t: float) -> Tuple[Any, Any, Any, Any]:
-        """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""
-        if not self.start < t < self.end:
-            return 0.0, 0.0, 0.0, 0.0
-        # RK4 asks for t, t + h/2 twice and t + h (the next step's t): evaluate each once.
-        hit = self._cache.get(t)
-        if hit is not None:
-            return hit
-        if len(self._cache) > 4:
-            self._cache.clear()
-        dv, dw, rv, rw = (c(t) for c in self.channels)
-        self._cache[t] = (dv, dw, rv, rw)
-        return dv, dw, rv, rw
-
-
-class BatchOdometryNoise:
-    """Per-run seeded odometry noise, the same stream as ``plant.OdometryNoise`` per run."""
-
-    def __init__(self, spec: BatchSpec, steps: int) -> None:
-        self.sigma_xy = spec.odom_noise_xy
-        self.sigma_theta = spec.odom_noise_theta
-        self.runs = np.flatnonzero((spec.odom_noise_xy > 0.0) | (spec.odom_noise_theta > 0.0))
-        self.enabled = len(self.runs) > 0
-        self._rngs = [np.random.default_rng(int(spec.noise_seed[i])) for i in self.runs]
-        self._steps = steps
-        self._n = spec.size
-        self._buf = np.zeros((0, 3, self._n))
-        self._k = 0
-
-    def sample(self) -> Tuple[Any, Any, Any]:
-        """Next (dx [m], dy [m], dtheta [rad]) for every run (zero where disabled)."""
-        if self._k >= len(self._buf):
-            m = min(_NOISE_CHUNK, max(self._steps, 1))
-            buf = np.zeros((m, 3, self._n))
-            for j, rng in zip(self.runs, self._rngs):
-                buf[:, :, j] = rng.standard_normal((m, 3))
-            self._buf, self._k = buf, 0
-        n = self._buf[self._k]
-        self._k += 1
-        return self.sigma_xy * n[0], self.sigma_xy * n[1], self.sigma_theta * n[2]
+    return table, omegas, phases, start, end
 
 
 @dataclasses.dataclass
@@ -285,13 +211,19 @@ class BatchResult:
 def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
                    trajectory: Optional[Trajectory] = None,
                    record: Iterable[str] = SIGNALS,
-                   progress: Optional[Callable[[int, int], None]] = None) -> BatchResult:
+                   progress: Optional[Callable[[int, int], None]] = None,
+                   threads: Optional[int] = None) -> BatchResult:
     """
-    Run N closed loops together; ``runs`` is a sequence of Configs, or one Config with ``spec``.
+    Run N closed loops; ``runs`` is a sequence of Configs, or one Config with ``spec``.
 
     ``record`` names the signals kept (of :data:`SIGNALS`; ``t`` always); ``progress(k, n)``
-    is called about a hundred times with the step reached.
+    is called after each block of runs with the share of the steps done. ``threads``: the
+    runs are spread over this many threads (default: every core numba sees); 1 runs them
+    in this thread (the study's worker processes). Every run is the compiled loop of
+    :func:`fsmc_ros.core.simulation.simulate`: run i equals the single simulation of the
+    same parameters bit for bit.
     """
+    from fsmc_ros.core import kernel
     if spec is None:
         config, spec = spec_from_configs(list(runs))
     else:
@@ -305,31 +237,42 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
     dt = sc.dt
     n = step_count(sc.duration, dt)
     size = spec.size
-    kin = KinematicController(config.kinematic, config.fuzzy, config.limits, config.robot,
-                              batch=True)
-    dyn = DynamicController(config.dynamic, config.robot, batch=True)
-    dist = BatchDisturbance(spec.disturbance)
-    plant = Plant(config.robot, config.plant, dist, batch=True,
-                  mass=config.robot.mass * spec.mass_scale,
-                  inertia=config.robot.inertia * spec.inertia_scale)
-    noise = BatchOdometryNoise(spec, n + 1)
     ref0 = traj.evaluate(0.0)
     err = spec.initial_error
-    plant.reset(ref0.x_r - err[:, 0], ref0.y_r - err[:, 1], ref0.theta_r - err[:, 2])
+    x0 = np.column_stack([ref0.x_r - err[:, 0], ref0.y_r - err[:, 1], ref0.theta_r - err[:, 2]])
     times = np.arange(n + 1) * dt
+    refs = np.array(traj.evaluate(times)[:5], dtype=float)
     order = [s for s in SIGNALS if s in names and s != 't']
-    data = {s: np.empty((n + 1, size)) for s in order}
-    columns = [(SIGNALS.index(s), data[s]) for s in order]
-    every = max(1, (n + 1) // 100)
-    steps = closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt)
-    for k, row in enumerate(steps):
-        for i, arr in columns:
-            arr[k] = row[i]
-        if progress is not None and (k % every == 0 or k == n):
-            progress(k, n)
+    select = np.array([SIGNALS.index(s) for s in order], dtype=np.int64)
+    out = np.empty((size, len(order), n + 1))
+    model = kernel.model_arguments(config, FuzzyGain(config.fuzzy))
+    mass = config.robot.mass * spec.mass_scale
+    inertia = config.robot.inertia * spec.inertia_scale
+    table, omegas, phases, start, end = disturbance_tables(spec)
+    noise_on = (spec.odom_noise_xy > 0.0) | (spec.odom_noise_theta > 0.0)
+    run = kernel.run_serial
+    if threads is None or threads > 1:
+        if kernel.set_threads(threads or os.cpu_count() or 1) > 1 and size > 1:
+            run = kernel.run_parallel
+    block = _BLOCK if run is kernel.run_serial else _BLOCK * kernel.numba.get_num_threads()
+    for lo in range(0, size, block):
+        hi = min(size, lo + block)
+        on = noise_on[lo:hi]
+        noise = np.zeros((hi - lo, n + 1 if on.any() else 0, 3))
+        for j in np.flatnonzero(on):
+            # The stream of plant.OdometryNoise for run lo + j: three draws per step.
+            rng = np.random.default_rng(int(spec.noise_seed[lo + j]))
+            noise[j] = rng.standard_normal((n + 1, 3))
+        run(out[lo:hi], select, refs, x0[lo:hi], on, noise, spec.odom_noise_xy[lo:hi],
+            spec.odom_noise_theta[lo:hi], *model, mass[lo:hi], inertia[lo:hi],
+            int(config.plant.substeps), table[lo:hi], omegas[lo:hi], phases[lo:hi],
+            start[lo:hi], end[lo:hi], n, dt)
+        if progress is not None:
+            progress(int(round(n * hi / size)), n)
+    data = {s: out[:, j, :].T for j, s in enumerate(order)}
     data['t'] = times
     return BatchResult(data, config, spec, traj.name, traj.form)
 
 
-__all__ = ['BatchDisturbance', 'BatchResult', 'BatchSpec', 'ChannelArrays',
+__all__ = ['BatchResult', 'disturbance_tables', 'BatchSpec', 'ChannelArrays',
            'METRIC_SIGNALS', 'PER_RUN_KEYS', 'simulate_batch', 'spec_from_configs']

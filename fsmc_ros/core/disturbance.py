@@ -8,6 +8,9 @@ Each channel has a shape active on an open window start < t < end:
 ``noise``  seeded band-limited noise of RMS A: a sum of 32 sinusoids with frequencies
            uniform in (0, bandwidth] Hz and random phases (a deterministic function of t);
 ``none``   zero.
+
+A scalar evaluation is :func:`disturbance_value` over the channels' table, shared by the
+interpreted plant and the compiled loop.
 """
 
 from __future__ import annotations
@@ -17,11 +20,47 @@ from typing import Any, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.mathlib import ARRAY, SCALAR
+from fsmc_ros.core.mathlib import ARRAY, jitable, SCALAR
 from fsmc_ros.core.params import ChannelParams, DisturbanceParams
 
 NOISE_COMPONENTS = 32
+SHAPES = ('none', 'sine', 'step', 'noise')
+# Columns of a channel's row in the table of disturbance_value.
+SHAPE, AMPLITUDE, START, END, FREQUENCY, PHASE, NOISE_GAIN = range(7)
 _ZEROS = (0.0, 0.0, 0.0, 0.0)
+
+
+@jitable
+def channel_value(row: Any, omegas: Any, phases: Any, t: float, lib: Any = SCALAR) -> float:
+    """
+    Return one channel's value at t [s] (0 outside the window start < t < end).
+
+    ``row`` holds the columns SHAPE..NOISE_GAIN, ``omegas`` [rad/s] and ``phases`` [rad]
+    the noise components.
+    """
+    shape = row[SHAPE]
+    if shape == 0.0 or not row[START] < t < row[END]:
+        return 0.0
+    if shape == 1.0:
+        return row[AMPLITUDE] * lib.sin(row[FREQUENCY] * t + row[PHASE])
+    if shape == 2.0:
+        return row[AMPLITUDE] + 0.0 * t
+    value = 0.0 * t
+    for i in range(NOISE_COMPONENTS):
+        value = value + lib.sin(omegas[i] * t + phases[i])
+    return row[NOISE_GAIN] * value
+
+
+@jitable
+def disturbance_value(table: Any, omegas: Any, phases: Any, start: float, end: float,
+                      t: float, lib: Any = SCALAR) -> Tuple[float, float, float, float]:
+    """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s] from the channel table."""
+    if not start < t < end:
+        return 0.0, 0.0, 0.0, 0.0
+    return (channel_value(table[0], omegas[0], phases[0], t, lib),
+            channel_value(table[1], omegas[1], phases[1], t, lib),
+            channel_value(table[2], omegas[2], phases[2], t, lib),
+            channel_value(table[3], omegas[3], phases[3], t, lib))
 
 
 class Channel:
@@ -41,19 +80,21 @@ class Channel:
             self._omegas = [2.0 * math.pi * float(f) for f in freqs]
             self._phases = [float(p) for p in rng.uniform(0.0, 2.0 * math.pi, NOISE_COMPONENTS)]
             self._noise_gain = self.amplitude * math.sqrt(2.0 / NOISE_COMPONENTS)
+        else:
+            self._omegas = [0.0] * NOISE_COMPONENTS
+            self._phases = [0.0] * NOISE_COMPONENTS
+            self._noise_gain = 0.0
+        self.row = [float(SHAPES.index(self.shape)), self.amplitude, self.start, self.end,
+                    self.frequency, self.phase, self._noise_gain]
 
     def __call__(self, t: Any) -> Any:
         """Disturbance value at t (0 outside the window)."""
         if self.shape == 'none':
             return 0.0 * t
-        if isinstance(t, np.ndarray):
-            lib = ARRAY
-            on = (t > self.start) & (t < self.end)
-        else:
-            lib = SCALAR
-            if not self.start < t < self.end:
-                return 0.0
-            on = 1.0
+        if not isinstance(t, np.ndarray):
+            return channel_value(self.row, self._omegas, self._phases, t)
+        lib = ARRAY
+        on = (t > self.start) & (t < self.end)
         if self.shape == 'sine':
             value = self.amplitude * lib.sin(self.frequency * t + self.phase)
         elif self.shape == 'step':
@@ -81,9 +122,13 @@ class Disturbance:
         # Outside [start, end] of every channel the value is known to be zero.
         self.start = min((c.start for c in channels), default=math.inf)
         self.end = max((c.end for c in channels), default=-math.inf)
+        all4 = (self.dv, self.domega, self.r_v, self.r_omega)
+        # The arguments of disturbance_value (lists here, arrays in the compiled loop).
+        self.tables = ([c.row for c in all4], [c._omegas for c in all4],
+                       [c._phases for c in all4], self.start, self.end)
 
     def __call__(self, t: Any) -> Tuple[Any, Any, Any, Any]:
         """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""
-        if not isinstance(t, np.ndarray) and not self.start < t < self.end:
-            return _ZEROS
+        if not isinstance(t, np.ndarray):
+            return disturbance_value(*self.tables, t)
         return self.dv(t), self.domega(t), self.r_v(t), self.r_omega(t)

@@ -11,13 +11,16 @@ demand (a_v, a_omega):  tau_r = R_a/2 (m a_v + I a_omega / L),
                         tau_l = R_a/2 (m a_v - I a_omega / L).
 V_c' is not available analytically (omega_c contains |theta_e|^(q/p) whose derivative is
 unbounded at 0), so it is a low-pass filtered difference of V_c, zero at the first step.
+
+One step is :func:`dynamic_step`, shared by the interpreted controller and the compiled loop.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple, Tuple
 
-from fsmc_ros.core.mathlib import ARRAY, SCALAR
+from fsmc_ros.core.mathlib import jitable, SCALAR
 from fsmc_ros.core.params import DynamicParams, RobotParams
 
 
@@ -33,6 +36,11 @@ class DynamicOutput(NamedTuple):
     saturated: Any    # the torque limit was active
 
 
+# Indices of the controller state of dynamic_step (a list, or an array when compiled).
+HAS_PREV, PREV_V_C, PREV_OMEGA_C, V_C_DOT, OMEGA_C_DOT = range(5)
+
+
+@jitable
 def torque_law(v_c_dot: Any, omega_c_dot: Any, s3: Any, s4: Any, params: DynamicParams,
                robot: RobotParams, lib: Any = SCALAR) -> Tuple[Any, Any]:
     """Wheel torques (tau_r, tau_l) [N*m] of eq. (50) with the boundary layer of eq. (52)."""
@@ -45,49 +53,64 @@ def torque_law(v_c_dot: Any, omega_c_dot: Any, s3: Any, s4: Any, params: Dynamic
     return half_r * (f + m_z), half_r * (f - m_z)
 
 
+@jitable
+def dynamic_step(state: Any, dt: float, v_c: Any, omega_c: Any, v: Any, omega: Any,
+                 params: Any, robot: Any, lib: Any = SCALAR) -> Tuple[Any, ...]:
+    """
+    Torques for command (v_c, omega_c) and measured (v, omega); update ``state`` in place.
+
+    ``state`` holds (HAS_PREV, PREV_V_C, PREV_OMEGA_C, V_C_DOT, OMEGA_C_DOT): the previous
+    command and the filtered derivative of V_c. Return the fields of :class:`DynamicOutput`.
+    """
+    if state[HAS_PREV] == 0.0 or dt <= 0.0:
+        if state[HAS_PREV] == 0.0:
+            state[V_C_DOT], state[OMEGA_C_DOT] = 0.0 * v_c, 0.0 * omega_c
+    else:
+        lam = dt / (params.derivative_time_constant + dt)
+        state[V_C_DOT] = state[V_C_DOT] + lam * ((v_c - state[PREV_V_C]) / dt - state[V_C_DOT])
+        state[OMEGA_C_DOT] = state[OMEGA_C_DOT] + lam * ((omega_c - state[PREV_OMEGA_C]) / dt
+                                                         - state[OMEGA_C_DOT])
+    state[HAS_PREV], state[PREV_V_C], state[PREV_OMEGA_C] = 1.0, v_c, omega_c
+    v_c_dot, omega_c_dot = state[V_C_DOT], state[OMEGA_C_DOT]
+    s3, s4 = v_c - v, omega_c - omega
+    tau_r, tau_l = torque_law(v_c_dot, omega_c_dot, s3, s4, params, robot, lib)
+    tau_max = params.tau_max
+    saturated = False
+    if tau_max != math.inf:
+        # One common factor keeps the ratio tau_r / tau_l.
+        peak = lib.maximum(lib.fabs(tau_r), lib.fabs(tau_l))
+        scale = lib.minimum(1.0, tau_max / lib.maximum(peak, 1e-300))
+        saturated = scale < 1.0
+        tau_r, tau_l = tau_r * scale, tau_l * scale
+    return tau_r, tau_l, s3, s4, v_c_dot, omega_c_dot, saturated
+
+
 class DynamicController:
     """Torque law with its V_c derivative filter; ``step`` gives torques from V_c and V."""
 
     def __init__(self, params: DynamicParams = DynamicParams(),
-                 robot: RobotParams = RobotParams(), batch: bool = False) -> None:
+                 robot: RobotParams = RobotParams()) -> None:
         self.params = params
         self.robot = robot
-        self.lib = ARRAY if batch else SCALAR
+        self.lib = SCALAR
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous command: the next derivative estimate is zero."""
-        self._prev: Any = None
-        self.v_c_dot: Any = 0.0
-        self.omega_c_dot: Any = 0.0
+        self.state = [0.0, 0.0, 0.0, 0.0, 0.0]
 
-    def derivative(self, dt: float, v_c: Any, omega_c: Any) -> Tuple[Any, Any]:
-        """Update and return the filtered (v_c', omega_c') [m/s^2, rad/s^2]."""
-        if self._prev is None or dt <= 0.0:
-            if self._prev is None:
-                self.v_c_dot, self.omega_c_dot = 0.0 * v_c, 0.0 * omega_c
-            self._prev = (v_c, omega_c)
-            return self.v_c_dot, self.omega_c_dot
-        lam = dt / (self.params.derivative_time_constant + dt)
-        pv, pw = self._prev
-        self.v_c_dot = self.v_c_dot + lam * ((v_c - pv) / dt - self.v_c_dot)
-        self.omega_c_dot = self.omega_c_dot + lam * ((omega_c - pw) / dt - self.omega_c_dot)
-        self._prev = (v_c, omega_c)
-        return self.v_c_dot, self.omega_c_dot
+    @property
+    def v_c_dot(self) -> float:
+        """Return the filtered v_c' of the last step [m/s^2]."""
+        return self.state[V_C_DOT]
+
+    @property
+    def omega_c_dot(self) -> float:
+        """Return the filtered omega_c' of the last step [rad/s^2]."""
+        return self.state[OMEGA_C_DOT]
 
     def step(self, t: float, dt: float, v_c: Any, omega_c: Any, v: Any,
              omega: Any) -> DynamicOutput:
         """Torques for command (v_c, omega_c) and measured (v, omega) at time t [s]."""
-        lib = self.lib
-        v_c_dot, omega_c_dot = self.derivative(dt, v_c, omega_c)
-        s3, s4 = v_c - v, omega_c - omega
-        tau_r, tau_l = torque_law(v_c_dot, omega_c_dot, s3, s4, self.params, self.robot, lib)
-        tau_max = self.params.tau_max
-        saturated = False
-        if tau_max != float('inf'):
-            # One common factor keeps the ratio tau_r / tau_l.
-            peak = lib.maximum(lib.fabs(tau_r), lib.fabs(tau_l))
-            scale = lib.minimum(1.0, tau_max / lib.maximum(peak, 1e-300))
-            saturated = scale < 1.0
-            tau_r, tau_l = tau_r * scale, tau_l * scale
-        return DynamicOutput(tau_r, tau_l, s3, s4, v_c_dot, omega_c_dot, saturated)
+        return DynamicOutput(*dynamic_step(self.state, dt, v_c, omega_c, v, omega, self.params,
+                                           self.robot, self.lib))

@@ -27,6 +27,7 @@ from typing import Any, List, Tuple
 
 import numpy as np
 
+from fsmc_ros.core.mathlib import jitable
 from fsmc_ros.core.params import FuzzyParams
 
 TERMS = ('NL', 'NM', 'Z', 'PM', 'PL')
@@ -80,6 +81,39 @@ def _surface(params: FuzzyParams) -> np.ndarray:
     return 0.5 * (table - table[::-1, ::-1])
 
 
+@jitable
+def surface_lookup(rows: Any, grid: Tuple[float, float, float, float, int], s2: float,
+                   s2_dot: float) -> float:
+    """
+    Bilinear interpolation of the control surface ``rows`` at (s2, s2_dot) [m/s].
+
+    ``rows[i][j]`` is G at node (i, j) (a list of lists, or the 2-D table when compiled);
+    ``grid`` is (r1, r2, h1, h2, n): the universes' half-widths and steps, nodes per axis.
+    Inputs beyond the universes are clipped to their edges.
+    """
+    r1, r2, h1, h2, n = grid
+    a = s2 if s2 < r1 else r1
+    a = a if a > -r1 else -r1
+    b = s2_dot if s2_dot < r2 else r2
+    b = b if b > -r2 else -r2
+    fi = (a + r1) / h1
+    fj = (b + r2) / h2
+    i = int(fi)
+    j = int(fj)
+    n2 = n - 2
+    if i > n2:
+        i = n2
+    if j > n2:
+        j = n2
+    ti = fi - i
+    tj = fj - j
+    row0 = rows[i]
+    row1 = rows[i + 1]
+    g0 = row0[j] + (row0[j + 1] - row0[j]) * tj
+    g1 = row1[j] + (row1[j + 1] - row1[j]) * tj
+    return g0 + (g1 - g0) * ti
+
+
 class FuzzyGain:
     """
     G(s2, s2_dot) of Sec. 3.3 through its precomputed control surface.
@@ -96,31 +130,23 @@ class FuzzyGain:
         self._r2 = float(params.s2_dot_range)
         self._h1 = 2.0 * self._r1 / (n - 1)
         self._h2 = 2.0 * self._r2 / (n - 1)
-        self._rows = [list(map(float, row)) for row in self.table]
+        self._rows: Any = None
+
+    @property
+    def rows(self) -> List[List[float]]:
+        """Return the surface as lists of floats (fast to index in Python; built on demand)."""
+        if self._rows is None:
+            self._rows = [list(map(float, row)) for row in self.table]
+        return self._rows
+
+    @property
+    def lookup(self) -> Tuple[float, float, float, float, int]:
+        """Grid of the surface for :func:`surface_lookup`: (r1, r2, h1, h2, n)."""
+        return (self._r1, self._r2, self._h1, self._h2, self._n)
 
     def g(self, s2: float, s2_dot: float) -> float:
         """Fuzzy output G [m/s] at one point (bilinear on the surface)."""
-        r1, r2 = self._r1, self._r2
-        a = s2 if s2 < r1 else r1
-        a = a if a > -r1 else -r1
-        b = s2_dot if s2_dot < r2 else r2
-        b = b if b > -r2 else -r2
-        fi = (a + r1) / self._h1
-        fj = (b + r2) / self._h2
-        i = int(fi)
-        j = int(fj)
-        n2 = self._n - 2
-        if i > n2:
-            i = n2
-        if j > n2:
-            j = n2
-        ti = fi - i
-        tj = fj - j
-        row0 = self._rows[i]
-        row1 = self._rows[i + 1]
-        g0 = row0[j] + (row0[j + 1] - row0[j]) * tj
-        g1 = row1[j] + (row1[j + 1] - row1[j]) * tj
-        return g0 + (g1 - g0) * ti
+        return surface_lookup(self.rows, self.lookup, s2, s2_dot)
 
     def g_array(self, s2: Any, s2_dot: Any) -> np.ndarray:
         """Fuzzy output G [m/s] on arrays (same arithmetic as :meth:`g`)."""

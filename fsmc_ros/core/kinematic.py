@@ -15,17 +15,21 @@ s2_dot is the model value of eq. (10) with the measured body velocities (v, omeg
 
 ``kinematic.law`` selects the law: ``paper`` (above), or ``coupled``, ``kanayama``,
 ``smc_sign`` of :mod:`fsmc_ros.core.laws`, all on the same ``step`` interface.
+
+One step is :func:`kinematic_step`, the one source of the interpreted controller (the nodes)
+and of the compiled loop (:mod:`fsmc_ros.core.kernel`).
 """
 
 from __future__ import annotations
 
 from typing import Any, NamedTuple, Optional, Tuple
 
-from fsmc_ros.core.fuzzy import FuzzyGain
+from fsmc_ros.core.fuzzy import FuzzyGain, surface_lookup
 from fsmc_ros.core.laws import coupled_law, kanayama_law, smc_sign_law
-from fsmc_ros.core.limits import CommandLimiter
-from fsmc_ros.core.mathlib import ARRAY, SCALAR, sig, wrap_angle
-from fsmc_ros.core.params import FuzzyParams, KinematicParams, LimitParams, RobotParams
+from fsmc_ros.core.limits import CommandLimiter, limit_command
+from fsmc_ros.core.mathlib import jitable, SCALAR, sig, wrap_angle
+from fsmc_ros.core.params import (FuzzyParams, KinematicParams, LAWS, LimitParams,
+                                  RobotParams)
 
 
 class KinematicOutput(NamedTuple):
@@ -44,6 +48,7 @@ class KinematicOutput(NamedTuple):
     saturated: Any    # a velocity or acceleration limit was active
 
 
+@jitable
 def error_posture(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: Any,
                   lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
     """Tracking error in the robot frame (x_e [m], y_e [m], theta_e [rad]), eq. (8)."""
@@ -52,12 +57,14 @@ def error_posture(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: Any,
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(theta_r - theta)
 
 
+@jitable
 def angular_law(theta_e: Any, omega_r: Any, params: KinematicParams,
                 lib: Any = SCALAR) -> Any:
     """GFTSM angular velocity omega_c [rad/s], eq. (18)."""
     return omega_r + params.beta * sig(theta_e, params.q / params.p, lib) + params.alpha * theta_e
 
 
+@jitable
 def linear_law(x_e: Any, y_e: Any, v_r: Any, omega_r: Any, g_hat: Any,
                params: KinematicParams, lib: Any = SCALAR) -> Any:
     """Fuzzy exponential-reaching linear velocity v_c [m/s], eq. (36)."""
@@ -66,6 +73,7 @@ def linear_law(x_e: Any, y_e: Any, v_r: Any, omega_r: Any, g_hat: Any,
             + g_hat * s2 / (lib.fabs(s2) + params.delta))
 
 
+@jitable
 def s2_derivative(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                   lib: Any = SCALAR) -> Any:
     """Model value of s2_dot = x_e' - y_e' [m/s] from eq. (10) and measured (v, omega)."""
@@ -73,83 +81,122 @@ def s2_derivative(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any
             - (-x_e * omega + v_r * lib.sin(theta_e)))
 
 
+# kinematic.law as an integer code, the form the compiled loop takes.
+LAW_CODES = {law: i for i, law in enumerate(LAWS)}
+PAPER, COUPLED, KANAYAMA, SMC_SIGN = (LAW_CODES[law] for law in
+                                      ('paper', 'coupled', 'kanayama', 'smc_sign'))
+# Indices of the controller state of kinematic_step (a list, or an array when compiled).
+G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT = range(4)
+
+
+@jitable
+def kinematic_law(law: int, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
+                  omega_r: Any, v_r_dot: Any, g_hat: Any, params: Any, rows: Any, grid: Any,
+                  lib: Any = SCALAR) -> Tuple[Any, ...]:
+    """
+    Return (v_c, omega_c, s1, s2, s2_dot, g) of the law with code ``law`` (LAW_CODES).
+
+    ``g_hat`` [m/s] is the switching gain of this step, ``rows`` and ``grid`` the fuzzy
+    control surface (:func:`fsmc_ros.core.fuzzy.surface_lookup`); G = 0 for the laws
+    without the fuzzy gain.
+    """
+    if law == PAPER:
+        omega_c = angular_law(theta_e, omega_r, params, lib)
+        s1 = ((omega_r - omega) + params.alpha * theta_e
+              + params.beta * sig(theta_e, params.q / params.p, lib))
+        s2 = x_e - y_e
+        s2_dot = s2_derivative(x_e, y_e, theta_e, v, omega, v_r, lib)
+        g = surface_lookup(rows, grid, s2, s2_dot)
+        v_c = linear_law(x_e, y_e, v_r, omega_r, g_hat, params, lib)
+        return v_c, omega_c, s1, s2, s2_dot, g
+    if law == COUPLED:
+        v_c, omega_c, s1, s2, s2_dot = coupled_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
+                                                   v_r_dot, g_hat, params, lib)
+        return v_c, omega_c, s1, s2, s2_dot, surface_lookup(rows, grid, s2, s2_dot)
+    if law == SMC_SIGN:
+        v_c, omega_c, s1, s2, s2_dot = smc_sign_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
+                                                    v_r_dot, params, lib)
+        return v_c, omega_c, s1, s2, s2_dot, 0.0 * s2
+    v_c, omega_c = kanayama_law(x_e, y_e, theta_e, v_r, omega_r, params, lib)
+    # No sliding surfaces: s1 = theta_e' and s2 = x_e' - y_e' as in eq. (10), G = 0.
+    s2 = x_e - y_e
+    return (v_c, omega_c, omega_r - omega, s2,
+            s2_derivative(x_e, y_e, theta_e, v, omega, v_r, lib), 0.0 * s2)
+
+
+@jitable
+def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: Any, y: Any,
+                   theta: Any, v: Any, omega: Any, x_r: Any, y_r: Any, theta_r: Any, v_r: Any,
+                   omega_r: Any, has_v_r_dot: bool, v_r_dot_in: Any, params: Any,
+                   limits: Any, robot: Any, rows: Any, grid: Any,
+                   lib: Any = SCALAR) -> Tuple[Any, ...]:
+    """
+    One step of the kinematic controller; update ``state`` and ``limiter`` in place.
+
+    ``state`` holds (G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT), ``limiter`` the previous
+    limited command (v, omega). v_r' is ``v_r_dot_in`` when ``has_v_r_dot``, else a
+    backward difference of v_r (zero at the first step); only ``coupled`` and ``smc_sign``
+    use it. Return the fields of :class:`KinematicOutput`, in order.
+    """
+    if law == COUPLED or law == SMC_SIGN:
+        if has_v_r_dot:
+            state[V_R_DOT] = v_r_dot_in
+        elif state[HAS_PREV_V_R] == 0.0 or dt <= 0.0:
+            state[V_R_DOT] = 0.0 * v_r
+        else:
+            state[V_R_DOT] = (v_r - state[PREV_V_R]) / dt
+        state[PREV_V_R] = v_r
+        state[HAS_PREV_V_R] = 1.0
+    x_e, y_e, theta_e = error_posture(x, y, theta, x_r, y_r, theta_r, lib)
+    g_hat = state[G_HAT]
+    v_c, omega_c, s1, s2, s2_dot, g = kinematic_law(law, x_e, y_e, theta_e, v, omega, v_r,
+                                                    omega_r, state[V_R_DOT], g_hat, params,
+                                                    rows, grid, lib)
+    if law == PAPER or law == COUPLED:
+        state[G_HAT] = lib.minimum(g_hat + params.k1 * lib.fabs(g) * dt, params.g_hat_max)
+    else:
+        g_hat = 0.0 * s2
+    v_l, omega_l, saturated = limit_command(limiter, v_c, omega_c, dt, limits, robot, lib)
+    return v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat, saturated
+
+
 class KinematicController:
     """
     The kinematic controller of eq. (38); ``step`` gives the command from pose and reference.
 
-    With ``batch=True`` every input may be a numpy array (one entry per run) and G_hat is kept
-    per run; the arithmetic is the same as on floats.
+    Floats in, floats out (the nodes); the compiled loop runs the same
+    :func:`kinematic_step` over whole runs.
     """
 
     def __init__(self, params: KinematicParams = KinematicParams(),
                  fuzzy: FuzzyParams = FuzzyParams(), limits: LimitParams = LimitParams(),
-                 robot: RobotParams = RobotParams(), batch: bool = False) -> None:
+                 robot: RobotParams = RobotParams()) -> None:
         self.params = params
         self.robot = robot
-        self.lib = ARRAY if batch else SCALAR
+        self.lib = SCALAR
         self.fuzzy = FuzzyGain(fuzzy)
-        self._g = self.fuzzy.g_array if batch else self.fuzzy.g
-        self.limiter = CommandLimiter(limits, robot, self.lib)
-        self.g_hat: Any = params.g_hat_init
-        self._prev_v_r: Any = None
-        self._law = {'paper': self._paper_law, 'coupled': self._coupled_law,
-                     'kanayama': self._kanayama_law, 'smc_sign': self._smc_sign_law}[params.law]
-        self.v_r_dot: Any = 0.0
+        self.limiter = CommandLimiter(limits, robot)
+        self.law = LAW_CODES[params.law]
+        self._state = [float(params.g_hat_init), 0.0, 0.0, 0.0]
+
+    @property
+    def g_hat(self) -> float:
+        """Return the switching gain G_hat of the next step [m/s]."""
+        return self._state[G_HAT]
+
+    @g_hat.setter
+    def g_hat(self, value: float) -> None:
+        self._state[G_HAT] = value
+
+    @property
+    def v_r_dot(self) -> float:
+        """Return the v_r' [m/s^2] used at the last step."""
+        return self._state[V_R_DOT]
 
     def reset(self) -> None:
         """Restart the adaptation (G_hat = G_hat(0)) and the limiter (base at rest)."""
-        self.g_hat = self.params.g_hat_init
-        self._prev_v_r = None
+        self._state = [float(self.params.g_hat_init), 0.0, 0.0, 0.0]
         self.limiter.reset()
-
-    def _paper_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
-                   omega_r: Any, dt: float) -> Tuple[Any, ...]:
-        p, lib = self.params, self.lib
-        omega_c = angular_law(theta_e, omega_r, p, lib)
-        s1 = (omega_r - omega) + p.alpha * theta_e + p.beta * sig(theta_e, p.q / p.p, lib)
-        s2 = x_e - y_e
-        s2_dot = s2_derivative(x_e, y_e, theta_e, v, omega, v_r, lib)
-        g = self._g(s2, s2_dot)
-        g_hat = self.g_hat
-        v_c = linear_law(x_e, y_e, v_r, omega_r, g_hat, p, lib)
-        self.g_hat = lib.minimum(g_hat + p.k1 * lib.fabs(g) * dt, p.g_hat_max)
-        return v_c, omega_c, s1, s2, s2_dot, g, g_hat
-
-    def _coupled_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
-                     omega_r: Any, dt: float) -> Tuple[Any, ...]:
-        p, lib = self.params, self.lib
-        g_hat = self.g_hat
-        v_c, omega_c, s1, s2, s2_dot = coupled_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
-                                                   self.v_r_dot, g_hat, p, lib)
-        g = self._g(s2, s2_dot)
-        self.g_hat = lib.minimum(g_hat + p.k1 * lib.fabs(g) * dt, p.g_hat_max)
-        return v_c, omega_c, s1, s2, s2_dot, g, g_hat
-
-    def _smc_sign_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
-                      omega_r: Any, dt: float) -> Tuple[Any, ...]:
-        v_c, omega_c, s1, s2, s2_dot = smc_sign_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
-                                                    self.v_r_dot, self.params, self.lib)
-        zero = 0.0 * s2
-        return v_c, omega_c, s1, s2, s2_dot, zero, zero
-
-    def _kanayama_law(self, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
-                      omega_r: Any, dt: float) -> Tuple[Any, ...]:
-        v_c, omega_c = kanayama_law(x_e, y_e, theta_e, v_r, omega_r, self.params, self.lib)
-        # No sliding surfaces: s1 = theta_e' and s2 = x_e' - y_e' as in eq. (10), G = 0.
-        s2 = x_e - y_e
-        zero = 0.0 * s2
-        return (v_c, omega_c, omega_r - omega, s2,
-                s2_derivative(x_e, y_e, theta_e, v, omega, v_r, self.lib), zero, zero)
-
-    def _update_v_r_dot(self, dt: float, v_r: Any, v_r_dot: Optional[Any]) -> None:
-        """Use the given v_r' or a backward difference of v_r (zero at the first step)."""
-        if v_r_dot is not None:
-            self.v_r_dot = v_r_dot
-        elif self._prev_v_r is None or dt <= 0.0:
-            self.v_r_dot = 0.0 * v_r
-        else:
-            self.v_r_dot = (v_r - self._prev_v_r) / dt
-        self._prev_v_r = v_r
 
     def step(self, t: float, dt: float, x: Any, y: Any, theta: Any, v: Any, omega: Any,
              x_r: Any, y_r: Any, theta_r: Any, v_r: Any, omega_r: Any,
@@ -163,11 +210,8 @@ class KinematicController:
         ``coupled`` and ``smc_sign`` laws (a backward difference of v_r when None);
         ``omega_r_dot`` [rad/s^2] is accepted for interface symmetry and unused by the laws.
         """
-        if self._law is not self._paper_law and self._law is not self._kanayama_law:
-            self._update_v_r_dot(dt, v_r, v_r_dot)
-        x_e, y_e, theta_e = error_posture(x, y, theta, x_r, y_r, theta_r, self.lib)
-        v_c, omega_c, s1, s2, s2_dot, g, g_hat = self._law(x_e, y_e, theta_e, v, omega, v_r,
-                                                           omega_r, dt)
-        v_l, omega_l, saturated = self.limiter.apply(v_c, omega_c, dt)
-        return KinematicOutput(v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat,
-                               saturated)
+        fz = self.fuzzy
+        return KinematicOutput(*kinematic_step(
+            self.law, self._state, self.limiter.state, t, dt, x, y, theta, v, omega, x_r, y_r,
+            theta_r, v_r, omega_r, v_r_dot is not None, 0.0 if v_r_dot is None else v_r_dot,
+            self.params, self.limiter.limits, self.robot, fz.rows, fz.lookup))

@@ -28,15 +28,17 @@ from __future__ import annotations
 
 from typing import Any, Tuple
 
-from fsmc_ros.core.mathlib import SCALAR, sig
+from fsmc_ros.core.mathlib import jitable, SCALAR, sig
 from fsmc_ros.core.params import KinematicParams
 
 
+@jitable
 def sign(x: Any) -> Any:
     """Return the sign of x, in {-1, 0, 1}, on floats and arrays alike."""
     return 1.0 * (x > 0.0) - 1.0 * (x < 0.0)
 
 
+@jitable
 def lateral_coupling(y_e: Any, v_r: Any, params: KinematicParams,
                      lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
     """
@@ -50,6 +52,7 @@ def lateral_coupling(y_e: Any, v_r: Any, params: KinematicParams,
     return lib.atan(a), params.k_phi * v_r / d, params.k_phi * y_e / d
 
 
+@jitable
 def coupled_surfaces(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                      omega_r: Any, v_r_dot: Any, params: KinematicParams,
                      lib: Any = SCALAR) -> Tuple[Any, ...]:
@@ -68,6 +71,7 @@ def coupled_surfaces(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: 
     return s2, s2_dot, s_theta, s_theta_dot, phi_y, phi_v
 
 
+@jitable
 def coupled_angular(x_e: Any, y_e: Any, theta_e: Any, s_theta: Any, reach: Any, v_r: Any,
                     omega_r: Any, v_r_dot: Any, phi_y: Any, phi_v: Any,
                     params: KinematicParams, lib: Any = SCALAR) -> Any:
@@ -87,6 +91,7 @@ def coupled_angular(x_e: Any, y_e: Any, theta_e: Any, s_theta: Any, reach: Any, 
     return (omega_r + phi_y * v_r * lib.sin(theta_e) + phi_v * v_r_dot + reach) * h
 
 
+@jitable
 def coupled_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                 omega_r: Any, v_r_dot: Any, g_hat: Any, params: KinematicParams,
                 lib: Any = SCALAR) -> Tuple[Any, ...]:
@@ -106,6 +111,7 @@ def coupled_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
     return v_c, omega_c, s_th_dot + reach, s2, s2_dot
 
 
+@jitable
 def smc_sign_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                  omega_r: Any, v_r_dot: Any, params: KinematicParams,
                  lib: Any = SCALAR) -> Tuple[Any, ...]:
@@ -125,6 +131,7 @@ def smc_sign_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
     return v_c, omega_c, s_th_dot + reach, s2, s2_dot
 
 
+@jitable
 def kanayama_law(x_e: Any, y_e: Any, theta_e: Any, v_r: Any, omega_r: Any,
                  params: KinematicParams, lib: Any = SCALAR) -> Tuple[Any, Any]:
     """

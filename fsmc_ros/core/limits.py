@@ -10,11 +10,48 @@ from __future__ import annotations
 
 from typing import Any, Tuple
 
-from fsmc_ros.core.mathlib import SCALAR
+from fsmc_ros.core.mathlib import jitable, SCALAR
 from fsmc_ros.core.params import LimitParams, RobotParams
 
 _TINY = 1e-300
 _INF = float('inf')
+
+
+@jitable
+def scale_factor(v: Any, omega: Any, limits: Any, robot: Any, lib: Any = SCALAR) -> Any:
+    """Return the common factor in (0, 1] that brings |v|, |omega|, wheel speeds in limits."""
+    s = lib.minimum(limits.v_max / lib.maximum(lib.fabs(v), _TINY),
+                    limits.omega_max / lib.maximum(lib.fabs(omega), _TINY))
+    wheel = lib.maximum(lib.fabs(v + robot.half_track * omega),
+                        lib.fabs(v - robot.half_track * omega)) / robot.wheel_radius
+    s = lib.minimum(s, limits.wheel_speed_max / lib.maximum(wheel, _TINY))
+    return lib.minimum(s, 1.0)
+
+
+@jitable
+def limit_command(prev: Any, v: Any, omega: Any, dt: float, limits: Any, robot: Any,
+                  lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
+    """
+    Limited (v [m/s], omega [rad/s]) and whether any limit was active.
+
+    ``prev`` holds the previous limited command (v, omega), updated in place.
+    """
+    if (limits.v_max == _INF and limits.omega_max == _INF and limits.accel_v_max == _INF
+            and limits.accel_omega_max == _INF and limits.wheel_speed_max == _INF):
+        prev[0], prev[1] = v, omega
+        return v, omega, False
+    s = scale_factor(v, omega, limits, robot, lib)
+    v_l, omega_l = v * s, omega * s
+    # An infinite limit is skipped rather than applied, so the command stays bit-exact.
+    if limits.accel_v_max != _INF:
+        dv_max = limits.accel_v_max * dt
+        v_l = prev[0] + lib.minimum(lib.maximum(v_l - prev[0], -dv_max), dv_max)
+    if limits.accel_omega_max != _INF:
+        dw_max = limits.accel_omega_max * dt
+        omega_l = prev[1] + lib.minimum(lib.maximum(omega_l - prev[1], -dw_max), dw_max)
+    prev[0], prev[1] = v_l, omega_l
+    saturated = (v_l != v) | (omega_l != omega)
+    return v_l, omega_l, saturated
 
 
 class CommandLimiter:
@@ -25,41 +62,26 @@ class CommandLimiter:
         self.limits = limits
         self.robot = robot
         self.lib = lib
-        self.prev_v: Any = 0.0
-        self.prev_omega: Any = 0.0
-        self.unlimited = all(getattr(limits, n) == _INF for n in (
-            'v_max', 'omega_max', 'accel_v_max', 'accel_omega_max', 'wheel_speed_max'))
+        self.state = [0.0, 0.0]  # previous limited command (v [m/s], omega [rad/s])
+
+    @property
+    def prev_v(self) -> Any:
+        """Return the previous limited v [m/s]."""
+        return self.state[0]
+
+    @property
+    def prev_omega(self) -> Any:
+        """Return the previous limited omega [rad/s]."""
+        return self.state[1]
 
     def reset(self, v: Any = 0.0, omega: Any = 0.0) -> None:
         """Forget the previous command (the base is at (v, omega), at rest by default)."""
-        self.prev_v, self.prev_omega = v, omega
+        self.state = [v, omega]
 
     def scale_factor(self, v: Any, omega: Any) -> Any:
         """Return the common factor in (0, 1] that brings |v|, |omega|, wheel speeds in limits."""
-        lib, lim, rb = self.lib, self.limits, self.robot
-        s = lib.minimum(lim.v_max / lib.maximum(lib.fabs(v), _TINY),
-                        lim.omega_max / lib.maximum(lib.fabs(omega), _TINY))
-        wheel = lib.maximum(lib.fabs(v + rb.half_track * omega),
-                            lib.fabs(v - rb.half_track * omega)) / rb.wheel_radius
-        s = lib.minimum(s, lim.wheel_speed_max / lib.maximum(wheel, _TINY))
-        return lib.minimum(s, 1.0)
+        return scale_factor(v, omega, self.limits, self.robot, self.lib)
 
     def apply(self, v: Any, omega: Any, dt: float) -> Tuple[Any, Any, Any]:
         """Limited (v [m/s], omega [rad/s]) and whether any limit was active."""
-        if self.unlimited:
-            self.prev_v, self.prev_omega = v, omega
-            return v, omega, False
-        lib, lim = self.lib, self.limits
-        s = self.scale_factor(v, omega)
-        v_l, omega_l = v * s, omega * s
-        # An infinite limit is skipped rather than applied, so the command stays bit-exact.
-        if lim.accel_v_max != _INF:
-            dv_max = lim.accel_v_max * dt
-            v_l = self.prev_v + lib.minimum(lib.maximum(v_l - self.prev_v, -dv_max), dv_max)
-        if lim.accel_omega_max != _INF:
-            dw_max = lim.accel_omega_max * dt
-            omega_l = self.prev_omega + lib.minimum(lib.maximum(omega_l - self.prev_omega,
-                                                                -dw_max), dw_max)
-        self.prev_v, self.prev_omega = v_l, omega_l
-        saturated = (v_l != v) | (omega_l != omega)
-        return v_l, omega_l, saturated
+        return limit_command(self.state, v, omega, dt, self.limits, self.robot, self.lib)

@@ -3,21 +3,27 @@ Elementary functions for one code path over Python floats and numpy arrays.
 
 The control laws and the plant are written once against a small namespace ``lib``: with
 :data:`SCALAR` they run on Python floats (fast in a per-step loop, used by the nodes and the
-single simulation); with :data:`ARRAY` on numpy arrays (all runs of a batch advance
-together, used by the Monte-Carlo study).
+single simulation); with :data:`ARRAY` on numpy arrays (vectorised analysis).
+
+The functions marked :func:`jitable` are also compiled by numba into the closed-loop kernel
+(:mod:`fsmc_ros.core.kernel`): there ``lib`` is :data:`SCALAR`, a module object, which numba
+resolves to the same libm calls, and the parameter sets are named tuples with the fields of
+the dataclasses. The interpreted and the compiled loop thus run one source.
 """
 
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
-from typing import Any
+from types import ModuleType, SimpleNamespace
+from typing import Any, Callable, List
 
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
 
-SCALAR = SimpleNamespace(
+# A module (not a namespace) so that numba can resolve ``lib.cos`` in compiled code.
+SCALAR = ModuleType('fsmc_ros.core.mathlib.scalar')
+SCALAR.__dict__.update(
     name='scalar', cos=math.cos, sin=math.sin, atan2=math.atan2, atan=math.atan,
     sqrt=math.sqrt, fabs=abs, copysign=math.copysign, minimum=min, maximum=max,
     tanh=math.tanh, exp=math.exp, floor=math.floor, isfinite=math.isfinite,
@@ -30,16 +36,29 @@ ARRAY = SimpleNamespace(
 )
 
 
+# Functions that the compiled kernel calls (registered with numba by core/kernel.py).
+JITABLE: List[Callable[..., Any]] = []
+
+
+def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Mark a scalar-and-array function as compiled into the kernel; return it unchanged."""
+    JITABLE.append(fn)
+    return fn
+
+
+@jitable
 def sig(x: Any, a: float, lib: SimpleNamespace = SCALAR) -> Any:
     """Return the sign-preserving power |x|^a sign(x) (DESIGN.md §3 reading of x^(q/p))."""
     return lib.copysign(lib.fabs(x) ** a, x)
 
 
+@jitable
 def wrap_angle(a: Any) -> Any:
     """Wrap an angle into (-pi, pi] [rad]; works on floats and arrays alike."""
     return math.pi - (math.pi - a) % TWO_PI
 
 
+@jitable
 def sat(x: Any, limit: Any, lib: SimpleNamespace = SCALAR) -> Any:
     """Clamp x into [-limit, limit]."""
     return lib.minimum(lib.maximum(x, -limit), limit)

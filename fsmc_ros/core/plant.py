@@ -9,39 +9,94 @@ and wheel angles [rad]. Input: wheel torques (tau_r, tau_l) [N*m], held over the
     phi_r' = (v + L omega) / R_a,  phi_l' = (v - L omega) / R_a                       (1)-(2)
 
 The true m and I may differ from the nominal ones (``plant.mass_scale``, ``inertia_scale``).
+One step is :func:`torque_plant_step`, shared by the interpreted plant and the compiled loop.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.disturbance import Disturbance
-from fsmc_ros.core.mathlib import ARRAY, SCALAR
+from fsmc_ros.core.disturbance import Disturbance, disturbance_value
+from fsmc_ros.core.mathlib import jitable, SCALAR
 from fsmc_ros.core.params import PlantParams, RobotParams
 
 State = Tuple[Any, Any, Any, Any, Any, Any, Any]
 
 
+@jitable
 def wheel_speeds(v: Any, omega: Any, robot: RobotParams) -> Tuple[Any, Any]:
     """Wheel angular speeds (right, left) [rad/s] from body velocities, eq. (1)-(2)."""
     return ((v + robot.half_track * omega) / robot.wheel_radius,
             (v - robot.half_track * omega) / robot.wheel_radius)
 
 
+@jitable
+def torque_rhs(t: Any, theta: Any, v: Any, omega: Any, force: Any, moment: Any,
+               disturbed: bool, robot: Any, mass: Any, inertia: Any, dist: Any,
+               lib: Any = SCALAR) -> State:
+    """
+    Right-hand side of eq. (3), (40) and (1)-(2) for force [N] and moment [N*m].
+
+    ``dist`` is the argument tuple of :func:`disturbance_value`; with ``disturbed`` False
+    every disturbance is taken as zero without evaluating it.
+    """
+    ra, half = robot.wheel_radius, robot.half_track
+    if not disturbed:
+        return (lib.cos(theta) * v, lib.sin(theta) * v, omega, force / mass,
+                moment / inertia, (v + half * omega) / ra, (v - half * omega) / ra)
+    dv, domega, r_v, r_omega = disturbance_value(dist[0], dist[1], dist[2], dist[3], dist[4],
+                                                 t, lib)
+    vd = v + dv
+    return (lib.cos(theta) * vd, lib.sin(theta) * vd, omega + domega,
+            (force + r_v) / mass, (moment + r_omega) / inertia,
+            (v + half * omega) / ra, (v - half * omega) / ra)
+
+
+@jitable
+def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any, robot: Any,
+                      mass: Any, inertia: Any, substeps: int, dist: Any,
+                      lib: Any = SCALAR) -> State:
+    """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
+    x, y, th, v, w, pr, pl = state
+    ra = robot.wheel_radius
+    force = (tau_r + tau_l) / ra                     # [N]
+    moment = robot.half_track * (tau_r - tau_l) / ra  # [N*m]
+    # Outside the disturbance windows the terms are exactly zero: skip evaluating them.
+    on = not (t + dt <= dist[3] or t >= dist[4])
+    h = dt / substeps
+    h2, h6 = 0.5 * h, h / 6.0
+    for i in range(substeps):
+        t0 = t + i * h
+        a = torque_rhs(t0, th, v, w, force, moment, on, robot, mass, inertia, dist, lib)
+        b = torque_rhs(t0 + h2, th + h2 * a[2], v + h2 * a[3], w + h2 * a[4], force, moment,
+                       on, robot, mass, inertia, dist, lib)
+        c = torque_rhs(t0 + h2, th + h2 * b[2], v + h2 * b[3], w + h2 * b[4], force, moment,
+                       on, robot, mass, inertia, dist, lib)
+        d = torque_rhs(t0 + h, th + h * c[2], v + h * c[3], w + h * c[4], force, moment,
+                       on, robot, mass, inertia, dist, lib)
+        x = x + h6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0])
+        y = y + h6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1])
+        th = th + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
+        v = v + h6 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3])
+        w = w + h6 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4])
+        pr = pr + h6 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5])
+        pl = pl + h6 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6])
+    return (x, y, th, v, w, pr, pl)
+
+
 class Plant:
     """Disturbed differential-drive robot; ``step(t, dt, tau_r, tau_l)`` advances it by dt."""
 
     def __init__(self, robot: RobotParams = RobotParams(), params: PlantParams = PlantParams(),
-                 disturbance: Disturbance = None, batch: bool = False,
-                 mass: Any = None, inertia: Any = None) -> None:
+                 disturbance: Disturbance = None, mass: Any = None,
+                 inertia: Any = None) -> None:
         self.robot = robot
         self.params = params
         self.disturbance = disturbance if disturbance is not None else Disturbance()
-        self.lib = ARRAY if batch else SCALAR
-        # True model; arrays allowed in a batch (one value per run).
+        self.lib = SCALAR
+        # True model (may differ from the nominal one).
         self.mass = robot.mass * params.mass_scale if mass is None else mass
         self.inertia = robot.inertia * params.inertia_scale if inertia is None else inertia
         self.substeps = int(params.substeps)
@@ -54,56 +109,16 @@ class Plant:
 
     def derivative(self, t: Any, s: State, tau_r: Any, tau_l: Any) -> State:
         """Right-hand side f(t, state, tau) of eq. (3), (40) and (1)-(2)."""
-        return self._rhs(t, s[2], s[3], s[4], (tau_r + tau_l) / self.robot.wheel_radius,
-                         self.robot.half_track * (tau_r - tau_l) / self.robot.wheel_radius)
-
-    def _rhs(self, t: Any, theta: Any, v: Any, omega: Any, force: Any,
-             moment: Any) -> State:
-        lib = self.lib
-        dv, domega, r_v, r_omega = self.disturbance(t)
-        ra, half = self.robot.wheel_radius, self.robot.half_track
-        vd = v + dv
-        return (lib.cos(theta) * vd, lib.sin(theta) * vd, omega + domega,
-                (force + r_v) / self.mass, (moment + r_omega) / self.inertia,
-                (v + half * omega) / ra, (v - half * omega) / ra)
-
-    def _rhs_free(self, t: Any, theta: Any, v: Any, omega: Any, force: Any,
-                  moment: Any) -> State:
-        # _rhs where every disturbance is zero, without evaluating them.
-        lib = self.lib
-        ra, half = self.robot.wheel_radius, self.robot.half_track
-        return (lib.cos(theta) * v, lib.sin(theta) * v, omega, force / self.mass,
-                moment / self.inertia, (v + half * omega) / ra, (v - half * omega) / ra)
+        ra = self.robot.wheel_radius
+        return torque_rhs(t, s[2], s[3], s[4], (tau_r + tau_l) / ra,
+                          self.robot.half_track * (tau_r - tau_l) / ra, True, self.robot,
+                          self.mass, self.inertia, self.disturbance.tables, self.lib)
 
     def step(self, t: float, dt: float, tau_r: Any, tau_l: Any) -> State:
         """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
-        x, y, th, v, w, pr, pl = self.state
-        ra = self.robot.wheel_radius
-        force = (tau_r + tau_l) / ra                          # [N]
-        moment = self.robot.half_track * (tau_r - tau_l) / ra  # [N*m]
-        f = self._rhs
-        if self.lib is SCALAR:
-            # Outside the disturbance windows the terms are exactly zero: skip evaluating them.
-            start = getattr(self.disturbance, 'start', -math.inf)
-            end = getattr(self.disturbance, 'end', math.inf)
-            if t + dt <= start or t >= end:
-                f = self._rhs_free
-        h = dt / self.substeps
-        h2, h6 = 0.5 * h, h / 6.0
-        for i in range(self.substeps):
-            t0 = t + i * h
-            a = f(t0, th, v, w, force, moment)
-            b = f(t0 + h2, th + h2 * a[2], v + h2 * a[3], w + h2 * a[4], force, moment)
-            c = f(t0 + h2, th + h2 * b[2], v + h2 * b[3], w + h2 * b[4], force, moment)
-            d = f(t0 + h, th + h * c[2], v + h * c[3], w + h * c[4], force, moment)
-            x = x + h6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0])
-            y = y + h6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1])
-            th = th + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
-            v = v + h6 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3])
-            w = w + h6 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4])
-            pr = pr + h6 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5])
-            pl = pl + h6 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6])
-        self.state = (x, y, th, v, w, pr, pl)
+        self.state = torque_plant_step(self.state, t, dt, tau_r, tau_l, self.robot, self.mass,
+                                       self.inertia, self.substeps, self.disturbance.tables,
+                                       self.lib)
         return self.state
 
     def wheel_speeds(self) -> Tuple[Any, Any]:

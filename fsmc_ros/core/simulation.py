@@ -17,7 +17,8 @@ import numpy as np
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
-from fsmc_ros.core.params import Config
+from fsmc_ros.core.fuzzy import FuzzyGain
+from fsmc_ros.core.params import Config, PlantParams
 from fsmc_ros.core.plant import OdometryNoise, Plant
 from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
 
@@ -104,8 +105,59 @@ def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, 
             plant_step(t, dt, do[0], do[1])
 
 
+def _measurement_noise(plant: PlantParams, steps: int) -> Tuple[bool, np.ndarray]:
+    """Whether odometry noise is on and its standard normal draws, (steps, 3) (one per step)."""
+    noise = OdometryNoise(plant)
+    if not noise.enabled:
+        return False, np.zeros((0, 3))
+    # The stream of OdometryNoise.sample: three draws per step, in order.
+    return True, noise._rng.standard_normal((steps, 3))
+
+
 def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None) -> SimResult:
-    """Run the closed loop of ``config`` (scenario, gains, plant, disturbances)."""
+    """Run the closed loop of ``config`` (scenario, gains, plant, disturbances), compiled."""
+    from fsmc_ros.core import kernel
+    sc = config.scenario
+    traj = trajectory if trajectory is not None else trajectory_from_scenario(sc)
+    dt = sc.dt
+    n = step_count(sc.duration, dt)
+    dist = Disturbance(config.disturbance)
+    plant = Plant(config.robot, config.plant, dist)
+    noise_on, noise = _measurement_noise(config.plant, n + 1)
+    x0 = np.array([traj.initial_pose(sc.initial_error)], dtype=float)
+    times = np.arange(n + 1) * dt
+    refs = np.array(traj.evaluate(times)[:5], dtype=float)
+    table, omegas, phases, start, end = dist.tables
+    out = np.empty((1, len(SIGNALS), n + 1))
+    kernel.run_serial(
+        out, np.arange(len(SIGNALS)), refs, x0, np.array([noise_on]), noise[None],
+        np.array([plant_noise_xy(config)]), np.array([plant_noise_theta(config)]),
+        *kernel.model_arguments(config, FuzzyGain(config.fuzzy)),
+        np.array([plant.mass], dtype=float), np.array([plant.inertia], dtype=float),
+        plant.substeps, np.array([table], dtype=float), np.array([omegas], dtype=float),
+        np.array([phases], dtype=float), np.array([start]), np.array([end]), n, dt)
+    data = {name: out[0, i] for i, name in enumerate(SIGNALS)}
+    return SimResult(data, config, traj.name, traj.form)
+
+
+def plant_noise_xy(config: Config) -> float:
+    """Std of the odometry position noise [m]."""
+    return float(config.plant.odom_noise_xy)
+
+
+def plant_noise_theta(config: Config) -> float:
+    """Std of the odometry heading noise [rad]."""
+    return float(config.plant.odom_noise_theta)
+
+
+def simulate_interpreted(config: Config = Config(),
+                         trajectory: Optional[Trajectory] = None) -> SimResult:
+    """
+    :func:`simulate` through the interpreted classes (:func:`closed_loop`), step by step.
+
+    The same source as the compiled loop, run by Python: the reference of the tests and of
+    ``fsmc bench``.
+    """
     sc = config.scenario
     traj = trajectory if trajectory is not None else trajectory_from_scenario(sc)
     dt = sc.dt

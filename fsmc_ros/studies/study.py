@@ -140,7 +140,9 @@ def _run_law(task: Tuple[int, Config, BatchSpec, str]) -> List[Dict[str, Any]]:
         if _PROGRESS is not None:
             _PROGRESS[index] = k
 
-    result = simulate_batch(config, spec, record=METRIC_SIGNALS, progress=report)
+    # One thread per worker: the pool already spreads the laws over the cores.
+    result = simulate_batch(config, spec, record=METRIC_SIGNALS, progress=report,
+                            threads=1 if _PROGRESS is not None else None)
     return result.metrics()
 
 

@@ -1,0 +1,174 @@
+"""
+The compiled closed loop: the laws, limits, plant, disturbances and fuzzy lookup in one loop.
+
+numba compiles the :func:`fsmc_ros.core.mathlib.jitable` functions of the core (the same
+functions the interpreted controllers and plant run, with ``lib`` = ``SCALAR``) into
+:func:`run_serial` and :func:`run_parallel`, which advance whole runs: the single simulation
+is one run of :func:`run_serial`, a batch is many (over threads with ``prange`` in
+:func:`run_parallel`). Without fastmath the compiled arithmetic is IEEE-exact and the libm
+calls are glibc's, so a compiled run equals the interpreted one bit for bit.
+
+The compile cache lives in :func:`fsmc_ros.core.cache.numba_cache_dir`, in a sub-directory
+named by a digest of the package version and of the sources compiled in (numba itself
+checks only the file of the entry point). An unwritable cache compiles in memory.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any, Tuple
+
+import numpy as np
+
+from fsmc_ros.core import cache as _cache
+from fsmc_ros.core import disturbance as _disturbance, dynamic as _dynamic, fuzzy as _fuzzy
+from fsmc_ros.core import kinematic as _kinematic, laws as _laws, limits as _limits
+from fsmc_ros.core import mathlib as _mathlib, plant as _plant
+from fsmc_ros.core.disturbance import disturbance_value
+from fsmc_ros.core.dynamic import dynamic_step
+from fsmc_ros.core.kinematic import kinematic_step
+from fsmc_ros.core.mathlib import SCALAR
+from fsmc_ros.core.params import DynamicParams, KinematicParams, LimitParams, RobotParams
+from fsmc_ros.core.plant import torque_plant_step
+
+_SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy)
+
+
+def _source_digest() -> str:
+    files = [Path(m.__file__) for m in _SOURCES] + [Path(__file__)]
+    return _cache.digest(f.read_text(encoding='utf-8') for f in files)
+
+
+BASE_CACHE_DIR = _cache.numba_cache_dir()
+if 'NUMBA_CACHE_DIR' not in os.environ:
+    os.environ['NUMBA_CACHE_DIR'] = str(BASE_CACHE_DIR)  # read by numba at import
+CACHE_DIR = BASE_CACHE_DIR / f'kernel-{_source_digest()}'
+# An unwritable cache directory is no error: the kernel is then compiled in memory.
+CACHE_ENABLED = _cache.writable_dir(CACHE_DIR)
+
+import numba  # noqa: E402  (after NUMBA_CACHE_DIR is set)
+from numba.extending import register_jitable  # noqa: E402
+
+numba.config.CACHE_DIR = str(CACHE_DIR)
+for _fn in _mathlib.JITABLE:
+    register_jitable(_fn)
+
+
+def _gains(name: str, cls: Any) -> Any:
+    """Return a named tuple class with the numeric fields of a parameter dataclass."""
+    fields = [f.name for f in dataclasses.fields(cls)
+              if f.metadata and not f.metadata['choices']]
+    return collections.namedtuple(name, fields, module=__name__)
+
+
+# The parameter sets as numba sees them: named tuples with the dataclasses' field names.
+KinematicGains = _gains('KinematicGains', KinematicParams)
+LimitGains = _gains('LimitGains', LimitParams)
+RobotGains = _gains('RobotGains', RobotParams)
+DynamicGains = _gains('DynamicGains', DynamicParams)
+
+
+def gains(params: Any, cls: Any) -> Any:
+    """Convert a parameter dataclass to its named tuple (floats)."""
+    return cls(*(float(getattr(params, f)) for f in cls._fields))
+
+
+N_SIGNALS = 33  # len(simulation.SIGNALS)
+
+
+def _jit(parallel: bool = False) -> Any:
+    return numba.njit(cache=CACHE_ENABLED, parallel=parallel, nogil=True)
+
+
+@_jit()
+def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+            sigma_xy: float, sigma_theta: float, law: int, kp: Any, lp: Any, rp: Any,
+            dp: Any, rows: Any, grid: Any, mass: float, inertia: float, substeps: int,
+            dist: Any, n: int, dt: float) -> None:
+    """
+    One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
+
+    The step sequence of :func:`fsmc_ros.core.simulation.closed_loop`: at t_k = k dt the
+    controllers see the (noisy) measured state, then the plant integrates over
+    [t_k, t_k + dt] with the torques held.
+    """
+    row = np.empty(N_SIGNALS)
+    kin = np.zeros(4)
+    kin[0] = kp.g_hat_init
+    lim = np.zeros(2)
+    dyn = np.zeros(5)
+    zero = 0.0 * x0[0]
+    state = (x0[0], x0[1], x0[2], 0.0 + zero, 0.0 + zero, zero, zero)
+    for k in range(n + 1):
+        t = k * dt
+        x, y, theta, v, omega, phi_r, phi_l = state
+        if noise_on:
+            x = x + sigma_xy * noise[k, 0]
+            y = y + sigma_xy * noise[k, 1]
+            theta = theta + sigma_theta * noise[k, 2]
+        x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
+        ko = kinematic_step(law, kin, lim, t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r,
+                            w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
+        do = dynamic_step(dyn, dt, ko[0], ko[1], v, omega, dp, rp, SCALAR)
+        d = disturbance_value(dist[0], dist[1], dist[2], dist[3], dist[4], t, SCALAR)
+        row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
+            t, x, y, theta, v, omega, phi_r, phi_l)
+        row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
+        row[13], row[14], row[15], row[16], row[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
+        row[18], row[19], row[20], row[21], row[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
+        row[23], row[24], row[25], row[26], row[27], row[28] = (
+            do[4], do[5], do[2], do[3], do[0], do[1])
+        row[29], row[30], row[31], row[32] = d[0], d[1], d[2], d[3]
+        for j in range(select.shape[0]):
+            out[j, k] = row[select[j]]
+        if k < n:
+            state = torque_plant_step(state, t, dt, do[0], do[1], rp, mass, inertia, substeps,
+                                      dist, SCALAR)
+
+
+@_jit()
+def run_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
+               sigma_xy: Any, sigma_theta: Any, law: int, kp: Any, lp: Any, rp: Any,
+               dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
+               table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
+               dt: float) -> None:
+    """Run i = 0..N-1 one after the other into ``out[i]`` (per-run arrays indexed by i)."""
+    for i in range(x0.shape[0]):
+        run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
+                sigma_theta[i], law, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
+                substeps, (table[i], omegas[i], phases[i], start[i], end[i]), n, dt)
+
+
+@_jit(parallel=True)
+def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
+                 sigma_xy: Any, sigma_theta: Any, law: int, kp: Any, lp: Any, rp: Any,
+                 dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
+                 table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
+                 dt: float) -> None:
+    """:func:`run_serial` with the runs spread over numba's threads (``prange``)."""
+    for i in numba.prange(x0.shape[0]):
+        run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
+                sigma_theta[i], law, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
+                substeps, (table[i], omegas[i], phases[i], start[i], end[i]), n, dt)
+
+
+def set_threads(threads: int) -> int:
+    """Use at most ``threads`` threads in :func:`run_parallel`; return the number used."""
+    n = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(n)
+    return n
+
+
+def model_arguments(config: Any, fuzzy_gain: Any) -> Tuple[Any, ...]:
+    """(law, kp, lp, rp, dp, rows, grid) of a Config for the kernel."""
+    return (_kinematic.LAW_CODES[config.kinematic.law],
+            gains(config.kinematic, KinematicGains), gains(config.limits, LimitGains),
+            gains(config.robot, RobotGains), gains(config.dynamic, DynamicGains),
+            np.ascontiguousarray(fuzzy_gain.table, dtype=float), fuzzy_gain.lookup)
+
+
+__all__ = ['CACHE_DIR', 'CACHE_ENABLED', 'gains', 'model_arguments', 'run_one',
+           'run_parallel', 'run_serial', 'set_threads']
