@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any, Dict, List, Optional
 
 from fsmc_ros.commands.report import fmt, report_run, UsageError
@@ -28,7 +29,7 @@ def config_from_args(args: argparse.Namespace, **extra: Any) -> Config:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
-    from fsmc_ros.core.simulation import simulate
+    from fsmc_ros.core.simulation import run_warnings, simulate
     config = config_from_args(args)
     if getattr(args, 'path', None):
         return _sim_path(args, config)
@@ -37,8 +38,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if out:
         from fsmc_ros.bag.simbag import write_sim_bag
         write_sim_bag(result, out)
-    report_run('fsmc sim', config, result.metrics(), args.json, bag=out,
-               trajectory=result.trajectory, reference=result.reference)
+    metrics = result.metrics()
+    for line in run_warnings(result, metrics):
+        print(f'fsmc: warning: {line}', file=sys.stderr)
+    report_run('fsmc sim', config, metrics, args.json, bag=out,
+               trajectory=result.trajectory, reference=result.reference,
+               plant_model=config.plant.model, time_scale=result.time_scale.scale)
     return 0
 
 

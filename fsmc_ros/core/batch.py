@@ -3,8 +3,9 @@ Batch closed loop: N runs of one scenario through the compiled kernel, over thre
 
 The runs share the trajectory, the gains (and so the law), the step and the duration; each
 run has its own initial error, disturbance channels (shape, amplitude, timing, frequency,
-phase, noise seed), true mass and inertia, and odometry noise. Each run is the compiled loop
-of :func:`fsmc_ros.core.simulation.simulate` (:mod:`fsmc_ros.core.kernel`): run i of a batch
+phase, noise seed), true mass and inertia, odometry noise, and the velocity base's lag,
+delay, slip and encoders. Each run is the compiled loop of
+:func:`fsmc_ros.core.simulation.simulate` (:mod:`fsmc_ros.core.kernel`): run i of a batch
 equals the single simulation of the same parameters bit for bit (the tests hold it).
 """
 
@@ -17,19 +18,26 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tupl
 
 import numpy as np
 
+from fsmc_ros.core.base import base_coefficients, COEFFICIENTS, delay_substeps
 from fsmc_ros.core.config import flatten
 from fsmc_ros.core.disturbance import (AMPLITUDE, END, FREQUENCY, NOISE_COMPONENTS, NOISE_GAIN,
                                        PHASE, SHAPE, SHAPES, START)
 from fsmc_ros.core.fuzzy import FuzzyGain
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
-from fsmc_ros.core.simulation import SIGNALS, step_count
-from fsmc_ros.core.trajectory import Trajectory, trajectory_from_scenario
+from fsmc_ros.core.simulation import (build_trajectory, metric_series, SIGNALS, step_count,
+                                      TRUTH_SIGNALS)
+from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajectory
 
 # Signals the metrics need; the default record of a batch.
 METRIC_SIGNALS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c', 'tau_r', 'tau_l')
 # Flat parameter names that may differ between the runs of one batch.
 PER_RUN_KEYS = ('scenario.initial_error', 'plant.mass_scale', 'plant.inertia_scale',
-                'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed')
+                'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed',
+                'base.wheel_time_constant', 'base.delay_steps', 'base.delay',
+                'base.slip_right', 'base.slip_left', 'base.encoder_ticks_per_rev')
+# BatchSpec fields of the velocity base (None: the shared config's value for every run).
+BASE_FIELDS = ('wheel_time_constant', 'delay_steps', 'delay', 'slip_right', 'slip_left',
+               'encoder_ticks_per_rev')
 _BLOCK = 64  # runs per call of the kernel (their odometry noise is drawn at once)
 
 
@@ -71,6 +79,13 @@ class BatchSpec:
     odom_noise_theta: np.ndarray   # [rad] std of the heading noise
     noise_seed: np.ndarray         # seed of the odometry noise
     disturbance: Dict[str, ChannelArrays]  # keyed by DisturbanceParams.CHANNELS
+    # Velocity base (plant.model: velocity), None for the shared config's value:
+    wheel_time_constant: Optional[np.ndarray] = None  # [s]
+    delay_steps: Optional[np.ndarray] = None           # whole control steps
+    delay: Optional[np.ndarray] = None                 # [s]
+    slip_right: Optional[np.ndarray] = None            # slip ratio
+    slip_left: Optional[np.ndarray] = None             # slip ratio
+    encoder_ticks_per_rev: Optional[np.ndarray] = None  # 0: exact angles
 
     @property
     def size(self) -> int:
@@ -79,13 +94,23 @@ class BatchSpec:
 
     def run_config(self, base: Config, i: int) -> Config:
         """Return the single-run Config of run i (base plus the per-run values)."""
+        err: Any = [float(v) for v in self.initial_error[i]]
+        sc = base.scenario
+        paper = resolve_initial_error(sc.trajectory, 'auto')
+        if sc.initial_error == 'auto' and tuple(err) == paper:
+            err = 'auto'
         dotted: Dict[str, Any] = {
-            'scenario.initial_error': [float(v) for v in self.initial_error[i]],
+            'scenario.initial_error': err,
             'plant.mass_scale': float(self.mass_scale[i]),
             'plant.inertia_scale': float(self.inertia_scale[i]),
             'plant.odom_noise_xy': float(self.odom_noise_xy[i]),
             'plant.odom_noise_theta': float(self.odom_noise_theta[i]),
             'plant.noise_seed': int(self.noise_seed[i])}
+        for name in BASE_FIELDS:
+            arr = getattr(self, name)
+            if arr is not None:
+                integer = name in ('delay_steps', 'encoder_ticks_per_rev')
+                dotted[f'base.{name}'] = int(arr[i]) if integer else float(arr[i])
         for ch, arr in self.disturbance.items():
             for f in dataclasses.fields(arr):
                 value = getattr(arr, f.name)[i]
@@ -98,12 +123,15 @@ class BatchSpec:
                 dotted[f'disturbance.{ch}.{f.name}'] = value
         return base.with_values(**dotted)
 
-    def windows(self) -> List[Tuple[float, float]]:
+    def windows(self, channels: Sequence[str] = DisturbanceParams.CHANNELS
+                ) -> List[Tuple[float, float]]:
         """Per run, (start, end) [s] of the active disturbance, as DisturbanceParams.window."""
         starts = np.full(self.size, math.inf)
         ends = np.full(self.size, -math.inf)
         any_on = np.zeros(self.size, dtype=bool)
-        for ch in self.disturbance.values():
+        for name, ch in self.disturbance.items():
+            if name not in channels:
+                continue
             on = ch.active()
             starts = np.where(on, np.minimum(starts, ch.start), starts)
             ends = np.where(on, np.maximum(ends, ch.end), ends)
@@ -131,8 +159,16 @@ def spec_from_configs(configs: Sequence[Config]) -> Tuple[Config, BatchSpec]:
                                  'only initial errors, plant mismatch, odometry noise and '
                                  'disturbances may differ in a batch')
     plants = [c.plant for c in configs]
+    bases = [c.base for c in configs]
+    base_arrays = {name: np.array([getattr(b, name) for b in bases],
+                                  dtype=np.int64 if name in ('delay_steps',
+                                                             'encoder_ticks_per_rev')
+                                  else float)
+                   for name in BASE_FIELDS}
     spec = BatchSpec(
-        initial_error=np.array([c.scenario.initial_error for c in configs], dtype=float),
+        initial_error=np.array([resolve_initial_error(c.scenario.trajectory,
+                                                      c.scenario.initial_error)
+                                for c in configs], dtype=float),
         mass_scale=np.array([p.mass_scale for p in plants], dtype=float),
         inertia_scale=np.array([p.inertia_scale for p in plants], dtype=float),
         odom_noise_xy=np.array([p.odom_noise_xy for p in plants], dtype=float),
@@ -140,7 +176,8 @@ def spec_from_configs(configs: Sequence[Config]) -> Tuple[Config, BatchSpec]:
         noise_seed=np.array([p.noise_seed for p in plants], dtype=np.int64),
         disturbance={ch: ChannelArrays.from_params([getattr(c.disturbance, ch)
                                                     for c in configs])
-                     for ch in DisturbanceParams.CHANNELS})
+                     for ch in DisturbanceParams.CHANNELS},
+        **base_arrays)
     return base, spec
 
 
@@ -172,11 +209,31 @@ def disturbance_tables(spec: BatchSpec) -> Tuple[np.ndarray, ...]:
         for i in np.flatnonzero(on & (arr.shape == SHAPES.index('noise'))):
             rng = np.random.default_rng(int(arr.seed[i]))
             freqs = rng.uniform(0.0, arr.bandwidth[i], NOISE_COMPONENTS)
-            omegas[i, c] = 2.0 * math.pi * freqs
+            omegas[i, c] = [2.0 * math.pi * float(f) for f in freqs]
             phases[i, c] = rng.uniform(0.0, 2.0 * math.pi, NOISE_COMPONENTS)
             table[i, c, NOISE_GAIN] = float(arr.amplitude[i]) * math.sqrt(
                 2.0 / NOISE_COMPONENTS)
     return table, omegas, phases, start, end
+
+
+def base_tables(config: Config, spec: BatchSpec) -> np.ndarray:
+    """Per run, the velocity base's coefficients (base.base_coefficients), (N, 11)."""
+    b, size, dt = config.base, spec.size, config.scenario.dt
+    if config.plant.model != 'velocity':
+        return np.zeros((size, len(COEFFICIENTS)))
+
+    def per_run(name: str) -> np.ndarray:
+        arr = getattr(spec, name)
+        return np.full(size, getattr(b, name)) if arr is None else np.asarray(arr)
+
+    cols = [per_run(name) for name in BASE_FIELDS]
+    rows = []
+    for tc, k, d, s_r, s_l, ticks in zip(*cols):
+        delay = delay_substeps(dataclasses.replace(b, delay_steps=int(k), delay=float(d)),
+                               config.plant, dt)
+        rows.append(base_coefficients(b, config.plant, dt, float(tc), delay, float(s_r),
+                                      float(s_l), float(ticks)))
+    return np.array(rows, dtype=float).reshape(size, len(COEFFICIENTS))
 
 
 @dataclasses.dataclass
@@ -188,6 +245,7 @@ class BatchResult:
     spec: BatchSpec
     trajectory: str
     reference: str
+    time_scale: TimeScale = TimeScale(1.0, '', False)
 
     @property
     def size(self) -> int:
@@ -204,8 +262,14 @@ class BatchResult:
         from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics
         thr = self.config.scenario.threshold if threshold is None else threshold
         fc = CHATTER_FREQUENCY_HZ if chatter_cutoff_hz is None else chatter_cutoff_hz
-        return [compute_metrics(self.run(i), w, thr, fc)
-                for i, w in enumerate(self.spec.windows())]
+        return [compute_metrics(metric_series(self.run(i), self.config), w, thr, fc)
+                for i, w in enumerate(self.windows())]
+
+    def windows(self) -> List[Tuple[float, float]]:
+        """Per run, the disturbance window the plant model feels (see disturbance_window)."""
+        if self.config.plant.model == 'velocity':
+            return self.spec.windows(DisturbanceParams.KINEMATIC)
+        return self.spec.windows()
 
 
 def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
@@ -216,10 +280,11 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
     """
     Run N closed loops; ``runs`` is a sequence of Configs, or one Config with ``spec``.
 
-    ``record`` names the signals kept (of :data:`SIGNALS`; ``t`` always); ``progress(k, n)``
-    is called after each block of runs with the share of the steps done. ``threads``: the
-    runs are spread over this many threads (default: every core numba sees); 1 runs them
-    in this thread (the study's worker processes). Every run is the compiled loop of
+    ``record`` names the signals kept (of :data:`SIGNALS`, and ``TRUTH_SIGNALS`` for the
+    velocity model; ``t`` always); ``progress(k, n)`` is called after each block of runs
+    with the share of the steps done. ``threads``: the runs are spread over this many
+    threads (default: every core); 1 runs them in this thread (the study's worker
+    processes). Every run is the compiled loop of
     :func:`fsmc_ros.core.simulation.simulate`: run i equals the single simulation of the
     same parameters bit for bit.
     """
@@ -228,33 +293,40 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
         config, spec = spec_from_configs(list(runs))
     else:
         config = runs
+    velocity = config.plant.model == 'velocity'
+    known = SIGNALS + TRUTH_SIGNALS if velocity else SIGNALS
     names = set(record) | {'t'}
-    unknown = names - set(SIGNALS)
+    unknown = names - set(known)
     if unknown:
         raise ValueError(f'unknown signals to record: {", ".join(sorted(unknown))}')
     sc = config.scenario
-    traj = trajectory if trajectory is not None else trajectory_from_scenario(sc)
+    if trajectory is not None:
+        traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
+    else:
+        traj, scale = build_trajectory(config)
     dt = sc.dt
     n = step_count(sc.duration, dt)
     size = spec.size
     ref0 = traj.evaluate(0.0)
     err = spec.initial_error
-    x0 = np.column_stack([ref0.x_r - err[:, 0], ref0.y_r - err[:, 1], ref0.theta_r - err[:, 2]])
+    x0 = np.column_stack([ref0.x_r - err[:, 0], ref0.y_r - err[:, 1],
+                          ref0.theta_r - err[:, 2]]).reshape(size, 3)
     times = np.arange(n + 1) * dt
     refs = np.array(traj.evaluate(times)[:5], dtype=float)
-    order = [s for s in SIGNALS if s in names and s != 't']
-    select = np.array([SIGNALS.index(s) for s in order], dtype=np.int64)
+    order = [s for s in known if s in names and s != 't']
+    select = np.array([known.index(s) for s in order], dtype=np.int64)
     out = np.empty((size, len(order), n + 1))
     model = kernel.model_arguments(config, FuzzyGain(config.fuzzy))
     mass = config.robot.mass * spec.mass_scale
     inertia = config.robot.inertia * spec.inertia_scale
     table, omegas, phases, start, end = disturbance_tables(spec)
+    coef = base_tables(config, spec)
     noise_on = (spec.odom_noise_xy > 0.0) | (spec.odom_noise_theta > 0.0)
-    run = kernel.run_serial
-    if threads is None or threads > 1:
-        if kernel.set_threads(threads or os.cpu_count() or 1) > 1 and size > 1:
-            run = kernel.run_parallel
-    block = _BLOCK if run is kernel.run_serial else _BLOCK * kernel.numba.get_num_threads()
+    run, block = kernel.run_serial, _BLOCK
+    if (threads is None or threads > 1) and size > 1:
+        used = kernel.set_threads(threads or os.cpu_count() or 1)
+        if used > 1:
+            run, block = kernel.run_parallel, _BLOCK * used
     for lo in range(0, size, block):
         hi = min(size, lo + block)
         on = noise_on[lo:hi]
@@ -266,13 +338,13 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
         run(out[lo:hi], select, refs, x0[lo:hi], on, noise, spec.odom_noise_xy[lo:hi],
             spec.odom_noise_theta[lo:hi], *model, mass[lo:hi], inertia[lo:hi],
             int(config.plant.substeps), table[lo:hi], omegas[lo:hi], phases[lo:hi],
-            start[lo:hi], end[lo:hi], n, dt)
+            start[lo:hi], end[lo:hi], coef[lo:hi], n, dt)
         if progress is not None:
             progress(int(round(n * hi / size)), n)
     data = {s: out[:, j, :].T for j, s in enumerate(order)}
     data['t'] = times
-    return BatchResult(data, config, spec, traj.name, traj.form)
+    return BatchResult(data, config, spec, traj.name, traj.form, scale)
 
 
-__all__ = ['BatchResult', 'disturbance_tables', 'BatchSpec', 'ChannelArrays',
+__all__ = ['base_tables', 'BatchResult', 'disturbance_tables', 'BatchSpec', 'ChannelArrays',
            'METRIC_SIGNALS', 'PER_RUN_KEYS', 'simulate_batch', 'spec_from_configs']

@@ -2,7 +2,8 @@
 The compiled closed loop: the laws, limits, plant, disturbances and fuzzy lookup in one loop.
 
 numba compiles the :func:`fsmc_ros.core.mathlib.jitable` functions of the core (the same
-functions the interpreted controllers and plant run, with ``lib`` = ``SCALAR``) into
+functions the interpreted controllers, the torque robot and the velocity base run, with
+``lib`` = ``SCALAR``) into
 :func:`run_serial` and :func:`run_parallel`, which advance whole runs: the single simulation
 is one run of :func:`run_serial`, a batch is many (over threads with ``prange`` in
 :func:`run_parallel`). Without fastmath the compiled arithmetic is IEEE-exact and the libm
@@ -26,15 +27,20 @@ import numpy as np
 from fsmc_ros.core import cache as _cache
 from fsmc_ros.core import disturbance as _disturbance, dynamic as _dynamic, fuzzy as _fuzzy
 from fsmc_ros.core import kinematic as _kinematic, laws as _laws, limits as _limits
-from fsmc_ros.core import mathlib as _mathlib, plant as _plant
+from fsmc_ros.core import base as _base, mathlib as _mathlib, plant as _plant
+from fsmc_ros.core.base import K, MEMORY, ODOM_THETA, ODOM_X, ODOM_Y
+from fsmc_ros.core.base import velocity_base_odometry, velocity_base_step
 from fsmc_ros.core.disturbance import disturbance_value
 from fsmc_ros.core.dynamic import dynamic_step
 from fsmc_ros.core.kinematic import kinematic_step
 from fsmc_ros.core.mathlib import SCALAR
-from fsmc_ros.core.params import DynamicParams, KinematicParams, LimitParams, RobotParams
+from fsmc_ros.core.limits import controller_limits
+from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, LimitParams,
+                                  RobotParams)
 from fsmc_ros.core.plant import torque_plant_step
 
-_SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy)
+_SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy,
+            _base)
 
 
 def _source_digest() -> str:
@@ -69,6 +75,7 @@ KinematicGains = _gains('KinematicGains', KinematicParams)
 LimitGains = _gains('LimitGains', LimitParams)
 RobotGains = _gains('RobotGains', RobotParams)
 DynamicGains = _gains('DynamicGains', DynamicParams)
+BaseGains = _gains('BaseGains', BaseParams)
 
 
 def gains(params: Any, cls: Any) -> Any:
@@ -76,7 +83,8 @@ def gains(params: Any, cls: Any) -> Any:
     return cls(*(float(getattr(params, f)) for f in cls._fields))
 
 
-N_SIGNALS = 33  # len(simulation.SIGNALS)
+N_SIGNALS = 36  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
+TORQUE, VELOCITY = 0, 1  # plant.model codes
 
 
 def _jit(parallel: bool = False) -> Any:
@@ -85,15 +93,16 @@ def _jit(parallel: bool = False) -> Any:
 
 @_jit()
 def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
-            sigma_xy: float, sigma_theta: float, law: int, kp: Any, lp: Any, rp: Any,
-            dp: Any, rows: Any, grid: Any, mass: float, inertia: float, substeps: int,
-            dist: Any, n: int, dt: float) -> None:
+            sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
+            rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
+            substeps: int, dist: Any, coef: Any, n: int, dt: float) -> None:
     """
     One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
 
-    The step sequence of :func:`fsmc_ros.core.simulation.closed_loop`: at t_k = k dt the
-    controllers see the (noisy) measured state, then the plant integrates over
-    [t_k, t_k + dt] with the torques held.
+    The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
+    ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
+    t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
+    over [t_k, t_k + dt] with the command held.
     """
     row = np.empty(N_SIGNALS)
     kin = np.zeros(4)
@@ -102,9 +111,22 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
     dyn = np.zeros(5)
     zero = 0.0 * x0[0]
     state = (x0[0], x0[1], x0[2], 0.0 + zero, 0.0 + zero, zero, zero)
+    # The velocity base: truth, memory and set points (base.VelocityBase.reset).
+    bst = np.array([x0[0], x0[1], x0[2], zero, zero, zero, zero])
+    mem = np.full(MEMORY, zero)
+    mem[K] = 0.0
+    mem[ODOM_X], mem[ODOM_Y], mem[ODOM_THETA] = x0[0], x0[1], x0[2]
+    bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
+             coef[7], coef[8], coef[9])
+    set_points = np.zeros((max(int(coef[3]), 1), 2))
     for k in range(n + 1):
         t = k * dt
-        x, y, theta, v, omega, phi_r, phi_l = state
+        if model == VELOCITY:
+            x, y, theta, v, omega = velocity_base_odometry(bst, mem, dt, k > 0, coef[10], rp,
+                                                           SCALAR)
+            phi_r, phi_l = bst[5], bst[6]
+        else:
+            x, y, theta, v, omega, phi_r, phi_l = state
         if noise_on:
             x = x + sigma_xy * noise[k, 0]
             y = y + sigma_xy * noise[k, 1]
@@ -112,47 +134,58 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
         x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
         ko = kinematic_step(law, kin, lim, t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r,
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
-        do = dynamic_step(dyn, dt, ko[0], ko[1], v, omega, dp, rp, SCALAR)
         d = disturbance_value(dist[0], dist[1], dist[2], dist[3], dist[4], t, SCALAR)
         row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
             t, x, y, theta, v, omega, phi_r, phi_l)
         row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
         row[13], row[14], row[15], row[16], row[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
         row[18], row[19], row[20], row[21], row[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
-        row[23], row[24], row[25], row[26], row[27], row[28] = (
-            do[4], do[5], do[2], do[3], do[0], do[1])
         row[29], row[30], row[31], row[32] = d[0], d[1], d[2], d[3]
+        if model == VELOCITY:
+            row[23], row[24], row[25], row[26], row[27], row[28] = (
+                zero, zero, ko[0] - v, ko[1] - omega, zero, zero)
+            row[33], row[34], row[35] = bst[0], bst[1], bst[2]
+        else:
+            do = dynamic_step(dyn, dt, ko[0], ko[1], v, omega, dp, rp, SCALAR)
+            row[23], row[24], row[25], row[26], row[27], row[28] = (
+                do[4], do[5], do[2], do[3], do[0], do[1])
         for j in range(select.shape[0]):
             out[j, k] = row[select[j]]
         if k < n:
-            state = torque_plant_step(state, t, dt, do[0], do[1], rp, mass, inertia, substeps,
-                                      dist, SCALAR)
+            if model == VELOCITY:
+                velocity_base_step(bst, mem, set_points, t, dt, ko[0], ko[1], rp, bp, bcoef,
+                                   True, dist, SCALAR)
+            else:
+                state = torque_plant_step(state, t, dt, row[27], row[28], rp, mass, inertia,
+                                          substeps, dist, SCALAR)
 
 
 @_jit()
 def run_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
-               sigma_xy: Any, sigma_theta: Any, law: int, kp: Any, lp: Any, rp: Any,
-               dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
-               table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
-               dt: float) -> None:
+               sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
+               rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
+               substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
+               coef: Any, n: int, dt: float) -> None:
     """Run i = 0..N-1 one after the other into ``out[i]`` (per-run arrays indexed by i)."""
     for i in range(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
-                sigma_theta[i], law, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
-                substeps, (table[i], omegas[i], phases[i], start[i], end[i]), n, dt)
+                sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
+                inertia[i], substeps, (table[i], omegas[i], phases[i], start[i], end[i]),
+                coef[i], n, dt)
 
 
 @_jit(parallel=True)
 def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
-                 sigma_xy: Any, sigma_theta: Any, law: int, kp: Any, lp: Any, rp: Any,
-                 dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
-                 table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
-                 dt: float) -> None:
+                 sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
+                 rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
+                 substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
+                 coef: Any, n: int, dt: float) -> None:
     """:func:`run_serial` with the runs spread over numba's threads (``prange``)."""
     for i in numba.prange(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
-                sigma_theta[i], law, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
-                substeps, (table[i], omegas[i], phases[i], start[i], end[i]), n, dt)
+                sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
+                inertia[i], substeps, (table[i], omegas[i], phases[i], start[i], end[i]),
+                coef[i], n, dt)
 
 
 def set_threads(threads: int) -> int:
@@ -163,10 +196,12 @@ def set_threads(threads: int) -> int:
 
 
 def model_arguments(config: Any, fuzzy_gain: Any) -> Tuple[Any, ...]:
-    """(law, kp, lp, rp, dp, rows, grid) of a Config for the kernel."""
-    return (_kinematic.LAW_CODES[config.kinematic.law],
-            gains(config.kinematic, KinematicGains), gains(config.limits, LimitGains),
-            gains(config.robot, RobotGains), gains(config.dynamic, DynamicGains),
+    """(model, law, kp, lp, rp, dp, bp, rows, grid) of a Config for the kernel."""
+    return (VELOCITY if config.plant.model == 'velocity' else TORQUE,
+            _kinematic.LAW_CODES[config.kinematic.law],
+            gains(config.kinematic, KinematicGains),
+            gains(controller_limits(config), LimitGains), gains(config.robot, RobotGains),
+            gains(config.dynamic, DynamicGains), gains(config.base, BaseGains),
             np.ascontiguousarray(fuzzy_gain.table, dtype=float), fuzzy_gain.lookup)
 
 

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple, Optional, Tuple
 
 from fsmc_ros.core.fuzzy import FuzzyGain, surface_lookup
 from fsmc_ros.core.laws import coupled_law, kanayama_law, smc_sign_law
-from fsmc_ros.core.limits import CommandLimiter, limit_command
+from fsmc_ros.core.limits import CommandLimiter, limit_command, unlimited
 from fsmc_ros.core.mathlib import jitable, SCALAR, sig, wrap_angle
 from fsmc_ros.core.params import (FuzzyParams, KinematicParams, LAWS, LimitParams,
                                   RobotParams)
@@ -157,6 +157,10 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
     else:
         g_hat = 0.0 * s2
     v_l, omega_l, saturated = limit_command(limiter, v_c, omega_c, dt, limits, robot, lib)
+    if saturated and not unlimited(limits):
+        # Anti-windup (conditional integration): while a limit cuts the command, the
+        # error it leaves is not the law's to remove, so G_hat does not grow.
+        state[G_HAT] = g_hat
     return v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat, saturated
 
 

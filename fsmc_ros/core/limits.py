@@ -8,6 +8,7 @@ With every limit infinite (the paper's scenario) the command passes through bit 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Tuple
 
 from fsmc_ros.core.mathlib import jitable, SCALAR
@@ -15,6 +16,13 @@ from fsmc_ros.core.params import LimitParams, RobotParams
 
 _TINY = 1e-300
 _INF = float('inf')
+
+
+@jitable
+def unlimited(limits: Any) -> bool:
+    """Whether every limit is infinite (the command then passes through bit for bit)."""
+    return (limits.v_max == _INF and limits.omega_max == _INF and limits.accel_v_max == _INF
+            and limits.accel_omega_max == _INF and limits.wheel_speed_max == _INF)
 
 
 @jitable
@@ -36,8 +44,7 @@ def limit_command(prev: Any, v: Any, omega: Any, dt: float, limits: Any, robot: 
 
     ``prev`` holds the previous limited command (v, omega), updated in place.
     """
-    if (limits.v_max == _INF and limits.omega_max == _INF and limits.accel_v_max == _INF
-            and limits.accel_omega_max == _INF and limits.wheel_speed_max == _INF):
+    if unlimited(limits):
         prev[0], prev[1] = v, omega
         return v, omega, False
     s = scale_factor(v, omega, limits, robot, lib)
@@ -49,6 +56,11 @@ def limit_command(prev: Any, v: Any, omega: Any, dt: float, limits: Any, robot: 
     if limits.accel_omega_max != _INF:
         dw_max = limits.accel_omega_max * dt
         omega_l = prev[1] + lib.minimum(lib.maximum(omega_l - prev[1], -dw_max), dw_max)
+    # The last word is the velocity limit: v * (v_max / |v|) can round above v_max.
+    if limits.v_max != _INF:
+        v_l = lib.minimum(lib.maximum(v_l, -limits.v_max), limits.v_max)
+    if limits.omega_max != _INF:
+        omega_l = lib.minimum(lib.maximum(omega_l, -limits.omega_max), limits.omega_max)
     prev[0], prev[1] = v_l, omega_l
     saturated = (v_l != v) | (omega_l != omega)
     return v_l, omega_l, saturated
@@ -63,6 +75,11 @@ class CommandLimiter:
         self.robot = robot
         self.lib = lib
         self.state = [0.0, 0.0]  # previous limited command (v [m/s], omega [rad/s])
+
+    @property
+    def unlimited(self) -> bool:
+        """Whether every limit is infinite."""
+        return unlimited(self.limits)
 
     @property
     def prev_v(self) -> Any:
@@ -85,3 +102,22 @@ class CommandLimiter:
     def apply(self, v: Any, omega: Any, dt: float) -> Tuple[Any, Any, Any]:
         """Limited (v [m/s], omega [rad/s]) and whether any limit was active."""
         return limit_command(self.state, v, omega, dt, self.limits, self.robot, self.lib)
+
+
+def controller_limits(config: Any) -> LimitParams:
+    """
+    Return the limits the kinematic controller applies: ``limits.*`` and the base's.
+
+    With ``plant.model: velocity`` the base's own speed limiter (``base.v_max``,
+    ``omega_max``, ``accel_*``) cuts what it is sent; the controller applies the tighter of
+    the two so that it knows when its command is cut (anti-windup) instead of the base
+    silently cutting it.
+    """
+    lim = config.limits
+    if config.plant.model != 'velocity':
+        return lim
+    b = config.base
+    return dataclasses.replace(lim, v_max=min(lim.v_max, b.v_max),
+                               omega_max=min(lim.omega_max, b.omega_max),
+                               accel_v_max=min(lim.accel_v_max, b.accel_v_max),
+                               accel_omega_max=min(lim.accel_omega_max, b.accel_omega_max))

@@ -15,7 +15,7 @@ import math
 from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from fsmc_ros.core.config import ConfigError, config_from_flat, flatten, load_config
+from fsmc_ros.core.config import ConfigError, config_from_flat, flatten
 from fsmc_ros.core.config import parameter_specs
 from fsmc_ros.core.params import Config, range_text
 from fsmc_ros import topics as tp
@@ -25,6 +25,9 @@ from fsmc_ros.nodes.qos import DATA_QOS, DIAGNOSTICS_QOS, LATEST_QOS
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle.node import LifecycleNodeMixin
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -93,8 +96,10 @@ class FsmcNode(Node):
 
     Subclasses name the core ``SECTIONS`` they use and their node-specific parameters, and
     implement :meth:`configure`, which builds the core objects from a ``Config`` and the
-    node-specific values. A change is accepted only if ``config_from_flat`` and ``configure``
-    both succeed; otherwise it is refused with the reason and nothing changes.
+    node-specific values, and may add :meth:`validate`. A runtime change is validated in the
+    on-set callback (the parameter ranges, ``config_from_flat`` and :meth:`validate`) and
+    refused with the reason, nothing changed, if any fails; an accepted change is applied by
+    :meth:`configure` in the post-set callback (the Jazzy idiom).
     """
 
     NODE_NAME = 'fsmc_node'
@@ -105,16 +110,20 @@ class FsmcNode(Node):
     def __init__(self, node_params: Dict[str, NodeParam], **kwargs: Any) -> None:
         super().__init__(kwargs.pop('node_name', self.NODE_NAME), **kwargs)
         self.node_params = dict(common_node_params(), **node_params)
-        base = flatten(load_config(None))
+        # one source of defaults: the parameter classes (config/paper.yaml is their rendering);
+        # a params file or fsmc bringup sets the rest through ROS parameters
+        base = flatten(Config())
         specs = parameter_specs()
         self.config_keys = [k for k in base if k.split('.')[0] in self.SECTIONS
                             or k in self.EXTRA_KEYS]
         self._base_flat = base
         for key in self.config_keys:
             meta = specs[key]
-            self.declare_parameter(key, _ros_value(base[key]), _descriptor(
-                key, meta['desc'], meta['unit'], meta['lo'], meta['hi'], meta['integer'],
-                key in self.READ_ONLY, range_text(meta)))
+            descriptor = _descriptor(key, meta['desc'], meta['unit'], meta['lo'], meta['hi'],
+                                     meta['integer'], key in self.READ_ONLY, range_text(meta))
+            # 'auto' or a number / a list: the type of the value decides.
+            descriptor.dynamic_typing = bool(meta.get('auto'))
+            self.declare_parameter(key, _ros_value(base[key]), descriptor)
         for name, p in self.node_params.items():
             constraints = ('one of ' + ', '.join(p.choices)) if p.choices else ''
             integer = isinstance(p.default, int) and not isinstance(p.default, bool)
@@ -146,8 +155,9 @@ class FsmcNode(Node):
 
     def finish_setup(self) -> None:
         """Configure from the declared values, then accept validated runtime changes."""
-        self.configure(self.config, self.values, initial=True)
+        self.configure_at_start()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
         self._diag_timer = self.create_timer(float(self.values['diagnostic_period']),
                                              self.publish_diagnostics, clock=self.steady_clock)
 
@@ -158,23 +168,39 @@ class FsmcNode(Node):
         local = {name: self.get_parameter(name).value for name in self.node_params}
         return flat, local
 
-    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+    def configure_at_start(self) -> None:
+        """Build the core objects from the declared values (a lifecycle node: on configure)."""
+        self.configure(self.config, self.values, initial=True)
+
+    def _candidate(self, params: List[Parameter]) -> Tuple[Config, Dict[str, Any]]:
+        """Return the Config and node values the node would have with ``params`` set."""
         flat, local = self._current()
+        for p in params:
+            if p.name in local:
+                self.node_params[p.name].check(p.name, p.value)
+                local[p.name] = p.value
+            elif p.name in flat:
+                flat[p.name] = p.value
+        return config_from_flat(flat), local
+
+    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        """Validate a change (Jazzy: on-set validates, post-set applies); refuse with why."""
         try:
-            for p in params:
-                if p.name in local:
-                    self.node_params[p.name].check(p.name, p.value)
-                    local[p.name] = p.value
-                elif p.name in flat:
-                    flat[p.name] = p.value
-            config = config_from_flat(flat)
-            self.configure(config, local, initial=False)
+            config, local = self._candidate(params)
+            self.validate(config, local)
         except (ConfigError, ValueError, TypeError) as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             self.rejected_parameters += 1
             self.last_parameter_rejection = reason
             self.get_logger().warning(f'parameter change refused: {reason}')
             return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params: List[Parameter]) -> None:
+        """Apply a change the on-set callback accepted (the values are set by now)."""
+        flat, local = self._current()
+        config = config_from_flat(flat)
+        self.configure(config, local, initial=False)
         self.config = config
         if self._diag_timer is not None and local['diagnostic_period'] != \
                 self.values['diagnostic_period']:
@@ -183,10 +209,17 @@ class FsmcNode(Node):
                                                  self.publish_diagnostics,
                                                  clock=self.steady_clock)
         self.values = local
-        return SetParametersResult(successful=True)
+
+    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+        """
+        Raise ValueError to refuse a runtime change to ``config`` and ``values``.
+
+        Called in the on-set callback, before anything changes; the parameter ranges and the
+        Config's own checks have passed already. Nodes add what only they can check.
+        """
 
     def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
-        """Build (or rebuild) the core objects; raise ValueError to refuse a change."""
+        """Build (or rebuild) the core objects from a validated ``config`` and ``values``."""
         raise NotImplementedError
 
     # -- time and diagnostics
@@ -228,3 +261,91 @@ class FsmcNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = ns_to_stamp(now)
         self._diag_pub.publish(msg)
+
+
+class FsmcLifecycleNode(FsmcNode, LifecycleNode):
+    """
+    A managed fsmc node (the two controllers), as Nav2's servers and ros2_control's are.
+
+    configure (re)builds the core objects from the current parameters; activate starts the
+    control output; deactivate commands zero once (``publish_zero``) and then publishes
+    nothing, so the next stage's watchdog takes over (the dynamic controller brakes on a
+    silent ``cmd_vel``, the plant or the base stops on silent torques or commands); cleanup
+    drops the controller state. With ``autostart`` (default true) the node configures and
+    activates itself at start, so ``ros2 run`` and ``fsmc bringup`` need no lifecycle
+    manager. Inputs, parameters and ``/diagnostics`` work in every state.
+    """
+
+    def __init__(self, node_params: Dict[str, NodeParam], **kwargs: Any) -> None:
+        node_params = dict(node_params, autostart=NodeParam(
+            True, 'configure and activate at start (false: wait for a lifecycle manager)',
+            read_only=True))
+        self.active = False
+        super().__init__(node_params, **kwargs)
+
+    def configure_at_start(self) -> None:
+        """Nothing: the core objects are built on the configure transition."""
+
+    def finish_setup(self) -> None:
+        """Set up as every fsmc node, then configure and activate with ``autostart``."""
+        super().finish_setup()
+        if self.values['autostart']:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    def _LifecycleNodeMixin__change_state(self, transition_id: int) -> TransitionCallbackReturn:
+        # rclpy (Jazzy) raises RCLError out of the change_state service callback when a
+        # transition is requested by id that the current state does not have, which ends the
+        # executor and the process; a lifecycle manager's mistake must only be refused.
+        try:
+            return LifecycleNodeMixin._LifecycleNodeMixin__change_state(self, transition_id)
+        except _rclpy.RCLError as exc:
+            self.get_logger().warning(f'lifecycle transition {transition_id} refused from '
+                                      f'{self.lifecycle_state}: {str(exc).splitlines()[0]}')
+            return TransitionCallbackReturn.FAILURE
+
+    @property
+    def lifecycle_state(self) -> str:
+        """Label of the current lifecycle state (``unconfigured``, ``inactive``, ...)."""
+        return self._state_machine.current_state[1]
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the core objects from the current parameters."""
+        self.reset_control()
+        self.configure(self.config, self.values, initial=True)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start publishing the control output."""
+        self.active = True
+        self.publish_diagnostics()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Command zero once, then publish no control output."""
+        self.active = False
+        self.publish_zero()
+        self.publish_diagnostics()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the controller and its state."""
+        self.reset_control()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the output; the process ends as usual."""
+        if self.active:
+            self.active = False
+            self.publish_zero()
+        return TransitionCallbackReturn.SUCCESS
+
+    def reset_control(self) -> None:
+        """Forget the controller and every step state (overridden by each controller)."""
+
+    def publish_zero(self) -> None:
+        """Publish one zero control output (overridden by each controller)."""
+
+    def lifecycle_key_values(self) -> List[KeyValue]:
+        """The lifecycle state for /diagnostics."""
+        return [KeyValue(key='lifecycle', value=self.lifecycle_state)]

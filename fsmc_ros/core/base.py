@@ -1,0 +1,305 @@
+"""
+A velocity-controlled differential-drive base (``plant.model: velocity``, DESIGN.md §7).
+
+What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
+
+1. speed limiter of each axis (v, omega), once per control step of length dt, as
+   diff_drive_controller's ``SpeedLimiter``: jerk, then acceleration, then velocity;
+2. wheel-speed set points, eq. (1)-(2): w_r = (v + L omega) / R, w_l = (v - L omega) / R;
+3. command delay D = delay_steps dt + delay, realized as a whole number of internal steps
+   h = dt / plant.substeps (the set point at time t is the one commanded at t - D);
+4. first-order wheel-speed lag, T w' = w_sp - w, solved exactly over each internal step:
+   w(t + h) = w_sp + (w(t) - w_sp) e^(-h/T)  (T = 0: w = w_sp);
+5. ground speeds with slip ratios s_r, s_l: v = R ((1 - s_r) w_r + (1 - s_l) w_l) / 2,
+   omega = R ((1 - s_r) w_r - (1 - s_l) w_l) / (2 L), and the paper's kinematic
+   disturbances of eq. (3) as velocity disturbances:
+   x' = cos(theta) (v + dv), y' = sin(theta) (v + dv), theta' = omega + d_omega (RK4 on h);
+6. odometry at each control step from the encoder readings floor(phi / q) q, q = 2 pi / N
+   (N ticks per revolution; N = 0: exact angles), integrated as diff_drive_controller does
+   (second-order Runge-Kutta on the heading): ds = R (dphi_r + dphi_l) / 2,
+   dtheta = R (dphi_r - dphi_l) / (2 L), x += ds cos(theta + dtheta / 2), ...; its velocities
+   are ds / dt and dtheta / dt. Slip moves the base less than the wheels turn, so the
+   odometry drifts from the truth.
+
+The dynamic disturbances R(t) of eq. (40) act on torques and have no meaning here.
+
+A step is :func:`velocity_base_step` and a reading :func:`velocity_base_odometry`, shared by
+the interpreted base (the nodes) and the compiled loop (:mod:`fsmc_ros.core.kernel`), where
+every run of a batch has its own lag, delay, slip and encoder resolution.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional, Tuple
+
+import numpy as np
+
+from fsmc_ros.core.disturbance import disturbance_value
+from fsmc_ros.core.mathlib import jitable, SCALAR
+from fsmc_ros.core.params import BaseParams, PlantParams, RobotParams
+
+_INF = math.inf
+TWO_PI = 2.0 * math.pi
+
+
+# Indices of the base's memory (a list, or an array when compiled) besides its state.
+K, V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ODOM_X, ODOM_Y, ODOM_THETA, ENC_R, ENC_L = range(12)
+MEMORY = 12
+# Fields of the coefficient tuple of velocity_base_step (base_coefficients).
+COEFFICIENTS = ('substeps', 'h', 'delay', 'depth', 'decay', 'decay_half', 'angle_gain', 'cont',
+                'slip_right', 'slip_left', 'ticks')
+
+
+@jitable
+def speed_limit(u: Any, u0: Any, u1: Any, dt: float, max_velocity: float,
+                max_acceleration: float, max_jerk: float, lib: Any = SCALAR) -> Any:
+    """
+    Limit the new value u given the two previous outputs u0 (at t - dt) and u1 (t - 2 dt).
+
+    Jerk: the acceleration (u - u0) / dt differs from (u0 - u1) / dt by at most
+    max_jerk dt; acceleration: |u - u0| <= max_acceleration dt; velocity: |u| <= max.
+    """
+    if max_jerk != _INF:
+        a0 = (u0 - u1) / dt
+        da = max_jerk * dt
+        a = a0 + lib.minimum(lib.maximum((u - u0) / dt - a0, -da), da)
+        u = u0 + a * dt
+    if max_acceleration != _INF:
+        du = max_acceleration * dt
+        u = u0 + lib.minimum(lib.maximum(u - u0, -du), du)
+    if max_velocity != _INF:
+        u = lib.minimum(lib.maximum(u, -max_velocity), max_velocity)
+    return u
+
+
+class SpeedLimiter:
+    """One axis of diff_drive_controller's speed limiter: jerk, acceleration, velocity."""
+
+    def __init__(self, max_velocity: float = _INF, max_acceleration: float = _INF,
+                 max_jerk: float = _INF, lib: Any = SCALAR) -> None:
+        self.max_velocity = float(max_velocity)      # [unit/s^0] e.g. m/s
+        self.max_acceleration = float(max_acceleration)  # [unit/s]
+        self.max_jerk = float(max_jerk)              # [unit/s^2]
+        self.lib = lib
+
+    def limit(self, u: Any, u0: Any, u1: Any, dt: float) -> Any:
+        """Limit u given the previous outputs u0 (t - dt) and u1 (t - 2 dt): speed_limit."""
+        return speed_limit(u, u0, u1, dt, self.max_velocity, self.max_acceleration,
+                           self.max_jerk, self.lib)
+
+
+def delay_substeps(base: BaseParams, plant: PlantParams, dt: float) -> int:
+    """Command delay D = delay_steps dt + delay in internal steps h = dt / substeps."""
+    s = int(plant.substeps)
+    return int(base.delay_steps) * s + int(round(base.delay * s / dt))
+
+
+@jitable
+def encoder_reading(phi: float, ticks: float, lib: Any = SCALAR) -> float:
+    """Angle [rad] an encoder of ``ticks`` per revolution reads for the wheel angle phi."""
+    if ticks <= 0:
+        return phi
+    q = TWO_PI / ticks
+    return lib.floor(phi / q) * q
+
+
+def encoder_angle(phi: Any, ticks: Any, lib: Any = SCALAR) -> Any:
+    """Angle [rad] an encoder of ``ticks`` per revolution reads (floats or arrays)."""
+    if lib is SCALAR:
+        return encoder_reading(phi, ticks)
+    ticks = np.asarray(ticks, dtype=float)
+    q = TWO_PI / np.where(ticks > 0, ticks, 1.0)
+    return np.where(ticks > 0, np.floor(phi / q) * q, phi)
+
+
+def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
+                      time_constant: Optional[float] = None, delay: Optional[int] = None,
+                      slip_right: Optional[float] = None, slip_left: Optional[float] = None,
+                      ticks: Optional[float] = None) -> Tuple[Any, ...]:
+    """
+    Return the coefficients of :func:`velocity_base_step`, in :data:`COEFFICIENTS` order.
+
+    ``delay`` is in internal steps; a value given overrides the one of ``base`` (a run of a
+    batch). The lag over an internal step h is exact: decay e^(-h/T), e^(-h/(2T)) and the
+    angle gain T (1 - e^(-h/T)), the integral of e^(-s/T) over [0, h].
+    """
+    substeps = int(plant.substeps)
+    h = float(dt) / substeps
+    tc = float(base.wheel_time_constant if time_constant is None else time_constant)
+    d = int(delay_substeps(base, plant, dt) if delay is None else delay)
+    decay = math.exp(-h / tc) if tc > 0.0 else 0.0
+    decay_half = math.exp(-0.5 * h / tc) if tc > 0.0 else 0.0
+    return (substeps, h, d, d // substeps + 2, decay, decay_half, tc * (1.0 - decay),
+            1.0 if tc > 0.0 else 0.0,
+            float(base.slip_right if slip_right is None else slip_right),
+            float(base.slip_left if slip_left is None else slip_left),
+            float(base.encoder_ticks_per_rev if ticks is None else ticks))
+
+
+@jitable
+def ground_speed(a: float, b: float, tt: float, c_v: float, c_w: float, gr: float, gl: float,
+                 disturbed: bool, dist: Any, lib: Any = SCALAR) -> Tuple[float, float]:
+    """Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip."""
+    v = c_v * (gr * a + gl * b)
+    w = c_w * (gr * a - gl * b)
+    if disturbed:
+        d = disturbance_value(dist[0], dist[1], dist[2], dist[3], dist[4], tt, lib)
+        v, w = v + d[0], w + d[1]
+    return v, w
+
+
+@jitable
+def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: float,
+                       v_cmd: float, omega_cmd: float, robot: Any, params: Any, coef: Any,
+                       disturbed: bool, dist: Any, lib: Any = SCALAR) -> None:
+    """
+    Apply (v_cmd [m/s], omega_cmd [rad/s]) over [t, t + dt]; update the base in place.
+
+    ``state`` is the truth (x, y, theta, w_r, w_l, phi_r, phi_l), ``memory`` the step count,
+    limiter history and odometry (K..ENC_L), ``set_points[m % depth]`` the wheel set points
+    (right, left) [rad/s] of control step m; ``coef`` from :func:`base_coefficients`.
+    """
+    substeps, h, delay, depth = coef[0], coef[1], coef[2], coef[3]
+    e, e2, ag, cont, slip_r, slip_l = coef[4], coef[5], coef[6], coef[7], coef[8], coef[9]
+    ra, half = robot.wheel_radius, robot.half_track
+    v_l = speed_limit(v_cmd, memory[V_H0], memory[V_H1], dt, params.v_max, params.accel_v_max,
+                      params.jerk_v_max, lib)
+    w_l = speed_limit(omega_cmd, memory[W_H0], memory[W_H1], dt, params.omega_max,
+                      params.accel_omega_max, params.jerk_omega_max, lib)
+    memory[V_H1], memory[V_H0] = memory[V_H0], v_l
+    memory[W_H1], memory[W_H0] = memory[W_H0], w_l
+    memory[LIM_V], memory[LIM_W] = v_l, w_l
+    k = int(memory[K])
+    slot = set_points[k % depth]
+    slot[0], slot[1] = (v_l + half * w_l) / ra, (v_l - half * w_l) / ra
+    gr, gl = 1.0 - slip_r, 1.0 - slip_l
+    c_v, c_w = 0.5 * ra, 0.5 * ra / half
+    x, y, th, wr, wl, pr, pl = (state[0], state[1], state[2], state[3], state[4], state[5],
+                                state[6])
+    for i in range(substeps):
+        t0 = t + i * h
+        m = (k * substeps + i - delay) // substeps  # control step whose command acts now
+        if m < 0 or k - m >= depth:
+            ur, ul = 0.0, 0.0
+        else:
+            ur, ul = set_points[m % depth][0], set_points[m % depth][1]
+        # Exact wheel speeds at s = 0, h/2, h of the lag, then the ground speeds.
+        wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
+        wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
+        wr_0, wl_0 = ur + (wr - ur) * cont, ul + (wl - ul) * cont
+        va, wa = ground_speed(wr_0, wl_0, t0, c_v, c_w, gr, gl, disturbed, dist, lib)
+        vb, wb = ground_speed(wr_m, wl_m, t0 + 0.5 * h, c_v, c_w, gr, gl, disturbed, dist, lib)
+        vd, wd = ground_speed(wr_e, wl_e, t0 + h, c_v, c_w, gr, gl, disturbed, dist, lib)
+        # RK4 of the pose with the speeds known in closed form over the step.
+        k1x, k1y, k1t = lib.cos(th) * va, lib.sin(th) * va, wa
+        th2 = th + 0.5 * h * k1t
+        k2x, k2y, k2t = lib.cos(th2) * vb, lib.sin(th2) * vb, wb
+        th3 = th + 0.5 * h * k2t
+        k3x, k3y, k3t = lib.cos(th3) * vb, lib.sin(th3) * vb, wb
+        th4 = th + h * k3t
+        k4x, k4y, k4t = lib.cos(th4) * vd, lib.sin(th4) * vd, wd
+        x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+        th = th + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+        # Exact wheel angles: integral of u + (w - u) e^(-s/T) over [0, h].
+        pr = pr + ur * h + (wr - ur) * ag
+        pl = pl + ul * h + (wl - ul) * ag
+        wr, wl = wr_e, wl_e
+    state[0], state[1], state[2], state[3], state[4], state[5], state[6] = (
+        x, y, th, wr, wl, pr, pl)
+    memory[K] = k + 1
+
+
+@jitable
+def velocity_base_odometry(state: Any, memory: Any, dt: float, has_dt: bool, ticks: float,
+                           robot: Any, lib: Any = SCALAR) -> Tuple[Any, ...]:
+    """
+    Read the encoders and integrate the odometry: (x, y, theta, v, omega).
+
+    ``dt`` [s] is the time since the previous reading (``has_dt`` False at the first:
+    v = omega = 0).
+    """
+    er = encoder_reading(state[5], ticks, lib)
+    el = encoder_reading(state[6], ticks, lib)
+    dr, dl = er - memory[ENC_R], el - memory[ENC_L]
+    memory[ENC_R], memory[ENC_L] = er, el
+    ds = 0.5 * robot.wheel_radius * (dr + dl)                       # [m]
+    dth = 0.5 * robot.wheel_radius * (dr - dl) / robot.half_track    # [rad]
+    x, y, th = memory[ODOM_X], memory[ODOM_Y], memory[ODOM_THETA]
+    mid = th + 0.5 * dth
+    x, y, th = x + ds * lib.cos(mid), y + ds * lib.sin(mid), th + dth
+    memory[ODOM_X], memory[ODOM_Y], memory[ODOM_THETA] = x, y, th
+    if not has_dt or dt <= 0.0:
+        return x, y, th, 0.0 * ds, 0.0 * dth
+    return x, y, th, ds / dt, dth / dt
+
+
+_NO_DISTURBANCE = ([[0.0] * 7] * 4, [[0.0] * 32] * 4, [[0.0] * 32] * 4, _INF, -_INF)
+
+
+class VelocityBase:
+    """
+    The velocity-controlled base; ``step(t, dt, v_cmd, omega_cmd)`` advances it by dt.
+
+    ``state`` holds the truth (x, y, theta [m, m, rad], w_r, w_l [rad/s], phi_r, phi_l
+    [rad]); :meth:`odometry` reads the encoders and returns what the base reports.
+    ``time_constant``, ``delay`` (internal steps), ``slip_right``, ``slip_left`` and
+    ``ticks`` override the values of ``base``.
+    """
+
+    def __init__(self, robot: RobotParams = RobotParams(), base: BaseParams = BaseParams(),
+                 plant: PlantParams = PlantParams(), disturbance: Any = None,
+                 dt: float = 0.02, time_constant: Any = None, delay: Any = None,
+                 slip_right: Any = None, slip_left: Any = None, ticks: Any = None) -> None:
+        self.robot = robot
+        self.params = base
+        self.lib = SCALAR
+        self.disturbance = disturbance
+        self.dt = float(dt)
+        self.coef = base_coefficients(base, plant, dt, time_constant, delay, slip_right,
+                                      slip_left, ticks)
+        self.substeps, self.h, self.delay = self.coef[0], self.coef[1], self.coef[2]
+        self.ticks = self.coef[10]
+        self._dist = disturbance.tables if disturbance is not None else _NO_DISTURBANCE
+        self.reset(0.0, 0.0, 0.0)
+
+    def reset(self, x: Any, y: Any, theta: Any) -> None:
+        """Place the base at rest at a pose [m, m, rad]; odometry starts there."""
+        zero = 0.0 * x
+        self._state = [x, y, theta, zero, zero, zero, zero]
+        self.memory = [0.0] * MEMORY
+        for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L):
+            self.memory[i] = zero
+        self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
+        self.set_points = [[0.0, 0.0] for _ in range(self.coef[3])]
+
+    @property
+    def state(self) -> Tuple[Any, ...]:
+        """Return the truth (x, y, theta, w_r, w_l, phi_r, phi_l)."""
+        return tuple(self._state)
+
+    @property
+    def limited(self) -> Tuple[Any, Any]:
+        """Return the last output of the base's speed limiter (v [m/s], omega [rad/s])."""
+        return self.memory[LIM_V], self.memory[LIM_W]
+
+    def step(self, t: float, dt: float, v_cmd: Any, omega_cmd: Any) -> Tuple[Any, ...]:
+        """Apply the command over [t, t + dt] (dt must be the constructor's); return state."""
+        velocity_base_step(self._state, self.memory, self.set_points, t, dt, v_cmd, omega_cmd,
+                           self.robot, self.params, self.coef, self.disturbance is not None,
+                           self._dist, self.lib)
+        return self.state
+
+    def odometry(self, dt: Optional[float]) -> Tuple[Any, Any, Any, Any, Any]:
+        """
+        Read the encoders and integrate the odometry: (x, y, theta, v, omega).
+
+        ``dt`` [s] is the time since the previous reading (None at the first: v = omega = 0).
+        """
+        return velocity_base_odometry(self._state, self.memory, 0.0 if dt is None else dt,
+                                      dt is not None, self.ticks, self.robot, self.lib)
+
+    def wheel_speeds(self) -> Tuple[Any, Any]:
+        """Return the current true wheel angular speeds (right, left) [rad/s]."""
+        return self._state[3], self._state[4]
