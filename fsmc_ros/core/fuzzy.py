@@ -23,6 +23,7 @@ cell wide. Everywhere else it is accurate to well under 1 % of the output range.
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 from typing import Any, List, Tuple
 
 import numpy as np
@@ -63,6 +64,26 @@ def _centroid_rows(u: np.ndarray, mf: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=8)
 def _surface(params: FuzzyParams) -> np.ndarray:
+    """
+    Return the control surface of ``params``, from the user cache when it is there.
+
+    Building it costs about 0.4 s (and importing scikit-fuzzy); the cache entry is keyed by
+    the parameters, the package version and this module's source. An unwritable or
+    damaged cache only means computing it again.
+    """
+    from fsmc_ros.core import cache
+    key = 'fuzzy/surface-' + cache.digest([repr(params), Path(__file__).read_text('utf-8')])
+    n = int(params.surface_points)
+    table = cache.load_array(key)
+    if table is not None and table.shape == (n, n) and table.dtype == np.float64:
+        return table
+    table = compute_surface(params)
+    cache.store_array(key, table)
+    return table
+
+
+def compute_surface(params: FuzzyParams) -> np.ndarray:
+    """Compute the control surface G on the (s2, s2_dot) grid by Mamdani inference."""
     n_u = int(params.universe_points)
     n_s = int(params.surface_points)
     u_in1 = np.linspace(-params.s2_range, params.s2_range, n_s)

@@ -88,7 +88,10 @@ TORQUE, VELOCITY = 0, 1  # plant.model codes
 
 
 def _jit(parallel: bool = False) -> Any:
-    return numba.njit(cache=CACHE_ENABLED, parallel=parallel, nogil=True)
+    # error_model='numpy': a division by zero gives IEEE inf/nan (no Python check per
+    # division); the interpreted path would raise instead, in runs that diverge anyway.
+    return numba.njit(cache=CACHE_ENABLED, parallel=parallel, nogil=True,
+                      error_model='numpy')
 
 
 @_jit()
@@ -97,7 +100,7 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
             substeps: int, dist: Any, coef: Any, n: int, dt: float) -> None:
     """
-    One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
+    One closed-loop run of steps 0..n into ``out[k, j]`` = signal ``select[j]`` at step k.
 
     The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
     ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
@@ -150,7 +153,7 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             row[23], row[24], row[25], row[26], row[27], row[28] = (
                 do[4], do[5], do[2], do[3], do[0], do[1])
         for j in range(select.shape[0]):
-            out[j, k] = row[select[j]]
+            out[k, j] = row[select[j]]
         if k < n:
             if model == VELOCITY:
                 velocity_base_step(bst, mem, set_points, t, dt, ko[0], ko[1], rp, bp, bcoef,
