@@ -36,7 +36,7 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from fsmc_ros.core.disturbance import disturbance_value
-from fsmc_ros.core.mathlib import jitable, SCALAR
+from fsmc_ros.core.mathlib import Grid, jitable, SCALAR
 from fsmc_ros.core.params import BaseParams, PlantParams, RobotParams
 
 _INF = math.inf
@@ -139,12 +139,13 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
 
 @jitable
 def ground_speed(a: float, b: float, tt: float, c_v: float, c_w: float, gr: float, gl: float,
-                 disturbed: bool, dist: Any, lib: Any = SCALAR) -> Tuple[float, float]:
+                 disturbed: bool, table: Any, omegas: Any, phases: Any, start: float,
+                 end: float, lib: Any = SCALAR) -> Tuple[float, float]:
     """Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip."""
     v = c_v * (gr * a + gl * b)
     w = c_w * (gr * a - gl * b)
     if disturbed:
-        d = disturbance_value(dist[0], dist[1], dist[2], dist[3], dist[4], tt, lib)
+        d = disturbance_value(table, omegas, phases, start, end, tt, lib)
         v, w = v + d[0], w + d[1]
     return v, w
 
@@ -152,13 +153,15 @@ def ground_speed(a: float, b: float, tt: float, c_v: float, c_w: float, gr: floa
 @jitable
 def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: float,
                        v_cmd: float, omega_cmd: float, robot: Any, params: Any, coef: Any,
-                       disturbed: bool, dist: Any, lib: Any = SCALAR) -> None:
+                       disturbed: bool, table: Any, omegas: Any, phases: Any, start: float,
+                       end: float, lib: Any = SCALAR) -> None:
     """
     Apply (v_cmd [m/s], omega_cmd [rad/s]) over [t, t + dt]; update the base in place.
 
     ``state`` is the truth (x, y, theta, w_r, w_l, phi_r, phi_l), ``memory`` the step count,
-    limiter history and odometry (K..ENC_L), ``set_points[m % depth]`` the wheel set points
-    (right, left) [rad/s] of control step m; ``coef`` from :func:`base_coefficients`.
+    limiter history and odometry (K..ENC_L), ``set_points[m % depth, 0 | 1]`` the wheel set
+    points (right, left) [rad/s] of control step m; ``coef`` from :func:`base_coefficients`;
+    ``table`` .. ``end`` the disturbance (:func:`disturbance_value`).
     """
     substeps, h, delay, depth = coef[0], coef[1], coef[2], coef[3]
     e, e2, ag, cont, slip_r, slip_l = coef[4], coef[5], coef[6], coef[7], coef[8], coef[9]
@@ -171,8 +174,9 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     memory[W_H1], memory[W_H0] = memory[W_H0], w_l
     memory[LIM_V], memory[LIM_W] = v_l, w_l
     k = int(memory[K])
-    slot = set_points[k % depth]
-    slot[0], slot[1] = (v_l + half * w_l) / ra, (v_l - half * w_l) / ra
+    slot = k % depth
+    set_points[slot, 0] = (v_l + half * w_l) / ra
+    set_points[slot, 1] = (v_l - half * w_l) / ra
     gr, gl = 1.0 - slip_r, 1.0 - slip_l
     c_v, c_w = 0.5 * ra, 0.5 * ra / half
     x, y, th, wr, wl, pr, pl = (state[0], state[1], state[2], state[3], state[4], state[5],
@@ -183,14 +187,17 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         if m < 0 or k - m >= depth:
             ur, ul = 0.0, 0.0
         else:
-            ur, ul = set_points[m % depth][0], set_points[m % depth][1]
+            ur, ul = set_points[m % depth, 0], set_points[m % depth, 1]
         # Exact wheel speeds at s = 0, h/2, h of the lag, then the ground speeds.
         wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
         wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
         wr_0, wl_0 = ur + (wr - ur) * cont, ul + (wl - ul) * cont
-        va, wa = ground_speed(wr_0, wl_0, t0, c_v, c_w, gr, gl, disturbed, dist, lib)
-        vb, wb = ground_speed(wr_m, wl_m, t0 + 0.5 * h, c_v, c_w, gr, gl, disturbed, dist, lib)
-        vd, wd = ground_speed(wr_e, wl_e, t0 + h, c_v, c_w, gr, gl, disturbed, dist, lib)
+        va, wa = ground_speed(wr_0, wl_0, t0, c_v, c_w, gr, gl, disturbed, table, omegas,
+                              phases, start, end, lib)
+        vb, wb = ground_speed(wr_m, wl_m, t0 + 0.5 * h, c_v, c_w, gr, gl, disturbed, table,
+                              omegas, phases, start, end, lib)
+        vd, wd = ground_speed(wr_e, wl_e, t0 + h, c_v, c_w, gr, gl, disturbed, table, omegas,
+                              phases, start, end, lib)
         # RK4 of the pose with the speeds known in closed form over the step.
         k1x, k1y, k1t = lib.cos(th) * va, lib.sin(th) * va, wa
         th2 = th + 0.5 * h * k1t
@@ -235,7 +242,8 @@ def velocity_base_odometry(state: Any, memory: Any, dt: float, has_dt: bool, tic
     return x, y, th, ds / dt, dth / dt
 
 
-_NO_DISTURBANCE = ([[0.0] * 7] * 4, [[0.0] * 32] * 4, [[0.0] * 32] * 4, _INF, -_INF)
+_NO_DISTURBANCE = (Grid([[0.0] * 7] * 4), Grid([[0.0] * 32] * 4), Grid([[0.0] * 32] * 4),
+                   _INF, -_INF)
 
 
 class VelocityBase:
@@ -272,7 +280,7 @@ class VelocityBase:
         for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L):
             self.memory[i] = zero
         self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
-        self.set_points = [[0.0, 0.0] for _ in range(self.coef[3])]
+        self.set_points = Grid([0.0, 0.0] for _ in range(self.coef[3]))
 
     @property
     def state(self) -> Tuple[Any, ...]:
@@ -288,7 +296,7 @@ class VelocityBase:
         """Apply the command over [t, t + dt] (dt must be the constructor's); return state."""
         velocity_base_step(self._state, self.memory, self.set_points, t, dt, v_cmd, omega_cmd,
                            self.robot, self.params, self.coef, self.disturbance is not None,
-                           self._dist, self.lib)
+                           *self._dist, self.lib)
         return self.state
 
     def odometry(self, dt: Optional[float]) -> Tuple[Any, Any, Any, Any, Any]:

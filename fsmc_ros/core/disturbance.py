@@ -20,7 +20,7 @@ from typing import Any, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.mathlib import ARRAY, jitable, SCALAR
+from fsmc_ros.core.mathlib import ARRAY, Grid, jitable, SCALAR
 from fsmc_ros.core.params import ChannelParams, DisturbanceParams
 
 NOISE_COMPONENTS = 32
@@ -31,24 +31,25 @@ _ZEROS = (0.0, 0.0, 0.0, 0.0)
 
 
 @jitable
-def channel_value(row: Any, omegas: Any, phases: Any, t: float, lib: Any = SCALAR) -> float:
+def channel_value(table: Any, omegas: Any, phases: Any, c: int, t: float,
+                  lib: Any = SCALAR) -> float:
     """
-    Return one channel's value at t [s] (0 outside the window start < t < end).
+    Return channel c's value at t [s] (0 outside its window start < t < end).
 
-    ``row`` holds the columns SHAPE..NOISE_GAIN, ``omegas`` [rad/s] and ``phases`` [rad]
-    the noise components.
+    ``table[c, SHAPE..NOISE_GAIN]`` holds its parameters, ``omegas[c, i]`` [rad/s] and
+    ``phases[c, i]`` [rad] its noise components.
     """
-    shape = row[SHAPE]
-    if shape == 0.0 or not row[START] < t < row[END]:
+    shape = table[c, SHAPE]
+    if shape == 0.0 or not table[c, START] < t < table[c, END]:
         return 0.0
     if shape == 1.0:
-        return row[AMPLITUDE] * lib.sin(row[FREQUENCY] * t + row[PHASE])
+        return table[c, AMPLITUDE] * lib.sin(table[c, FREQUENCY] * t + table[c, PHASE])
     if shape == 2.0:
-        return row[AMPLITUDE] + 0.0 * t
+        return table[c, AMPLITUDE] + 0.0 * t
     value = 0.0 * t
     for i in range(NOISE_COMPONENTS):
-        value = value + lib.sin(omegas[i] * t + phases[i])
-    return row[NOISE_GAIN] * value
+        value = value + lib.sin(omegas[c, i] * t + phases[c, i])
+    return table[c, NOISE_GAIN] * value
 
 
 @jitable
@@ -57,10 +58,10 @@ def disturbance_value(table: Any, omegas: Any, phases: Any, start: float, end: f
     """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s] from the channel table."""
     if not start < t < end:
         return 0.0, 0.0, 0.0, 0.0
-    return (channel_value(table[0], omegas[0], phases[0], t, lib),
-            channel_value(table[1], omegas[1], phases[1], t, lib),
-            channel_value(table[2], omegas[2], phases[2], t, lib),
-            channel_value(table[3], omegas[3], phases[3], t, lib))
+    return (channel_value(table, omegas, phases, 0, t, lib),
+            channel_value(table, omegas, phases, 1, t, lib),
+            channel_value(table, omegas, phases, 2, t, lib),
+            channel_value(table, omegas, phases, 3, t, lib))
 
 
 class Channel:
@@ -86,13 +87,16 @@ class Channel:
             self._noise_gain = 0.0
         self.row = [float(SHAPES.index(self.shape)), self.amplitude, self.start, self.end,
                     self.frequency, self.phase, self._noise_gain]
+        self._table = Grid([self.row])
+        self._table_omegas = Grid([self._omegas])
+        self._table_phases = Grid([self._phases])
 
     def __call__(self, t: Any) -> Any:
         """Disturbance value at t (0 outside the window)."""
         if self.shape == 'none':
             return 0.0 * t
         if not isinstance(t, np.ndarray):
-            return channel_value(self.row, self._omegas, self._phases, t)
+            return channel_value(self._table, self._table_omegas, self._table_phases, 0, t)
         lib = ARRAY
         on = (t > self.start) & (t < self.end)
         if self.shape == 'sine':
@@ -124,8 +128,8 @@ class Disturbance:
         self.end = max((c.end for c in channels), default=-math.inf)
         all4 = (self.dv, self.domega, self.r_v, self.r_omega)
         # The arguments of disturbance_value (lists here, arrays in the compiled loop).
-        self.tables = ([c.row for c in all4], [c._omegas for c in all4],
-                       [c._phases for c in all4], self.start, self.end)
+        self.tables = (Grid(c.row for c in all4), Grid(c._omegas for c in all4),
+                       Grid(c._phases for c in all4), self.start, self.end)
 
     def __call__(self, t: Any) -> Tuple[Any, Any, Any, Any]:
         """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""

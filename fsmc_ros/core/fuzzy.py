@@ -28,7 +28,7 @@ from typing import Any, List, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.mathlib import jitable
+from fsmc_ros.core.mathlib import Grid, jitable
 from fsmc_ros.core.params import FuzzyParams
 
 TERMS = ('NL', 'NM', 'Z', 'PM', 'PL')
@@ -108,7 +108,8 @@ def surface_lookup(rows: Any, grid: Tuple[float, float, float, float, int], s2: 
     """
     Bilinear interpolation of the control surface ``rows`` at (s2, s2_dot) [m/s].
 
-    ``rows[i][j]`` is G at node (i, j) (a list of lists, or the 2-D table when compiled);
+    ``rows[i, j]`` is G at node (i, j) (a :class:`~fsmc_ros.core.mathlib.Grid`, or the 2-D
+    table when compiled);
     ``grid`` is (r1, r2, h1, h2, n): the universes' half-widths and steps, nodes per axis.
     Inputs beyond the universes are clipped to their edges.
     """
@@ -128,10 +129,8 @@ def surface_lookup(rows: Any, grid: Tuple[float, float, float, float, int], s2: 
         j = n2
     ti = fi - i
     tj = fj - j
-    row0 = rows[i]
-    row1 = rows[i + 1]
-    g0 = row0[j] + (row0[j + 1] - row0[j]) * tj
-    g1 = row1[j] + (row1[j + 1] - row1[j]) * tj
+    g0 = rows[i, j] + (rows[i, j + 1] - rows[i, j]) * tj
+    g1 = rows[i + 1, j] + (rows[i + 1, j + 1] - rows[i + 1, j]) * tj
     return g0 + (g1 - g0) * ti
 
 
@@ -154,10 +153,10 @@ class FuzzyGain:
         self._rows: Any = None
 
     @property
-    def rows(self) -> List[List[float]]:
+    def rows(self) -> Grid:
         """Return the surface as lists of floats (fast to index in Python; built on demand)."""
         if self._rows is None:
-            self._rows = [list(map(float, row)) for row in self.table]
+            self._rows = Grid(list(map(float, row)) for row in self.table)
         return self._rows
 
     @property

@@ -60,7 +60,7 @@ from numba.extending import register_jitable  # noqa: E402
 
 numba.config.CACHE_DIR = str(CACHE_DIR)
 for _fn in _mathlib.JITABLE:
-    register_jitable(_fn)
+    register_jitable(inline='always' if _fn in _mathlib.INLINED else 'never')(_fn)
 
 
 def _gains(name: str, cls: Any) -> Any:
@@ -98,7 +98,8 @@ def _jit(parallel: bool = False) -> Any:
 def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
             sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
             rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
-            substeps: int, dist: Any, coef: Any, n: int, dt: float) -> None:
+            substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
+            coef: Any, n: int, dt: float) -> None:
     """
     One closed-loop run of steps 0..n into ``out[k, j]`` = signal ``select[j]`` at step k.
 
@@ -137,7 +138,7 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
         x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
         ko = kinematic_step(law, kin, lim, t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r,
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
-        d = disturbance_value(dist[0], dist[1], dist[2], dist[3], dist[4], t, SCALAR)
+        d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
         row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
             t, x, y, theta, v, omega, phi_r, phi_l)
         row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
@@ -157,10 +158,10 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
         if k < n:
             if model == VELOCITY:
                 velocity_base_step(bst, mem, set_points, t, dt, ko[0], ko[1], rp, bp, bcoef,
-                                   True, dist, SCALAR)
+                                   True, table, omegas, phases, start, end, SCALAR)
             else:
                 state = torque_plant_step(state, t, dt, row[27], row[28], rp, mass, inertia,
-                                          substeps, dist, SCALAR)
+                                          substeps, table, omegas, phases, start, end, SCALAR)
 
 
 @_jit()
@@ -173,8 +174,8 @@ def run_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: 
     for i in range(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
-                inertia[i], substeps, (table[i], omegas[i], phases[i], start[i], end[i]),
-                coef[i], n, dt)
+                inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
+                n, dt)
 
 
 @_jit(parallel=True)
@@ -187,8 +188,8 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
     for i in numba.prange(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
-                inertia[i], substeps, (table[i], omegas[i], phases[i], start[i], end[i]),
-                coef[i], n, dt)
+                inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
+                n, dt)
 
 
 def set_threads(threads: int) -> int:

@@ -39,11 +39,42 @@ ARRAY = SimpleNamespace(
 
 # Functions that the compiled kernel calls (registered with numba by core/kernel.py).
 JITABLE: List[Callable[..., Any]] = []
+# Of those, the ones numba inlines into their caller (small, called several times a step
+# with arrays among their arguments: inlined, their reference counting is pruned).
+INLINED: List[Callable[..., Any]] = []
 
 
 def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Mark a scalar-and-array function as compiled into the kernel; return it unchanged."""
     JITABLE.append(fn)
+    return fn
+
+
+class Grid(list):
+    """
+    Rows of floats indexed ``grid[i, j]`` in Python, as a 2-D array is in compiled code.
+
+    The jitable functions index tables with ``[i, j]`` (no row views in compiled code: a
+    view costs reference counting); interpreted, a list of lists is the fastest table.
+    """
+
+    def __getitem__(self, key: Any) -> Any:
+        """Return element (i, j), or row i for a single index."""
+        if isinstance(key, tuple):
+            return list.__getitem__(self, key[0])[key[1]]
+        return list.__getitem__(self, key)
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        """Set element (i, j), or row i for a single index."""
+        if isinstance(key, tuple):
+            list.__getitem__(self, key[0])[key[1]] = value
+        else:
+            list.__setitem__(self, key, value)
+
+
+def inlined(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Mark a :func:`jitable` function as inlined by numba into its callers."""
+    INLINED.append(fn)
     return fn
 
 

@@ -34,20 +34,19 @@ def wheel_speeds(v: Any, omega: Any, robot: RobotParams) -> Tuple[Any, Any]:
 
 @jitable
 def torque_rhs(t: Any, theta: Any, v: Any, omega: Any, force: Any, moment: Any,
-               disturbed: bool, robot: Any, mass: Any, inertia: Any, dist: Any,
-               lib: Any = SCALAR) -> State:
+               disturbed: bool, robot: Any, mass: Any, inertia: Any, table: Any, omegas: Any,
+               phases: Any, start: float, end: float, lib: Any = SCALAR) -> State:
     """
     Right-hand side of eq. (3), (40) and (1)-(2) for force [N] and moment [N*m].
 
-    ``dist`` is the argument tuple of :func:`disturbance_value`; with ``disturbed`` False
-    every disturbance is taken as zero without evaluating it.
+    ``table`` .. ``end`` are the arguments of :func:`disturbance_value`; with ``disturbed``
+    False every disturbance is taken as zero without evaluating it.
     """
     ra, half = robot.wheel_radius, robot.half_track
     if not disturbed:
         return (lib.cos(theta) * v, lib.sin(theta) * v, omega, force / mass,
                 moment / inertia, (v + half * omega) / ra, (v - half * omega) / ra)
-    dv, domega, r_v, r_omega = disturbance_value(dist[0], dist[1], dist[2], dist[3], dist[4],
-                                                 t, lib)
+    dv, domega, r_v, r_omega = disturbance_value(table, omegas, phases, start, end, t, lib)
     vd = v + dv
     return (lib.cos(theta) * vd, lib.sin(theta) * vd, omega + domega,
             (force + r_v) / mass, (moment + r_omega) / inertia,
@@ -56,26 +55,31 @@ def torque_rhs(t: Any, theta: Any, v: Any, omega: Any, force: Any, moment: Any,
 
 @jitable
 def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any, robot: Any,
-                      mass: Any, inertia: Any, substeps: int, dist: Any,
-                      lib: Any = SCALAR) -> State:
-    """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
+                      mass: Any, inertia: Any, substeps: int, table: Any, omegas: Any,
+                      phases: Any, start: float, end: float, lib: Any = SCALAR) -> State:
+    """
+    Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state.
+
+    ``table`` .. ``end`` are the arguments of :func:`disturbance_value`.
+    """
     x, y, th, v, w, pr, pl = state
     ra = robot.wheel_radius
     force = (tau_r + tau_l) / ra                     # [N]
     moment = robot.half_track * (tau_r - tau_l) / ra  # [N*m]
     # Outside the disturbance windows the terms are exactly zero: skip evaluating them.
-    on = not (t + dt <= dist[3] or t >= dist[4])
+    on = not (t + dt <= start or t >= end)
     h = dt / substeps
     h2, h6 = 0.5 * h, h / 6.0
     for i in range(substeps):
         t0 = t + i * h
-        a = torque_rhs(t0, th, v, w, force, moment, on, robot, mass, inertia, dist, lib)
+        a = torque_rhs(t0, th, v, w, force, moment, on, robot, mass, inertia, table, omegas,
+                       phases, start, end, lib)
         b = torque_rhs(t0 + h2, th + h2 * a[2], v + h2 * a[3], w + h2 * a[4], force, moment,
-                       on, robot, mass, inertia, dist, lib)
+                       on, robot, mass, inertia, table, omegas, phases, start, end, lib)
         c = torque_rhs(t0 + h2, th + h2 * b[2], v + h2 * b[3], w + h2 * b[4], force, moment,
-                       on, robot, mass, inertia, dist, lib)
+                       on, robot, mass, inertia, table, omegas, phases, start, end, lib)
         d = torque_rhs(t0 + h, th + h * c[2], v + h * c[3], w + h * c[4], force, moment,
-                       on, robot, mass, inertia, dist, lib)
+                       on, robot, mass, inertia, table, omegas, phases, start, end, lib)
         x = x + h6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0])
         y = y + h6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1])
         th = th + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
@@ -112,12 +116,12 @@ class Plant:
         ra = self.robot.wheel_radius
         return torque_rhs(t, s[2], s[3], s[4], (tau_r + tau_l) / ra,
                           self.robot.half_track * (tau_r - tau_l) / ra, True, self.robot,
-                          self.mass, self.inertia, self.disturbance.tables, self.lib)
+                          self.mass, self.inertia, *self.disturbance.tables, self.lib)
 
     def step(self, t: float, dt: float, tau_r: Any, tau_l: Any) -> State:
         """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
         self.state = torque_plant_step(self.state, t, dt, tau_r, tau_l, self.robot, self.mass,
-                                       self.inertia, self.substeps, self.disturbance.tables,
+                                       self.inertia, self.substeps, *self.disturbance.tables,
                                        self.lib)
         return self.state
 
