@@ -138,14 +138,16 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
 
 
 @jitable
-def ground_speed(a: float, b: float, tt: float, c_v: float, c_w: float, gr: float, gl: float,
-                 disturbed: bool, table: Any, omegas: Any, phases: Any, start: float,
-                 end: float, lib: Any = SCALAR) -> Tuple[float, float]:
-    """Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip."""
+def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: float,
+                 disturbed: bool, d: Any) -> Tuple[float, float]:
+    """
+    Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip.
+
+    ``d`` = (dv, d_omega, ...) at the time of the evaluation when ``disturbed``.
+    """
     v = c_v * (gr * a + gl * b)
     w = c_w * (gr * a - gl * b)
     if disturbed:
-        d = disturbance_value(table, omegas, phases, start, end, tt, lib)
         v, w = v + d[0], w + d[1]
     return v, w
 
@@ -181,6 +183,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     c_v, c_w = 0.5 * ra, 0.5 * ra / half
     x, y, th, wr, wl, pr, pl = (state[0], state[1], state[2], state[3], state[4], state[5],
                                 state[6])
+    zero = (0.0, 0.0, 0.0, 0.0)
     for i in range(substeps):
         t0 = t + i * h
         m = (k * substeps + i - delay) // substeps  # control step whose command acts now
@@ -192,12 +195,14 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
         wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
         wr_0, wl_0 = ur + (wr - ur) * cont, ul + (wl - ul) * cont
-        va, wa = ground_speed(wr_0, wl_0, t0, c_v, c_w, gr, gl, disturbed, table, omegas,
-                              phases, start, end, lib)
-        vb, wb = ground_speed(wr_m, wl_m, t0 + 0.5 * h, c_v, c_w, gr, gl, disturbed, table,
-                              omegas, phases, start, end, lib)
-        vd, wd = ground_speed(wr_e, wl_e, t0 + h, c_v, c_w, gr, gl, disturbed, table, omegas,
-                              phases, start, end, lib)
+        d0, d1, d2 = zero, zero, zero
+        if disturbed:
+            d0 = disturbance_value(table, omegas, phases, start, end, t0, lib)
+            d1 = disturbance_value(table, omegas, phases, start, end, t0 + 0.5 * h, lib)
+            d2 = disturbance_value(table, omegas, phases, start, end, t0 + h, lib)
+        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0)
+        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1)
+        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2)
         # RK4 of the pose with the speeds known in closed form over the step.
         k1x, k1y, k1t = lib.cos(th) * va, lib.sin(th) * va, wa
         th2 = th + 0.5 * h * k1t

@@ -10,7 +10,7 @@ Each channel has a shape active on an open window start < t < end:
 ``none``   zero.
 
 A scalar evaluation is :func:`disturbance_value` over the channels' table, shared by the
-interpreted plant and the compiled loop.
+interpreted plant and channels and the compiled loop.
 """
 
 from __future__ import annotations
@@ -31,37 +31,41 @@ _ZEROS = (0.0, 0.0, 0.0, 0.0)
 
 
 @jitable
-def channel_value(table: Any, omegas: Any, phases: Any, c: int, t: float,
-                  lib: Any = SCALAR) -> float:
-    """
-    Return channel c's value at t [s] (0 outside its window start < t < end).
-
-    ``table[c, SHAPE..NOISE_GAIN]`` holds its parameters, ``omegas[c, i]`` [rad/s] and
-    ``phases[c, i]`` [rad] its noise components.
-    """
-    shape = table[c, SHAPE]
-    if shape == 0.0 or not table[c, START] < t < table[c, END]:
-        return 0.0
-    if shape == 1.0:
-        return table[c, AMPLITUDE] * lib.sin(table[c, FREQUENCY] * t + table[c, PHASE])
-    if shape == 2.0:
-        return table[c, AMPLITUDE] + 0.0 * t
-    value = 0.0 * t
-    for i in range(NOISE_COMPONENTS):
-        value = value + lib.sin(omegas[c, i] * t + phases[c, i])
-    return table[c, NOISE_GAIN] * value
-
-
-@jitable
 def disturbance_value(table: Any, omegas: Any, phases: Any, start: float, end: float,
                       t: float, lib: Any = SCALAR) -> Tuple[float, float, float, float]:
-    """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s] from the channel table."""
+    """
+    (dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s] from the channel table.
+
+    Channel c, active on its own window table[c, START] < t < table[c, END], has the
+    parameters ``table[c, SHAPE..NOISE_GAIN]`` and the noise components ``omegas[c, i]``
+    [rad/s], ``phases[c, i]`` [rad]; ``start`` < t < ``end`` bounds all windows. One loop
+    and no calls: in compiled code every array passed to a call costs reference counting.
+    """
+    v0 = v1 = v2 = v3 = 0.0
     if not start < t < end:
-        return 0.0, 0.0, 0.0, 0.0
-    return (channel_value(table, omegas, phases, 0, t, lib),
-            channel_value(table, omegas, phases, 1, t, lib),
-            channel_value(table, omegas, phases, 2, t, lib),
-            channel_value(table, omegas, phases, 3, t, lib))
+        return v0, v1, v2, v3
+    for c in range(4):
+        shape = table[c, SHAPE]
+        if shape == 0.0 or not table[c, START] < t < table[c, END]:
+            value = 0.0
+        elif shape == 1.0:
+            value = table[c, AMPLITUDE] * lib.sin(table[c, FREQUENCY] * t + table[c, PHASE])
+        elif shape == 2.0:
+            value = table[c, AMPLITUDE] + 0.0 * t
+        else:
+            value = 0.0 * t
+            for i in range(NOISE_COMPONENTS):
+                value = value + lib.sin(omegas[c, i] * t + phases[c, i])
+            value = table[c, NOISE_GAIN] * value
+        if c == 0:
+            v0 = value
+        elif c == 1:
+            v1 = value
+        elif c == 2:
+            v2 = value
+        else:
+            v3 = value
+    return v0, v1, v2, v3
 
 
 class Channel:
@@ -87,16 +91,18 @@ class Channel:
             self._noise_gain = 0.0
         self.row = [float(SHAPES.index(self.shape)), self.amplitude, self.start, self.end,
                     self.frequency, self.phase, self._noise_gain]
-        self._table = Grid([self.row])
-        self._table_omegas = Grid([self._omegas])
-        self._table_phases = Grid([self._phases])
+        # This channel alone, as row 0 of a table of disturbance_value.
+        self._table = Grid([self.row] + [[0.0] * 7] * 3)
+        self._table_omegas = Grid([self._omegas] + [[0.0] * NOISE_COMPONENTS] * 3)
+        self._table_phases = Grid([self._phases] + [[0.0] * NOISE_COMPONENTS] * 3)
 
     def __call__(self, t: Any) -> Any:
         """Disturbance value at t (0 outside the window)."""
         if self.shape == 'none':
             return 0.0 * t
         if not isinstance(t, np.ndarray):
-            return channel_value(self._table, self._table_omegas, self._table_phases, 0, t)
+            return disturbance_value(self._table, self._table_omegas, self._table_phases,
+                                     -math.inf, math.inf, t)[0]
         lib = ARRAY
         on = (t > self.start) & (t < self.end)
         if self.shape == 'sine':

@@ -60,7 +60,7 @@ from numba.extending import register_jitable  # noqa: E402
 
 numba.config.CACHE_DIR = str(CACHE_DIR)
 for _fn in _mathlib.JITABLE:
-    register_jitable(inline='always' if _fn in _mathlib.INLINED else 'never')(_fn)
+    register_jitable(_fn)
 
 
 def _gains(name: str, cls: Any) -> Any:

@@ -91,14 +91,12 @@ G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT = range(4)
 
 @jitable
 def kinematic_law(law: int, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
-                  omega_r: Any, v_r_dot: Any, g_hat: Any, params: Any, rows: Any, grid: Any,
+                  omega_r: Any, v_r_dot: Any, g_hat: Any, params: Any,
                   lib: Any = SCALAR) -> Tuple[Any, ...]:
     """
-    Return (v_c, omega_c, s1, s2, s2_dot, g) of the law with code ``law`` (LAW_CODES).
+    Return (v_c, omega_c, s1, s2, s2_dot) of the law with code ``law`` (LAW_CODES).
 
-    ``g_hat`` [m/s] is the switching gain of this step, ``rows`` and ``grid`` the fuzzy
-    control surface (:func:`fsmc_ros.core.fuzzy.surface_lookup`); G = 0 for the laws
-    without the fuzzy gain.
+    ``g_hat`` [m/s] is the switching gain of this step (``paper`` and ``coupled``).
     """
     if law == PAPER:
         omega_c = angular_law(theta_e, omega_r, params, lib)
@@ -106,22 +104,18 @@ def kinematic_law(law: int, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any
               + params.beta * sig(theta_e, params.q / params.p, lib))
         s2 = x_e - y_e
         s2_dot = s2_derivative(x_e, y_e, theta_e, v, omega, v_r, lib)
-        g = surface_lookup(rows, grid, s2, s2_dot)
         v_c = linear_law(x_e, y_e, v_r, omega_r, g_hat, params, lib)
-        return v_c, omega_c, s1, s2, s2_dot, g
+        return v_c, omega_c, s1, s2, s2_dot
     if law == COUPLED:
-        v_c, omega_c, s1, s2, s2_dot = coupled_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
-                                                   v_r_dot, g_hat, params, lib)
-        return v_c, omega_c, s1, s2, s2_dot, surface_lookup(rows, grid, s2, s2_dot)
+        return coupled_law(x_e, y_e, theta_e, v, omega, v_r, omega_r, v_r_dot, g_hat, params,
+                           lib)
     if law == SMC_SIGN:
-        v_c, omega_c, s1, s2, s2_dot = smc_sign_law(x_e, y_e, theta_e, v, omega, v_r, omega_r,
-                                                    v_r_dot, params, lib)
-        return v_c, omega_c, s1, s2, s2_dot, 0.0 * s2
+        return smc_sign_law(x_e, y_e, theta_e, v, omega, v_r, omega_r, v_r_dot, params, lib)
     v_c, omega_c = kanayama_law(x_e, y_e, theta_e, v_r, omega_r, params, lib)
     # No sliding surfaces: s1 = theta_e' and s2 = x_e' - y_e' as in eq. (10), G = 0.
     s2 = x_e - y_e
     return (v_c, omega_c, omega_r - omega, s2,
-            s2_derivative(x_e, y_e, theta_e, v, omega, v_r, lib), 0.0 * s2)
+            s2_derivative(x_e, y_e, theta_e, v, omega, v_r, lib))
 
 
 @jitable
@@ -149,14 +143,17 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
         state[HAS_PREV_V_R] = 1.0
     x_e, y_e, theta_e = error_posture(x, y, theta, x_r, y_r, theta_r, lib)
     g_hat = state[G_HAT]
-    v_c, omega_c, s1, s2, s2_dot, g = kinematic_law(law, x_e, y_e, theta_e, v, omega, v_r,
-                                                    omega_r, state[V_R_DOT], g_hat, params,
-                                                    rows, grid, lib)
+    v_c, omega_c, s1, s2, s2_dot = kinematic_law(law, x_e, y_e, theta_e, v, omega, v_r,
+                                                 omega_r, state[V_R_DOT], g_hat, params, lib)
     if law == PAPER or law == COUPLED:
+        # G of the fuzzy system (Sec. 3.3) on the control surface ``rows``, ``grid``.
+        g = surface_lookup(rows, grid, s2, s2_dot)
         state[G_HAT] = lib.minimum(g_hat + params.k1 * lib.fabs(g) * dt, params.g_hat_max)
     else:
-        g_hat = 0.0 * s2
-    v_l, omega_l, saturated = limit_command(limiter, v_c, omega_c, dt, limits, robot, lib)
+        g = g_hat = 0.0 * s2
+    v_l, omega_l, saturated = limit_command(limiter[0], limiter[1], v_c, omega_c, dt, limits,
+                                            robot, lib)
+    limiter[0], limiter[1] = v_l, omega_l
     if saturated and not unlimited(limits):
         # Anti-windup (conditional integration): while a limit cuts the command, the
         # error it leaves is not the law's to remove, so G_hat does not grow.

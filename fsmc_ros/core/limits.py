@@ -37,31 +37,30 @@ def scale_factor(v: Any, omega: Any, limits: Any, robot: Any, lib: Any = SCALAR)
 
 
 @jitable
-def limit_command(prev: Any, v: Any, omega: Any, dt: float, limits: Any, robot: Any,
-                  lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
+def limit_command(prev_v: Any, prev_omega: Any, v: Any, omega: Any, dt: float, limits: Any,
+                  robot: Any, lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
     """
     Limited (v [m/s], omega [rad/s]) and whether any limit was active.
 
-    ``prev`` holds the previous limited command (v, omega), updated in place.
+    (prev_v, prev_omega) is the previous limited command; the caller keeps the result as
+    the next one.
     """
     if unlimited(limits):
-        prev[0], prev[1] = v, omega
         return v, omega, False
     s = scale_factor(v, omega, limits, robot, lib)
     v_l, omega_l = v * s, omega * s
     # An infinite limit is skipped rather than applied, so the command stays bit-exact.
     if limits.accel_v_max != _INF:
         dv_max = limits.accel_v_max * dt
-        v_l = prev[0] + lib.minimum(lib.maximum(v_l - prev[0], -dv_max), dv_max)
+        v_l = prev_v + lib.minimum(lib.maximum(v_l - prev_v, -dv_max), dv_max)
     if limits.accel_omega_max != _INF:
         dw_max = limits.accel_omega_max * dt
-        omega_l = prev[1] + lib.minimum(lib.maximum(omega_l - prev[1], -dw_max), dw_max)
+        omega_l = prev_omega + lib.minimum(lib.maximum(omega_l - prev_omega, -dw_max), dw_max)
     # The last word is the velocity limit: v * (v_max / |v|) can round above v_max.
     if limits.v_max != _INF:
         v_l = lib.minimum(lib.maximum(v_l, -limits.v_max), limits.v_max)
     if limits.omega_max != _INF:
         omega_l = lib.minimum(lib.maximum(omega_l, -limits.omega_max), limits.omega_max)
-    prev[0], prev[1] = v_l, omega_l
     saturated = (v_l != v) | (omega_l != omega)
     return v_l, omega_l, saturated
 
@@ -101,7 +100,10 @@ class CommandLimiter:
 
     def apply(self, v: Any, omega: Any, dt: float) -> Tuple[Any, Any, Any]:
         """Limited (v [m/s], omega [rad/s]) and whether any limit was active."""
-        return limit_command(self.state, v, omega, dt, self.limits, self.robot, self.lib)
+        v_l, omega_l, saturated = limit_command(self.state[0], self.state[1], v, omega, dt,
+                                                self.limits, self.robot, self.lib)
+        self.state[0], self.state[1] = v_l, omega_l
+        return v_l, omega_l, saturated
 
 
 def controller_limits(config: Any) -> LimitParams:

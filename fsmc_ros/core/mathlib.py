@@ -39,9 +39,6 @@ ARRAY = SimpleNamespace(
 
 # Functions that the compiled kernel calls (registered with numba by core/kernel.py).
 JITABLE: List[Callable[..., Any]] = []
-# Of those, the ones numba inlines into their caller (small, called several times a step
-# with arrays among their arguments: inlined, their reference counting is pruned).
-INLINED: List[Callable[..., Any]] = []
 
 
 def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -70,27 +67,3 @@ class Grid(list):
             list.__getitem__(self, key[0])[key[1]] = value
         else:
             list.__setitem__(self, key, value)
-
-
-def inlined(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Mark a :func:`jitable` function as inlined by numba into its callers."""
-    INLINED.append(fn)
-    return fn
-
-
-@jitable
-def sig(x: Any, a: float, lib: SimpleNamespace = SCALAR) -> Any:
-    """Return the sign-preserving power |x|^a sign(x) (DESIGN.md §3 reading of x^(q/p))."""
-    return lib.copysign(lib.fabs(x) ** a, x)
-
-
-@jitable
-def wrap_angle(a: Any) -> Any:
-    """Wrap an angle into (-pi, pi] [rad]; works on floats and arrays alike."""
-    return math.pi - (math.pi - a) % TWO_PI
-
-
-@jitable
-def sat(x: Any, limit: Any, lib: SimpleNamespace = SCALAR) -> Any:
-    """Clamp x into [-limit, limit]."""
-    return lib.minimum(lib.maximum(x, -limit), limit)

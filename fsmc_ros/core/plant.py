@@ -33,20 +33,20 @@ def wheel_speeds(v: Any, omega: Any, robot: RobotParams) -> Tuple[Any, Any]:
 
 
 @jitable
-def torque_rhs(t: Any, theta: Any, v: Any, omega: Any, force: Any, moment: Any,
-               disturbed: bool, robot: Any, mass: Any, inertia: Any, table: Any, omegas: Any,
-               phases: Any, start: float, end: float, lib: Any = SCALAR) -> State:
+def torque_rhs(theta: Any, v: Any, omega: Any, force: Any, moment: Any, disturbed: bool,
+               d: Any, robot: Any, mass: Any, inertia: Any, lib: Any = SCALAR) -> State:
     """
     Right-hand side of eq. (3), (40) and (1)-(2) for force [N] and moment [N*m].
 
-    ``table`` .. ``end`` are the arguments of :func:`disturbance_value`; with ``disturbed``
-    False every disturbance is taken as zero without evaluating it.
+    ``d`` = (dv, d_omega, R_v, R_omega) at the time of the evaluation
+    (:func:`disturbance_value`); with ``disturbed`` False every disturbance is zero and
+    left out.
     """
     ra, half = robot.wheel_radius, robot.half_track
     if not disturbed:
         return (lib.cos(theta) * v, lib.sin(theta) * v, omega, force / mass,
                 moment / inertia, (v + half * omega) / ra, (v - half * omega) / ra)
-    dv, domega, r_v, r_omega = disturbance_value(table, omegas, phases, start, end, t, lib)
+    dv, domega, r_v, r_omega = d
     vd = v + dv
     return (lib.cos(theta) * vd, lib.sin(theta) * vd, omega + domega,
             (force + r_v) / mass, (moment + r_omega) / inertia,
@@ -70,16 +70,22 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
     on = not (t + dt <= start or t >= end)
     h = dt / substeps
     h2, h6 = 0.5 * h, h / 6.0
+    zero = (0.0, 0.0, 0.0, 0.0)
+    d0, d1, d2 = zero, zero, zero
     for i in range(substeps):
         t0 = t + i * h
-        a = torque_rhs(t0, th, v, w, force, moment, on, robot, mass, inertia, table, omegas,
-                       phases, start, end, lib)
-        b = torque_rhs(t0 + h2, th + h2 * a[2], v + h2 * a[3], w + h2 * a[4], force, moment,
-                       on, robot, mass, inertia, table, omegas, phases, start, end, lib)
-        c = torque_rhs(t0 + h2, th + h2 * b[2], v + h2 * b[3], w + h2 * b[4], force, moment,
-                       on, robot, mass, inertia, table, omegas, phases, start, end, lib)
-        d = torque_rhs(t0 + h, th + h * c[2], v + h * c[3], w + h * c[4], force, moment,
-                       on, robot, mass, inertia, table, omegas, phases, start, end, lib)
+        if on:
+            # RK4 asks for t0, t0 + h/2 (twice) and t0 + h: each evaluated once.
+            d0 = disturbance_value(table, omegas, phases, start, end, t0, lib)
+            d1 = disturbance_value(table, omegas, phases, start, end, t0 + h2, lib)
+            d2 = disturbance_value(table, omegas, phases, start, end, t0 + h, lib)
+        a = torque_rhs(th, v, w, force, moment, on, d0, robot, mass, inertia, lib)
+        b = torque_rhs(th + h2 * a[2], v + h2 * a[3], w + h2 * a[4], force, moment, on, d1,
+                       robot, mass, inertia, lib)
+        c = torque_rhs(th + h2 * b[2], v + h2 * b[3], w + h2 * b[4], force, moment, on, d1,
+                       robot, mass, inertia, lib)
+        d = torque_rhs(th + h * c[2], v + h * c[3], w + h * c[4], force, moment, on, d2,
+                       robot, mass, inertia, lib)
         x = x + h6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0])
         y = y + h6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1])
         th = th + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
@@ -114,9 +120,10 @@ class Plant:
     def derivative(self, t: Any, s: State, tau_r: Any, tau_l: Any) -> State:
         """Right-hand side f(t, state, tau) of eq. (3), (40) and (1)-(2)."""
         ra = self.robot.wheel_radius
-        return torque_rhs(t, s[2], s[3], s[4], (tau_r + tau_l) / ra,
-                          self.robot.half_track * (tau_r - tau_l) / ra, True, self.robot,
-                          self.mass, self.inertia, *self.disturbance.tables, self.lib)
+        return torque_rhs(s[2], s[3], s[4], (tau_r + tau_l) / ra,
+                          self.robot.half_track * (tau_r - tau_l) / ra, True,
+                          disturbance_value(*self.disturbance.tables, t), self.robot,
+                          self.mass, self.inertia, self.lib)
 
     def step(self, t: float, dt: float, tau_r: Any, tau_l: Any) -> State:
         """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
