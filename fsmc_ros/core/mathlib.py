@@ -67,3 +67,21 @@ class Grid(list):
             list.__getitem__(self, key[0])[key[1]] = value
         else:
             list.__setitem__(self, key, value)
+
+
+@jitable
+def sig(x: Any, a: float, lib: SimpleNamespace = SCALAR) -> Any:
+    """Return the sign-preserving power |x|^a sign(x) (DESIGN.md §3 reading of x^(q/p))."""
+    return lib.copysign(lib.fabs(x) ** a, x)
+
+
+@jitable
+def wrap_angle(a: Any) -> Any:
+    """Wrap an angle into (-pi, pi] [rad]; works on floats and arrays alike."""
+    return math.pi - (math.pi - a) % TWO_PI
+
+
+@jitable
+def sat(x: Any, limit: Any, lib: SimpleNamespace = SCALAR) -> Any:
+    """Clamp x into [-limit, limit]."""
+    return lib.minimum(lib.maximum(x, -limit), limit)
