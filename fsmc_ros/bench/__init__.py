@@ -2,7 +2,8 @@
 The benchmarks, all in this package: ``fsmc bench`` runs :data:`BENCHMARKS`.
 
 ``bag`` (decode and recorder), ``nodes`` (callbacks, latency, realtime and lockstep graph),
-``study`` (the Monte-Carlo study); the offline loop and the fuzzy surface are here.
+``study`` (the Monte-Carlo study), ``kernel`` (the compiled loop: warm, cold process,
+compile); the fuzzy surface is here.
 
 Each benchmark is a function returning a flat dict of figures; ratios are always taken
 against a reference measured in the same run on the same machine.
@@ -16,25 +17,17 @@ from typing import Any, Callable, Dict
 import numpy as np
 
 
-def bench_simulation(repeats: int = 3) -> Dict[str, Any]:
-    """Wall time of 10 s of the closed loop at dt = 1 ms (best of ``repeats``)."""
-    from fsmc_ros.core.config import load_config
-    from fsmc_ros.core.simulation import simulate
-    config = load_config(None, {'scenario.duration': 10.0, 'scenario.dt': 0.001})
-    simulate(config.with_values(scenario__duration=0.01))  # build the fuzzy surface once
-    best = float('inf')
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        simulate(config)
-        best = min(best, time.perf_counter() - t0)
+def bench_simulation() -> Dict[str, Any]:
+    """10 s of the closed loop at dt = 1 ms: compiled, interpreted, the libm floor."""
+    from fsmc_ros.bench.kernel import bench_kernel_sim
+    figures = bench_kernel_sim()
     # Interpreter speed, to read the figure on another machine: one float loop iteration.
     t0 = time.perf_counter()
     x = 0.0
     for _ in range(100000):
         x = x + 0.5 * x - 0.25
-    loop_ns = (time.perf_counter() - t0) / 100000 * 1e9
-    return {'sim_10s_wall_s': best, 'sim_realtime_factor': 10.0 / best,
-            'python_float_loop_ns': loop_ns}
+    figures['python_float_loop_ns'] = (time.perf_counter() - t0) / 100000 * 1e9
+    return figures
 
 
 def bench_fuzzy(points: int = 300) -> Dict[str, Any]:
@@ -119,6 +112,8 @@ def bench_velocity_base(repeats: int = 3) -> Dict[str, Any]:
 
 BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
     'sim': bench_simulation,
+    'sim_cold': _lazy('fsmc_ros.bench.kernel', 'bench_cold_process'),
+    'kernel_compile': _lazy('fsmc_ros.bench.kernel', 'bench_kernel_compile'),
     'velocity_base_sim': bench_velocity_base,
     'fuzzy': bench_fuzzy,
     'nodes_callback': _lazy('fsmc_ros.bench.nodes', 'bench_controller_callback'),

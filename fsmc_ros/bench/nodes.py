@@ -172,14 +172,78 @@ def bench_realtime_missed_periods(duration: float = 5.0) -> Dict[str, Any]:
             'realtime_final_position_error_m': result.metrics['final_position_error']}
 
 
+def pingpong_rtt(rounds: int = 300) -> Dict[str, float]:
+    """
+    Round trip [us] of the rclpy ping-pong (an Odometry out, a TwistStamped back).
+
+    The echo is a node process with the executor and QoS of the controller nodes, so that
+    one round trip is two one-way DDS hops of the graph with nothing computed.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from fsmc_ros.graph.processes import stop_processes
+    from fsmc_ros.nodes.process import keep_discovery_local, localhost_env, make_executor
+    from fsmc_ros.nodes.qos import DATA_QOS
+    keep_discovery_local()
+    env = localhost_env()
+    env['ROS_DOMAIN_ID'] = str(BENCH_DOMAIN_ID)
+    procs = {'echo': _start(['fsmc_ros.bench.nodes', 'echo'], env)}
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=BENCH_DOMAIN_ID)
+    node = rclpy.create_node('fsmc_bench_pingpong', context=ctx)
+    ex = make_executor(context=ctx)
+    ex.add_node(node)
+    got: List[float] = []
+    try:
+        ping = node.create_publisher(Odometry, '/ping', DATA_QOS)
+        node.create_subscription(TwistStamped, '/pong',
+                                 lambda m: got.append(time.perf_counter()), DATA_QOS)
+        deadline = time.monotonic() + 60.0
+        while ping.get_subscription_count() < 1 or node.count_publishers('/pong') < 1:
+            if time.monotonic() > deadline:
+                raise RuntimeError('ping-pong benchmark: the echo did not connect')
+            ex.spin_once(timeout_sec=0.1)
+        rtt: List[float] = []
+        for k in range(rounds + 20):
+            n = len(got)
+            msg = _odom_msg(node.get_clock().now().nanoseconds, 0.01 * k)
+            t0 = time.perf_counter()
+            ping.publish(msg)
+            limit = t0 + 1.0
+            while len(got) == n and time.perf_counter() < limit:
+                ex.spin_once(timeout_sec=0.1)
+            if len(got) > n and k >= 20:  # the first rounds warm the path up
+                rtt.append((got[-1] - t0) * 1e6)
+        return _percentiles(rtt)
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        stop_processes(procs)
+
+
 def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> Dict[str, Any]:
-    """Lockstep steps per second of the whole graph (wall time from start to last state)."""
+    """
+    Lockstep steps per second of the whole graph, against its transport floor.
+
+    One lockstep step is three one-way DDS hops (plant -> kinematic -> dynamic -> plant):
+    ``lockstep_step_over_floor`` is the step time over 1.5 ping-pong round trips (p50),
+    measured in the same run.
+    """
+    from fsmc_ros.bench.kernel import load_average
     from fsmc_ros.core.config import load_config
     from fsmc_ros.graph import run_graph
+    rtt = pingpong_rtt()
     config = load_config(None, {'scenario.duration': duration, 'scenario.dt': dt})
     result = run_graph(config, 'lockstep', domain_id=BENCH_DOMAIN_ID)
     steps = len(result.series['t'])
-    return {'lockstep_steps_per_s': steps / result.run_wall_s, 'lockstep_steps': steps}
+    step_us = result.run_wall_s / steps * 1e6
+    return {'lockstep_steps_per_s': steps / result.run_wall_s, 'lockstep_steps': steps,
+            'lockstep_step_us': step_us, 'pingpong_rtt_p50_us': rtt['p50'],
+            'lockstep_step_over_floor': step_us / (1.5 * rtt['p50']),
+            'lockstep_load_average': load_average()}
 
 
 BENCHMARKS = {
