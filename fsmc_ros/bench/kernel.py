@@ -49,12 +49,12 @@ def _libm_floor() -> Any:
 
     @numba.njit(nogil=True, error_model='numpy')
     def floor(n: int, a: float) -> float:  # pragma: no cover - compiled
-        # error posture: cos, sin, fmod; the GFTSM power; RK4: 4 x (cos, sin); no branches
+        # error posture: cos, sin, the wrap; the GFTSM power; RK4: 4 x (cos, sin)
         acc = 0.0
         th = a
         for k in range(n):
             c, s = math.cos(th), math.sin(th)
-            e = math.fmod(math.pi - th, 2.0 * math.pi)
+            e = (math.pi - th) % (2.0 * math.pi)  # the wrap of eq. (8)
             acc += c * s + abs(e) ** 0.9
             for _ in range(4):
                 acc += math.cos(th + 1e-3 * acc) + math.sin(th - 1e-3 * acc)

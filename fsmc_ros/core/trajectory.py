@@ -226,6 +226,8 @@ def auto_time_scale(traj: Trajectory, limits: Dict[str, float], duration: float,
     """
     if forced is not None:
         return TimeScale(float(forced), '', True)
+    if not any(math.isfinite(v) for v in limits.values()):
+        return TimeScale(1.0, '', False)  # nothing to re-time against (the paper's case)
     s, limit = 1.0, ''
     for _ in range(8):
         peaks = reference_peaks(traj, duration / s, half_track, wheel_radius)
