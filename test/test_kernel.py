@@ -153,8 +153,8 @@ def test_compile_cache_and_fuzzy_surface_go_to_the_user_cache(tmp_path):
     assert len(surfaces) == 1
 
 
-def test_fuzzy_surface_cache_is_the_surface_and_a_damaged_entry_is_rebuilt(tmp_path,
-                                                                          monkeypatch):
+def test_fuzzy_surface_cache_holds_the_surface_and_a_damaged_entry_is_rebuilt(
+        tmp_path, monkeypatch):
     from fsmc_ros.core import fuzzy
     from fsmc_ros.core.params import FuzzyParams
     monkeypatch.setenv('XDG_CACHE_HOME', str(tmp_path))
