@@ -156,14 +156,17 @@ def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: floa
 def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: float,
                        v_cmd: float, omega_cmd: float, robot: Any, params: Any, coef: Any,
                        disturbed: bool, table: Any, omegas: Any, phases: Any, start: float,
-                       end: float, lib: Any = SCALAR) -> None:
+                       end: float, t_known: float, d_known: Any,
+                       lib: Any = SCALAR) -> Tuple[float, Any]:
     """
     Apply (v_cmd [m/s], omega_cmd [rad/s]) over [t, t + dt]; update the base in place.
 
     ``state`` is the truth (x, y, theta, w_r, w_l, phi_r, phi_l), ``memory`` the step count,
     limiter history and odometry (K..ENC_L), ``set_points[m % depth, 0 | 1]`` the wheel set
     points (right, left) [rad/s] of control step m; ``coef`` from :func:`base_coefficients`;
-    ``table`` .. ``end`` the disturbance (:func:`disturbance_value`).
+    ``table`` .. ``end`` the disturbance (:func:`disturbance_value`), known to be
+    ``d_known`` at ``t_known`` (nan: none). Return the last time the disturbance was
+    evaluated at and its value there.
     """
     substeps, h, delay, depth = coef[0], coef[1], coef[2], coef[3]
     e, e2, ag, cont, slip_r, slip_l = coef[4], coef[5], coef[6], coef[7], coef[8], coef[9]
@@ -184,6 +187,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     x, y, th, wr, wl, pr, pl = (state[0], state[1], state[2], state[3], state[4], state[5],
                                 state[6])
     zero = (0.0, 0.0, 0.0, 0.0)
+    d2 = zero
     for i in range(substeps):
         t0 = t + i * h
         m = (k * substeps + i - delay) // substeps  # control step whose command acts now
@@ -197,9 +201,14 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         wr_0, wl_0 = ur + (wr - ur) * cont, ul + (wl - ul) * cont
         d0, d1, d2 = zero, zero, zero
         if disturbed:
-            d0 = disturbance_value(table, omegas, phases, start, end, t0, lib)
+            if t0 == t_known:
+                d0 = d_known
+            else:
+                d0 = disturbance_value(table, omegas, phases, start, end, t0, lib)
             d1 = disturbance_value(table, omegas, phases, start, end, t0 + 0.5 * h, lib)
-            d2 = disturbance_value(table, omegas, phases, start, end, t0 + h, lib)
+            t_known = t0 + h
+            d2 = disturbance_value(table, omegas, phases, start, end, t_known, lib)
+            d_known = d2
         va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0)
         vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1)
         vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2)
@@ -221,6 +230,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     state[0], state[1], state[2], state[3], state[4], state[5], state[6] = (
         x, y, th, wr, wl, pr, pl)
     memory[K] = k + 1
+    return t_known, d_known
 
 
 @jitable
@@ -301,7 +311,7 @@ class VelocityBase:
         """Apply the command over [t, t + dt] (dt must be the constructor's); return state."""
         velocity_base_step(self._state, self.memory, self.set_points, t, dt, v_cmd, omega_cmd,
                            self.robot, self.params, self.coef, self.disturbance is not None,
-                           *self._dist, self.lib)
+                           *self._dist, math.nan, (0.0, 0.0, 0.0, 0.0), self.lib)
         return self.state
 
     def odometry(self, dt: Optional[float]) -> Tuple[Any, Any, Any, Any, Any]:

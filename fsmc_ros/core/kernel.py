@@ -123,6 +123,8 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
     bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
              coef[7], coef[8], coef[9])
     set_points = np.zeros((max(int(coef[3]), 1), 2))
+    # The disturbance is a function of t: a value evaluated once is not evaluated again.
+    t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
     for k in range(n + 1):
         t = k * dt
         if model == VELOCITY:
@@ -138,7 +140,10 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
         x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
         ko = kinematic_step(law, kin, lim, t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r,
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
-        d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
+        if t == t_known:
+            d = d_known  # evaluated at the end of the previous step
+        else:
+            d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
         row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
             t, x, y, theta, v, omega, phi_r, phi_l)
         row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
@@ -157,11 +162,13 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             out[k, j] = row[select[j]]
         if k < n:
             if model == VELOCITY:
-                velocity_base_step(bst, mem, set_points, t, dt, ko[0], ko[1], rp, bp, bcoef,
-                                   True, table, omegas, phases, start, end, SCALAR)
+                t_known, d_known = velocity_base_step(
+                    bst, mem, set_points, t, dt, ko[0], ko[1], rp, bp, bcoef, True, table,
+                    omegas, phases, start, end, t, d, SCALAR)
             else:
-                state = torque_plant_step(state, t, dt, row[27], row[28], rp, mass, inertia,
-                                          substeps, table, omegas, phases, start, end, SCALAR)
+                state, t_known, d_known = torque_plant_step(
+                    state, t, dt, row[27], row[28], rp, mass, inertia, substeps, table,
+                    omegas, phases, start, end, t, d, SCALAR)
 
 
 @_jit()

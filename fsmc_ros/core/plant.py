@@ -14,6 +14,7 @@ One step is :func:`torque_plant_step`, shared by the interpreted plant and the c
 
 from __future__ import annotations
 
+import math
 from typing import Any, Tuple
 
 import numpy as np
@@ -23,6 +24,7 @@ from fsmc_ros.core.mathlib import jitable, SCALAR
 from fsmc_ros.core.params import PlantParams, RobotParams
 
 State = Tuple[Any, Any, Any, Any, Any, Any, Any]
+_ZERO = (0.0, 0.0, 0.0, 0.0)
 
 
 @jitable
@@ -56,11 +58,15 @@ def torque_rhs(theta: Any, v: Any, omega: Any, force: Any, moment: Any, disturbe
 @jitable
 def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any, robot: Any,
                       mass: Any, inertia: Any, substeps: int, table: Any, omegas: Any,
-                      phases: Any, start: float, end: float, lib: Any = SCALAR) -> State:
+                      phases: Any, start: float, end: float, t_known: float, d_known: Any,
+                      lib: Any = SCALAR) -> Tuple[State, float, Any]:
     """
-    Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state.
+    Integrate over [t, t + dt] with RK4 sub-steps, torques held.
 
-    ``table`` .. ``end`` are the arguments of :func:`disturbance_value`.
+    ``table`` .. ``end`` are the arguments of :func:`disturbance_value`; ``d_known`` is its
+    value at ``t_known`` (not evaluated again; nan: none known). Return the new state and
+    the last time the disturbance was evaluated at with its value (the next step's t, as a
+    rule, so that the caller need not evaluate it again).
     """
     x, y, th, v, w, pr, pl = state
     ra = robot.wheel_radius
@@ -72,13 +78,19 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
     h2, h6 = 0.5 * h, h / 6.0
     zero = (0.0, 0.0, 0.0, 0.0)
     d0, d1, d2 = zero, zero, zero
+    t2 = t
     for i in range(substeps):
         t0 = t + i * h
+        t2 = t0 + h
         if on:
             # RK4 asks for t0, t0 + h/2 (twice) and t0 + h: each evaluated once.
-            d0 = disturbance_value(table, omegas, phases, start, end, t0, lib)
+            if t0 == t_known:
+                d0 = d_known
+            else:
+                d0 = disturbance_value(table, omegas, phases, start, end, t0, lib)
             d1 = disturbance_value(table, omegas, phases, start, end, t0 + h2, lib)
-            d2 = disturbance_value(table, omegas, phases, start, end, t0 + h, lib)
+            d2 = disturbance_value(table, omegas, phases, start, end, t2, lib)
+            t_known, d_known = t2, d2
         a = torque_rhs(th, v, w, force, moment, on, d0, robot, mass, inertia, lib)
         b = torque_rhs(th + h2 * a[2], v + h2 * a[3], w + h2 * a[4], force, moment, on, d1,
                        robot, mass, inertia, lib)
@@ -93,7 +105,8 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
         w = w + h6 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4])
         pr = pr + h6 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5])
         pl = pl + h6 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6])
-    return (x, y, th, v, w, pr, pl)
+    # Outside the windows the value at the end is zero, as evaluated.
+    return (x, y, th, v, w, pr, pl), t2, d2
 
 
 class Plant:
@@ -129,7 +142,7 @@ class Plant:
         """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
         self.state = torque_plant_step(self.state, t, dt, tau_r, tau_l, self.robot, self.mass,
                                        self.inertia, self.substeps, *self.disturbance.tables,
-                                       self.lib)
+                                       math.nan, _ZERO, self.lib)[0]
         return self.state
 
     def wheel_speeds(self) -> Tuple[Any, Any]:
