@@ -168,3 +168,12 @@ def test_fuzzy_surface_cache_holds_the_surface_and_a_damaged_entry_is_rebuilt(
     assert np.array_equal(fuzzy._surface(params), table)
     assert np.array_equal(np.load(entry), table)  # rewritten
     fuzzy._surface.cache_clear()
+
+
+def test_batch_metrics_equal_the_single_runs_metrics_exactly():
+    configs = _variant_runs('smc_sign')
+    batch = simulate_batch(configs).metrics()
+    for i, config in enumerate(configs):
+        single = simulate(config).metrics()
+        assert batch[i] == single, i
+    assert batch[0]['hf_share_tau'] > 0.0 and batch[0]['tv_rate_v_c'] > 0.0

@@ -315,7 +315,7 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
     refs = np.array(traj.evaluate(times)[:5], dtype=float)
     order = [s for s in known if s in names and s != 't']
     select = np.array([known.index(s) for s in order], dtype=np.int64)
-    out = np.empty((size, n + 1, len(order)))
+    out = np.empty((size, len(order), n + 1))  # contiguous per run and signal
     model = kernel.model_arguments(config, FuzzyGain(config.fuzzy))
     mass = config.robot.mass * spec.mass_scale
     inertia = config.robot.inertia * spec.inertia_scale
@@ -341,7 +341,7 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
             start[lo:hi], end[lo:hi], coef[lo:hi], n, dt)
         if progress is not None:
             progress(int(round(n * hi / size)), n)
-    data = {s: out[:, :, j].T for j, s in enumerate(order)}
+    data = {s: out[:, j, :].T for j, s in enumerate(order)}
     data['t'] = times
     return BatchResult(data, config, spec, traj.name, traj.form, scale)
 

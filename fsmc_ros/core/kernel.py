@@ -101,7 +101,7 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
             coef: Any, n: int, dt: float) -> None:
     """
-    One closed-loop run of steps 0..n into ``out[k, j]`` = signal ``select[j]`` at step k.
+    One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
 
     The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
     ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
@@ -159,7 +159,7 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             row[23], row[24], row[25], row[26], row[27], row[28] = (
                 do[4], do[5], do[2], do[3], do[0], do[1])
         for j in range(select.shape[0]):
-            out[k, j] = row[select[j]]
+            out[j, k] = row[select[j]]
         if k < n:
             if model == VELOCITY:
                 t_known, d_known = velocity_base_step(

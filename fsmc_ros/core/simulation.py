@@ -189,7 +189,9 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
     draws = noise._rng.standard_normal((n + 1, 3)) if noise.enabled else np.zeros((0, 3))
     table, omegas, phases, start, end = Disturbance(config.disturbance).tables
     times = np.arange(n + 1) * dt
-    out = np.empty((1, n + 1, len(names)))  # a step's signals side by side: one stream
+    # One contiguous row per signal, as the interpreted run gives (numpy's sums, hence the
+    # metrics, round the same way on them).
+    out = np.empty((1, len(names), n + 1))
     coef = (base_coefficients(config.base, config.plant, dt) if velocity
             else (0,) * len(BASE_COEFFICIENTS))
     kernel.run_serial(
@@ -202,7 +204,7 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
         int(config.plant.substeps), np.array([table], dtype=float),
         np.array([omegas], dtype=float), np.array([phases], dtype=float), np.array([start]),
         np.array([end]), np.array([coef], dtype=float), n, dt)
-    data = {name: out[0, :, i] for i, name in enumerate(names)}
+    data = {name: out[0, i] for i, name in enumerate(names)}
     return SimResult(data, config, traj.name, traj.form, scale)
 
 
