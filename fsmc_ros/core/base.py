@@ -36,7 +36,7 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from fsmc_ros.core.disturbance import disturbance_value
-from fsmc_ros.core.mathlib import Grid, jitable, SCALAR
+from fsmc_ros.core.mathlib import jitable, SCALAR, table2d
 from fsmc_ros.core.params import BaseParams, PlantParams, RobotParams
 
 _INF = math.inf
@@ -257,8 +257,8 @@ def velocity_base_odometry(state: Any, memory: Any, dt: float, has_dt: bool, tic
     return x, y, th, ds / dt, dth / dt
 
 
-_NO_DISTURBANCE = (Grid([[0.0] * 7] * 4), Grid([[0.0] * 32] * 4), Grid([[0.0] * 32] * 4),
-                   _INF, -_INF)
+_NO_DISTURBANCE = (table2d([[0.0] * 7] * 4), table2d([[0.0] * 32] * 4),
+                   table2d([[0.0] * 32] * 4), _INF, -_INF)
 
 
 class VelocityBase:
@@ -295,7 +295,7 @@ class VelocityBase:
         for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L):
             self.memory[i] = zero
         self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
-        self.set_points = Grid([0.0, 0.0] for _ in range(self.coef[3]))
+        self.set_points = table2d([0.0, 0.0] for _ in range(self.coef[3]))
 
     @property
     def state(self) -> Tuple[Any, ...]:

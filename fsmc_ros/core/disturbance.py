@@ -20,7 +20,7 @@ from typing import Any, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.mathlib import ARRAY, Grid, jitable, SCALAR
+from fsmc_ros.core.mathlib import ARRAY, jitable, SCALAR, table2d
 from fsmc_ros.core.params import ChannelParams, DisturbanceParams
 
 NOISE_COMPONENTS = 32
@@ -92,9 +92,9 @@ class Channel:
         self.row = [float(SHAPES.index(self.shape)), self.amplitude, self.start, self.end,
                     self.frequency, self.phase, self._noise_gain]
         # This channel alone, as row 0 of a table of disturbance_value.
-        self._table = Grid([self.row] + [[0.0] * 7] * 3)
-        self._table_omegas = Grid([self._omegas] + [[0.0] * NOISE_COMPONENTS] * 3)
-        self._table_phases = Grid([self._phases] + [[0.0] * NOISE_COMPONENTS] * 3)
+        self._table = table2d([self.row] + [[0.0] * 7] * 3)
+        self._table_omegas = table2d([self._omegas] + [[0.0] * NOISE_COMPONENTS] * 3)
+        self._table_phases = table2d([self._phases] + [[0.0] * NOISE_COMPONENTS] * 3)
 
     def __call__(self, t: Any) -> Any:
         """Disturbance value at t (0 outside the window)."""
@@ -134,8 +134,12 @@ class Disturbance:
         self.end = max((c.end for c in channels), default=-math.inf)
         all4 = (self.dv, self.domega, self.r_v, self.r_omega)
         # The arguments of disturbance_value (lists here, arrays in the compiled loop).
-        self.tables = (Grid(c.row for c in all4), Grid(c._omegas for c in all4),
-                       Grid(c._phases for c in all4), self.start, self.end)
+        self.tables = (table2d(c.row for c in all4), table2d(c._omegas for c in all4),
+                       table2d(c._phases for c in all4), self.start, self.end)
+        # The same as arrays, for the compiled loop.
+        self.arrays = (np.array([c.row for c in all4], dtype=float),
+                       np.array([c._omegas for c in all4], dtype=float),
+                       np.array([c._phases for c in all4], dtype=float), self.start, self.end)
 
     def __call__(self, t: Any) -> Tuple[Any, Any, Any, Any]:
         """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""

@@ -24,11 +24,11 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
-from typing import Any, List, Tuple
+from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.mathlib import Grid, jitable
+from fsmc_ros.core.mathlib import jitable, table2d
 from fsmc_ros.core.params import FuzzyParams
 
 TERMS = ('NL', 'NM', 'Z', 'PM', 'PL')
@@ -108,8 +108,8 @@ def surface_lookup(rows: Any, grid: Tuple[float, float, float, float, int], s2: 
     """
     Bilinear interpolation of the control surface ``rows`` at (s2, s2_dot) [m/s].
 
-    ``rows[i, j]`` is G at node (i, j) (a :class:`~fsmc_ros.core.mathlib.Grid`, or the 2-D
-    table when compiled);
+    ``rows[i, j]`` is G at node (i, j) (a :func:`~fsmc_ros.core.mathlib.table2d`, or the
+    2-D table when compiled);
     ``grid`` is (r1, r2, h1, h2, n): the universes' half-widths and steps, nodes per axis.
     Inputs beyond the universes are clipped to their edges.
     """
@@ -153,10 +153,10 @@ class FuzzyGain:
         self._rows: Any = None
 
     @property
-    def rows(self) -> Grid:
-        """Return the surface as lists of floats (fast to index in Python; built on demand)."""
+    def rows(self) -> Dict[Tuple[int, int], float]:
+        """Return the surface as a :func:`table2d` (fast to index in Python; built on demand)."""
         if self._rows is None:
-            self._rows = Grid(list(map(float, row)) for row in self.table)
+            self._rows = table2d(self.table.tolist())
         return self._rows
 
     @property

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from types import ModuleType, SimpleNamespace
-from typing import Any, Callable, List
+from typing import Any, Callable, Dict, Iterable, List, Tuple
 
 import numpy as np
 
@@ -47,26 +47,14 @@ def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
     return fn
 
 
-class Grid(list):
+def table2d(rows: Iterable[Iterable[float]]) -> Dict[Tuple[int, int], float]:
     """
-    Rows of floats indexed ``grid[i, j]`` in Python, as a 2-D array is in compiled code.
+    Rows of floats as a table indexed ``table[i, j]`` in Python, as a 2-D array is compiled.
 
-    The jitable functions index tables with ``[i, j]`` (no row views in compiled code: a
-    view costs reference counting); interpreted, a list of lists is the fastest table.
+    The jitable functions index tables with ``[i, j]`` (in compiled code a row view costs
+    reference counting); interpreted, a dict keyed by (i, j) is the fastest such table.
     """
-
-    def __getitem__(self, key: Any) -> Any:
-        """Return element (i, j), or row i for a single index."""
-        if isinstance(key, tuple):
-            return list.__getitem__(self, key[0])[key[1]]
-        return list.__getitem__(self, key)
-
-    def __setitem__(self, key: Any, value: Any) -> None:
-        """Set element (i, j), or row i for a single index."""
-        if isinstance(key, tuple):
-            list.__getitem__(self, key[0])[key[1]] = value
-        else:
-            list.__setitem__(self, key, value)
+    return {(i, j): float(v) for i, row in enumerate(rows) for j, v in enumerate(row)}
 
 
 @jitable

@@ -187,7 +187,7 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
     noise = OdometryNoise(config.plant)
     # The stream of OdometryNoise.sample: three draws per step, in order.
     draws = noise._rng.standard_normal((n + 1, 3)) if noise.enabled else np.zeros((0, 3))
-    table, omegas, phases, start, end = Disturbance(config.disturbance).tables
+    table, omegas, phases, start, end = Disturbance(config.disturbance).arrays
     times = np.arange(n + 1) * dt
     # One contiguous row per signal, as the interpreted run gives (numpy's sums, hence the
     # metrics, round the same way on them).
@@ -201,8 +201,7 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
         np.array([noise.sigma_theta]), *kernel.model_arguments(config, FuzzyGain(config.fuzzy)),
         np.array([config.robot.mass * config.plant.mass_scale]),
         np.array([config.robot.inertia * config.plant.inertia_scale]),
-        int(config.plant.substeps), np.array([table], dtype=float),
-        np.array([omegas], dtype=float), np.array([phases], dtype=float), np.array([start]),
+        int(config.plant.substeps), table[None], omegas[None], phases[None], np.array([start]),
         np.array([end]), np.array([coef], dtype=float), n, dt)
     data = {name: out[0, i] for i, name in enumerate(names)}
     return SimResult(data, config, traj.name, traj.form, scale)
