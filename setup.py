@@ -41,6 +41,8 @@ setup(
         'zstandard',
         'lz4',
         'matplotlib',
+        # the compiled closed loop (core/kernel.py): single runs, batches, studies
+        'numba>=0.60',
     ],
     extras_require={
         'ros': [

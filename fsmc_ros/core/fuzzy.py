@@ -23,10 +23,12 @@ cell wide. Everywhere else it is accurate to well under 1 % of the output range.
 from __future__ import annotations
 
 import functools
-from typing import Any, List, Tuple
+from pathlib import Path
+from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
+from fsmc_ros.core.mathlib import jitable, table2d
 from fsmc_ros.core.params import FuzzyParams
 
 TERMS = ('NL', 'NM', 'Z', 'PM', 'PL')
@@ -62,6 +64,26 @@ def _centroid_rows(u: np.ndarray, mf: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=8)
 def _surface(params: FuzzyParams) -> np.ndarray:
+    """
+    Return the control surface of ``params``, from the user cache when it is there.
+
+    Building it costs about 0.4 s (and importing scikit-fuzzy); the cache entry is keyed by
+    the parameters, the package version and this module's source. An unwritable or
+    damaged cache only means computing it again.
+    """
+    from fsmc_ros.core import cache
+    key = 'fuzzy/surface-' + cache.digest([repr(params), Path(__file__).read_text('utf-8')])
+    n = int(params.surface_points)
+    table = cache.load_array(key)
+    if table is not None and table.shape == (n, n) and table.dtype == np.float64:
+        return table
+    table = compute_surface(params)
+    cache.store_array(key, table)
+    return table
+
+
+def compute_surface(params: FuzzyParams) -> np.ndarray:
+    """Compute the control surface G on the (s2, s2_dot) grid by Mamdani inference."""
     n_u = int(params.universe_points)
     n_s = int(params.surface_points)
     u_in1 = np.linspace(-params.s2_range, params.s2_range, n_s)
@@ -80,6 +102,38 @@ def _surface(params: FuzzyParams) -> np.ndarray:
     return 0.5 * (table - table[::-1, ::-1])
 
 
+@jitable
+def surface_lookup(rows: Any, grid: Tuple[float, float, float, float, int], s2: float,
+                   s2_dot: float) -> float:
+    """
+    Bilinear interpolation of the control surface ``rows`` at (s2, s2_dot) [m/s].
+
+    ``rows[i, j]`` is G at node (i, j) (a :func:`~fsmc_ros.core.mathlib.table2d`, or the
+    2-D table when compiled);
+    ``grid`` is (r1, r2, h1, h2, n): the universes' half-widths and steps, nodes per axis.
+    Inputs beyond the universes are clipped to their edges.
+    """
+    r1, r2, h1, h2, n = grid
+    a = s2 if s2 < r1 else r1
+    a = a if a > -r1 else -r1
+    b = s2_dot if s2_dot < r2 else r2
+    b = b if b > -r2 else -r2
+    fi = (a + r1) / h1
+    fj = (b + r2) / h2
+    i = int(fi)
+    j = int(fj)
+    n2 = n - 2
+    if i > n2:
+        i = n2
+    if j > n2:
+        j = n2
+    ti = fi - i
+    tj = fj - j
+    g0 = rows[i, j] + (rows[i, j + 1] - rows[i, j]) * tj
+    g1 = rows[i + 1, j] + (rows[i + 1, j + 1] - rows[i + 1, j]) * tj
+    return g0 + (g1 - g0) * ti
+
+
 class FuzzyGain:
     """
     G(s2, s2_dot) of Sec. 3.3 through its precomputed control surface.
@@ -96,31 +150,23 @@ class FuzzyGain:
         self._r2 = float(params.s2_dot_range)
         self._h1 = 2.0 * self._r1 / (n - 1)
         self._h2 = 2.0 * self._r2 / (n - 1)
-        self._rows = [list(map(float, row)) for row in self.table]
+        self._rows: Any = None
+
+    @property
+    def rows(self) -> Dict[Tuple[int, int], float]:
+        """Return the surface as a :func:`table2d` (fast to index in Python; built on demand)."""
+        if self._rows is None:
+            self._rows = table2d(self.table.tolist())
+        return self._rows
+
+    @property
+    def lookup(self) -> Tuple[float, float, float, float, int]:
+        """Grid of the surface for :func:`surface_lookup`: (r1, r2, h1, h2, n)."""
+        return (self._r1, self._r2, self._h1, self._h2, self._n)
 
     def g(self, s2: float, s2_dot: float) -> float:
         """Fuzzy output G [m/s] at one point (bilinear on the surface)."""
-        r1, r2 = self._r1, self._r2
-        a = s2 if s2 < r1 else r1
-        a = a if a > -r1 else -r1
-        b = s2_dot if s2_dot < r2 else r2
-        b = b if b > -r2 else -r2
-        fi = (a + r1) / self._h1
-        fj = (b + r2) / self._h2
-        i = int(fi)
-        j = int(fj)
-        n2 = self._n - 2
-        if i > n2:
-            i = n2
-        if j > n2:
-            j = n2
-        ti = fi - i
-        tj = fj - j
-        row0 = self._rows[i]
-        row1 = self._rows[i + 1]
-        g0 = row0[j] + (row0[j + 1] - row0[j]) * tj
-        g1 = row1[j] + (row1[j + 1] - row1[j]) * tj
-        return g0 + (g1 - g0) * ti
+        return surface_lookup(self.rows, self.lookup, s2, s2_dot)
 
     def g_array(self, s2: Any, s2_dot: Any) -> np.ndarray:
         """Fuzzy output G [m/s] on arrays (same arithmetic as :meth:`g`)."""

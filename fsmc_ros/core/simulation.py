@@ -20,9 +20,11 @@ from typing import Any, Dict, Iterator, Optional, Tuple
 
 import numpy as np
 
+from fsmc_ros.core.base import base_coefficients, COEFFICIENTS as BASE_COEFFICIENTS
 from fsmc_ros.core.base import VelocityBase
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.dynamic import DynamicController
+from fsmc_ros.core.fuzzy import FuzzyGain
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import Config
@@ -171,7 +173,48 @@ def build_trajectory(config: Config) -> Tuple[Trajectory, TimeScale]:
 
 
 def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None) -> SimResult:
-    """Run the closed loop of ``config`` (scenario, gains, plant, disturbances)."""
+    """Run the closed loop of ``config`` (scenario, gains, plant, disturbances), compiled."""
+    from fsmc_ros.core import kernel
+    sc = config.scenario
+    if trajectory is not None:
+        traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
+    else:
+        traj, scale = build_trajectory(config)
+    dt = sc.dt
+    n = step_count(sc.duration, dt)
+    velocity = config.plant.model == 'velocity'
+    names = SIGNALS + TRUTH_SIGNALS if velocity else SIGNALS
+    noise = OdometryNoise(config.plant)
+    # The stream of OdometryNoise.sample: three draws per step, in order.
+    draws = noise._rng.standard_normal((n + 1, 3)) if noise.enabled else np.zeros((0, 3))
+    table, omegas, phases, start, end = Disturbance(config.disturbance).arrays
+    times = np.arange(n + 1) * dt
+    # One contiguous row per signal, as the interpreted run gives (numpy's sums, hence the
+    # metrics, round the same way on them).
+    out = np.empty((1, len(names), n + 1))
+    coef = (base_coefficients(config.base, config.plant, dt) if velocity
+            else (0,) * len(BASE_COEFFICIENTS))
+    kernel.run_serial(
+        out, np.arange(len(names)), np.array(traj.evaluate(times)[:5], dtype=float),
+        np.array([traj.initial_pose(sc.initial_error)], dtype=float),
+        np.array([noise.enabled]), draws[None], np.array([noise.sigma_xy]),
+        np.array([noise.sigma_theta]), *kernel.model_arguments(config, FuzzyGain(config.fuzzy)),
+        np.array([config.robot.mass * config.plant.mass_scale]),
+        np.array([config.robot.inertia * config.plant.inertia_scale]),
+        int(config.plant.substeps), table[None], omegas[None], phases[None], np.array([start]),
+        np.array([end]), np.array([coef], dtype=float), n, dt)
+    data = {name: out[0, i] for i, name in enumerate(names)}
+    return SimResult(data, config, traj.name, traj.form, scale)
+
+
+def simulate_interpreted(config: Config = Config(),
+                         trajectory: Optional[Trajectory] = None) -> SimResult:
+    """
+    :func:`simulate` step by step through the interpreted classes (:func:`closed_loop`).
+
+    The same source as the compiled loop, run by Python: the reference of the tests and of
+    ``fsmc bench``.
+    """
     sc = config.scenario
     if trajectory is not None:
         traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
