@@ -36,7 +36,10 @@ def print_metrics(metrics: Dict[str, Any], title: str) -> None:
     width = max(len(k) for k in definitions)
     for key in definitions:
         if key in metrics:
-            print(f'  {key:<{width}}  {fmt(metrics[key]):>10}')
+            # None is "never" for a time (convergence, goal), "n/a" for a value not measured
+            value = metrics[key]
+            text = fmt(value) if value is not None or key.endswith('_s') else 'n/a'
+            print(f'  {key:<{width}}  {text:>10}')
     print(f"  (threshold {metrics['threshold_m']} m; disturbance from "
           f"{fmt(metrics['disturbance_start_s'], 2)} s; {metrics['samples']} samples)")
 
