@@ -29,6 +29,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <!-- the compiled closed loop (core/kernel.py); rosdep key python3-numba -->
+  <exec_depend>python3-numba</exec_depend>
   <!-- scikit-fuzzy and mcap have no rosdep keys in Jazzy: pip install scikit-fuzzy mcap -->
   <!-- dask.distributed: fsmc study / tune / analyze on a Dask cluster (scheduler and workers
        started by the user, see the README); imported only when a scheduler is given, so the

@@ -44,6 +44,8 @@ setup(
         # fsmc study / tune / analyze --scheduler tcp://HOST:PORT run their tasks on a Dask
         # cluster (dask.distributed: scheduler, workers, futures); imported only then.
         'dask[distributed]>=2024.1',
+        # the compiled closed loop (core/kernel.py): single runs, batches, studies
+        'numba>=0.60',
     ],
     extras_require={
         'ros': [

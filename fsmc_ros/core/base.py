@@ -21,8 +21,11 @@ What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
    are ds / dt and dtheta / dt. Slip moves the base less than the wheels turn, so the
    odometry drifts from the truth.
 
-The dynamic disturbances R(t) of eq. (40) act on torques and have no meaning here. Every
-per-run quantity (lag, delay, slip, encoder resolution) may be an array in a batch.
+The dynamic disturbances R(t) of eq. (40) act on torques and have no meaning here.
+
+A step is :func:`velocity_base_step` and a reading :func:`velocity_base_odometry`, shared by
+the interpreted base (the nodes) and the compiled loop (:mod:`fsmc_ros.core.kernel`), where
+every run of a batch has its own lag, delay, slip and encoder resolution.
 """
 
 from __future__ import annotations
@@ -32,11 +35,42 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.mathlib import ARRAY, SCALAR
+from fsmc_ros.core.disturbance import disturbance_value
+from fsmc_ros.core.mathlib import jitable, SCALAR, table2d
 from fsmc_ros.core.params import BaseParams, PlantParams, RobotParams
 
 _INF = math.inf
 TWO_PI = 2.0 * math.pi
+
+
+# Indices of the base's memory (a list, or an array when compiled) besides its state.
+K, V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ODOM_X, ODOM_Y, ODOM_THETA, ENC_R, ENC_L = range(12)
+MEMORY = 12
+# Fields of the coefficient tuple of velocity_base_step (base_coefficients).
+COEFFICIENTS = ('substeps', 'h', 'delay', 'depth', 'decay', 'decay_half', 'angle_gain', 'cont',
+                'slip_right', 'slip_left', 'ticks')
+
+
+@jitable
+def speed_limit(u: Any, u0: Any, u1: Any, dt: float, max_velocity: float,
+                max_acceleration: float, max_jerk: float, lib: Any = SCALAR) -> Any:
+    """
+    Limit the new value u given the two previous outputs u0 (at t - dt) and u1 (t - 2 dt).
+
+    Jerk: the acceleration (u - u0) / dt differs from (u0 - u1) / dt by at most
+    max_jerk dt; acceleration: |u - u0| <= max_acceleration dt; velocity: |u| <= max.
+    """
+    if max_jerk != _INF:
+        a0 = (u0 - u1) / dt
+        da = max_jerk * dt
+        a = a0 + lib.minimum(lib.maximum((u - u0) / dt - a0, -da), da)
+        u = u0 + a * dt
+    if max_acceleration != _INF:
+        du = max_acceleration * dt
+        u = u0 + lib.minimum(lib.maximum(u - u0, -du), du)
+    if max_velocity != _INF:
+        u = lib.minimum(lib.maximum(u, -max_velocity), max_velocity)
+    return u
 
 
 class SpeedLimiter:
@@ -50,24 +84,9 @@ class SpeedLimiter:
         self.lib = lib
 
     def limit(self, u: Any, u0: Any, u1: Any, dt: float) -> Any:
-        """
-        Limit the new value u given the two previous outputs u0 (at t - dt) and u1 (t - 2 dt).
-
-        Jerk: the acceleration (u - u0) / dt differs from (u0 - u1) / dt by at most
-        max_jerk dt; acceleration: |u - u0| <= max_acceleration dt; velocity: |u| <= max.
-        """
-        lib = self.lib
-        if self.max_jerk != _INF:
-            a0 = (u0 - u1) / dt
-            da = self.max_jerk * dt
-            a = a0 + lib.minimum(lib.maximum((u - u0) / dt - a0, -da), da)
-            u = u0 + a * dt
-        if self.max_acceleration != _INF:
-            du = self.max_acceleration * dt
-            u = u0 + lib.minimum(lib.maximum(u - u0, -du), du)
-        if self.max_velocity != _INF:
-            u = lib.minimum(lib.maximum(u, -self.max_velocity), self.max_velocity)
-        return u
+        """Limit u given the previous outputs u0 (t - dt) and u1 (t - 2 dt): speed_limit."""
+        return speed_limit(u, u0, u1, dt, self.max_velocity, self.max_acceleration,
+                           self.max_jerk, self.lib)
 
 
 def delay_substeps(base: BaseParams, plant: PlantParams, dt: float) -> int:
@@ -76,16 +95,170 @@ def delay_substeps(base: BaseParams, plant: PlantParams, dt: float) -> int:
     return int(base.delay_steps) * s + int(round(base.delay * s / dt))
 
 
-def encoder_angle(phi: Any, ticks: Any, lib: Any = SCALAR) -> Any:
+@jitable
+def encoder_reading(phi: float, ticks: float, lib: Any = SCALAR) -> float:
     """Angle [rad] an encoder of ``ticks`` per revolution reads for the wheel angle phi."""
+    if ticks <= 0:
+        return phi
+    q = TWO_PI / ticks
+    return lib.floor(phi / q) * q
+
+
+def encoder_angle(phi: Any, ticks: Any, lib: Any = SCALAR) -> Any:
+    """Angle [rad] an encoder of ``ticks`` per revolution reads (floats or arrays)."""
     if lib is SCALAR:
-        if ticks <= 0:
-            return phi
-        q = TWO_PI / ticks
-        return math.floor(phi / q) * q
+        return encoder_reading(phi, ticks)
     ticks = np.asarray(ticks, dtype=float)
     q = TWO_PI / np.where(ticks > 0, ticks, 1.0)
     return np.where(ticks > 0, np.floor(phi / q) * q, phi)
+
+
+def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
+                      time_constant: Optional[float] = None, delay: Optional[int] = None,
+                      slip_right: Optional[float] = None, slip_left: Optional[float] = None,
+                      ticks: Optional[float] = None) -> Tuple[Any, ...]:
+    """
+    Return the coefficients of :func:`velocity_base_step`, in :data:`COEFFICIENTS` order.
+
+    ``delay`` is in internal steps; a value given overrides the one of ``base`` (a run of a
+    batch). The lag over an internal step h is exact: decay e^(-h/T), e^(-h/(2T)) and the
+    angle gain T (1 - e^(-h/T)), the integral of e^(-s/T) over [0, h].
+    """
+    substeps = int(plant.substeps)
+    h = float(dt) / substeps
+    tc = float(base.wheel_time_constant if time_constant is None else time_constant)
+    d = int(delay_substeps(base, plant, dt) if delay is None else delay)
+    decay = math.exp(-h / tc) if tc > 0.0 else 0.0
+    decay_half = math.exp(-0.5 * h / tc) if tc > 0.0 else 0.0
+    return (substeps, h, d, d // substeps + 2, decay, decay_half, tc * (1.0 - decay),
+            1.0 if tc > 0.0 else 0.0,
+            float(base.slip_right if slip_right is None else slip_right),
+            float(base.slip_left if slip_left is None else slip_left),
+            float(base.encoder_ticks_per_rev if ticks is None else ticks))
+
+
+@jitable
+def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: float,
+                 disturbed: bool, d: Any) -> Tuple[float, float]:
+    """
+    Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip.
+
+    ``d`` = (dv, d_omega, ...) at the time of the evaluation when ``disturbed``.
+    """
+    v = c_v * (gr * a + gl * b)
+    w = c_w * (gr * a - gl * b)
+    if disturbed:
+        v, w = v + d[0], w + d[1]
+    return v, w
+
+
+@jitable
+def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: float,
+                       v_cmd: float, omega_cmd: float, robot: Any, params: Any, coef: Any,
+                       disturbed: bool, table: Any, omegas: Any, phases: Any, start: float,
+                       end: float, t_known: float, d_known: Any,
+                       lib: Any = SCALAR) -> Tuple[float, Any]:
+    """
+    Apply (v_cmd [m/s], omega_cmd [rad/s]) over [t, t + dt]; update the base in place.
+
+    ``state`` is the truth (x, y, theta, w_r, w_l, phi_r, phi_l), ``memory`` the step count,
+    limiter history and odometry (K..ENC_L), ``set_points[m % depth, 0 | 1]`` the wheel set
+    points (right, left) [rad/s] of control step m; ``coef`` from :func:`base_coefficients`;
+    ``table`` .. ``end`` the disturbance (:func:`disturbance_value`), known to be
+    ``d_known`` at ``t_known`` (nan: none). Return the last time the disturbance was
+    evaluated at and its value there.
+    """
+    substeps, h, delay, depth = coef[0], coef[1], coef[2], coef[3]
+    e, e2, ag, cont, slip_r, slip_l = coef[4], coef[5], coef[6], coef[7], coef[8], coef[9]
+    ra, half = robot.wheel_radius, robot.half_track
+    v_l = speed_limit(v_cmd, memory[V_H0], memory[V_H1], dt, params.v_max, params.accel_v_max,
+                      params.jerk_v_max, lib)
+    w_l = speed_limit(omega_cmd, memory[W_H0], memory[W_H1], dt, params.omega_max,
+                      params.accel_omega_max, params.jerk_omega_max, lib)
+    memory[V_H1], memory[V_H0] = memory[V_H0], v_l
+    memory[W_H1], memory[W_H0] = memory[W_H0], w_l
+    memory[LIM_V], memory[LIM_W] = v_l, w_l
+    k = int(memory[K])
+    slot = k % depth
+    set_points[slot, 0] = (v_l + half * w_l) / ra
+    set_points[slot, 1] = (v_l - half * w_l) / ra
+    gr, gl = 1.0 - slip_r, 1.0 - slip_l
+    c_v, c_w = 0.5 * ra, 0.5 * ra / half
+    x, y, th, wr, wl, pr, pl = (state[0], state[1], state[2], state[3], state[4], state[5],
+                                state[6])
+    zero = (0.0, 0.0, 0.0, 0.0)
+    d2 = zero
+    for i in range(substeps):
+        t0 = t + i * h
+        m = (k * substeps + i - delay) // substeps  # control step whose command acts now
+        if m < 0 or k - m >= depth:
+            ur, ul = 0.0, 0.0
+        else:
+            ur, ul = set_points[m % depth, 0], set_points[m % depth, 1]
+        # Exact wheel speeds at s = 0, h/2, h of the lag, then the ground speeds.
+        wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
+        wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
+        wr_0, wl_0 = ur + (wr - ur) * cont, ul + (wl - ul) * cont
+        d0, d1, d2 = zero, zero, zero
+        if disturbed:
+            if t0 == t_known:
+                d0 = d_known
+            else:
+                d0 = disturbance_value(table, omegas, phases, start, end, t0, lib)
+            d1 = disturbance_value(table, omegas, phases, start, end, t0 + 0.5 * h, lib)
+            t_known = t0 + h
+            d2 = disturbance_value(table, omegas, phases, start, end, t_known, lib)
+            d_known = d2
+        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0)
+        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1)
+        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2)
+        # RK4 of the pose with the speeds known in closed form over the step.
+        k1x, k1y, k1t = lib.cos(th) * va, lib.sin(th) * va, wa
+        th2 = th + 0.5 * h * k1t
+        k2x, k2y, k2t = lib.cos(th2) * vb, lib.sin(th2) * vb, wb
+        th3 = th + 0.5 * h * k2t
+        k3x, k3y, k3t = lib.cos(th3) * vb, lib.sin(th3) * vb, wb
+        th4 = th + h * k3t
+        k4x, k4y, k4t = lib.cos(th4) * vd, lib.sin(th4) * vd, wd
+        x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+        th = th + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+        # Exact wheel angles: integral of u + (w - u) e^(-s/T) over [0, h].
+        pr = pr + ur * h + (wr - ur) * ag
+        pl = pl + ul * h + (wl - ul) * ag
+        wr, wl = wr_e, wl_e
+    state[0], state[1], state[2], state[3], state[4], state[5], state[6] = (
+        x, y, th, wr, wl, pr, pl)
+    memory[K] = k + 1
+    return t_known, d_known
+
+
+@jitable
+def velocity_base_odometry(state: Any, memory: Any, dt: float, has_dt: bool, ticks: float,
+                           robot: Any, lib: Any = SCALAR) -> Tuple[Any, ...]:
+    """
+    Read the encoders and integrate the odometry: (x, y, theta, v, omega).
+
+    ``dt`` [s] is the time since the previous reading (``has_dt`` False at the first:
+    v = omega = 0).
+    """
+    er = encoder_reading(state[5], ticks, lib)
+    el = encoder_reading(state[6], ticks, lib)
+    dr, dl = er - memory[ENC_R], el - memory[ENC_L]
+    memory[ENC_R], memory[ENC_L] = er, el
+    ds = 0.5 * robot.wheel_radius * (dr + dl)                       # [m]
+    dth = 0.5 * robot.wheel_radius * (dr - dl) / robot.half_track    # [rad]
+    x, y, th = memory[ODOM_X], memory[ODOM_Y], memory[ODOM_THETA]
+    mid = th + 0.5 * dth
+    x, y, th = x + ds * lib.cos(mid), y + ds * lib.sin(mid), th + dth
+    memory[ODOM_X], memory[ODOM_Y], memory[ODOM_THETA] = x, y, th
+    if not has_dt or dt <= 0.0:
+        return x, y, th, 0.0 * ds, 0.0 * dth
+    return x, y, th, ds / dt, dth / dt
+
+
+_NO_DISTURBANCE = (table2d([[0.0] * 7] * 4), table2d([[0.0] * 32] * 4),
+                   table2d([[0.0] * 32] * 4), _INF, -_INF)
 
 
 class VelocityBase:
@@ -93,147 +266,52 @@ class VelocityBase:
     The velocity-controlled base; ``step(t, dt, v_cmd, omega_cmd)`` advances it by dt.
 
     ``state`` holds the truth (x, y, theta [m, m, rad], w_r, w_l [rad/s], phi_r, phi_l
-    [rad]); :meth:`odometry` reads the encoders and returns what the base reports. In a batch
-    (``batch=True``) ``time_constant``, ``delay`` (internal steps), ``slip_right``,
-    ``slip_left`` and ``ticks`` may be arrays, one entry per run.
+    [rad]); :meth:`odometry` reads the encoders and returns what the base reports.
+    ``time_constant``, ``delay`` (internal steps), ``slip_right``, ``slip_left`` and
+    ``ticks`` override the values of ``base``.
     """
 
     def __init__(self, robot: RobotParams = RobotParams(), base: BaseParams = BaseParams(),
                  plant: PlantParams = PlantParams(), disturbance: Any = None,
-                 dt: float = 0.02, batch: bool = False, time_constant: Any = None,
-                 delay: Any = None, slip_right: Any = None, slip_left: Any = None,
-                 ticks: Any = None) -> None:
+                 dt: float = 0.02, time_constant: Any = None, delay: Any = None,
+                 slip_right: Any = None, slip_left: Any = None, ticks: Any = None) -> None:
         self.robot = robot
         self.params = base
-        self.lib = ARRAY if batch else SCALAR
+        self.lib = SCALAR
         self.disturbance = disturbance
         self.dt = float(dt)
-        self.substeps = int(plant.substeps)
-        self.h = self.dt / self.substeps  # [s] internal step
-        self.time_constant = base.wheel_time_constant if time_constant is None \
-            else time_constant
-        self.delay = delay_substeps(base, plant, dt) if delay is None else delay
-        self.slip_right = base.slip_right if slip_right is None else slip_right
-        self.slip_left = base.slip_left if slip_left is None else slip_left
-        self.ticks = base.encoder_ticks_per_rev if ticks is None else ticks
-        lib = self.lib
-        tc = self.time_constant
-        if lib is SCALAR:
-            self._decay = math.exp(-self.h / tc) if tc > 0.0 else 0.0
-            self._decay_half = math.exp(-0.5 * self.h / tc) if tc > 0.0 else 0.0
-            self._angle_gain = tc * (1.0 - self._decay)  # integral of e^(-s/T) over [0, h]
-            self._cont = 1.0 if tc > 0.0 else 0.0  # 0: the speed jumps to the set point
-            max_delay = int(self.delay)
-        else:
-            tc = np.asarray(tc, dtype=float)
-            pos = tc > 0.0
-            safe = np.where(pos, tc, 1.0)
-            self._decay = np.where(pos, np.exp(-self.h / safe), 0.0)
-            self._decay_half = np.where(pos, np.exp(-0.5 * self.h / safe), 0.0)
-            self._angle_gain = np.where(pos, tc * (1.0 - self._decay), 0.0)
-            self._cont = np.where(pos, 1.0, 0.0)
-            self.delay = np.asarray(self.delay, dtype=np.int64)
-            max_delay = int(np.max(self.delay))
-        # Set points of the last `depth` control steps (index k mod depth).
-        self._depth = max_delay // self.substeps + 2
-        self.linear = SpeedLimiter(base.v_max, base.accel_v_max, base.jerk_v_max, lib)
-        self.angular = SpeedLimiter(base.omega_max, base.accel_omega_max, base.jerk_omega_max,
-                                    lib)
+        self.coef = base_coefficients(base, plant, dt, time_constant, delay, slip_right,
+                                      slip_left, ticks)
+        self.substeps, self.h, self.delay = self.coef[0], self.coef[1], self.coef[2]
+        self.ticks = self.coef[10]
+        self._dist = disturbance.tables if disturbance is not None else _NO_DISTURBANCE
         self.reset(0.0, 0.0, 0.0)
 
     def reset(self, x: Any, y: Any, theta: Any) -> None:
         """Place the base at rest at a pose [m, m, rad]; odometry starts there."""
         zero = 0.0 * x
-        self.state = (x, y, theta, zero, zero, zero, zero)
-        self.odom = (x, y, theta)
-        self._enc = (zero, zero)
-        self._k = 0
-        self._v_hist = (zero, zero)      # limiter outputs at k - 1, k - 2 [m/s]
-        self._w_hist = (zero, zero)      # [rad/s]
-        if self.lib is SCALAR:
-            self._sp = [(0.0, 0.0)] * self._depth
-        else:
-            n = np.shape(x)
-            self._sp_r = np.zeros((self._depth,) + n)
-            self._sp_l = np.zeros((self._depth,) + n)
-        self.limited = (zero, zero)
+        self._state = [x, y, theta, zero, zero, zero, zero]
+        self.memory = [0.0] * MEMORY
+        for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L):
+            self.memory[i] = zero
+        self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
+        self.set_points = table2d([0.0, 0.0] for _ in range(self.coef[3]))
 
-    def limit(self, v_cmd: Any, omega_cmd: Any, dt: float) -> Tuple[Any, Any]:
-        """Apply the base's speed limiter to (v [m/s], omega [rad/s]); keep the history."""
-        v = self.linear.limit(v_cmd, self._v_hist[0], self._v_hist[1], dt)
-        w = self.angular.limit(omega_cmd, self._w_hist[0], self._w_hist[1], dt)
-        self._v_hist = (v, self._v_hist[0])
-        self._w_hist = (w, self._w_hist[0])
-        self.limited = (v, w)
-        return v, w
+    @property
+    def state(self) -> Tuple[Any, ...]:
+        """Return the truth (x, y, theta, w_r, w_l, phi_r, phi_l)."""
+        return tuple(self._state)
 
-    def _set_point(self, j: int) -> Tuple[Any, Any]:
-        """Wheel set points (right, left) [rad/s] in force during internal step j."""
-        s, k = self.substeps, self._k
-        if self.lib is SCALAR:
-            m = (j - self.delay) // s  # control step whose command acts now
-            if m < 0 or k - m >= self._depth:
-                return 0.0, 0.0
-            return self._sp[m % self._depth]
-        m = (j - self.delay) // s
-        idx = np.mod(m, self._depth)
-        cols = np.arange(idx.shape[0])
-        on = m >= 0
-        return (np.where(on, self._sp_r[idx, cols], 0.0),
-                np.where(on, self._sp_l[idx, cols], 0.0))
+    @property
+    def limited(self) -> Tuple[Any, Any]:
+        """Return the last output of the base's speed limiter (v [m/s], omega [rad/s])."""
+        return self.memory[LIM_V], self.memory[LIM_W]
 
     def step(self, t: float, dt: float, v_cmd: Any, omega_cmd: Any) -> Tuple[Any, ...]:
         """Apply the command over [t, t + dt] (dt must be the constructor's); return state."""
-        lib, rb = self.lib, self.robot
-        ra, half = rb.wheel_radius, rb.half_track
-        v_l, w_l = self.limit(v_cmd, omega_cmd, dt)
-        sp_r, sp_l = (v_l + half * w_l) / ra, (v_l - half * w_l) / ra
-        slot = self._k % self._depth
-        if lib is SCALAR:
-            self._sp[slot] = (sp_r, sp_l)
-        else:
-            self._sp_r[slot] = sp_r
-            self._sp_l[slot] = sp_l
-        gr, gl = 1.0 - self.slip_right, 1.0 - self.slip_left
-        c_v, c_w = 0.5 * ra, 0.5 * ra / half
-        e, e2, ag = self._decay, self._decay_half, self._angle_gain
-        dist = self.disturbance
-        x, y, th, wr, wl, pr, pl = self.state
-        h = self.h
-        for i in range(self.substeps):
-            t0 = t + i * h
-            ur, ul = self._set_point(self._k * self.substeps + i)
-            # Exact wheel speeds at s = 0, h/2, h of the lag, then the ground speeds.
-            wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
-            wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
-            wr_0, wl_0 = ur + (wr - ur) * self._cont, ul + (wl - ul) * self._cont
-            speeds = []
-            for (a, b), tt in (((wr_0, wl_0), t0), ((wr_m, wl_m), t0 + 0.5 * h),
-                               ((wr_e, wl_e), t0 + h)):
-                v = c_v * (gr * a + gl * b)
-                w = c_w * (gr * a - gl * b)
-                if dist is not None:
-                    d = dist(tt)
-                    v, w = v + d[0], w + d[1]
-                speeds.append((v, w))
-            (va, wa), (vb, wb), (vd, wd) = speeds
-            # RK4 of the pose with the speeds known in closed form over the step.
-            k1 = (lib.cos(th) * va, lib.sin(th) * va, wa)
-            th2 = th + 0.5 * h * k1[2]
-            k2 = (lib.cos(th2) * vb, lib.sin(th2) * vb, wb)
-            th3 = th + 0.5 * h * k2[2]
-            k3 = (lib.cos(th3) * vb, lib.sin(th3) * vb, wb)
-            th4 = th + h * k3[2]
-            k4 = (lib.cos(th4) * vd, lib.sin(th4) * vd, wd)
-            x = x + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            y = y + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            th = th + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-            # Exact wheel angles: integral of u + (w - u) e^(-s/T) over [0, h].
-            pr = pr + ur * h + (wr - ur) * ag
-            pl = pl + ul * h + (wl - ul) * ag
-            wr, wl = wr_e, wl_e
-        self.state = (x, y, th, wr, wl, pr, pl)
-        self._k += 1
+        velocity_base_step(self._state, self.memory, self.set_points, t, dt, v_cmd, omega_cmd,
+                           self.robot, self.params, self.coef, self.disturbance is not None,
+                           *self._dist, math.nan, (0.0, 0.0, 0.0, 0.0), self.lib)
         return self.state
 
     def odometry(self, dt: Optional[float]) -> Tuple[Any, Any, Any, Any, Any]:
@@ -242,21 +320,9 @@ class VelocityBase:
 
         ``dt`` [s] is the time since the previous reading (None at the first: v = omega = 0).
         """
-        lib, rb = self.lib, self.robot
-        er = encoder_angle(self.state[5], self.ticks, lib)
-        el = encoder_angle(self.state[6], self.ticks, lib)
-        dr, dl = er - self._enc[0], el - self._enc[1]
-        self._enc = (er, el)
-        ds = 0.5 * rb.wheel_radius * (dr + dl)                       # [m]
-        dth = 0.5 * rb.wheel_radius * (dr - dl) / rb.half_track       # [rad]
-        x, y, th = self.odom
-        mid = th + 0.5 * dth
-        x, y, th = x + ds * lib.cos(mid), y + ds * lib.sin(mid), th + dth
-        self.odom = (x, y, th)
-        if dt is None or dt <= 0.0:
-            return x, y, th, 0.0 * ds, 0.0 * dth
-        return x, y, th, ds / dt, dth / dt
+        return velocity_base_odometry(self._state, self.memory, 0.0 if dt is None else dt,
+                                      dt is not None, self.ticks, self.robot, self.lib)
 
     def wheel_speeds(self) -> Tuple[Any, Any]:
         """Return the current true wheel angular speeds (right, left) [rad/s]."""
-        return self.state[3], self.state[4]
+        return self._state[3], self._state[4]

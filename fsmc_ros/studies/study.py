@@ -30,7 +30,7 @@ from fsmc_ros.core.batch import (BatchSpec, ChannelArrays, METRIC_SIGNALS, SHAPE
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
-from fsmc_ros.studies.cluster import chunks, Executor, report_progress
+from fsmc_ros.studies.cluster import chunks, Executor, report_progress, task_threads
 
 STUDY_SHAPES = ('sine', 'step', 'noise')
 # Metrics summarised per law (distributions, box plots).
@@ -176,8 +176,10 @@ def slice_spec(spec: BatchSpec, part: slice) -> BatchSpec:
 def _run_chunk(task: Tuple[Config, BatchSpec]) -> List[Dict[str, Any]]:
     """Metrics of one chunk of runs of one law (a task of :class:`cluster.Executor`)."""
     config, spec = task
+    # Every core when run here; one thread in a worker (the workers spread over the cores).
     return simulate_batch(config, spec, record=METRIC_SIGNALS,
-                          progress=lambda k, n: report_progress(k / max(n, 1))).metrics()
+                          progress=lambda k, n: report_progress(k / max(n, 1)),
+                          threads=task_threads()).metrics()
 
 
 def study_tasks(base: Config, spec: BatchSpec, laws: Sequence[str]

@@ -46,7 +46,7 @@ from fsmc_ros.core.discrete import discrete_gain_bound, gain_checks, loop_delay_
 from fsmc_ros.core.params import Config, ConfigError, flatten, LAWS, parameter_specs
 from fsmc_ros.core.trajectory import config_time_scale, reference_peaks, \
     trajectory_from_scenario
-from fsmc_ros.studies.cluster import chunks, Executor, report_progress
+from fsmc_ros.studies.cluster import chunks, Executor, report_progress, task_threads
 from fsmc_ros.studies.study import (draw_samples, ProgressBar, run_success, slice_spec,
                                     StudyRanges, StudySamples)
 
@@ -147,7 +147,8 @@ def run_terms(config: Config, spec: BatchSpec, recovery: float,
               scales: CostScales) -> np.ndarray:
     """Per-run cost terms (N, 4): failure, error, chattering, effort (module docstring)."""
     result = simulate_batch(config, spec, record=METRIC_SIGNALS,
-                            progress=lambda k, n: report_progress(k / max(n, 1)))
+                            progress=lambda k, n: report_progress(k / max(n, 1)),
+                            threads=task_threads())
     metrics = result.metrics()
     windows = result.windows()
     v_c, w_c = result.data['v_c'], result.data['omega_c']
