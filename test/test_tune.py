@@ -144,3 +144,16 @@ def test_several_laws_the_best_on_validation_is_chosen():
     assert result.config.kinematic.law == result.best
     for name, value in result.laws[result.best].gains.items():
         assert getattr(result.config.kinematic, name) == value
+
+
+def test_metrics_without_the_spectra_are_the_same_but_the_hf_shares():
+    from fsmc_ros.core.simulation import simulate
+    run = simulate(load_config(None, {'scenario.duration': 2.0, 'scenario.dt': 0.005}))
+    full = run.metrics()
+    from fsmc_ros.core.metrics import compute_metrics
+    lean = compute_metrics(run.data, run.disturbance_window, 0.05, spectral=False)
+    hf = {k for k in full if k.startswith('hf_share_')}
+    assert hf and all(lean[k] is None for k in hf)
+    assert all(full[k] is not None for k in hf)
+    assert {k: v for k, v in lean.items() if k not in hf} == \
+        {k: v for k, v in full.items() if k not in hf}

@@ -257,12 +257,13 @@ class BatchResult:
         return {k: (v if v.ndim == 1 else v[:, i]) for k, v in self.data.items()}
 
     def metrics(self, threshold: Optional[float] = None,
-                chatter_cutoff_hz: Optional[float] = None) -> List[Dict[str, Any]]:
+                chatter_cutoff_hz: Optional[float] = None,
+                spectral: bool = True) -> List[Dict[str, Any]]:
         """Metrics of every run (:func:`fsmc_ros.core.metrics.compute_metrics`)."""
         from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics
         thr = self.config.scenario.threshold if threshold is None else threshold
         fc = CHATTER_FREQUENCY_HZ if chatter_cutoff_hz is None else chatter_cutoff_hz
-        return [compute_metrics(metric_series(self.run(i), self.config), w, thr, fc)
+        return [compute_metrics(metric_series(self.run(i), self.config), w, thr, fc, spectral)
                 for i, w in enumerate(self.windows())]
 
     def windows(self) -> List[Tuple[float, float]]:

@@ -99,8 +99,14 @@ def high_frequency_share(t: np.ndarray, *series: np.ndarray,
 
 
 def chattering_metrics(series: Mapping[str, np.ndarray],
-                       cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> Dict[str, Any]:
-    """Chattering measures of v_c, omega_c and tau (None for a series that is missing)."""
+                       cutoff_hz: float = CHATTER_FREQUENCY_HZ,
+                       spectral: bool = True) -> Dict[str, Any]:
+    """
+    Chattering measures of v_c, omega_c and tau (None for a series that is missing).
+
+    ``spectral=False`` leaves the high-frequency shares None (no FFT: the tuning's cost
+    uses only the total variations, and the FFTs are a fifth of an evaluation).
+    """
     t = np.asarray(series['t'], dtype=float)
     out: Dict[str, Any] = {}
     for key, names in (('v_c', ('v_c',)), ('omega_c', ('omega_c',)),
@@ -108,7 +114,8 @@ def chattering_metrics(series: Mapping[str, np.ndarray],
         if all(n in series for n in names):
             arrays = [np.asarray(series[n], dtype=float) for n in names]
             out[f'tv_rate_{key}'] = total_variation_rate(t, *arrays)
-            out[f'hf_share_{key}'] = high_frequency_share(t, *arrays, cutoff_hz=cutoff_hz)
+            out[f'hf_share_{key}'] = (high_frequency_share(t, *arrays, cutoff_hz=cutoff_hz)
+                                      if spectral else None)
         else:
             out[f'tv_rate_{key}'] = None
             out[f'hf_share_{key}'] = None
@@ -139,8 +146,13 @@ def _abs_max(series: Mapping[str, np.ndarray], name: str) -> Optional[float]:
 
 def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[float, float],
                     threshold: float = 0.05,
-                    chatter_cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> Dict[str, Any]:
-    """Metrics of a run; keys and definitions in :data:`DEFINITIONS` (None where undefined)."""
+                    chatter_cutoff_hz: float = CHATTER_FREQUENCY_HZ,
+                    spectral: bool = True) -> Dict[str, Any]:
+    """
+    Metrics of a run; keys and definitions in :data:`DEFINITIONS` (None where undefined).
+
+    ``spectral=False``: the ``hf_share_*`` are None (see :func:`chattering_metrics`).
+    """
     t = np.asarray(series['t'], dtype=float)
     if len(t) < 2:
         raise ValueError('a run needs at least two samples to compute metrics')
@@ -185,7 +197,7 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
     else:
         out['max_abs_tau'] = None
         out['control_effort'] = None
-    out.update(chattering_metrics(series, chatter_cutoff_hz))
+    out.update(chattering_metrics(series, chatter_cutoff_hz, spectral))
     out.update(out_extra)
     out['threshold_m'] = float(threshold)
     out['disturbance_start_s'] = _json_float(t_d)

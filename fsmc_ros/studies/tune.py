@@ -149,7 +149,7 @@ def run_terms(config: Config, spec: BatchSpec, recovery: float,
     result = simulate_batch(config, spec, record=METRIC_SIGNALS,
                             progress=lambda k, n: report_progress(k / max(n, 1)),
                             threads=task_threads())
-    metrics = result.metrics()
+    metrics = result.metrics(spectral=False)  # the cost uses no high-frequency share
     windows = result.windows()
     v_c, w_c = result.data['v_c'], result.data['omega_c']
     with np.errstate(all='ignore'):
