@@ -60,8 +60,8 @@ TUNED_GAINS: Dict[str, Tuple[str, ...]] = {
 W_FAIL, W_ERROR, W_CHATTER, W_EFFORT = 1.0, 1.0, 0.1, 0.05
 TERM_CAP = 10.0
 SPAN = 10.0            # the search spans [value / SPAN, value x SPAN] of the config's gain
-DEFAULT_BUDGET = 120   # cost evaluations per law
-DEFAULT_RUNS = 100     # runs per evaluation (training scenarios; 200 once the loop is fast)
+DEFAULT_BUDGET = 400   # cost evaluations per law
+DEFAULT_RUNS = 200     # runs per evaluation (training scenarios)
 DEFAULT_VALIDATION_RUNS = 200
 TERMS = ('failure_rate', 'error', 'chattering', 'effort')
 
