@@ -157,3 +157,14 @@ def test_metrics_without_the_spectra_are_the_same_but_the_hf_shares():
     assert all(full[k] is not None for k in hf)
     assert {k: v for k, v in lean.items() if k not in hf} == \
         {k: v for k, v in full.items() if k not in hf}
+
+
+def test_before_is_the_config_as_given_when_another_law_is_tuned():
+    config = load_config(None, {'scenario.dt': 0.005})  # law: paper
+    other = tune(config, laws=['kanayama'], seed=6, **SMALL).summary()
+    own = tune(config, laws=['paper'], seed=6, **SMALL).summary()
+    assert other['law_before'] == own['law_before'] == 'paper'
+    assert other['law'] == 'kanayama'
+    assert other['validation_cost_before'] == own['validation_cost_before']
+    assert other['laws']['kanayama']['validation_before']['cost'] != \
+        other['validation_cost_before']

@@ -60,14 +60,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
             lo, hi = t.bounds[name]
             print(f'    kinematic.{name:<15} {t.gains_before[name]:>10.4g} -> {g:<10.4g}'
                   f' (searched {lo:.3g} .. {hi:.3g})')
-    b = result.laws[result.best]
+    b, before = result.laws[result.best], result.validation_before
     print(f"Validation: {s['validation_runs']} runs of seed {s['validation_seed']} (not seen "
-          f'by the search), law {result.best}:')
+          f"by the search); before: the config as given ({s['law_before']} law), after: "
+          f'{result.best} law, tuned:')
     print(f"  {'':<52}{'before':>10}{'after':>10}")
     print(f"  {'success rate':<52}{fmt(summary['success_rate_before']):>10}"
           f"{fmt(summary['success_rate_after']):>10}")
     for key, label in ROWS:
-        print(f'  {label:<52}{fmt(b.validation_before[key]):>10}'
+        print(f'  {label:<52}{fmt(before[key]):>10}'
               f'{fmt(b.validation_after[key]):>10}')
     print(f"  {summary['cost']['formula']} (doc/tuning.md)")
     if args.out:

@@ -256,19 +256,25 @@ class TuneResult:
     laws: Dict[str, LawTuning]
     best: str
     config: Config
+    validation_before: Dict[str, float]  # the config as given (its law and gains)
     settings: Dict[str, Any]
     wall_s: float
 
     def summary(self) -> Dict[str, Any]:
-        """JSON-ready: the chosen law's figures at the top, every law under ``laws``."""
-        b = self.laws[self.best]
+        """
+        JSON-ready: before (the config as given) and after (the chosen law) at the top.
+
+        Every tuned law, with its own before / after, is under ``laws``.
+        """
+        b, before = self.laws[self.best], self.validation_before
         return {
-            'law': self.best, 'gains': b.gains, 'gains_before': b.gains_before,
-            'validation_cost_before': b.validation_before['cost'],
+            'law': self.best, 'law_before': self.settings['law_before'], 'gains': b.gains,
+            'gains_before': b.gains_before,
+            'validation_cost_before': before['cost'],
             'validation_cost_after': b.validation_after['cost'],
-            'success_rate_before': 1.0 - b.validation_before['failure_rate'],
+            'success_rate_before': 1.0 - before['failure_rate'],
             'success_rate_after': 1.0 - b.validation_after['failure_rate'],
-            'validation_before': b.validation_before, 'validation_after': b.validation_after,
+            'validation_before': before, 'validation_after': b.validation_after,
             'laws': {law: dataclasses.asdict(t) for law, t in self.laws.items()},
             'settings': self.settings, 'wall_s': self.wall_s,
             'cost': {'formula': 'J = %g F + %g E + %g C + %g U' % (W_FAIL, W_ERROR, W_CHATTER,
@@ -325,6 +331,14 @@ def tune(config: Config, laws: Optional[Sequence[str]] = None,
         for law in laws:
             out[law] = _tune_law(base, law, train, valid, ranges, scales, executor, budget,
                                  opt_seed, progress, differential_evolution, qmc)
+        # "before" is the config as given (its own law and gains), also when that law was
+        # not among the tuned ones or another law is chosen.
+        own = base.kinematic.law
+        if own in out:
+            before = out[own].validation_before
+        else:
+            ev = Evaluator(base, own, valid, ranges.recovery, scales, executor, screen=False)
+            before = ev.evaluate([[getattr(base.kinematic, n) for n in TUNED_GAINS[own]]])[0]
     best = min(laws, key=lambda law: (out[law].validation_after['cost'], laws.index(law)))
     tuned = config.with_values(kinematic__law=best,
                                **{f'kinematic__{n}': g for n, g in out[best].gains.items()})
@@ -332,11 +346,11 @@ def tune(config: Config, laws: Optional[Sequence[str]] = None,
                 'budget': budget, 'runs': runs, 'validation_runs': validation_runs,
                 'duration_s': duration, 'dt_s': dt, 'plant_model': base.plant.model,
                 'trajectory': base.scenario.trajectory, 'reference': base.scenario.reference,
-                'laws': laws, 'ranges': ranges.describe(),
+                'laws': laws, 'law_before': base.kinematic.law, 'ranges': ranges.describe(),
                 'scales': dataclasses.asdict(scales),
                 'weights': {'failure': W_FAIL, 'error': W_ERROR, 'chattering': W_CHATTER,
                             'effort': W_EFFORT}}
-    return TuneResult(out, best, tuned, settings, time.perf_counter() - t0)
+    return TuneResult(out, best, tuned, before, settings, time.perf_counter() - t0)
 
 
 def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
@@ -413,16 +427,16 @@ def render_params(result: TuneResult, source: Optional[str] = None) -> str:
     """
     import yaml
     from fsmc_ros.core.config import find_config, render_yaml
-    b = result.laws[result.best]
+    b, before = result.laws[result.best], result.validation_before
     s = result.settings
     gains = ', '.join(f'{n} = {g:.6g}' for n, g in b.gains.items())
     header = '\n'.join([
         f'Gains tuned by fsmc tune from {source or "the default config"} (seed {s["seed"]}, '
         f'budget {s["budget"]} x {s["runs"]} runs).',
-        f'law {result.best}: {gains}',
+        f'law {result.best} (was {s["law_before"]}): {gains}',
         f'validation ({s["validation_runs"]} runs, seed {s["validation_seed"]}): cost '
-        f'{b.validation_before["cost"]:.4f} -> {b.validation_after["cost"]:.4f}, success '
-        f'{100 * (1 - b.validation_before["failure_rate"]):.1f} % -> '
+        f'{before["cost"]:.4f} -> {b.validation_after["cost"]:.4f}, success '
+        f'{100 * (1 - before["failure_rate"]):.1f} % -> '
         f'{100 * (1 - b.validation_after["failure_rate"]):.1f} %',
         'Cost and search: doc/tuning.md.'])
     text = render_yaml(result.config, header)
