@@ -297,6 +297,16 @@ class VelocityBase:
         self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
         self.set_points = table2d([0.0, 0.0] for _ in range(self.coef[3]))
 
+    def continue_from(self, other: 'VelocityBase') -> None:
+        """
+        Take over the truth, the odometry, the encoders and the limiter of ``other``.
+
+        What a base rebuilt with new parameters at runtime keeps (its command-delay line
+        restarts empty: the new delay may have another length).
+        """
+        self._state = list(other._state)
+        self.memory = list(other.memory)
+
     @property
     def state(self) -> Tuple[Any, ...]:
         """Return the truth (x, y, theta, w_r, w_l, phi_r, phi_l)."""

@@ -150,6 +150,8 @@ class FsmcNode(Node):
         self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.rejected_parameters = 0
         self.last_parameter_rejection = ''
+        self.apply_failures = 0   # accepted changes whose configure() raised (a bug)
+        self.last_apply_failure = ''
         # set by the node to end the process's spin loop (process.run_node), then finish()
         self.exit_requested = False
         self._diag_pub = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS,
@@ -234,7 +236,15 @@ class FsmcNode(Node):
         """Apply a change the on-set callback accepted (the values are set by now)."""
         flat, local = self._current()
         config = config_from_flat(flat)
-        self.configure(config, local, initial=False)
+        try:
+            self.configure(config, local, initial=False)
+        except Exception as exc:  # noqa: B902 - a bug: say it loudly, keep serving
+            import traceback
+            self.apply_failures += 1
+            self.last_apply_failure = f'{type(exc).__name__}: {exc}'
+            self.get_logger().error('applying an accepted parameter change failed (a bug, '
+                                    'please report it):\n' + traceback.format_exc())
+            return
         self.config = config
         if self._diag_timer is not None and local['diagnostic_period'] != \
                 self.values['diagnostic_period']:
@@ -283,6 +293,9 @@ class FsmcNode(Node):
         values = [KeyValue(key='mode', value=self.mode)] + values
         values += [KeyValue(key=f'{topic} subscribers', value=str(count))
                    for topic, count in self.matched_subscribers().items()]
+        if self.apply_failures:
+            level = max(level, DiagnosticStatus.ERROR)
+            message = f'parameter change not applied: {self.last_apply_failure}'
         if self.rejected_parameters:
             values.append(KeyValue(key='parameter changes refused',
                                    value=str(self.rejected_parameters)))

@@ -236,7 +236,7 @@ class SimulatedPlantNode(FsmcNode):
             self._read_odometry(base, first=True)
         else:
             old = self.base
-            base.state, base.odom, base._enc, base._k = old.state, old.odom, old._enc, old._k
+            base.continue_from(old)
             if config.plant != self.config.plant:
                 self.noise = OdometryNoise(config.plant)
         self.base = base
