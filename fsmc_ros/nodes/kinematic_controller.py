@@ -153,6 +153,9 @@ class KinematicControllerNode(FsmcLifecycleNode):
         else:
             new = KinematicController(config.kinematic, config.fuzzy,
                                       controller_limits(config), config.robot)
+        # the step's lookup table of the fuzzy surface (~20 MB for the default grid), built
+        # here rather than by the first /odom: no allocation while the robot is controlled
+        new.fuzzy.rows
         old = self.controller
         if old is not None:
             new.g_hat = min(old.g_hat, new.params.g_hat_max)
