@@ -36,14 +36,16 @@ import dataclasses
 import io
 import math
 from pathlib import Path as FilePath
-from typing import Any, List, Optional, Tuple, Union
+from typing import Any, List, Optional, Tuple, TYPE_CHECKING, Union
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from fsmc_ros.core.mathlib import wrap_angle
 from fsmc_ros.core.params import Config, ConfigError, LimitParams, PathParams, RobotParams
 from fsmc_ros.core.trajectory import Reference
+
+if TYPE_CHECKING:  # scipy.interpolate costs ~0.25 s to import: only where a path is fitted
+    from scipy.interpolate import CubicSpline
 
 MERGE_DISTANCE = 1e-3   # [m] consecutive waypoints closer than this are one point
 MAX_FILE_BYTES = 32 << 20  # a waypoint file of 1e6 rows is about 30 MB
@@ -453,6 +455,7 @@ def _drive_segment(xy: np.ndarray, v_pts: np.ndarray, lim: ProfileLimits,
     if tangent0 is not None:
         # u is the chord length, so |r'(u)| is about 1: a unit tangent keeps it so
         bc = ((1, np.array([math.cos(tangent0), math.sin(tangent0)])), (2, np.zeros(2)))
+    from scipy.interpolate import CubicSpline
     spline = CubicSpline(u_knots, xy, axis=0, bc_type=bc)
     u = _dense_u(u_knots)
     d1, d2, d3 = spline(u, 1), spline(u, 2), spline(u, 3)
