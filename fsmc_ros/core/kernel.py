@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import importlib.abc
 import os
+import sys
 from pathlib import Path
 from typing import Any, Tuple
 
@@ -59,6 +61,40 @@ import numba  # noqa: E402  (after NUMBA_CACHE_DIR is set)
 from numba.extending import register_jitable  # noqa: E402
 
 numba.config.CACHE_DIR = str(CACHE_DIR)
+
+
+class _NoScipyLinalg(importlib.abc.MetaPathFinder):
+    """An import finder that refuses ``scipy.linalg`` (installed for one import only)."""
+
+    def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
+        """Refuse scipy.linalg; leave every other module to the next finders."""
+        if name == 'scipy.linalg':
+            raise ImportError('scipy.linalg: not needed by the compiled loop')
+        return None
+
+
+def _import_numba_arraymath() -> None:
+    """
+    Import numba's array maths without its BLAS probe (~0.1-0.2 s of ``import scipy.linalg``).
+
+    numba imports ``numba.np.arraymath`` when its CPU target first loads (the first call of
+    the kernel, even from the cache), and that module imports ``scipy.linalg`` at once to
+    check for BLAS. The kernel calls no BLAS: with scipy.linalg refused during this one
+    import, numba only falls back to its own inner product in ``np.correlate``/``convolve``;
+    ``np.dot`` and ``np.linalg`` still import scipy.linalg when a function using them is
+    compiled. Nothing is refused when scipy.linalg is already imported.
+    """
+    if 'scipy.linalg' in sys.modules or 'numba.np.arraymath' in sys.modules:
+        return
+    finder = _NoScipyLinalg()
+    sys.meta_path.insert(0, finder)
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        sys.meta_path.remove(finder)
+
+
+_import_numba_arraymath()
 for _fn in _mathlib.JITABLE:
     register_jitable(_fn)
 
