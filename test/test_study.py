@@ -71,3 +71,18 @@ def test_study_command_rejects_bad_runs():
     args = _parser().parse_args(['study', '--runs', '0'])
     with pytest.raises(study_commands.UsageError, match='--runs'):
         args.func(args)
+
+
+def test_study_chunks_equal_one_batch_per_law():
+    # The study runs chunks of runs with every law (shared odometry noise, one block of
+    # series at a time); its metrics are those of one batch per law, bit for bit.
+    from fsmc_ros.core.batch import METRIC_SIGNALS, simulate_batch
+    result = run_study(runs=70, seed=5, jobs=2, duration=1.0, laws=('paper', 'smc_sign'),
+                       progress=False)
+    base = load_config().with_values(scenario__duration=1.0, scenario__dt=0.001,
+                                     scenario__trajectory='sine',
+                                     scenario__reference='consistent')
+    for law in ('paper', 'smc_sign'):
+        batch = simulate_batch(base.with_values(kinematic__law=law), result.samples.spec,
+                               record=METRIC_SIGNALS, threads=1).metrics()
+        assert result.metrics[law] == batch

@@ -38,7 +38,7 @@ PER_RUN_KEYS = ('scenario.initial_error', 'plant.mass_scale', 'plant.inertia_sca
 # BatchSpec fields of the velocity base (None: the shared config's value for every run).
 BASE_FIELDS = ('wheel_time_constant', 'delay_steps', 'delay', 'slip_right', 'slip_left',
                'encoder_ticks_per_rev')
-_BLOCK = 64  # runs per call of the kernel (their odometry noise is drawn at once)
+BLOCK = 64  # runs per call of the kernel (their odometry noise is drawn at once)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +91,15 @@ class BatchSpec:
     def size(self) -> int:
         """Return the number of runs N."""
         return int(len(self.mass_scale))
+
+    def subset(self, lo: int, hi: int) -> 'BatchSpec':
+        """Return runs lo..hi-1 as a spec of their own (run j is run lo + j here)."""
+        cut = {f.name: getattr(self, f.name)[lo:hi] for f in dataclasses.fields(self)
+               if f.name != 'disturbance' and getattr(self, f.name) is not None}
+        channels = {ch: ChannelArrays(*(getattr(arr, f.name)[lo:hi]
+                                        for f in dataclasses.fields(arr)))
+                    for ch, arr in self.disturbance.items()}
+        return dataclasses.replace(self, disturbance=channels, **cut)
 
     def run_config(self, base: Config, i: int) -> Config:
         """Return the single-run Config of run i (base plus the per-run values)."""
@@ -259,40 +268,56 @@ class BatchResult:
     def metrics(self, threshold: Optional[float] = None,
                 chatter_cutoff_hz: Optional[float] = None) -> List[Dict[str, Any]]:
         """Metrics of every run (:func:`fsmc_ros.core.metrics.compute_metrics`)."""
-        from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics
-        thr = self.config.scenario.threshold if threshold is None else threshold
-        fc = CHATTER_FREQUENCY_HZ if chatter_cutoff_hz is None else chatter_cutoff_hz
-        return [compute_metrics(metric_series(self.run(i), self.config), w, thr, fc)
-                for i, w in enumerate(self.windows())]
+        return _run_metrics(self.data, self.config, self.windows(), threshold,
+                            chatter_cutoff_hz)
 
     def windows(self) -> List[Tuple[float, float]]:
         """Per run, the disturbance window the plant model feels (see disturbance_window)."""
-        if self.config.plant.model == 'velocity':
-            return self.spec.windows(DisturbanceParams.KINEMATIC)
-        return self.spec.windows()
+        return _windows(self.config, self.spec)
 
 
-def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
-                   trajectory: Optional[Trajectory] = None,
-                   record: Iterable[str] = SIGNALS,
-                   progress: Optional[Callable[[int, int], None]] = None,
-                   threads: Optional[int] = None) -> BatchResult:
-    """
-    Run N closed loops; ``runs`` is a sequence of Configs, or one Config with ``spec``.
+def _windows(config: Config, spec: BatchSpec) -> List[Tuple[float, float]]:
+    if config.plant.model == 'velocity':
+        return spec.windows(DisturbanceParams.KINEMATIC)
+    return spec.windows()
 
-    ``record`` names the signals kept (of :data:`SIGNALS`, and ``TRUTH_SIGNALS`` for the
-    velocity model; ``t`` always); ``progress(k, n)`` is called after each block of runs
-    with the share of the steps done. ``threads``: the runs are spread over this many
-    threads (default: every core); 1 runs them in this thread (the study's worker
-    processes). Every run is the compiled loop of
-    :func:`fsmc_ros.core.simulation.simulate`: run i equals the single simulation of the
-    same parameters bit for bit.
-    """
-    from fsmc_ros.core import kernel
-    if spec is None:
-        config, spec = spec_from_configs(list(runs))
-    else:
-        config = runs
+
+def _run_metrics(data: Dict[str, np.ndarray], config: Config,
+                 windows: Sequence[Tuple[float, float]], threshold: Optional[float],
+                 chatter_cutoff_hz: Optional[float]) -> List[Dict[str, Any]]:
+    """Metrics of the runs recorded in ``data`` (the layout of BatchResult.data)."""
+    from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics
+    thr = config.scenario.threshold if threshold is None else threshold
+    fc = CHATTER_FREQUENCY_HZ if chatter_cutoff_hz is None else chatter_cutoff_hz
+    return [compute_metrics(metric_series({k: (v if v.ndim == 1 else v[:, i])
+                                           for k, v in data.items()}, config), w, thr, fc)
+            for i, w in enumerate(windows)]
+
+
+@dataclasses.dataclass
+class _Inputs:
+    """The kernel's arguments of a batch that do not depend on the law, per run or shared."""
+
+    config: Config
+    spec: BatchSpec
+    traj: Trajectory
+    scale: TimeScale
+    order: List[str]      # recorded signals but t
+    select: np.ndarray    # their indices in the kernel's row
+    times: np.ndarray     # [s]
+    refs: np.ndarray      # (5, n + 1) reference
+    x0: np.ndarray        # (N, 3) initial pose
+    mass: np.ndarray      # [kg] true mass per run
+    inertia: np.ndarray   # [kg m^2] true inertia per run
+    disturbance: Tuple[np.ndarray, ...]  # disturbance_tables(spec)
+    coef: np.ndarray      # base_tables(config, spec)
+    noise_on: np.ndarray  # odometry noise on, per run
+    n: int                # steps
+    dt: float             # [s]
+
+
+def _inputs(config: Config, spec: BatchSpec, trajectory: Optional[Trajectory],
+            record: Iterable[str]) -> _Inputs:
     velocity = config.plant.model == 'velocity'
     known = SIGNALS + TRUTH_SIGNALS if velocity else SIGNALS
     names = set(record) | {'t'}
@@ -315,36 +340,122 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
     refs = np.array(traj.evaluate(times)[:5], dtype=float)
     order = [s for s in known if s in names and s != 't']
     select = np.array([known.index(s) for s in order], dtype=np.int64)
-    out = np.empty((size, len(order), n + 1))  # contiguous per run and signal
-    model = kernel.model_arguments(config, FuzzyGain(config.fuzzy))
-    mass = config.robot.mass * spec.mass_scale
-    inertia = config.robot.inertia * spec.inertia_scale
-    table, omegas, phases, start, end = disturbance_tables(spec)
-    coef = base_tables(config, spec)
-    noise_on = (spec.odom_noise_xy > 0.0) | (spec.odom_noise_theta > 0.0)
-    run, block = kernel.run_serial, _BLOCK
+    return _Inputs(config, spec, traj, scale, order, select, times, refs, x0,
+                   config.robot.mass * spec.mass_scale,
+                   config.robot.inertia * spec.inertia_scale, disturbance_tables(spec),
+                   base_tables(config, spec),
+                   (spec.odom_noise_xy > 0.0) | (spec.odom_noise_theta > 0.0), n, dt)
+
+
+def _runner(size: int, threads: Optional[int]) -> Tuple[Any, int]:
+    """(kernel function, runs per call): over threads unless ``threads`` is 1."""
+    from fsmc_ros.core import kernel
     if (threads is None or threads > 1) and size > 1:
         used = kernel.set_threads(threads or os.cpu_count() or 1)
         if used > 1:
-            run, block = kernel.run_parallel, _BLOCK * used
+            return kernel.run_parallel, BLOCK * used
+    return kernel.run_serial, BLOCK
+
+
+def _odometry_noise(inp: _Inputs, lo: int, hi: int) -> np.ndarray:
+    """Return the standard normal draws of runs lo..hi-1, (runs, n + 1 or 0, 3)."""
+    on = inp.noise_on[lo:hi]
+    noise = np.zeros((hi - lo, inp.n + 1 if on.any() else 0, 3))
+    for j in np.flatnonzero(on):
+        # The stream of plant.OdometryNoise for run lo + j: three draws per step.
+        rng = np.random.default_rng(int(inp.spec.noise_seed[lo + j]))
+        noise[j] = rng.standard_normal((inp.n + 1, 3))
+    return noise
+
+
+def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: Tuple[Any, ...], lo: int,
+               hi: int, noise: np.ndarray) -> None:
+    """Run runs lo..hi-1 of the batch into ``out`` (runs, signals, n + 1)."""
+    spec = inp.spec
+    table, omegas, phases, start, end = inp.disturbance
+    run(out, inp.select, inp.refs, inp.x0[lo:hi], inp.noise_on[lo:hi], noise,
+        spec.odom_noise_xy[lo:hi], spec.odom_noise_theta[lo:hi], *model, inp.mass[lo:hi],
+        inp.inertia[lo:hi], int(inp.config.plant.substeps), table[lo:hi], omegas[lo:hi],
+        phases[lo:hi], start[lo:hi], end[lo:hi], inp.coef[lo:hi], inp.n, inp.dt)
+
+
+def _model(config: Config) -> Tuple[Any, ...]:
+    from fsmc_ros.core import kernel
+    return kernel.model_arguments(config, FuzzyGain(config.fuzzy))
+
+
+def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
+                   trajectory: Optional[Trajectory] = None,
+                   record: Iterable[str] = SIGNALS,
+                   progress: Optional[Callable[[int, int], None]] = None,
+                   threads: Optional[int] = None) -> BatchResult:
+    """
+    Run N closed loops; ``runs`` is a sequence of Configs, or one Config with ``spec``.
+
+    ``record`` names the signals kept (of :data:`SIGNALS`, and ``TRUTH_SIGNALS`` for the
+    velocity model; ``t`` always); ``progress(k, n)`` is called after each block of runs
+    with the share of the steps done. ``threads``: the runs are spread over this many
+    threads (default: every core); 1 runs them in this thread (the study's worker
+    processes). Every run is the compiled loop of
+    :func:`fsmc_ros.core.simulation.simulate`: run i equals the single simulation of the
+    same parameters bit for bit.
+    """
+    if spec is None:
+        config, spec = spec_from_configs(list(runs))
+    else:
+        config = runs
+    inp = _inputs(config, spec, trajectory, record)
+    size, n = spec.size, inp.n
+    out = np.empty((size, len(inp.order), n + 1))  # contiguous per run and signal
+    model = _model(config)
+    run, block = _runner(size, threads)
     for lo in range(0, size, block):
         hi = min(size, lo + block)
-        on = noise_on[lo:hi]
-        noise = np.zeros((hi - lo, n + 1 if on.any() else 0, 3))
-        for j in np.flatnonzero(on):
-            # The stream of plant.OdometryNoise for run lo + j: three draws per step.
-            rng = np.random.default_rng(int(spec.noise_seed[lo + j]))
-            noise[j] = rng.standard_normal((n + 1, 3))
-        run(out[lo:hi], select, refs, x0[lo:hi], on, noise, spec.odom_noise_xy[lo:hi],
-            spec.odom_noise_theta[lo:hi], *model, mass[lo:hi], inertia[lo:hi],
-            int(config.plant.substeps), table[lo:hi], omegas[lo:hi], phases[lo:hi],
-            start[lo:hi], end[lo:hi], coef[lo:hi], n, dt)
+        _run_block(run, out[lo:hi], inp, model, lo, hi, _odometry_noise(inp, lo, hi))
         if progress is not None:
             progress(int(round(n * hi / size)), n)
-    data = {s: out[:, j, :].T for j, s in enumerate(order)}
-    data['t'] = times
-    return BatchResult(data, config, spec, traj.name, traj.form, scale)
+    data = {s: out[:, j, :].T for j, s in enumerate(inp.order)}
+    data['t'] = inp.times
+    return BatchResult(data, config, spec, inp.traj.name, inp.traj.form, inp.scale)
 
 
-__all__ = ['base_tables', 'BatchResult', 'disturbance_tables', 'BatchSpec', 'ChannelArrays',
-           'METRIC_SIGNALS', 'PER_RUN_KEYS', 'simulate_batch', 'spec_from_configs']
+def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
+                  progress: Optional[Callable[[int, int], None]] = None,
+                  threads: Optional[int] = None, threshold: Optional[float] = None,
+                  chatter_cutoff_hz: Optional[float] = None
+                  ) -> Dict[str, List[Dict[str, Any]]]:
+    """
+    Per law, the metrics of every run, as ``simulate_batch(...).metrics()`` bit for bit.
+
+    For each law: ``simulate_batch(config with kinematic.law = law, spec,
+    record=METRIC_SIGNALS).metrics(threshold, chatter_cutoff_hz)``.
+
+    The runs go block by block, every law on a block before the next: the block's odometry
+    noise is drawn once for all laws, and only one block's signals are held (a study
+    needs the metrics, not the series). ``progress(k, n)`` as in :func:`simulate_batch`.
+    """
+    inp = _inputs(config, spec, None, METRIC_SIGNALS)
+    size, n = spec.size, inp.n
+    windows = _windows(config, spec)
+    configs = {law: config.with_values(kinematic__law=law) for law in laws}
+    models = {law: _model(c) for law, c in configs.items()}
+    result: Dict[str, List[Dict[str, Any]]] = {law: [] for law in laws}
+    run, block = _runner(size, threads)
+    out = np.empty((min(size, block), len(inp.order), n + 1))
+    for lo in range(0, size, block):
+        hi = min(size, lo + block)
+        noise = _odometry_noise(inp, lo, hi)
+        for law in laws:
+            _run_block(run, out[:hi - lo], inp, models[law], lo, hi, noise)
+            data = {s: out[:hi - lo, j, :].T for j, s in enumerate(inp.order)}
+            data['t'] = inp.times
+            result[law] += _run_metrics(data, configs[law], windows[lo:hi], threshold,
+                                        chatter_cutoff_hz)
+        if progress is not None:
+            progress(int(round(n * hi / size)), n)
+    return result
+
+
+__all__ = ['base_tables', 'batch_metrics', 'BatchResult', 'BLOCK', 'disturbance_tables',
+           'BatchSpec', 'ChannelArrays', 'METRIC_SIGNALS', 'PER_RUN_KEYS', 'simulate_batch',
+           'spec_from_configs']

@@ -25,8 +25,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.batch import (BatchSpec, ChannelArrays, METRIC_SIGNALS, SHAPES,
-                                 simulate_batch)
+from fsmc_ros.core.batch import BLOCK, batch_metrics, BatchSpec, ChannelArrays, SHAPES
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
@@ -166,18 +165,25 @@ def _init_worker(progress: Any) -> None:
     _PROGRESS = progress
 
 
-def _run_law(task: Tuple[int, Config, BatchSpec, str]) -> List[Dict[str, Any]]:
-    index, base, spec, law = task
-    config = base.with_values(kinematic__law=law)
+def _run_chunk(task: Tuple[int, Config, BatchSpec, List[str]]
+               ) -> Dict[str, List[Dict[str, Any]]]:
+    index, base, spec, laws = task
 
     def report(k: int, n: int) -> None:
         if _PROGRESS is not None:
             _PROGRESS[index] = k
 
-    # One thread per worker: the pool already spreads the laws over the cores.
-    result = simulate_batch(config, spec, record=METRIC_SIGNALS, progress=report,
-                            threads=1 if _PROGRESS is not None else None)
-    return result.metrics()
+    # One thread per worker: the pool already spreads the chunks over the cores.
+    return batch_metrics(base, spec, laws, progress=report,
+                         threads=1 if _PROGRESS is not None else None)
+
+
+def _chunks(runs: int, jobs: int) -> List[Tuple[int, int]]:
+    """(lo, hi) of the tasks: whole kernel blocks, about four tasks per worker."""
+    if jobs == 1:
+        return [(0, runs)]
+    size = max(BLOCK, -(-runs // (4 * jobs * BLOCK)) * BLOCK)
+    return [(lo, min(runs, lo + size)) for lo in range(0, runs, size)]
 
 
 class ProgressBar:
@@ -278,25 +284,29 @@ def run_study(runs: int = 500, seed: int = 0, duration: Optional[float] = None,
     laws = list(laws)
     steps = int(round(duration / dt))
     t0 = time.perf_counter()
-    jobs = min(len(laws), os.cpu_count() or 1) if jobs is None else max(1, jobs)
-    bar = ProgressBar(steps * len(laws), f'study {runs} runs x {len(laws)} laws') \
+    jobs = (os.cpu_count() or 1) if jobs is None else max(1, jobs)
+    if 'fork' not in multiprocessing.get_all_start_methods():
+        jobs = 1
+    # Tasks are chunks of runs with every law: a chunk's odometry noise is drawn once.
+    chunks = _chunks(runs, jobs)
+    tasks = [(i, base, samples.spec.subset(lo, hi), laws) for i, (lo, hi) in enumerate(chunks)]
+    bar = ProgressBar(steps * len(tasks), f'study {runs} runs x {len(laws)} laws') \
         if progress else None
-    tasks = [(i, base, samples.spec, law) for i, law in enumerate(laws)]
-    if jobs == 1 or 'fork' not in multiprocessing.get_all_start_methods():
-        _init_worker(_BarList([0] * len(laws), bar) if bar is not None else None)
+    if jobs == 1:
+        _init_worker(_BarList([0] * len(tasks), bar) if bar is not None else None)
         try:
-            outputs = [_run_law(task) for task in tasks]
+            outputs = [_run_chunk(task) for task in tasks]
         finally:
             _init_worker(None)
     else:
         outputs = _run_parallel(tasks, jobs, bar)
     if bar is not None:
-        bar.update(steps * len(laws))
+        bar.update(steps * len(tasks))
         bar.close()
     wall = time.perf_counter() - t0
     windows = samples.spec.windows(DisturbanceParams.KINEMATIC if velocity
                                    else DisturbanceParams.CHANNELS)
-    metrics = dict(zip(laws, outputs))
+    metrics = {law: [m for out in outputs for m in out[law]] for law in laws}
     success = {law: np.array([run_success(m, w, ranges.recovery)
                               for m, w in zip(rows, windows)]) for law, rows in metrics.items()}
     settings = {'runs': runs, 'seed': seed, 'duration_s': duration, 'dt_s': dt,
@@ -324,7 +334,7 @@ def _run_parallel(tasks: List[Any], jobs: int, bar: Optional[ProgressBar]) -> Li
     shared = ctx.Array('l', len(tasks), lock=False)
     with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init_worker,
                              initargs=(shared,)) as pool:
-        futures = [pool.submit(_run_law, t) for t in tasks]
+        futures = [pool.submit(_run_chunk, t) for t in tasks]
         pending = set(futures)
         while pending:
             _, pending = wait(pending, timeout=0.25)
