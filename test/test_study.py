@@ -74,15 +74,20 @@ def test_study_command_rejects_bad_runs():
 
 
 def test_study_chunks_equal_one_batch_per_law():
-    # The study runs chunks of runs with every law (shared odometry noise, one block of
-    # series at a time); its metrics are those of one batch per law, bit for bit.
+    # The study runs chunks of runs with every law (shared odometry noise, disturbance
+    # values evaluated by the first law and replayed by the others, one block of series at
+    # a time); its metrics are those of one batch per law, bit for bit. The disturbances
+    # (sine, step, noise) fall inside the runs.
     from fsmc_ros.core.batch import METRIC_SIGNALS, simulate_batch
-    result = run_study(runs=70, seed=5, jobs=2, duration=1.0, laws=('paper', 'smc_sign'),
-                       progress=False)
+    from fsmc_ros.studies.study import StudyRanges
+    ranges = StudyRanges(start=(0.1, 0.4), length=(0.2, 0.5))
+    result = run_study(runs=70, seed=5, jobs=2, duration=1.0, ranges=ranges,
+                       laws=('paper', 'smc_sign', 'coupled'), progress=False)
+    assert set(result.samples.columns['disturbance_shape']) == {'sine', 'step', 'noise'}
     base = load_config().with_values(scenario__duration=1.0, scenario__dt=0.001,
                                      scenario__trajectory='sine',
                                      scenario__reference='consistent')
-    for law in ('paper', 'smc_sign'):
+    for law in ('paper', 'smc_sign', 'coupled'):
         batch = simulate_batch(base.with_values(kinematic__law=law), result.samples.spec,
                                record=METRIC_SIGNALS, threads=1).metrics()
         assert result.metrics[law] == batch

@@ -24,6 +24,7 @@ from fsmc_ros.core.disturbance import (AMPLITUDE, END, FREQUENCY, NOISE_COMPONEN
                                        PHASE, SHAPE, SHAPES, START)
 from fsmc_ros.core.fuzzy import FuzzyGain
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
+from fsmc_ros.core.plant import EVALUATE, RECORD, REPLAY
 from fsmc_ros.core.simulation import (build_trajectory, metric_series, SIGNALS, step_count,
                                       TRUTH_SIGNALS)
 from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajectory
@@ -369,14 +370,23 @@ def _odometry_noise(inp: _Inputs, lo: int, hi: int) -> np.ndarray:
 
 
 def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: Tuple[Any, ...], lo: int,
-               hi: int, noise: np.ndarray) -> None:
-    """Run runs lo..hi-1 of the batch into ``out`` (runs, signals, n + 1)."""
+               hi: int, noise: np.ndarray, trace: Optional[np.ndarray] = None,
+               mode: Optional[np.ndarray] = None) -> None:
+    """
+    Run runs lo..hi-1 of the batch into ``out`` (runs, signals, n + 1).
+
+    ``trace`` and ``mode``: per run, the disturbance trace and mode of the kernel (none:
+    every run evaluates its disturbance).
+    """
+    if trace is None or mode is None:
+        trace = np.zeros((hi - lo, 0, 0, 0))
+        mode = np.full(hi - lo, EVALUATE, dtype=np.int64)
     spec = inp.spec
     table, omegas, phases, start, end = inp.disturbance
     run(out, inp.select, inp.refs, inp.x0[lo:hi], inp.noise_on[lo:hi], noise,
         spec.odom_noise_xy[lo:hi], spec.odom_noise_theta[lo:hi], *model, inp.mass[lo:hi],
         inp.inertia[lo:hi], int(inp.config.plant.substeps), table[lo:hi], omegas[lo:hi],
-        phases[lo:hi], start[lo:hi], end[lo:hi], inp.coef[lo:hi], inp.n, inp.dt)
+        phases[lo:hi], start[lo:hi], end[lo:hi], inp.coef[lo:hi], inp.n, inp.dt, trace, mode)
 
 
 def _model(config: Config) -> Tuple[Any, ...]:
@@ -431,8 +441,10 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     record=METRIC_SIGNALS).metrics(threshold, chatter_cutoff_hz)``.
 
     The runs go block by block, every law on a block before the next: the block's odometry
-    noise is drawn once for all laws, and only one block's signals are held (a study
-    needs the metrics, not the series). ``progress(k, n)`` as in :func:`simulate_batch`.
+    noise is drawn once for all laws, the torque robot's disturbance values are evaluated
+    by the first law and replayed by the others (a function of t alone), and only one
+    block's signals are held (a study needs the metrics, not the series).
+    ``progress(k, n)`` as in :func:`simulate_batch`.
     """
     inp = _inputs(config, spec, None, METRIC_SIGNALS)
     size, n = spec.size, inp.n
@@ -442,11 +454,20 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     result: Dict[str, List[Dict[str, Any]]] = {law: [] for law in laws}
     run, block = _runner(size, threads)
     out = np.empty((min(size, block), len(inp.order), n + 1))
+    # Runs with a noise disturbance (32 sinusoids per channel and evaluation) share its
+    # values between the laws (torque robot); a sine or step is cheaper to evaluate.
+    shared = np.any(inp.disturbance[0][:, :, SHAPE] == SHAPES.index('noise'), axis=1)
+    shared &= config.plant.model != 'velocity'
+    shared &= len(laws) > 1
+    trace = np.empty((min(size, block), n + 1 if shared.any() else 0,
+                      3 * int(config.plant.substeps) + 1, 4))
     for lo in range(0, size, block):
         hi = min(size, lo + block)
         noise = _odometry_noise(inp, lo, hi)
-        for law in laws:
-            _run_block(run, out[:hi - lo], inp, models[law], lo, hi, noise)
+        for j, law in enumerate(laws):
+            mode = np.where(shared[lo:hi], RECORD if j == 0 else REPLAY, EVALUATE)
+            _run_block(run, out[:hi - lo], inp, models[law], lo, hi, noise, trace[:hi - lo],
+                       mode.astype(np.int64))
             data = {s: out[:hi - lo, j, :].T for j, s in enumerate(inp.order)}
             data['t'] = inp.times
             result[law] += _run_metrics(data, configs[law], windows[lo:hi], threshold,

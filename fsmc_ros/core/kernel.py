@@ -39,7 +39,7 @@ from fsmc_ros.core.mathlib import SCALAR
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, LimitParams,
                                   RobotParams)
-from fsmc_ros.core.plant import torque_plant_step
+from fsmc_ros.core.plant import RECORD, REPLAY, torque_plant_step, trace_load, trace_store
 
 _SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy,
             _base)
@@ -95,8 +95,11 @@ def _import_numba_arraymath() -> None:
 
 
 _import_numba_arraymath()
+# The plant step is inlined into the loop: as a call, each array it takes (the tables, the
+# disturbance trace) costs reference counting per step.
+_INLINE = {'torque_plant_step', 'trace_load', 'trace_store'}
 for _fn in _mathlib.JITABLE:
-    register_jitable(_fn)
+    register_jitable(inline='always' if _fn.__name__ in _INLINE else 'never')(_fn)
 
 
 def _gains(name: str, cls: Any) -> Any:
@@ -121,6 +124,9 @@ def gains(params: Any, cls: Any) -> Any:
 
 N_SIGNALS = 36  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
 TORQUE, VELOCITY = 0, 1  # plant.model codes
+# The trace and mode arguments of a run that evaluates its disturbance (plant.EVALUATE).
+NO_TRACE = np.zeros((1, 0, 0, 0))
+EVALUATE_ONE = np.zeros(1, dtype=np.int64)
 
 
 def _jit(parallel: bool = False) -> Any:
@@ -135,14 +141,16 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
             rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
             substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
-            coef: Any, n: int, dt: float) -> None:
+            coef: Any, n: int, dt: float, trace: Any, mode: int) -> None:
     """
     One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
 
     The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
     ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
     t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
-    over [t_k, t_k + dt] with the command held.
+    over [t_k, t_k + dt] with the command held. ``mode`` (plant.EVALUATE, RECORD, REPLAY)
+    and ``trace`` (n + 1, 3 substeps + 1, 4): the torque robot's disturbance values are
+    evaluated, recorded or replayed (slot 3 substeps: the value at t_k).
     """
     row = np.empty(N_SIGNALS)
     kin = np.zeros(4)
@@ -178,8 +186,12 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
         if t == t_known:
             d = d_known  # evaluated at the end of the previous step
+        elif mode == REPLAY and model == TORQUE:
+            d = trace_load(trace, k, 3 * substeps)
         else:
             d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
+            if mode == RECORD and model == TORQUE:
+                trace_store(trace, k, 3 * substeps, d)
         row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
             t, x, y, theta, v, omega, phi_r, phi_l)
         row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
@@ -204,7 +216,7 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             else:
                 state, t_known, d_known = torque_plant_step(
                     state, t, dt, row[27], row[28], rp, mass, inertia, substeps, table,
-                    omegas, phases, start, end, t, d, SCALAR)
+                    omegas, phases, start, end, t, d, trace, k, mode, SCALAR)
 
 
 @_jit()
@@ -212,13 +224,13 @@ def run_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: 
                sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-               coef: Any, n: int, dt: float) -> None:
+               coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
     """Run i = 0..N-1 one after the other into ``out[i]`` (per-run arrays indexed by i)."""
     for i in range(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt)
+                n, dt, trace[i], mode[i])
 
 
 @_jit(parallel=True)
@@ -226,13 +238,13 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
                  sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                  rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                  substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-                 coef: Any, n: int, dt: float) -> None:
+                 coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
     """:func:`run_serial` with the runs spread over numba's threads (``prange``)."""
     for i in numba.prange(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt)
+                n, dt, trace[i], mode[i])
 
 
 def set_threads(threads: int) -> int:

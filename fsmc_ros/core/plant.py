@@ -25,6 +25,20 @@ from fsmc_ros.core.params import PlantParams, RobotParams
 
 State = Tuple[Any, Any, Any, Any, Any, Any, Any]
 _ZERO = (0.0, 0.0, 0.0, 0.0)
+# Disturbance modes of torque_plant_step: evaluate; evaluate and record; replay a record.
+EVALUATE, RECORD, REPLAY = 0, 1, 2
+
+
+@jitable
+def trace_store(trace: Any, k: int, slot: int, d: Any) -> None:
+    """Store the disturbance values ``d`` (4) in ``trace[k, slot]``."""
+    trace[k, slot, 0], trace[k, slot, 1], trace[k, slot, 2], trace[k, slot, 3] = d
+
+
+@jitable
+def trace_load(trace: Any, k: int, slot: int) -> Tuple[Any, Any, Any, Any]:
+    """Return the disturbance values stored in ``trace[k, slot]``."""
+    return trace[k, slot, 0], trace[k, slot, 1], trace[k, slot, 2], trace[k, slot, 3]
 
 
 @jitable
@@ -59,6 +73,7 @@ def torque_rhs(theta: Any, v: Any, omega: Any, force: Any, moment: Any, disturbe
 def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any, robot: Any,
                       mass: Any, inertia: Any, substeps: int, table: Any, omegas: Any,
                       phases: Any, start: float, end: float, t_known: float, d_known: Any,
+                      trace: Any = None, k: int = 0, mode: int = EVALUATE,
                       lib: Any = SCALAR) -> Tuple[State, float, Any]:
     """
     Integrate over [t, t + dt] with RK4 sub-steps, torques held.
@@ -67,6 +82,11 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
     value at ``t_known`` (not evaluated again; nan: none known). Return the new state and
     the last time the disturbance was evaluated at with its value (the next step's t, as a
     rule, so that the caller need not evaluate it again).
+
+    ``mode`` (the compiled loop): RECORD also stores the values of sub-step i of step ``k``
+    in ``trace[k, 3 i .. 3 i + 2]``, REPLAY reads them from there instead of evaluating
+    them: the disturbance is a function of t alone, so a trace recorded by one run serves
+    every run of the same disturbance (the laws of a study), bit for bit.
     """
     x, y, th, v, w, pr, pl = state
     ra = robot.wheel_radius
@@ -82,7 +102,11 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
     for i in range(substeps):
         t0 = t + i * h
         t2 = t0 + h
-        if on:
+        if on and mode == REPLAY:
+            d0, d1, d2 = (trace_load(trace, k, 3 * i), trace_load(trace, k, 3 * i + 1),
+                          trace_load(trace, k, 3 * i + 2))
+            t_known, d_known = t2, d2
+        elif on:
             # RK4 asks for t0, t0 + h/2 (twice) and t0 + h: each evaluated once.
             if t0 == t_known:
                 d0 = d_known
@@ -91,6 +115,10 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
             d1 = disturbance_value(table, omegas, phases, start, end, t0 + h2, lib)
             d2 = disturbance_value(table, omegas, phases, start, end, t2, lib)
             t_known, d_known = t2, d2
+            if mode == RECORD:
+                trace_store(trace, k, 3 * i, d0)
+                trace_store(trace, k, 3 * i + 1, d1)
+                trace_store(trace, k, 3 * i + 2, d2)
         a = torque_rhs(th, v, w, force, moment, on, d0, robot, mass, inertia, lib)
         b = torque_rhs(th + h2 * a[2], v + h2 * a[3], w + h2 * a[4], force, moment, on, d1,
                        robot, mass, inertia, lib)
@@ -142,7 +170,7 @@ class Plant:
         """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
         self.state = torque_plant_step(self.state, t, dt, tau_r, tau_l, self.robot, self.mass,
                                        self.inertia, self.substeps, *self.disturbance.tables,
-                                       math.nan, _ZERO, self.lib)[0]
+                                       math.nan, _ZERO, None, 0, EVALUATE, self.lib)[0]
         return self.state
 
     def wheel_speeds(self) -> Tuple[Any, Any]:

@@ -202,7 +202,8 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
         np.array([config.robot.mass * config.plant.mass_scale]),
         np.array([config.robot.inertia * config.plant.inertia_scale]),
         int(config.plant.substeps), table[None], omegas[None], phases[None], np.array([start]),
-        np.array([end]), np.array([coef], dtype=float), n, dt)
+        np.array([end]), np.array([coef], dtype=float), n, dt, kernel.NO_TRACE,
+        kernel.EVALUATE_ONE)
     data = {name: out[0, i] for i, name in enumerate(names)}
     return SimResult(data, config, traj.name, traj.form, scale)
 
