@@ -97,9 +97,16 @@ def _import_numba_arraymath() -> None:
 _import_numba_arraymath()
 # The plant step is inlined into the loop: as a call, each array it takes (the tables, the
 # disturbance trace) costs reference counting per step.
-_INLINE = {'torque_plant_step', 'trace_load', 'trace_store'}
+_INLINE = {'torque_plant_step', 'trace_load', 'trace_store', 'kinematic_step', 'surface_lookup',
+           'dynamic_step', 'velocity_base_step', 'velocity_base_odometry'}
+# The disturbance (a loop, inlined it trips numba's IR checks) allocates nothing: compiled
+# without the runtime, the arrays it reads cost no reference counting either.
+_NO_NRT = {'disturbance_value'}
 for _fn in _mathlib.JITABLE:
-    register_jitable(inline='always' if _fn.__name__ in _INLINE else 'never')(_fn)
+    if _fn.__name__ in _NO_NRT:
+        register_jitable(_nrt=False)(_fn)
+    else:
+        register_jitable(inline='always' if _fn.__name__ in _INLINE else 'never')(_fn)
 
 
 def _gains(name: str, cls: Any) -> Any:
@@ -129,44 +136,34 @@ NO_TRACE = np.zeros((1, 0, 0, 0))
 EVALUATE_ONE = np.zeros(1, dtype=np.int64)
 
 
-def _jit(parallel: bool = False) -> Any:
+def _jit(parallel: bool = False, nrt: bool = True) -> Any:
     # error_model='numpy': a division by zero gives IEEE inf/nan (no Python check per
     # division); the interpreted path would raise instead, in runs that diverge anyway.
     return numba.njit(cache=CACHE_ENABLED, parallel=parallel, nogil=True,
-                      error_model='numpy')
+                      error_model='numpy', _nrt=nrt)
 
 
-@_jit()
-def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
-            sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
-            rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
-            substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
-            coef: Any, n: int, dt: float, trace: Any, mode: int) -> None:
+@_jit(nrt=False)
+def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+                   sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any,
+                   lp: Any, rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float,
+                   inertia: float, substeps: int, table: Any, omegas: Any, phases: Any,
+                   start: float, end: float, coef: Any, n: int, dt: float, trace: Any,
+                   mode: int, row: Any, kin: Any, lim: Any, dyn: Any, bst: Any, mem: Any,
+                   set_points: Any) -> None:
     """
-    One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
+    Run the steps of :func:`run_one` on the work arrays it allocated and set.
 
-    The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
-    ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
-    t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
-    over [t_k, t_k + dt] with the command held. ``mode`` (plant.EVALUATE, RECORD, REPLAY)
-    and ``trace`` (n + 1, 3 substeps + 1, 4): the torque robot's disturbance values are
-    evaluated, recorded or replayed (slot 3 substeps: the value at t_k).
+    The work arrays: the row, the controllers' states, the velocity base's truth, memory
+    and set points.
+
+    Compiled without numba's runtime: nothing is allocated here, and the arrays passed to
+    the functions of the step cost no reference counting (30 % of a step otherwise).
     """
-    row = np.empty(N_SIGNALS)
-    kin = np.zeros(4)
-    kin[0] = kp.g_hat_init
-    lim = np.zeros(2)
-    dyn = np.zeros(5)
     zero = 0.0 * x0[0]
     state = (x0[0], x0[1], x0[2], 0.0 + zero, 0.0 + zero, zero, zero)
-    # The velocity base: truth, memory and set points (base.VelocityBase.reset).
-    bst = np.array([x0[0], x0[1], x0[2], zero, zero, zero, zero])
-    mem = np.full(MEMORY, zero)
-    mem[K] = 0.0
-    mem[ODOM_X], mem[ODOM_Y], mem[ODOM_THETA] = x0[0], x0[1], x0[2]
     bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
              coef[7], coef[8], coef[9])
-    set_points = np.zeros((max(int(coef[3]), 1), 2))
     # The disturbance is a function of t: a value evaluated once is not evaluated again.
     t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
     for k in range(n + 1):
@@ -217,6 +214,40 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
                 state, t_known, d_known = torque_plant_step(
                     state, t, dt, row[27], row[28], rp, mass, inertia, substeps, table,
                     omegas, phases, start, end, t, d, trace, k, mode, SCALAR)
+
+
+@_jit()
+def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+            sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
+            rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
+            substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
+            coef: Any, n: int, dt: float, trace: Any, mode: int) -> None:
+    """
+    One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
+
+    The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
+    ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
+    t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
+    over [t_k, t_k + dt] with the command held. ``mode`` (plant.EVALUATE, RECORD, REPLAY)
+    and ``trace`` (n + 1, 3 substeps + 1, 4): the torque robot's disturbance values are
+    evaluated, recorded or replayed (slot 3 substeps: the value at t_k).
+    """
+    row = np.empty(N_SIGNALS)
+    kin = np.zeros(4)
+    kin[0] = kp.g_hat_init
+    lim = np.zeros(2)
+    dyn = np.zeros(5)
+    zero = 0.0 * x0[0]
+    # The velocity base: truth, memory and set points (base.VelocityBase.reset).
+    bst = np.array([x0[0], x0[1], x0[2], zero, zero, zero, zero])
+    mem = np.full(MEMORY, zero)
+    mem[K] = 0.0
+    mem[ODOM_X], mem[ODOM_Y], mem[ODOM_THETA] = x0[0], x0[1], x0[2]
+    set_points = np.zeros((max(int(coef[3]), 1), 2))
+    _run_one_steps(out, select, refs, x0, noise_on, noise, sigma_xy, sigma_theta, model, law,
+                   kp, lp, rp, dp, bp, rows, grid, mass, inertia, substeps, table, omegas,
+                   phases, start, end, coef, n, dt, trace, mode, row, kin, lim, dyn, bst, mem,
+                   set_points)
 
 
 @_jit()
