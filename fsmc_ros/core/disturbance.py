@@ -15,8 +15,9 @@ interpreted plant and channels and the compiled loop.
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Any, Tuple
+from typing import Any, Dict, Tuple
 
 import numpy as np
 
@@ -91,18 +92,21 @@ class Channel:
             self._noise_gain = 0.0
         self.row = [float(SHAPES.index(self.shape)), self.amplitude, self.start, self.end,
                     self.frequency, self.phase, self._noise_gain]
-        # This channel alone, as row 0 of a table of disturbance_value.
-        self._table = table2d([self.row] + [[0.0] * 7] * 3)
-        self._table_omegas = table2d([self._omegas] + [[0.0] * NOISE_COMPONENTS] * 3)
-        self._table_phases = table2d([self._phases] + [[0.0] * NOISE_COMPONENTS] * 3)
+
+    @functools.cached_property
+    def _tables(self) -> Tuple[Dict[Any, float], Dict[Any, float], Dict[Any, float]]:
+        # This channel alone, as row 0 of a table of disturbance_value (built when first
+        # evaluated on a float: the compiled loop takes Disturbance.arrays instead).
+        return (table2d([self.row] + [[0.0] * 7] * 3),
+                table2d([self._omegas] + [[0.0] * NOISE_COMPONENTS] * 3),
+                table2d([self._phases] + [[0.0] * NOISE_COMPONENTS] * 3))
 
     def __call__(self, t: Any) -> Any:
         """Disturbance value at t (0 outside the window)."""
         if self.shape == 'none':
             return 0.0 * t
         if not isinstance(t, np.ndarray):
-            return disturbance_value(self._table, self._table_omegas, self._table_phases,
-                                     -math.inf, math.inf, t)[0]
+            return disturbance_value(*self._tables, -math.inf, math.inf, t)[0]
         lib = ARRAY
         on = (t > self.start) & (t < self.end)
         if self.shape == 'sine':
@@ -133,13 +137,17 @@ class Disturbance:
         self.start = min((c.start for c in channels), default=math.inf)
         self.end = max((c.end for c in channels), default=-math.inf)
         all4 = (self.dv, self.domega, self.r_v, self.r_omega)
-        # The arguments of disturbance_value (lists here, arrays in the compiled loop).
-        self.tables = (table2d(c.row for c in all4), table2d(c._omegas for c in all4),
-                       table2d(c._phases for c in all4), self.start, self.end)
-        # The same as arrays, for the compiled loop.
+        # The arguments of disturbance_value as arrays, for the compiled loop.
         self.arrays = (np.array([c.row for c in all4], dtype=float),
                        np.array([c._omegas for c in all4], dtype=float),
                        np.array([c._phases for c in all4], dtype=float), self.start, self.end)
+
+    @functools.cached_property
+    def tables(self) -> Tuple[Any, ...]:
+        """Return the arguments of disturbance_value as dicts (the interpreted plant's)."""
+        all4 = (self.dv, self.domega, self.r_v, self.r_omega)
+        return (table2d(c.row for c in all4), table2d(c._omegas for c in all4),
+                table2d(c._phases for c in all4), self.start, self.end)
 
     def __call__(self, t: Any) -> Tuple[Any, Any, Any, Any]:
         """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""
