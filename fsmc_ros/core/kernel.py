@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import importlib.abc
 import os
+import sys
 from pathlib import Path
 from typing import Any, Tuple
 
@@ -37,7 +39,7 @@ from fsmc_ros.core.mathlib import SCALAR
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, LimitParams,
                                   RobotParams)
-from fsmc_ros.core.plant import torque_plant_step
+from fsmc_ros.core.plant import RECORD, REPLAY, torque_plant_step, trace_load, trace_store
 
 _SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy,
             _base)
@@ -59,8 +61,52 @@ import numba  # noqa: E402  (after NUMBA_CACHE_DIR is set)
 from numba.extending import register_jitable  # noqa: E402
 
 numba.config.CACHE_DIR = str(CACHE_DIR)
+
+
+class _NoScipyLinalg(importlib.abc.MetaPathFinder):
+    """An import finder that refuses ``scipy.linalg`` (installed for one import only)."""
+
+    def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
+        """Refuse scipy.linalg; leave every other module to the next finders."""
+        if name == 'scipy.linalg':
+            raise ImportError('scipy.linalg: not needed by the compiled loop')
+        return None
+
+
+def _import_numba_arraymath() -> None:
+    """
+    Import numba's array maths without its BLAS probe (~0.1-0.2 s of ``import scipy.linalg``).
+
+    numba imports ``numba.np.arraymath`` when its CPU target first loads (the first call of
+    the kernel, even from the cache), and that module imports ``scipy.linalg`` at once to
+    check for BLAS. The kernel calls no BLAS: with scipy.linalg refused during this one
+    import, numba only falls back to its own inner product in ``np.correlate``/``convolve``;
+    ``np.dot`` and ``np.linalg`` still import scipy.linalg when a function using them is
+    compiled. Nothing is refused when scipy.linalg is already imported.
+    """
+    if 'scipy.linalg' in sys.modules or 'numba.np.arraymath' in sys.modules:
+        return
+    finder = _NoScipyLinalg()
+    sys.meta_path.insert(0, finder)
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        sys.meta_path.remove(finder)
+
+
+_import_numba_arraymath()
+# The plant step is inlined into the loop: as a call, each array it takes (the tables, the
+# disturbance trace) costs reference counting per step.
+_INLINE = {'torque_plant_step', 'trace_load', 'trace_store', 'kinematic_step', 'surface_lookup',
+           'dynamic_step', 'velocity_base_step', 'velocity_base_odometry'}
+# The disturbance (a loop, inlined it trips numba's IR checks) allocates nothing: compiled
+# without the runtime, the arrays it reads cost no reference counting either.
+_NO_NRT = {'disturbance_value'}
 for _fn in _mathlib.JITABLE:
-    register_jitable(_fn)
+    if _fn.__name__ in _NO_NRT:
+        register_jitable(_nrt=False)(_fn)
+    else:
+        register_jitable(inline='always' if _fn.__name__ in _INLINE else 'never')(_fn)
 
 
 def _gains(name: str, cls: Any) -> Any:
@@ -85,44 +131,39 @@ def gains(params: Any, cls: Any) -> Any:
 
 N_SIGNALS = 36  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
 TORQUE, VELOCITY = 0, 1  # plant.model codes
+# The trace and mode arguments of a run that evaluates its disturbance (plant.EVALUATE).
+NO_TRACE = np.zeros((1, 0, 0, 0))
+EVALUATE_ONE = np.zeros(1, dtype=np.int64)
 
 
-def _jit(parallel: bool = False) -> Any:
+def _jit(parallel: bool = False, nrt: bool = True) -> Any:
     # error_model='numpy': a division by zero gives IEEE inf/nan (no Python check per
     # division); the interpreted path would raise instead, in runs that diverge anyway.
     return numba.njit(cache=CACHE_ENABLED, parallel=parallel, nogil=True,
-                      error_model='numpy')
+                      error_model='numpy', _nrt=nrt)
 
 
-@_jit()
-def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
-            sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
-            rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
-            substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
-            coef: Any, n: int, dt: float) -> None:
+@_jit(nrt=False)
+def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+                   sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any,
+                   lp: Any, rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float,
+                   inertia: float, substeps: int, table: Any, omegas: Any, phases: Any,
+                   start: float, end: float, coef: Any, n: int, dt: float, trace: Any,
+                   mode: int, row: Any, kin: Any, lim: Any, dyn: Any, bst: Any, mem: Any,
+                   set_points: Any) -> None:
     """
-    One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
+    Run the steps of :func:`run_one` on the work arrays it allocated and set.
 
-    The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
-    ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
-    t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
-    over [t_k, t_k + dt] with the command held.
+    The work arrays: the row, the controllers' states, the velocity base's truth, memory
+    and set points.
+
+    Compiled without numba's runtime: nothing is allocated here, and the arrays passed to
+    the functions of the step cost no reference counting (30 % of a step otherwise).
     """
-    row = np.empty(N_SIGNALS)
-    kin = np.zeros(4)
-    kin[0] = kp.g_hat_init
-    lim = np.zeros(2)
-    dyn = np.zeros(5)
     zero = 0.0 * x0[0]
     state = (x0[0], x0[1], x0[2], 0.0 + zero, 0.0 + zero, zero, zero)
-    # The velocity base: truth, memory and set points (base.VelocityBase.reset).
-    bst = np.array([x0[0], x0[1], x0[2], zero, zero, zero, zero])
-    mem = np.full(MEMORY, zero)
-    mem[K] = 0.0
-    mem[ODOM_X], mem[ODOM_Y], mem[ODOM_THETA] = x0[0], x0[1], x0[2]
     bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
              coef[7], coef[8], coef[9])
-    set_points = np.zeros((max(int(coef[3]), 1), 2))
     # The disturbance is a function of t: a value evaluated once is not evaluated again.
     t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
     for k in range(n + 1):
@@ -142,8 +183,12 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
         if t == t_known:
             d = d_known  # evaluated at the end of the previous step
+        elif mode == REPLAY and model == TORQUE:
+            d = trace_load(trace, k, 3 * substeps)
         else:
             d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
+            if mode == RECORD and model == TORQUE:
+                trace_store(trace, k, 3 * substeps, d)
         row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
             t, x, y, theta, v, omega, phi_r, phi_l)
         row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
@@ -168,7 +213,41 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             else:
                 state, t_known, d_known = torque_plant_step(
                     state, t, dt, row[27], row[28], rp, mass, inertia, substeps, table,
-                    omegas, phases, start, end, t, d, SCALAR)
+                    omegas, phases, start, end, t, d, trace, k, mode, SCALAR)
+
+
+@_jit()
+def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+            sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
+            rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
+            substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
+            coef: Any, n: int, dt: float, trace: Any, mode: int) -> None:
+    """
+    One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
+
+    The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
+    ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
+    t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
+    over [t_k, t_k + dt] with the command held. ``mode`` (plant.EVALUATE, RECORD, REPLAY)
+    and ``trace`` (n + 1, 3 substeps + 1, 4): the torque robot's disturbance values are
+    evaluated, recorded or replayed (slot 3 substeps: the value at t_k).
+    """
+    row = np.empty(N_SIGNALS)
+    kin = np.zeros(4)
+    kin[0] = kp.g_hat_init
+    lim = np.zeros(2)
+    dyn = np.zeros(5)
+    zero = 0.0 * x0[0]
+    # The velocity base: truth, memory and set points (base.VelocityBase.reset).
+    bst = np.array([x0[0], x0[1], x0[2], zero, zero, zero, zero])
+    mem = np.full(MEMORY, zero)
+    mem[K] = 0.0
+    mem[ODOM_X], mem[ODOM_Y], mem[ODOM_THETA] = x0[0], x0[1], x0[2]
+    set_points = np.zeros((max(int(coef[3]), 1), 2))
+    _run_one_steps(out, select, refs, x0, noise_on, noise, sigma_xy, sigma_theta, model, law,
+                   kp, lp, rp, dp, bp, rows, grid, mass, inertia, substeps, table, omegas,
+                   phases, start, end, coef, n, dt, trace, mode, row, kin, lim, dyn, bst, mem,
+                   set_points)
 
 
 @_jit()
@@ -176,13 +255,13 @@ def run_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: 
                sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-               coef: Any, n: int, dt: float) -> None:
+               coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
     """Run i = 0..N-1 one after the other into ``out[i]`` (per-run arrays indexed by i)."""
     for i in range(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt)
+                n, dt, trace[i], mode[i])
 
 
 @_jit(parallel=True)
@@ -190,13 +269,13 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
                  sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                  rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                  substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-                 coef: Any, n: int, dt: float) -> None:
+                 coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
     """:func:`run_serial` with the runs spread over numba's threads (``prange``)."""
     for i in numba.prange(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt)
+                n, dt, trace[i], mode[i])
 
 
 def set_threads(threads: int) -> int:

@@ -25,8 +25,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from fsmc_ros.core.batch import (BatchSpec, ChannelArrays, METRIC_SIGNALS, SHAPES,
-                                 simulate_batch)
+from fsmc_ros.core.batch import batch_metrics, BatchSpec, ChannelArrays, SHAPES
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
@@ -160,33 +159,27 @@ def run_success(metrics: Dict[str, Any], window: Tuple[float, float],
 
 def slice_spec(spec: BatchSpec, part: slice) -> BatchSpec:
     """Return the runs ``part`` of a batch spec (every per-run array sliced alike)."""
-    values: Dict[str, Any] = {}
-    for f in dataclasses.fields(spec):
-        value = getattr(spec, f.name)
-        if isinstance(value, dict):
-            value = {k: dataclasses.replace(
-                ch, **{g.name: getattr(ch, g.name)[part] for g in dataclasses.fields(ch)})
-                for k, ch in value.items()}
-        elif isinstance(value, np.ndarray):
-            value = value[part]
-        values[f.name] = value
-    return dataclasses.replace(spec, **values)
+    return spec.subset(part.start, part.stop)
 
 
-def _run_chunk(task: Tuple[Config, BatchSpec]) -> List[Dict[str, Any]]:
-    """Metrics of one chunk of runs of one law (a task of :class:`cluster.Executor`)."""
-    config, spec = task
+def _run_chunk(task: Tuple[Config, BatchSpec, List[str]]) -> Dict[str, List[Dict[str, Any]]]:
+    """Per law, the metrics of one chunk of runs (a task of :class:`cluster.Executor`)."""
+    base, spec, laws = task
     # Every core when run here; one thread in a worker (the workers spread over the cores).
-    return simulate_batch(config, spec, record=METRIC_SIGNALS,
-                          progress=lambda k, n: report_progress(k / max(n, 1)),
-                          threads=task_threads()).metrics()
+    return batch_metrics(base, spec, laws,
+                         progress=lambda k, n: report_progress(k / max(n, 1)),
+                         threads=task_threads())
 
 
 def study_tasks(base: Config, spec: BatchSpec, laws: Sequence[str]
-                ) -> List[Tuple[Config, BatchSpec]]:
-    """One task per law and chunk of :data:`cluster.CHUNK_RUNS` runs, laws outermost."""
-    parts = [slice_spec(spec, part) for part in chunks(spec.size)]
-    return [(base.with_values(kinematic__law=law), part) for law in laws for part in parts]
+                ) -> List[Tuple[Config, BatchSpec, List[str]]]:
+    """
+    One task per chunk of :data:`cluster.CHUNK_RUNS` runs, with every law.
+
+    A chunk's odometry noise is drawn once and its noise disturbance evaluated once for all
+    its laws (:func:`core.batch.batch_metrics`); the chunks do not depend on where they run.
+    """
+    return [(base, slice_spec(spec, part), list(laws)) for part in chunks(spec.size)]
 
 
 class ProgressBar:
@@ -302,13 +295,10 @@ def run_study(runs: int = 500, seed: int = 0, duration: Optional[float] = None,
     if bar is not None:
         bar.update(len(tasks))
         bar.close()
-    per_law = len(tasks) // len(laws)
-    outputs = [[m for chunk in outputs[i * per_law:(i + 1) * per_law] for m in chunk]
-               for i in range(len(laws))]
     wall = time.perf_counter() - t0
     windows = samples.spec.windows(DisturbanceParams.KINEMATIC if velocity
                                    else DisturbanceParams.CHANNELS)
-    metrics = dict(zip(laws, outputs))
+    metrics = {law: [m for out in outputs for m in out[law]] for law in laws}
     success = {law: np.array([run_success(m, w, ranges.recovery)
                               for m, w in zip(rows, windows)]) for law, rows in metrics.items()}
     settings = {'runs': runs, 'seed': seed, 'duration_s': duration, 'dt_s': dt,
