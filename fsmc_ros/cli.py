@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
-from typing import List, Optional
 
 from fsmc_ros.bag import BagError
 from fsmc_ros.commands import analyze, bag, bench, bringup, report, sim, study, tune
@@ -46,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Optional[List[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``fsmc`` console script."""
     try:
         args = build_parser().parse_args(argv)

@@ -8,7 +8,7 @@ the comma-separated field names (size = stride = number of fields), optionally f
 accept one dimension per field, each labelled with its name.
 """
 
-from typing import Dict, List, Optional, Sequence, Tuple
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -37,11 +37,11 @@ CLOCK = '/clock'
 RECORDER_COUNTS = '/recorder/counts'
 
 # What the recorder records by default: every topic of the graph.
-RECORDED: Tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TORQUES, JOINT_STATES,
+RECORDED: tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TORQUES, JOINT_STATES,
                              DISTURBANCE, KINEMATIC_STATE, DYNAMIC_STATE, GROUND_TRUTH,
                              DIAGNOSTICS, CLOCK, GOAL, WAYPOINTS)
 
-TYPES: Dict[str, str] = {
+TYPES: dict[str, str] = {
     REFERENCE: 'nav_msgs/msg/Odometry',
     REFERENCE_PATH: 'nav_msgs/msg/Path',
     PLAN: 'nav_msgs/msg/Path',
@@ -80,7 +80,7 @@ def resolve(name: str, namespace: str = '/') -> str:
     return (ns.rstrip('/') + '/' + name) if ns != '/' else '/' + name
 
 
-def format_label(fields: Sequence[str], stamp_ns: Optional[int] = None) -> str:
+def format_label(fields: Sequence[str], stamp_ns: int | None = None) -> str:
     """Label of a labelled array: field names, and ``@sec.nanosec`` when stamped."""
     names = ','.join(fields)
     if stamp_ns is None:
@@ -89,7 +89,7 @@ def format_label(fields: Sequence[str], stamp_ns: Optional[int] = None) -> str:
     return f'{names}@{sec}.{nsec:09d}'
 
 
-def parse_label(label: str) -> Tuple[Tuple[str, ...], Optional[int]]:
+def parse_label(label: str) -> tuple[tuple[str, ...], int | None]:
     """Field names and stamp [ns] (None if absent or malformed) of a label."""
     names, sep, stamp = label.partition('@')
     fields = tuple(names.split(',')) if names else ()
@@ -102,12 +102,12 @@ def parse_label(label: str) -> Tuple[Tuple[str, ...], Optional[int]]:
         return fields, None
 
 
-def layout_dims(fields: Sequence[str]) -> List[Dict[str, object]]:
+def layout_dims(fields: Sequence[str]) -> list[dict[str, object]]:
     """Return the ``MultiArrayLayout.dim`` entries that label ``fields``."""
     return [{'label': ','.join(fields), 'size': len(fields), 'stride': len(fields)}]
 
 
-def field_names(labels: Sequence[str], width: int) -> Tuple[str, ...]:
+def field_names(labels: Sequence[str], width: int) -> tuple[str, ...]:
     """Return the field names of a labelled array (either labelling convention)."""
     labels = [str(x).split('@', 1)[0] for x in labels]
     if len(labels) == 1 and ',' in labels[0]:
@@ -119,7 +119,7 @@ def field_names(labels: Sequence[str], width: int) -> Tuple[str, ...]:
     return names
 
 
-def columns(data: np.ndarray, labels: Sequence[str]) -> Dict[str, np.ndarray]:
+def columns(data: np.ndarray, labels: Sequence[str]) -> dict[str, np.ndarray]:
     """Split an (N, width) array of a labelled topic into named columns."""
     data = np.asarray(data, dtype=float)
     if data.ndim != 2:

@@ -14,7 +14,7 @@ import dataclasses
 import os
 import threading
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 from fsmc_ros.core.params import Config
 
@@ -28,10 +28,10 @@ def proc_status_kb(pid: int, field: str = 'VmRSS') -> int:
     raise KeyError(field)
 
 
-def node_children(parent: Optional[int] = None) -> Dict[str, int]:
+def node_children(parent: int | None = None) -> dict[str, int]:
     """Child processes of ``parent`` (default: this one) running an fsmc node, by node name."""
     parent = os.getpid() if parent is None else parent
-    out: Dict[str, int] = {}
+    out: dict[str, int] = {}
     for entry in os.listdir('/proc'):
         if not entry.isdigit():
             continue
@@ -62,8 +62,8 @@ class Sample:
     wall_s: float
     steps: int
     received: int
-    rss_kb: Dict[str, int]
-    hwm_kb: Dict[str, int]
+    rss_kb: dict[str, int]
+    hwm_kb: dict[str, int]
     self_rss_kb: int
 
 
@@ -72,9 +72,9 @@ class LongRun:
     """The graph result and the samples taken while it ran."""
 
     result: Any
-    samples: List[Sample]
+    samples: list[Sample]
 
-    def step_rates(self) -> List[float]:
+    def step_rates(self) -> list[float]:
         """
         Plant steps per wall second between successive samples while the run was going.
 
@@ -100,7 +100,7 @@ def long_run(config: Config, domain_id: int, sample_period: float = 5.0) -> Long
     from fsmc_ros.nodes.process import keep_discovery_local
     from fsmc_ros.nodes.qos import DIAGNOSTICS_QOS
     keep_discovery_local()
-    box: Dict[str, Any] = {}
+    box: dict[str, Any] = {}
 
     def target() -> None:
         try:
@@ -124,7 +124,7 @@ def long_run(config: Config, domain_id: int, sample_period: float = 5.0) -> Long
                         steps[0] = int(kv.value)
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, DIAGNOSTICS_QOS)
-    samples: List[Sample] = []
+    samples: list[Sample] = []
     thread = threading.Thread(target=target, name='long_run', daemon=True)
     t0 = time.monotonic()
     thread.start()

@@ -35,8 +35,8 @@ def test_tolerant_reader_keeps_every_complete_chunk(tmp_path):
     with BagReader(mcap_file) as reader:
         assert reader.chunk_count == len(ends)
     rng = np.random.default_rng(0)
-    cuts = sorted(set(rng.integers(ends[0] - 50, len(data) - 1, 60).tolist()) | {
-        e for e in ends} | {e - 1 for e in ends})
+    cuts = sorted(set(rng.integers(ends[0] - 50, len(data) - 1, 60).tolist()) | set(ends)
+                  | {e - 1 for e in ends})
     broken = tmp_path / 'broken.mcap'
     for cut in cuts:
         broken.write_bytes(data[:cut])

@@ -53,7 +53,7 @@ def test_bounds_respect_parameter_ranges_and_the_discrete_stability_bound():
             if name in ('k', 'alpha', 'beta', 'k_x'):
                 assert hi <= a_max * (1 + 1e-12), (law, name)
     # at 1 kHz with no delay the paper's k = 30 gets a decade either side
-    paper = dict((n, (lo, hi)) for n, lo, hi in gain_bounds(load_config(), 'paper'))
+    paper = {n: (lo, hi) for n, lo, hi in gain_bounds(load_config(), 'paper')}
     assert paper['k'] == pytest.approx((3.0, 300.0))
 
 

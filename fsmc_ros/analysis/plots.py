@@ -9,18 +9,19 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Callable, List, Sequence, Tuple
+from typing import Any
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from fsmc_ros.analysis.run import Run
 
 # name -> (title, [(y label with unit, [(series getter, line label)])])
-Getter = Callable[[Run], Tuple[np.ndarray, np.ndarray]]
+Getter = Callable[[Run], tuple[np.ndarray, np.ndarray]]
 
 
 def _series(key: str) -> Getter:
-    def get(run: Run) -> Tuple[np.ndarray, np.ndarray]:
+    def get(run: Run) -> tuple[np.ndarray, np.ndarray]:
         s = run.series
         if key in s:
             return s['t'], s[key]
@@ -32,7 +33,7 @@ def _series(key: str) -> Getter:
 
 
 def _velocity_error(which: str) -> Getter:
-    def get(run: Run) -> Tuple[np.ndarray, np.ndarray]:
+    def get(run: Run) -> tuple[np.ndarray, np.ndarray]:
         dyn = run.extra.get('dynamic', {})
         key = 's3' if which == 'v' else 's4'
         if key in dyn:
@@ -65,7 +66,7 @@ FIGURES = {
 }
 
 
-def _save(fig, out: Path, name: str) -> List[Path]:
+def _save(fig, out: Path, name: str) -> list[Path]:
     paths = []
     for ext in ('png', 'pdf'):
         p = out / f'{name}.{ext}'
@@ -95,21 +96,21 @@ def _draw_route(ax: Any, route: Any, label: str) -> None:
             label=f'{label}goal')
 
 
-def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> List[Path]:
+def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> list[Path]:
     """Write every figure for the runs into ``out_dir``; return the files written."""
     return plot_runs_report(runs, out_dir)[0]
 
 
 def plot_runs_report(runs: Sequence[Run], out_dir: str | os.PathLike
-                     ) -> Tuple[List[Path], List[str]]:
+                     ) -> tuple[list[Path], list[str]]:
     """Write the figures; return the files written and one line per figure skipped."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    written: List[Path] = []
-    skipped: List[str] = []
+    written: list[Path] = []
+    skipped: list[str] = []
     overlay = len(runs) > 1
     fig, ax = plt.subplots(figsize=(6, 6))
     for run in runs:

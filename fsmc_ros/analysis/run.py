@@ -22,7 +22,8 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Tuple
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -88,14 +89,14 @@ class Run:
     """The series of one bag: ``series['x_e']`` etc., all on the ``/odom`` time base."""
 
     name: str
-    series: Dict[str, np.ndarray]
-    extra: Dict[str, Dict[str, np.ndarray]]
-    config: Optional[Config] = None  # the run's Config, when the bag records it
-    topics: Dict[str, str] = dataclasses.field(default_factory=dict)  # analysis -> bag name
-    route: Optional['BagRoute'] = None   # a path run: its route (the last one of the bag)
+    series: dict[str, np.ndarray]
+    extra: dict[str, dict[str, np.ndarray]]
+    config: Config | None = None  # the run's Config, when the bag records it
+    topics: dict[str, str] = dataclasses.field(default_factory=dict)  # analysis -> bag name
+    route: BagRoute | None = None   # a path run: its route (the last one of the bag)
 
-    def metrics(self, disturbance_window: Tuple[float, float], threshold: float,
-                path: PathParams = PathParams()) -> Dict:
+    def metrics(self, disturbance_window: tuple[float, float], threshold: float,
+                path: PathParams = PathParams()) -> dict:
         """Compute the Table 1 metrics of this run, and of a path run the path metrics."""
         out = compute_metrics(self.series, disturbance_window, threshold)
         if self.route is not None:
@@ -122,34 +123,34 @@ class BagRoute:
 
     polyline: np.ndarray
     waypoints: np.ndarray
-    goal: Tuple[float, float]
-    goal_yaw: Optional[float]
+    goal: tuple[float, float]
+    goal_yaw: float | None
     start_s: float
     end_s: float
     duration_s: float    # end - start, from the integer stamps [s]
 
 
-def _last_messages(reader: BagReader, topics: List[str]) -> Dict[str, Dict[str, Any]]:
+def _last_messages(reader: BagReader, topics: list[str]) -> dict[str, dict[str, Any]]:
     """Return the last message of each topic, decoded (the latched route topics are small)."""
     from fsmc_ros.bag import cdr
-    last: Dict[str, Tuple[str, bytes]] = {}
+    last: dict[str, tuple[str, bytes]] = {}
     for topic, type_name, data, _, _ in reader.messages(topics):
         last[topic] = (type_name, data)
     return {topic: cdr.decode(type_name, data) for topic, (type_name, data) in last.items()}
 
 
-def _ns(stamp: Dict[str, int]) -> int:
+def _ns(stamp: dict[str, int]) -> int:
     return int(stamp['sec']) * 1_000_000_000 + int(stamp['nanosec'])
 
 
-def _xy(path_msg: Optional[Dict[str, Any]]) -> np.ndarray:
+def _xy(path_msg: dict[str, Any] | None) -> np.ndarray:
     if not path_msg:
         return np.zeros((0, 2))
     return np.array([(p['pose']['position']['x'], p['pose']['position']['y'])
                      for p in path_msg['poses']], dtype=float).reshape(-1, 2)
 
 
-def _bag_route(reader: BagReader, origin_ns: float) -> Optional[BagRoute]:
+def _bag_route(reader: BagReader, origin_ns: float) -> BagRoute | None:
     """Return the route of a path run (a ``goal`` topic in the bag), else None."""
     # only this package's route topics (a robot's log may have a /goal of another kind)
     topics = [t for t in (tp.GOAL, tp.REFERENCE_PATH, tp.WAYPOINTS) if t in reader.topics
@@ -182,7 +183,7 @@ def _same_times(a: np.ndarray, b: np.ndarray) -> bool:
     return len(a) == len(b) and bool(np.all(np.abs(a - b) <= SAME_TIME_S))
 
 
-def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> Tuple[np.ndarray, ...]:
+def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, ...]:
     """
     Resample a topic's values at the odometry times.
 
@@ -195,9 +196,9 @@ def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> Tuple[np
     return tuple(values[:, i] for i in range(values.shape[1]))
 
 
-def parse_remap(items: Optional[list] = None) -> Dict[str, str]:
+def parse_remap(items: list | None = None) -> dict[str, str]:
     """Parse ``FROM:=TO`` remap arguments (ROS syntax) into {analysis topic: bag topic}."""
-    out: Dict[str, str] = {}
+    out: dict[str, str] = {}
     for item in items or ():
         src, sep, dst = str(item).partition(':=')
         if not sep or not src or not dst:
@@ -216,7 +217,7 @@ def _normal(type_name: str) -> str:
 
 
 def load_run(path: str | os.PathLike, tolerant: bool = False,
-             remap: Optional[Mapping[str, str]] = None) -> Run:
+             remap: Mapping[str, str] | None = None) -> Run:
     """Read a bag into a :class:`Run`; raises ``BagError`` naming what is missing."""
     path = Path(path)
     names = {topic: dict(remap or {}).get(topic, topic) for topic in REQUIRED + OPTIONAL}
@@ -268,11 +269,11 @@ def load_run(path: str | os.PathLike, tolerant: bool = False,
         th_r = _interp_angle(t, tr, ref['yaw'][ro])
         v_r, w_r = np.interp(t, tr, ref['v'][ro]), np.interp(t, tr, ref['omega'][ro])
     x_e, y_e, th_e = error_posture(x, y, yaw, x_r, y_r, th_r, ARRAY)
-    series: Dict[str, np.ndarray] = {
+    series: dict[str, np.ndarray] = {
         't': t, 'x': x, 'y': y, 'theta': yaw, 'v': odom['v'][order],
         'omega': odom['omega'][order], 'x_r': x_r, 'y_r': y_r, 'theta_r': th_r, 'v_r': v_r,
         'omega_r': w_r, 'x_e': x_e, 'y_e': y_e, 'theta_e': th_e}
-    extra: Dict[str, Dict[str, np.ndarray]] = {}
+    extra: dict[str, dict[str, np.ndarray]] = {}
     if tp.GROUND_TRUTH in arrays and len(arrays[tp.GROUND_TRUTH]['t']):
         gt = arrays[tp.GROUND_TRUTH]
         tg = gt.get('stamp', gt['t'])

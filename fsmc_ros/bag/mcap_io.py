@@ -24,7 +24,8 @@ Every record body is parsed by ``mcap.records`` (``Schema.read``, ``Channel.read
 from __future__ import annotations
 
 import struct
-from typing import Any, Iterator
+from typing import Any
+from collections.abc import Iterator
 import zlib
 
 from mcap.data_stream import ReadDataStream

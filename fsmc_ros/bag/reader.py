@@ -19,7 +19,8 @@ import mmap
 import os
 from pathlib import Path
 import struct
-from typing import Any, Iterator
+from typing import Any
+from collections.abc import Iterator
 
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Message, Metadata, Schema
 import numpy as np
@@ -466,7 +467,7 @@ class BagReader:
         """Time from the first to the last message log time [ns]."""
         return self.end_ns - self.start_ns
 
-    def __enter__(self) -> 'BagReader':
+    def __enter__(self) -> BagReader:
         return self
 
     def __exit__(self, *exc: object) -> None:

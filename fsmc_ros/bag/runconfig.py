@@ -11,7 +11,8 @@ inf). ``fsmc analyze`` takes the disturbance window and the threshold from it.
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 from fsmc_ros import __version__
 from fsmc_ros.core.config import Config, ConfigError, config_from_flat, flatten

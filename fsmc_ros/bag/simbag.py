@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Dict
+from typing import Any
 
 from fsmc_ros import topics as tp
 from fsmc_ros.bag import cdr
@@ -28,11 +28,11 @@ VELOCITY_SIM_TOPICS = (tp.REFERENCE, tp.ODOM, tp.GROUND_TRUTH, tp.CMD_VEL, tp.JO
                        tp.DISTURBANCE, tp.KINEMATIC_STATE, tp.CLOCK)
 
 
-def _stamp(ns: int) -> Dict[str, int]:
+def _stamp(ns: int) -> dict[str, int]:
     return {'sec': ns // 1_000_000_000, 'nanosec': ns % 1_000_000_000}
 
 
-def _odometry(ns: int, x: float, y: float, yaw: float, v: float, omega: float) -> Dict[str, Any]:
+def _odometry(ns: int, x: float, y: float, yaw: float, v: float, omega: float) -> dict[str, Any]:
     msg = cdr.zero_message(tp.TYPES[tp.ODOM])
     msg['header'] = {'stamp': _stamp(ns), 'frame_id': 'odom'}
     msg['child_frame_id'] = 'base_link'
@@ -45,12 +45,12 @@ def _odometry(ns: int, x: float, y: float, yaw: float, v: float, omega: float) -
     return msg
 
 
-def _array(fields: Any, values: Any) -> Dict[str, Any]:
+def _array(fields: Any, values: Any) -> dict[str, Any]:
     return {'layout': {'dim': tp.layout_dims(fields), 'data_offset': 0},
             'data': [float(v) for v in values]}
 
 
-def _path(points: Any, goal_yaw: Any = None) -> Dict[str, Any]:
+def _path(points: Any, goal_yaw: Any = None) -> dict[str, Any]:
     """Build a nav_msgs/Path at t = 0 through the points (N, 2) [m], headed along the polyline."""
     poses = []
     n = len(points)
@@ -63,7 +63,7 @@ def _path(points: Any, goal_yaw: Any = None) -> Dict[str, Any]:
     return {'header': {'stamp': _stamp(0), 'frame_id': 'odom'}, 'poses': poses}
 
 
-def _pose(ns: int, x: float, y: float, yaw: Any) -> Dict[str, Any]:
+def _pose(ns: int, x: float, y: float, yaw: Any) -> dict[str, Any]:
     """Build a geometry_msgs/PoseStamped; yaw None gives the all-zero quaternion (no heading)."""
     q = ({'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 0.0} if yaw is None else
          {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw), 'w': math.cos(0.5 * yaw)})
@@ -108,7 +108,7 @@ def write_sim_bag(result: Any, path: str | os.PathLike, route: Any = None) -> in
         for k in range(n):
             ns = int(round(d['t'][k] * 1e9))
 
-            def put(topic: str, msg: Dict[str, Any]) -> None:
+            def put(topic: str, msg: dict[str, Any]) -> None:
                 bag.write(topic, enc(tp.TYPES[topic], msg), ns, ns)
 
             put(tp.CLOCK, {'clock': _stamp(ns)})

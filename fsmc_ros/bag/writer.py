@@ -87,7 +87,7 @@ class BagWriter:
         self._failed: BagError | None = None
         self._guard(lambda: self._mcap.start(profile='ros2', library=LIBRARY))
 
-    def __enter__(self) -> 'BagWriter':
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:

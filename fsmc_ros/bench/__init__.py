@@ -12,12 +12,13 @@ against a reference measured in the same run on the same machine.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Dict
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
 
-def bench_simulation() -> Dict[str, Any]:
+def bench_simulation() -> dict[str, Any]:
     """10 s of the closed loop at dt = 1 ms: compiled, interpreted, the libm floor."""
     from fsmc_ros.bench.kernel import bench_kernel_sim
     figures = bench_kernel_sim()
@@ -30,7 +31,7 @@ def bench_simulation() -> Dict[str, Any]:
     return figures
 
 
-def bench_fuzzy(points: int = 300) -> Dict[str, Any]:
+def bench_fuzzy(points: int = 300) -> dict[str, Any]:
     """Control surface vs scikit-fuzzy's ControlSystemSimulation.compute, same points."""
     from fsmc_ros.core.fuzzy import FuzzyGain
     fz = FuzzyGain()
@@ -54,7 +55,7 @@ def bench_fuzzy(points: int = 300) -> Dict[str, Any]:
             'fuzzy_speedup_vs_skfuzzy': t_sk / t_surface}
 
 
-def bench_bag_decode() -> Dict[str, Any]:
+def bench_bag_decode() -> dict[str, Any]:
     """Time decoding for analysis: this package, rosbags, mcap_ros2 on one 1 h, 100 Hz bag."""
     import tempfile
     from fsmc_ros.bench.bag import bench_decode
@@ -62,7 +63,7 @@ def bench_bag_decode() -> Dict[str, Any]:
         return bench_decode(tmp)
 
 
-def bench_recorder() -> Dict[str, Any]:
+def bench_recorder() -> dict[str, Any]:
     """Count what the recorder keeps of a 1 kHz publisher over localhost DDS."""
     import tempfile
     from fsmc_ros.bench.bag import bench_recorder as run
@@ -70,7 +71,7 @@ def bench_recorder() -> Dict[str, Any]:
         return run(seconds=5.0, rate_hz=1000.0, tmpdir=tmp)
 
 
-def bench_path(poses: int = 10_000, repeats: int = 5) -> Dict[str, Any]:
+def bench_path(poses: int = 10_000, repeats: int = 5) -> dict[str, Any]:
     """Parameterize a 10 000-pose route (a planner's dense path) within the limits."""
     from fsmc_ros.core.path import parameterize, waypoints_from_arrays
     from fsmc_ros.core.params import LimitParams
@@ -86,16 +87,16 @@ def bench_path(poses: int = 10_000, repeats: int = 5) -> Dict[str, Any]:
     return {'path_parameterize_10k_ms': best * 1e3}
 
 
-def _lazy(module: str, name: str) -> Callable[[], Dict[str, Any]]:
+def _lazy(module: str, name: str) -> Callable[[], dict[str, Any]]:
     """Return a benchmark that imports its module only when it runs (rclpy is slow)."""
-    def run() -> Dict[str, Any]:
+    def run() -> dict[str, Any]:
         import importlib
         return getattr(importlib.import_module(module), name)()
     run.__doc__ = f'{module}.{name}'
     return run
 
 
-def bench_velocity_base(repeats: int = 3) -> Dict[str, Any]:
+def bench_velocity_base(repeats: int = 3) -> dict[str, Any]:
     """10 s of config/real_base.yaml (velocity base, 50 Hz) against real time (best of)."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.simulation import simulate
@@ -110,7 +111,7 @@ def bench_velocity_base(repeats: int = 3) -> Dict[str, Any]:
             'velocity_base_sim_realtime_factor': 10.0 / best}
 
 
-BENCHMARKS: Dict[str, Callable[[], Dict[str, Any]]] = {
+BENCHMARKS: dict[str, Callable[[], dict[str, Any]]] = {
     'sim': bench_simulation,
     'sim_cold': _lazy('fsmc_ros.bench.kernel', 'bench_cold_process'),
     'kernel_compile': _lazy('fsmc_ros.bench.kernel', 'bench_kernel_compile'),

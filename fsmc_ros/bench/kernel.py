@@ -21,7 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any, Dict, List
+from typing import Any
 
 STEPS = 10_001  # 10 s at 1 ms
 
@@ -63,7 +63,7 @@ def _libm_floor() -> Any:
     return floor
 
 
-def bench_kernel_sim(repeats: int = 5) -> Dict[str, Any]:
+def bench_kernel_sim(repeats: int = 5) -> dict[str, Any]:
     """Wall time of 10 s of the paper's loop at 1 ms: compiled, interpreted, the libm floor."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.simulation import simulate, simulate_interpreted
@@ -83,14 +83,14 @@ def bench_kernel_sim(repeats: int = 5) -> Dict[str, Any]:
             'sim_load_average': load_average()}
 
 
-def _fresh(args: List[str], env: Dict[str, str]) -> float:
+def _fresh(args: list[str], env: dict[str, str]) -> float:
     t0 = time.perf_counter()
     subprocess.run(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                    check=True, timeout=600)
     return time.perf_counter() - t0
 
 
-def bench_cold_process(repeats: int = 3) -> Dict[str, Any]:
+def bench_cold_process(repeats: int = 3) -> dict[str, Any]:
     """End-to-end wall time of a fresh ``fsmc sim --json`` on a warm cache (best of 3)."""
     env = dict(os.environ)
     sim = [sys.executable, '-m', 'fsmc_ros.cli', 'sim', '--json']
@@ -121,7 +121,7 @@ print(t2 - t1, t3 - t2, t1 - t0)
 '''
 
 
-def bench_kernel_compile() -> Dict[str, Any]:
+def bench_kernel_compile() -> dict[str, Any]:
     """First run on an empty compile cache (a subprocess with a temporary NUMBA_CACHE_DIR)."""
     with tempfile.TemporaryDirectory(prefix='fsmc_numba_') as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=tmp)

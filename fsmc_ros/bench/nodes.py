@@ -21,7 +21,7 @@ import os
 import subprocess
 import sys
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +30,7 @@ from fsmc_ros import topics as tp
 BENCH_DOMAIN_ID = 181  # outside the tests' 140-180
 
 
-def _percentiles(samples: List[float]) -> Dict[str, float]:
+def _percentiles(samples: list[float]) -> dict[str, float]:
     a = np.asarray(samples, dtype=float)
     return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99))}
 
@@ -40,7 +40,7 @@ def _odom_msg(stamp_ns: int, x: float) -> Any:
     return make_odometry(stamp_ns, 'odom', 'base_link', x, 0.1, 0.2, 1.0, 0.5)
 
 
-def bench_controller_callback(samples: int = 3000) -> Dict[str, Any]:
+def bench_controller_callback(samples: int = 3000) -> dict[str, Any]:
     """Compute time of the kinematic controller callback (direct calls) [us]."""
     import rclpy
     from rclpy.context import Context
@@ -71,13 +71,13 @@ def bench_controller_callback(samples: int = 3000) -> Dict[str, Any]:
         rclpy.try_shutdown(context=ctx)
 
 
-def _start(args: List[str], env: Dict[str, str]) -> subprocess.Popen:
+def _start(args: list[str], env: dict[str, str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, '-m'] + args, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
                             start_new_session=True)
 
 
-def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
+def bench_odom_to_cmd_latency(rounds: int = 500) -> dict[str, Any]:
     """Median /odom -> /cmd_vel round trip minus the median rclpy ping-pong [us]."""
     import rclpy
     from rclpy.context import Context
@@ -101,7 +101,7 @@ def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
     node = rclpy.create_node('fsmc_bench_latency', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    got: Dict[str, List[float]] = {'cmd': [], 'pong': []}
+    got: dict[str, list[float]] = {'cmd': [], 'pong': []}
     try:
         odom_pub = node.create_publisher(Odometry, tp.ODOM, DATA_QOS)
         ref_pub = node.create_publisher(Odometry, tp.REFERENCE, DATA_QOS)
@@ -122,7 +122,7 @@ def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
-        lat: Dict[str, List[float]] = {'cmd': [], 'pong': []}
+        lat: dict[str, list[float]] = {'cmd': [], 'pong': []}
         for k in range(rounds):
             for kind, pub in (('cmd', odom_pub), ('pong', ping_pub)):
                 n = len(got[kind])
@@ -148,8 +148,8 @@ def bench_odom_to_cmd_latency(rounds: int = 500) -> Dict[str, Any]:
         stop_processes(procs)
 
 
-def _plant_figures(diagnostics: List[Any]) -> Dict[str, str]:
-    values: Dict[str, str] = {}
+def _plant_figures(diagnostics: list[Any]) -> dict[str, str]:
+    values: dict[str, str] = {}
     for array in diagnostics:
         for status in array.status:
             if status.name == 'simulated_plant':
@@ -157,7 +157,7 @@ def _plant_figures(diagnostics: List[Any]) -> Dict[str, str]:
     return values
 
 
-def bench_realtime_missed_periods(duration: float = 5.0) -> Dict[str, Any]:
+def bench_realtime_missed_periods(duration: float = 5.0) -> dict[str, Any]:
     """Share of the plant's 200 Hz periods whose torques came late, in a realtime run."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.graph import run_graph
@@ -174,7 +174,7 @@ def bench_realtime_missed_periods(duration: float = 5.0) -> Dict[str, Any]:
             'realtime_final_position_error_m': result.metrics['final_position_error']}
 
 
-def pingpong_rtt(rounds: int = 300) -> Dict[str, float]:
+def pingpong_rtt(rounds: int = 300) -> dict[str, float]:
     """
     Round trip [us] of the rclpy ping-pong (an Odometry out, a TwistStamped back).
 
@@ -197,7 +197,7 @@ def pingpong_rtt(rounds: int = 300) -> Dict[str, float]:
     node = rclpy.create_node('fsmc_bench_pingpong', context=ctx)
     ex = make_executor(context=ctx)
     ex.add_node(node)
-    got: List[float] = []
+    got: list[float] = []
     try:
         ping = node.create_publisher(Odometry, '/ping', DATA_QOS)
         node.create_subscription(TwistStamped, '/pong',
@@ -207,7 +207,7 @@ def pingpong_rtt(rounds: int = 300) -> Dict[str, float]:
             if time.monotonic() > deadline:
                 raise RuntimeError('ping-pong benchmark: the echo did not connect')
             ex.spin_once(timeout_sec=0.1)
-        rtt: List[float] = []
+        rtt: list[float] = []
         for k in range(rounds + 20):
             n = len(got)
             msg = _odom_msg(node.get_clock().now().nanoseconds, 0.01 * k)
@@ -226,7 +226,7 @@ def pingpong_rtt(rounds: int = 300) -> Dict[str, float]:
         stop_processes(procs)
 
 
-def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> Dict[str, Any]:
+def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> dict[str, Any]:
     """
     Lockstep steps per second of the whole graph, against its transport floor.
 
@@ -280,7 +280,7 @@ class EchoNode:
         return node
 
 
-def echo_main(args: Optional[List[str]] = None) -> int:
+def echo_main(args: list[str] | None = None) -> int:
     """Run the ping-pong echo with the same executor and QoS as the controller nodes."""
     from fsmc_ros.nodes.process import run_node
     return run_node(EchoNode, args)
@@ -290,7 +290,7 @@ if __name__ == '__main__':
     if len(sys.argv) > 1 and sys.argv[1] == 'echo':
         sys.exit(echo_main(sys.argv[2:]))
     import json
-    out: Dict[str, Any] = {}
+    out: dict[str, Any] = {}
     for name in sys.argv[1:] or list(BENCHMARKS):
         out.update(BENCHMARKS[name]())
     print(json.dumps(out, sort_keys=True))

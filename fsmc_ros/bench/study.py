@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Any, Dict
+from typing import Any
 
 import numpy as np
 
@@ -12,7 +12,7 @@ from fsmc_ros.core.params import LAWS
 from fsmc_ros.studies.study import run_study
 
 
-def bench_study(runs: int = 1000, serial_runs: int = 5) -> Dict[str, Any]:
+def bench_study(runs: int = 1000, serial_runs: int = 5) -> dict[str, Any]:
     """
     Wall time of the default study with ``runs`` runs of 10 s at dt = 1 ms, and its speed-up.
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Any, Dict
+from typing import Any
 
 from fsmc_ros.core.config import load_config
 from fsmc_ros.studies.cluster import Executor
@@ -12,7 +12,7 @@ from fsmc_ros.studies.study import draw_samples
 from fsmc_ros.studies.tune import cost_scales, Evaluator, study_settings, TUNED_GAINS
 
 
-def bench_tune(runs: int = 200, evaluations: int = 2) -> Dict[str, Any]:
+def bench_tune(runs: int = 200, evaluations: int = 2) -> dict[str, Any]:
     """
     Cost evaluations per second of the tuning, each a batch of ``runs`` runs of 10 s.
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, Dict, Tuple
+from typing import Any
 
 from fsmc_ros.analysis.plots import plot_runs_report
 from fsmc_ros.analysis.run import load_run
@@ -14,7 +14,7 @@ from fsmc_ros.commands.report import print_metrics, UsageError
 from fsmc_ros.studies.cluster import check_scheduler, Executor
 
 
-def _config_for(run: Any, explicit: Any, overrides: Dict[str, Any]) -> Tuple[Any, str]:
+def _config_for(run: Any, explicit: Any, overrides: dict[str, Any]) -> tuple[Any, str]:
     """Return the Config a run is analysed with, and where it came from (one line)."""
     from fsmc_ros.bag.runconfig import RECORD
     from fsmc_ros.core.config import config_from_flat, flatten, load_config
@@ -29,7 +29,7 @@ def _config_for(run: Any, explicit: Any, overrides: Dict[str, Any]) -> Tuple[Any
     return config_from_flat(flat), f'{source}, overridden by {explicit}'
 
 
-def _file_values(path: str) -> Dict[str, Any]:
+def _file_values(path: str) -> dict[str, Any]:
     """Return the parameters a --config file sets (after checking the whole file loads)."""
     from fsmc_ros.core.config import find_config, load_config, values_from_yaml_text
     load_config(path)  # every check, with its one-line ConfigError
@@ -37,7 +37,7 @@ def _file_values(path: str) -> Dict[str, Any]:
     return values_from_yaml_text(file.read_text(encoding='utf-8'), str(file))
 
 
-def analyze_bag(task: Tuple[Any, ...]) -> Tuple[Dict[str, Any], str, Any]:
+def analyze_bag(task: tuple[Any, ...]) -> tuple[dict[str, Any], str, Any]:
     """
     Metrics of one bag, where its config came from, and its run if kept: one task.
 
@@ -108,7 +108,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     for key in DEFINITIONS:
         cells = []
         for n in names:
-            v: Dict[str, Any] = results[n]
+            v: dict[str, Any] = results[n]
             x = v.get(key)
             cells.append(f'{"never" if x is None else f"{x:.4f}":>18}')
         print(f'{key:<{width}}  ' + '  '.join(cells))

@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 from datetime import datetime, timezone
 import sys
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 from fsmc_ros.bag import BagError, BagReader, recover
 from fsmc_ros.bag.playback import add_replay_arguments

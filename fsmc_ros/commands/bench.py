@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, Dict
+from typing import Any
 
 from fsmc_ros import bench
 from fsmc_ros.commands.report import UsageError
@@ -17,7 +17,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     for name in names:
         if name not in bench.BENCHMARKS:
             raise UsageError(f'unknown benchmark {name!r}; known: {", ".join(bench.BENCHMARKS)}')
-    out: Dict[str, Any] = {}
+    out: dict[str, Any] = {}
     for name in names:
         figures = bench.BENCHMARKS[name]()
         out.update(figures)

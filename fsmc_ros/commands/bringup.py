@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any, Dict
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +30,7 @@ def _namespace(text: str) -> str:
 
 def cmd_bringup(args: argparse.Namespace) -> int:
     """Run the node graph and print the Table 1 metrics of the run."""
-    overrides: Dict[str, Any] = {}
+    overrides: dict[str, Any] = {}
     for name in ('trajectory', 'reference', 'duration', 'dt'):
         value = getattr(args, name, None)
         if value is not None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from typing import Any, Dict, Optional
+from typing import Any
 
 from fsmc_ros.core.metrics import DEFINITIONS, PATH_DEFINITIONS
 
@@ -29,7 +29,7 @@ def fmt(x: Any, digits: int = 4) -> str:
     return str(x)
 
 
-def print_metrics(metrics: Dict[str, Any], title: str) -> None:
+def print_metrics(metrics: dict[str, Any], title: str) -> None:
     """Print the metrics of one run as a two-column table with their definitions."""
     print(title)
     definitions = {**DEFINITIONS, **PATH_DEFINITIONS}
@@ -44,8 +44,8 @@ def print_metrics(metrics: Dict[str, Any], title: str) -> None:
           f"{fmt(metrics['disturbance_start_s'], 2)} s; {metrics['samples']} samples)")
 
 
-def report_run(command: str, config: Any, metrics: Dict[str, Any], as_json: bool,
-               bag: Optional[Any] = None, suffix: str = '', **extra: Any) -> None:
+def report_run(command: str, config: Any, metrics: dict[str, Any], as_json: bool,
+               bag: Any | None = None, suffix: str = '', **extra: Any) -> None:
     """
     Print the metrics of one run of ``fsmc sim`` or ``fsmc bringup``, as a table or JSON.
 

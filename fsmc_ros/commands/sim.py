@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 from fsmc_ros.commands.report import fmt, report_run
 from fsmc_ros.core.config import load_config
@@ -15,7 +15,7 @@ from fsmc_ros.core.trajectory import PAPER_PATHS, PATHS
 
 
 def config_from_args(args: argparse.Namespace, **extra: Any) -> Config:
-    overrides: Dict[str, Any] = {}
+    overrides: dict[str, Any] = {}
     for name in ('trajectory', 'reference', 'duration', 'dt', 'threshold'):
         value = getattr(args, name, None)
         if value is not None:
@@ -64,8 +64,8 @@ def _sim_path(args: argparse.Namespace, config: Config) -> int:
     return 0
 
 
-def table1_rows(config_path: Optional[str], reference: str,
-                dt: Optional[float] = None) -> Dict[str, Dict[str, Any]]:
+def table1_rows(config_path: str | None, reference: str,
+                dt: float | None = None) -> dict[str, dict[str, Any]]:
     """Metrics of the paper's three scenarios in one reference form."""
     from fsmc_ros.core.simulation import simulate
     rows = {}
@@ -93,7 +93,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
               'Mean orientation error of theta_e (rad)')
     keys = TABLE1_KEYS
 
-    def table(title: str, cells: Dict[str, List[Any]]) -> None:
+    def table(title: str, cells: dict[str, list[Any]]) -> None:
         print(title)
         print(f"  {'':<42}" + ''.join(f'{n:>11}' for n in PAPER_PATHS))
         for i, label in enumerate(labels):

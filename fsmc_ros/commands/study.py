@@ -9,14 +9,14 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any, Dict
+from typing import Any
 
 from fsmc_ros.commands.report import fmt, UsageError
 from fsmc_ros.core.params import LAWS
 from fsmc_ros.core.trajectory import PATHS
 
 
-def _note_time_scale(config: Any, settings: Dict[str, Any]) -> None:
+def _note_time_scale(config: Any, settings: dict[str, Any]) -> None:
     """Say once on stderr when the study's reference is re-timed to the limits."""
     import sys
     from fsmc_ros.core.config import load_config
@@ -87,7 +87,7 @@ def cmd_study(args: argparse.Namespace) -> int:
                        progress=not args.no_progress,
                        scheduler=check_scheduler(args.scheduler))
     _note_time_scale(config, result.settings)
-    summary: Dict[str, Any] = result.summary()
+    summary: dict[str, Any] = result.summary()
     if args.out:
         summary['files'] = [str(p) for p in write_study(result, Path(args.out))]
     if args.json:
@@ -153,7 +153,7 @@ def _study_path(args: argparse.Namespace, config: Any) -> int:
     result = run_path_study(args.path, runs=args.runs, seed=args.seed,
                             laws=args.laws or STUDY_LAWS, config=config, jobs=args.jobs,
                             scheduler=check_scheduler(args.scheduler))
-    summary: Dict[str, Any] = result.summary()
+    summary: dict[str, Any] = result.summary()
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Optional
+from typing import Any
 
 from fsmc_ros.core.kinematic import KinematicController, KinematicOutput, error_posture
 from fsmc_ros.core.mathlib import wrap_angle
@@ -48,10 +48,10 @@ class ArrivalStatus:
     """Where the follower is: phase, and once reached, when and with which errors."""
 
     phase: str = 'track'
-    reached_t: Optional[float] = None        # [s] first time the goal condition held
+    reached_t: float | None = None        # [s] first time the goal condition held
     reached_position_error: float = math.nan  # [m] at that time
-    reached_yaw_error: Optional[float] = None  # [rad] at that time (None: no goal yaw)
-    settled_since: Optional[float] = None    # [s] since when the goal condition holds
+    reached_yaw_error: float | None = None  # [rad] at that time (None: no goal yaw)
+    settled_since: float | None = None    # [s] since when the goal condition holds
 
     def message(self) -> str:
         """Return the one-line 'goal reached' text for /diagnostics (empty until reached)."""
@@ -66,7 +66,7 @@ class ArrivalStatus:
 class ArrivalLaw:
     """The terminal phase alone: ``command`` gives (v_c, omega_c) and the phase."""
 
-    def __init__(self, goal: Any, goal_yaw: Optional[float], params: PathParams = PathParams(),
+    def __init__(self, goal: Any, goal_yaw: float | None, params: PathParams = PathParams(),
                  v_cap: float = math.inf, omega_cap: float = math.inf) -> None:
         self.goal = (float(goal[0]), float(goal[1]))
         self.goal_yaw = goal_yaw
@@ -141,8 +141,8 @@ class GoalFollower:
 
     def step(self, t: float, dt: float, x: Any, y: Any, theta: Any, v: Any, omega: Any,
              x_r: Any, y_r: Any, theta_r: Any, v_r: Any, omega_r: Any,
-             v_r_dot: Optional[Any] = None,
-             omega_r_dot: Optional[Any] = None) -> KinematicOutput:
+             v_r_dot: Any | None = None,
+             omega_r_dot: Any | None = None) -> KinematicOutput:
         """Command for the measured state and the reference at t [s] (see the module doc)."""
         if t < self.end_time:
             self.status.phase = 'track'

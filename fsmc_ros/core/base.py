@@ -31,7 +31,7 @@ every run of a batch has its own lag, delay, slip and encoder resolution.
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Tuple
+from typing import Any
 
 import numpy as np
 
@@ -114,9 +114,9 @@ def encoder_angle(phi: Any, ticks: Any, lib: Any = SCALAR) -> Any:
 
 
 def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
-                      time_constant: Optional[float] = None, delay: Optional[int] = None,
-                      slip_right: Optional[float] = None, slip_left: Optional[float] = None,
-                      ticks: Optional[float] = None) -> Tuple[Any, ...]:
+                      time_constant: float | None = None, delay: int | None = None,
+                      slip_right: float | None = None, slip_left: float | None = None,
+                      ticks: float | None = None) -> tuple[Any, ...]:
     """
     Return the coefficients of :func:`velocity_base_step`, in :data:`COEFFICIENTS` order.
 
@@ -139,7 +139,7 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
 
 @jitable
 def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: float,
-                 disturbed: bool, d: Any) -> Tuple[float, float]:
+                 disturbed: bool, d: Any) -> tuple[float, float]:
     """
     Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip.
 
@@ -157,7 +157,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
                        v_cmd: float, omega_cmd: float, robot: Any, params: Any, coef: Any,
                        disturbed: bool, table: Any, omegas: Any, phases: Any, start: float,
                        end: float, t_known: float, d_known: Any,
-                       lib: Any = SCALAR) -> Tuple[float, Any]:
+                       lib: Any = SCALAR) -> tuple[float, Any]:
     """
     Apply (v_cmd [m/s], omega_cmd [rad/s]) over [t, t + dt]; update the base in place.
 
@@ -235,7 +235,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
 
 @jitable
 def velocity_base_odometry(state: Any, memory: Any, dt: float, has_dt: bool, ticks: float,
-                           robot: Any, lib: Any = SCALAR) -> Tuple[Any, ...]:
+                           robot: Any, lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Read the encoders and integrate the odometry: (x, y, theta, v, omega).
 
@@ -297,7 +297,7 @@ class VelocityBase:
         self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
         self.set_points = table2d([0.0, 0.0] for _ in range(self.coef[3]))
 
-    def continue_from(self, other: 'VelocityBase') -> None:
+    def continue_from(self, other: VelocityBase) -> None:
         """
         Take over the truth, the odometry, the encoders and the limiter of ``other``.
 
@@ -308,23 +308,23 @@ class VelocityBase:
         self.memory = list(other.memory)
 
     @property
-    def state(self) -> Tuple[Any, ...]:
+    def state(self) -> tuple[Any, ...]:
         """Return the truth (x, y, theta, w_r, w_l, phi_r, phi_l)."""
         return tuple(self._state)
 
     @property
-    def limited(self) -> Tuple[Any, Any]:
+    def limited(self) -> tuple[Any, Any]:
         """Return the last output of the base's speed limiter (v [m/s], omega [rad/s])."""
         return self.memory[LIM_V], self.memory[LIM_W]
 
-    def step(self, t: float, dt: float, v_cmd: Any, omega_cmd: Any) -> Tuple[Any, ...]:
+    def step(self, t: float, dt: float, v_cmd: Any, omega_cmd: Any) -> tuple[Any, ...]:
         """Apply the command over [t, t + dt] (dt must be the constructor's); return state."""
         velocity_base_step(self._state, self.memory, self.set_points, t, dt, v_cmd, omega_cmd,
                            self.robot, self.params, self.coef, self.disturbance is not None,
                            *self._dist, math.nan, (0.0, 0.0, 0.0, 0.0), self.lib)
         return self.state
 
-    def odometry(self, dt: Optional[float]) -> Tuple[Any, Any, Any, Any, Any]:
+    def odometry(self, dt: float | None) -> tuple[Any, Any, Any, Any, Any]:
         """
         Read the encoders and integrate the odometry: (x, y, theta, v, omega).
 
@@ -333,6 +333,6 @@ class VelocityBase:
         return velocity_base_odometry(self._state, self.memory, 0.0 if dt is None else dt,
                                       dt is not None, self.ticks, self.robot, self.lib)
 
-    def wheel_speeds(self) -> Tuple[Any, Any]:
+    def wheel_speeds(self) -> tuple[Any, Any]:
         """Return the current true wheel angular speeds (right, left) [rad/s]."""
         return self._state[3], self._state[4]

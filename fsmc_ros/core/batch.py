@@ -14,7 +14,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -56,7 +57,7 @@ class ChannelArrays:
     seed: np.ndarray       # noise seed
 
     @classmethod
-    def from_params(cls, channels: Sequence[ChannelParams]) -> 'ChannelArrays':
+    def from_params(cls, channels: Sequence[ChannelParams]) -> ChannelArrays:
         """Stack the channels of N runs."""
         def col(name: str, dtype: Any = float) -> np.ndarray:
             return np.array([getattr(c, name) for c in channels], dtype=dtype)
@@ -79,21 +80,21 @@ class BatchSpec:
     odom_noise_xy: np.ndarray      # [m] std of the position noise
     odom_noise_theta: np.ndarray   # [rad] std of the heading noise
     noise_seed: np.ndarray         # seed of the odometry noise
-    disturbance: Dict[str, ChannelArrays]  # keyed by DisturbanceParams.CHANNELS
+    disturbance: dict[str, ChannelArrays]  # keyed by DisturbanceParams.CHANNELS
     # Velocity base (plant.model: velocity), None for the shared config's value:
-    wheel_time_constant: Optional[np.ndarray] = None  # [s]
-    delay_steps: Optional[np.ndarray] = None           # whole control steps
-    delay: Optional[np.ndarray] = None                 # [s]
-    slip_right: Optional[np.ndarray] = None            # slip ratio
-    slip_left: Optional[np.ndarray] = None             # slip ratio
-    encoder_ticks_per_rev: Optional[np.ndarray] = None  # 0: exact angles
+    wheel_time_constant: np.ndarray | None = None  # [s]
+    delay_steps: np.ndarray | None = None           # whole control steps
+    delay: np.ndarray | None = None                 # [s]
+    slip_right: np.ndarray | None = None            # slip ratio
+    slip_left: np.ndarray | None = None             # slip ratio
+    encoder_ticks_per_rev: np.ndarray | None = None  # 0: exact angles
 
     @property
     def size(self) -> int:
         """Return the number of runs N."""
         return int(len(self.mass_scale))
 
-    def subset(self, lo: int, hi: int) -> 'BatchSpec':
+    def subset(self, lo: int, hi: int) -> BatchSpec:
         """Return runs lo..hi-1 as a spec of their own (run j is run lo + j here)."""
         cut = {f.name: getattr(self, f.name)[lo:hi] for f in dataclasses.fields(self)
                if f.name != 'disturbance' and getattr(self, f.name) is not None}
@@ -109,7 +110,7 @@ class BatchSpec:
         paper = resolve_initial_error(sc.trajectory, 'auto')
         if sc.initial_error == 'auto' and tuple(err) == paper:
             err = 'auto'
-        dotted: Dict[str, Any] = {
+        dotted: dict[str, Any] = {
             'scenario.initial_error': err,
             'plant.mass_scale': float(self.mass_scale[i]),
             'plant.inertia_scale': float(self.inertia_scale[i]),
@@ -134,7 +135,7 @@ class BatchSpec:
         return base.with_values(**dotted)
 
     def windows(self, channels: Sequence[str] = DisturbanceParams.CHANNELS
-                ) -> List[Tuple[float, float]]:
+                ) -> list[tuple[float, float]]:
         """Per run, (start, end) [s] of the active disturbance, as DisturbanceParams.window."""
         starts = np.full(self.size, math.inf)
         ends = np.full(self.size, -math.inf)
@@ -150,7 +151,7 @@ class BatchSpec:
                 for s, e, a in zip(starts, ends, any_on)]
 
 
-def spec_from_configs(configs: Sequence[Config]) -> Tuple[Config, BatchSpec]:
+def spec_from_configs(configs: Sequence[Config]) -> tuple[Config, BatchSpec]:
     """
     Split N configs into the shared part (the first config) and the per-run arrays.
 
@@ -191,7 +192,7 @@ def spec_from_configs(configs: Sequence[Config]) -> Tuple[Config, BatchSpec]:
     return base, spec
 
 
-def disturbance_tables(spec: BatchSpec) -> Tuple[np.ndarray, ...]:
+def disturbance_tables(spec: BatchSpec) -> tuple[np.ndarray, ...]:
     """
     Per run, the arguments of :func:`fsmc_ros.core.disturbance.disturbance_value`.
 
@@ -250,7 +251,7 @@ def base_tables(config: Config, spec: BatchSpec) -> np.ndarray:
 class BatchResult:
     """Recorded signals of N runs: ``data[name]`` is (steps + 1, N), ``data['t']`` 1-D."""
 
-    data: Dict[str, np.ndarray]
+    data: dict[str, np.ndarray]
     config: Config
     spec: BatchSpec
     trajectory: str
@@ -262,32 +263,32 @@ class BatchResult:
         """Return the number of runs N."""
         return self.spec.size
 
-    def run(self, i: int) -> Dict[str, np.ndarray]:
+    def run(self, i: int) -> dict[str, np.ndarray]:
         """Return the recorded series of run i as 1-D arrays (the layout of SimResult.data)."""
         return {k: (v if v.ndim == 1 else v[:, i]) for k, v in self.data.items()}
 
-    def metrics(self, threshold: Optional[float] = None,
-                chatter_cutoff_hz: Optional[float] = None,
-                spectral: bool = True) -> List[Dict[str, Any]]:
+    def metrics(self, threshold: float | None = None,
+                chatter_cutoff_hz: float | None = None,
+                spectral: bool = True) -> list[dict[str, Any]]:
         """Metrics of every run (:func:`fsmc_ros.core.metrics.compute_metrics`)."""
         return _run_metrics(self.data, self.config, self.windows(), threshold,
                             chatter_cutoff_hz, spectral)
 
-    def windows(self) -> List[Tuple[float, float]]:
+    def windows(self) -> list[tuple[float, float]]:
         """Per run, the disturbance window the plant model feels (see disturbance_window)."""
         return _windows(self.config, self.spec)
 
 
-def _windows(config: Config, spec: BatchSpec) -> List[Tuple[float, float]]:
+def _windows(config: Config, spec: BatchSpec) -> list[tuple[float, float]]:
     if config.plant.model == 'velocity':
         return spec.windows(DisturbanceParams.KINEMATIC)
     return spec.windows()
 
 
-def _run_metrics(data: Dict[str, np.ndarray], config: Config,
-                 windows: Sequence[Tuple[float, float]], threshold: Optional[float],
-                 chatter_cutoff_hz: Optional[float], spectral: bool = True
-                 ) -> List[Dict[str, Any]]:
+def _run_metrics(data: dict[str, np.ndarray], config: Config,
+                 windows: Sequence[tuple[float, float]], threshold: float | None,
+                 chatter_cutoff_hz: float | None, spectral: bool = True
+                 ) -> list[dict[str, Any]]:
     """Metrics of the runs recorded in ``data`` (the layout of BatchResult.data)."""
     from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics
     thr = config.scenario.threshold if threshold is None else threshold
@@ -306,21 +307,21 @@ class _Inputs:
     spec: BatchSpec
     traj: Trajectory
     scale: TimeScale
-    order: List[str]      # recorded signals but t
+    order: list[str]      # recorded signals but t
     select: np.ndarray    # their indices in the kernel's row
     times: np.ndarray     # [s]
     refs: np.ndarray      # (5, n + 1) reference
     x0: np.ndarray        # (N, 3) initial pose
     mass: np.ndarray      # [kg] true mass per run
     inertia: np.ndarray   # [kg m^2] true inertia per run
-    disturbance: Tuple[np.ndarray, ...]  # disturbance_tables(spec)
+    disturbance: tuple[np.ndarray, ...]  # disturbance_tables(spec)
     coef: np.ndarray      # base_tables(config, spec)
     noise_on: np.ndarray  # odometry noise on, per run
     n: int                # steps
     dt: float             # [s]
 
 
-def _inputs(config: Config, spec: BatchSpec, trajectory: Optional[Trajectory],
+def _inputs(config: Config, spec: BatchSpec, trajectory: Trajectory | None,
             record: Iterable[str]) -> _Inputs:
     velocity = config.plant.model == 'velocity'
     known = SIGNALS + TRUTH_SIGNALS if velocity else SIGNALS
@@ -351,7 +352,7 @@ def _inputs(config: Config, spec: BatchSpec, trajectory: Optional[Trajectory],
                    (spec.odom_noise_xy > 0.0) | (spec.odom_noise_theta > 0.0), n, dt)
 
 
-def _runner(size: int, threads: Optional[int]) -> Tuple[Any, int]:
+def _runner(size: int, threads: int | None) -> tuple[Any, int]:
     """(kernel function, runs per call): over threads unless ``threads`` is 1."""
     from fsmc_ros.core import kernel
     if (threads is None or threads > 1) and size > 1:
@@ -372,9 +373,9 @@ def _odometry_noise(inp: _Inputs, lo: int, hi: int) -> np.ndarray:
     return noise
 
 
-def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: Tuple[Any, ...], lo: int,
-               hi: int, noise: np.ndarray, trace: Optional[np.ndarray] = None,
-               mode: Optional[np.ndarray] = None) -> None:
+def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: tuple[Any, ...], lo: int,
+               hi: int, noise: np.ndarray, trace: np.ndarray | None = None,
+               mode: np.ndarray | None = None) -> None:
     """
     Run runs lo..hi-1 of the batch into ``out`` (runs, signals, n + 1).
 
@@ -392,16 +393,16 @@ def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: Tuple[Any, ...], 
         phases[lo:hi], start[lo:hi], end[lo:hi], inp.coef[lo:hi], inp.n, inp.dt, trace, mode)
 
 
-def _model(config: Config) -> Tuple[Any, ...]:
+def _model(config: Config) -> tuple[Any, ...]:
     from fsmc_ros.core import kernel
     return kernel.model_arguments(config, FuzzyGain(config.fuzzy))
 
 
-def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
-                   trajectory: Optional[Trajectory] = None,
+def simulate_batch(runs: Any, spec: BatchSpec | None = None,
+                   trajectory: Trajectory | None = None,
                    record: Iterable[str] = SIGNALS,
-                   progress: Optional[Callable[[int, int], None]] = None,
-                   threads: Optional[int] = None) -> BatchResult:
+                   progress: Callable[[int, int], None] | None = None,
+                   threads: int | None = None) -> BatchResult:
     """
     Run N closed loops; ``runs`` is a sequence of Configs, or one Config with ``spec``.
 
@@ -433,10 +434,10 @@ def simulate_batch(runs: Any, spec: Optional[BatchSpec] = None,
 
 
 def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
-                  progress: Optional[Callable[[int, int], None]] = None,
-                  threads: Optional[int] = None, threshold: Optional[float] = None,
-                  chatter_cutoff_hz: Optional[float] = None, spectral: bool = True
-                  ) -> Dict[str, List[Dict[str, Any]]]:
+                  progress: Callable[[int, int], None] | None = None,
+                  threads: int | None = None, threshold: float | None = None,
+                  chatter_cutoff_hz: float | None = None, spectral: bool = True
+                  ) -> dict[str, list[dict[str, Any]]]:
     """
     Per law, the metrics of every run, as ``simulate_batch(...).metrics()`` bit for bit.
 
@@ -454,7 +455,7 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     windows = _windows(config, spec)
     configs = {law: config.with_values(kinematic__law=law) for law in laws}
     models = {law: _model(c) for law, c in configs.items()}
-    result: Dict[str, List[Dict[str, Any]]] = {law: [] for law in laws}
+    result: dict[str, list[dict[str, Any]]] = {law: [] for law in laws}
     run, block = _runner(size, threads)
     out = np.empty((min(size, block), len(inp.order), n + 1))
     # Runs with a noise disturbance (32 sinusoids per channel and evaluation) share its

@@ -12,7 +12,7 @@ import hashlib
 import os
 import tempfile
 from pathlib import Path
-from typing import Iterable, Optional
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -50,7 +50,7 @@ def digest(parts: Iterable[str]) -> str:
     return h.hexdigest()[:20]
 
 
-def load_array(name: str) -> Optional[np.ndarray]:
+def load_array(name: str) -> np.ndarray | None:
     """Return the cached array ``<cache root>/<name>.npy``, or None (missing or unreadable)."""
     path = cache_root() / f'{name}.npy'
     try:

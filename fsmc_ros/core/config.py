@@ -13,7 +13,8 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Union
+from typing import Any
+from collections.abc import Mapping
 
 import yaml
 
@@ -67,7 +68,7 @@ def find_config(name: str = 'paper.yaml') -> Path:
     raise ConfigError(f'config file not found: {name}')
 
 
-def _flatten_mapping(data: Mapping[str, Any], prefix: str, out: Dict[str, Any],
+def _flatten_mapping(data: Mapping[str, Any], prefix: str, out: dict[str, Any],
                      depth: int = 0) -> None:
     if depth > MAX_DEPTH:
         raise ConfigError(f'sections nested more than {MAX_DEPTH} levels')
@@ -98,17 +99,17 @@ def _unwrap_ros(data: Mapping[str, Any]) -> Mapping[str, Any]:
     if not any(isinstance(v, Mapping) and 'ros__parameters' in v for v in data.values()):
         return data
     sections = {key.split('.', 1)[0] for key in flatten(Config())}
-    merged: Dict[str, Any] = {}
+    merged: dict[str, Any] = {}
     for node, body in data.items():
         if not (isinstance(body, Mapping) and isinstance(body.get('ros__parameters'), Mapping)):
             raise ConfigError(f'section {node!r}: expected a mapping with ros__parameters')
-        flat: Dict[str, Any] = {}
+        flat: dict[str, Any] = {}
         _flatten_mapping(body['ros__parameters'], '', flat)
         merged.update({k: v for k, v in flat.items() if '.' in k or k in sections})
     return merged
 
 
-def values_from_yaml_text(text: str, source: str = '<string>') -> Dict[str, Any]:
+def values_from_yaml_text(text: str, source: str = '<string>') -> dict[str, Any]:
     """Parse YAML text (safe loader only) into dotted parameter values."""
     try:
         data = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
@@ -126,7 +127,7 @@ def values_from_yaml_text(text: str, source: str = '<string>') -> Dict[str, Any]
     if not isinstance(data, Mapping):
         raise ConfigError(f'{source}: expected a mapping of parameters, got '
                           f'{type(data).__name__}')
-    flat: Dict[str, Any] = {}
+    flat: dict[str, Any] = {}
     try:
         _flatten_mapping(_unwrap_ros(data), '', flat)
     except ConfigError as exc:
@@ -134,8 +135,8 @@ def values_from_yaml_text(text: str, source: str = '<string>') -> Dict[str, Any]
     return flat
 
 
-def load_config(path: Optional[Union[str, Path]] = None,
-                overrides: Optional[Mapping[str, Any]] = None) -> Config:
+def load_config(path: str | Path | None = None,
+                overrides: Mapping[str, Any] | None = None) -> Config:
     """Load a config file (``config/paper.yaml`` when None) and apply dotted overrides."""
     file = find_config(str(path)) if path is not None else find_config('paper.yaml')
     try:

@@ -19,7 +19,7 @@ steps (the phase lag of a first-order lag at low frequency), so d = delay_steps 
 from __future__ import annotations
 
 import math
-from typing import Any, List, NamedTuple
+from typing import Any, NamedTuple
 
 
 class GainCheck(NamedTuple):
@@ -57,7 +57,7 @@ def loop_delay_steps(config: Any) -> float:
     return float(b.delay_steps) + b.delay / dt + b.wheel_time_constant / dt
 
 
-def loop_rates(config: Any, v_r: float) -> List[tuple]:
+def loop_rates(config: Any, v_r: float) -> list[tuple]:
     """
     (name, rate [1/s]) of every loop of the configured law, ``v_r`` the peak reference speed.
 
@@ -67,7 +67,7 @@ def loop_rates(config: Any, v_r: float) -> List[tuple]:
     smc_sign: k and alpha. The torque robot adds the dynamic law mu + epsilon / delta_d.
     """
     p = config.kinematic
-    rates: List[tuple] = []
+    rates: list[tuple] = []
     if p.law in ('paper', 'coupled'):
         rates.append(('kinematic.k + g_hat_max/delta', p.k + p.g_hat_max / p.delta))
         rates.append(('kinematic.alpha + beta', p.alpha + p.beta))
@@ -88,7 +88,7 @@ def loop_rates(config: Any, v_r: float) -> List[tuple]:
     return rates
 
 
-def gain_checks(config: Any, v_r: float) -> List[GainCheck]:
+def gain_checks(config: Any, v_r: float) -> list[GainCheck]:
     """Every loop rate of ``config`` against its bound at ``scenario.dt`` (see module doc)."""
     dt = config.scenario.dt
     delay = loop_delay_steps(config)
@@ -97,7 +97,7 @@ def gain_checks(config: Any, v_r: float) -> List[GainCheck]:
             for name, rate in loop_rates(config, v_r)]
 
 
-def stability_warnings(config: Any, v_r: float) -> List[str]:
+def stability_warnings(config: Any, v_r: float) -> list[str]:
     """One line per gain whose rate times the step is past its discrete stability bound."""
     dt = config.scenario.dt
     return [c.message(dt) for c in gain_checks(config, v_r) if not c.stable]

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, Dict, Tuple
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +33,7 @@ _ZEROS = (0.0, 0.0, 0.0, 0.0)
 
 @jitable
 def disturbance_value(table: Any, omegas: Any, phases: Any, start: float, end: float,
-                      t: float, lib: Any = SCALAR) -> Tuple[float, float, float, float]:
+                      t: float, lib: Any = SCALAR) -> tuple[float, float, float, float]:
     """
     (dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s] from the channel table.
 
@@ -94,7 +94,7 @@ class Channel:
                     self.frequency, self.phase, self._noise_gain]
 
     @functools.cached_property
-    def _tables(self) -> Tuple[Dict[Any, float], Dict[Any, float], Dict[Any, float]]:
+    def _tables(self) -> tuple[dict[Any, float], dict[Any, float], dict[Any, float]]:
         # This channel alone, as row 0 of a table of disturbance_value (built when first
         # evaluated on a float: the compiled loop takes Disturbance.arrays instead).
         return (table2d([self.row] + [[0.0] * 7] * 3),
@@ -143,13 +143,13 @@ class Disturbance:
                        np.array([c._phases for c in all4], dtype=float), self.start, self.end)
 
     @functools.cached_property
-    def tables(self) -> Tuple[Any, ...]:
+    def tables(self) -> tuple[Any, ...]:
         """Return the arguments of disturbance_value as dicts (the interpreted plant's)."""
         all4 = (self.dv, self.domega, self.r_v, self.r_omega)
         return (table2d(c.row for c in all4), table2d(c._omegas for c in all4),
                 table2d(c._phases for c in all4), self.start, self.end)
 
-    def __call__(self, t: Any) -> Tuple[Any, Any, Any, Any]:
+    def __call__(self, t: Any) -> tuple[Any, Any, Any, Any]:
         """(dv [m/s], d_omega [rad/s], R_v [N], R_omega [N*m]) at t [s]."""
         if not isinstance(t, np.ndarray):
             return disturbance_value(*self.tables, t)

@@ -18,7 +18,7 @@ One step is :func:`dynamic_step`, shared by the interpreted controller and the c
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple, Tuple
+from typing import Any, NamedTuple
 
 from fsmc_ros.core.mathlib import jitable, SCALAR
 from fsmc_ros.core.params import DynamicParams, RobotParams
@@ -42,7 +42,7 @@ HAS_PREV, PREV_V_C, PREV_OMEGA_C, V_C_DOT, OMEGA_C_DOT = range(5)
 
 @jitable
 def torque_law(v_c_dot: Any, omega_c_dot: Any, s3: Any, s4: Any, params: DynamicParams,
-               robot: RobotParams, lib: Any = SCALAR) -> Tuple[Any, Any]:
+               robot: RobotParams, lib: Any = SCALAR) -> tuple[Any, Any]:
     """Wheel torques (tau_r, tau_l) [N*m] of eq. (50) with the boundary layer of eq. (52)."""
     a_v = v_c_dot + params.epsilon_v * s3 / (lib.fabs(s3) + params.delta_v) + params.mu_v * s3
     a_w = (omega_c_dot + params.epsilon_omega * s4 / (lib.fabs(s4) + params.delta_omega)
@@ -55,7 +55,7 @@ def torque_law(v_c_dot: Any, omega_c_dot: Any, s3: Any, s4: Any, params: Dynamic
 
 @jitable
 def dynamic_step(state: Any, dt: float, v_c: Any, omega_c: Any, v: Any, omega: Any,
-                 params: Any, robot: Any, lib: Any = SCALAR) -> Tuple[Any, ...]:
+                 params: Any, robot: Any, lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Torques for command (v_c, omega_c) and measured (v, omega); update ``state`` in place.
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
-from typing import Any, Dict, List, Tuple
+from typing import Any
 
 import numpy as np
 
@@ -37,12 +37,12 @@ _UNIT_SETS = ((-1.0, -1.0, -0.5), (-1.0, -0.5, 0.0), (-0.5, 0.0, 0.5), (0.0, 0.5
               (0.5, 1.0, 1.0))
 
 
-def _trimf(u: np.ndarray, abc: Tuple[float, float, float]) -> np.ndarray:
+def _trimf(u: np.ndarray, abc: tuple[float, float, float]) -> np.ndarray:
     import skfuzzy
     return skfuzzy.trimf(u, list(abc))
 
 
-def _memberships(universe: np.ndarray, r: float) -> List[np.ndarray]:
+def _memberships(universe: np.ndarray, r: float) -> list[np.ndarray]:
     return [_trimf(universe, tuple(r * b for b in abc)) for abc in _UNIT_SETS]
 
 
@@ -103,7 +103,7 @@ def compute_surface(params: FuzzyParams) -> np.ndarray:
 
 
 @jitable
-def surface_lookup(rows: Any, grid: Tuple[float, float, float, float, int], s2: float,
+def surface_lookup(rows: Any, grid: tuple[float, float, float, float, int], s2: float,
                    s2_dot: float) -> float:
     """
     Bilinear interpolation of the control surface ``rows`` at (s2, s2_dot) [m/s].
@@ -153,14 +153,14 @@ class FuzzyGain:
         self._rows: Any = None
 
     @property
-    def rows(self) -> Dict[Tuple[int, int], float]:
+    def rows(self) -> dict[tuple[int, int], float]:
         """Return the surface as a :func:`table2d` (fast to index in Python; built on demand)."""
         if self._rows is None:
             self._rows = table2d(self.table.tolist())
         return self._rows
 
     @property
-    def lookup(self) -> Tuple[float, float, float, float, int]:
+    def lookup(self) -> tuple[float, float, float, float, int]:
         """Grid of the surface for :func:`surface_lookup`: (r1, r2, h1, h2, n)."""
         return (self._r1, self._r2, self._h1, self._h2, self._n)
 

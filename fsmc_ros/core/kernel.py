@@ -22,7 +22,7 @@ import importlib.abc
 import os
 import sys
 from pathlib import Path
-from typing import Any, Tuple
+from typing import Any
 
 import numpy as np
 
@@ -285,7 +285,7 @@ def set_threads(threads: int) -> int:
     return n
 
 
-def model_arguments(config: Any, fuzzy_gain: Any) -> Tuple[Any, ...]:
+def model_arguments(config: Any, fuzzy_gain: Any) -> tuple[Any, ...]:
     """(model, law, kp, lp, rp, dp, bp, rows, grid) of a Config for the kernel."""
     return (VELOCITY if config.plant.model == 'velocity' else TORQUE,
             _kinematic.LAW_CODES[config.kinematic.law],

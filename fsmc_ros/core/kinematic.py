@@ -22,7 +22,7 @@ and of the compiled loop (:mod:`fsmc_ros.core.kernel`).
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Optional, Tuple
+from typing import Any, NamedTuple
 
 from fsmc_ros.core.fuzzy import FuzzyGain, surface_lookup
 from fsmc_ros.core.laws import coupled_law, kanayama_law, smc_sign_law
@@ -50,7 +50,7 @@ class KinematicOutput(NamedTuple):
 
 @jitable
 def error_posture(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: Any,
-                  lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
+                  lib: Any = SCALAR) -> tuple[Any, Any, Any]:
     """Tracking error in the robot frame (x_e [m], y_e [m], theta_e [rad]), eq. (8)."""
     c, s = lib.cos(theta), lib.sin(theta)
     dx, dy = x_r - x, y_r - y
@@ -92,7 +92,7 @@ G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT = range(4)
 @jitable
 def kinematic_law(law: int, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                   omega_r: Any, v_r_dot: Any, g_hat: Any, params: Any,
-                  lib: Any = SCALAR) -> Tuple[Any, ...]:
+                  lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Return (v_c, omega_c, s1, s2, s2_dot) of the law with code ``law`` (LAW_CODES).
 
@@ -123,7 +123,7 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
                    theta: Any, v: Any, omega: Any, x_r: Any, y_r: Any, theta_r: Any, v_r: Any,
                    omega_r: Any, has_v_r_dot: bool, v_r_dot_in: Any, params: Any,
                    limits: Any, robot: Any, rows: Any, grid: Any,
-                   lib: Any = SCALAR) -> Tuple[Any, ...]:
+                   lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     One step of the kinematic controller; update ``state`` and ``limiter`` in place.
 
@@ -201,8 +201,8 @@ class KinematicController:
 
     def step(self, t: float, dt: float, x: Any, y: Any, theta: Any, v: Any, omega: Any,
              x_r: Any, y_r: Any, theta_r: Any, v_r: Any, omega_r: Any,
-             v_r_dot: Optional[Any] = None,
-             omega_r_dot: Optional[Any] = None) -> KinematicOutput:
+             v_r_dot: Any | None = None,
+             omega_r_dot: Any | None = None) -> KinematicOutput:
         """
         Command for the measured pose (x, y, theta), velocities (v, omega) and reference.
 

@@ -26,7 +26,7 @@ eq. (10):
 
 from __future__ import annotations
 
-from typing import Any, Tuple
+from typing import Any
 
 from fsmc_ros.core.mathlib import jitable, SCALAR, sig
 from fsmc_ros.core.params import KinematicParams
@@ -40,7 +40,7 @@ def sign(x: Any) -> Any:
 
 @jitable
 def lateral_coupling(y_e: Any, v_r: Any, params: KinematicParams,
-                     lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
+                     lib: Any = SCALAR) -> tuple[Any, Any, Any]:
     """
     Return phi = arctan(k_phi v_r y_e) [rad] and its partials d phi/d y_e, d phi/d v_r.
 
@@ -55,7 +55,7 @@ def lateral_coupling(y_e: Any, v_r: Any, params: KinematicParams,
 @jitable
 def coupled_surfaces(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                      omega_r: Any, v_r_dot: Any, params: KinematicParams,
-                     lib: Any = SCALAR) -> Tuple[Any, ...]:
+                     lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Surfaces of ``coupled`` and ``smc_sign`` and their model derivatives from (v, omega).
 
@@ -94,7 +94,7 @@ def coupled_angular(x_e: Any, y_e: Any, theta_e: Any, s_theta: Any, reach: Any, 
 @jitable
 def coupled_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                 omega_r: Any, v_r_dot: Any, g_hat: Any, params: KinematicParams,
-                lib: Any = SCALAR) -> Tuple[Any, ...]:
+                lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Compute the ``coupled`` law: GFTSM on theta_e + arctan(k_phi v_r y_e), fuzzy ERL on x_e.
 
@@ -114,7 +114,7 @@ def coupled_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
 @jitable
 def smc_sign_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
                  omega_r: Any, v_r_dot: Any, params: KinematicParams,
-                 lib: Any = SCALAR) -> Tuple[Any, ...]:
+                 lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Classical first-order sliding mode: s' = -Q s - P sign(s) on the ``coupled`` surfaces.
 
@@ -133,7 +133,7 @@ def smc_sign_law(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any,
 
 @jitable
 def kanayama_law(x_e: Any, y_e: Any, theta_e: Any, v_r: Any, omega_r: Any,
-                 params: KinematicParams, lib: Any = SCALAR) -> Tuple[Any, Any]:
+                 params: KinematicParams, lib: Any = SCALAR) -> tuple[Any, Any]:
     """
     Kanayama et al. (1990) tracking law: (v_c [m/s], omega_c [rad/s]).
 

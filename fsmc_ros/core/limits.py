@@ -9,7 +9,7 @@ With every limit infinite (the paper's scenario) the command passes through bit 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Tuple
+from typing import Any
 
 from fsmc_ros.core.mathlib import jitable, SCALAR
 from fsmc_ros.core.params import LimitParams, RobotParams
@@ -38,7 +38,7 @@ def scale_factor(v: Any, omega: Any, limits: Any, robot: Any, lib: Any = SCALAR)
 
 @jitable
 def limit_command(prev_v: Any, prev_omega: Any, v: Any, omega: Any, dt: float, limits: Any,
-                  robot: Any, lib: Any = SCALAR) -> Tuple[Any, Any, Any]:
+                  robot: Any, lib: Any = SCALAR) -> tuple[Any, Any, Any]:
     """
     Limited (v [m/s], omega [rad/s]) and whether any limit was active.
 
@@ -98,7 +98,7 @@ class CommandLimiter:
         """Return the common factor in (0, 1] that brings |v|, |omega|, wheel speeds in limits."""
         return scale_factor(v, omega, self.limits, self.robot, self.lib)
 
-    def apply(self, v: Any, omega: Any, dt: float) -> Tuple[Any, Any, Any]:
+    def apply(self, v: Any, omega: Any, dt: float) -> tuple[Any, Any, Any]:
         """Limited (v [m/s], omega [rad/s]) and whether any limit was active."""
         v_l, omega_l, saturated = limit_command(self.state[0], self.state[1], v, omega, dt,
                                                 self.limits, self.robot, self.lib)

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import math
 from types import ModuleType, SimpleNamespace
-from typing import Any, Callable, Dict, Iterable, List, Tuple
+from typing import Any
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -38,7 +39,7 @@ ARRAY = SimpleNamespace(
 
 
 # Functions that the compiled kernel calls (registered with numba by core/kernel.py).
-JITABLE: List[Callable[..., Any]] = []
+JITABLE: list[Callable[..., Any]] = []
 
 
 def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -47,7 +48,7 @@ def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
     return fn
 
 
-def table2d(rows: Iterable[Iterable[float]]) -> Dict[Tuple[int, int], float]:
+def table2d(rows: Iterable[Iterable[float]]) -> dict[tuple[int, int], float]:
     """
     Rows of floats as a table indexed ``table[i, j]`` in Python, as a 2-D array is compiled.
 

@@ -17,7 +17,8 @@ Chattering measures, for a series u sampled at t_0 < ... < t_N (uniform step h):
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Mapping, Optional, Tuple
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -28,7 +29,7 @@ DIVERGENCE_FACTOR = 10.0
 DIVERGENCE_FLOOR = 0.1  # [m]
 CHATTER_FREQUENCY_HZ = 5.0  # [Hz] default cut-off of the high-frequency energy share
 
-DEFINITIONS: Dict[str, str] = {
+DEFINITIONS: dict[str, str] = {
     'convergence_time_before_s':
         'first time t_c < t_d after which |(x_e, y_e)| < threshold until t_d (the '
         'disturbance start); null if never',
@@ -69,7 +70,7 @@ DEFINITIONS: Dict[str, str] = {
 }
 
 
-def settle_time(t: np.ndarray, ok: np.ndarray) -> Optional[float]:
+def settle_time(t: np.ndarray, ok: np.ndarray) -> float | None:
     """First time after which ``ok`` holds to the end of the arrays, or None if never."""
     if len(t) == 0 or not ok[-1]:
         return None
@@ -100,7 +101,7 @@ def high_frequency_share(t: np.ndarray, *series: np.ndarray,
 
 def chattering_metrics(series: Mapping[str, np.ndarray],
                        cutoff_hz: float = CHATTER_FREQUENCY_HZ,
-                       spectral: bool = True) -> Dict[str, Any]:
+                       spectral: bool = True) -> dict[str, Any]:
     """
     Chattering measures of v_c, omega_c and tau (None for a series that is missing).
 
@@ -108,7 +109,7 @@ def chattering_metrics(series: Mapping[str, np.ndarray],
     uses only the total variations, and the FFTs are a fifth of an evaluation).
     """
     t = np.asarray(series['t'], dtype=float)
-    out: Dict[str, Any] = {}
+    out: dict[str, Any] = {}
     for key, names in (('v_c', ('v_c',)), ('omega_c', ('omega_c',)),
                        ('tau', ('tau_r', 'tau_l'))):
         if all(n in series for n in names):
@@ -123,7 +124,7 @@ def chattering_metrics(series: Mapping[str, np.ndarray],
     return out
 
 
-def _json_float(x: Optional[float]) -> Optional[float]:
+def _json_float(x: float | None) -> float | None:
     if x is None or not math.isfinite(x):
         return None
     return float(x)
@@ -138,16 +139,16 @@ def diverged(pos: np.ndarray) -> bool:
     return bool(pos[-1] > DIVERGENCE_FACTOR * max(float(pos[0]), DIVERGENCE_FLOOR))
 
 
-def _abs_max(series: Mapping[str, np.ndarray], name: str) -> Optional[float]:
+def _abs_max(series: Mapping[str, np.ndarray], name: str) -> float | None:
     if name not in series:
         return None
     return float(np.max(np.abs(np.asarray(series[name], dtype=float))))
 
 
-def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[float, float],
+def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: tuple[float, float],
                     threshold: float = 0.05,
                     chatter_cutoff_hz: float = CHATTER_FREQUENCY_HZ,
-                    spectral: bool = True) -> Dict[str, Any]:
+                    spectral: bool = True) -> dict[str, Any]:
     """
     Metrics of a run; keys and definitions in :data:`DEFINITIONS` (None where undefined).
 
@@ -160,7 +161,7 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
     y_e = np.asarray(series['y_e'], dtype=float)
     th_e = np.asarray(series['theta_e'], dtype=float)
     pos = np.hypot(x_e, y_e)
-    out_extra: Dict[str, Any] = {
+    out_extra: dict[str, Any] = {
         'diverged': diverged(pos),
         'max_abs_v_c': _abs_max(series, 'v_c'),
         'max_abs_omega_c': _abs_max(series, 'omega_c'),
@@ -172,7 +173,7 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
     t_d = disturbance_window[0]
     before = t < t_d
     after = ~before
-    out: Dict[str, Any] = {}
+    out: dict[str, Any] = {}
     for suffix, err, thr in (('', pos, threshold), ('_theta', np.abs(th_e), THETA_THRESHOLD)):
         ok = err < thr
         out[f'convergence_time_before{suffix}_s'] = (
@@ -206,7 +207,7 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: Tuple[
 
 
 # Metrics of a path run (issue 12); the goal condition is also the arrival controller's.
-PATH_DEFINITIONS: Dict[str, str] = {
+PATH_DEFINITIONS: dict[str, str] = {
     'goal_reached_s': 'first time, once the reference has stopped at the goal, with the robot '
                       'within path.goal_tolerance of it (and of the goal yaw, when given), '
                       'slower than path.goal_speed_tolerance; null if never [s]',
@@ -259,9 +260,9 @@ def cross_track_errors(polyline: np.ndarray, x: Any, y: Any) -> np.ndarray:
 
 
 def path_metrics(series: Mapping[str, np.ndarray], polyline: np.ndarray,
-                 goal: Tuple[float, float], goal_yaw: Optional[float], path_duration_s: float,
+                 goal: tuple[float, float], goal_yaw: float | None, path_duration_s: float,
                  path_length_m: float, goal_tolerance: float = 0.05,
-                 speed_tolerance: float = 0.02, yaw_tolerance: float = 0.1) -> Dict[str, Any]:
+                 speed_tolerance: float = 0.02, yaw_tolerance: float = 0.1) -> dict[str, Any]:
     """Path metrics of a run (keys of :data:`PATH_DEFINITIONS`) from ``t, x, y, theta, v``."""
     t = np.asarray(series['t'], dtype=float)
     x = np.asarray(series['x'], dtype=float)

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Dict, Iterator, Mapping, Optional, Tuple
+from typing import Any
+from collections.abc import Iterator, Mapping
 
 INF = math.inf
 # Upper (and lower) bound of parameters that have no physical one: refuses extreme values
@@ -19,12 +20,12 @@ INF = math.inf
 FINITE_MAX = 1e6
 MAX_MESSAGE = 300  # characters of an error message (values can be long lists)
 # The kinematic laws (core/laws.py, core/kinematic.py), by their parameter name.
-LAWS: Tuple[str, ...] = ('paper', 'coupled', 'kanayama', 'smc_sign')
+LAWS: tuple[str, ...] = ('paper', 'coupled', 'kanayama', 'smc_sign')
 
 
 def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = INF,
          lo_open: bool = False, hi_open: bool = False, allow_inf: bool = False,
-         choices: Optional[Tuple[str, ...]] = None, integer: bool = False,
+         choices: tuple[str, ...] | None = None, integer: bool = False,
          auto: bool = False) -> Any:
     """
     Declare a parameter field with its description, unit and allowed range.
@@ -42,7 +43,7 @@ def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = 
     return dataclasses.field(default=default, metadata=meta)
 
 
-def range_text(meta: Dict[str, Any]) -> str:
+def range_text(meta: dict[str, Any]) -> str:
     """Human-readable allowed range of a field, e.g. ``(0, inf)`` or ``one of a, b``."""
     if meta['choices']:
         return 'one of ' + ', '.join(meta['choices'])
@@ -52,7 +53,7 @@ def range_text(meta: Dict[str, Any]) -> str:
     return f'auto or {text}' if meta.get('auto') else text
 
 
-def _check_number(name: str, value: Any, meta: Dict[str, Any]) -> float:
+def _check_number(name: str, value: Any, meta: dict[str, Any]) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f'{name} = {value!r}: expected a number in {range_text(meta)}')
     if meta['integer'] and not float(value).is_integer():
@@ -99,7 +100,7 @@ class Params:
         """Cross-field rules; overridden where a parameter set has them."""
 
     @classmethod
-    def field_specs(cls) -> Iterator[Tuple[str, Any, Dict[str, Any]]]:
+    def field_specs(cls) -> Iterator[tuple[str, Any, dict[str, Any]]]:
         """Yield (name, default, metadata) of every declared field."""
         for f in dataclasses.fields(cls):
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
@@ -261,7 +262,7 @@ class DisturbanceParams:
         """Build one validated channel named ``disturbance.<section>``."""
         return ChannelParams(section=f'disturbance.{section}', **kw)
 
-    def window(self, channels: Tuple[str, ...] = CHANNELS) -> Tuple[float, float]:
+    def window(self, channels: tuple[str, ...] = CHANNELS) -> tuple[float, float]:
         """Earliest start and latest end over the active ``channels`` [s]."""
         active = [c for c in (getattr(self, ch) for ch in channels)
                   if c.shape != 'none' and c.amplitude != 0.0]
@@ -427,11 +428,11 @@ class Config:
     scenario: ScenarioParams = dataclasses.field(default_factory=ScenarioParams)
     path: PathParams = dataclasses.field(default_factory=PathParams)
 
-    def replace(self, **sections: Any) -> 'Config':
+    def replace(self, **sections: Any) -> Config:
         """Return a copy with whole sections replaced."""
         return dataclasses.replace(self, **sections)
 
-    def with_values(self, **dotted: Any) -> 'Config':
+    def with_values(self, **dotted: Any) -> Config:
         """Return a copy with values changed by dotted name, e.g. ``kinematic__k=20``."""
         flat = flatten(self)
         for key, value in dotted.items():
@@ -462,9 +463,9 @@ def shorten(text: str) -> str:
     return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE] + '...'
 
 
-def flatten(config: Config) -> Dict[str, Any]:
+def flatten(config: Config) -> dict[str, Any]:
     """Every parameter of a config as ``{'section.name': value}`` (lists for tuples)."""
-    flat: Dict[str, Any] = {}
+    flat: dict[str, Any] = {}
     for section in dataclasses.fields(Config):
         obj = getattr(config, section.name)
         if isinstance(obj, DisturbanceParams):
@@ -475,16 +476,16 @@ def flatten(config: Config) -> Dict[str, Any]:
     return flat
 
 
-def _flatten_params(obj: Params, prefix: str, flat: Dict[str, Any]) -> None:
+def _flatten_params(obj: Params, prefix: str, flat: dict[str, Any]) -> None:
     for f in dataclasses.fields(obj):
         if f.metadata:
             value = getattr(obj, f.name)
             flat[f'{prefix}.{f.name}'] = list(value) if isinstance(value, tuple) else value
 
 
-def parameter_specs() -> Dict[str, Dict[str, Any]]:
+def parameter_specs() -> dict[str, dict[str, Any]]:
     """Metadata (desc, unit, range, default) of every parameter, keyed by dotted name."""
-    specs: Dict[str, Dict[str, Any]] = {}
+    specs: dict[str, dict[str, Any]] = {}
     defaults = flatten(Config())
     for section, cls in SECTION_CLASSES.items():
         for name, _, meta in cls.field_specs():
@@ -502,19 +503,19 @@ def parameter_specs() -> Dict[str, Dict[str, Any]]:
 def config_from_flat(flat: Mapping[str, Any]) -> Config:
     """Build a validated ``Config`` from dotted keys; unknown keys raise ``ConfigError``."""
     known = flatten(Config())
-    values: Dict[str, Any] = dict(known)
+    values: dict[str, Any] = dict(known)
     for key, value in flat.items():
         if key not in known:
             raise ConfigError(f'unknown parameter: {key}')
         values[key] = value
-    grouped: Dict[str, Dict[str, Any]] = {}
+    grouped: dict[str, dict[str, Any]] = {}
     for key, value in values.items():
         section, _, name = key.partition('.')
         if isinstance(value, list):
             value = tuple(value)
         grouped.setdefault(section, {})[name] = value
     try:
-        sections: Dict[str, Any] = {name: cls(**grouped[name])
+        sections: dict[str, Any] = {name: cls(**grouped[name])
                                     for name, cls in SECTION_CLASSES.items()}
         channels = {}
         for ch in DisturbanceParams.CHANNELS:

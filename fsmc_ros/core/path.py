@@ -36,7 +36,7 @@ import dataclasses
 import io
 import math
 from pathlib import Path as FilePath
-from typing import Any, List, Optional, Tuple, TYPE_CHECKING, Union
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
@@ -77,12 +77,12 @@ class Waypoints:
     source: str = 'path'
 
     @property
-    def goal_yaw(self) -> Optional[float]:
+    def goal_yaw(self) -> float | None:
         """Heading required at the goal [rad], or None when the route gives none."""
         return float(self.yaw[-1]) if math.isfinite(self.yaw[-1]) else None
 
     @property
-    def start_yaw(self) -> Optional[float]:
+    def start_yaw(self) -> float | None:
         """Heading given at the first waypoint [rad], or None."""
         return float(self.yaw[0]) if math.isfinite(self.yaw[0]) else None
 
@@ -160,7 +160,7 @@ def waypoints_from_arrays(xy: Any, yaw: Any = None, v: Any = None, frame_id: str
                      frame_id or odom_frame, source)
 
 
-def _parse_csv(text: str, source: str) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _parse_csv(text: str, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith('#')]
     if not lines:
         raise PathError(f'{source}: empty file (expected a header x,y[,yaw][,v])')
@@ -195,7 +195,7 @@ def _parse_csv(text: str, source: str) -> Tuple[np.ndarray, np.ndarray, np.ndarr
     return np.column_stack([cols['x'], cols['y']]), cols['yaw'], cols['v']
 
 
-def _parse_yaml(text: str, source: str) -> Tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+def _parse_yaml(text: str, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     import yaml
     loader = getattr(yaml, 'CSafeLoader', None) or yaml.SafeLoader
     try:
@@ -248,7 +248,7 @@ def _parse_yaml(text: str, source: str) -> Tuple[np.ndarray, np.ndarray, np.ndar
     return xy, yaw, v, frame
 
 
-def load_waypoints(file: Union[str, FilePath], odom_frame: str = 'odom') -> Waypoints:
+def load_waypoints(file: str | FilePath, odom_frame: str = 'odom') -> Waypoints:
     """
     Read a waypoint file: CSV (``.csv``, header ``x,y[,yaw][,v]``) or YAML.
 
@@ -279,7 +279,7 @@ def load_waypoints(file: Union[str, FilePath], odom_frame: str = 'odom') -> Wayp
     return waypoints_from_arrays(xy, yaw, v, frame, odom_frame, source)
 
 
-def split_at_cusps(xy: np.ndarray, cusp_angle: float) -> List[Tuple[int, int]]:
+def split_at_cusps(xy: np.ndarray, cusp_angle: float) -> list[tuple[int, int]]:
     """
     Index ranges [i0, i1] (inclusive) of the drive segments between cusps.
 
@@ -345,7 +345,7 @@ def _make_turn(x: float, y: float, theta0: float, delta: float, rate: float,
     return _Turn(x, y, theta0, delta, rate, accel, t_ramp, (mag - rate * t_ramp) / rate)
 
 
-def _turn_eval(turn: _Turn, tau: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _turn_eval(turn: _Turn, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Heading offset [rad], omega [rad/s], omega_dot [rad/s^2] at local times tau."""
     a, w, tr, tc = turn.accel, turn.omega_peak, turn.t_ramp, turn.t_cruise
     sgn = 1.0 if turn.delta >= 0.0 else -1.0
@@ -376,7 +376,7 @@ class ProfileLimits:
 
     @staticmethod
     def from_params(path: PathParams, limits: LimitParams, robot: RobotParams,
-                    v_cruise: float) -> 'ProfileLimits':
+                    v_cruise: float) -> ProfileLimits:
         """Combine path.*, limit_fraction * limits.* and the robot's R_a, L."""
         f = path.limit_fraction
         if not v_cruise > 0.0 or not math.isfinite(v_cruise):
@@ -405,7 +405,7 @@ def _dense_u(u: np.ndarray) -> np.ndarray:
 
 
 def _curvature(d1: np.ndarray, d2: np.ndarray, d3: np.ndarray
-               ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """|r'|, kappa [1/m] and dkappa/ds [1/m^2] from the u-derivatives of r(u)."""
     speed = np.hypot(d1[:, 0], d1[:, 1])
     sp = np.maximum(speed, _TINY)
@@ -441,7 +441,7 @@ def _passes(w_cap: np.ndarray, ds: np.ndarray, accel: np.ndarray, w_start: float
 
 
 def _drive_segment(xy: np.ndarray, v_pts: np.ndarray, lim: ProfileLimits,
-                   v_start: float, tangent0: Optional[float] = None) -> _Drive:
+                   v_start: float, tangent0: float | None = None) -> _Drive:
     """
     Spline, samples and speed profile of one drive segment (waypoints xy, caps v_pts).
 
@@ -510,7 +510,7 @@ class PathReference:
     name = 'path'
     form = 'consistent'
 
-    def __init__(self, waypoints: Waypoints, pieces: List[Any]) -> None:
+    def __init__(self, waypoints: Waypoints, pieces: list[Any]) -> None:
         self.waypoints = waypoints
         self.pieces = pieces
         t = 0.0
@@ -557,7 +557,7 @@ class PathReference:
             return Reference(*(float(o[0]) for o in out))
         return Reference(*out)
 
-    def initial_pose(self, offsets: Tuple[float, float, float]) -> Tuple[float, float, float]:
+    def initial_pose(self, offsets: tuple[float, float, float]) -> tuple[float, float, float]:
         """Robot pose at t = 0: reference pose minus the world-frame offsets."""
         ref = self.evaluate(0.0)
         return (ref.x_r - offsets[0], ref.y_r - offsets[1], ref.theta_r - offsets[2])
@@ -568,7 +568,7 @@ class PathReference:
                 f'{self.length:.2f} m, {self.duration:.2f} s)')
 
 
-def _drive_eval(d: _Drive, tau: np.ndarray) -> Tuple[np.ndarray, ...]:
+def _drive_eval(d: _Drive, tau: np.ndarray) -> tuple[np.ndarray, ...]:
     """Return (x, y, theta, v, omega, v_dot, omega_dot) of a drive segment at tau [s]."""
     n = len(d.t) - 1
     tau = np.clip(tau, 0.0, d.duration)
@@ -594,7 +594,7 @@ def _drive_eval(d: _Drive, tau: np.ndarray) -> Tuple[np.ndarray, ...]:
     return (r[:, 0], r[:, 1], theta, v, kappa * v, a, kappa_s * v * v + kappa * a)
 
 
-def _turn_piece_eval(turn: _Turn, tau: np.ndarray) -> Tuple[np.ndarray, ...]:
+def _turn_piece_eval(turn: _Turn, tau: np.ndarray) -> tuple[np.ndarray, ...]:
     ang, om, om_dot = _turn_eval(turn, tau)
     zero = np.zeros_like(tau)
     return (zero + turn.x, zero + turn.y, turn.theta0 + ang, zero, om, zero,
@@ -603,7 +603,7 @@ def _turn_piece_eval(turn: _Turn, tau: np.ndarray) -> Tuple[np.ndarray, ...]:
 
 def parameterize(waypoints: Waypoints, path: PathParams = PathParams(),
                  limits: LimitParams = LimitParams(), robot: RobotParams = RobotParams(),
-                 v_cruise: float = 2.0, start_yaw: Optional[float] = None,
+                 v_cruise: float = 2.0, start_yaw: float | None = None,
                  start_speed: float = 0.0) -> PathReference:
     """
     Time-parameterize a route within the limits; see the module docstring.
@@ -623,8 +623,8 @@ def parameterize(waypoints: Waypoints, path: PathParams = PathParams(),
         i = segments[0][1]
         raise PathError(f'{waypoints.source}: the route reverses at waypoint {i} '
                         f'({xy[i].tolist()}) and path.cusp = refuse')
-    pieces: List[Any] = []
-    heading: Optional[float] = None
+    pieces: list[Any] = []
+    heading: float | None = None
     if start_yaw is None:
         start_yaw = waypoints.start_yaw
     moving = start_speed > 0.0 and start_yaw is not None
@@ -655,7 +655,7 @@ def parameterize(waypoints: Waypoints, path: PathParams = PathParams(),
 
 
 def path_reference_from_config(waypoints: Waypoints, config: Config,
-                               start_yaw: Optional[float] = None,
+                               start_yaw: float | None = None,
                                start_speed: float = 0.0) -> PathReference:
     """
     Parameterize with a config's path.*, limits, robot; v_cruise 0 -> scenario.v_r.

@@ -12,7 +12,8 @@ and lasts until the robot has been at rest at the goal for ``path.settle_time``,
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict, Iterator, Mapping, Optional, Tuple
+from typing import Any
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 
@@ -39,7 +40,7 @@ class PathRun:
     reference: PathReference
     status: ArrivalStatus
 
-    def path_metrics(self) -> Dict[str, Any]:
+    def path_metrics(self) -> dict[str, Any]:
         """Path metrics (keys of :data:`~fsmc_ros.core.metrics.PATH_DEFINITIONS`)."""
         p = self.result.config.path
         ref = self.reference
@@ -47,14 +48,14 @@ class PathRun:
                             ref.duration, ref.length, p.goal_tolerance,
                             p.goal_speed_tolerance, p.yaw_goal_tolerance)
 
-    def metrics(self) -> Dict[str, Any]:
+    def metrics(self) -> dict[str, Any]:
         """Table 1 metrics of the run and the path metrics, one flat dict."""
         out = self.result.metrics()
         out.update(self.path_metrics())
         return out
 
 
-def arrival_caps(config: Config) -> Tuple[float, float]:
+def arrival_caps(config: Config) -> tuple[float, float]:
     """Speed [m/s] and turn rate [rad/s] caps of the arrival phase: the path's, in the limits."""
     frac = config.path.limit_fraction
     lim = controller_limits(config)
@@ -70,8 +71,8 @@ def path_follower(config: Config, reference: PathReference) -> GoalFollower:
     return GoalFollower(kin, reference, config.path, *arrival_caps(config))
 
 
-def settled_index(series: Mapping[str, np.ndarray], goal: Tuple[float, float],
-                  goal_yaw: Optional[float], end_time: float, path: PathParams) -> Optional[int]:
+def settled_index(series: Mapping[str, np.ndarray], goal: tuple[float, float],
+                  goal_yaw: float | None, end_time: float, path: PathParams) -> int | None:
     """
     Index of the sample at which a path run ends, as :func:`simulate_path` ends it.
 
@@ -101,8 +102,8 @@ def settled_index(series: Mapping[str, np.ndarray], goal: Tuple[float, float],
 
 
 def simulate_path(config: Config, reference: PathReference,
-                  duration: Optional[float] = None,
-                  initial_error: Tuple[float, float, float] = (0.0, 0.0, 0.0)) -> PathRun:
+                  duration: float | None = None,
+                  initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> PathRun:
     """Run the closed loop of ``config`` on ``reference`` (see the module docstring)."""
     sc = config.scenario
     dt = sc.dt
@@ -114,7 +115,7 @@ def simulate_path(config: Config, reference: PathReference,
     times = np.arange(n + 1) * dt
     refs = reference.evaluate(times)
     names = SIGNALS
-    loop: Iterator[Tuple[Any, ...]]
+    loop: Iterator[tuple[Any, ...]]
     if config.plant.model == 'velocity':   # the velocity-controlled base: no torques
         base = VelocityBase(config.robot, config.base, config.plant, dist, dt)
         base.reset(*reference.initial_pose(initial_error))

@@ -15,7 +15,7 @@ One step is :func:`torque_plant_step`, shared by the interpreted plant and the c
 from __future__ import annotations
 
 import math
-from typing import Any, Tuple
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +23,7 @@ from fsmc_ros.core.disturbance import Disturbance, disturbance_value
 from fsmc_ros.core.mathlib import jitable, SCALAR
 from fsmc_ros.core.params import PlantParams, RobotParams
 
-State = Tuple[Any, Any, Any, Any, Any, Any, Any]
+State = tuple[Any, Any, Any, Any, Any, Any, Any]
 _ZERO = (0.0, 0.0, 0.0, 0.0)
 # Disturbance modes of torque_plant_step: evaluate; evaluate and record; replay a record.
 EVALUATE, RECORD, REPLAY = 0, 1, 2
@@ -36,13 +36,13 @@ def trace_store(trace: Any, k: int, slot: int, d: Any) -> None:
 
 
 @jitable
-def trace_load(trace: Any, k: int, slot: int) -> Tuple[Any, Any, Any, Any]:
+def trace_load(trace: Any, k: int, slot: int) -> tuple[Any, Any, Any, Any]:
     """Return the disturbance values stored in ``trace[k, slot]``."""
     return trace[k, slot, 0], trace[k, slot, 1], trace[k, slot, 2], trace[k, slot, 3]
 
 
 @jitable
-def wheel_speeds(v: Any, omega: Any, robot: RobotParams) -> Tuple[Any, Any]:
+def wheel_speeds(v: Any, omega: Any, robot: RobotParams) -> tuple[Any, Any]:
     """Wheel angular speeds (right, left) [rad/s] from body velocities, eq. (1)-(2)."""
     return ((v + robot.half_track * omega) / robot.wheel_radius,
             (v - robot.half_track * omega) / robot.wheel_radius)
@@ -74,7 +74,7 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
                       mass: Any, inertia: Any, substeps: int, table: Any, omegas: Any,
                       phases: Any, start: float, end: float, t_known: float, d_known: Any,
                       trace: Any = None, k: int = 0, mode: int = EVALUATE,
-                      lib: Any = SCALAR) -> Tuple[State, float, Any]:
+                      lib: Any = SCALAR) -> tuple[State, float, Any]:
     """
     Integrate over [t, t + dt] with RK4 sub-steps, torques held.
 
@@ -173,7 +173,7 @@ class Plant:
                                        math.nan, _ZERO, None, 0, EVALUATE, self.lib)[0]
         return self.state
 
-    def wheel_speeds(self) -> Tuple[Any, Any]:
+    def wheel_speeds(self) -> tuple[Any, Any]:
         """Return the current wheel angular speeds (right, left) [rad/s]."""
         return wheel_speeds(self.state[3], self.state[4], self.robot)
 
@@ -188,7 +188,7 @@ class OdometryNoise:
         self._rng = np.random.default_rng(int(params.noise_seed))
         self._size = size
 
-    def sample(self) -> Tuple[Any, Any, Any]:
+    def sample(self) -> tuple[Any, Any, Any]:
         """Next (dx [m], dy [m], dtheta [rad])."""
         if not self.enabled:
             return 0.0, 0.0, 0.0

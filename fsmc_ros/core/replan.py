@@ -25,7 +25,7 @@ at a given pose (``scenario.anchor: start_pose``).
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Tuple, Union
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +46,7 @@ class HeldPose:
 
     def __init__(self, x: float, y: float, theta: float) -> None:
         self.goal = (float(x), float(y))
-        self.goal_yaw: Optional[float] = None
+        self.goal_yaw: float | None = None
         self.theta = float(theta)  # [rad]
         self.duration = 0.0        # [s] at rest from the start
         self.length = 0.0          # [m]
@@ -63,7 +63,7 @@ class HeldPose:
         """Return the held point as a one-vertex curve (1, 2) [m]."""
         return np.array([self.goal])
 
-    def initial_pose(self, offsets: Tuple[float, float, float]) -> Tuple[float, float, float]:
+    def initial_pose(self, offsets: tuple[float, float, float]) -> tuple[float, float, float]:
         """Robot pose at t = 0: the held pose minus the world-frame offsets."""
         return (self.goal[0] - offsets[0], self.goal[1] - offsets[1], self.theta - offsets[2])
 
@@ -72,7 +72,7 @@ class HeldPose:
         return f'hold ({self.goal[0]:.3f}, {self.goal[1]:.3f}) at rest'
 
 
-Route = Union[PathReference, HeldPose]
+Route = PathReference | HeldPose
 
 
 def _nearest(xy: np.ndarray, point: np.ndarray) -> int:
@@ -107,7 +107,7 @@ def takeover_waypoints(plan: Waypoints, current: Reference, accel_max: float) ->
     return waypoints_from_arrays(pts, yaw, v_col, plan.frame_id, plan.frame_id, plan.source)
 
 
-def route_from_plan(plan: Optional[Waypoints], current: Reference, config: Config) -> Route:
+def route_from_plan(plan: Waypoints | None, current: Reference, config: Config) -> Route:
     """
     Build the reference that replaces ``current`` [its state at the switch] for ``plan``.
 
@@ -138,7 +138,7 @@ class AnchoredTrajectory:
     headings shift by the same angle; velocities and their derivatives are unchanged.
     """
 
-    def __init__(self, trajectory: Any, pose: Tuple[float, float, float]) -> None:
+    def __init__(self, trajectory: Any, pose: tuple[float, float, float]) -> None:
         self.trajectory = trajectory
         self.name = trajectory.name
         self.form = trajectory.form
@@ -156,7 +156,7 @@ class AnchoredTrajectory:
                          ref.theta_r + self.rotation, ref.v_r, ref.omega_r, ref.v_r_dot,
                          ref.omega_r_dot)
 
-    def initial_pose(self, offsets: Tuple[float, float, float]) -> Tuple[float, float, float]:
+    def initial_pose(self, offsets: tuple[float, float, float]) -> tuple[float, float, float]:
         """Robot pose at t = 0: reference pose minus the world-frame offsets."""
         ref = self.evaluate(0.0)
         return (ref.x_r - offsets[0], ref.y_r - offsets[1], ref.theta_r - offsets[2])

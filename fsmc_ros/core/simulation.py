@@ -16,7 +16,8 @@ metrics are then undefined). The true pose is recorded as ``x_true``, ``y_true``
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict, Iterator, Optional, Tuple
+from typing import Any
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -33,13 +34,13 @@ from fsmc_ros.core.trajectory import (config_time_scale, TimeScale, Trajectory,
                                       trajectory_from_scenario)
 
 # Recorded signals, in this order (units in SIGNAL_UNITS).
-SIGNALS: Tuple[str, ...] = (
+SIGNALS: tuple[str, ...] = (
     't', 'x', 'y', 'theta', 'v', 'omega', 'phi_r', 'phi_l',
     'x_r', 'y_r', 'theta_r', 'v_r', 'omega_r',
     'x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c', 'omega_c',
     'v_c_dot', 'omega_c_dot', 's3', 's4', 'tau_r', 'tau_l', 'dv', 'domega', 'r_v', 'r_omega',
 )
-SIGNAL_UNITS: Dict[str, str] = {
+SIGNAL_UNITS: dict[str, str] = {
     't': 's', 'x': 'm', 'y': 'm', 'theta': 'rad', 'v': 'm/s', 'omega': 'rad/s',
     'phi_r': 'rad', 'phi_l': 'rad', 'x_r': 'm', 'y_r': 'm', 'theta_r': 'rad', 'v_r': 'm/s',
     'omega_r': 'rad/s', 'x_e': 'm', 'y_e': 'm', 'theta_e': 'rad', 's1': 'rad/s', 's2': 'm',
@@ -48,7 +49,7 @@ SIGNAL_UNITS: Dict[str, str] = {
     'tau_l': 'N*m', 'dv': 'm/s', 'domega': 'rad/s', 'r_v': 'N', 'r_omega': 'N*m',
 }
 # Recorded after SIGNALS by the velocity model: the true pose (x, y, theta are odometry).
-TRUTH_SIGNALS: Tuple[str, ...] = ('x_true', 'y_true', 'theta_true')
+TRUTH_SIGNALS: tuple[str, ...] = ('x_true', 'y_true', 'theta_true')
 # Signals that do not exist for the velocity model (recorded as zero, left out of metrics).
 TORQUE_ONLY = ('tau_r', 'tau_l')
 
@@ -57,7 +58,7 @@ TORQUE_ONLY = ('tau_r', 'tau_l')
 class SimResult:
     """Time series of one closed-loop run: ``result['x_e']`` or ``result.x_e`` (arrays)."""
 
-    data: Dict[str, np.ndarray]
+    data: dict[str, np.ndarray]
     config: Config
     trajectory: str
     reference: str
@@ -75,11 +76,11 @@ class SimResult:
         return self.data[name]
 
     @property
-    def disturbance_window(self) -> Tuple[float, float]:
+    def disturbance_window(self) -> tuple[float, float]:
         """(start, end) of the injected disturbance [s] (inf, inf when none)."""
         return disturbance_window(self.config)
 
-    def metrics(self, threshold: Optional[float] = None) -> Dict[str, Any]:
+    def metrics(self, threshold: float | None = None) -> dict[str, Any]:
         """Table 1 metrics of this run (see :mod:`fsmc_ros.core.metrics`)."""
         from fsmc_ros.core.metrics import compute_metrics
         thr = self.config.scenario.threshold if threshold is None else threshold
@@ -87,13 +88,13 @@ class SimResult:
                                thr)
 
 
-def disturbance_window(config: Config) -> Tuple[float, float]:
+def disturbance_window(config: Config) -> tuple[float, float]:
     """(start, end) [s] of the disturbances the plant model feels (dv, d_omega: velocity)."""
     d = config.disturbance
     return d.window(d.KINEMATIC) if config.plant.model == 'velocity' else d.window()
 
 
-def metric_series(data: Dict[str, np.ndarray], config: Config) -> Dict[str, np.ndarray]:
+def metric_series(data: dict[str, np.ndarray], config: Config) -> dict[str, np.ndarray]:
     """Return the recorded series the metrics use (no torques for the velocity model)."""
     if config.plant.model == 'velocity':
         return {k: v for k, v in data.items() if k not in TORQUE_ONLY}
@@ -106,7 +107,7 @@ def step_count(duration: float, dt: float) -> int:
 
 
 def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, dist: Any,
-                noise: Any, refs: Any, n: int, dt: float) -> Iterator[Tuple[Any, ...]]:
+                noise: Any, refs: Any, n: int, dt: float) -> Iterator[tuple[Any, ...]]:
     """
     Advance the loop over steps 0..n and yield each step's signals in :data:`SIGNALS` order.
 
@@ -135,7 +136,7 @@ def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, 
 
 
 def closed_loop_velocity(kin: KinematicController, base: VelocityBase, dist: Any, noise: Any,
-                         refs: Any, n: int, dt: float) -> Iterator[Tuple[Any, ...]]:
+                         refs: Any, n: int, dt: float) -> Iterator[tuple[Any, ...]]:
     """
     Advance the velocity model over steps 0..n; yield SIGNALS, then TRUTH_SIGNALS.
 
@@ -165,14 +166,14 @@ def closed_loop_velocity(kin: KinematicController, base: VelocityBase, dist: Any
             base_step(t, dt, ko[0], ko[1])
 
 
-def build_trajectory(config: Config) -> Tuple[Trajectory, TimeScale]:
+def build_trajectory(config: Config) -> tuple[Trajectory, TimeScale]:
     """Build the scenario's trajectory, re-timed to the limits (``scenario.time_scale``)."""
     traj = trajectory_from_scenario(config.scenario)
     scale = config_time_scale(config, traj)
     return (traj.retimed(scale.scale) if scale.scale != 1.0 else traj), scale
 
 
-def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None) -> SimResult:
+def simulate(config: Config = Config(), trajectory: Trajectory | None = None) -> SimResult:
     """Run the closed loop of ``config`` (scenario, gains, plant, disturbances), compiled."""
     from fsmc_ros.core import kernel
     sc = config.scenario
@@ -209,7 +210,7 @@ def simulate(config: Config = Config(), trajectory: Optional[Trajectory] = None)
 
 
 def simulate_interpreted(config: Config = Config(),
-                         trajectory: Optional[Trajectory] = None) -> SimResult:
+                         trajectory: Trajectory | None = None) -> SimResult:
     """
     :func:`simulate` step by step through the interpreted classes (:func:`closed_loop`).
 
@@ -244,7 +245,7 @@ def simulate_interpreted(config: Config = Config(),
     return SimResult(data, config, traj.name, traj.form, scale)
 
 
-def time_scale_note(scale: TimeScale, traj: Trajectory) -> Optional[str]:
+def time_scale_note(scale: TimeScale, traj: Trajectory) -> str | None:
     """One line saying that (and why) the reference was re-timed, or None."""
     if scale.scale == 1.0:
         return None
@@ -258,7 +259,7 @@ _LIMIT_NAMES = {'v': 'speed v_r', 'omega': 'turn rate omega_r', 'wheel': 'wheel 
                 'accel_v': 'acceleration v_r\'', 'accel_omega': 'angular acceleration omega_r\''}
 
 
-def run_warnings(result: SimResult, metrics: Dict[str, Any]) -> list:
+def run_warnings(result: SimResult, metrics: dict[str, Any]) -> list:
     """Lines to print once for a run: the re-timing, unstable gains, a diverged run."""
     from fsmc_ros.core.discrete import stability_warnings
     config = result.config

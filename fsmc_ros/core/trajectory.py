@@ -20,7 +20,8 @@ r_s(t) = r(t / s). Every derivative of order n is scaled by 1/s^n, so v_r, omega
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Dict, NamedTuple, Optional, Tuple
+from typing import Any, NamedTuple
+from collections.abc import Callable
 
 import numpy as np
 
@@ -32,7 +33,7 @@ PAPER_PATHS = ('circle', 'sine', 'specific')
 DEFAULT_INITIAL_ERROR = (2.0, 1.0, math.pi / 6)
 
 
-def resolve_initial_error(trajectory: str, value: Any) -> Tuple[float, float, float]:
+def resolve_initial_error(trajectory: str, value: Any) -> tuple[float, float, float]:
     """``scenario.initial_error`` as three numbers: ``auto`` is the paper's for the path."""
     if isinstance(value, str):
         return PAPER_INITIAL_ERROR.get(trajectory, DEFAULT_INITIAL_ERROR)
@@ -52,10 +53,10 @@ class Reference(NamedTuple):
 
 
 # A path gives (x, x', x'', x''', y, y', y'', y''') at t.
-PathFn = Callable[[Any, Any], Tuple[Any, ...]]
+PathFn = Callable[[Any, Any], tuple[Any, ...]]
 
 
-def _circle(t: Any, lib: Any, v_r: float, omega_r: float) -> Tuple[Any, ...]:
+def _circle(t: Any, lib: Any, v_r: float, omega_r: float) -> tuple[Any, ...]:
     """Eq. (57): radius v_r / |omega_r| (1 m for the paper), turning with omega_r."""
     r = v_r / abs(omega_r)
     c, s = lib.cos(omega_r * t), lib.sin(omega_r * t)
@@ -64,14 +65,14 @@ def _circle(t: Any, lib: Any, v_r: float, omega_r: float) -> Tuple[Any, ...]:
             r * s, r * w * c, -r * w * w * s, -r * w ** 3 * c)
 
 
-def _sine(t: Any, lib: Any, v_r: float, omega_r: float) -> Tuple[Any, ...]:
+def _sine(t: Any, lib: Any, v_r: float, omega_r: float) -> tuple[Any, ...]:
     """Eq. (60): x_r = t, y_r = sin(2 t)."""
     c, s = lib.cos(2.0 * t), lib.sin(2.0 * t)
     one, zero = 1.0 + 0.0 * t, 0.0 * t
     return (t, one, zero, zero, s, 2.0 * c, -4.0 * s, -8.0 * c)
 
 
-def _specific(t: Any, lib: Any, v_r: float, omega_r: float) -> Tuple[Any, ...]:
+def _specific(t: Any, lib: Any, v_r: float, omega_r: float) -> tuple[Any, ...]:
     """Eq. (61): x_r = cos t, y_r = sin 2t."""
     c1, s1 = lib.cos(t), lib.sin(t)
     c2, s2 = lib.cos(2.0 * t), lib.sin(2.0 * t)
@@ -82,7 +83,7 @@ FIG8_SIZE = 3.0    # [m] half-width of the figure-eight
 FIG8_RATE = 0.4    # [rad/s] angular rate of its parameter
 
 
-def _figure8(t: Any, lib: Any, v_r: float, omega_r: float) -> Tuple[Any, ...]:
+def _figure8(t: Any, lib: Any, v_r: float, omega_r: float) -> tuple[Any, ...]:
     """Lemniscate of Gerono x = a sin(w t), y = (a/2) sin(2 w t), a = 3 m, w = 0.4 rad/s."""
     a, w = FIG8_SIZE, FIG8_RATE
     c1, s1 = lib.cos(w * t), lib.sin(w * t)
@@ -92,13 +93,13 @@ def _figure8(t: Any, lib: Any, v_r: float, omega_r: float) -> Tuple[Any, ...]:
             h * s2, h * 2 * w * c2, -h * 4 * w * w * s2, -h * 8 * w ** 3 * c2)
 
 
-def _line(t: Any, lib: Any, v_r: float, omega_r: float) -> Tuple[Any, ...]:
+def _line(t: Any, lib: Any, v_r: float, omega_r: float) -> tuple[Any, ...]:
     """Straight line along x at speed v_r."""
     zero = 0.0 * t
     return (v_r * t, v_r + zero, zero, zero, zero, zero, zero, zero)
 
 
-_PATH_FNS: Dict[str, PathFn] = {
+_PATH_FNS: dict[str, PathFn] = {
     'circle': _circle, 'sine': _sine, 'specific': _specific, 'figure8': _figure8, 'line': _line,
 }
 
@@ -136,11 +137,11 @@ class Trajectory:
         self.time_scale = float(time_scale)
         self._path = _PATH_FNS[name]
 
-    def retimed(self, time_scale: float) -> 'Trajectory':
+    def retimed(self, time_scale: float) -> Trajectory:
         """Return the same path at another time scale (s times slower than the unscaled one)."""
         return Trajectory(self.name, self.form, self.v_r, self.omega_r, time_scale)
 
-    def _scaled_path(self, t: Any, lib: Any) -> Tuple[Any, ...]:
+    def _scaled_path(self, t: Any, lib: Any) -> tuple[Any, ...]:
         """Path of r(t / s): derivative n multiplied by 1/s^n."""
         s = self.time_scale
         if s == 1.0:
@@ -149,7 +150,7 @@ class Trajectory:
         a, b, c = 1.0 / s, 1.0 / (s * s), 1.0 / (s * s * s)
         return (x, a * dx, b * ddx, c * dddx, y, a * dy, b * ddy, c * dddy)
 
-    def path(self, t: Any) -> Tuple[Any, ...]:
+    def path(self, t: Any) -> tuple[Any, ...]:
         """Path position and derivatives (x, x', x'', x''', y, y', y'', y''') at t."""
         lib = ARRAY if isinstance(t, np.ndarray) else SCALAR
         return self._scaled_path(t, lib)
@@ -174,7 +175,7 @@ class Trajectory:
         omega_dot = (dx * dddy - dy * dddx) / (v_safe * v_safe) - 2.0 * omega * v_dot / v_safe
         return Reference(x, y, lib.atan2(dy, dx), v, omega, v_dot, omega_dot)
 
-    def initial_pose(self, offsets: Any) -> Tuple[float, float, float]:
+    def initial_pose(self, offsets: Any) -> tuple[float, float, float]:
         """Robot pose at t = 0: reference pose minus the world-frame offsets (Sec. 5)."""
         offsets = resolve_initial_error(self.name, offsets)
         ref = self.evaluate(0.0)
@@ -195,7 +196,7 @@ class TimeScale(NamedTuple):
 
 
 def reference_peaks(traj: Trajectory, duration: float, half_track: float,
-                    wheel_radius: float, samples: int = 4001) -> Dict[str, float]:
+                    wheel_radius: float, samples: int = 4001) -> dict[str, float]:
     """
     Peaks over [0, duration] of the unscaled reference, sampled on ``samples`` points.
 
@@ -212,9 +213,9 @@ def reference_peaks(traj: Trajectory, duration: float, half_track: float,
             'accel_omega': float(np.abs(ref.omega_r_dot).max())}
 
 
-def auto_time_scale(traj: Trajectory, limits: Dict[str, float], duration: float,
+def auto_time_scale(traj: Trajectory, limits: dict[str, float], duration: float,
                     half_track: float, wheel_radius: float, margin: float = 0.8,
-                    forced: Optional[float] = None) -> TimeScale:
+                    forced: float | None = None) -> TimeScale:
     """
     Return the smallest time scale s >= 1 that keeps the reference within ``margin`` of the limits.
 
@@ -258,7 +259,7 @@ __all__ = ['PATHS', 'PAPER_PATHS', 'PAPER_INITIAL_ERROR', 'Reference', 'TimeScal
            'trajectory_from_scenario']
 
 
-def config_time_scale(config: Any, traj: Optional[Trajectory] = None) -> TimeScale:
+def config_time_scale(config: Any, traj: Trajectory | None = None) -> TimeScale:
     """
     Return the time scale of a :class:`~fsmc_ros.core.params.Config`'s reference.
 

@@ -11,7 +11,7 @@ time series of the run.
 from __future__ import annotations
 
 import time
-from typing import Any, Dict, List, Tuple
+from typing import Any
 
 import numpy as np
 
@@ -46,16 +46,16 @@ class Collector:
         self.executor.add_node(self.node)
         self.model = model
         self.nodes = VELOCITY_NODES if model == 'velocity' else NODES
-        self.odom: Dict[int, Tuple[float, ...]] = {}
-        self.truth: Dict[int, Tuple[float, ...]] = {}   # velocity base: true pose by stamp
-        self.ref: Dict[int, Tuple[float, ...]] = {}     # velocity base: reference by stamp
-        self.kin: Dict[int, List[float]] = {}
-        self.dyn: Dict[int, List[float]] = {}
-        self.diagnostics: List[Any] = []
-        self.recorder_counts: List[Any] = []   # DiagnosticArrays from /recorder/counts
+        self.odom: dict[int, tuple[float, ...]] = {}
+        self.truth: dict[int, tuple[float, ...]] = {}   # velocity base: true pose by stamp
+        self.ref: dict[int, tuple[float, ...]] = {}     # velocity base: reference by stamp
+        self.kin: dict[int, list[float]] = {}
+        self.dyn: dict[int, list[float]] = {}
+        self.diagnostics: list[Any] = []
+        self.recorder_counts: list[Any] = []   # DiagnosticArrays from /recorder/counts
         # Raw (serialized) while the run goes: this process shares the CPUs with the graph,
         # so it only appends bytes and decodes them when asked (see decode()).
-        self.raw: Dict[str, List[bytes]] = {'odom': [], 'kin': [], 'dyn': [], 'truth': [],
+        self.raw: dict[str, list[bytes]] = {'odom': [], 'kin': [], 'dyn': [], 'truth': [],
                                             'ref': []}
         self._decoded = {key: 0 for key in self.raw}
         self._types = {'odom': Odometry, 'kin': Float64MultiArray, 'dyn': Float64MultiArray,
@@ -116,7 +116,7 @@ class Collector:
         """Return a graph topic (:mod:`fsmc_ros.topics`) as the graph's nodes resolve it."""
         return graph_topic(topic, self.namespace)
 
-    def missing(self, mode: str, record: bool) -> List[str]:
+    def missing(self, mode: str, record: bool) -> list[str]:
         """Nodes and connections not there yet, by name."""
         node = self.node
         names = {n for n, ns in node.get_node_names_and_namespaces() if ns == self.namespace}
@@ -142,9 +142,9 @@ class Collector:
                 missing.append(f'{owner} ({topic}: {have} of {want} subscribers matched)')
         return missing
 
-    def matched(self) -> Dict[str, Dict[str, int]]:
+    def matched(self) -> dict[str, dict[str, int]]:
         """Subscriptions matched by each node's publishers, by topic, as last reported."""
-        out: Dict[str, Dict[str, int]] = {}
+        out: dict[str, dict[str, int]] = {}
         nodes = getattr(self, 'nodes', NODES)
         # a node reports under its name with its namespace ('robot1/kinematic_controller')
         prefix = getattr(self, 'namespace', '/').strip('/')
@@ -186,7 +186,7 @@ class Collector:
         if not result.successful:
             raise GraphError(f'{node_name}: {name} refused: {result.reason}')
 
-    def recorder_reports(self, start: int = 0) -> List[Dict[str, int]]:
+    def recorder_reports(self, start: int = 0) -> list[dict[str, int]]:
         """
         Messages written per topic, in each /recorder/counts report from ``start``.
 
@@ -213,7 +213,7 @@ class Collector:
         rclpy.try_shutdown(context=self.context)
 
 
-def collected_series(collector: Collector, t0_ns: int, stamps: List[int]) -> Dict[str, np.ndarray]:
+def collected_series(collector: Collector, t0_ns: int, stamps: list[int]) -> dict[str, np.ndarray]:
     width = len(tp.KINEMATIC_STATE_FIELDS)
     kin = np.array([collector.kin[s] for s in stamps], dtype=float).reshape(-1, width)
     out = {'t': (np.array(stamps, dtype=np.int64) - t0_ns) / 1e9}

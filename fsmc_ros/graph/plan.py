@@ -11,7 +11,7 @@ import json
 import os
 import random
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any
 
 from fsmc_ros import topics as tp
 from fsmc_ros.core.config import render_yaml
@@ -50,17 +50,17 @@ class GraphError(RuntimeError):
     """A node died, never connected, or the run did not finish; the message names it."""
 
 
-def graph_model(config: Optional[Config]) -> str:
+def graph_model(config: Config | None) -> str:
     """Return the plant model of a graph run (``plant.model``; torque without a config)."""
     return config.plant.model if config is not None else 'torque'
 
 
-def graph_nodes(config: Optional[Config] = None) -> Tuple[str, ...]:
+def graph_nodes(config: Config | None = None) -> tuple[str, ...]:
     """Return the nodes of the graph of ``config``: no dynamic controller on a velocity base."""
     return VELOCITY_NODES if graph_model(config) == 'velocity' else NODES
 
 
-def per_step_topics(config: Optional[Config] = None) -> Tuple[str, ...]:
+def per_step_topics(config: Config | None = None) -> tuple[str, ...]:
     """Return the topics with one message per lockstep step t_0 .. t_n for ``config``."""
     return VELOCITY_PER_STEP_TOPICS if graph_model(config) == 'velocity' else PER_STEP_TOPICS
 
@@ -78,7 +78,7 @@ def graph_topic(topic: str, namespace: str = '/') -> str:
     return tp.resolve(tp.relative(topic), namespace)
 
 
-def node_arguments(namespace: str = '/') -> List[str]:
+def node_arguments(namespace: str = '/') -> list[str]:
     """ROS arguments that put a node process in ``namespace`` (none for the root)."""
     ns = '/' + namespace.strip('/')
     if ns == '/':
@@ -86,7 +86,7 @@ def node_arguments(namespace: str = '/') -> List[str]:
     return ['-r', f'__ns:={ns}', '-r', f'{tp.CLOCK}:={graph_topic(tp.CLOCK, ns)}']
 
 
-def _node_section(name: str, params: Dict[str, Any]) -> str:
+def _node_section(name: str, params: dict[str, Any]) -> str:
     lines = [f'{name}:', '  ros__parameters:']
     for key, value in params.items():
         if isinstance(value, bool):
@@ -100,7 +100,7 @@ def _node_section(name: str, params: Dict[str, Any]) -> str:
 
 
 def graph_params_file(config: Config, mode: str, directory: Path,
-                      node_params: Optional[Dict[str, Dict[str, Any]]] = None,
+                      node_params: dict[str, dict[str, Any]] | None = None,
                       record: bool = False, namespace: str = '/') -> Path:
     """
     Write the ROS 2 params file of a run: the config for all nodes, then per-node values.
@@ -146,7 +146,7 @@ def graph_params_file(config: Config, mode: str, directory: Path,
 
 
 def expected_subscribers(mode: str, record: bool,
-                         model: str = 'torque') -> Dict[Tuple[str, str], int]:
+                         model: str = 'torque') -> dict[tuple[str, str], int]:
     """Subscriptions each publisher of the graph must have matched before t_0, by (node, topic)."""
     extra = 1 if record else 0
     if model == 'velocity':
@@ -167,7 +167,7 @@ def expected_subscribers(mode: str, record: bool,
     return need
 
 
-def _velocity_expected_subscribers(mode: str, record: bool) -> Dict[Tuple[str, str], int]:
+def _velocity_expected_subscribers(mode: str, record: bool) -> dict[tuple[str, str], int]:
     """Return the expectations of the velocity base graph (generator, kinematic, plant)."""
     extra = 1 if record else 0
     need = {('trajectory_generator', tp.REFERENCE): 1 + extra,     # kinematic controller

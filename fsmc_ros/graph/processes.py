@@ -6,13 +6,12 @@ import signal
 import subprocess
 import time
 from pathlib import Path
-from typing import Dict, Optional
 
 from fsmc_ros.graph.plan import GraphError, SIGINT_TIMEOUT, SIGTERM_TIMEOUT
 
 
-def stop_processes(procs: Dict[str, subprocess.Popen],
-                   sigint_timeout: float = SIGINT_TIMEOUT) -> Dict[str, Optional[int]]:
+def stop_processes(procs: dict[str, subprocess.Popen],
+                   sigint_timeout: float = SIGINT_TIMEOUT) -> dict[str, int | None]:
     """SIGINT every process, then SIGTERM, then SIGKILL after timeouts; return exit codes."""
     for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, SIGTERM_TIMEOUT),
                          (signal.SIGKILL, 5.0)):
@@ -33,7 +32,7 @@ def stop_processes(procs: Dict[str, subprocess.Popen],
     return {name: p.poll() for name, p in procs.items()}
 
 
-def check_alive(procs: Dict[str, subprocess.Popen], logs: Path) -> None:
+def check_alive(procs: dict[str, subprocess.Popen], logs: Path) -> None:
     for name, p in procs.items():
         code = p.poll()
         if code is not None:

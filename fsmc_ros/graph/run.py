@@ -28,7 +28,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -49,23 +50,23 @@ class GraphResult:
 
     mode: str
     config: Config
-    series: Dict[str, np.ndarray]
-    metrics: Dict[str, Any]
-    exit_codes: Dict[str, Optional[int]]
+    series: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    exit_codes: dict[str, int | None]
     wall_s: float
     run_wall_s: float
     log_dir: str
-    diagnostics: List[Any] = dataclasses.field(default_factory=list)
+    diagnostics: list[Any] = dataclasses.field(default_factory=list)
     t0_ns: int = 0   # stamp of simulated t = 0 (the start of a realtime run) [ns]
     route: Any = None   # the PathReference of a route run (path_file), else None
 
 
-def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] = None,
-              record: Optional[str] = None, connect_timeout: float = 60.0,
-              node_params: Optional[Dict[str, Dict[str, Any]]] = None,
-              log_dir: Optional[str] = None, python: str = sys.executable,
-              on_collector: Optional[Callable[[Any], None]] = None,
-              namespace: str = '/', path_file: Optional[str] = None) -> GraphResult:
+def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = None,
+              record: str | None = None, connect_timeout: float = 60.0,
+              node_params: dict[str, dict[str, Any]] | None = None,
+              log_dir: str | None = None, python: str = sys.executable,
+              on_collector: Callable[[Any], None] | None = None,
+              namespace: str = '/', path_file: str | None = None) -> GraphResult:
     """
     Run the graph of ``config`` in ``mode`` for ``config.scenario.duration``; return its result.
 
@@ -100,12 +101,12 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
     collector = Collector(domain, namespace, graph_model(config))
     if on_collector is not None:
         on_collector(collector)
-    procs: Dict[str, subprocess.Popen] = {}
+    procs: dict[str, subprocess.Popen] = {}
     files = []
     names = list(graph_nodes(config)) + (['recorder'] if record else [])
-    codes: Dict[str, Optional[int]] = {}
+    codes: dict[str, int | None] = {}
     run_wall = 0.0
-    end_ns: List[int] = []   # a route run: stamp of its last step, once known
+    end_ns: list[int] = []   # a route run: stamp of its last step, once known
     try:
         for name in names:
             cmd = [python, '-m', f'fsmc_ros.nodes.{name}', '--ros-args', '--params-file',
@@ -200,8 +201,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: Optional[int] =
 
 
 def _route_params(config: Config, path_file: str,
-                  node_params: Optional[Dict[str, Dict[str, Any]]]
-                  ) -> Tuple[Any, Dict[str, Dict[str, Any]]]:
+                  node_params: dict[str, dict[str, Any]] | None
+                  ) -> tuple[Any, dict[str, dict[str, Any]]]:
     """Parameterize the route (PathError for a bad file) and hand the file to the nodes."""
     from fsmc_ros.core.path import load_waypoints, path_reference_from_config
     route = path_reference_from_config(load_waypoints(path_file), config)
@@ -213,7 +214,7 @@ def _route_params(config: Config, path_file: str,
 
 
 def _route_end(collector: Collector, route: Any, config: Config, t0_ns: int,
-               end_ns: List[int]) -> Callable[[], bool]:
+               end_ns: list[int]) -> Callable[[], bool]:
     """
     Return a check whether a route run is over (at rest at its goal for the settle time).
 
@@ -228,11 +229,11 @@ def _route_end(collector: Collector, route: Any, config: Config, t0_ns: int,
     from nav_msgs.msg import Odometry
     from fsmc_ros.core.path_sim import settled_index
     from fsmc_ros.nodes.messages import odometry_to_floats, stamp_to_ns
-    odom: Dict[int, Tuple[float, ...]] = {}
+    odom: dict[int, tuple[float, ...]] = {}
     seen = [0]
     velocity = getattr(collector, 'model', 'torque') == 'velocity'
 
-    def newest(key: str) -> Optional[int]:
+    def newest(key: str) -> int | None:
         raw = collector.raw[key]
         if not raw:
             return None
@@ -263,7 +264,7 @@ def _route_end(collector: Collector, route: Any, config: Config, t0_ns: int,
     return over
 
 
-def _newest_stamp(raw: List[bytes]) -> Optional[int]:
+def _newest_stamp(raw: list[bytes]) -> int | None:
     """Stamp [ns] of the newest serialized controller state in ``raw`` (None if none)."""
     if not raw:
         return None
@@ -273,8 +274,8 @@ def _newest_stamp(raw: List[bytes]) -> Optional[int]:
     return array_stamp_ns(deserialize_message(raw[-1], Float64MultiArray))
 
 
-def _wait_lockstep_end(collector: Collector, procs: Dict[str, subprocess.Popen], logs: Path,
-                       n: int, dt: float, early: Optional[Callable[[], bool]] = None) -> None:
+def _wait_lockstep_end(collector: Collector, procs: dict[str, subprocess.Popen], logs: Path,
+                       n: int, dt: float, early: Callable[[], bool] | None = None) -> None:
     """
     Spin until both controller states of the last step t_n arrived (or ``early()`` says so).
 
@@ -330,8 +331,8 @@ def _check_lockstep_complete(collector: Collector, n: int, dt: float) -> None:
                              f't = {lost[0] / 1e9:g} s (bringup fell behind the graph)')
 
 
-def _wait_recorder(collector: Collector, procs: Dict[str, subprocess.Popen], logs: Path,
-                   n: int, topics: Tuple[str, ...] = PER_STEP_TOPICS) -> None:
+def _wait_recorder(collector: Collector, procs: dict[str, subprocess.Popen], logs: Path,
+                   n: int, topics: tuple[str, ...] = PER_STEP_TOPICS) -> None:
     """
     Wait until the recorder has written every message of the lockstep run.
 
@@ -345,9 +346,9 @@ def _wait_recorder(collector: Collector, procs: Dict[str, subprocess.Popen], log
     resolve = getattr(collector, 'resolve', lambda topic: topic)
     start = time.monotonic()
     grew = start
-    previous: Optional[Dict[str, int]] = None
+    previous: dict[str, int] | None = None
     seen = 0
-    short: Dict[str, Tuple[int, int]] = {}
+    short: dict[str, tuple[int, int]] = {}
     while True:
         check_alive(procs, logs)
         reports = collector.recorder_reports(seen)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fsmc_ros.core.config import ConfigError, config_from_flat, flatten
@@ -45,7 +45,7 @@ class NodeParam:
     lo: float = -math.inf
     hi: float = math.inf
     lo_open: bool = False
-    choices: Optional[Tuple[str, ...]] = None
+    choices: tuple[str, ...] | None = None
     read_only: bool = False
 
     def check(self, name: str, value: Any) -> None:
@@ -63,7 +63,7 @@ class NodeParam:
                              f'{self.hi:g}]')
 
 
-def common_node_params() -> Dict[str, NodeParam]:
+def common_node_params() -> dict[str, NodeParam]:
     """Parameters every fsmc node declares."""
     return {
         'mode': NodeParam('realtime', 'realtime (own timers) or lockstep (plant is the clock)',
@@ -103,14 +103,14 @@ class FsmcNode(Node):
     """
 
     NODE_NAME = 'fsmc_node'
-    SECTIONS: Tuple[str, ...] = ()
-    EXTRA_KEYS: Tuple[str, ...] = ()   # single dotted config keys outside SECTIONS
-    READ_ONLY: Tuple[str, ...] = ()    # config keys that cannot change at runtime
+    SECTIONS: tuple[str, ...] = ()
+    EXTRA_KEYS: tuple[str, ...] = ()   # single dotted config keys outside SECTIONS
+    READ_ONLY: tuple[str, ...] = ()    # config keys that cannot change at runtime
     # the four graph nodes: the common parameters (mode, diagnostic_period) and a status on
     # /diagnostics every diagnostic_period; the recorder and the replay node report their way
     GRAPH_NODE = True
 
-    def __init__(self, node_params: Dict[str, NodeParam], **kwargs: Any) -> None:
+    def __init__(self, node_params: dict[str, NodeParam], **kwargs: Any) -> None:
         super().__init__(kwargs.pop('node_name', self.NODE_NAME), **kwargs)
         common = common_node_params() if self.GRAPH_NODE else {}
         self.node_params = dict(common, **node_params)
@@ -144,7 +144,7 @@ class FsmcNode(Node):
         for name, value in local.items():
             self.node_params[name].check(name, value)
         self.config: Config = config_from_flat(flat)
-        self.values: Dict[str, Any] = local
+        self.values: dict[str, Any] = local
         self.mode: str = local.get('mode', 'realtime')
         self.lockstep = self.mode == 'lockstep'
         self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
@@ -158,7 +158,7 @@ class FsmcNode(Node):
                                                DIAGNOSTICS_QOS)
         self._diag_timer = None
 
-    def config_sections(self) -> Tuple[str, ...]:
+    def config_sections(self) -> tuple[str, ...]:
         """
         Return the core Config sections declared as parameters (default: ``SECTIONS``).
 
@@ -196,7 +196,7 @@ class FsmcNode(Node):
                                                  self.publish_diagnostics,
                                                  clock=self.steady_clock)
 
-    def _current(self) -> Tuple[Dict[str, Any], Dict[str, Any]]:
+    def _current(self) -> tuple[dict[str, Any], dict[str, Any]]:
         flat = dict(self._base_flat)
         for key in self.config_keys:
             flat[key] = self.get_parameter(key).value
@@ -208,7 +208,7 @@ class FsmcNode(Node):
         """Build the core objects from the declared values (a lifecycle node: on configure)."""
         self.configure(self.config, self.values, initial=True)
 
-    def _candidate(self, params: List[Parameter]) -> Tuple[Config, Dict[str, Any]]:
+    def _candidate(self, params: list[Parameter]) -> tuple[Config, dict[str, Any]]:
         """Return the Config and node values the node would have with ``params`` set."""
         flat, local = self._current()
         for p in params:
@@ -219,7 +219,7 @@ class FsmcNode(Node):
                 flat[p.name] = p.value
         return config_from_flat(flat), local
 
-    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a change (Jazzy: on-set validates, post-set applies); refuse with why."""
         try:
             config, local = self._candidate(params)
@@ -232,7 +232,7 @@ class FsmcNode(Node):
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
-    def _post_set_parameters(self, params: List[Parameter]) -> None:
+    def _post_set_parameters(self, params: list[Parameter]) -> None:
         """Apply a change the on-set callback accepted (the values are set by now)."""
         flat, local = self._current()
         config = config_from_flat(flat)
@@ -254,7 +254,7 @@ class FsmcNode(Node):
                                                  clock=self.steady_clock)
         self.values = local
 
-    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+    def validate(self, config: Config, values: dict[str, Any]) -> None:
         """
         Raise ValueError to refuse a runtime change to ``config`` and ``values``.
 
@@ -262,7 +262,7 @@ class FsmcNode(Node):
         Config's own checks have passed already. Nodes add what only they can check.
         """
 
-    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+    def configure(self, config: Config, values: dict[str, Any], initial: bool) -> None:
         """Build (or rebuild) the core objects from a validated ``config`` and ``values``."""
         raise NotImplementedError
 
@@ -272,11 +272,11 @@ class FsmcNode(Node):
         """Return the node clock (sim time under use_sim_time) [ns]."""
         return self.get_clock().now().nanoseconds
 
-    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+    def diagnostic_status(self, now_ns: int) -> tuple[Any, str, list[KeyValue]]:
         """Level, message and key/values of this node; overridden by each node."""
         return DiagnosticStatus.OK, 'ok', []
 
-    def matched_subscribers(self) -> Dict[str, int]:
+    def matched_subscribers(self) -> dict[str, int]:
         """
         Subscriptions matched by each data publisher of this node, by topic.
 
@@ -323,7 +323,7 @@ class FsmcLifecycleNode(FsmcNode, LifecycleNode):
     manager. Inputs, parameters and ``/diagnostics`` work in every state.
     """
 
-    def __init__(self, node_params: Dict[str, NodeParam], **kwargs: Any) -> None:
+    def __init__(self, node_params: dict[str, NodeParam], **kwargs: Any) -> None:
         node_params = dict(node_params, autostart=NodeParam(
             True, 'configure and activate at start (false: wait for a lifecycle manager)',
             read_only=True))
@@ -393,6 +393,6 @@ class FsmcLifecycleNode(FsmcNode, LifecycleNode):
     def publish_zero(self) -> None:
         """Publish one zero control output (overridden by each controller)."""
 
-    def lifecycle_key_values(self) -> List[KeyValue]:
+    def lifecycle_key_values(self) -> list[KeyValue]:
         """Return the lifecycle state as /diagnostics key/values."""
         return [KeyValue(key='lifecycle', value=self.lifecycle_state)]

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.dynamic import DynamicController
@@ -55,7 +55,7 @@ TORQUE_FIELDS = ('tau_r', 'tau_l')
 STATE_FIELDS = tp.DYNAMIC_STATE_FIELDS
 
 
-def node_params() -> Dict[str, NodeParam]:
+def node_params() -> dict[str, NodeParam]:
     """Node-specific parameters of the dynamic controller."""
     return {
         'use_stamped_cmd_vel': NodeParam(True, 'subscribe to TwistStamped (true) or Twist on '
@@ -78,15 +78,15 @@ class DynamicControllerNode(FsmcLifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
-        self.controller: Optional[DynamicController] = None
+        self.controller: DynamicController | None = None
         self.cmd_in = self.input_monitor(tp.CMD_VEL, 'cmd_vel_timeout')
         self.odom_in = self.input_monitor(tp.ODOM, 'odom_timeout')
-        self.cmd: Optional[Tuple[int, Tuple[float, float]]] = None
-        self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
-        self.last_step_ns: Optional[int] = None
-        self.last_pair_ns: Optional[int] = None
-        self.last_torque: Optional[Float64MultiArray] = None
-        self.last_state: Optional[Float64MultiArray] = None
+        self.cmd: tuple[int, tuple[float, float]] | None = None
+        self.odom: tuple[int, tuple[float, ...]] | None = None
+        self.last_step_ns: int | None = None
+        self.last_pair_ns: int | None = None
+        self.last_torque: Float64MultiArray | None = None
+        self.last_state: Float64MultiArray | None = None
         self.steps = 0
         self.saturated_steps = 0
         self.zero_commands = 0
@@ -107,11 +107,11 @@ class DynamicControllerNode(FsmcLifecycleNode):
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
 
-    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+    def validate(self, config: Config, values: dict[str, Any]) -> None:
         """Refuse what the core controller refuses."""
         DynamicController(config.dynamic, config.robot)
 
-    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+    def configure(self, config: Config, values: dict[str, Any], initial: bool) -> None:
         """Swap in the new gains; the V_c derivative filter keeps its state."""
         if self.controller is None:
             self.controller = DynamicController(config.dynamic, config.robot)
@@ -181,7 +181,7 @@ class DynamicControllerNode(FsmcLifecycleNode):
     # -- control
 
     def _step(self, stamp: int, odom_stamp: int,
-              command: Optional[Tuple[float, float]] = None) -> None:
+              command: tuple[float, float] | None = None) -> None:
         """One torque-law step with ``command`` (default: the last /cmd_vel) and /odom."""
         if not self.active:
             return
@@ -279,7 +279,7 @@ class DynamicControllerNode(FsmcLifecycleNode):
         self.last_step_ns = None
         self.get_logger().info(f'{self.cmd_in.topic} fresh again: braking ended')
 
-    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+    def diagnostic_status(self, now_ns: int) -> tuple[Any, str, list[KeyValue]]:
         """Report the inputs, the watchdog and the torque saturation."""
         level, problems, values = inputs_status((self.cmd_in, self.odom_in), now_ns,
                                                 self.lockstep)
@@ -310,7 +310,7 @@ class DynamicControllerNode(FsmcLifecycleNode):
         return level, '; '.join(problems) or 'tracking', values
 
 
-def main(args: Optional[List[str]] = None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Run the dynamic controller node."""
     return run_node(DynamicControllerNode, args)
 

@@ -49,7 +49,7 @@ from __future__ import annotations
 import math
 import sys
 from types import SimpleNamespace
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.arrival import GoalFollower
@@ -74,7 +74,7 @@ REFERENCE_BUFFER = 8  # lockstep: references kept by stamp (the generator sends 
 STATE_FIELDS = tp.KINEMATIC_STATE_FIELDS
 
 
-def node_params() -> Dict[str, NodeParam]:
+def node_params() -> dict[str, NodeParam]:
     """Node-specific parameters of the kinematic controller."""
     return {
         'use_stamped_cmd_vel': NodeParam(True, 'publish TwistStamped (true) or Twist on '
@@ -105,23 +105,23 @@ class KinematicControllerNode(FsmcLifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
-        self.controller: Optional[KinematicController] = None
+        self.controller: KinematicController | None = None
         self._init_goal()
         self.odom_in = self.input_monitor(tp.ODOM, 'odom_timeout')
         self.ref_in = self.input_monitor(tp.REFERENCE, 'reference_timeout')
-        self.odom: Optional[Tuple[int, Tuple[float, ...]]] = None
-        self.ref: Optional[Tuple[int, Tuple[float, ...]]] = None
-        self.refs: Dict[int, Tuple[int, Tuple[float, ...]]] = {}  # lockstep, by stamp
-        self.last_step_ns: Optional[int] = None
-        self.last_cmd: Optional[Any] = None
-        self.last_state: Optional[Any] = None
+        self.odom: tuple[int, tuple[float, ...]] | None = None
+        self.ref: tuple[int, tuple[float, ...]] | None = None
+        self.refs: dict[int, tuple[int, tuple[float, ...]]] = {}  # lockstep, by stamp
+        self.last_step_ns: int | None = None
+        self.last_cmd: Any | None = None
+        self.last_state: Any | None = None
         self.steps = 0
         self.saturated_steps = 0
         self.zero_commands = 0
         self.nan_outputs = 0
         self.watchdog_active = False
         self.peak_v_r = 0.0                     # largest |v_r| received [m/s]
-        self.stability: List[str] = []          # gains past their discrete bound
+        self.stability: list[str] = []          # gains past their discrete bound
         self._stability_logged: set = set()
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
         self._cmd_msg: Any = TwistStamped() if self.stamped else Twist()
@@ -139,12 +139,12 @@ class KinematicControllerNode(FsmcLifecycleNode):
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
 
-    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+    def validate(self, config: Config, values: dict[str, Any]) -> None:
         """Build the candidate controller (what the core refuses is refused); kept to apply."""
         self._candidate_controller = (config, KinematicController(
             config.kinematic, config.fuzzy, controller_limits(config), config.robot))
 
-    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+    def configure(self, config: Config, values: dict[str, Any], initial: bool) -> None:
         """Build the controller; keep G_hat (clamped) and the limiter's last command."""
         built = getattr(self, '_candidate_controller', None)
         self._candidate_controller = None
@@ -170,7 +170,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
     # -- inputs
 
     def _receive(self, msg: Odometry, monitor: InputMonitor,
-                 now: int) -> Optional[Tuple[int, Any]]:
+                 now: int) -> tuple[int, Any] | None:
         try:
             values = odometry_to_floats(msg)
             stamp = stamp_to_ns(msg.header.stamp)
@@ -323,7 +323,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
         self.zero_commands += 1
         self._publish_cmd(0.0, 0.0, now, now)
 
-    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+    def diagnostic_status(self, now_ns: int) -> tuple[Any, str, list[KeyValue]]:
         """Report the inputs, the watchdog and the command saturation."""
         level, problems, values = inputs_status((self.odom_in, self.ref_in), now_ns,
                                                 self.lockstep)
@@ -355,11 +355,11 @@ class KinematicControllerNode(FsmcLifecycleNode):
     # -- routes: the goal and the arrival phase (doc/paths.md)
 
     def _init_goal(self) -> None:
-        self.follower: Optional[GoalFollower] = None
-        self.goal: Optional[SimpleNamespace] = None   # goal, goal_yaw, duration (end time)
+        self.follower: GoalFollower | None = None
+        self.goal: SimpleNamespace | None = None   # goal, goal_yaw, duration (end time)
         self.goals_received = 0
         self.goals_refused = 0
-        self._announced: Optional[float] = None     # reached_t already on /diagnostics
+        self._announced: float | None = None     # reached_t already on /diagnostics
 
     def _configure_goal(self, config: Config) -> None:
         """Wrap the (new) controller for the present goal, if any."""
@@ -403,7 +403,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
             self.get_logger().info(self.follower.status.message())
             self.publish_diagnostics()
 
-    def _goal_values(self, values: List[KeyValue]) -> str:
+    def _goal_values(self, values: list[KeyValue]) -> str:
         """Add the goal's key/values; return the "goal reached" message once reached."""
         if self.follower is None or self.goal is None:
             return ''
@@ -425,7 +425,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
         return st.message()
 
 
-def main(args: Optional[List[str]] = None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Run the kinematic controller node."""
     return run_node(KinematicControllerNode, args)
 

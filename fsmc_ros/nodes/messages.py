@@ -13,7 +13,8 @@ plant accepts the torques computed from the state it last published) and for tim
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, List, Optional, Sequence, Tuple
+from typing import Any
+from collections.abc import Iterable, Sequence
 
 from builtin_interfaces.msg import Time as TimeMsg
 from fsmc_ros.topics import format_label, NS_PER_S, parse_label
@@ -50,7 +51,7 @@ def ns_to_seconds(ns: int) -> float:
     return ns / NS_PER_S
 
 
-def yaw_to_quaternion(yaw: float) -> Tuple[float, float, float, float]:
+def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     """Planar heading [rad] to a unit quaternion (x, y, z, w) about +z (REP 103)."""
     return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
 
@@ -69,7 +70,7 @@ def require_finite(values: Iterable[float], what: str) -> None:
             raise BadInput('nan_or_inf', f'{what} has a non-finite value')
 
 
-def odometry_to_floats(msg: Odometry) -> Tuple[float, float, float, float, float]:
+def odometry_to_floats(msg: Odometry) -> tuple[float, float, float, float, float]:
     """
     Return (x [m], y [m], theta [rad], v [m/s], omega [rad/s]) of a nav_msgs/Odometry.
 
@@ -101,7 +102,7 @@ def make_odometry(stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y
     return msg
 
 
-def twist_to_floats(twist: Any) -> Tuple[float, float]:
+def twist_to_floats(twist: Any) -> tuple[float, float]:
     """Return (v [m/s], omega [rad/s]) of a geometry_msgs/Twist, rejecting NaN/inf."""
     v, w = twist.linear.x, twist.angular.z
     require_finite((v, w), 'twist')
@@ -109,7 +110,7 @@ def twist_to_floats(twist: Any) -> Tuple[float, float]:
 
 
 def make_array(fields: Sequence[str], values: Sequence[float],
-               stamp_ns: Optional[int] = None) -> Float64MultiArray:
+               stamp_ns: int | None = None) -> Float64MultiArray:
     """Build a labelled Float64MultiArray (see the module docstring)."""
     msg = Float64MultiArray()
     n = len(fields)
@@ -120,7 +121,7 @@ def make_array(fields: Sequence[str], values: Sequence[float],
 
 
 def fill_array(msg: Float64MultiArray, fields: Sequence[str], values: Sequence[float],
-               stamp_ns: Optional[int] = None) -> Float64MultiArray:
+               stamp_ns: int | None = None) -> Float64MultiArray:
     """Refill a labelled array made by :func:`make_array` in place (no new message)."""
     msg.layout.dim[0].label = format_label(fields, stamp_ns)
     msg.data = values
@@ -132,11 +133,11 @@ def set_stamp(stamp: Any, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(int(ns), NS_PER_S)
 
 
-def array_stamp_ns(msg: Float64MultiArray) -> Optional[int]:
+def array_stamp_ns(msg: Float64MultiArray) -> int | None:
     """Stamp [ns] carried by a labelled array, None if it carries none."""
     return parse_label(msg.layout.dim[0].label)[1] if msg.layout.dim else None
 
 
-def array_fields(msg: Float64MultiArray) -> List[str]:
+def array_fields(msg: Float64MultiArray) -> list[str]:
     """Field names of a labelled array (empty if unlabelled)."""
     return list(parse_label(msg.layout.dim[0].label)[0]) if msg.layout.dim else []

@@ -10,7 +10,8 @@ from __future__ import annotations
 import os
 import signal
 import sys
-from typing import Any, Callable, Dict, List, Mapping, Optional
+from typing import Any
+from collections.abc import Callable, Mapping
 
 from fsmc_ros.bag.errors import BagError
 from fsmc_ros.core.config import ConfigError
@@ -21,7 +22,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 
-def localhost_env(env: Optional[Mapping[str, str]] = None) -> Dict[str, str]:
+def localhost_env(env: Mapping[str, str] | None = None) -> dict[str, str]:
     """Copy of ``env`` (default os.environ) with DDS discovery kept on loopback unless set."""
     out = dict(os.environ if env is None else env)
     out.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -33,8 +34,8 @@ def keep_discovery_local() -> None:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None,
-             prog: Optional[str] = None) -> int:
+def run_node(node_class: Callable[[], Node], args: list[str] | None = None,
+             prog: str | None = None) -> int:
     """
     Run one node until SIGINT or SIGTERM: the Jazzy ``main()`` idiom; return the exit code.
 
@@ -50,7 +51,7 @@ def run_node(node_class: Callable[[], Node], args: Optional[List[str]] = None,
     """
     keep_discovery_local()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop: List[int] = []
+    stop: list[int] = []
 
     def request_stop(signum: int, _frame: Any) -> None:
         stop.append(signum)

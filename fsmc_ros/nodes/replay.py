@@ -27,7 +27,8 @@ import os
 import sys
 import time
 from functools import partial
-from typing import Any, Iterator
+from typing import Any
+from collections.abc import Iterator
 
 from fsmc_ros.bag import BagError, BagReader
 from fsmc_ros.bag.playback import add_replay_arguments

@@ -54,7 +54,7 @@ from __future__ import annotations
 import collections
 import math
 import sys
-from typing import Any, Deque, Dict, List, Optional, Tuple
+from typing import Any, Deque
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.base import VelocityBase
@@ -83,7 +83,7 @@ JOINT_NAMES = ['right_wheel_joint', 'left_wheel_joint']
 WAIT = -1.0  # start_time value: hold until a start time is set
 
 
-def node_params() -> Dict[str, NodeParam]:
+def node_params() -> dict[str, NodeParam]:
     """Node-specific parameters of the simulated plant."""
     return {
         'rate': NodeParam(200.0, 'realtime: publishing rate of /odom', 'Hz', 0.0, 10000.0,
@@ -131,27 +131,27 @@ class SimulatedPlantNode(FsmcNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
         self.velocity = self.config.plant.model == 'velocity'
-        self.plant: Optional[Plant] = None
-        self.base: Optional[VelocityBase] = None
-        self.noise: Optional[OdometryNoise] = None
+        self.plant: Plant | None = None
+        self.base: VelocityBase | None = None
+        self.noise: OdometryNoise | None = None
         # the input watchdog: /wheel_torques (torque model) or /cmd_vel (velocity model)
         self.torque_in = (self.input_monitor(tp.CMD_VEL, 'cmd_vel_timeout') if self.velocity
                           else self.input_monitor(tp.WHEEL_TORQUES, 'torque_timeout'))
         self.k = 0                       # step index: simulated t = k dt
         self.tau = (0.0, 0.0)            # held torques [N*m] (velocity model: (v, omega))
-        self._odometry: Tuple[float, ...] = (0.0,) * 5  # velocity model: last reading
+        self._odometry: tuple[float, ...] = (0.0,) * 5  # velocity model: last reading
         self.started = False
         self.finished = False
-        self.published_ns: Optional[int] = None  # stamp of the last published state
+        self.published_ns: int | None = None  # stamp of the last published state
         self.answered = True             # torques for published_ns arrived (realtime)
         self.periods = 0
         self.missed_periods = 0
         self.resends = 0
         self.diverged = False
         self.latencies: Deque[int] = collections.deque(maxlen=1000)  # /odom -> torques [ns]
-        self.published_wall_ns: Optional[int] = None
-        self.start_ns: Optional[int] = None
-        self._cached: List[Tuple[Any, Any]] = []
+        self.published_wall_ns: int | None = None
+        self.start_ns: int | None = None
+        self._cached: list[tuple[Any, Any]] = []
         self._last_progress_ns = 0
         self._odom_msg = make_odometry(0, self.values['frame_id'],
                                        self.values['child_frame_id'], 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -186,7 +186,7 @@ class SimulatedPlantNode(FsmcNode):
                       else 1.0 / float(self.values['rate']))
             self.create_timer(period, self.realtime_tick)
 
-    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+    def validate(self, config: Config, values: dict[str, Any]) -> None:
         """Refuse a new step in lockstep (or for the velocity base) and what the core refuses."""
         if (self.lockstep or self.velocity) and config.scenario.dt != self.config.scenario.dt:
             raise ValueError('scenario.dt cannot change during a lockstep run' if self.lockstep
@@ -198,7 +198,7 @@ class SimulatedPlantNode(FsmcNode):
         else:
             Plant(config.robot, config.plant, Disturbance(config.disturbance))
 
-    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+    def configure(self, config: Config, values: dict[str, Any], initial: bool) -> None:
         """Build the plant; at runtime keep its state (and the noise sequence)."""
         if not initial:
             self.torque_in.timeout = float(values['cmd_vel_timeout' if self.velocity
@@ -219,7 +219,7 @@ class SimulatedPlantNode(FsmcNode):
                 self.noise = OdometryNoise(config.plant)
         self.plant = plant
 
-    def _configure_base(self, config: Config, initial: bool, values: Dict[str, Any]) -> None:
+    def _configure_base(self, config: Config, initial: bool, values: dict[str, Any]) -> None:
         """
         Build the velocity base at the start pose of the (re-timed) reference, as simulate().
 
@@ -251,8 +251,8 @@ class SimulatedPlantNode(FsmcNode):
             x, y, theta = x + nx, y + ny, theta + nth
         self._odometry = (x, y, theta, v, omega)
 
-    def _initial_pose(self, config: Config, values: Dict[str, Any],
-                      traj: Any) -> Tuple[float, float, float]:
+    def _initial_pose(self, config: Config, values: dict[str, Any],
+                      traj: Any) -> tuple[float, float, float]:
         """Start pose: the route's start (no initial error, as fsmc sim --path), else Sec. 5."""
         if values['path_file']:
             from fsmc_ros.core.path import load_waypoints, path_reference_from_config
@@ -286,7 +286,7 @@ class SimulatedPlantNode(FsmcNode):
         state = self.base.state if self.base is not None else self.plant.state
         return all(math.isfinite(s) for s in state)
 
-    def _build_state(self, stamp_ns: int, t: float) -> List[Tuple[Any, Any]]:
+    def _build_state(self, stamp_ns: int, t: float) -> list[tuple[Any, Any]]:
         if self.velocity:
             return self._build_base_state(stamp_ns, t)
         assert self.plant is not None and self.noise is not None
@@ -309,7 +309,7 @@ class SimulatedPlantNode(FsmcNode):
         joints.position = [float(phi_r), float(phi_l)]
         joints.velocity = [float(w_r), float(w_l)]
         joints.effort = [float(self.tau[0]), float(self.tau[1])]
-        out: List[Tuple[Any, Any]] = []
+        out: list[tuple[Any, Any]] = []
         if self.clock_pub is not None:
             set_stamp(self._clock_msg.clock, stamp_ns)
             out.append((self.clock_pub, self._clock_msg))
@@ -318,7 +318,7 @@ class SimulatedPlantNode(FsmcNode):
                                            self.plant.disturbance(t), stamp_ns))]
         return out
 
-    def _build_base_state(self, stamp_ns: int, t: float) -> List[Tuple[Any, Any]]:
+    def _build_base_state(self, stamp_ns: int, t: float) -> list[tuple[Any, Any]]:
         """Velocity model: the last odometry reading, the true wheels and pose, at t_k."""
         assert self.base is not None
         x, y, theta, v, omega = self._odometry
@@ -340,7 +340,7 @@ class SimulatedPlantNode(FsmcNode):
         truth.pose.position.x, truth.pose.position.y = float(xt), float(yt)
         o = truth.pose.orientation
         o.x, o.y, o.z, o.w = yaw_to_quaternion(float(tht))
-        out: List[Tuple[Any, Any]] = []
+        out: list[tuple[Any, Any]] = []
         if self.clock_pub is not None:
             set_stamp(self._clock_msg.clock, stamp_ns)
             out.append((self.clock_pub, self._clock_msg))
@@ -360,7 +360,7 @@ class SimulatedPlantNode(FsmcNode):
         self.plant.step(self.t_k(), dt, self.tau[0], self.tau[1])
         self.k += 1
 
-    def _publish(self, messages: List[Tuple[Any, Any]]) -> None:
+    def _publish(self, messages: list[tuple[Any, Any]]) -> None:
         if not self._state_finite():
             if not self.diverged:
                 self.diverged = True
@@ -408,7 +408,7 @@ class SimulatedPlantNode(FsmcNode):
             self._last_progress_ns = now
             self._publish(self._cached)
 
-    def _lockstep_torques(self, stamp: Optional[int], tau: Tuple[float, float]) -> None:
+    def _lockstep_torques(self, stamp: int | None, tau: tuple[float, float]) -> None:
         if not self.started or self.finished or (stamp is not None
                                                  and stamp != self.published_ns):
             return  # an answer to an earlier re-send, or before the start
@@ -512,7 +512,7 @@ class SimulatedPlantNode(FsmcNode):
             if self.published_wall_ns is not None:
                 self.latencies.append(now - self.published_wall_ns)
 
-    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+    def diagnostic_status(self, now_ns: int) -> tuple[Any, str, list[KeyValue]]:
         """Input, run state, missed periods."""
         level, problems, values = inputs_status((self.torque_in,), now_ns, self.lockstep)
         topic = self.torque_in.topic
@@ -546,7 +546,7 @@ class SimulatedPlantNode(FsmcNode):
         return level, '; '.join(problems) or state, values
 
 
-def main(args: Optional[List[str]] = None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Run the simulated plant node."""
     return run_node(SimulatedPlantNode, args)
 

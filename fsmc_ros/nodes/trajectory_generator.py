@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.params import Config
@@ -82,7 +82,7 @@ MAX_PATH_POSES = 20000
 PLAN_QOS = reliable_qos(5)   # what Nav2's planner server offers: reliable, volatile
 
 
-def node_params() -> Dict[str, NodeParam]:
+def node_params() -> dict[str, NodeParam]:
     """Node-specific parameters of the trajectory generator."""
     return {
         'rate': NodeParam(200.0, 'realtime: publishing rate of /reference', 'Hz', 0.0,
@@ -111,14 +111,14 @@ class TrajectoryGeneratorNode(FsmcNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
-        self.trajectory: Optional[Trajectory] = None
+        self.trajectory: Trajectory | None = None
         self.time_scale = TimeScale(1.0, '', False)
         self.retiming = ''   # the one line that says the reference was re-timed
-        self.start_ns: Optional[int] = None
+        self.start_ns: int | None = None
         self.published = 0
         self.finished = False
-        self.last_tick_ns: Optional[int] = None
-        self.sent: Dict[int, Odometry] = {}   # lockstep: references of t_k and t_k+1
+        self.last_tick_ns: int | None = None
+        self.sent: dict[int, Odometry] = {}   # lockstep: references of t_k and t_k+1
         self._init_routes()
         self.ref_pub = self.create_publisher(Odometry, tp.relative(tp.REFERENCE), DATA_QOS)
         self.path_pub = self.create_publisher(Path, tp.relative(tp.REFERENCE_PATH), LATCHED_QOS)
@@ -134,12 +134,12 @@ class TrajectoryGeneratorNode(FsmcNode):
         else:
             self.create_timer(1.0 / float(self.values['rate']), self.tick)
 
-    def validate(self, config: Config, values: Dict[str, Any]) -> None:
+    def validate(self, config: Config, values: dict[str, Any]) -> None:
         """Refuse a scenario the core cannot build a trajectory of, or a bad path_file."""
         trajectory_from_scenario(config.scenario)
         self._validate_route(config, values)
 
-    def configure(self, config: Config, values: Dict[str, Any], initial: bool) -> None:
+    def configure(self, config: Config, values: dict[str, Any], initial: bool) -> None:
         """Build the trajectory (re-timed as fsmc sim does), or the route of ``path_file``."""
         self._retime(config)
         if not initial and values['start_time'] != self.values['start_time']:
@@ -169,7 +169,7 @@ class TrajectoryGeneratorNode(FsmcNode):
                 self.get_logger().warning(note)
         self.retiming = note
 
-    def _path(self, config: Config, values: Dict[str, Any]) -> Path:
+    def _path(self, config: Config, values: dict[str, Any]) -> Path:
         assert self.trajectory is not None
         step = float(values['path_step'])
         n = min(step_count(config.scenario.duration, step), MAX_PATH_POSES)
@@ -189,7 +189,7 @@ class TrajectoryGeneratorNode(FsmcNode):
             path.poses.append(pose)
         return path
 
-    def _reference(self, stamp_ns: int, t: float) -> Optional[Odometry]:
+    def _reference(self, stamp_ns: int, t: float) -> Odometry | None:
         """Build the reference message at ``stamp_ns`` (t [s] of the run), None if not finite."""
         assert self.trajectory is not None
         if self.route is not None:
@@ -262,7 +262,7 @@ class TrajectoryGeneratorNode(FsmcNode):
             self.published += 1
             self.ref_pub.publish(ref)
 
-    def diagnostic_status(self, now_ns: int) -> Tuple[Any, str, List[KeyValue]]:
+    def diagnostic_status(self, now_ns: int) -> tuple[Any, str, list[KeyValue]]:
         """Report the trajectory and the progress of the run."""
         assert self.trajectory is not None
         if self.lockstep:
@@ -290,21 +290,21 @@ class TrajectoryGeneratorNode(FsmcNode):
     # -- routes: path_file, plan, anchor (doc/paths.md)
 
     def _init_routes(self) -> None:
-        self.route: Optional[Route] = None
-        self.route_t0_ns: Optional[int] = None   # ROS time of route t = 0 (None: run start)
+        self.route: Route | None = None
+        self.route_t0_ns: int | None = None   # ROS time of route t = 0 (None: run start)
         self.route_source = ''
-        self.robot_pose: Optional[Tuple[float, float, float]] = None
-        self.anchor_pose: Optional[Tuple[float, float, float]] = None
+        self.robot_pose: tuple[float, float, float] | None = None
+        self.anchor_pose: tuple[float, float, float] | None = None
         self._anchor_pending = False
-        self._pending_tick: Optional[ClockMsg] = None
+        self._pending_tick: ClockMsg | None = None
         self.plans_received = 0
         self.odom_received = 0
-        self._pending_plan: Optional[Path] = None
+        self._pending_plan: Path | None = None
         self.plans_refused = 0
         self.plan_error = ''          # reason of the last refusal, until a plan is accepted
         self.nonfinite_references = 0
 
-    def _configure_route(self, config: Config, values: Dict[str, Any], initial: bool) -> bool:
+    def _configure_route(self, config: Config, values: dict[str, Any], initial: bool) -> bool:
         """Follow ``path_file`` when set; return whether a route is the reference."""
         file = str(values['path_file'])
         if not file:
@@ -329,7 +329,7 @@ class TrajectoryGeneratorNode(FsmcNode):
                 self._set_route(route, now, f'path_file {file}')
         return True
 
-    def _validate_route(self, config: Config, values: Dict[str, Any]) -> None:
+    def _validate_route(self, config: Config, values: dict[str, Any]) -> None:
         """Refuse a new ``path_file`` that cannot be read or parameterized (PathError)."""
         file = str(values['path_file'])
         if file and file != self.values.get('path_file'):
@@ -369,7 +369,7 @@ class TrajectoryGeneratorNode(FsmcNode):
         x, y, theta = self.robot_pose if self.robot_pose is not None else (0.0, 0.0, 0.0)
         return Reference(x, y, theta, 0.0, 0.0, 0.0, 0.0)
 
-    def _set_route(self, route: Route, t0_ns: Optional[int], source: str) -> None:
+    def _set_route(self, route: Route, t0_ns: int | None, source: str) -> None:
         """Make ``route`` the reference from ``t0_ns`` (None: from t = 0 of the run)."""
         self.route = route
         self.route_t0_ns = t0_ns
@@ -454,7 +454,7 @@ class TrajectoryGeneratorNode(FsmcNode):
                 tick, self._pending_tick = self._pending_tick, None
                 self.on_clock(tick)
 
-    def _anchor(self, pose: Tuple[float, float, float]) -> None:
+    def _anchor(self, pose: tuple[float, float, float]) -> None:
         """Move the trajectory to start at ``pose`` (scenario.anchor: start_pose)."""
         self.anchor_pose = pose
         self.trajectory = AnchoredTrajectory(build_trajectory(self.config)[0], pose)
@@ -509,7 +509,7 @@ class TrajectoryGeneratorNode(FsmcNode):
         self._set_route(route, now, 'plan' if waypoints is not None else 'plan (empty: stop)')
         self.publish_diagnostics()
 
-    def _route_status(self, values: List[KeyValue]) -> Tuple[Any, str]:
+    def _route_status(self, values: list[KeyValue]) -> tuple[Any, str]:
         """Level and message of the route part of the diagnostics; add its key/values."""
         if self.route is not None:
             values.append(KeyValue(key='route', value=f'{self.route_source}: '
@@ -530,7 +530,7 @@ class TrajectoryGeneratorNode(FsmcNode):
         return DiagnosticStatus.OK, ''
 
 
-def main(args: Optional[List[str]] = None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Run the trajectory generator node."""
     return run_node(TrajectoryGeneratorNode, args)
 

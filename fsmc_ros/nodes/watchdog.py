@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any
+from collections.abc import Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.nodes.messages import BadInput
@@ -20,10 +21,10 @@ class InputMonitor:
     def __init__(self, topic: str, timeout: float) -> None:
         self.topic = topic
         self.timeout = float(timeout)
-        self.last_stamp_ns: Optional[int] = None
-        self.last_receive_ns: Optional[int] = None
+        self.last_stamp_ns: int | None = None
+        self.last_receive_ns: int | None = None
         self.accepted = 0
-        self.rejected: Dict[str, int] = {}
+        self.rejected: dict[str, int] = {}
         self.last_rejection = ''
         self.was_stale = False
 
@@ -52,7 +53,7 @@ class InputMonitor:
             return 'disabled'
         return 'stale' if now_ns - self.last_receive_ns > self.timeout * NS_PER_S else 'ok'
 
-    def key_values(self, now_ns: int) -> List[KeyValue]:
+    def key_values(self, now_ns: int) -> list[KeyValue]:
         """Diagnostic key/values of this input."""
         age = ('' if self.last_receive_ns is None
                else f'{(now_ns - self.last_receive_ns) / NS_PER_S:.3f}')
@@ -69,11 +70,11 @@ class InputMonitor:
 
 
 def inputs_status(monitors: Sequence[InputMonitor], now_ns: int,
-                  lockstep: bool) -> Tuple[Any, List[str], List[KeyValue]]:
+                  lockstep: bool) -> tuple[Any, list[str], list[KeyValue]]:
     """Summarise input monitors: worst level, problems, key/values."""
     level = DiagnosticStatus.OK
-    problems: List[str] = []
-    values: List[KeyValue] = []
+    problems: list[str] = []
+    values: list[KeyValue] = []
     for m in monitors:
         values += m.key_values(now_ns)
         state = m.state(now_ns)

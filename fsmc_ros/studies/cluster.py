@@ -18,7 +18,8 @@ from __future__ import annotations
 import multiprocessing
 import re
 import signal
-from typing import Any, Callable, List, Optional, Sequence
+from typing import Any
+from collections.abc import Callable, Sequence
 
 from fsmc_ros.core.params import ConfigError
 
@@ -33,7 +34,7 @@ class ClusterError(ConfigError):
     """A scheduler address that cannot be used, or a cluster that failed a task."""
 
 
-def check_scheduler(address: Optional[str]) -> Optional[str]:
+def check_scheduler(address: str | None) -> str | None:
     """Return ``address`` if it reads as ``tcp://HOST:PORT``; raise ``ClusterError`` if not."""
     if address is None:
         return None
@@ -43,7 +44,7 @@ def check_scheduler(address: Optional[str]) -> Optional[str]:
     return address
 
 
-def chunks(total: int, size: int = CHUNK_RUNS) -> List[slice]:
+def chunks(total: int, size: int = CHUNK_RUNS) -> list[slice]:
     """Split ``range(total)`` into consecutive slices of ``size`` (the last may be shorter)."""
     return [slice(i, min(i + size, total)) for i in range(0, total, size)]
 
@@ -55,13 +56,13 @@ Progress = Callable[[float, int], None]
 # nothing on a Dask worker. Set by the executor; written by report_progress.
 _SLOTS: Any = None
 _SLOT = -1
-_HOOK: Optional[Callable[[float], None]] = None
+_HOOK: Callable[[float], None] | None = None
 
 
 _HERE = False  # True while this process runs the tasks itself (no worker)
 
 
-def task_threads() -> Optional[int]:
+def task_threads() -> int | None:
     """Threads a task may use: every core when run here, one in a worker (one per core)."""
     return None if _HERE else 1
 
@@ -97,7 +98,7 @@ def _run_reporting(func: Callable[[Any], Any], task: Any) -> Any:
 class Executor:
     """Run a list of picklable tasks with a module-level function; results in task order."""
 
-    def __init__(self, scheduler: Optional[str] = None, jobs: Optional[int] = None) -> None:
+    def __init__(self, scheduler: str | None = None, jobs: int | None = None) -> None:
         self.scheduler = check_scheduler(scheduler)
         self.jobs = 1 if jobs is None else max(1, int(jobs))
         self._client: Any = None
@@ -125,7 +126,7 @@ class Executor:
         return self._client
 
     def map(self, func: Callable[[Any], Any], tasks: Sequence[Any],
-            progress: Optional[Progress] = None) -> List[Any]:
+            progress: Progress | None = None) -> list[Any]:
         """Return ``[func(t) for t in tasks]``, run here, in local processes or on Dask."""
         tasks = list(tasks)
         if not tasks:
@@ -138,10 +139,10 @@ class Executor:
         return self._map_local(func, tasks, progress)
 
     @staticmethod
-    def _map_here(func: Callable[[Any], Any], tasks: List[Any],
-                  progress: Optional[Progress]) -> List[Any]:
+    def _map_here(func: Callable[[Any], Any], tasks: list[Any],
+                  progress: Progress | None) -> list[Any]:
         global _HOOK, _HERE
-        out: List[Any] = []
+        out: list[Any] = []
         for i, task in enumerate(tasks):
             if progress is not None:
                 _HOOK = lambda f, i=i: progress(i + f, len(tasks))  # noqa: E731
@@ -154,8 +155,8 @@ class Executor:
                 progress(i + 1, len(tasks))
         return out
 
-    def _map_local(self, func: Callable[[Any], Any], tasks: List[Any],
-                   progress: Optional[Progress]) -> List[Any]:
+    def _map_local(self, func: Callable[[Any], Any], tasks: list[Any],
+                   progress: Progress | None) -> list[Any]:
         if self._pool is None:
             # Kept for the executor's life: a tuning maps once per generation, and forked
             # workers keep what they built (the fuzzy control surface) between the maps.
@@ -176,8 +177,8 @@ class Executor:
             pending[next(i for i, r in enumerate(pending) if not r.ready())].wait(0.25)
         return [r.get() for r in pending]
 
-    def _map_dask(self, func: Callable[[Any], Any], tasks: List[Any],
-                  progress: Optional[Progress]) -> List[Any]:
+    def _map_dask(self, func: Callable[[Any], Any], tasks: list[Any],
+                  progress: Progress | None) -> list[Any]:
         from distributed import as_completed
         client = self._dask_client()
         # pure=False: a task is never skipped as a duplicate of another of the same inputs.
@@ -211,7 +212,7 @@ class Executor:
             self._client.close()
             self._client = None
 
-    def __enter__(self) -> 'Executor':
+    def __enter__(self) -> Executor:
         """Enter a with block."""
         return self
 

@@ -17,7 +17,8 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -40,8 +41,8 @@ PATH_SUCCESS_DEFINITION = (
     'path.goal_timeout after the reference stopped')
 
 
-def compare_path_laws(path_file: str, config_path: Optional[str] = None,
-                      laws: Sequence[str] = LAWS) -> Dict[str, PathRun]:
+def compare_path_laws(path_file: str, config_path: str | None = None,
+                      laws: Sequence[str] = LAWS) -> dict[str, PathRun]:
     """Follow the route of ``path_file`` with every law (no initial error, as fsmc sim)."""
     results = {}
     for law in laws:
@@ -51,7 +52,7 @@ def compare_path_laws(path_file: str, config_path: Optional[str] = None,
     return results
 
 
-def path_compare_report(path_file: str, results: Dict[str, PathRun]) -> Dict[str, Any]:
+def path_compare_report(path_file: str, results: dict[str, PathRun]) -> dict[str, Any]:
     """Metrics of every law on the route, the route's length and duration."""
     first = next(iter(results.values()))
     return {'path': str(path_file), 'path_length_m': first.reference.length,
@@ -67,18 +68,18 @@ class PathStudyResult:
 
     initial_errors: np.ndarray              # (runs, 3) [m, m, rad]
     noise: np.ndarray                       # (runs, 2) odometry noise std [m, rad]
-    metrics: Dict[str, List[Dict[str, Any]]]
-    settings: Dict[str, Any]
+    metrics: dict[str, list[dict[str, Any]]]
+    settings: dict[str, Any]
     wall_s: float
 
     def success(self, law: str) -> np.ndarray:
         """Whether each run of ``law`` reached the goal (:data:`PATH_SUCCESS_DEFINITION`)."""
         return np.array([m['goal_reached_s'] is not None for m in self.metrics[law]])
 
-    def summary(self) -> Dict[str, Any]:
+    def summary(self) -> dict[str, Any]:
         """Success rates and metric distributions per law (JSON-ready)."""
         from fsmc_ros.studies.study import _distribution
-        laws: Dict[str, Any] = {}
+        laws: dict[str, Any] = {}
         for law, rows in self.metrics.items():
             ok = self.success(law)
             dist = {}
@@ -92,7 +93,7 @@ class PathStudyResult:
                                 **{k: PATH_DEFINITIONS[k] for k in PATH_SUMMARY_KEYS}}}
 
 
-def _path_runs(task: Any) -> List[Dict[str, Any]]:
+def _path_runs(task: Any) -> list[dict[str, Any]]:
     """All runs of one law (a worker process)."""
     path_file, base, law, errors, noise = task
     config = base.with_values(kinematic__law=law)
@@ -108,10 +109,10 @@ def _path_runs(task: Any) -> List[Dict[str, Any]]:
 
 
 def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
-                   laws: Sequence[str] = LAWS, config: Optional[Config] = None,
-                   ranges: Optional[StudyRanges] = None,
-                   jobs: Optional[int] = None,
-                   scheduler: Optional[str] = None) -> PathStudyResult:
+                   laws: Sequence[str] = LAWS, config: Config | None = None,
+                   ranges: StudyRanges | None = None,
+                   jobs: int | None = None,
+                   scheduler: str | None = None) -> PathStudyResult:
     """
     Follow the route ``runs`` times per law from drawn initial errors; see the module doc.
 

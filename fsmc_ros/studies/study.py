@@ -21,7 +21,8 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -50,26 +51,26 @@ class StudyRanges:
 
     position_error: float = 3.0          # [m] initial x and y offsets in [-r, r]
     heading_error: float = math.pi / 2   # [rad] initial heading offset in [-r, r]
-    amplitude_scale: Tuple[float, float] = (0.0, 2.0)  # x the config's channel amplitudes
-    start: Tuple[float, float] = (2.0, 6.0)    # [s] disturbance start
-    length: Tuple[float, float] = (0.5, 2.0)   # [s] disturbance duration
-    frequency: Tuple[float, float] = (0.5, 3.0)  # [rad/s] sine frequency
+    amplitude_scale: tuple[float, float] = (0.0, 2.0)  # x the config's channel amplitudes
+    start: tuple[float, float] = (2.0, 6.0)    # [s] disturbance start
+    length: tuple[float, float] = (0.5, 2.0)   # [s] disturbance duration
+    frequency: tuple[float, float] = (0.5, 3.0)  # [rad/s] sine frequency
     mismatch: float = 0.5                # true m and I in nominal x [1 - r, 1 + r]
     odom_noise_xy: float = 0.005         # [m] std in [0, r]
     odom_noise_theta: float = 0.005      # [rad] std in [0, r]
     recovery: float = 1.0                # [s] allowed to settle after the disturbance
     # Velocity base only (plant.model: velocity):
-    lag_scale: Tuple[float, float] = (0.7, 1.3)    # x base.wheel_time_constant
-    delay_scale: Tuple[float, float] = (0.7, 1.3)  # x (delay_steps dt + delay)
+    lag_scale: tuple[float, float] = (0.7, 1.3)    # x base.wheel_time_constant
+    delay_scale: tuple[float, float] = (0.7, 1.3)  # x (delay_steps dt + delay)
     slip: float = 0.02                   # slip ratio of each wheel in [0, r]
-    ticks_scale: Tuple[float, float] = (0.5, 1.0)  # x base.encoder_ticks_per_rev
+    ticks_scale: tuple[float, float] = (0.5, 1.0)  # x base.encoder_ticks_per_rev
 
-    def describe(self) -> Dict[str, Any]:
+    def describe(self) -> dict[str, Any]:
         """Return the ranges as a JSON-ready dict."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     @classmethod
-    def for_config(cls, config: Config) -> 'StudyRanges':
+    def for_config(cls, config: Config) -> StudyRanges:
         """
         Return the ranges for a config: the defaults, or those of a velocity base.
 
@@ -87,7 +88,7 @@ class StudySamples:
     """The drawn scenarios: the batch spec and the scalar draws for the CSV."""
 
     spec: BatchSpec
-    columns: Dict[str, np.ndarray]
+    columns: dict[str, np.ndarray]
 
 
 def draw_samples(runs: int, seed: int, base: Config,
@@ -125,7 +126,7 @@ def draw_samples(runs: int, seed: int, base: Config,
                'disturbance_scale': scale, 'disturbance_start_s': start,
                'disturbance_end_s': end, 'odom_noise_xy_m': noise_xy,
                'odom_noise_theta_rad': noise_th}
-    extra: Dict[str, Any] = {}
+    extra: dict[str, Any] = {}
     if base.plant.model == 'velocity':
         # Drawn after everything else, so a torque study draws what it always drew.
         b, dt = base.base, base.scenario.dt
@@ -145,7 +146,7 @@ def draw_samples(runs: int, seed: int, base: Config,
     return StudySamples(spec, columns)
 
 
-def run_success(metrics: Dict[str, Any], window: Tuple[float, float],
+def run_success(metrics: dict[str, Any], window: tuple[float, float],
                 recovery: float) -> bool:
     """Converged before the disturbance, settled by its end + ``recovery`` and stayed."""
     before = metrics['convergence_time_before_s']
@@ -162,7 +163,7 @@ def slice_spec(spec: BatchSpec, part: slice) -> BatchSpec:
     return spec.subset(part.start, part.stop)
 
 
-def _run_chunk(task: Tuple[Config, BatchSpec, List[str]]) -> Dict[str, List[Dict[str, Any]]]:
+def _run_chunk(task: tuple[Config, BatchSpec, list[str]]) -> dict[str, list[dict[str, Any]]]:
     """Per law, the metrics of one chunk of runs (a task of :class:`cluster.Executor`)."""
     base, spec, laws = task
     # Every core when run here; one thread in a worker (the workers spread over the cores).
@@ -172,7 +173,7 @@ def _run_chunk(task: Tuple[Config, BatchSpec, List[str]]) -> Dict[str, List[Dict
 
 
 def study_tasks(base: Config, spec: BatchSpec, laws: Sequence[str]
-                ) -> List[Tuple[Config, BatchSpec, List[str]]]:
+                ) -> list[tuple[Config, BatchSpec, list[str]]]:
     """
     One task per chunk of :data:`cluster.CHUNK_RUNS` runs, with every law.
 
@@ -216,17 +217,17 @@ class StudyResult:
     """Per-law metrics and success of every run, with the samples that produced them."""
 
     samples: StudySamples
-    metrics: Dict[str, List[Dict[str, Any]]]
-    success: Dict[str, np.ndarray]
-    settings: Dict[str, Any]
+    metrics: dict[str, list[dict[str, Any]]]
+    success: dict[str, np.ndarray]
+    settings: dict[str, Any]
     wall_s: float
 
-    def summary(self) -> Dict[str, Any]:
+    def summary(self) -> dict[str, Any]:
         """Success rates and metric distributions per law (JSON-ready)."""
-        laws: Dict[str, Any] = {}
+        laws: dict[str, Any] = {}
         for law, rows in self.metrics.items():
             ok = self.success[law]
-            dist: Dict[str, Any] = {}
+            dist: dict[str, Any] = {}
             for key in SUMMARY_KEYS:
                 values = np.array([r[key] for r in rows if r.get(key) is not None], float)
                 dist[key] = _distribution(values, len(rows))
@@ -243,7 +244,7 @@ SUCCESS_DEFINITION = (
     'seconds after the disturbance end to the end of the run')
 
 
-def _distribution(values: np.ndarray, runs: int) -> Dict[str, Any]:
+def _distribution(values: np.ndarray, runs: int) -> dict[str, Any]:
     if len(values) == 0:
         return {'defined': 0, 'of': runs}
     q = np.percentile(values, [0, 5, 50, 95, 100])
@@ -252,12 +253,12 @@ def _distribution(values: np.ndarray, runs: int) -> Dict[str, Any]:
             'p95': float(q[3]), 'max': float(q[4])}
 
 
-def run_study(runs: int = 500, seed: int = 0, duration: Optional[float] = None,
-              dt: Optional[float] = None, laws: Sequence[str] = LAWS,
-              config: Optional[Config] = None, trajectory: str = 'sine',
-              reference: str = 'consistent', ranges: Optional[StudyRanges] = None,
-              jobs: Optional[int] = None, progress: bool = True,
-              scheduler: Optional[str] = None) -> StudyResult:
+def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
+              dt: float | None = None, laws: Sequence[str] = LAWS,
+              config: Config | None = None, trajectory: str = 'sine',
+              reference: str = 'consistent', ranges: StudyRanges | None = None,
+              jobs: int | None = None, progress: bool = True,
+              scheduler: str | None = None) -> StudyResult:
     """
     Run the Monte-Carlo study for every law; reproducible from ``seed``.
 
@@ -308,7 +309,7 @@ def run_study(runs: int = 500, seed: int = 0, duration: Optional[float] = None,
     return StudyResult(samples, metrics, success, settings, wall)
 
 
-def write_study(result: StudyResult, out: Path) -> List[Path]:
+def write_study(result: StudyResult, out: Path) -> list[Path]:
     """Write runs.csv, summary.json, boxplots.png and success_map.png into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -344,7 +345,7 @@ def _pyplot() -> Any:
     return plt
 
 
-def plot_study(result: StudyResult, out: Path) -> List[Path]:
+def plot_study(result: StudyResult, out: Path) -> list[Path]:
     """Box plots of the metrics per law and a success map; return the PNG paths."""
     plt = _pyplot()
     laws = list(result.metrics)
@@ -393,12 +394,12 @@ def plot_study(result: StudyResult, out: Path) -> List[Path]:
     return [box, smap]
 
 
-def compare_laws(trajectory: str, config_path: Optional[str] = None,
-                 reference: str = 'consistent', laws: Sequence[str] = LAWS) -> Dict[str, Any]:
+def compare_laws(trajectory: str, config_path: str | None = None,
+                 reference: str = 'consistent', laws: Sequence[str] = LAWS) -> dict[str, Any]:
     """Simulate one scenario with every law; the paper's initial error on its trajectories."""
     from fsmc_ros.core.simulation import simulate
     # scenario.initial_error: auto (the default) is the paper's for its trajectories.
-    overrides: Dict[str, Any] = {'scenario.trajectory': trajectory,
+    overrides: dict[str, Any] = {'scenario.trajectory': trajectory,
                                  'scenario.reference': reference}
     results = {}
     for law in laws:
@@ -407,7 +408,7 @@ def compare_laws(trajectory: str, config_path: Optional[str] = None,
     return results
 
 
-def compare_report(trajectory: str, results: Dict[str, Any]) -> Dict[str, Any]:
+def compare_report(trajectory: str, results: dict[str, Any]) -> dict[str, Any]:
     """Metrics per law and the check of ``coupled`` against a third of Table 1."""
     from fsmc_ros.core.paper import PAPER_TABLE1
     metrics = {law: r.metrics() for law, r in results.items()}
@@ -415,13 +416,13 @@ def compare_report(trajectory: str, results: Dict[str, Any]) -> Dict[str, Any]:
     paper = PAPER_TABLE1[ref_name]
     bound = {'mean_abs_xe': paper[2] / 3.0, 'mean_abs_ye': paper[3] / 3.0}
     first = next(iter(results.values()))
-    report: Dict[str, Any] = {
+    report: dict[str, Any] = {
         'trajectory': trajectory, 'reference': first.reference,
         'laws': metrics,
         'table1': {'of': ref_name, 'mean_abs_xe': paper[2], 'mean_abs_ye': paper[3]},
         'third_of_table1': bound}
     tau = {law: m.get('tv_rate_tau') for law, m in metrics.items()}
-    checks: Dict[str, Any] = {}
+    checks: dict[str, Any] = {}
     if 'coupled' in metrics:
         m = metrics['coupled']
         checks['coupled_converged'] = m['convergence_time_before_s'] is not None
@@ -435,7 +436,7 @@ def compare_report(trajectory: str, results: Dict[str, Any]) -> Dict[str, Any]:
     return report
 
 
-def plot_compare(results: Dict[str, Any], out: Path) -> List[Path]:
+def plot_compare(results: dict[str, Any], out: Path) -> list[Path]:
     """Overlaid figures of every law: path, errors, commands, torques; return the PNGs."""
     plt = _pyplot()
     out = Path(out)

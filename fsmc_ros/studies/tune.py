@@ -37,7 +37,8 @@ import dataclasses
 import math
 import os
 import time
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -51,7 +52,7 @@ from fsmc_ros.studies.study import (draw_samples, ProgressBar, run_success, slic
                                     StudyRanges, StudySamples)
 
 # The gains tuned per law (kinematic.*): the ones its command uses.
-TUNED_GAINS: Dict[str, Tuple[str, ...]] = {
+TUNED_GAINS: dict[str, tuple[str, ...]] = {
     'paper': ('k', 'alpha', 'beta', 'k1', 'g_hat_max'),
     'coupled': ('k', 'alpha', 'beta', 'k1', 'g_hat_max', 'k_phi'),
     'kanayama': ('k_x', 'k_y', 'k_theta'),
@@ -78,7 +79,7 @@ class CostScales:
     omega: float        # [rad/s]
 
 
-def study_settings(config: Config) -> Tuple[float, float, StudyRanges]:
+def study_settings(config: Config) -> tuple[float, float, StudyRanges]:
     """Duration [s], step [s] and ranges of the study for a base (its own rate)."""
     velocity = config.plant.model == 'velocity'
     duration = config.scenario.duration if velocity else 10.0
@@ -113,7 +114,7 @@ def peak_speed(config: Config) -> float:
     return max(peaks['v'] / scale, 1e-3)
 
 
-def gain_bounds(config: Config, law: str) -> List[Tuple[str, float, float]]:
+def gain_bounds(config: Config, law: str) -> list[tuple[str, float, float]]:
     """
     (name, low, high) of every tuned gain of ``law``: the search box.
 
@@ -169,12 +170,12 @@ def run_terms(config: Config, spec: BatchSpec, recovery: float,
     return np.clip(terms, 0.0, TERM_CAP)
 
 
-def _terms_task(task: Tuple[Config, BatchSpec, float, CostScales]) -> np.ndarray:
+def _terms_task(task: tuple[Config, BatchSpec, float, CostScales]) -> np.ndarray:
     """One task of an :class:`Executor`: the cost terms of one chunk of runs."""
     return run_terms(*task)
 
 
-def combine(terms: np.ndarray) -> Dict[str, float]:
+def combine(terms: np.ndarray) -> dict[str, float]:
     """Return the cost J and the mean terms of a set of runs (terms as :func:`run_terms`)."""
     mean = terms.mean(axis=0)
     cost = W_FAIL * mean[0] + W_ERROR * mean[1] + W_CHATTER * mean[2] + W_EFFORT * mean[3]
@@ -206,7 +207,7 @@ class Evaluator:
         return any(not c.stable for c in gain_checks(config, peak_speed(config))
                    if 'kinematic.' in c.name)
 
-    def evaluate(self, gain_sets: Sequence[Sequence[float]]) -> List[Dict[str, float]]:
+    def evaluate(self, gain_sets: Sequence[Sequence[float]]) -> list[dict[str, float]]:
         """Cost and terms of every gain set (one batch of runs each, all sets at once)."""
         configs = [self.config(g) for g in gain_sets]
         run = [i for i, c in enumerate(configs) if not (self.screen and self.unstable(c))]
@@ -219,7 +220,7 @@ class Evaluator:
                 self.on_done(done0 + len(gain_sets) * done / max(total, 1))
 
         results = self.executor.map(_terms_task, tasks, progress)
-        out: List[Dict[str, float]] = []
+        out: list[dict[str, float]] = []
         per = len(self.parts)
         for i in range(len(configs)):
             if i in run:
@@ -239,13 +240,13 @@ class LawTuning:
     """The outcome of tuning one law."""
 
     law: str
-    gains_before: Dict[str, float]
-    gains: Dict[str, float]
-    bounds: Dict[str, Tuple[float, float]]
-    training_before: Dict[str, float]
-    training_after: Dict[str, float]
-    validation_before: Dict[str, float]
-    validation_after: Dict[str, float]
+    gains_before: dict[str, float]
+    gains: dict[str, float]
+    bounds: dict[str, tuple[float, float]]
+    training_before: dict[str, float]
+    training_after: dict[str, float]
+    validation_before: dict[str, float]
+    validation_after: dict[str, float]
     evaluations: int
 
 
@@ -253,14 +254,14 @@ class LawTuning:
 class TuneResult:
     """Every tuned law, the chosen one and the config to write."""
 
-    laws: Dict[str, LawTuning]
+    laws: dict[str, LawTuning]
     best: str
     config: Config
-    validation_before: Dict[str, float]  # the config as given (its law and gains)
-    settings: Dict[str, Any]
+    validation_before: dict[str, float]  # the config as given (its law and gains)
+    settings: dict[str, Any]
     wall_s: float
 
-    def summary(self) -> Dict[str, Any]:
+    def summary(self) -> dict[str, Any]:
         """
         JSON-ready: before (the config as given) and after (the chosen law) at the top.
 
@@ -277,12 +278,12 @@ class TuneResult:
             'validation_before': before, 'validation_after': b.validation_after,
             'laws': {law: dataclasses.asdict(t) for law, t in self.laws.items()},
             'settings': self.settings, 'wall_s': self.wall_s,
-            'cost': {'formula': 'J = %g F + %g E + %g C + %g U' % (W_FAIL, W_ERROR, W_CHATTER,
-                                                                   W_EFFORT),
+            'cost': {'formula': f'J = {W_FAIL:g} F + {W_ERROR:g} E + {W_CHATTER:g} C '
+                                f'+ {W_EFFORT:g} U',
                      'doc': 'doc/tuning.md'}}
 
 
-def tuning_seeds(seed: int) -> Tuple[int, int, int]:
+def tuning_seeds(seed: int) -> tuple[int, int, int]:
     """Return the training, validation and optimizer seeds, all derived from ``seed``."""
     train, val, opt = np.random.SeedSequence(seed).generate_state(3)
     return int(train), int(val), int(opt)
@@ -293,11 +294,11 @@ def population_size(budget: int, dims: int) -> int:
     return max(5, min(3 * dims, budget // 8))
 
 
-def tune(config: Config, laws: Optional[Sequence[str]] = None,
+def tune(config: Config, laws: Sequence[str] | None = None,
          budget: int = DEFAULT_BUDGET, seed: int = 0, runs: int = DEFAULT_RUNS,
-         validation_runs: int = DEFAULT_VALIDATION_RUNS, scheduler: Optional[str] = None,
-         jobs: Optional[int] = None, progress: bool = True,
-         duration: Optional[float] = None) -> TuneResult:
+         validation_runs: int = DEFAULT_VALIDATION_RUNS, scheduler: str | None = None,
+         jobs: int | None = None, progress: bool = True,
+         duration: float | None = None) -> TuneResult:
     """
     Tune the gains of every law of ``laws`` (default: the config's) for the base ``config``.
 
@@ -325,7 +326,7 @@ def tune(config: Config, laws: Optional[Sequence[str]] = None,
     scales = cost_scales(base, ranges)
     t0 = time.perf_counter()
     jobs = (os.cpu_count() or 1) if jobs is None else max(1, jobs)
-    out: Dict[str, LawTuning] = {}
+    out: dict[str, LawTuning] = {}
     with Executor(scheduler, jobs) as executor:
         executor.connect()
         for law in laws:
@@ -379,9 +380,9 @@ def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
             bar.update(count, f'best J {best[0]:.4f}' if math.isfinite(best[0]) else '')
 
     trainer.on_done = on_done
-    first: Dict[str, Any] = {}
+    first: dict[str, Any] = {}
     # The best gain set evaluated (DE's selection is greedy: it is its result) and its terms.
-    found: Dict[str, Any] = {}
+    found: dict[str, Any] = {}
 
     def cost(x: np.ndarray) -> np.ndarray:
         # vectorized: x is (dims, population), in log10 of the gains
@@ -417,7 +418,7 @@ def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
                      trainer.count)
 
 
-def render_params(result: TuneResult, source: Optional[str] = None) -> str:
+def render_params(result: TuneResult, source: str | None = None) -> str:
     """
     Render the tuned parameter file: ``/**: ros__parameters:`` with the whole tuned config.
 
