@@ -26,8 +26,7 @@ from fsmc_ros.core.disturbance import (AMPLITUDE, END, FREQUENCY, NOISE_COMPONEN
 from fsmc_ros.core.fuzzy import FuzzyGain
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
 from fsmc_ros.core.plant import EVALUATE, RECORD, REPLAY
-from fsmc_ros.core.simulation import (build_trajectory, metric_series, SIGNALS, step_count,
-                                      TRUTH_SIGNALS)
+from fsmc_ros.core.simulation import metric_series, run_frame, SIGNALS, TRUTH_SIGNALS
 from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajectory
 
 # Signals the metrics need; the default record of a batch.
@@ -329,13 +328,7 @@ def _inputs(config: Config, spec: BatchSpec, trajectory: Trajectory | None,
     unknown = names - set(known)
     if unknown:
         raise ValueError(f'unknown signals to record: {", ".join(sorted(unknown))}')
-    sc = config.scenario
-    if trajectory is not None:
-        traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
-    else:
-        traj, scale = build_trajectory(config)
-    dt = sc.dt
-    n = step_count(sc.duration, dt)
+    traj, scale, dt, n = run_frame(config, trajectory)
     size = spec.size
     ref0 = traj.evaluate(0.0)
     err = spec.initial_error

@@ -173,16 +173,27 @@ def build_trajectory(config: Config) -> tuple[Trajectory, TimeScale]:
     return (traj.retimed(scale.scale) if scale.scale != 1.0 else traj), scale
 
 
-def simulate(config: Config = Config(), trajectory: Trajectory | None = None) -> SimResult:
-    """Run the closed loop of ``config`` (scenario, gains, plant, disturbances), compiled."""
-    from fsmc_ros.core import kernel
-    sc = config.scenario
+def run_frame(config: Config, trajectory: Trajectory | None = None
+              ) -> tuple[Trajectory, TimeScale, float, int]:
+    """
+    Return the reference, its time scale, the step [s] and the step count of a run.
+
+    ``trajectory`` given: it is used as it is (its own time scale, forced); else the
+    scenario's, re-timed to the limits (:func:`build_trajectory`).
+    """
     if trajectory is not None:
         traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
     else:
         traj, scale = build_trajectory(config)
-    dt = sc.dt
-    n = step_count(sc.duration, dt)
+    dt = config.scenario.dt
+    return traj, scale, dt, step_count(config.scenario.duration, dt)
+
+
+def simulate(config: Config = Config(), trajectory: Trajectory | None = None) -> SimResult:
+    """Run the closed loop of ``config`` (scenario, gains, plant, disturbances), compiled."""
+    from fsmc_ros.core import kernel
+    sc = config.scenario
+    traj, scale, dt, n = run_frame(config, trajectory)
     velocity = config.plant.model == 'velocity'
     names = SIGNALS + TRUTH_SIGNALS if velocity else SIGNALS
     noise = OdometryNoise(config.plant)
@@ -218,12 +229,7 @@ def simulate_interpreted(config: Config = Config(),
     ``fsmc bench``.
     """
     sc = config.scenario
-    if trajectory is not None:
-        traj, scale = trajectory, TimeScale(trajectory.time_scale, '', True)
-    else:
-        traj, scale = build_trajectory(config)
-    dt = sc.dt
-    n = step_count(sc.duration, dt)
+    traj, scale, dt, n = run_frame(config, trajectory)
     kin = KinematicController(config.kinematic, config.fuzzy, controller_limits(config),
                               config.robot)
     dist = Disturbance(config.disturbance)

@@ -470,10 +470,7 @@ class SimulatedPlantNode(FsmcNode):
             return
         stamp = array_stamp_ns(msg)
         now = self.now_ns()
-        self.torque_in.last_receive_ns = now
-        self.torque_in.accepted += 1
-        if stamp is not None:
-            self.torque_in.last_stamp_ns = stamp
+        self._accept_input(stamp, now)
         if self.lockstep:
             self._lockstep_torques(stamp, tau)
             return
@@ -487,6 +484,13 @@ class SimulatedPlantNode(FsmcNode):
             if stamp is not None and self.published_wall_ns is not None:
                 self.latencies.append(now - self.published_wall_ns)
 
+    def _accept_input(self, stamp: int | None, now: int) -> None:
+        """Record an accepted command (torques or velocities); unstamped keeps the last."""
+        self.torque_in.last_receive_ns = now
+        self.torque_in.accepted += 1
+        if stamp is not None:
+            self.torque_in.last_stamp_ns = stamp
+
     def on_cmd_vel(self, msg: Any) -> None:
         """Velocity model: accept a finite (v [m/s], omega [rad/s]); hold it for the next step."""
         try:
@@ -496,10 +500,7 @@ class SimulatedPlantNode(FsmcNode):
             return
         stamp = stamp_to_ns(msg.header.stamp) if self.stamped else None
         now = self.now_ns()
-        self.torque_in.last_receive_ns = now
-        self.torque_in.accepted += 1
-        if stamp is not None:
-            self.torque_in.last_stamp_ns = stamp
+        self._accept_input(stamp, now)
         if self.lockstep:
             self._lockstep_torques(stamp, cmd)
             return
