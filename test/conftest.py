@@ -69,15 +69,3 @@ def write_twist_bag(path, n: int = 200) -> list:
             writer.write('/cmd_vel', data, stamp)
             msgs.append(('/cmd_vel', data, stamp))
     return msgs
-
-
-# Modules whose assertions are about realtime behaviour (watchdog reaction times of node
-# processes) run first: after the compiled-kernel tests have run in this process, the
-# dynamic controller's zero torques after a plant SIGKILL came 0.3-1 s late (seen only in a
-# full run, never alone; cause not found yet: see the closing note of issue 13).
-FIRST_MODULES = ('test_reliability_nodes.py',)
-
-
-def pytest_collection_modifyitems(session, config, items):
-    """Run FIRST_MODULES before the rest, keeping every other order."""
-    items.sort(key=lambda item: 0 if item.path.name in FIRST_MODULES else 1)

@@ -203,6 +203,7 @@ def _resume_and_converge(live, name, t_restart):
     live.alive()
 
 
+@pytest.mark.realtime
 def test_plant_sigkill_zero_commands_then_restart_converges(live):
     t_kill = live.kill('simulated_plant')
     assert live.spin_until(lambda: _first_after(live.cmds, t_kill, _is_zero_cmd)
@@ -228,6 +229,7 @@ def test_plant_sigkill_zero_commands_then_restart_converges(live):
     _resume_and_converge(live, 'plant', t_restart)
 
 
+@pytest.mark.realtime
 def test_generator_sigkill_robot_brakes_then_restart_converges(live):
     t_kill = live.kill('trajectory_generator')
     assert live.spin_until(lambda: _first_after(live.cmds, t_kill, _is_zero_cmd),
@@ -253,6 +255,7 @@ def test_generator_sigkill_robot_brakes_then_restart_converges(live):
     _resume_and_converge(live, 'generator', t_restart)
 
 
+@pytest.mark.realtime
 def test_kinematic_sigkill_robot_brakes_to_rest_then_restart_converges(live):
     last = live.torques[-1][1]
     assert last != (0.0, 0.0)
@@ -489,6 +492,7 @@ rclpy.try_shutdown()
 '''
 
 
+@pytest.mark.realtime
 def test_odom_flood_keeps_latest_bounded_memory_rate_no_nan():
     import json
     from geometry_msgs.msg import TwistStamped
