@@ -11,6 +11,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from fsmc_ros.bag import cdr  # noqa: E402
 from fsmc_ros.bag.msgdefs import PRIMITIVES  # noqa: E402
 from fsmc_ros.nodes.recorder import message_class  # noqa: E402
+from test_bag_cdr_types import data_mask, to_ros  # noqa: E402
 
 TYPES = ['nav_msgs/msg/Odometry', 'nav_msgs/msg/Path', 'geometry_msgs/msg/Twist',
          'geometry_msgs/msg/TwistStamped', 'std_msgs/msg/Float64MultiArray',
@@ -45,33 +46,6 @@ def random_message(type_name, rng):
     return out
 
 
-def to_ros(type_name, msg):
-    """Build the rclpy message object from a dict."""
-    from fsmc_ros.bag.msgdefs import fields_of
-    obj = message_class(type_name)()
-    for field in fields_of(type_name):
-        value = msg[field.name]
-        if field.base not in PRIMITIVES and field.base not in ('string', 'wstring'):
-            value = [to_ros(field.base, v) for v in value] if field.array is not None \
-                else to_ros(field.base, value)
-        elif field.base in ('byte',):
-            value = [bytes([v]) for v in value] if field.array is not None else bytes([value])
-        setattr(obj, field.name, value)
-    return obj
-
-
-def padding_mask(type_name, data):
-    """Bytes that carry data; rclpy leaves alignment padding uninitialized."""
-    lay = cdr.layout(type_name, data)
-    mask = np.zeros(len(data), bool)
-    mask[:4] = True
-    for offset, dtype, count in lay.fields.values():
-        mask[offset:offset + dtype.itemsize * (count if count is not None else 1)] = True
-    for offset, size in lay.structure:
-        mask[offset:offset + size] = True
-    return mask
-
-
 @pytest.mark.parametrize('type_name', TYPES)
 def test_codec_equals_rclpy(type_name):
     rng = np.random.default_rng(abs(hash(type_name)) % 1000)
@@ -80,7 +54,7 @@ def test_codec_equals_rclpy(type_name):
         ours = cdr.encode(type_name, msg)
         theirs = serialize_message(to_ros(type_name, msg))
         assert len(ours) == len(theirs)
-        mask = padding_mask(type_name, theirs)
+        mask = data_mask(type_name, theirs)
         assert np.array_equal(np.frombuffer(ours, np.uint8)[mask],
                               np.frombuffer(theirs, np.uint8)[mask])
         # and both sides read what the other wrote

@@ -296,13 +296,7 @@ class SimulatedPlantNode(FsmcNode):
             x, y, theta = x + nx, y + ny, theta + nth
         # The messages are refilled in place (building them costs more than an RK4 step);
         # publish() serializes at once, and a lockstep re-send is of the current state.
-        odom = self._odom_msg
-        set_stamp(odom.header.stamp, stamp_ns)
-        pose = odom.pose.pose
-        pose.position.x, pose.position.y = float(x), float(y)
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(theta))
-        odom.twist.twist.linear.x, odom.twist.twist.angular.z = float(v), float(omega)
+        odom = self._fill_odom(stamp_ns, x, y, theta, v, omega)
         joints = self._joint_msg
         set_stamp(joints.header.stamp, stamp_ns)
         w_r, w_l = wheel_speeds(v, omega, self.config.robot)
@@ -318,10 +312,9 @@ class SimulatedPlantNode(FsmcNode):
                                            self.plant.disturbance(t), stamp_ns))]
         return out
 
-    def _build_base_state(self, stamp_ns: int, t: float) -> list[tuple[Any, Any]]:
-        """Velocity model: the last odometry reading, the true wheels and pose, at t_k."""
-        assert self.base is not None
-        x, y, theta, v, omega = self._odometry
+    def _fill_odom(self, stamp_ns: int, x: float, y: float, theta: float, v: float,
+                   omega: float) -> Any:
+        """Refill the /odom message in place: pose [m, m, rad], body twist [m/s, rad/s]."""
         odom = self._odom_msg
         set_stamp(odom.header.stamp, stamp_ns)
         pose = odom.pose.pose
@@ -329,6 +322,13 @@ class SimulatedPlantNode(FsmcNode):
         o = pose.orientation
         o.x, o.y, o.z, o.w = yaw_to_quaternion(float(theta))
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = float(v), float(omega)
+        return odom
+
+    def _build_base_state(self, stamp_ns: int, t: float) -> list[tuple[Any, Any]]:
+        """Velocity model: the last odometry reading, the true wheels and pose, at t_k."""
+        assert self.base is not None
+        x, y, theta, v, omega = self._odometry
+        odom = self._fill_odom(stamp_ns, x, y, theta, v, omega)
         xt, yt, tht, w_r, w_l, phi_r, phi_l = self.base.state
         joints = self._joint_msg
         set_stamp(joints.header.stamp, stamp_ns)
