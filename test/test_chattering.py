@@ -65,3 +65,65 @@ def test_compute_metrics_chattering_keys_and_cutoff():
     assert m['tv_rate_tau'] == 0.0 and m['hf_share_tau'] == 0.0
     m20 = compute_metrics(s, (math.inf, math.inf), chatter_cutoff_hz=20.0)
     assert m20['hf_share_v_c'] < 0.01 and m20['hf_cutoff_hz'] == 20.0
+
+
+def _reference_metrics(s, t_d, thr):
+    """The metrics' definitions in plain numpy (the spec the compiled passes follow)."""
+    from fsmc_ros.core.metrics import settle_time
+    t = s['t']
+    pos = np.sqrt(s['x_e'] ** 2 + s['y_e'] ** 2)
+    before, after = t < t_d, t >= t_d
+    out = {}
+    for suffix, err, th in (('', pos, thr), ('_theta', np.abs(s['theta_e']), 0.05)):
+        ok = err < th
+        out[f'convergence_time_before{suffix}_s'] = (
+            settle_time(t[before], ok[before]) if before.any() else None)
+        out[f'convergence_time_after{suffix}_s'] = (
+            settle_time(t[after], ok[after]) if after.any() and math.isfinite(t_d) else None)
+    t_c = out['convergence_time_before_s']
+    out['max_position_error_after_convergence'] = (
+        float(np.max(pos[t >= t_c])) if t_c is not None else None)
+    out['mean_abs_xe'] = float(np.mean(np.abs(s['x_e'])))
+    out['rms_position_error'] = float(np.sqrt(np.mean(pos * pos)))
+    out['max_position_error'] = float(np.max(pos))
+    out['final_position_error'] = float(pos[-1])
+    sq = s['tau_r'] ** 2 + s['tau_l'] ** 2
+    out['control_effort'] = float(np.sum(0.5 * (sq[1:] + sq[:-1]) * np.diff(t)))
+    out['max_abs_tau'] = float(max(np.max(np.abs(s['tau_r'])), np.max(np.abs(s['tau_l']))))
+    out['tv_rate_v_c'] = float(np.sum(np.abs(np.diff(s['v_c'])))) / float(t[-1] - t[0])
+    out['max_abs_v_c'] = float(np.max(np.abs(s['v_c'])))
+    return out
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_compiled_passes_follow_the_definitions(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 400))
+    t = np.sort(rng.uniform(0.0, 10.0, n)) if seed % 3 else np.arange(n) * 0.01
+    decay = np.exp(-t / rng.uniform(0.5, 5.0))
+    # errors that settle, cross the threshold again late, or never settle
+    s = {'t': t, 'x_e': 0.2 * decay * rng.standard_normal(n),
+         'y_e': 0.1 * decay * rng.standard_normal(n) + (0.06 if seed % 4 == 1 else 0.0),
+         'theta_e': 0.3 * decay * rng.standard_normal(n),
+         'v_c': rng.standard_normal(n), 'omega_c': rng.standard_normal(n),
+         'tau_r': rng.standard_normal(n), 'tau_l': rng.standard_normal(n)}
+    if seed % 5 == 2:
+        s['x_e'][n // 2:] += 0.5   # bad again after settling
+    t_d = [math.inf, float(t[n // 2]), -1.0, 20.0][seed % 4]
+    thr = float(rng.choice([0.01, 0.05, 0.2]))
+    m = compute_metrics(s, (t_d, t_d + 1.0), threshold=thr)
+    for key, want in _reference_metrics(s, t_d, thr).items():
+        if want is None:
+            assert m[key] is None, key
+        else:
+            assert m[key] == pytest.approx(want, rel=1e-12, abs=1e-300), key
+
+
+def test_compiled_passes_report_non_finite_errors_as_undefined():
+    s = _series(101)
+    s['x_e'] = s['x_e'].copy()
+    s['x_e'][50] = np.nan
+    m = compute_metrics(s, (math.inf, math.inf))
+    assert m['diverged'] is True
+    assert m['max_position_error'] is None and m['mean_abs_xe'] is None
+    assert m['final_position_error'] == pytest.approx(0.01)

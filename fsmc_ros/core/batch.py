@@ -289,13 +289,11 @@ def _run_metrics(data: dict[str, np.ndarray], config: Config,
                  chatter_cutoff_hz: float | None, spectral: bool = True
                  ) -> list[dict[str, Any]]:
     """Metrics of the runs recorded in ``data`` (the layout of BatchResult.data)."""
-    from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics
+    from fsmc_ros.core.metrics import CHATTER_FREQUENCY_HZ, compute_metrics_rows
     thr = config.scenario.threshold if threshold is None else threshold
     fc = CHATTER_FREQUENCY_HZ if chatter_cutoff_hz is None else chatter_cutoff_hz
-    return [compute_metrics(metric_series({k: (v if v.ndim == 1 else v[:, i])
-                                           for k, v in data.items()}, config), w, thr, fc,
-                            spectral)
-            for i, w in enumerate(windows)]
+    rows = {k: (v if v.ndim == 1 else v.T) for k, v in metric_series(data, config).items()}
+    return compute_metrics_rows(rows, windows, thr, fc, spectral)
 
 
 @dataclasses.dataclass

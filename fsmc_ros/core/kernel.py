@@ -29,7 +29,8 @@ import numpy as np
 from fsmc_ros.core import cache as _cache
 from fsmc_ros.core import disturbance as _disturbance, dynamic as _dynamic, fuzzy as _fuzzy
 from fsmc_ros.core import kinematic as _kinematic, laws as _laws, limits as _limits
-from fsmc_ros.core import base as _base, mathlib as _mathlib, plant as _plant
+from fsmc_ros.core import base as _base, mathlib as _mathlib, metric_passes as _passes
+from fsmc_ros.core import plant as _plant
 from fsmc_ros.core.base import K, MEMORY, ODOM_THETA, ODOM_X, ODOM_Y
 from fsmc_ros.core.base import velocity_base_odometry, velocity_base_step
 from fsmc_ros.core.disturbance import disturbance_value
@@ -42,7 +43,7 @@ from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, Li
 from fsmc_ros.core.plant import RECORD, REPLAY, torque_plant_step, trace_load, trace_store
 
 _SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy,
-            _base)
+            _base, _passes)
 
 
 def _source_digest() -> str:
@@ -278,6 +279,12 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
                 n, dt, trace[i], mode[i])
 
 
+# The metrics' passes over a run's samples (fsmc_ros.core.metric_passes), compiled as written.
+error_pass = _jit()(_passes.error_pass)
+series_pass = _jit(nrt=False)(_passes.series_pass)
+effort_pass = _jit(nrt=False)(_passes.effort_pass)
+
+
 def set_threads(threads: int) -> int:
     """Use at most ``threads`` threads in :func:`run_parallel`; return the number used."""
     n = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
@@ -295,5 +302,6 @@ def model_arguments(config: Any, fuzzy_gain: Any) -> tuple[Any, ...]:
             np.ascontiguousarray(fuzzy_gain.table, dtype=float), fuzzy_gain.lookup)
 
 
-__all__ = ['CACHE_DIR', 'CACHE_ENABLED', 'gains', 'model_arguments', 'run_one',
-           'run_parallel', 'run_serial', 'set_threads']
+__all__ = ['CACHE_DIR', 'CACHE_ENABLED', 'effort_pass', 'error_pass', 'gains',
+           'model_arguments', 'run_one', 'run_parallel', 'run_serial', 'series_pass',
+           'set_threads']

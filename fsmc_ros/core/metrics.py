@@ -18,9 +18,14 @@ from __future__ import annotations
 
 import math
 from typing import Any
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
+
+from fsmc_ros.core.metric_passes import (
+    ERROR_SLOTS, MAX_POS, MAX_POS_AFTER_SETTLE, POS_FINITE, POS_FIRST, POS_LAST, SETTLE_AFTER,
+    SETTLE_AFTER_THETA, SETTLE_BEFORE, SETTLE_BEFORE_THETA, SUM_ABS_THETA_E, SUM_ABS_XE,
+    SUM_ABS_YE, SUM_POS2)
 
 THETA_THRESHOLD = 0.05  # [rad] threshold of the heading convergence times
 # A run has diverged when its final position error exceeds this many times the larger of
@@ -78,25 +83,97 @@ def settle_time(t: np.ndarray, ok: np.ndarray) -> float | None:
     return float(t[0]) if len(bad) == 0 else float(t[bad[-1] + 1])
 
 
+def _compiled() -> Any:
+    """Return the kernel module: the compiled :mod:`fsmc_ros.core.metric_passes`."""
+    from fsmc_ros.core import kernel
+    return kernel
+
+
+def _rows(u: Any) -> np.ndarray:
+    """
+    Return a series as C-contiguous float rows (rows, n): one row for a 1-D series.
+
+    C order matters: numpy reduces each row of a C-contiguous array alone and in the same
+    (pairwise) order whatever the number of rows, not so for rows apart in memory.
+    """
+    a = np.asarray(u, dtype=float)
+    return np.ascontiguousarray(a[None, :] if a.ndim == 1 else a)
+
+
+def _row_sums(a: np.ndarray) -> np.ndarray:
+    """Sum each row of ``a`` in C order (pairwise, as a 1-D row alone; see :func:`_rows`)."""
+    return np.sum(np.ascontiguousarray(a), axis=1)
+
+
+def _series_rows(series: Sequence[np.ndarray]) -> np.ndarray:
+    """Per row and series: (total variation, max |u|), shape (rows, len(series), 2)."""
+    passes = _compiled().series_pass
+    out = np.empty((len(series[0]), len(series), 2))
+    for j, u in enumerate(series):
+        for i in range(len(u)):
+            passes(u[i], out[i, j])
+    return out
+
+
+def _tv_rows(t: np.ndarray, series: Sequence[np.ndarray],
+             sums: np.ndarray | None = None) -> np.ndarray:
+    """Per row, the summed total variation of the (rows, n) series per second of t."""
+    sums = _series_rows(series) if sums is None else sums
+    tv = 0.0
+    for j in range(len(series)):
+        tv = tv + sums[:, j, 0]
+    return np.asarray(tv, dtype=float) / float(t[-1] - t[0])
+
+
+def _hf_rows(t: np.ndarray, series: Sequence[np.ndarray], cutoff_hz: float) -> np.ndarray:
+    """
+    Per row, the high-frequency energy share of the pooled (rows, n) series.
+
+    The FFT of a (rows, n) array transforms each row alone, as it would a 1-D series, and
+    every sum runs over a C-contiguous row.
+    """
+    h = float(t[-1] - t[0]) / (len(t) - 1)  # [s] sample step
+    freqs = np.fft.rfftfreq(len(t), h)
+    all_bins = freqs > 0.0
+    high_bins = freqs > cutoff_hz
+    high = total = 0.0
+    for u in series:
+        power = np.abs(np.fft.rfft(u - np.mean(u, axis=1, keepdims=True), axis=1)) ** 2
+        total = total + _row_sums(power[:, all_bins])
+        high = high + _row_sums(power[:, high_bins])
+    total = np.asarray(total, dtype=float)
+    return np.where(total > 0.0, high / np.where(total > 0.0, total, 1.0), 0.0)
+
+
 def total_variation_rate(t: np.ndarray, *series: np.ndarray) -> float:
     """Return the summed total variation of the series per second of t."""
-    span = float(t[-1] - t[0])
-    tv = sum(float(np.sum(np.abs(np.diff(np.asarray(u, dtype=float))))) for u in series)
-    return tv / span
+    return float(_tv_rows(np.asarray(t, dtype=float), [_rows(u) for u in series])[0])
 
 
 def high_frequency_share(t: np.ndarray, *series: np.ndarray,
                          cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> float:
     """Share of the (mean-removed) spectral energy above ``cutoff_hz`` [Hz], series pooled."""
-    h = float(t[-1] - t[0]) / (len(t) - 1)  # [s] sample step
-    freqs = np.fft.rfftfreq(len(t), h)
-    high = total = 0.0
-    for u in series:
-        u = np.asarray(u, dtype=float)
-        power = np.abs(np.fft.rfft(u - np.mean(u))) ** 2
-        total += float(np.sum(power[1:]))
-        high += float(np.sum(power[freqs > cutoff_hz]))
-    return high / total if total > 0.0 else 0.0
+    return float(_hf_rows(np.asarray(t, dtype=float), [_rows(u) for u in series],
+                          cutoff_hz)[0])
+
+
+def _chattering_rows(t: np.ndarray, rows: Mapping[str, np.ndarray], count: int,
+                     cutoff_hz: float, spectral: bool,
+                     sums: Mapping[str, np.ndarray]) -> dict[str, list[Any]]:
+    out: dict[str, list[Any]] = {}
+    for key, names in (('v_c', ('v_c',)), ('omega_c', ('omega_c',)),
+                       ('tau', ('tau_r', 'tau_l'))):
+        if all(n in rows for n in names):
+            arrays = [rows[n] for n in names]
+            both = np.stack([sums[n] for n in names], axis=1)
+            out[f'tv_rate_{key}'] = _tv_rows(t, arrays, both).tolist()
+            out[f'hf_share_{key}'] = (_hf_rows(t, arrays, cutoff_hz).tolist() if spectral
+                                      else [None] * count)
+        else:
+            out[f'tv_rate_{key}'] = [None] * count
+            out[f'hf_share_{key}'] = [None] * count
+    out['hf_cutoff_hz'] = [float(cutoff_hz)] * count
+    return out
 
 
 def chattering_metrics(series: Mapping[str, np.ndarray],
@@ -108,20 +185,11 @@ def chattering_metrics(series: Mapping[str, np.ndarray],
     ``spectral=False`` leaves the high-frequency shares None (no FFT: the tuning's cost
     uses only the total variations, and the FFTs are a fifth of an evaluation).
     """
-    t = np.asarray(series['t'], dtype=float)
-    out: dict[str, Any] = {}
-    for key, names in (('v_c', ('v_c',)), ('omega_c', ('omega_c',)),
-                       ('tau', ('tau_r', 'tau_l'))):
-        if all(n in series for n in names):
-            arrays = [np.asarray(series[n], dtype=float) for n in names]
-            out[f'tv_rate_{key}'] = total_variation_rate(t, *arrays)
-            out[f'hf_share_{key}'] = (high_frequency_share(t, *arrays, cutoff_hz=cutoff_hz)
-                                      if spectral else None)
-        else:
-            out[f'tv_rate_{key}'] = None
-            out[f'hf_share_{key}'] = None
-    out['hf_cutoff_hz'] = float(cutoff_hz)
-    return out
+    rows = {k: _rows(v) for k, v in series.items() if k in CHATTER_SIGNALS}
+    sums = {k: _series_rows([v])[:, 0] for k, v in rows.items()}
+    out = _chattering_rows(np.asarray(series['t'], dtype=float), rows, 1, cutoff_hz,
+                           spectral, sums)
+    return {k: v[0] for k, v in out.items()}
 
 
 def _json_float(x: float | None) -> float | None:
@@ -130,19 +198,22 @@ def _json_float(x: float | None) -> float | None:
     return float(x)
 
 
+def _is_diverged(first: float, last: float, finite: bool) -> bool:
+    return (not finite) or last > DIVERGENCE_FACTOR * max(first, DIVERGENCE_FLOOR)
+
+
 def diverged(pos: np.ndarray) -> bool:
     """Whether a position-error series [m] grew without bound (see :data:`DEFINITIONS`)."""
+    pos = np.asarray(pos, dtype=float)
     if len(pos) == 0:
         return False
-    if not np.all(np.isfinite(pos)):
-        return True
-    return bool(pos[-1] > DIVERGENCE_FACTOR * max(float(pos[0]), DIVERGENCE_FLOOR))
+    return _is_diverged(float(pos[0]), float(pos[-1]), bool(np.all(np.isfinite(pos))))
 
 
-def _abs_max(series: Mapping[str, np.ndarray], name: str) -> float | None:
-    if name not in series:
-        return None
-    return float(np.max(np.abs(np.asarray(series[name], dtype=float))))
+# The series the metrics read (any others in a series mapping are ignored).
+CHATTER_SIGNALS = ('v_c', 'omega_c', 'tau_r', 'tau_l')
+METRIC_INPUTS = ('x_e', 'y_e', 'theta_e', 'v', 'x_true', 'y_true', 'x_r', 'y_r',
+                 *CHATTER_SIGNALS)
 
 
 def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: tuple[float, float],
@@ -153,57 +224,80 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: tuple[
     Metrics of a run; keys and definitions in :data:`DEFINITIONS` (None where undefined).
 
     ``spectral=False``: the ``hf_share_*`` are None (see :func:`chattering_metrics`).
+    The run is the one row of :func:`compute_metrics_rows`, so a run alone and the same run
+    in a batch give the same numbers bit for bit.
     """
-    t = np.asarray(series['t'], dtype=float)
+    return compute_metrics_rows(series, [disturbance_window], threshold, chatter_cutoff_hz,
+                                spectral)[0]
+
+
+def compute_metrics_rows(series: Mapping[str, np.ndarray],
+                         windows: Sequence[tuple[float, float]], threshold: float = 0.05,
+                         chatter_cutoff_hz: float = CHATTER_FREQUENCY_HZ,
+                         spectral: bool = True) -> list[dict[str, Any]]:
+    """
+    Metrics of several runs on one time base, one dict per run.
+
+    ``series['t']`` is (n,), every other series (rows, n), or (n,) for one run; ``windows``
+    are the runs' disturbance windows (one per row). Each row is reduced alone (compiled
+    passes in sample order, an FFT per row), so row i's metrics equal those of run i by
+    itself (:func:`compute_metrics`) bit for bit.
+    """
+    t = np.ascontiguousarray(series['t'], dtype=float)
     if len(t) < 2:
         raise ValueError('a run needs at least two samples to compute metrics')
-    x_e = np.asarray(series['x_e'], dtype=float)
-    y_e = np.asarray(series['y_e'], dtype=float)
-    th_e = np.asarray(series['theta_e'], dtype=float)
-    pos = np.hypot(x_e, y_e)
-    out_extra: dict[str, Any] = {
-        'diverged': diverged(pos),
-        'max_abs_v_c': _abs_max(series, 'v_c'),
-        'max_abs_omega_c': _abs_max(series, 'omega_c'),
-        'final_speed': (abs(float(np.asarray(series['v'])[-1])) if 'v' in series else None),
-        'final_true_position_error': None}
-    if all(k in series for k in ('x_true', 'y_true', 'x_r', 'y_r')):
-        out_extra['final_true_position_error'] = float(np.hypot(
-            series['x_r'][-1] - series['x_true'][-1], series['y_r'][-1] - series['y_true'][-1]))
-    t_d = disturbance_window[0]
-    before = t < t_d
-    after = ~before
-    out: dict[str, Any] = {}
-    for suffix, err, thr in (('', pos, threshold), ('_theta', np.abs(th_e), THETA_THRESHOLD)):
-        ok = err < thr
-        out[f'convergence_time_before{suffix}_s'] = (
-            settle_time(t[before], ok[before]) if before.any() else None)
-        out[f'convergence_time_after{suffix}_s'] = (
-            settle_time(t[after], ok[after]) if after.any() and math.isfinite(t_d) else None)
-    out['mean_abs_xe'] = float(np.mean(np.abs(x_e)))
-    out['mean_abs_ye'] = float(np.mean(np.abs(y_e)))
-    out['mean_abs_theta_e'] = float(np.mean(np.abs(th_e)))
-    out['rms_position_error'] = float(np.sqrt(np.mean(pos * pos)))
-    out['max_position_error'] = float(np.max(pos))
-    t_c = out['convergence_time_before_s']
-    out['max_position_error_after_convergence'] = (
-        float(np.max(pos[t >= t_c])) if t_c is not None else None)
-    out['final_position_error'] = float(pos[-1])
-    if 'tau_r' in series and 'tau_l' in series:
-        tau_r = np.asarray(series['tau_r'], dtype=float)
-        tau_l = np.asarray(series['tau_l'], dtype=float)
-        out['max_abs_tau'] = float(max(np.max(np.abs(tau_r)), np.max(np.abs(tau_l))))
-        sq = tau_r * tau_r + tau_l * tau_l
-        out['control_effort'] = float(np.sum(0.5 * (sq[1:] + sq[:-1]) * np.diff(t)))
+    rows = {k: _rows(v) for k, v in series.items() if k in METRIC_INPUTS}
+    count = len(windows)
+    for k, v in rows.items():
+        if v.shape != (count, len(t)):
+            raise ValueError(f'series {k!r} has shape {v.shape}, expected '
+                             f'({count}, {len(t)}) for {count} runs of {len(t)} samples')
+    kernel = _compiled()
+    err = np.empty((count, ERROR_SLOTS))
+    for i, (t_d, _) in enumerate(windows):
+        kernel.error_pass(t, rows['x_e'][i], rows['y_e'][i], rows['theta_e'][i], float(t_d),
+                          float(threshold), THETA_THRESHOLD, err[i])
+    sums = {k: _series_rows([rows[k]])[:, 0] for k in CHATTER_SIGNALS if k in rows}
+    n = len(t)
+    col: dict[str, list[Any]] = {}
+    for key, slot in (('convergence_time_before_s', SETTLE_BEFORE),
+                      ('convergence_time_after_s', SETTLE_AFTER),
+                      ('convergence_time_before_theta_s', SETTLE_BEFORE_THETA),
+                      ('convergence_time_after_theta_s', SETTLE_AFTER_THETA)):
+        col[key] = [None if math.isnan(v) else v for v in err[:, slot].tolist()]
+    col['mean_abs_xe'] = (err[:, SUM_ABS_XE] / n).tolist()
+    col['mean_abs_ye'] = (err[:, SUM_ABS_YE] / n).tolist()
+    col['mean_abs_theta_e'] = (err[:, SUM_ABS_THETA_E] / n).tolist()
+    col['rms_position_error'] = np.sqrt(err[:, SUM_POS2] / n).tolist()
+    col['max_position_error'] = err[:, MAX_POS].tolist()
+    col['max_position_error_after_convergence'] = [
+        None if tc is None else v
+        for tc, v in zip(col['convergence_time_before_s'],
+                         err[:, MAX_POS_AFTER_SETTLE].tolist())]
+    col['final_position_error'] = err[:, POS_LAST].tolist()
+    if 'tau_r' in rows and 'tau_l' in rows:
+        col['max_abs_tau'] = np.maximum(sums['tau_r'][:, 1], sums['tau_l'][:, 1]).tolist()
+        col['control_effort'] = [kernel.effort_pass(t, rows['tau_r'][i], rows['tau_l'][i])
+                                 for i in range(count)]
     else:
-        out['max_abs_tau'] = None
-        out['control_effort'] = None
-    out.update(chattering_metrics(series, chatter_cutoff_hz, spectral))
-    out.update(out_extra)
-    out['threshold_m'] = float(threshold)
-    out['disturbance_start_s'] = _json_float(t_d)
-    out['samples'] = int(len(t))
-    return {k: (_json_float(v) if isinstance(v, float) else v) for k, v in out.items()}
+        col['max_abs_tau'] = col['control_effort'] = [None] * count
+    col.update(_chattering_rows(t, rows, count, chatter_cutoff_hz, spectral, sums))
+    col['diverged'] = [_is_diverged(first, last, finite == 1.0) for first, last, finite
+                       in err[:, [POS_FIRST, POS_LAST, POS_FINITE]].tolist()]
+    for key, name in (('max_abs_v_c', 'v_c'), ('max_abs_omega_c', 'omega_c')):
+        col[key] = sums[name][:, 1].tolist() if name in sums else [None] * count
+    col['final_speed'] = (np.abs(rows['v'][:, -1]).tolist() if 'v' in rows
+                          else [None] * count)
+    col['final_true_position_error'] = [None] * count
+    if all(k in rows for k in ('x_true', 'y_true', 'x_r', 'y_r')):
+        col['final_true_position_error'] = np.hypot(
+            rows['x_r'][:, -1] - rows['x_true'][:, -1],
+            rows['y_r'][:, -1] - rows['y_true'][:, -1]).tolist()
+    col['threshold_m'] = [float(threshold)] * count
+    col['disturbance_start_s'] = [_json_float(float(w[0])) for w in windows]
+    col['samples'] = [n] * count
+    return [{k: (_json_float(v[i]) if isinstance(v[i], float) else v[i])
+             for k, v in col.items()} for i in range(count)]
 
 
 # Metrics of a path run (issue 12); the goal condition is also the arrival controller's.

@@ -1,0 +1,134 @@
+"""
+The metrics' passes over the samples of one run, as plain loops (compiled by the kernel).
+
+:mod:`fsmc_ros.core.kernel` compiles these functions with numba as they are written;
+:mod:`fsmc_ros.core.metrics` calls the compiled ones, row by row, so a run's metrics do not
+depend on the other runs of a batch. Sums run in sample order. Units as the metrics'
+(:data:`fsmc_ros.core.metrics.DEFINITIONS`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# Slots of error_pass's output.
+(SUM_ABS_XE, SUM_ABS_YE, SUM_ABS_THETA_E, SUM_POS2, MAX_POS, POS_FIRST, POS_LAST, POS_FINITE,
+ SETTLE_BEFORE, SETTLE_AFTER, SETTLE_BEFORE_THETA, SETTLE_AFTER_THETA,
+ MAX_POS_AFTER_SETTLE) = range(13)
+ERROR_SLOTS = 13
+
+
+def error_pass(t: np.ndarray, x_e: np.ndarray, y_e: np.ndarray, theta_e: np.ndarray,
+               t_d: float, threshold: float, theta_threshold: float,
+               out: np.ndarray) -> None:
+    """
+    One pass over a run's errors: the sums, extremes and convergence times of the metrics.
+
+    ``out`` (:data:`ERROR_SLOTS`) receives, in the order of the slot names above: the sums
+    of |x_e|, |y_e|, |theta_e| and of the squared position error |(x_e, y_e)|^2 [m^2], its
+    max [m] (NaN if a sample is NaN), first and last value, 1.0 if every one is finite,
+    the four settle times [s] (:func:`fsmc_ros.core.metrics.settle_time` on the samples
+    before t_d, and from t_d when t_d is finite; position then heading; NaN for none) and
+    the max position error from the settle time before t_d on (NaN for none). Sums run in
+    sample order.
+    """
+    n = len(t)
+    # per criterion (position, heading) x segment (before t_d, from t_d): the state of the
+    # settle time: first and last sample, whether the last is ok, whether one was bad, and
+    # the first ok sample after the latest bad one
+    first = np.full(4, -1)
+    last = np.full(4, -1)
+    last_ok = np.zeros(4, dtype=np.bool_)
+    bad_seen = np.zeros(4, dtype=np.bool_)
+    pending = np.zeros(4, dtype=np.bool_)
+    after_bad = np.full(4, -1)
+    s_x = s_y = s_th = s_p2 = 0.0
+    p_max = -np.inf
+    nan_seen = False
+    finite = True
+    after_on = math.isfinite(t_d)
+    for k in range(n):
+        ex, ey, eth = x_e[k], y_e[k], theta_e[k]
+        p2 = ex * ex + ey * ey
+        pos = math.sqrt(p2)
+        s_x += abs(ex)
+        s_y += abs(ey)
+        s_th += abs(eth)
+        s_p2 += p2
+        if pos != pos:
+            nan_seen = True
+        elif pos > p_max:
+            p_max = pos
+        if not math.isfinite(pos):
+            finite = False
+        seg = 0 if t[k] < t_d else 1
+        if seg == 1 and not after_on:
+            continue
+        for c in range(2):
+            j = 2 * c + seg
+            ok = pos < threshold if c == 0 else abs(eth) < theta_threshold
+            if first[j] < 0:
+                first[j] = k
+            last[j] = k
+            last_ok[j] = ok
+            if not ok:
+                bad_seen[j] = True
+                pending[j] = True
+            elif pending[j]:
+                after_bad[j] = k
+                pending[j] = False
+    out[SUM_ABS_XE], out[SUM_ABS_YE], out[SUM_ABS_THETA_E], out[SUM_POS2] = s_x, s_y, s_th, s_p2
+    out[MAX_POS] = np.nan if nan_seen else p_max
+    out[POS_FIRST] = math.sqrt(x_e[0] * x_e[0] + y_e[0] * y_e[0])
+    out[POS_LAST] = math.sqrt(x_e[n - 1] * x_e[n - 1] + y_e[n - 1] * y_e[n - 1])
+    out[POS_FINITE] = 1.0 if finite else 0.0
+    for j in range(4):
+        if last[j] < 0 or not last_ok[j]:
+            settle = np.nan
+        elif not bad_seen[j]:
+            settle = t[first[j]]
+        else:
+            settle = t[after_bad[j]]
+        out[SETTLE_BEFORE + j] = settle
+    t_c = out[SETTLE_BEFORE]
+    m = -np.inf
+    nan_after = False
+    if t_c == t_c:
+        for k in range(n):
+            if t[k] >= t_c:
+                pos = math.sqrt(x_e[k] * x_e[k] + y_e[k] * y_e[k])
+                if pos != pos:
+                    nan_after = True
+                elif pos > m:
+                    m = pos
+    out[MAX_POS_AFTER_SETTLE] = np.nan if (nan_after or t_c != t_c) else m
+
+
+def series_pass(u: np.ndarray, out: np.ndarray) -> None:
+    """``out[0]`` = sum |u[k+1] - u[k]|, ``out[1]`` = max |u| (NaN if a sample is NaN)."""
+    tv = 0.0
+    m = -np.inf
+    nan_seen = False
+    for k in range(len(u)):
+        a = abs(u[k])
+        if a != a:
+            nan_seen = True
+        elif a > m:
+            m = a
+        if k > 0:
+            tv += abs(u[k] - u[k - 1])
+    out[0] = tv
+    out[1] = np.nan if nan_seen else m
+
+
+def effort_pass(t: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray) -> float:
+    """Trapezoidal integral of tau_r^2 + tau_l^2 over t [N^2*m^2*s]."""
+    total = 0.0
+    prev = tau_r[0] * tau_r[0] + tau_l[0] * tau_l[0]
+    for k in range(1, len(t)):
+        sq = tau_r[k] * tau_r[k] + tau_l[k] * tau_l[k]
+        total += 0.5 * (sq + prev) * (t[k] - t[k - 1])
+        prev = sq
+    return total
