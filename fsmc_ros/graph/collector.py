@@ -26,9 +26,8 @@ class Collector:
     def __init__(self, domain_id: int, namespace: str = '/', model: str = 'torque') -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
-        from fsmc_ros.nodes.process import keep_discovery_local
+        from fsmc_ros.nodes.process import keep_discovery_local, make_executor
         from fsmc_ros.nodes.qos import reliable_qos
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped
@@ -42,7 +41,9 @@ class Collector:
         self.namespace = '/' + namespace.strip('/')
         self.node = rclpy.create_node('fsmc_bringup', context=self.context,
                                       namespace=self.namespace)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # the nodes' executor: the events executor takes a raw sample without rebuilding
+        # a wait set, a third of this process's CPU time per lockstep step
+        self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self.model = model
         self.nodes = VELOCITY_NODES if model == 'velocity' else NODES

@@ -303,14 +303,22 @@ class SimulatedPlantNode(FsmcNode):
         joints.position = [float(phi_r), float(phi_l)]
         joints.velocity = [float(w_r), float(w_l)]
         joints.effort = [float(self.tau[0]), float(self.tau[1])]
-        out: list[tuple[Any, Any]] = []
-        if self.clock_pub is not None:
-            set_stamp(self._clock_msg.clock, stamp_ns)
-            out.append((self.clock_pub, self._clock_msg))
-        out += [(self.odom_pub, odom), (self.joint_pub, joints),
+        out: list[tuple[Any, Any]] = [(self.odom_pub, odom)]
+        self._add_clock(out, stamp_ns)
+        out += [(self.joint_pub, joints),
                 (self.dist_pub, fill_array(self._dist_msg, DISTURBANCE_FIELDS,
                                            self.plant.disturbance(t), stamp_ns))]
         return out
+
+    def _add_clock(self, out: list[tuple[Any, Any]], stamp_ns: int) -> None:
+        """
+        Add /clock at t_k after /odom: the controllers' next step waits for /odom only.
+
+        Every node on sim time takes /clock too; sent first, it was taken first.
+        """
+        if self.clock_pub is not None:
+            set_stamp(self._clock_msg.clock, stamp_ns)
+            out.append((self.clock_pub, self._clock_msg))
 
     def _fill_odom(self, stamp_ns: int, x: float, y: float, theta: float, v: float,
                    omega: float) -> Any:
@@ -340,11 +348,9 @@ class SimulatedPlantNode(FsmcNode):
         truth.pose.position.x, truth.pose.position.y = float(xt), float(yt)
         o = truth.pose.orientation
         o.x, o.y, o.z, o.w = yaw_to_quaternion(float(tht))
-        out: list[tuple[Any, Any]] = []
-        if self.clock_pub is not None:
-            set_stamp(self._clock_msg.clock, stamp_ns)
-            out.append((self.clock_pub, self._clock_msg))
-        out += [(self.odom_pub, odom), (self.truth_pub, truth), (self.joint_pub, joints),
+        out: list[tuple[Any, Any]] = [(self.odom_pub, odom)]
+        self._add_clock(out, stamp_ns)
+        out += [(self.truth_pub, truth), (self.joint_pub, joints),
                 (self.dist_pub, fill_array(self._dist_msg, DISTURBANCE_FIELDS,
                                            self._disturbance(t), stamp_ns))]
         return out
