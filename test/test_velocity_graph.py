@@ -202,8 +202,10 @@ def test_trajectory_generator_re_times_as_fsmc_sim_and_says_so(nodes):
     assert scale.scale > 1.0
     node = nodes.add(TrajectoryGeneratorNode, config)
     assert node.time_scale == scale
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
     for t in (0.0, 1.3, 7.7):
-        got = node._reference(0, t)
+        got = deserialize_message(node._reference(0, t), Odometry)  # the bytes it publishes
         ref = traj.evaluate(t)
         assert got.pose.pose.position.x == pytest.approx(float(ref.x_r), abs=1e-12)
         assert got.twist.twist.linear.x == pytest.approx(float(ref.v_r), abs=1e-12)

@@ -2,7 +2,8 @@
 Benchmarks of the node graph, for ``fsmc bench`` (each returns a flat dict of figures).
 
 - :func:`bench_controller_callback`: compute time of the kinematic controller's /odom
-  callback (conversion, core step, publishing), called directly, p50 and p99 [us];
+  callback (reading the raw message, core step, publishing), called directly with the bytes
+  its raw subscription receives, p50 and p99 [us];
 - :func:`bench_odom_to_cmd_latency`: /odom -> /cmd_vel round trip through a kinematic
   controller process, against an rclpy ping-pong process (Odometry -> TwistStamped, no
   computation) measured in the same run, interleaved; the difference of the medians is what
@@ -54,14 +55,16 @@ def bench_controller_callback(samples: int = 3000) -> dict[str, Any]:
     node = KinematicControllerNode(context=ctx, parameter_overrides=[
         Parameter('odom_timeout', value=0.0), Parameter('reference_timeout', value=0.0)])
     try:
+        from rclpy.serialization import serialize_message
         dt_ns = 5_000_000
-        ref = _odom_msg(0, 0.5)
-        node.on_reference(ref)
+        node.on_reference(serialize_message(_odom_msg(0, 0.5)))
+        # the bytes a raw subscription hands the callback, made before the timed calls
+        inputs = [serialize_message(_odom_msg(k * dt_ns, 0.01 * np.sin(k * 0.01)))
+                  for k in range(1, samples + 1)]
         times = []
-        for k in range(1, samples + 1):
-            msg = _odom_msg(k * dt_ns, 0.01 * np.sin(k * 0.01))
+        for data in inputs:
             t0 = time.perf_counter()
-            node.on_odom(msg)
+            node.on_odom(data)
             times.append((time.perf_counter() - t0) * 1e6)
         assert node.steps == samples, 'every call must be a control step'
         p = _percentiles(times[100:])
@@ -178,8 +181,9 @@ def pingpong_rtt(rounds: int = 300) -> dict[str, float]:
     """
     Round trip [us] of the rclpy ping-pong (an Odometry out, a TwistStamped back).
 
-    The echo is a node process with the executor and QoS of the controller nodes, so that
-    one round trip is two one-way DDS hops of the graph with nothing computed.
+    The echo is a node process with the executor and QoS of the controller nodes, and both
+    ends send and take the messages raw as the graph's nodes do, so that one round trip is
+    two one-way DDS hops of the graph with nothing computed or converted.
     """
     import rclpy
     from rclpy.context import Context
@@ -199,9 +203,10 @@ def pingpong_rtt(rounds: int = 300) -> dict[str, float]:
     ex.add_node(node)
     got: list[float] = []
     try:
+        from rclpy.serialization import serialize_message
         ping = node.create_publisher(Odometry, '/ping', DATA_QOS)
         node.create_subscription(TwistStamped, '/pong',
-                                 lambda m: got.append(time.perf_counter()), DATA_QOS)
+                                 lambda m: got.append(time.perf_counter()), DATA_QOS, raw=True)
         deadline = time.monotonic() + 60.0
         while ping.get_subscription_count() < 1 or node.count_publishers('/pong') < 1:
             if time.monotonic() > deadline:
@@ -210,7 +215,7 @@ def pingpong_rtt(rounds: int = 300) -> dict[str, float]:
         rtt: list[float] = []
         for k in range(rounds + 20):
             n = len(got)
-            msg = _odom_msg(node.get_clock().now().nanoseconds, 0.01 * k)
+            msg = serialize_message(_odom_msg(node.get_clock().now().nanoseconds, 0.01 * k))
             t0 = time.perf_counter()
             ping.publish(msg)
             limit = t0 + 1.0
@@ -257,7 +262,12 @@ BENCHMARKS = {
 
 
 class EchoNode:
-    """Ping-pong echo: answer each /ping Odometry with a TwistStamped on /pong."""
+    """
+    Ping-pong echo: answer each /ping Odometry with a TwistStamped on /pong.
+
+    Both raw, as the graph's nodes take and send the control path's messages
+    (:mod:`fsmc_ros.nodes.wire`): the echo costs the transport and nothing else.
+    """
 
     NODE_NAME = 'fsmc_bench_echo'
 
@@ -267,16 +277,15 @@ class EchoNode:
         from geometry_msgs.msg import TwistStamped
         from nav_msgs.msg import Odometry
         from fsmc_ros.nodes.qos import LATEST_QOS
+        from fsmc_ros.nodes.wire import stamp_of, twist_wire
         node = rclpy.create_node(cls.NODE_NAME)
         pub = node.create_publisher(TwistStamped, '/pong', LATEST_QOS)
+        reply = twist_wire(True, 'base_link')
 
-        def echo(msg: Odometry) -> None:
-            out = TwistStamped()
-            out.header = msg.header
-            out.twist = msg.twist.twist
-            pub.publish(out)
+        def echo(data: bytes) -> None:
+            pub.publish(reply.fill(stamp_of(data) or 0, 0.0, 0.0))
 
-        node.create_subscription(Odometry, '/ping', echo, LATEST_QOS)
+        node.create_subscription(Odometry, '/ping', echo, LATEST_QOS, raw=True)
         return node
 
 

@@ -42,11 +42,11 @@ from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.params import Config
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam
-from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
-                                     odometry_to_floats, stamp_to_ns, twist_to_floats)
+from fsmc_ros.nodes.messages import BadInput, make_array, ns_to_seconds
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.qos import DATA_QOS, STATE_QOS
 from fsmc_ros.nodes.watchdog import inputs_status
+from fsmc_ros.nodes.wire import ArrayWire, read_odometry, read_twist
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
@@ -95,14 +95,17 @@ class DynamicControllerNode(FsmcLifecycleNode):
         self.braking = False         # /cmd_vel stale, /odom fresh: the law runs with V_c = 0
         self.brake_steps = 0
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
-        self._torque_msg = make_array(TORQUE_FIELDS, (0.0, 0.0))
-        self._state_msg = make_array(STATE_FIELDS, (0.0,) * len(STATE_FIELDS))
+        # the outputs as bytes, refilled in place (see fsmc_ros.nodes.wire)
+        self._torque_wire = ArrayWire(TORQUE_FIELDS)
+        self._state_wire = ArrayWire(STATE_FIELDS)
         self.torque_pub = self.create_publisher(Float64MultiArray, tp.relative(tp.WHEEL_TORQUES),
                                                 DATA_QOS)
         self.state_pub = self.create_publisher(Float64MultiArray, '~/state', STATE_QOS)
+        # raw: read at their CDR offsets (fsmc_ros.nodes.wire), not converted by rclpy
         self.create_subscription(TwistStamped if self.stamped else Twist, tp.relative(tp.CMD_VEL),
-                                 self.on_cmd, self.input_qos)
-        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
+                                 self.on_cmd, self.input_qos, raw=True)
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos,
+                                 raw=True)
         self.finish_setup()
         if not self.lockstep:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
@@ -124,17 +127,13 @@ class DynamicControllerNode(FsmcLifecycleNode):
 
     # -- inputs
 
-    def on_cmd(self, msg: Any) -> None:
-        """Store the command; step (realtime) or try the lockstep pair."""
+    def on_cmd(self, data: bytes) -> None:
+        """Store the command (a raw Twist[Stamped]); step (realtime) or try the lockstep pair."""
         try:
-            twist = msg.twist if self.stamped else msg
-            values = twist_to_floats(twist)
-            if self.stamped:
-                stamp = stamp_to_ns(msg.header.stamp)
-            elif self.lockstep:
-                stamp = self.odom[0] if self.odom is not None else 0
-            else:
-                stamp = self.now_ns()
+            stamp, values = read_twist(data, self.stamped)
+            if stamp is None:   # a plain Twist: the pair's stamp (lockstep) or now
+                stamp = ((self.odom[0] if self.odom is not None else 0) if self.lockstep
+                         else self.now_ns())
             self.cmd_in.check_stamp(stamp, allow_equal=self.lockstep)
         except BadInput as exc:
             self.cmd_in.reject(exc)
@@ -148,11 +147,10 @@ class DynamicControllerNode(FsmcLifecycleNode):
         elif self.odom is not None and self.odom_in.state(self.now_ns()) != 'stale':
             self._step(stamp, self.odom[0])
 
-    def on_odom(self, msg: Odometry) -> None:
-        """Store the measured velocities (lockstep: try the pair)."""
+    def on_odom(self, data: bytes) -> None:
+        """Store the measured velocities of a raw Odometry (lockstep: try the pair)."""
         try:
-            values = odometry_to_floats(msg)
-            stamp = stamp_to_ns(msg.header.stamp)
+            stamp, values = read_odometry(data)
             self.odom_in.check_stamp(stamp, allow_equal=self.lockstep)
         except BadInput as exc:
             self.odom_in.reject(exc)
@@ -199,7 +197,7 @@ class DynamicControllerNode(FsmcLifecycleNode):
         state = (out.s3, out.s4, out.v_c_dot, out.omega_c_dot, out.tau_r, out.tau_l)
         self.last_step_ns = stamp
         self.last_pair_ns = odom_stamp
-        if not all(math.isfinite(s) for s in state):
+        if not all(map(math.isfinite, state)):
             self.nan_outputs += 1
             self.controller.reset()
             self.last_step_ns = None
@@ -210,10 +208,8 @@ class DynamicControllerNode(FsmcLifecycleNode):
             self.watchdog_active = False
         if out.saturated:
             self.saturated_steps += 1
-        # refilled in place: building a message costs more than the law
-        self.last_torque = fill_array(self._torque_msg, TORQUE_FIELDS, (out.tau_r, out.tau_l),
-                                      odom_stamp)
-        self.last_state = fill_array(self._state_msg, STATE_FIELDS, state, odom_stamp)
+        self.last_torque = self._torque_wire.fill((out.tau_r, out.tau_l), odom_stamp)
+        self.last_state = self._state_wire.fill(state, odom_stamp)
         self.torque_pub.publish(self.last_torque)
         self.state_pub.publish(self.last_state)
 

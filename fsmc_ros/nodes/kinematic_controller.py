@@ -60,13 +60,13 @@ from fsmc_ros.core.path_sim import arrival_caps
 from fsmc_ros.core.params import Config
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam
-from fsmc_ros.nodes.messages import (BadInput, fill_array, make_array, ns_to_seconds,
-                                     odometry_to_floats, quaternion_to_yaw, set_stamp,
+from fsmc_ros.nodes.messages import (BadInput, make_array, ns_to_seconds, quaternion_to_yaw,
                                      stamp_to_ns)
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.qos import DATA_QOS, LATCHED_QOS, STATE_QOS
 from fsmc_ros.topics import NS_PER_S
 from fsmc_ros.nodes.watchdog import InputMonitor, inputs_status
+from fsmc_ros.nodes.wire import ArrayWire, read_odometry, stamp_of, twist_wire
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
@@ -124,16 +124,17 @@ class KinematicControllerNode(FsmcLifecycleNode):
         self.stability: list[str] = []          # gains past their discrete bound
         self._stability_logged: set = set()
         self.stamped = bool(self.values['use_stamped_cmd_vel'])
-        self._cmd_msg: Any = TwistStamped() if self.stamped else Twist()
-        if self.stamped:
-            self._cmd_msg.header.frame_id = self.values['frame_id']
-        self._state_msg = make_array(STATE_FIELDS, (0.0,) * len(STATE_FIELDS))
+        # the outputs as bytes, refilled in place (see fsmc_ros.nodes.wire)
+        self._cmd_wire = twist_wire(self.stamped, self.values['frame_id'])
+        self._state_wire = ArrayWire(STATE_FIELDS)
         self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
                                              tp.relative(tp.CMD_VEL), DATA_QOS)
         self.state_pub = self.create_publisher(type(make_array((), ())), '~/state', STATE_QOS)
-        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos)
+        # raw: read at their CDR offsets (fsmc_ros.nodes.wire), not converted by rclpy
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos,
+                                 raw=True)
         self.create_subscription(Odometry, tp.relative(tp.REFERENCE), self.on_reference,
-                                 self.input_qos)
+                                 self.input_qos, raw=True)
         self.create_subscription(PoseStamped, tp.relative(tp.GOAL), self.on_goal, LATCHED_QOS)
         self.finish_setup()
         if not self.lockstep:
@@ -169,11 +170,10 @@ class KinematicControllerNode(FsmcLifecycleNode):
 
     # -- inputs
 
-    def _receive(self, msg: Odometry, monitor: InputMonitor,
+    def _receive(self, data: bytes, monitor: InputMonitor,
                  now: int) -> tuple[int, Any] | None:
         try:
-            values = odometry_to_floats(msg)
-            stamp = stamp_to_ns(msg.header.stamp)
+            stamp, values = read_odometry(data)
             monitor.check_stamp(stamp, allow_equal=self.lockstep)
         except BadInput as exc:
             monitor.reject(exc)
@@ -181,10 +181,10 @@ class KinematicControllerNode(FsmcLifecycleNode):
         monitor.accept(stamp, now)
         return stamp, values
 
-    def on_odom(self, msg: Odometry) -> None:
-        """Store the measured state; step (realtime) or try the lockstep pair."""
+    def on_odom(self, data: bytes) -> None:
+        """Store the measured state (a raw Odometry); step (realtime) or try the lockstep pair."""
         now = self.now_ns()
-        got = self._receive(msg, self.odom_in, now)
+        got = self._receive(data, self.odom_in, now)
         if got is None:
             return
         self.odom = got
@@ -200,11 +200,11 @@ class KinematicControllerNode(FsmcLifecycleNode):
         return (rate > 0.0 and self.last_step_ns is not None
                 and stamp - self.last_step_ns < NS_PER_S / rate)
 
-    def on_reference(self, msg: Odometry) -> None:
+    def on_reference(self, data: bytes) -> None:
         """Store the reference (lockstep: keep the last few by stamp and try the pair)."""
-        if self.lockstep and stamp_to_ns(msg.header.stamp) in self.refs:
+        if self.lockstep and stamp_of(data) in self.refs:
             return  # a repeat of one we have (the generator sends one tick ahead)
-        got = self._receive(msg, self.ref_in, self.now_ns())
+        got = self._receive(data, self.ref_in, self.now_ns())
         if got is None:
             return
         self.ref = got
@@ -264,7 +264,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
                        x_r, y_r, theta_r, v_r, omega_r)
         state = (out.x_e, out.y_e, out.theta_e, out.s1, out.s2, out.s2_dot, out.g, out.g_hat,
                  out.v_c, out.omega_c)
-        if not all(math.isfinite(s) for s in state):
+        if not all(map(math.isfinite, state)):
             self.nan_outputs += 1
             self.controller.reset()
             self.last_step_ns = None
@@ -276,7 +276,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
         if out.saturated:
             self.saturated_steps += 1
         self._publish_cmd(out.v_c, out.omega_c, stamp, now)
-        self.last_state = fill_array(self._state_msg, STATE_FIELDS, state, stamp)
+        self.last_state = self._state_wire.fill(state, stamp)
         self.state_pub.publish(self.last_state)
         self._check_arrival()
 
@@ -296,12 +296,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
 
     def _publish_cmd(self, v: float, omega: float, stamp: int, now: int) -> None:
         """Publish (v [m/s], omega [rad/s]); stamped t_k in lockstep, ``now`` in realtime."""
-        msg = self._cmd_msg  # refilled in place: building a message costs more than the law
-        twist = msg.twist if self.stamped else msg
-        twist.linear.x = float(v)
-        twist.angular.z = float(omega)
-        if self.stamped:
-            set_stamp(msg.header.stamp, stamp if self.lockstep else now)
+        msg = self._cmd_wire.fill(stamp if self.lockstep else now, float(v), float(omega))
         self.last_cmd = msg
         self.cmd_pub.publish(msg)
 

@@ -79,10 +79,20 @@ def odometry_to_floats(msg: Odometry) -> tuple[float, float, float, float, float
     """
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     tw = msg.twist.twist
-    require_finite((p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.angular.z), 'odometry')
-    if q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+    return odometry_values(p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.angular.z)
+
+
+def odometry_values(x: float, y: float, qx: float, qy: float, qz: float, qw: float, v: float,
+                    omega: float) -> tuple[float, float, float, float, float]:
+    """
+    Return (x, y, theta, v, omega) of an odometry's position [m], quaternion and twist.
+
+    Raise :class:`BadInput` for a non-finite value or a zero quaternion (no heading).
+    """
+    require_finite((x, y, qx, qy, qz, qw, v, omega), 'odometry')
+    if qx * qx + qy * qy + qz * qz + qw * qw < 1e-12:
         raise BadInput('nan_or_inf', 'zero quaternion')
-    return p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w), tw.linear.x, tw.angular.z
+    return x, y, quaternion_to_yaw(qx, qy, qz, qw), v, omega
 
 
 def make_odometry(stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y: float,

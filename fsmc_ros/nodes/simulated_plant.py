@@ -65,13 +65,14 @@ from fsmc_ros.core.simulation import build_trajectory, step_count
 from fsmc_ros.core.trajectory import trajectory_from_scenario
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
-from fsmc_ros.nodes.messages import (array_stamp_ns, BadInput, fill_array, make_array,
-                                     make_odometry, require_finite, seconds_to_ns, set_stamp,
-                                     stamp_to_ns, twist_to_floats, yaw_to_quaternion)
+from fsmc_ros.nodes.messages import (BadInput, require_finite, seconds_to_ns,
+                                     yaw_to_quaternion)
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS
-from fsmc_ros.topics import NS_PER_S
+from fsmc_ros.topics import NS_PER_S, parse_label
 from fsmc_ros.nodes.watchdog import inputs_status
+from fsmc_ros.nodes.wire import (ArrayWire, clock_wire, joint_wire, odometry_wire, pose_wire,
+                                 read_array, read_twist)
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -153,11 +154,11 @@ class SimulatedPlantNode(FsmcNode):
         self.start_ns: int | None = None
         self._cached: list[tuple[Any, Any]] = []
         self._last_progress_ns = 0
-        self._odom_msg = make_odometry(0, self.values['frame_id'],
-                                       self.values['child_frame_id'], 0.0, 0.0, 0.0, 0.0, 0.0)
-        self._joint_msg = JointState(name=list(JOINT_NAMES))
-        self._clock_msg = ClockMsg()
-        self._dist_msg = make_array(DISTURBANCE_FIELDS, (0.0,) * 4)
+        # the outputs as bytes, refilled in place (see fsmc_ros.nodes.wire)
+        self._odom_wire = odometry_wire(self.values['frame_id'], self.values['child_frame_id'])
+        self._joint_wire = joint_wire(JOINT_NAMES, effort=not self.velocity)
+        self._clock_wire = clock_wire()
+        self._dist_wire = ArrayWire(DISTURBANCE_FIELDS)
         self.odom_pub = self.create_publisher(Odometry, tp.relative(tp.ODOM), DATA_QOS)
         self.joint_pub = self.create_publisher(JointState, tp.relative(tp.JOINT_STATES), DATA_QOS)
         self.dist_pub = self.create_publisher(Float64MultiArray, tp.relative(tp.DISTURBANCE),
@@ -167,14 +168,15 @@ class SimulatedPlantNode(FsmcNode):
         self.truth_pub = None
         if self.velocity:
             self.stamped = bool(self.values['use_stamped_cmd_vel'])
-            self._truth_msg = PoseStamped()
-            self._truth_msg.header.frame_id = self.values['frame_id']
+            self._truth_wire = pose_wire(self.values['frame_id'])
             self.truth_pub = self.create_publisher(PoseStamped, '~/ground_truth', DATA_QOS)
             self.create_subscription(TwistStamped if self.stamped else Twist,
-                                     tp.relative(tp.CMD_VEL), self.on_cmd_vel, self.input_qos)
+                                     tp.relative(tp.CMD_VEL), self.on_cmd_vel, self.input_qos,
+                                     raw=True)
         else:
+            # raw: read at their CDR offsets (fsmc_ros.nodes.wire), not converted by rclpy
             self.create_subscription(Float64MultiArray, tp.relative(tp.WHEEL_TORQUES),
-                                     self.on_torques, self.input_qos)
+                                     self.on_torques, self.input_qos, raw=True)
         self.finish_setup()
         if self.lockstep:
             self.create_timer(min(0.05, float(self.values['lockstep_retry_period'])),
@@ -294,20 +296,16 @@ class SimulatedPlantNode(FsmcNode):
         if self.noise.enabled:
             nx, ny, nth = self.noise.sample()
             x, y, theta = x + nx, y + ny, theta + nth
-        # The messages are refilled in place (building them costs more than an RK4 step);
-        # publish() serializes at once, and a lockstep re-send is of the current state.
+        # The messages are bytes refilled in place (building them costs more than an RK4
+        # step); a lockstep re-send is of the current state.
         odom = self._fill_odom(stamp_ns, x, y, theta, v, omega)
-        joints = self._joint_msg
-        set_stamp(joints.header.stamp, stamp_ns)
         w_r, w_l = wheel_speeds(v, omega, self.config.robot)
-        joints.position = [float(phi_r), float(phi_l)]
-        joints.velocity = [float(w_r), float(w_l)]
-        joints.effort = [float(self.tau[0]), float(self.tau[1])]
+        joints = self._joint_wire.fill(stamp_ns, float(phi_r), float(phi_l), float(w_r),
+                                       float(w_l), float(self.tau[0]), float(self.tau[1]))
         out: list[tuple[Any, Any]] = [(self.odom_pub, odom)]
         self._add_clock(out, stamp_ns)
         out += [(self.joint_pub, joints),
-                (self.dist_pub, fill_array(self._dist_msg, DISTURBANCE_FIELDS,
-                                           self.plant.disturbance(t), stamp_ns))]
+                (self.dist_pub, self._dist_wire.fill(self.plant.disturbance(t), stamp_ns))]
         return out
 
     def _add_clock(self, out: list[tuple[Any, Any]], stamp_ns: int) -> None:
@@ -317,20 +315,13 @@ class SimulatedPlantNode(FsmcNode):
         Every node on sim time takes /clock too; sent first, it was taken first.
         """
         if self.clock_pub is not None:
-            set_stamp(self._clock_msg.clock, stamp_ns)
-            out.append((self.clock_pub, self._clock_msg))
+            out.append((self.clock_pub, self._clock_wire.fill(stamp_ns)))
 
     def _fill_odom(self, stamp_ns: int, x: float, y: float, theta: float, v: float,
                    omega: float) -> Any:
-        """Refill the /odom message in place: pose [m, m, rad], body twist [m/s, rad/s]."""
-        odom = self._odom_msg
-        set_stamp(odom.header.stamp, stamp_ns)
-        pose = odom.pose.pose
-        pose.position.x, pose.position.y = float(x), float(y)
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(theta))
-        odom.twist.twist.linear.x, odom.twist.twist.angular.z = float(v), float(omega)
-        return odom
+        """Return /odom (bytes): pose [m, m, rad], body twist [m/s, rad/s]."""
+        return self._odom_wire.fill(stamp_ns, float(x), float(y),
+                                    *yaw_to_quaternion(float(theta)), float(v), float(omega))
 
     def _build_base_state(self, stamp_ns: int, t: float) -> list[tuple[Any, Any]]:
         """Velocity model: the last odometry reading, the true wheels and pose, at t_k."""
@@ -338,21 +329,15 @@ class SimulatedPlantNode(FsmcNode):
         x, y, theta, v, omega = self._odometry
         odom = self._fill_odom(stamp_ns, x, y, theta, v, omega)
         xt, yt, tht, w_r, w_l, phi_r, phi_l = self.base.state
-        joints = self._joint_msg
-        set_stamp(joints.header.stamp, stamp_ns)
-        joints.position = [float(phi_r), float(phi_l)]
-        joints.velocity = [float(w_r), float(w_l)]
-        joints.effort = []   # the base's driver closes the wheel loops: no torque to report
-        truth = self._truth_msg
-        set_stamp(truth.header.stamp, stamp_ns)
-        truth.pose.position.x, truth.pose.position.y = float(xt), float(yt)
-        o = truth.pose.orientation
-        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(tht))
+        # no effort: the base's driver closes the wheel loops, there is no torque to report
+        joints = self._joint_wire.fill(stamp_ns, float(phi_r), float(phi_l), float(w_r),
+                                       float(w_l))
+        truth = self._truth_wire.fill(stamp_ns, float(xt), float(yt),
+                                      *yaw_to_quaternion(float(tht)))
         out: list[tuple[Any, Any]] = [(self.odom_pub, odom)]
         self._add_clock(out, stamp_ns)
         out += [(self.truth_pub, truth), (self.joint_pub, joints),
-                (self.dist_pub, fill_array(self._dist_msg, DISTURBANCE_FIELDS,
-                                           self._disturbance(t), stamp_ns))]
+                (self.dist_pub, self._dist_wire.fill(self._disturbance(t), stamp_ns))]
         return out
 
     def _step_model(self, dt: float) -> None:
@@ -462,19 +447,20 @@ class SimulatedPlantNode(FsmcNode):
 
     # -- input
 
-    def on_torques(self, msg: Float64MultiArray) -> None:
-        """Accept exactly two finite torques [N*m]; everything else is reported and ignored."""
+    def on_torques(self, data: bytes) -> None:
+        """Accept exactly two finite torques [N*m] (a raw array); report anything else."""
         try:
-            if len(msg.data) == 0:
+            label, values = read_array(data)
+            if len(values) == 0:
                 raise BadInput('empty', 'no torques')
-            if len(msg.data) != 2:
-                raise BadInput('wrong_size', f'{len(msg.data)} values, expected 2')
-            tau = (float(msg.data[0]), float(msg.data[1]))
+            if len(values) != 2:
+                raise BadInput('wrong_size', f'{len(values)} values, expected 2')
+            tau = (values[0], values[1])
             require_finite(tau, 'torques')
         except BadInput as exc:
             self.torque_in.reject(exc)
             return
-        stamp = array_stamp_ns(msg)
+        stamp = parse_label(label)[1]
         now = self.now_ns()
         self._accept_input(stamp, now)
         if self.lockstep:
@@ -497,14 +483,13 @@ class SimulatedPlantNode(FsmcNode):
         if stamp is not None:
             self.torque_in.last_stamp_ns = stamp
 
-    def on_cmd_vel(self, msg: Any) -> None:
+    def on_cmd_vel(self, data: bytes) -> None:
         """Velocity model: accept a finite (v [m/s], omega [rad/s]); hold it for the next step."""
         try:
-            cmd = twist_to_floats(msg.twist if self.stamped else msg)
+            stamp, cmd = read_twist(data, self.stamped)
         except BadInput as exc:
             self.torque_in.reject(exc)
             return
-        stamp = stamp_to_ns(msg.header.stamp) if self.stamped else None
         now = self.now_ns()
         self._accept_input(stamp, now)
         if self.lockstep:

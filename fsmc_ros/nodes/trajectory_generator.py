@@ -69,10 +69,10 @@ from fsmc_ros.core.trajectory import (Reference, TimeScale, Trajectory,
                                       trajectory_from_scenario)
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
-from fsmc_ros.nodes.messages import (BadInput, make_odometry, ns_to_seconds, ns_to_stamp,
-                                     odometry_to_floats, quaternion_to_yaw, seconds_to_ns,
-                                     stamp_to_ns, yaw_to_quaternion)
+from fsmc_ros.nodes.messages import (BadInput, ns_to_seconds, ns_to_stamp, quaternion_to_yaw,
+                                     seconds_to_ns, stamp_to_ns, yaw_to_quaternion)
 from fsmc_ros.nodes.process import run_node
+from fsmc_ros.nodes.wire import MessageWire, odometry_wire, read_odometry
 from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS, LATEST_QOS, reliable_qos
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
@@ -110,6 +110,7 @@ class TrajectoryGeneratorNode(FsmcNode):
     EXTRA_KEYS = ('plant.model',)
 
     def __init__(self, **kwargs: Any) -> None:
+        self._ref_wire: tuple[tuple[str, str], MessageWire] | None = None  # by frame ids
         super().__init__(node_params(), **kwargs)
         self.trajectory: Trajectory | None = None
         self.time_scale = TimeScale(1.0, '', False)
@@ -127,7 +128,9 @@ class TrajectoryGeneratorNode(FsmcNode):
                                                    LATCHED_QOS)
         self.create_subscription(Path, tp.relative(tp.PLAN), self.on_plan, PLAN_QOS)
         # only the robot's latest pose matters here (an anchor, a plan before any reference)
-        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, LATEST_QOS)
+        # raw: read at its CDR offsets (fsmc_ros.nodes.wire), not converted by rclpy
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, LATEST_QOS,
+                                 raw=True)
         self.finish_setup()
         if self.lockstep:
             self.create_subscription(ClockMsg, tp.CLOCK, self.on_clock, CLOCK_QOS)
@@ -189,8 +192,8 @@ class TrajectoryGeneratorNode(FsmcNode):
             path.poses.append(pose)
         return path
 
-    def _reference(self, stamp_ns: int, t: float) -> Odometry | None:
-        """Build the reference message at ``stamp_ns`` (t [s] of the run), None if not finite."""
+    def _reference(self, stamp_ns: int, t: float) -> bytes | None:
+        """Return the reference Odometry (bytes) at ``stamp_ns`` (t [s]), None if not finite."""
         assert self.trajectory is not None
         if self.route is not None:
             ref = self.route.evaluate(self._route_time(stamp_ns, t))
@@ -199,8 +202,12 @@ class TrajectoryGeneratorNode(FsmcNode):
         if not all(math.isfinite(float(v)) for v in ref[:5]):
             self.nonfinite_references += 1  # never NaN on a topic
             return None
-        return make_odometry(stamp_ns, self.values['frame_id'], self.values['child_frame_id'],
-                             ref.x_r, ref.y_r, ref.theta_r, ref.v_r, ref.omega_r)
+        frames = (self.values['frame_id'], self.values['child_frame_id'])
+        if self._ref_wire is None or self._ref_wire[0] != frames:
+            self._ref_wire = (frames, odometry_wire(*frames))
+        return self._ref_wire[1].fill(stamp_ns, float(ref.x_r), float(ref.y_r),
+                                      *yaw_to_quaternion(float(ref.theta_r)), float(ref.v_r),
+                                      float(ref.omega_r))
 
     def on_clock(self, msg: ClockMsg) -> None:
         """
@@ -435,10 +442,10 @@ class TrajectoryGeneratorNode(FsmcNode):
             path.poses.append(pose)
         return path
 
-    def on_odom(self, msg: Odometry) -> None:
-        """Keep the robot's pose; anchor a start_pose trajectory on the first one."""
+    def on_odom(self, data: bytes) -> None:
+        """Keep the robot's pose (a raw Odometry); anchor a start_pose trajectory on the first."""
         try:
-            x, y, theta, _, _ = odometry_to_floats(msg)
+            x, y, theta, _, _ = read_odometry(data)[1]
         except BadInput:
             return
         self.robot_pose = (x, y, theta)
