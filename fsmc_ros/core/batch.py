@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import time
 from typing import Any
 from collections.abc import Callable, Iterable, Sequence
 
@@ -427,7 +428,8 @@ def simulate_batch(runs: Any, spec: BatchSpec | None = None,
 def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
                   progress: Callable[[int, int], None] | None = None,
                   threads: int | None = None, threshold: float | None = None,
-                  chatter_cutoff_hz: float | None = None, spectral: bool = True
+                  chatter_cutoff_hz: float | None = None, spectral: bool = True,
+                  timings: dict[str, float] | None = None
                   ) -> dict[str, list[dict[str, Any]]]:
     """
     Per law, the metrics of every run, as ``simulate_batch(...).metrics()`` bit for bit.
@@ -439,8 +441,12 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     noise is drawn once for all laws, the torque robot's disturbance values are evaluated
     by the first law and replayed by the others (a function of t alone), and only one
     block's signals are held (a study needs the metrics, not the series).
-    ``progress(k, n)`` as in :func:`simulate_batch`.
+    ``progress(k, n)`` as in :func:`simulate_batch`. ``timings``, if given, gets the seconds
+    spent simulating (``simulate_s``, odometry noise included) and in the metrics
+    (``metrics_s``) added to it.
     """
+    clock = time.perf_counter
+    spent = {'simulate_s': 0.0, 'metrics_s': 0.0}
     inp = _inputs(config, spec, None, METRIC_SIGNALS)
     size, n = spec.size, inp.n
     windows = _windows(config, spec)
@@ -458,17 +464,26 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
                       3 * int(config.plant.substeps) + 1, 4))
     for lo in range(0, size, block):
         hi = min(size, lo + block)
+        t0 = clock()
         noise = _odometry_noise(inp, lo, hi)
         for j, law in enumerate(laws):
             mode = np.where(shared[lo:hi], RECORD if j == 0 else REPLAY, EVALUATE)
             _run_block(run, out[:hi - lo], inp, models[law], lo, hi, noise, trace[:hi - lo],
                        mode.astype(np.int64))
+            t1 = clock()
             data = {s: out[:hi - lo, j, :].T for j, s in enumerate(inp.order)}
             data['t'] = inp.times
             result[law] += _run_metrics(data, configs[law], windows[lo:hi], threshold,
                                         chatter_cutoff_hz, spectral)
+            t2 = clock()
+            spent['simulate_s'] += t1 - t0
+            spent['metrics_s'] += t2 - t1
+            t0 = t2
         if progress is not None:
             progress(int(round(n * hi / size)), n)
+    if timings is not None:
+        for key, value in spent.items():
+            timings[key] = timings.get(key, 0.0) + value
     return result
 
 

@@ -91,18 +91,14 @@ def _compiled() -> Any:
 
 def _rows(u: Any) -> np.ndarray:
     """
-    Return a series as C-contiguous float rows (rows, n): one row for a 1-D series.
+    Return a series as float rows (rows, n), each row contiguous: one row for a 1-D series.
 
-    C order matters: numpy reduces each row of a C-contiguous array alone and in the same
-    (pairwise) order whatever the number of rows, not so for rows apart in memory.
+    The metrics reduce each row alone, as a 1-D array: what matters is that a row's samples
+    are contiguous (numpy's pairwise sums, the compiled passes), not where the rows are.
     """
     a = np.asarray(u, dtype=float)
-    return np.ascontiguousarray(a[None, :] if a.ndim == 1 else a)
-
-
-def _row_sums(a: np.ndarray) -> np.ndarray:
-    """Sum each row of ``a`` in C order (pairwise, as a 1-D row alone; see :func:`_rows`)."""
-    return np.sum(np.ascontiguousarray(a), axis=1)
+    a = a[None, :] if a.ndim == 1 else a
+    return a if a.strides[-1] == a.itemsize else np.ascontiguousarray(a)
 
 
 def _series_rows(series: Sequence[np.ndarray]) -> np.ndarray:
@@ -129,19 +125,20 @@ def _hf_rows(t: np.ndarray, series: Sequence[np.ndarray], cutoff_hz: float) -> n
     """
     Per row, the high-frequency energy share of the pooled (rows, n) series.
 
-    The FFT of a (rows, n) array transforms each row alone, as it would a 1-D series, and
-    every sum runs over a C-contiguous row.
+    Row by row, each as a 1-D series: a run alone and in a batch meet the same arithmetic.
     """
     h = float(t[-1] - t[0]) / (len(t) - 1)  # [s] sample step
-    freqs = np.fft.rfftfreq(len(t), h)
-    all_bins = freqs > 0.0
-    high_bins = freqs > cutoff_hz
-    high = total = 0.0
+    freqs = np.fft.rfftfreq(len(t), h)   # increasing: the bins above a frequency are a tail
+    first_high = int(np.searchsorted(freqs, cutoff_hz, side='right'))
+    rows = len(series[0])
+    high, total = np.zeros(rows), np.zeros(rows)
+    rfft, mean, add = np.fft.rfft, np.mean, np.add.reduce
     for u in series:
-        power = np.abs(np.fft.rfft(u - np.mean(u, axis=1, keepdims=True), axis=1)) ** 2
-        total = total + _row_sums(power[:, all_bins])
-        high = high + _row_sums(power[:, high_bins])
-    total = np.asarray(total, dtype=float)
+        for i in range(rows):   # row by row: a run's arrays stay in the core's cache
+            spectrum = rfft(u[i] - mean(u[i]))
+            power = spectrum.real ** 2 + spectrum.imag ** 2   # |U(f)|^2
+            total[i] += add(power[1:])
+            high[i] += add(power[first_high:])
     return np.where(total > 0.0, high / np.where(total > 0.0, total, 1.0), 0.0)
 
 
