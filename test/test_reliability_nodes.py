@@ -66,7 +66,7 @@ def rss_kb(pid, field='VmRSS'):
 class LiveGraph:
     """Node processes started from one params file, and a probe recording what they say."""
 
-    def __init__(self, domain, config, node_params):
+    def __init__(self, domain, config, node_params, watch_odom=True):
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import TwistStamped
         from nav_msgs.msg import Odometry
@@ -89,8 +89,9 @@ class LiveGraph:
         probe.create_subscription(Float64MultiArray, '/kinematic_controller/state',
                                   lambda m: self.states.append((now(), m.data[0], m.data[1])),
                                   STATE_QOS)
-        probe.create_subscription(Odometry, '/odom', lambda m: self.odoms.append(
-            (now(), m.twist.twist.linear.x)), DATA_QOS)
+        if watch_odom:   # not under a 10 kHz /odom flood: this Python probe would lag
+            probe.create_subscription(Odometry, '/odom', lambda m: self.odoms.append(
+                (now(), m.twist.twist.linear.x)), DATA_QOS)
         probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
                                   DIAGNOSTICS_QOS)
 
@@ -164,6 +165,11 @@ def live():
                      'trajectory_generator'):
             lg.start(name)
         lg.wait_converged(0.0, timeout=60.0)
+        # every probe subscription has matched its publisher and receives: a match made late
+        # (seen: /cmd_vel only seconds after the states) would read as a late reaction
+        n = {key: len(getattr(lg, key)) for key in ('cmds', 'torques', 'odoms')}
+        assert lg.spin_until(lambda: all(len(getattr(lg, k)) > n[k] for k in n), 30.0), \
+            {k: len(getattr(lg, k)) for k in n}
         yield lg
     finally:
         codes = lg.close()
@@ -441,7 +447,7 @@ def test_hostile_parameters_refused_with_reason_nodes_unaffected():
 FLOOD_SECONDS = 10.0
 FLOOD_RATE = 10_000.0   # [Hz] target of the /odom flood (a Python publisher may do less)
 MAX_RATE = 200.0        # [Hz] the kinematic controller's configured control rate (max_rate)
-MIN_SHARE = 0.25        # the loop keeps stepping at >= this share of it under the flood
+MIN_SHARE = 0.5         # the loop keeps stepping at >= this share of it under the flood
 RSS_BOUND_KB = 20 * 1024
 
 FLOOD = r'''
@@ -499,7 +505,8 @@ def test_odom_flood_keeps_latest_bounded_memory_rate_no_nan():
     from rclpy.qos import QoSProfile
     cfg = _config()
     lg = LiveGraph(213, cfg, {'kinematic_controller': {
-        'odom_timeout': WATCHDOG, 'reference_timeout': WATCHDOG, 'max_rate': MAX_RATE}})
+        'odom_timeout': WATCHDOG, 'reference_timeout': WATCHDOG, 'max_rate': MAX_RATE}},
+        watch_odom=False)
     got = []
     lg.g.probe.create_subscription(TwistStamped, '/cmd_vel', lambda m: got.append(
         (time.monotonic(), m.twist.linear.x, m.twist.angular.z)), QoSProfile(depth=1000))
@@ -508,7 +515,21 @@ def test_odom_flood_keeps_latest_bounded_memory_rate_no_nan():
         lg.start('kinematic_controller')
         pid = lg.procs['kinematic_controller'].pid
         assert lg.spin_until(lambda: lg.g.probe.count_publishers('/cmd_vel') >= 1, 60.0)
+        # a few states from the probe until a command comes back: the probe's /cmd_vel reader
+        # has matched the controller's writer (a match can come seconds after discovery)
+        from nav_msgs.msg import Odometry
+        from fsmc_ros.nodes.messages import make_odometry
+        pokes = [lg.g.probe.create_publisher(Odometry, topic, DATA_QOS)
+                 for topic in ('/reference', '/odom')]
+
+        def poke():
+            ns = lg.g.probe.get_clock().now().nanoseconds
+            for pub, y in zip(pokes, (0.0, 0.05)):
+                pub.publish(make_odometry(ns, 'odom', 'base_link', 1.0, y, 1.6, 0.5, 0.5))
+            return bool(got)
+        assert lg.spin_until(poke, 60.0), 'no /cmd_vel reached the probe'
         lg.g.spin_for(1.0)
+        got.clear()
         rss0 = rss_kb(pid)
         flood = subprocess.Popen([sys.executable, '-c', FLOOD, str(FLOOD_SECONDS),
                                   str(FLOOD_RATE)], env=lg.env, stdout=subprocess.PIPE,
@@ -532,7 +553,7 @@ def test_odom_flood_keeps_latest_bounded_memory_rate_no_nan():
         assert all(math.isfinite(v) and math.isfinite(w) for _, v, w in got)
         assert any(v != 0.0 for _, v, w in inside)   # it tracked, not only watchdog zeros
         # never above the configured rate (without max_rate it followed the flood: 461 Hz);
-        # under the flood the DDS delivery into the node, not the cap, sets the lower value
+        # here 195-197 Hz under a 10 kHz flood, the raw /odom costing the node ~2 us each
         assert MIN_SHARE * MAX_RATE <= cmd_rate <= 1.2 * MAX_RATE, cmd_rate
         assert rss1 - rss0 < RSS_BOUND_KB and hwm - rss0 < RSS_BOUND_KB, (rss0, rss1, hwm)
         # it stayed responsive: after the flood /odom is stale, a zero command follows
