@@ -127,3 +127,19 @@ def test_compiled_passes_report_non_finite_errors_as_undefined():
     assert m['diverged'] is True
     assert m['max_position_error'] is None and m['mean_abs_xe'] is None
     assert m['final_position_error'] == pytest.approx(0.01)
+
+
+def test_position_error_does_not_overflow_where_hypot_does_not():
+    s = _series(11)
+    s['x_e'] = np.full(11, 1e200)
+    s['y_e'] = np.full(11, 1e200)
+    m = compute_metrics(s, (math.inf, math.inf))
+    assert m['max_position_error'] == pytest.approx(math.hypot(1e200, 1e200), rel=1e-15)
+    assert m['final_position_error'] == pytest.approx(math.hypot(1e200, 1e200), rel=1e-15)
+    assert m['rms_position_error'] is None   # its mean square is not finite
+
+
+def test_chattering_measures_of_no_series_are_zero():
+    t = np.arange(11) * 0.1
+    assert total_variation_rate(t) == 0.0
+    assert high_frequency_share(t) == 0.0

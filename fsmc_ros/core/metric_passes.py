@@ -20,6 +20,12 @@ import numpy as np
 ERROR_SLOTS = 13
 
 
+def position_error(x_e: float, y_e: float) -> float:
+    """Return |(x_e, y_e)| [m]: sqrt(x_e^2 + y_e^2), or hypot where the squares overflow."""
+    p2 = x_e * x_e + y_e * y_e
+    return math.sqrt(p2) if p2 < math.inf else math.hypot(x_e, y_e)   # NaN: hypot too
+
+
 def error_pass(t: np.ndarray, x_e: np.ndarray, y_e: np.ndarray, theta_e: np.ndarray,
                t_d: float, threshold: float, theta_threshold: float,
                out: np.ndarray) -> None:
@@ -51,12 +57,11 @@ def error_pass(t: np.ndarray, x_e: np.ndarray, y_e: np.ndarray, theta_e: np.ndar
     after_on = math.isfinite(t_d)
     for k in range(n):
         ex, ey, eth = x_e[k], y_e[k], theta_e[k]
-        p2 = ex * ex + ey * ey
-        pos = math.sqrt(p2)
+        pos = position_error(ex, ey)
         s_x += abs(ex)
         s_y += abs(ey)
         s_th += abs(eth)
-        s_p2 += p2
+        s_p2 += ex * ex + ey * ey
         if pos != pos:
             nan_seen = True
         elif pos > p_max:
@@ -81,8 +86,8 @@ def error_pass(t: np.ndarray, x_e: np.ndarray, y_e: np.ndarray, theta_e: np.ndar
                 pending[j] = False
     out[SUM_ABS_XE], out[SUM_ABS_YE], out[SUM_ABS_THETA_E], out[SUM_POS2] = s_x, s_y, s_th, s_p2
     out[MAX_POS] = np.nan if nan_seen else p_max
-    out[POS_FIRST] = math.sqrt(x_e[0] * x_e[0] + y_e[0] * y_e[0])
-    out[POS_LAST] = math.sqrt(x_e[n - 1] * x_e[n - 1] + y_e[n - 1] * y_e[n - 1])
+    out[POS_FIRST] = position_error(x_e[0], y_e[0])
+    out[POS_LAST] = position_error(x_e[n - 1], y_e[n - 1])
     out[POS_FINITE] = 1.0 if finite else 0.0
     for j in range(4):
         if last[j] < 0 or not last_ok[j]:
@@ -98,7 +103,7 @@ def error_pass(t: np.ndarray, x_e: np.ndarray, y_e: np.ndarray, theta_e: np.ndar
     if t_c == t_c:
         for k in range(n):
             if t[k] >= t_c:
-                pos = math.sqrt(x_e[k] * x_e[k] + y_e[k] * y_e[k])
+                pos = position_error(x_e[k], y_e[k])
                 if pos != pos:
                     nan_after = True
                 elif pos > m:

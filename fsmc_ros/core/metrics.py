@@ -143,13 +143,17 @@ def _hf_rows(t: np.ndarray, series: Sequence[np.ndarray], cutoff_hz: float) -> n
 
 
 def total_variation_rate(t: np.ndarray, *series: np.ndarray) -> float:
-    """Return the summed total variation of the series per second of t."""
+    """Return the summed total variation of the series per second of t (0 for none)."""
+    if not series:
+        return 0.0
     return float(_tv_rows(np.asarray(t, dtype=float), [_rows(u) for u in series])[0])
 
 
 def high_frequency_share(t: np.ndarray, *series: np.ndarray,
                          cutoff_hz: float = CHATTER_FREQUENCY_HZ) -> float:
     """Share of the (mean-removed) spectral energy above ``cutoff_hz`` [Hz], series pooled."""
+    if not series:
+        return 0.0
     return float(_hf_rows(np.asarray(t, dtype=float), [_rows(u) for u in series],
                           cutoff_hz)[0])
 
