@@ -280,7 +280,9 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
 
 
 # The metrics' passes over a run's samples (fsmc_ros.core.metric_passes), compiled as written.
-register_jitable(inline='always')(_passes.position_error)
+# a call, not inlined by numba: its inliner warned about the conditional expression
+# (NumbaIRAssumptionWarning)
+register_jitable(inline='never')(_passes.position_error)
 error_pass = _jit()(_passes.error_pass)
 series_pass = _jit(nrt=False)(_passes.series_pass)
 effort_pass = _jit(nrt=False)(_passes.effort_pass)
