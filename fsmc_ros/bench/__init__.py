@@ -117,6 +117,7 @@ BENCHMARKS: dict[str, Callable[[], dict[str, Any]]] = {
     'kernel_compile': _lazy('fsmc_ros.bench.kernel', 'bench_kernel_compile'),
     'velocity_base_sim': bench_velocity_base,
     'fuzzy': bench_fuzzy,
+    'nodes_messages': _lazy('fsmc_ros.bench.nodes', 'bench_message_costs'),
     'nodes_callback': _lazy('fsmc_ros.bench.nodes', 'bench_controller_callback'),
     'nodes_latency': _lazy('fsmc_ros.bench.nodes', 'bench_odom_to_cmd_latency'),
     'nodes_realtime': _lazy('fsmc_ros.bench.nodes', 'bench_realtime_missed_periods'),

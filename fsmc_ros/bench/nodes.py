@@ -1,6 +1,8 @@
 """
 Benchmarks of the node graph, for ``fsmc bench`` (each returns a flat dict of figures).
 
+- :func:`bench_message_costs`: an Odometry taken through rclpy against read raw, a publish
+  of a message against bytes, and the kinematic law's step alone [us];
 - :func:`bench_controller_callback`: compute time of the kinematic controller's /odom
   callback (reading the raw message, core step, publishing), called directly with the bytes
   its raw subscription receives, p50 and p99 [us];
@@ -72,6 +74,68 @@ def bench_controller_callback(samples: int = 3000) -> dict[str, Any]:
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def _per_call_us(func: Any, calls: int) -> float:
+    """Return the median over 5 batches of ``calls`` calls of ``func`` [us per call]."""
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            func()
+        times.append((time.perf_counter() - t0) / calls * 1e6)
+    return float(np.median(times))
+
+
+def bench_message_costs(calls: int = 2000) -> dict[str, Any]:
+    """
+    Measure what a message costs a node in Python against the law itself [us per call].
+
+    Taking an Odometry as rclpy converts it (deserialize + read the fields) against reading
+    the raw bytes (:func:`fsmc_ros.nodes.wire.read_odometry`); publishing a TwistStamped
+    message against the same as bytes (no subscriber); one step of the kinematic law.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.serialization import deserialize_message, serialize_message
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.core.kinematic import KinematicController
+    from fsmc_ros.core.limits import controller_limits
+    from fsmc_ros.nodes.messages import odometry_to_floats
+    from fsmc_ros.nodes.process import keep_discovery_local
+    from fsmc_ros.nodes.qos import DATA_QOS
+    from fsmc_ros.nodes.wire import read_odometry, twist_wire
+    keep_discovery_local()
+    data = serialize_message(_odom_msg(123_456_789, 0.5))
+    config = load_config()
+    law = KinematicController(config.kinematic, config.fuzzy, controller_limits(config),
+                              config.robot)
+    k = [0]
+
+    def law_step() -> None:
+        k[0] += 1
+        law.step(k[0] * 0.005, 0.005, 0.01, 0.1, 0.2, 1.0, 0.5, 0.5, 0.1, 0.2, 1.0, 0.5)
+
+    out = {'odom_take_rclpy_us': _per_call_us(
+               lambda: odometry_to_floats(deserialize_message(data, Odometry)), calls),
+           'odom_read_raw_us': _per_call_us(lambda: read_odometry(data), calls),
+           'kinematic_law_step_us': _per_call_us(law_step, calls)}
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=BENCH_DOMAIN_ID)
+    node = rclpy.create_node('fsmc_bench_messages', context=ctx)
+    try:
+        pub = node.create_publisher(TwistStamped, '/fsmc_bench_twist', DATA_QOS)
+        msg = TwistStamped()
+        wire = twist_wire(True, 'base_link')
+        out['publish_message_us'] = _per_call_us(lambda: pub.publish(msg), calls)
+        out['publish_bytes_us'] = _per_call_us(
+            lambda: pub.publish(wire.fill(123_456_789, 0.5, 0.1)), calls)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    return out
 
 
 def _start(args: list[str], env: dict[str, str]) -> subprocess.Popen:
@@ -254,6 +318,7 @@ def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> dict[str, Any]:
 
 
 BENCHMARKS = {
+    'node_messages': bench_message_costs,
     'node_callback': bench_controller_callback,
     'node_latency': bench_odom_to_cmd_latency,
     'node_realtime': bench_realtime_missed_periods,
