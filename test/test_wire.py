@@ -147,3 +147,12 @@ def test_array_wire_follows_the_stamps_digits():
         values = (stamp or 0) * 1e-9, -1.0, 2.5
         got = deserialize_message(w.fill(values, stamp), Float64MultiArray)
         assert got == make_array(('s3', 's4', 'tau_r'), values, stamp)
+
+
+def test_big_endian_messages_are_read_through_rclpy():
+    import struct
+    be = b'\x00\x00\x00\x00' + struct.pack('>6d', 0.5, 9.0, 0.0, 0.0, 0.0, -1.5)   # CDR_BE
+    assert wire.read_twist(be, False) == (None, (0.5, -1.5))
+    with pytest.raises(BadInput) as exc:
+        wire.read_twist(b'\x00\x07\x00\x00' + b'\x01' * 10, False)   # no such encapsulation
+    assert exc.value.reason == 'malformed'

@@ -101,23 +101,25 @@ def _rows(u: Any) -> np.ndarray:
     return a if a.strides[-1] == a.itemsize else np.ascontiguousarray(a)
 
 
-def _series_rows(series: Sequence[np.ndarray]) -> np.ndarray:
-    """Per row and series: (total variation, max |u|), shape (rows, len(series), 2)."""
+def _series_sums(u: np.ndarray) -> np.ndarray:
+    """Per row of the (rows, n) series: (total variation, max |u|), shape (rows, 2)."""
     passes = _compiled().series_pass
-    out = np.empty((len(series[0]), len(series), 2))
-    for j, u in enumerate(series):
-        for i in range(len(u)):
-            passes(u[i], out[i, j])
+    out = np.empty((len(u), 2))
+    for i in range(len(u)):
+        passes(u[i], out[i])
     return out
 
 
-def _tv_rows(t: np.ndarray, series: Sequence[np.ndarray],
-             sums: np.ndarray | None = None) -> np.ndarray:
-    """Per row, the summed total variation of the (rows, n) series per second of t."""
-    sums = _series_rows(series) if sums is None else sums
+def _chatter_sums(rows: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """:func:`_series_sums` of each command series present in ``rows``."""
+    return {k: _series_sums(rows[k]) for k in CHATTER_SIGNALS if k in rows}
+
+
+def _tv_rows(t: np.ndarray, sums: Sequence[np.ndarray]) -> np.ndarray:
+    """Per row, the summed total variation of the series (their sums) per second of t."""
     tv = 0.0
-    for j in range(len(series)):
-        tv = tv + sums[:, j, 0]
+    for s in sums:
+        tv = tv + s[:, 0]
     return np.asarray(tv, dtype=float) / float(t[-1] - t[0])
 
 
@@ -146,7 +148,8 @@ def total_variation_rate(t: np.ndarray, *series: np.ndarray) -> float:
     """Return the summed total variation of the series per second of t (0 for none)."""
     if not series:
         return 0.0
-    return float(_tv_rows(np.asarray(t, dtype=float), [_rows(u) for u in series])[0])
+    return float(_tv_rows(np.asarray(t, dtype=float),
+                          [_series_sums(_rows(u)) for u in series])[0])
 
 
 def high_frequency_share(t: np.ndarray, *series: np.ndarray,
@@ -166,8 +169,7 @@ def _chattering_rows(t: np.ndarray, rows: Mapping[str, np.ndarray], count: int,
                        ('tau', ('tau_r', 'tau_l'))):
         if all(n in rows for n in names):
             arrays = [rows[n] for n in names]
-            both = np.stack([sums[n] for n in names], axis=1)
-            out[f'tv_rate_{key}'] = _tv_rows(t, arrays, both).tolist()
+            out[f'tv_rate_{key}'] = _tv_rows(t, [sums[n] for n in names]).tolist()
             out[f'hf_share_{key}'] = (_hf_rows(t, arrays, cutoff_hz).tolist() if spectral
                                       else [None] * count)
         else:
@@ -187,9 +189,8 @@ def chattering_metrics(series: Mapping[str, np.ndarray],
     uses only the total variations, and the FFTs are a fifth of an evaluation).
     """
     rows = {k: _rows(v) for k, v in series.items() if k in CHATTER_SIGNALS}
-    sums = {k: _series_rows([v])[:, 0] for k, v in rows.items()}
     out = _chattering_rows(np.asarray(series['t'], dtype=float), rows, 1, cutoff_hz,
-                           spectral, sums)
+                           spectral, _chatter_sums(rows))
     return {k: v[0] for k, v in out.items()}
 
 
@@ -258,7 +259,7 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
     for i, (t_d, _) in enumerate(windows):
         kernel.error_pass(t, rows['x_e'][i], rows['y_e'][i], rows['theta_e'][i], float(t_d),
                           float(threshold), THETA_THRESHOLD, err[i])
-    sums = {k: _series_rows([rows[k]])[:, 0] for k in CHATTER_SIGNALS if k in rows}
+    sums = _chatter_sums(rows)
     n = len(t)
     col: dict[str, list[Any]] = {}
     for key, slot in (('convergence_time_before_s', SETTLE_BEFORE),

@@ -42,7 +42,7 @@ from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.params import Config
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam
-from fsmc_ros.nodes.messages import BadInput, make_array, ns_to_seconds
+from fsmc_ros.nodes.messages import BadInput, ns_to_seconds
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.qos import DATA_QOS, STATE_QOS
 from fsmc_ros.nodes.watchdog import inputs_status
@@ -201,7 +201,7 @@ class DynamicControllerNode(FsmcLifecycleNode):
             self.nan_outputs += 1
             self.controller.reset()
             self.last_step_ns = None
-            self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), odom_stamp))
+            self._publish_zero_torques(odom_stamp)
             return
         self.steps += 1
         if not self.braking:
@@ -234,7 +234,7 @@ class DynamicControllerNode(FsmcLifecycleNode):
             self.last_step_ns = None
             self.zero_commands += 1
             stamp = self.odom[0] if self.odom is not None else now
-            self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
+            self._publish_zero_torques(stamp)
             return
         if not self.braking:
             self.get_logger().warning(f'{self.cmd_in.topic} stale: braking to zero velocity')
@@ -264,8 +264,11 @@ class DynamicControllerNode(FsmcLifecycleNode):
 
     def publish_zero(self) -> None:
         """Command zero torques once (on deactivation), stamped as the latest /odom."""
-        stamp = self.odom[0] if self.odom is not None else self.now_ns()
-        self.torque_pub.publish(make_array(TORQUE_FIELDS, (0.0, 0.0), stamp))
+        self._publish_zero_torques(self.odom[0] if self.odom is not None else self.now_ns())
+
+    def _publish_zero_torques(self, stamp: int) -> None:
+        """Publish torques (0, 0) [N*m] labelled with ``stamp`` [ns]."""
+        self.torque_pub.publish(self._torque_wire.fill((0.0, 0.0), stamp))
 
     def _end_brake(self) -> None:
         """Stop braking on a fresh /cmd_vel; the derivative filter restarts from it."""

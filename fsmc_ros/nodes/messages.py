@@ -130,19 +130,6 @@ def make_array(fields: Sequence[str], values: Sequence[float],
     return msg
 
 
-def fill_array(msg: Float64MultiArray, fields: Sequence[str], values: Sequence[float],
-               stamp_ns: int | None = None) -> Float64MultiArray:
-    """Refill a labelled array made by :func:`make_array` in place (no new message)."""
-    msg.layout.dim[0].label = format_label(fields, stamp_ns)
-    msg.data = values
-    return msg
-
-
-def set_stamp(stamp: Any, ns: int) -> None:
-    """Set a builtin_interfaces/Time in place from integer nanoseconds."""
-    stamp.sec, stamp.nanosec = divmod(int(ns), NS_PER_S)
-
-
 def array_stamp_ns(msg: Float64MultiArray) -> int | None:
     """Stamp [ns] carried by a labelled array, None if it carries none."""
     return parse_label(msg.layout.dim[0].label)[1] if msg.layout.dim else None

@@ -21,8 +21,15 @@ import struct
 from typing import Any
 from collections.abc import Sequence
 
-from fsmc_ros.nodes.messages import BadInput, odometry_values, require_finite
+from fsmc_ros.nodes.messages import (BadInput, make_array, odometry_to_floats, odometry_values,
+                                     require_finite, stamp_to_ns, twist_to_floats)
 from fsmc_ros.topics import format_label, NS_PER_S
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 HEADER = 4                      # [bytes] CDR encapsulation header
 LITTLE_ENDIAN = b'\x00\x01'     # CDR_LE
@@ -61,7 +68,8 @@ def read_odometry(data: bytes) -> tuple[int, tuple[float, float, float, float, f
     otherwise unreadable message raises :class:`BadInput` ``malformed``.
     """
     if data[:2] != LITTLE_ENDIAN:
-        return _read_odometry_rclpy(data)
+        msg = _deserialize(data, Odometry)
+        return stamp_to_ns(msg.header.stamp), odometry_to_floats(msg)
     try:
         sec, nsec = _STAMP.unpack_from(data, HEADER)
         pos = _skip_string(data, HEADER + 8)     # header.frame_id
@@ -83,7 +91,9 @@ def read_twist(data: bytes, stamped: bool) -> tuple[int | None, tuple[float, flo
     The checks of :func:`fsmc_ros.nodes.messages.twist_to_floats` apply.
     """
     if data[:2] != LITTLE_ENDIAN:
-        return _read_rclpy(data, stamped)
+        msg = _deserialize(data, TwistStamped if stamped else Twist)
+        return ((stamp_to_ns(msg.header.stamp) if stamped else None),
+                twist_to_floats(msg.twist if stamped else msg))
     try:
         stamp = None
         pos = HEADER
@@ -101,7 +111,9 @@ def read_twist(data: bytes, stamped: bool) -> tuple[int | None, tuple[float, flo
 def read_array(data: bytes) -> tuple[str, tuple[float, ...]]:
     """Return (label of the first dimension, or '', data) of a raw Float64MultiArray."""
     if data[:2] != LITTLE_ENDIAN:
-        return _read_rclpy(data, None)
+        msg = _deserialize(data, Float64MultiArray)
+        return (msg.layout.dim[0].label if msg.layout.dim else '',
+                tuple(float(v) for v in msg.data))
     try:
         (dims,) = _UINT32.unpack_from(data, HEADER)
         pos = HEADER + 4
@@ -120,43 +132,18 @@ def read_array(data: bytes) -> tuple[str, tuple[float, ...]]:
     return label, values
 
 
-def _read_rclpy(data: bytes, stamped: bool | None) -> Any:
-    """Read a non-little-endian twist (``stamped``) or array (None) through rclpy."""
-    from rclpy.serialization import deserialize_message
-    from fsmc_ros.nodes.messages import stamp_to_ns, twist_to_floats
-    if stamped is None:
-        from std_msgs.msg import Float64MultiArray
-        kind: Any = Float64MultiArray
-    else:
-        from geometry_msgs.msg import Twist, TwistStamped
-        kind = TwistStamped if stamped else Twist
+def _deserialize(data: bytes, kind: Any) -> Any:
+    """Read a message that is not little-endian CDR through rclpy (BadInput if unreadable)."""
     try:
-        msg = deserialize_message(data, kind)
+        return deserialize_message(data, kind)
     except Exception as exc:  # rclpy raises a bare RuntimeError for a bad buffer
-        raise BadInput('malformed', str(exc)) from None
-    if stamped is None:
-        label = msg.layout.dim[0].label if msg.layout.dim else ''
-        return label, tuple(float(v) for v in msg.data)
-    values = twist_to_floats(msg.twist if stamped else msg)
-    return (stamp_to_ns(msg.header.stamp) if stamped else None), values
-
-
-def _read_odometry_rclpy(data: bytes) -> tuple[int, tuple[float, float, float, float, float]]:
-    from nav_msgs.msg import Odometry
-    from rclpy.serialization import deserialize_message
-    from fsmc_ros.nodes.messages import odometry_to_floats, stamp_to_ns
-    try:
-        msg = deserialize_message(data, Odometry)
-    except Exception as exc:  # rclpy raises a bare RuntimeError for a bad buffer
-        raise BadInput('malformed', f'odometry: {exc}') from None
-    return stamp_to_ns(msg.header.stamp), odometry_to_floats(msg)
+        raise BadInput('malformed', f'{kind.__name__}: {exc}') from None
 
 
 class _Template:
     """A message serialized once by rclpy, with the offsets of its marker values."""
 
     def __init__(self, msg: Any) -> None:
-        from rclpy.serialization import serialize_message
         self.buf = bytearray(serialize_message(msg))
 
     def find(self, pattern: bytes) -> int:
@@ -205,7 +192,6 @@ def mark_stamp(stamp: Any) -> None:
 
 def twist_wire(stamped: bool, frame_id: str = '') -> MessageWire:
     """``/cmd_vel``: fill(stamp [ns], v [m/s], omega [rad/s]); TwistStamped or Twist."""
-    from geometry_msgs.msg import Twist, TwistStamped
     msg: Any = TwistStamped() if stamped else Twist()
     twist = msg.twist if stamped else msg
     twist.linear.x, twist.angular.z = marks(2)
@@ -217,7 +203,6 @@ def twist_wire(stamped: bool, frame_id: str = '') -> MessageWire:
 
 def odometry_wire(frame_id: str, child_frame_id: str) -> MessageWire:
     """nav_msgs/Odometry: fill(stamp, x, y, qx, qy, qz, qw, v, omega), the rest zero."""
-    from nav_msgs.msg import Odometry
     msg = Odometry()
     msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
     mark_stamp(msg.header.stamp)
@@ -230,7 +215,6 @@ def odometry_wire(frame_id: str, child_frame_id: str) -> MessageWire:
 
 def pose_wire(frame_id: str) -> MessageWire:
     """geometry_msgs/PoseStamped: fill(stamp, x, y, qx, qy, qz, qw)."""
-    from geometry_msgs.msg import PoseStamped
     msg = PoseStamped()
     msg.header.frame_id = frame_id
     mark_stamp(msg.header.stamp)
@@ -241,7 +225,6 @@ def pose_wire(frame_id: str) -> MessageWire:
 
 def clock_wire() -> MessageWire:
     """rosgraph_msgs/Clock: fill(stamp)."""
-    from rosgraph_msgs.msg import Clock
     msg = Clock()
     mark_stamp(msg.clock)
     return MessageWire(msg, 0, True)
@@ -249,7 +232,6 @@ def clock_wire() -> MessageWire:
 
 def joint_wire(names: Sequence[str], effort: bool) -> MessageWire:
     """sensor_msgs/JointState of ``names``: fill(stamp, positions, velocities[, efforts])."""
-    from sensor_msgs.msg import JointState
     n = len(names)
     m = marks(3 * n)
     msg = JointState(name=list(names), position=list(m[:n]), velocity=list(m[n:2 * n]),
@@ -268,7 +250,6 @@ class ArrayWire:
         self.label_at = self.label_len = self.data_at = -1
 
     def _build(self, label: bytes) -> None:
-        from fsmc_ros.nodes.messages import make_array
         msg = make_array(self.fields, [_MARKS[0]] + [0.0] * (len(self.fields) - 1))
         msg.layout.dim[0].label = label.decode()
         t = _Template(msg)
