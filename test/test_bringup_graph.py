@@ -254,7 +254,11 @@ def test_matched_subscribers_come_from_the_newest_report_and_expectations_count_
     assert matched == {'kinematic_controller': {'/cmd_vel': 2}}   # the newest report wins
     need = plan.expected_subscribers('lockstep', record=True)
     assert need[('kinematic_controller', '/cmd_vel')] == 2
-    assert need[('simulated_plant', '/clock')] == 6
+    # the recorder twice (a recorded topic, its sim time): the other nodes follow /odom
+    assert need[('simulated_plant', '/clock')] == 2
+    assert need[('simulated_plant', '/odom')] == 5   # the generator's ticks, 2 controllers,
+    #                                                  bringup, the recorder
+    assert ('simulated_plant', '/clock') not in plan.expected_subscribers('lockstep', False)
     assert ('simulated_plant', '/clock') not in plan.expected_subscribers('realtime', False)
 
 
@@ -320,3 +324,28 @@ def test_two_namespaced_lockstep_graphs_share_a_domain_and_both_equal_sim():
 def test_namespace_argument_is_checked():
     from fsmc_ros.cli import main
     assert main(['bringup', '--namespace', '1robot']) == 2
+
+
+def test_cpu_seconds_counts_the_work_of_each_process_and_leaves_out_the_unreadable():
+    import subprocess
+    import sys
+    from fsmc_ros.graph.processes import cpu_seconds
+    busy = subprocess.Popen([sys.executable, '-c', 'sum(i * i for i in range(3_000_000));'
+                             'print("done", flush=True); import time; time.sleep(30)'],
+                            stdout=subprocess.PIPE, text=True)
+    idle = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])
+
+    class Gone:
+        pid = 2 ** 22 + 1   # above Linux's largest pid: no /proc entry to read
+
+    try:
+        assert busy.stdout.readline().strip() == 'done'   # its work is done (not timed)
+        cpu = cpu_seconds({'busy': busy, 'idle': idle, 'gone': Gone()})
+        assert set(cpu) == {'bringup', 'busy', 'idle'}
+        # 3 million squares take far more than the 10 ms tick; an idle sleep a fraction
+        assert cpu['busy'] > 0.05 and cpu['busy'] > 2 * cpu['idle']
+        assert cpu['bringup'] > 0.0
+    finally:
+        for p in (busy, idle):
+            p.kill()
+            p.wait()

@@ -174,6 +174,39 @@ def test_dynamic_controller_equals_core(graph):
     assert max(abs(t.data[0]) for t in torques) <= 5.0 + 1e-12
 
 
+def test_lockstep_nodes_follow_the_odom_stamps_without_a_clock_reader(graph):
+    """In lockstep the generator and both controllers take their sim time from /odom."""
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+    from fsmc_ros.nodes.dynamic_controller import DynamicControllerNode
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    from fsmc_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
+    nodes = []
+    for cls in (KinematicControllerNode, DynamicControllerNode, TrajectoryGeneratorNode):
+        node = cls(context=graph.ctx, namespace='/sim_time', parameter_overrides=[
+            Parameter('mode', value='lockstep'), Parameter('use_sim_time', value=True),
+            Parameter('scenario.dt', value=0.005)])
+        graph.ex.add_node(node)
+        graph.nodes.append(node)
+        nodes.append(node)
+    assert all('/clock' not in [s.topic_name for s in n.subscriptions] for n in nodes)
+    refs = graph.collect(Odometry, '/sim_time/reference')
+    odom_pub = graph.publisher(Odometry, '/sim_time/odom')
+    assert graph.connected(odom_pub, 3)
+    assert graph.spin_until(lambda: graph.probe.count_publishers('/sim_time/reference') >= 1)
+    for stamp in (0, 5_000_000, 10_000_000):
+        odom_pub.publish(odom(stamp, 0.1, 0.0, 0.0, 0.0, 0.0))
+        assert graph.spin_until(lambda: all(n.now_ns() == stamp for n in nodes)), stamp
+    # the generator's ticks are the stamps of /odom: each reference, and the next one ahead
+    assert graph.spin_until(lambda: len(refs) >= 4)
+    assert sorted(stamp_to_ns(r.header.stamp) for r in refs) == [0, 5_000_000, 10_000_000,
+                                                                 15_000_000]
+    # an older /odom does not turn the nodes' time back
+    odom_pub.publish(odom(5_000_000, 0.1, 0.0, 0.0, 0.0, 0.0))
+    graph.spin_for(0.2)
+    assert all(n.now_ns() == 10_000_000 for n in nodes)
+
+
 def test_plant_equals_core_in_lockstep(graph):
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock

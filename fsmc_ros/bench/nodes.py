@@ -295,13 +295,16 @@ def pingpong_rtt(rounds: int = 300) -> dict[str, float]:
         stop_processes(procs)
 
 
-def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> dict[str, Any]:
+def bench_lockstep(duration: float = 3.0, dt: float = 0.001) -> dict[str, Any]:
     """
-    Lockstep steps per second of the whole graph, against its transport floor.
+    Lockstep steps per second of the whole graph, against its transport floor and its CPU.
 
     One lockstep step is three one-way DDS hops (plant -> kinematic -> dynamic -> plant):
     ``lockstep_step_over_floor`` is the step time over 1.5 ping-pong round trips (p50),
-    measured in the same run.
+    measured in the same run. ``lockstep_cpu_us_per_step`` is the CPU time of every process
+    of the run (the nodes and bringup's collector) per step; over the cores it bounds the
+    step from below whatever the scheduling: ``lockstep_cpu_bound_over_floor`` is that
+    bound over the same floor.
     """
     from fsmc_ros.bench.kernel import load_average
     from fsmc_ros.core.config import load_config
@@ -311,10 +314,19 @@ def bench_lockstep(duration: float = 1.0, dt: float = 0.001) -> dict[str, Any]:
     result = run_graph(config, 'lockstep', domain_id=BENCH_DOMAIN_ID)
     steps = len(result.series['t'])
     step_us = result.run_wall_s / steps * 1e6
-    return {'lockstep_steps_per_s': steps / result.run_wall_s, 'lockstep_steps': steps,
-            'lockstep_step_us': step_us, 'pingpong_rtt_p50_us': rtt['p50'],
-            'lockstep_step_over_floor': step_us / (1.5 * rtt['p50']),
-            'lockstep_load_average': load_average()}
+    floor_us = 1.5 * rtt['p50']
+    out = {'lockstep_steps_per_s': steps / result.run_wall_s, 'lockstep_steps': steps,
+           'lockstep_step_us': step_us, 'pingpong_rtt_p50_us': rtt['p50'],
+           'lockstep_step_over_floor': step_us / floor_us,
+           'lockstep_load_average': load_average()}
+    if len(result.run_cpu_s) > 1:   # the nodes' CPU time was readable (Linux)
+        per = {k: v / steps * 1e6 for k, v in result.run_cpu_s.items()}
+        cpu_us = sum(per.values())
+        out.update(lockstep_cpu_us_per_step=cpu_us,
+                   lockstep_cpu_us_per_step_by_process={k: round(v, 1)
+                                                        for k, v in per.items()},
+                   lockstep_cpu_bound_over_floor=cpu_us / (os.cpu_count() or 1) / floor_us)
+    return out
 
 
 BENCHMARKS = {

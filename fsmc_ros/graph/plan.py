@@ -121,10 +121,12 @@ def graph_params_file(config: Config, mode: str, directory: Path,
             if name in sections:
                 sections[name]['use_stamped_cmd_vel'] = True
         sections['simulated_plant']['lockstep_retry_period'] = LOCKSTEP_RETRY
-        # the plant's own start condition: /odom (and /clock, which has more) and the state
-        # topics matched as bringup expects
+        # the plant's own start condition: /odom, /clock and the state topics matched as
+        # bringup expects
         need = expected_subscribers(mode, record, graph_model(config))
         sections['simulated_plant']['start_subscribers'] = need[('simulated_plant', tp.ODOM)]
+        sections['simulated_plant']['start_clock_subscribers'] = need.get(
+            ('simulated_plant', tp.CLOCK), 0)
         sections['simulated_plant']['start_state_subscribers'] = need.get(
             ('simulated_plant', tp.JOINT_STATES), 0)
         if velocity:
@@ -158,9 +160,12 @@ def expected_subscribers(mode: str, record: bool,
             ('dynamic_controller', tp.DYNAMIC_STATE): 1 + extra,      # bringup
             ('simulated_plant', tp.ODOM): 3 + extra}                 # controllers, bringup
     if mode == 'lockstep':
-        # the generator twice (its lockstep input and its sim time), both controllers; the
-        # recorder twice (a recorded topic and its sim time)
-        need[('simulated_plant', tp.CLOCK)] = 4 + 2 * extra
+        # the generator's ticks; the generator and the controllers take their sim time from
+        # /odom (FsmcNode.time_from_odom): /clock only for the recorder (a recorded topic and
+        # its sim time)
+        need[('simulated_plant', tp.ODOM)] += 1
+        if record:
+            need[('simulated_plant', tp.CLOCK)] = 2
     if record:
         need[('simulated_plant', tp.JOINT_STATES)] = 1
         need[('simulated_plant', tp.DISTURBANCE)] = 1
@@ -176,9 +181,10 @@ def _velocity_expected_subscribers(mode: str, record: bool) -> dict[tuple[str, s
             ('simulated_plant', tp.ODOM): 2 + extra,                 # controller, bringup
             ('simulated_plant', tp.GROUND_TRUTH): 1 + extra}         # bringup
     if mode == 'lockstep':
-        # the generator twice (its lockstep input and its sim time), the controller; the
-        # recorder twice (a recorded topic and its sim time)
-        need[('simulated_plant', tp.CLOCK)] = 3 + 2 * extra
+        # as for the torque robot: the generator's ticks on /odom, /clock for the recorder
+        need[('simulated_plant', tp.ODOM)] += 1
+        if record:
+            need[('simulated_plant', tp.CLOCK)] = 2
     if record:
         need[('simulated_plant', tp.JOINT_STATES)] = 1
         need[('simulated_plant', tp.DISTURBANCE)] = 1

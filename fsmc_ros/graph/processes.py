@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -43,3 +44,23 @@ def check_alive(procs: dict[str, subprocess.Popen], logs: Path) -> None:
             except OSError:
                 pass
             raise GraphError(f'{name} died (exit code {code}){tail}')
+
+
+def cpu_seconds(procs: dict[str, subprocess.Popen]) -> dict[str, float]:
+    """
+    CPU time [s] (user + system, every thread) of each running process, and of this one.
+
+    From ``/proc/<pid>/stat`` (Linux; clock-tick resolution, 10 ms): a process whose entry
+    cannot be read is left out, so elsewhere the result holds this process only. This
+    process is ``'bringup'`` (the collector and its waits).
+    """
+    out = {'bringup': time.process_time()}
+    tick = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+    for name, proc in procs.items():
+        try:
+            with open(f'/proc/{proc.pid}/stat', encoding='ascii') as f:
+                fields = f.read().rpartition(')')[2].split()
+            out[name] = (int(fields[11]) + int(fields[12])) / tick   # utime, stime
+        except (OSError, ValueError, IndexError):
+            continue
+    return out

@@ -41,7 +41,7 @@ from fsmc_ros.graph.plan import (graph_model, graph_nodes, GraphError, graph_par
                                  LOCKSTEP_SETTLE, LOCKSTEP_STALL, node_arguments,
                                  PER_STEP_TOPICS, per_step_topics, pick_domain_id,
                                  RECORDER_SIGINT_TIMEOUT, REALTIME_LEAD)
-from fsmc_ros.graph.processes import check_alive, stop_processes
+from fsmc_ros.graph.processes import check_alive, cpu_seconds, stop_processes
 
 
 @dataclasses.dataclass
@@ -59,6 +59,8 @@ class GraphResult:
     diagnostics: list[Any] = dataclasses.field(default_factory=list)
     t0_ns: int = 0   # stamp of simulated t = 0 (the start of a realtime run) [ns]
     route: Any = None   # the PathReference of a route run (path_file), else None
+    # CPU time of each process during the run [s] (graph.processes.cpu_seconds; Linux)
+    run_cpu_s: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = None,
@@ -106,6 +108,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
     names = list(graph_nodes(config)) + (['recorder'] if record else [])
     codes: dict[str, int | None] = {}
     run_wall = 0.0
+    run_cpu: dict[str, float] = {}
     end_ns: list[int] = []   # a route run: stamp of its last step, once known
     try:
         for name in names:
@@ -135,6 +138,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
         if mode == 'lockstep':
             collector.spin(LOCKSTEP_SETTLE)
         run0 = time.monotonic()
+        cpu0 = cpu_seconds(procs)
         if mode == 'lockstep':
             collector.set_parameter(clients['simulated_plant'], 'simulated_plant',
                                     'start_time', 0.0)
@@ -162,6 +166,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
                     if early():
                         break
         run_wall = time.monotonic() - run0
+        cpu = cpu_seconds(procs)
+        run_cpu = {k: v - cpu0[k] for k, v in cpu.items() if k in cpu0}
         collector.spin(0.1)
     finally:
         # the graph first, the recorder last: it keeps receiving until the publishers are gone
@@ -197,7 +203,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
                                     route.duration, route.length, p.goal_tolerance,
                                     p.goal_speed_tolerance, p.yaw_goal_tolerance))
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
-                       run_wall, str(logs), collected.diagnostics, t0_ns, route)
+                       run_wall, str(logs), collected.diagnostics, t0_ns, route, run_cpu)
 
 
 def _route_params(config: Config, path_file: str,

@@ -31,6 +31,7 @@ from rclpy.lifecycle.node import LifecycleNodeMixin
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from rclpy.time import Time
 
 MODES = ('realtime', 'lockstep')
 
@@ -271,6 +272,29 @@ class FsmcNode(Node):
     def now_ns(self) -> int:
         """Return the node clock (sim time under use_sim_time) [ns]."""
         return self.get_clock().now().nanoseconds
+
+    def time_from_odom(self) -> None:
+        """
+        Lockstep: take this node's sim time from the stamps of /odom, without a /clock reader.
+
+        In lockstep the plant stamps /odom with t_k and then publishes /clock = t_k: the
+        same time. A node that reads /odom anyway sets its ROS time from the stamp of each
+        accepted /odom (:meth:`follow_odom_time`) instead of taking /clock too, one DDS
+        delivery less per node and step. rclpy's TimeSource subscribes to /clock whenever
+        ``use_sim_time`` becomes true; that reader is removed here (it comes back if
+        ``use_sim_time`` is turned off and on again, and then sets the same times).
+        """
+        source = getattr(self, '_time_source', None)
+        reader = getattr(source, '_clock_sub', None)
+        if reader is not None:
+            self.destroy_subscription(reader)
+            source._clock_sub = None
+        self._ros_clock = self.get_clock()
+
+    def follow_odom_time(self, stamp_ns: int) -> None:
+        """Lockstep: the node's sim time is now the stamp of an accepted /odom [ns]."""
+        self._ros_clock.set_ros_time_override(
+            Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
 
     def diagnostic_status(self, now_ns: int) -> tuple[Any, str, list[KeyValue]]:
         """Level, message and key/values of this node; overridden by each node."""

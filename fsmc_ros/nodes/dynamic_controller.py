@@ -107,7 +107,9 @@ class DynamicControllerNode(FsmcLifecycleNode):
         self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos,
                                  raw=True)
         self.finish_setup()
-        if not self.lockstep:
+        if self.lockstep:
+            self.time_from_odom()
+        else:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
 
     def validate(self, config: Config, values: dict[str, Any]) -> None:
@@ -158,6 +160,7 @@ class DynamicControllerNode(FsmcLifecycleNode):
         self.odom_in.accept(stamp, self.now_ns())
         self.odom = (stamp, values)
         if self.lockstep:
+            self.follow_odom_time(stamp)
             self._lockstep_try(resend=True)
         elif self.braking:
             self._brake_step()

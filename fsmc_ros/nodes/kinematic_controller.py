@@ -137,7 +137,9 @@ class KinematicControllerNode(FsmcLifecycleNode):
                                  self.input_qos, raw=True)
         self.create_subscription(PoseStamped, tp.relative(tp.GOAL), self.on_goal, LATCHED_QOS)
         self.finish_setup()
-        if not self.lockstep:
+        if self.lockstep:
+            self.time_from_odom()
+        else:
             self.create_timer(float(self.values['watchdog_period']), self.watchdog)
 
     def validate(self, config: Config, values: dict[str, Any]) -> None:
@@ -189,6 +191,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
             return
         self.odom = got
         if self.lockstep:
+            self.follow_odom_time(got[0])
             self._lockstep_try(resend=True)
         elif self.ref is not None and self.ref_in.state(now) != 'stale' \
                 and not self._too_soon(got[0]):

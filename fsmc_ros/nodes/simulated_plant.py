@@ -37,12 +37,13 @@ not used; it ticks every half step): each tick integrates the steps due with the
 the encoders once per step as the core does, and publishes the odometry of the last step
 stamped with its time.
 
-Lockstep: the plant is the clock. It publishes ``/clock`` = t_k = k dt, then the state at t_k,
-and advances one step only when torques labelled with stamp t_k arrive (unlabelled torques are
-taken for t_k); the velocity model likewise on a ``/cmd_vel`` stamped t_k (a Twist is taken
-for t_k). Until then it re-sends t_k every ``lockstep_retry_period`` (the other nodes
-answer a repeat with the same values), so start-up and discovery order do not matter. With
-``start_subscribers`` (/odom, /clock) and ``start_state_subscribers`` (/joint_states,
+Lockstep: the plant is the clock. It publishes the state at t_k = k dt, then ``/clock`` = t_k
+(the graph's other nodes take their sim time from the stamps of ``/odom``), and advances one
+step only when torques labelled with stamp t_k arrive (unlabelled torques are taken for t_k);
+the velocity model likewise on a ``/cmd_vel`` stamped t_k (a Twist is taken for t_k). Until
+then it re-sends t_k every ``lockstep_retry_period`` (the other nodes answer a repeat with
+the same values), so start-up and discovery order do not matter. With ``start_subscribers``
+(/odom), ``start_clock_subscribers`` (/clock), ``start_state_subscribers`` (/joint_states,
 /disturbance) and ``start_truth_subscribers`` (``~/ground_truth``, velocity model) it
 publishes t_0 only once its publishers have matched that many readers
 (``fsmc bringup``: a recorder gets t_0 too, which a re-send would duplicate). It stops after
@@ -98,9 +99,12 @@ def node_params() -> dict[str, NodeParam]:
         'lockstep_retry_period': NodeParam(0.25, 'lockstep: re-send t_k after this wall time '
                                            'without torques', 's', 0.0, 60.0, lo_open=True,
                                            read_only=True),
-        'start_subscribers': NodeParam(0, 'lockstep: before t_0, wait until /odom and /clock '
-                                       'each have this many matched subscriptions', '', 0,
-                                       1000, read_only=True),
+        'start_subscribers': NodeParam(0, 'lockstep: before t_0, wait until /odom has this '
+                                       'many matched subscriptions', '', 0, 1000,
+                                       read_only=True),
+        'start_clock_subscribers': NodeParam(0, 'lockstep: before t_0, wait until /clock has '
+                                             'this many matched subscriptions', '', 0, 1000,
+                                             read_only=True),
         'start_state_subscribers': NodeParam(0, 'lockstep: before t_0, wait until '
                                              '/joint_states and /disturbance each have this '
                                              'many matched subscriptions', '', 0, 1000,
@@ -377,8 +381,9 @@ class SimulatedPlantNode(FsmcNode):
         state = int(self.values['start_state_subscribers'])
         assert self.clock_pub is not None
         truth = int(self.values['start_truth_subscribers'])
+        clock = int(self.values['start_clock_subscribers'])
         return (self.odom_pub.get_subscription_count() >= need
-                and self.clock_pub.get_subscription_count() >= need
+                and self.clock_pub.get_subscription_count() >= clock
                 and self.joint_pub.get_subscription_count() >= state
                 and self.dist_pub.get_subscription_count() >= state
                 and (self.truth_pub is None

@@ -8,13 +8,13 @@ Topics (names remappable):
   v_r [m/s] (``twist.linear.x``) and omega_r [rad/s] (``twist.angular.z``);
 - pub ``/reference_path`` (nav_msgs/Path, reliable, transient local, depth 1): the whole
   path over ``scenario.duration`` every ``path_step`` seconds, for RViz and Foxglove;
-- sub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 1000), lockstep only;
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 
 - sub ``plan`` (nav_msgs/Path, reliable, volatile, depth 5): a route to follow, e.g. from
   Nav2's planner (``-r plan:=/plan``);
 - sub ``odom`` (nav_msgs/Odometry): the robot's pose, for ``scenario.anchor: start_pose``
-  and for a plan that arrives before any reference;
+  and for a plan that arrives before any reference; in lockstep (reliable, depth 10 000)
+  its stamps are the ticks of the run and the node's sim time (no ``/clock`` reader);
 - pub ``goal`` (geometry_msgs/PoseStamped, reliable, transient local, depth 1): the goal of
   the route being followed (below);
 - pub ``route_waypoints`` (nav_msgs/Path, reliable, transient local, depth 1): that route's
@@ -26,8 +26,8 @@ rigidly to start at the robot's pose of the first ``odom`` (nothing is published
 Realtime: a timer at ``rate`` publishes the reference at t = now - ``start_time`` (0: when
 the node starts; -1: wait until it is set) from t = 0 to ``scenario.duration`` (then it
 stops, and the controller's watchdog stops the robot). Lockstep: the reference of each
-``/clock`` tick, stamped with the tick, at t = the tick; the reference of the predicted next
-tick is sent one tick ahead.
+tick (the stamp t_k of each ``odom``; the plant's ``/clock`` says the same), stamped with the
+tick, at t = the tick; the reference of the predicted next tick is sent one tick ahead.
 
 A reference faster or more curved than the limits allow is re-timed as ``fsmc sim`` does
 (``scenario.time_scale``: ``auto`` against the tighter of ``limits.*`` and, with
@@ -70,13 +70,12 @@ from fsmc_ros.core.trajectory import (Reference, TimeScale, Trajectory,
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, ns_to_seconds, ns_to_stamp, quaternion_to_yaw,
-                                     seconds_to_ns, stamp_to_ns, yaw_to_quaternion)
+                                     seconds_to_ns, yaw_to_quaternion)
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.wire import MessageWire, odometry_wire, read_odometry
-from fsmc_ros.nodes.qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS, LATEST_QOS, reliable_qos
+from fsmc_ros.nodes.qos import DATA_QOS, LATCHED_QOS, reliable_qos
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rosgraph_msgs.msg import Clock as ClockMsg
 
 MAX_PATH_POSES = 20000
 PLAN_QOS = reliable_qos(5)   # what Nav2's planner server offers: reliable, volatile
@@ -102,7 +101,7 @@ def node_params() -> dict[str, NodeParam]:
 
 
 class TrajectoryGeneratorNode(FsmcNode):
-    """Evaluate the core trajectory on a timer (realtime) or per /clock tick (lockstep)."""
+    """Evaluate the core trajectory on a timer (realtime) or per /odom tick (lockstep)."""
 
     NODE_NAME = 'trajectory_generator'
     # robot, limits, base: the re-timing, and a route's profile within the limits
@@ -129,11 +128,12 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.create_subscription(Path, tp.relative(tp.PLAN), self.on_plan, PLAN_QOS)
         # only the robot's latest pose matters here (an anchor, a plan before any reference)
         # raw: read at its CDR offsets (fsmc_ros.nodes.wire), not converted by rclpy
-        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, LATEST_QOS,
+        # (lockstep: every /odom, whose stamps are the ticks of the run)
+        self.create_subscription(Odometry, tp.relative(tp.ODOM), self.on_odom, self.input_qos,
                                  raw=True)
         self.finish_setup()
         if self.lockstep:
-            self.create_subscription(ClockMsg, tp.CLOCK, self.on_clock, CLOCK_QOS)
+            self.time_from_odom()
         else:
             self.create_timer(1.0 / float(self.values['rate']), self.tick)
 
@@ -209,18 +209,18 @@ class TrajectoryGeneratorNode(FsmcNode):
                                       *yaw_to_quaternion(float(ref.theta_r)), float(ref.v_r),
                                       float(ref.omega_r))
 
-    def on_clock(self, msg: ClockMsg) -> None:
+    def on_tick(self, stamp: int) -> None:
         """
         Lockstep: make sure the reference of the tick is out, and send the next one ahead.
+
+        The tick is the stamp t_k [ns] of an /odom.
 
         The next tick is predicted from the last step (t_k + (t_k - t_{k-1})); sending its
         reference now takes the generator off the critical path of the step. A wrong
         prediction costs nothing: the reference of every tick is sent when it arrives if it
         was not sent before. A repeated tick (the plant re-sent t_k) repeats both.
         """
-        stamp = stamp_to_ns(msg.clock)
         if self._anchor_pending:
-            self._pending_tick = msg  # answered once the first /odom has anchored it
             return
         if stamp == self.last_tick_ns:
             for ref in self.sent.values():
@@ -303,7 +303,6 @@ class TrajectoryGeneratorNode(FsmcNode):
         self.robot_pose: tuple[float, float, float] | None = None
         self.anchor_pose: tuple[float, float, float] | None = None
         self._anchor_pending = False
-        self._pending_tick: ClockMsg | None = None
         self.plans_received = 0
         self.odom_received = 0
         self._pending_plan: Path | None = None
@@ -445,7 +444,7 @@ class TrajectoryGeneratorNode(FsmcNode):
     def on_odom(self, data: bytes) -> None:
         """Keep the robot's pose (a raw Odometry); anchor a start_pose trajectory on the first."""
         try:
-            x, y, theta, _, _ = read_odometry(data)[1]
+            stamp, (x, y, theta, _, _) = read_odometry(data)
         except BadInput:
             return
         self.robot_pose = (x, y, theta)
@@ -457,9 +456,9 @@ class TrajectoryGeneratorNode(FsmcNode):
             self._anchor(self.robot_pose)
             self.path_pub.publish(self._path(self.config, self.values))
             self.get_logger().info(f'reference now {self.trajectory.describe()}')
-            if self._pending_tick is not None:
-                tick, self._pending_tick = self._pending_tick, None
-                self.on_clock(tick)
+        if self.lockstep and (self.last_tick_ns is None or stamp >= self.last_tick_ns):
+            self.follow_odom_time(stamp)
+            self.on_tick(stamp)
 
     def _anchor(self, pose: tuple[float, float, float]) -> None:
         """Move the trajectory to start at ``pose`` (scenario.anchor: start_pose)."""
