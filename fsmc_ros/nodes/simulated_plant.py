@@ -316,7 +316,8 @@ class SimulatedPlantNode(FsmcNode):
         """
         Add /clock at t_k after /odom: the controllers' next step waits for /odom only.
 
-        Every node on sim time takes /clock too; sent first, it was taken first.
+        In lockstep the graph's own nodes follow the stamps of /odom (no /clock reader);
+        /clock is for the recorder and any other node on sim time.
         """
         if self.clock_pub is not None:
             out.append((self.clock_pub, self._clock_wire.fill(stamp_ns)))
