@@ -285,6 +285,49 @@ def test_nodes_exit_cleanly_on_signal(sig):
                 p.kill()
 
 
+HANG_AT_EXIT = """
+import sys, threading, time
+from rclpy.node import Node
+from fsmc_ros.nodes.process import EXIT_DUMP_S, run_node
+
+
+class HangAtExit(Node):
+    def __init__(self):
+        super().__init__('hang_at_exit')
+        print('up', flush=True)
+
+    def finish(self):
+        # a thread the interpreter's exit waits for, as a stuck destructor would hold it
+        threading.Thread(target=time.sleep, args=(EXIT_DUMP_S + 2.0,),
+                         name='stuck_at_exit').start()
+        return 0
+
+
+sys.exit(run_node(HangAtExit))
+"""
+
+
+def test_a_node_whose_exit_hangs_dumps_its_stacks_to_its_log():
+    env = localhost_env()
+    env['ROS_DOMAIN_ID'] = '155'
+    p = subprocess.Popen([sys.executable, '-c', HANG_AT_EXIT], env=env, text=True,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert p.stdout.readline().strip() == 'up'
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+        assert p.returncode == 0, err
+        # faulthandler's dump of every thread: the stuck one, and the main thread waiting
+        # for it in the interpreter's exit
+        from fsmc_ros.nodes.process import EXIT_DUMP_S
+        assert err.startswith(f'Timeout (0:00:{int(EXIT_DUMP_S):02d})!'), err
+        assert err.count('Thread 0x') == 2 and ' in _shutdown' in err, err
+        assert 'Traceback' not in err, err
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
 def test_node_refuses_invalid_parameter_at_start():
     env = localhost_env()
     env['ROS_DOMAIN_ID'] = '154'

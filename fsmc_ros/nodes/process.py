@@ -7,6 +7,7 @@ and the replay node.
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -20,6 +21,8 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+
+EXIT_DUMP_S = 3.0  # [s] after run_node's cleanup: dump the stacks if still running
 
 
 def localhost_env(env: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -78,6 +81,8 @@ def run_node(node_class: Callable[[], Node], args: list[str] | None = None,
         try:
             if executor is not None and node is not None:
                 executor.remove_node(node)
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)   # its threads end before the node's
             finish = getattr(node, 'finish', None)
             if finish is not None:
                 code = finish() or code
@@ -87,6 +92,10 @@ def run_node(node_class: Callable[[], Node], args: list[str] | None = None,
             rclpy.try_shutdown()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+            # The process should be gone well within this; if its exit (the executor's and
+            # the middleware's destructors, the interpreter's finalization) hangs, the
+            # threads' stacks go to stderr, the node's log, before bringup's SIGTERM.
+            faulthandler.dump_traceback_later(EXIT_DUMP_S, exit=False)
     return code
 
 
