@@ -11,7 +11,7 @@ from fsmc_ros.core.dynamic import DynamicController, torque_law
 from fsmc_ros.core.kinematic import (KinematicController, angular_law, error_posture,
                                      linear_law, s2_derivative)
 from fsmc_ros.core.limits import CommandLimiter
-from fsmc_ros.core.mathlib import sig, wrap_angle
+from fsmc_ros.core.mathlib import sig, wrap_angle, wrap_angle_scalar
 from fsmc_ros.core.params import (ChannelParams, DisturbanceParams, DynamicParams,
                                   KinematicParams, LimitParams, PlantParams, RobotParams)
 from fsmc_ros.core.plant import Plant, wheel_speeds
@@ -36,6 +36,24 @@ def test_wrap_angle_range():
     assert np.all(w > -math.pi) and np.all(w <= math.pi)
     assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
     assert wrap_angle(-math.pi) == math.pi  # the interval is (-pi, pi]
+
+
+def test_scalar_wrap_angle_equals_the_remainder_bit_for_bit():
+    # The scalar path skips the remainder where it is exact: the same floats everywhere,
+    # at the interval's ends, next to them, beyond one turn and for inf and nan.
+    pi, two_pi = math.pi, 2.0 * math.pi
+    special = [0.0, -0.0, pi, -pi, two_pi, -two_pi, 3 * pi, -3 * pi, 1e-300, -1e-300,
+               math.inf, -math.inf, math.nan, 1e9, -1e9]
+    near = [math.nextafter(a, d) for a in (pi, -pi, 0.0, pi - two_pi)
+            for d in (math.inf, -math.inf)]
+    rng = np.random.default_rng(3)
+    drawn = list(rng.uniform(-4 * pi, 4 * pi, 2000)) + list(rng.uniform(-1e-3, 1e-3, 200))
+    values = [float(a) for a in special + near + drawn]
+    fast = np.array([wrap_angle_scalar(a) for a in values])
+    full = np.array([wrap_angle(a) for a in values])
+    assert np.array_equal(fast.view(np.int64), full.view(np.int64))
+    # and the fast path was taken (for a quarter of the drawn angles and the small ones)
+    assert sum(0.0 < pi - a < two_pi for a in values) > 600
 
 
 def test_sig_is_sign_preserving():

@@ -455,9 +455,10 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     result: dict[str, list[dict[str, Any]]] = {law: [] for law in laws}
     run, block = _runner(size, threads)
     out = np.empty((min(size, block), len(inp.order), n + 1))
-    # Runs with a noise disturbance (32 sinusoids per channel and evaluation) share its
-    # values between the laws (torque robot); a sine or step is cheaper to evaluate.
-    shared = np.any(inp.disturbance[0][:, :, SHAPE] == SHAPES.index('noise'), axis=1)
+    # Runs with a disturbance share its values between the laws (torque robot): a noise
+    # channel is 32 sinusoids per evaluation, and even a sine or a step costs more to
+    # evaluate (a call per time, 2-3 times per step) than to read back from the trace.
+    shared = np.any(inp.disturbance[0][:, :, SHAPE] != 0.0, axis=1)
     shared &= config.plant.model != 'velocity'
     shared &= len(laws) > 1
     trace = np.empty((min(size, block), n + 1 if shared.any() else 0,

@@ -132,6 +132,7 @@ def gains(params: Any, cls: Any) -> Any:
 
 N_SIGNALS = 36  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
 TORQUE, VELOCITY = 0, 1  # plant.model codes
+PHI_R, PHI_L = 6, 7  # the wheel angles' indices in the row (simulation.SIGNALS)
 # The trace and mode arguments of a run that evaluates its disturbance (plant.EVALUATE).
 NO_TRACE = np.zeros((1, 0, 0, 0))
 EVALUATE_ONE = np.zeros(1, dtype=np.int64)
@@ -167,6 +168,10 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
              coef[7], coef[8], coef[9])
     # The disturbance is a function of t: a value evaluated once is not evaluated again.
     t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
+    # The torque robot's wheel angles feed nothing else: integrated only when recorded.
+    wheel_angles = False
+    for j in range(select.shape[0]):
+        wheel_angles = wheel_angles or select[j] == PHI_R or select[j] == PHI_L
     for k in range(n + 1):
         t = k * dt
         if model == VELOCITY:
@@ -184,6 +189,8 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
         if t == t_known:
             d = d_known  # evaluated at the end of the previous step
+        elif not start < t < end:
+            d = (0.0, 0.0, 0.0, 0.0)  # disturbance_value outside every window
         elif mode == REPLAY and model == TORQUE:
             d = trace_load(trace, k, 3 * substeps)
         else:
@@ -214,7 +221,7 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
             else:
                 state, t_known, d_known = torque_plant_step(
                     state, t, dt, row[27], row[28], rp, mass, inertia, substeps, table,
-                    omegas, phases, start, end, t, d, trace, k, mode, SCALAR)
+                    omegas, phases, start, end, t, d, trace, k, mode, wheel_angles, SCALAR)
 
 
 @_jit()

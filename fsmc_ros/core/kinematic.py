@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 from fsmc_ros.core.fuzzy import FuzzyGain, surface_lookup
 from fsmc_ros.core.laws import coupled_law, kanayama_law, smc_sign_law
 from fsmc_ros.core.limits import CommandLimiter, limit_command, unlimited
-from fsmc_ros.core.mathlib import jitable, SCALAR, sig, wrap_angle
+from fsmc_ros.core.mathlib import jitable, SCALAR, sig
 from fsmc_ros.core.params import (FuzzyParams, KinematicParams, LAWS, LimitParams,
                                   RobotParams)
 
@@ -54,7 +54,7 @@ def error_posture(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: Any,
     """Tracking error in the robot frame (x_e [m], y_e [m], theta_e [rad]), eq. (8)."""
     c, s = lib.cos(theta), lib.sin(theta)
     dx, dy = x_r - x, y_r - y
-    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(theta_r - theta)
+    return c * dx + s * dy, -s * dx + c * dy, lib.wrap_angle(theta_r - theta)
 
 
 @jitable

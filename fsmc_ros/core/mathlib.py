@@ -71,6 +71,26 @@ def wrap_angle(a: Any) -> Any:
 
 
 @jitable
+def wrap_angle_scalar(a: float) -> float:
+    """
+    :func:`wrap_angle` of a float, bit for bit, without the remainder when it is exact.
+
+    With 0 < pi - a < 2 pi the remainder ``(pi - a) % 2 pi`` is ``pi - a`` itself (fmod is
+    exact and keeps the sign), so it is skipped: one libm call fewer per step of the control
+    loop, where the heading error is as a rule already in (-pi, pi).
+    """
+    r = math.pi - a
+    if not 0.0 < r < TWO_PI:
+        r = r % TWO_PI
+    return math.pi - r
+
+
+# ``lib.wrap_angle``: the scalar path skips the remainder where it changes nothing.
+SCALAR.wrap_angle = wrap_angle_scalar
+ARRAY.wrap_angle = wrap_angle
+
+
+@jitable
 def sat(x: Any, limit: Any, lib: SimpleNamespace = SCALAR) -> Any:
     """Clamp x into [-limit, limit]."""
     return lib.minimum(lib.maximum(x, -limit), limit)

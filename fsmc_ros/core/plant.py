@@ -74,7 +74,7 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
                       mass: Any, inertia: Any, substeps: int, table: Any, omegas: Any,
                       phases: Any, start: float, end: float, t_known: float, d_known: Any,
                       trace: Any = None, k: int = 0, mode: int = EVALUATE,
-                      lib: Any = SCALAR) -> tuple[State, float, Any]:
+                      wheel_angles: bool = True, lib: Any = SCALAR) -> tuple[State, float, Any]:
     """
     Integrate over [t, t + dt] with RK4 sub-steps, torques held.
 
@@ -87,6 +87,9 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
     in ``trace[k, 3 i .. 3 i + 2]``, REPLAY reads them from there instead of evaluating
     them: the disturbance is a function of t alone, so a trace recorded by one run serves
     every run of the same disturbance (the laws of a study), bit for bit.
+
+    ``wheel_angles`` False leaves phi_r, phi_l as they are (the compiled loop, when neither
+    is recorded: nothing else reads them, and the other states are the same bit for bit).
     """
     x, y, th, v, w, pr, pl = state
     ra = robot.wheel_radius
@@ -131,8 +134,9 @@ def torque_plant_step(state: State, t: float, dt: float, tau_r: Any, tau_l: Any,
         th = th + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
         v = v + h6 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3])
         w = w + h6 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4])
-        pr = pr + h6 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5])
-        pl = pl + h6 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6])
+        if wheel_angles:
+            pr = pr + h6 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5])
+            pl = pl + h6 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6])
     # Outside the windows the value at the end is zero, as evaluated.
     return (x, y, th, v, w, pr, pl), t2, d2
 
@@ -170,7 +174,8 @@ class Plant:
         """Integrate over [t, t + dt] with RK4 sub-steps, torques held; return the new state."""
         self.state = torque_plant_step(self.state, t, dt, tau_r, tau_l, self.robot, self.mass,
                                        self.inertia, self.substeps, *self.disturbance.tables,
-                                       math.nan, _ZERO, None, 0, EVALUATE, self.lib)[0]
+                                       math.nan, _ZERO, None, 0, EVALUATE, True,
+                                       self.lib)[0]
         return self.state
 
     def wheel_speeds(self) -> tuple[Any, Any]:
