@@ -354,14 +354,24 @@ def _runner(size: int, threads: int | None) -> tuple[Any, int]:
     return kernel.run_serial, BLOCK
 
 
-def _odometry_noise(inp: _Inputs, lo: int, hi: int) -> np.ndarray:
-    """Return the standard normal draws of runs lo..hi-1, (runs, n + 1 or 0, 3)."""
+def _odometry_noise(inp: _Inputs, lo: int, hi: int,
+                    buffer: np.ndarray | None = None) -> np.ndarray:
+    """
+    Return the standard normal draws of runs lo..hi-1, (runs, n + 1 or 0, 3).
+
+    ``buffer`` (at least hi - lo, n + 1, 3), if given, receives them (no new pages per
+    block); its rows of runs without odometry noise are left as they are, unread by the
+    kernel.
+    """
     on = inp.noise_on[lo:hi]
-    noise = np.zeros((hi - lo, inp.n + 1 if on.any() else 0, 3))
+    if not on.any():
+        return np.zeros((hi - lo, 0, 3))
+    noise = np.zeros((hi - lo, inp.n + 1, 3)) if buffer is None else buffer[:hi - lo]
     for j in np.flatnonzero(on):
-        # The stream of plant.OdometryNoise for run lo + j: three draws per step.
+        # The stream of plant.OdometryNoise for run lo + j: three draws per step, drawn
+        # in place (the same numbers as standard_normal((n + 1, 3))).
         rng = np.random.default_rng(int(inp.spec.noise_seed[lo + j]))
-        noise[j] = rng.standard_normal((inp.n + 1, 3))
+        rng.standard_normal(out=noise[j])
     return noise
 
 
@@ -463,10 +473,11 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     shared &= len(laws) > 1
     trace = np.empty((min(size, block), n + 1 if shared.any() else 0,
                       3 * int(config.plant.substeps) + 1, 4))
+    noise_buffer = np.empty((min(size, block), n + 1, 3)) if inp.noise_on.any() else None
     for lo in range(0, size, block):
         hi = min(size, lo + block)
         t0 = clock()
-        noise = _odometry_noise(inp, lo, hi)
+        noise = _odometry_noise(inp, lo, hi, noise_buffer)
         for j, law in enumerate(laws):
             mode = np.where(shared[lo:hi], RECORD if j == 0 else REPLAY, EVALUATE)
             _run_block(run, out[:hi - lo], inp, models[law], lo, hi, noise, trace[:hi - lo],
