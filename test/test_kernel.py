@@ -93,6 +93,29 @@ def test_batch_runs_equal_single_runs_bit_for_bit(law, threads, shared):
         _assert_identical(batch.run(i), single, (law, threads, shared, i))
 
 
+@pytest.mark.parametrize('shared', [(), ('mismatch',)])
+@pytest.mark.parametrize('threads', [1, 2])
+def test_laws_run_together_equal_each_law_alone_bit_for_bit(threads, shared):
+    # The study's kernel (kernel.run_laws: the laws' steps interleaved, the disturbance
+    # evaluated once per time for all of them) gives each law the series of its own batch,
+    # wheel angles and disturbance values included; 'mismatch' has 3 RK4 sub-steps.
+    from fsmc_ros.core import batch
+    base, spec = batch.spec_from_configs(_variant_runs('paper', shared))
+    inp = batch._inputs(base, spec, None, SIGNALS)
+    models = [batch._model(base.with_values(kinematic__law=law)) for law in LAWS]
+    run, _ = batch._laws_runner(spec.size, threads, len(LAWS))
+    out = np.empty((spec.size, len(LAWS), len(inp.order), inp.n + 1))
+    batch._run_laws_block(run, out, inp, models, 0, spec.size,
+                          batch._odometry_noise(inp, 0, spec.size))
+    for j, law in enumerate(LAWS):
+        alone = simulate_batch(base.with_values(kinematic__law=law), spec, threads=1)
+        for i in range(spec.size):
+            together = {s: out[i, j, c] for c, s in enumerate(inp.order)}
+            own = {s: v for s, v in alone.run(i).items() if s != 't'}
+            _assert_identical(together, own, (law, threads, shared, i))
+    assert np.ptp(out[2, 0, inp.order.index('r_v')]) > 0.0  # the noise window was felt
+
+
 def test_batch_of_velocity_bases_equals_single_runs():
     base = load_config('real_base.yaml', {'scenario.duration': 2.0})
     configs = [base, base.with_values(base__wheel_time_constant=0.2, base__delay_steps=2,

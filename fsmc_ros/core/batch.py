@@ -26,7 +26,7 @@ from fsmc_ros.core.disturbance import (AMPLITUDE, END, FREQUENCY, NOISE_COMPONEN
                                        PHASE, SHAPE, SHAPES, START)
 from fsmc_ros.core.fuzzy import FuzzyGain
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
-from fsmc_ros.core.plant import EVALUATE, RECORD, REPLAY
+from fsmc_ros.core.plant import EVALUATE
 from fsmc_ros.core.simulation import metric_series, run_frame, SIGNALS, TRUTH_SIGNALS
 from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajectory
 
@@ -395,6 +395,37 @@ def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: tuple[Any, ...], 
         phases[lo:hi], start[lo:hi], end[lo:hi], inp.coef[lo:hi], inp.n, inp.dt, trace, mode)
 
 
+def _same_but_law(models: Sequence[tuple[Any, ...]]) -> bool:
+    """Whether the kernel arguments of :func:`_model` differ in the law code alone."""
+    first = models[0]
+    return all(m[0] == first[0] and m[2:7] == first[2:7] and np.array_equal(m[7], first[7])
+               and m[8] == first[8] for m in models[1:])
+
+
+def _laws_runner(size: int, threads: int | None, laws: int) -> tuple[Any, int]:
+    """(kernel function, runs per call) of :func:`fsmc_ros.core.kernel.run_laws`."""
+    from fsmc_ros.core import kernel
+    block = max(1, BLOCK // laws)  # the series of as many run-laws as a block of one law
+    if (threads is None or threads > 1) and size > 1:
+        used = kernel.set_threads(threads or os.cpu_count() or 1)
+        if used > 1:
+            return kernel.run_laws_parallel, block * used
+    return kernel.run_laws_serial, block
+
+
+def _run_laws_block(run: Any, out: np.ndarray, inp: _Inputs, models: Sequence[tuple[Any, ...]],
+                    lo: int, hi: int, noise: np.ndarray) -> None:
+    """Run runs lo..hi-1 with every law of ``models`` into ``out`` (runs, laws, signals, n + 1)."""
+    spec = inp.spec
+    table, omegas, phases, start, end = inp.disturbance
+    _, _, kp, lp, rp, dp, _, rows, grid = models[0]
+    codes = np.array([m[1] for m in models], dtype=np.int64)
+    run(out, inp.select, inp.refs, inp.x0[lo:hi], inp.noise_on[lo:hi], noise,
+        spec.odom_noise_xy[lo:hi], spec.odom_noise_theta[lo:hi], codes, kp, lp, rp, dp, rows,
+        grid, inp.mass[lo:hi], inp.inertia[lo:hi], int(inp.config.plant.substeps),
+        table[lo:hi], omegas[lo:hi], phases[lo:hi], start[lo:hi], end[lo:hi], inp.n, inp.dt)
+
+
 def _model(config: Config) -> tuple[Any, ...]:
     from fsmc_ros.core import kernel
     return kernel.model_arguments(config, FuzzyGain(config.fuzzy))
@@ -448,9 +479,10 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     record=METRIC_SIGNALS).metrics(threshold, chatter_cutoff_hz)``.
 
     The runs go block by block, every law on a block before the next: the block's odometry
-    noise is drawn once for all laws, the torque robot's disturbance values are evaluated
-    by the first law and replayed by the others (a function of t alone), and only one
-    block's signals are held (a study needs the metrics, not the series).
+    noise is drawn once for all laws, and only one block's signals are held (a study needs
+    the metrics, not the series). The torque robot's laws run together, run by run
+    (:func:`fsmc_ros.core.kernel.run_laws`: their steps interleaved, the disturbance
+    evaluated once per time for all of them).
     ``progress(k, n)`` as in :func:`simulate_batch`. ``timings``, if given, gets the seconds
     spent simulating (``simulate_s``, odometry noise included) and in the metrics
     (``metrics_s``) added to it.
@@ -463,27 +495,28 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     configs = {law: config.with_values(kinematic__law=law) for law in laws}
     models = {law: _model(c) for law, c in configs.items()}
     result: dict[str, list[dict[str, Any]]] = {law: [] for law in laws}
-    run, block = _runner(size, threads)
-    out = np.empty((min(size, block), len(inp.order), n + 1))
-    # Runs with a disturbance share its values between the laws (torque robot): a noise
-    # channel is 32 sinusoids per evaluation, and even a sine or a step costs more to
-    # evaluate (a call per time, 2-3 times per step) than to read back from the trace.
-    shared = np.any(inp.disturbance[0][:, :, SHAPE] != 0.0, axis=1)
-    shared &= config.plant.model != 'velocity'
-    shared &= len(laws) > 1
-    trace = np.empty((min(size, block), n + 1 if shared.any() else 0,
-                      3 * int(config.plant.substeps) + 1, 4))
+    together = (config.plant.model != 'velocity' and len(laws) > 1
+                and _same_but_law([models[law] for law in laws]))
+    if together:
+        run, block = _laws_runner(size, threads, len(laws))
+        out = np.empty((min(size, block), len(laws), len(inp.order), n + 1))
+    else:
+        run, block = _runner(size, threads)
+        out = np.empty((min(size, block), 1, len(inp.order), n + 1))
     noise_buffer = np.empty((min(size, block), n + 1, 3)) if inp.noise_on.any() else None
     for lo in range(0, size, block):
         hi = min(size, lo + block)
         t0 = clock()
         noise = _odometry_noise(inp, lo, hi, noise_buffer)
+        if together:
+            _run_laws_block(run, out[:hi - lo], inp, [models[law] for law in laws], lo, hi,
+                            noise)
         for j, law in enumerate(laws):
-            mode = np.where(shared[lo:hi], RECORD if j == 0 else REPLAY, EVALUATE)
-            _run_block(run, out[:hi - lo], inp, models[law], lo, hi, noise, trace[:hi - lo],
-                       mode.astype(np.int64))
+            if not together:
+                _run_block(run, out[:hi - lo, 0], inp, models[law], lo, hi, noise)
             t1 = clock()
-            data = {s: out[:hi - lo, j, :].T for j, s in enumerate(inp.order)}
+            series = out[:hi - lo, j if together else 0]
+            data = {s: series[:, i, :].T for i, s in enumerate(inp.order)}
             data['t'] = inp.times
             result[law] += _run_metrics(data, configs[law], windows[lo:hi], threshold,
                                         chatter_cutoff_hz, spectral)

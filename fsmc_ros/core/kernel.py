@@ -286,6 +286,130 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
                 n, dt, trace[i], mode[i])
 
 
+@_jit(nrt=False)
+def _run_laws_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+                    sigma_xy: float, sigma_theta: float, laws: Any, kp: Any, lp: Any, rp: Any,
+                    dp: Any, rows: Any, grid: Any, mass: float, inertia: float, substeps: int,
+                    table: Any, omegas: Any, phases: Any, start: float, end: float, n: int,
+                    dt: float, trace: Any, row: Any, kin: Any, lim: Any, dyn: Any,
+                    states: Any) -> None:
+    """
+    Run the steps of :func:`run_laws` on the work arrays it allocated and set.
+
+    Each law's step is that of :func:`_run_one_steps` (torque robot), in the same order of
+    operations; only the laws' steps are interleaved: every law's kinematic step, then
+    every law's torques, then every law's plant step. The laws' chains do not depend on
+    each other, so the processor overlaps one law's libm calls with another's arithmetic.
+    The disturbance is evaluated once per time for all laws: law 0 records the plant's
+    values of the step in ``trace[0]``, the others replay them.
+    """
+    zero = 0.0 * x0[0]
+    count = laws.shape[0]
+    for j in range(count):
+        states[j, 0], states[j, 1], states[j, 2] = x0[0], x0[1], x0[2]
+        states[j, 3], states[j, 4] = 0.0 + zero, 0.0 + zero
+        states[j, 5], states[j, 6] = zero, zero
+    t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
+    wheel_angles = False
+    for i in range(select.shape[0]):
+        wheel_angles = wheel_angles or select[i] == PHI_R or select[i] == PHI_L
+    for k in range(n + 1):
+        t = k * dt
+        if t == t_known:
+            d = d_known
+        elif not start < t < end:
+            d = (0.0, 0.0, 0.0, 0.0)
+        else:
+            d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
+        x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
+        for j in range(count):
+            x, y, theta = states[j, 0], states[j, 1], states[j, 2]
+            v, omega = states[j, 3], states[j, 4]
+            if noise_on:
+                x = x + sigma_xy * noise[k, 0]
+                y = y + sigma_xy * noise[k, 1]
+                theta = theta + sigma_theta * noise[k, 2]
+            ko = kinematic_step(laws[j], kin[j], lim[j], t, dt, x, y, theta, v, omega, x_r,
+                                y_r, th_r, v_r, w_r, False, 0.0, kp, lp, rp, rows, grid,
+                                SCALAR)
+            r = row[j]
+            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7] = (
+                t, x, y, theta, v, omega, states[j, 5], states[j, 6])
+            r[8], r[9], r[10], r[11], r[12] = x_r, y_r, th_r, v_r, w_r
+            r[13], r[14], r[15], r[16], r[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
+            r[18], r[19], r[20], r[21], r[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
+            r[29], r[30], r[31], r[32] = d[0], d[1], d[2], d[3]
+        for j in range(count):
+            r = row[j]
+            do = dynamic_step(dyn[j], dt, r[21], r[22], r[4], r[5], dp, rp, SCALAR)
+            r[23], r[24], r[25], r[26], r[27], r[28] = do[4], do[5], do[2], do[3], do[0], do[1]
+            for i in range(select.shape[0]):
+                out[j, i, k] = r[select[i]]
+        if k < n:
+            for j in range(count):
+                state = (states[j, 0], states[j, 1], states[j, 2], states[j, 3], states[j, 4],
+                         states[j, 5], states[j, 6])
+                state, t_next, d_next = torque_plant_step(
+                    state, t, dt, row[j, 27], row[j, 28], rp, mass, inertia, substeps, table,
+                    omegas, phases, start, end, t, d, trace, 0, RECORD if j == 0 else REPLAY,
+                    wheel_angles, SCALAR)
+                (states[j, 0], states[j, 1], states[j, 2], states[j, 3], states[j, 4],
+                 states[j, 5], states[j, 6]) = state
+            t_known, d_known = t_next, d_next
+
+
+@_jit()
+def run_laws(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+             sigma_xy: float, sigma_theta: float, laws: Any, kp: Any, lp: Any, rp: Any,
+             dp: Any, rows: Any, grid: Any, mass: float, inertia: float, substeps: int,
+             table: Any, omegas: Any, phases: Any, start: float, end: float, n: int,
+             dt: float) -> None:
+    """
+    One torque-robot run with every law of ``laws`` (LAW_CODES): ``out[j, i, k]``.
+
+    ``out[j]`` equals ``out`` of :func:`run_one` with law ``laws[j]`` and the same run
+    bit for bit (the laws share all gains but the law, as in a study).
+    """
+    count = laws.shape[0]
+    row = np.zeros((count, N_SIGNALS))
+    kin = np.zeros((count, 4))
+    for j in range(count):
+        kin[j, 0] = kp.g_hat_init
+    lim = np.zeros((count, 2))
+    dyn = np.zeros((count, 5))
+    states = np.zeros((count, 7))
+    trace = np.zeros((1, 3 * substeps + 1, 4))
+    _run_laws_steps(out, select, refs, x0, noise_on, noise, sigma_xy, sigma_theta, laws, kp,
+                    lp, rp, dp, rows, grid, mass, inertia, substeps, table, omegas, phases,
+                    start, end, n, dt, trace, row, kin, lim, dyn, states)
+
+
+@_jit()
+def run_laws_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
+                    sigma_xy: Any, sigma_theta: Any, laws: Any, kp: Any, lp: Any, rp: Any,
+                    dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
+                    table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
+                    dt: float) -> None:
+    """:func:`run_laws` for runs i = 0..N-1 one after the other, into ``out[i]``."""
+    for i in range(x0.shape[0]):
+        run_laws(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
+                 sigma_theta[i], laws, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
+                 substeps, table[i], omegas[i], phases[i], start[i], end[i], n, dt)
+
+
+@_jit(parallel=True)
+def run_laws_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
+                      sigma_xy: Any, sigma_theta: Any, laws: Any, kp: Any, lp: Any, rp: Any,
+                      dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
+                      table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
+                      dt: float) -> None:
+    """:func:`run_laws_serial` with the runs spread over numba's threads (``prange``)."""
+    for i in numba.prange(x0.shape[0]):
+        run_laws(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
+                 sigma_theta[i], laws, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
+                 substeps, table[i], omegas[i], phases[i], start[i], end[i], n, dt)
+
+
 # The metrics' passes over a run's samples (fsmc_ros.core.metric_passes), compiled as written.
 # a call, not inlined by numba: its inliner warned about the conditional expression
 # (NumbaIRAssumptionWarning)
@@ -313,5 +437,5 @@ def model_arguments(config: Any, fuzzy_gain: Any) -> tuple[Any, ...]:
 
 
 __all__ = ['CACHE_DIR', 'CACHE_ENABLED', 'effort_pass', 'error_pass', 'gains',
-           'model_arguments', 'run_one', 'run_parallel', 'run_serial', 'series_pass',
-           'set_threads']
+           'model_arguments', 'run_laws', 'run_laws_parallel', 'run_laws_serial', 'run_one',
+           'run_parallel', 'run_serial', 'series_pass', 'set_threads']
