@@ -143,3 +143,21 @@ def test_chattering_measures_of_no_series_are_zero():
     t = np.arange(11) * 0.1
     assert total_variation_rate(t) == 0.0
     assert high_frequency_share(t) == 0.0
+
+
+def test_four_series_pass_equals_four_single_passes_bit_for_bit():
+    # The metrics reduce the four command series in one pass (series_pass4): each series
+    # keeps its own sums in sample order, NaN and inf samples included.
+    from fsmc_ros.core import kernel
+    rng = np.random.default_rng(11)
+    u = [rng.standard_normal(3001) * s for s in (1.0, 1e-3, 7.0, 1e5)]
+    u[1][1700] = math.nan
+    u[2][5] = math.inf
+    u[3][0] = -math.inf
+    four = np.empty((4, 2))
+    kernel.series_pass4(*u, four)
+    for i, series in enumerate(u):
+        one = np.empty(2)
+        kernel.series_pass(series, one)
+        assert np.array_equal(four[i].view(np.int64), one.view(np.int64)), i
+    assert math.isnan(four[1, 1]) and four[2, 1] == math.inf and four[0, 0] > 0.0

@@ -416,6 +416,7 @@ def run_laws_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, 
 register_jitable(inline='never')(_passes.position_error)
 error_pass = _jit()(_passes.error_pass)
 series_pass = _jit(nrt=False)(_passes.series_pass)
+series_pass4 = _jit(nrt=False)(_passes.series_pass4)
 effort_pass = _jit(nrt=False)(_passes.effort_pass)
 
 
@@ -438,4 +439,4 @@ def model_arguments(config: Any, fuzzy_gain: Any) -> tuple[Any, ...]:
 
 __all__ = ['CACHE_DIR', 'CACHE_ENABLED', 'effort_pass', 'error_pass', 'gains',
            'model_arguments', 'run_laws', 'run_laws_parallel', 'run_laws_serial', 'run_one',
-           'run_parallel', 'run_serial', 'series_pass', 'set_threads']
+           'run_parallel', 'run_serial', 'series_pass', 'series_pass4', 'set_threads']

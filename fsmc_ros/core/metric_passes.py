@@ -128,6 +128,48 @@ def series_pass(u: np.ndarray, out: np.ndarray) -> None:
     out[1] = np.nan if nan_seen else m
 
 
+def series_pass4(u0: np.ndarray, u1: np.ndarray, u2: np.ndarray, u3: np.ndarray,
+                 out: np.ndarray) -> None:
+    """
+    :func:`series_pass` of four series of one length at once into ``out[i]`` (4, 2).
+
+    Each series has its own sums, in its own sample order (the same floats as four
+    :func:`series_pass`); in one loop the four sums' additions overlap instead of waiting
+    for each other.
+    """
+    tv0 = tv1 = tv2 = tv3 = 0.0
+    m0 = m1 = m2 = m3 = -np.inf
+    nan0 = nan1 = nan2 = nan3 = False
+    for k in range(len(u0)):
+        a0, a1, a2, a3 = abs(u0[k]), abs(u1[k]), abs(u2[k]), abs(u3[k])
+        if a0 != a0:
+            nan0 = True
+        elif a0 > m0:
+            m0 = a0
+        if a1 != a1:
+            nan1 = True
+        elif a1 > m1:
+            m1 = a1
+        if a2 != a2:
+            nan2 = True
+        elif a2 > m2:
+            m2 = a2
+        if a3 != a3:
+            nan3 = True
+        elif a3 > m3:
+            m3 = a3
+        if k > 0:
+            tv0 += abs(u0[k] - u0[k - 1])
+            tv1 += abs(u1[k] - u1[k - 1])
+            tv2 += abs(u2[k] - u2[k - 1])
+            tv3 += abs(u3[k] - u3[k - 1])
+    out[0, 0], out[1, 0], out[2, 0], out[3, 0] = tv0, tv1, tv2, tv3
+    out[0, 1] = np.nan if nan0 else m0
+    out[1, 1] = np.nan if nan1 else m1
+    out[2, 1] = np.nan if nan2 else m2
+    out[3, 1] = np.nan if nan3 else m3
+
+
 def effort_pass(t: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray) -> float:
     """Trapezoidal integral of tau_r^2 + tau_l^2 over t [N^2*m^2*s]."""
     total = 0.0

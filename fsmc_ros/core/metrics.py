@@ -112,7 +112,16 @@ def _series_sums(u: np.ndarray) -> np.ndarray:
 
 def _chatter_sums(rows: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """:func:`_series_sums` of each command series present in ``rows``."""
-    return {k: _series_sums(rows[k]) for k in CHATTER_SIGNALS if k in rows}
+    if not all(k in rows for k in CHATTER_SIGNALS) or \
+            len({rows[k].shape for k in CHATTER_SIGNALS}) > 1:
+        return {k: _series_sums(rows[k]) for k in CHATTER_SIGNALS if k in rows}
+    # All four: one pass per row over the four (the same sums, fewer waits).
+    u0, u1, u2, u3 = (rows[k] for k in CHATTER_SIGNALS)
+    out = np.empty((len(u0), len(CHATTER_SIGNALS), 2))
+    passes = _compiled().series_pass4
+    for i in range(len(u0)):
+        passes(u0[i], u1[i], u2[i], u3[i], out[i])
+    return {k: out[:, c] for c, k in enumerate(CHATTER_SIGNALS)}
 
 
 def _tv_rows(t: np.ndarray, sums: Sequence[np.ndarray]) -> np.ndarray:
