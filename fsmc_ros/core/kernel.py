@@ -6,7 +6,9 @@ functions the interpreted controllers, the torque robot and the velocity base ru
 ``lib`` = ``SCALAR``) into
 :func:`run_serial` and :func:`run_parallel`, which advance whole runs: the single simulation
 is one run of :func:`run_serial`, a batch is many (over threads with ``prange`` in
-:func:`run_parallel`). Without fastmath the compiled arithmetic is IEEE-exact and the libm
+:func:`run_parallel`); a study runs each torque-robot run with all its laws at once
+(:func:`run_laws_serial`, :func:`run_laws_parallel`), each law's series that of its own
+run bit for bit. Without fastmath the compiled arithmetic is IEEE-exact and the libm
 calls are glibc's, so a compiled run equals the interpreted one bit for bit.
 
 The compile cache lives in :func:`fsmc_ros.core.cache.numba_cache_dir`, in a sub-directory

@@ -177,8 +177,9 @@ def study_tasks(base: Config, spec: BatchSpec, laws: Sequence[str]
     """
     One task per chunk of :data:`cluster.CHUNK_RUNS` runs, with every law.
 
-    A chunk's odometry noise is drawn once and its noise disturbance evaluated once for all
-    its laws (:func:`core.batch.batch_metrics`); the chunks do not depend on where they run.
+    A chunk's odometry noise is drawn once and its disturbance evaluated once for all its
+    laws, which run together run by run (:func:`core.batch.batch_metrics`); the chunks do
+    not depend on where they run.
     """
     return [(base, slice_spec(spec, part), list(laws)) for part in chunks(spec.size)]
 
