@@ -26,7 +26,6 @@ from fsmc_ros.core.disturbance import (AMPLITUDE, END, FREQUENCY, NOISE_COMPONEN
                                        PHASE, SHAPE, SHAPES, START)
 from fsmc_ros.core.fuzzy import FuzzyGain
 from fsmc_ros.core.params import ChannelParams, Config, DisturbanceParams
-from fsmc_ros.core.plant import EVALUATE
 from fsmc_ros.core.simulation import metric_series, run_frame, SIGNALS, TRUTH_SIGNALS
 from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajectory
 
@@ -376,23 +375,14 @@ def _odometry_noise(inp: _Inputs, lo: int, hi: int,
 
 
 def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: tuple[Any, ...], lo: int,
-               hi: int, noise: np.ndarray, trace: np.ndarray | None = None,
-               mode: np.ndarray | None = None) -> None:
-    """
-    Run runs lo..hi-1 of the batch into ``out`` (runs, signals, n + 1).
-
-    ``trace`` and ``mode``: per run, the disturbance trace and mode of the kernel (none:
-    every run evaluates its disturbance).
-    """
-    if trace is None or mode is None:
-        trace = np.zeros((hi - lo, 0, 0, 0))
-        mode = np.full(hi - lo, EVALUATE, dtype=np.int64)
+               hi: int, noise: np.ndarray) -> None:
+    """Run runs lo..hi-1 of the batch into ``out`` (runs, signals, n + 1)."""
     spec = inp.spec
     table, omegas, phases, start, end = inp.disturbance
     run(out, inp.select, inp.refs, inp.x0[lo:hi], inp.noise_on[lo:hi], noise,
         spec.odom_noise_xy[lo:hi], spec.odom_noise_theta[lo:hi], *model, inp.mass[lo:hi],
         inp.inertia[lo:hi], int(inp.config.plant.substeps), table[lo:hi], omegas[lo:hi],
-        phases[lo:hi], start[lo:hi], end[lo:hi], inp.coef[lo:hi], inp.n, inp.dt, trace, mode)
+        phases[lo:hi], start[lo:hi], end[lo:hi], inp.coef[lo:hi], inp.n, inp.dt)
 
 
 def _same_but_law(models: Sequence[tuple[Any, ...]]) -> bool:

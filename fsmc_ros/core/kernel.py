@@ -42,7 +42,7 @@ from fsmc_ros.core.mathlib import SCALAR
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, LimitParams,
                                   RobotParams)
-from fsmc_ros.core.plant import RECORD, REPLAY, torque_plant_step, trace_load, trace_store
+from fsmc_ros.core.plant import EVALUATE, RECORD, REPLAY, torque_plant_step
 
 _SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy,
             _base, _passes)
@@ -135,9 +135,6 @@ def gains(params: Any, cls: Any) -> Any:
 N_SIGNALS = 36  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
 TORQUE, VELOCITY = 0, 1  # plant.model codes
 PHI_R, PHI_L = 6, 7  # the wheel angles' indices in the row (simulation.SIGNALS)
-# The trace and mode arguments of a run that evaluates its disturbance (plant.EVALUATE).
-NO_TRACE = np.zeros((1, 0, 0, 0))
-EVALUATE_ONE = np.zeros(1, dtype=np.int64)
 
 
 def _jit(parallel: bool = False, nrt: bool = True) -> Any:
@@ -152,14 +149,14 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
                    sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any,
                    lp: Any, rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float,
                    inertia: float, substeps: int, table: Any, omegas: Any, phases: Any,
-                   start: float, end: float, coef: Any, n: int, dt: float, trace: Any,
-                   mode: int, row: Any, kin: Any, lim: Any, dyn: Any, bst: Any, mem: Any,
-                   set_points: Any) -> None:
+                   start: float, end: float, coef: Any, n: int, dt: float, row: Any,
+                   kin: Any, lim: Any, dyn: Any, bst: Any, mem: Any, set_points: Any,
+                   trace: Any) -> None:
     """
     Run the steps of :func:`run_one` on the work arrays it allocated and set.
 
     The work arrays: the row, the controllers' states, the velocity base's truth, memory
-    and set points.
+    and set points, and an unread trace for the plant step (its disturbance is evaluated).
 
     Compiled without numba's runtime: nothing is allocated here, and the arrays passed to
     the functions of the step cost no reference counting (30 % of a step otherwise).
@@ -193,12 +190,8 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
             d = d_known  # evaluated at the end of the previous step
         elif not start < t < end:
             d = (0.0, 0.0, 0.0, 0.0)  # disturbance_value outside every window
-        elif mode == REPLAY and model == TORQUE:
-            d = trace_load(trace, k, 3 * substeps)
         else:
             d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
-            if mode == RECORD and model == TORQUE:
-                trace_store(trace, k, 3 * substeps, d)
         row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
             t, x, y, theta, v, omega, phi_r, phi_l)
         row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
@@ -223,7 +216,8 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
             else:
                 state, t_known, d_known = torque_plant_step(
                     state, t, dt, row[27], row[28], rp, mass, inertia, substeps, table,
-                    omegas, phases, start, end, t, d, trace, k, mode, wheel_angles, SCALAR)
+                    omegas, phases, start, end, t, d, trace, k, EVALUATE, wheel_angles,
+                    SCALAR)
 
 
 @_jit()
@@ -231,16 +225,14 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
             rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
             substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
-            coef: Any, n: int, dt: float, trace: Any, mode: int) -> None:
+            coef: Any, n: int, dt: float) -> None:
     """
     One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
 
     The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
     ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
     t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
-    over [t_k, t_k + dt] with the command held. ``mode`` (plant.EVALUATE, RECORD, REPLAY)
-    and ``trace`` (n + 1, 3 substeps + 1, 4): the torque robot's disturbance values are
-    evaluated, recorded or replayed (slot 3 substeps: the value at t_k).
+    over [t_k, t_k + dt] with the command held.
     """
     row = np.empty(N_SIGNALS)
     kin = np.zeros(4)
@@ -256,8 +248,8 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
     set_points = np.zeros((max(int(coef[3]), 1), 2))
     _run_one_steps(out, select, refs, x0, noise_on, noise, sigma_xy, sigma_theta, model, law,
                    kp, lp, rp, dp, bp, rows, grid, mass, inertia, substeps, table, omegas,
-                   phases, start, end, coef, n, dt, trace, mode, row, kin, lim, dyn, bst, mem,
-                   set_points)
+                   phases, start, end, coef, n, dt, row, kin, lim, dyn, bst, mem, set_points,
+                   np.zeros((1, 1, 4)))
 
 
 @_jit()
@@ -265,13 +257,13 @@ def run_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: 
                sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-               coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
+               coef: Any, n: int, dt: float) -> None:
     """Run i = 0..N-1 one after the other into ``out[i]`` (per-run arrays indexed by i)."""
     for i in range(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt, trace[i], mode[i])
+                n, dt)
 
 
 @_jit(parallel=True)
@@ -279,13 +271,13 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
                  sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                  rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                  substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-                 coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
+                 coef: Any, n: int, dt: float) -> None:
     """:func:`run_serial` with the runs spread over numba's threads (``prange``)."""
     for i in numba.prange(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt, trace[i], mode[i])
+                n, dt)
 
 
 @_jit(nrt=False)

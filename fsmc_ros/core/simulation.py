@@ -214,8 +214,7 @@ def simulate(config: Config = Config(), trajectory: Trajectory | None = None) ->
         np.array([config.robot.mass * config.plant.mass_scale]),
         np.array([config.robot.inertia * config.plant.inertia_scale]),
         int(config.plant.substeps), table[None], omegas[None], phases[None], np.array([start]),
-        np.array([end]), np.array([coef], dtype=float), n, dt, kernel.NO_TRACE,
-        kernel.EVALUATE_ONE)
+        np.array([end]), np.array([coef], dtype=float), n, dt)
     data = {name: out[0, i] for i, name in enumerate(names)}
     return SimResult(data, config, traj.name, traj.form, scale)
 
