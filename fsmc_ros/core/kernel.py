@@ -6,7 +6,9 @@ functions the interpreted controllers, the torque robot and the velocity base ru
 ``lib`` = ``SCALAR``) into
 :func:`run_serial` and :func:`run_parallel`, which advance whole runs: the single simulation
 is one run of :func:`run_serial`, a batch is many (over threads with ``prange`` in
-:func:`run_parallel`). Without fastmath the compiled arithmetic is IEEE-exact and the libm
+:func:`run_parallel`); a study runs each torque-robot run with all its laws at once
+(:func:`run_laws_serial`, :func:`run_laws_parallel`), each law's series that of its own
+run bit for bit. Without fastmath the compiled arithmetic is IEEE-exact and the libm
 calls are glibc's, so a compiled run equals the interpreted one bit for bit.
 
 The compile cache lives in :func:`fsmc_ros.core.cache.numba_cache_dir`, in a sub-directory
@@ -40,7 +42,7 @@ from fsmc_ros.core.mathlib import SCALAR
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, LimitParams,
                                   RobotParams)
-from fsmc_ros.core.plant import RECORD, REPLAY, torque_plant_step, trace_load, trace_store
+from fsmc_ros.core.plant import EVALUATE, RECORD, REPLAY, torque_plant_step
 
 _SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy,
             _base, _passes)
@@ -132,9 +134,7 @@ def gains(params: Any, cls: Any) -> Any:
 
 N_SIGNALS = 36  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
 TORQUE, VELOCITY = 0, 1  # plant.model codes
-# The trace and mode arguments of a run that evaluates its disturbance (plant.EVALUATE).
-NO_TRACE = np.zeros((1, 0, 0, 0))
-EVALUATE_ONE = np.zeros(1, dtype=np.int64)
+PHI_R, PHI_L = 6, 7  # the wheel angles' indices in the row (simulation.SIGNALS)
 
 
 def _jit(parallel: bool = False, nrt: bool = True) -> Any:
@@ -149,14 +149,14 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
                    sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any,
                    lp: Any, rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float,
                    inertia: float, substeps: int, table: Any, omegas: Any, phases: Any,
-                   start: float, end: float, coef: Any, n: int, dt: float, trace: Any,
-                   mode: int, row: Any, kin: Any, lim: Any, dyn: Any, bst: Any, mem: Any,
-                   set_points: Any) -> None:
+                   start: float, end: float, coef: Any, n: int, dt: float, row: Any,
+                   kin: Any, lim: Any, dyn: Any, bst: Any, mem: Any, set_points: Any,
+                   trace: Any) -> None:
     """
     Run the steps of :func:`run_one` on the work arrays it allocated and set.
 
     The work arrays: the row, the controllers' states, the velocity base's truth, memory
-    and set points.
+    and set points, and an unread trace for the plant step (its disturbance is evaluated).
 
     Compiled without numba's runtime: nothing is allocated here, and the arrays passed to
     the functions of the step cost no reference counting (30 % of a step otherwise).
@@ -167,6 +167,10 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
              coef[7], coef[8], coef[9])
     # The disturbance is a function of t: a value evaluated once is not evaluated again.
     t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
+    # The torque robot's wheel angles feed nothing else: integrated only when recorded.
+    wheel_angles = False
+    for j in range(select.shape[0]):
+        wheel_angles = wheel_angles or select[j] == PHI_R or select[j] == PHI_L
     for k in range(n + 1):
         t = k * dt
         if model == VELOCITY:
@@ -184,12 +188,10 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
         if t == t_known:
             d = d_known  # evaluated at the end of the previous step
-        elif mode == REPLAY and model == TORQUE:
-            d = trace_load(trace, k, 3 * substeps)
+        elif not start < t < end:
+            d = (0.0, 0.0, 0.0, 0.0)  # disturbance_value outside every window
         else:
             d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
-            if mode == RECORD and model == TORQUE:
-                trace_store(trace, k, 3 * substeps, d)
         row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
             t, x, y, theta, v, omega, phi_r, phi_l)
         row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
@@ -214,7 +216,8 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
             else:
                 state, t_known, d_known = torque_plant_step(
                     state, t, dt, row[27], row[28], rp, mass, inertia, substeps, table,
-                    omegas, phases, start, end, t, d, trace, k, mode, SCALAR)
+                    omegas, phases, start, end, t, d, trace, k, EVALUATE, wheel_angles,
+                    SCALAR)
 
 
 @_jit()
@@ -222,16 +225,14 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
             sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any, lp: Any,
             rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: float, inertia: float,
             substeps: int, table: Any, omegas: Any, phases: Any, start: float, end: float,
-            coef: Any, n: int, dt: float, trace: Any, mode: int) -> None:
+            coef: Any, n: int, dt: float) -> None:
     """
     One closed-loop run of steps 0..n into ``out[j, k]`` = signal ``select[j]`` at step k.
 
     The step sequences of :func:`fsmc_ros.core.simulation.closed_loop` (torque robot) and
     ``closed_loop_velocity`` (velocity base, ``coef`` from ``base.base_coefficients``): at
     t_k = k dt the controllers see the (noisy) measured state, then the plant integrates
-    over [t_k, t_k + dt] with the command held. ``mode`` (plant.EVALUATE, RECORD, REPLAY)
-    and ``trace`` (n + 1, 3 substeps + 1, 4): the torque robot's disturbance values are
-    evaluated, recorded or replayed (slot 3 substeps: the value at t_k).
+    over [t_k, t_k + dt] with the command held.
     """
     row = np.empty(N_SIGNALS)
     kin = np.zeros(4)
@@ -247,8 +248,8 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
     set_points = np.zeros((max(int(coef[3]), 1), 2))
     _run_one_steps(out, select, refs, x0, noise_on, noise, sigma_xy, sigma_theta, model, law,
                    kp, lp, rp, dp, bp, rows, grid, mass, inertia, substeps, table, omegas,
-                   phases, start, end, coef, n, dt, trace, mode, row, kin, lim, dyn, bst, mem,
-                   set_points)
+                   phases, start, end, coef, n, dt, row, kin, lim, dyn, bst, mem, set_points,
+                   np.zeros((1, 1, 4)))
 
 
 @_jit()
@@ -256,13 +257,13 @@ def run_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: 
                sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-               coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
+               coef: Any, n: int, dt: float) -> None:
     """Run i = 0..N-1 one after the other into ``out[i]`` (per-run arrays indexed by i)."""
     for i in range(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt, trace[i], mode[i])
+                n, dt)
 
 
 @_jit(parallel=True)
@@ -270,13 +271,137 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
                  sigma_xy: Any, sigma_theta: Any, model: int, law: int, kp: Any, lp: Any,
                  rp: Any, dp: Any, bp: Any, rows: Any, grid: Any, mass: Any, inertia: Any,
                  substeps: int, table: Any, omegas: Any, phases: Any, start: Any, end: Any,
-                 coef: Any, n: int, dt: float, trace: Any, mode: Any) -> None:
+                 coef: Any, n: int, dt: float) -> None:
     """:func:`run_serial` with the runs spread over numba's threads (``prange``)."""
     for i in numba.prange(x0.shape[0]):
         run_one(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
                 sigma_theta[i], model, law, kp, lp, rp, dp, bp, rows, grid, mass[i],
                 inertia[i], substeps, table[i], omegas[i], phases[i], start[i], end[i], coef[i],
-                n, dt, trace[i], mode[i])
+                n, dt)
+
+
+@_jit(nrt=False)
+def _run_laws_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+                    sigma_xy: float, sigma_theta: float, laws: Any, kp: Any, lp: Any, rp: Any,
+                    dp: Any, rows: Any, grid: Any, mass: float, inertia: float, substeps: int,
+                    table: Any, omegas: Any, phases: Any, start: float, end: float, n: int,
+                    dt: float, trace: Any, row: Any, kin: Any, lim: Any, dyn: Any,
+                    states: Any) -> None:
+    """
+    Run the steps of :func:`run_laws` on the work arrays it allocated and set.
+
+    Each law's step is that of :func:`_run_one_steps` (torque robot), in the same order of
+    operations; only the laws' steps are interleaved: every law's kinematic step, then
+    every law's torques, then every law's plant step. The laws' chains do not depend on
+    each other, so the processor overlaps one law's libm calls with another's arithmetic.
+    The disturbance is evaluated once per time for all laws: law 0 records the plant's
+    values of the step in ``trace[0]``, the others replay them.
+    """
+    zero = 0.0 * x0[0]
+    count = laws.shape[0]
+    for j in range(count):
+        states[j, 0], states[j, 1], states[j, 2] = x0[0], x0[1], x0[2]
+        states[j, 3], states[j, 4] = 0.0 + zero, 0.0 + zero
+        states[j, 5], states[j, 6] = zero, zero
+    t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
+    wheel_angles = False
+    for i in range(select.shape[0]):
+        wheel_angles = wheel_angles or select[i] == PHI_R or select[i] == PHI_L
+    for k in range(n + 1):
+        t = k * dt
+        if t == t_known:
+            d = d_known
+        elif not start < t < end:
+            d = (0.0, 0.0, 0.0, 0.0)
+        else:
+            d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
+        x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
+        for j in range(count):
+            x, y, theta = states[j, 0], states[j, 1], states[j, 2]
+            v, omega = states[j, 3], states[j, 4]
+            if noise_on:
+                x = x + sigma_xy * noise[k, 0]
+                y = y + sigma_xy * noise[k, 1]
+                theta = theta + sigma_theta * noise[k, 2]
+            ko = kinematic_step(laws[j], kin[j], lim[j], t, dt, x, y, theta, v, omega, x_r,
+                                y_r, th_r, v_r, w_r, False, 0.0, kp, lp, rp, rows, grid,
+                                SCALAR)
+            r = row[j]
+            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7] = (
+                t, x, y, theta, v, omega, states[j, 5], states[j, 6])
+            r[8], r[9], r[10], r[11], r[12] = x_r, y_r, th_r, v_r, w_r
+            r[13], r[14], r[15], r[16], r[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
+            r[18], r[19], r[20], r[21], r[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
+            r[29], r[30], r[31], r[32] = d[0], d[1], d[2], d[3]
+        for j in range(count):
+            r = row[j]
+            do = dynamic_step(dyn[j], dt, r[21], r[22], r[4], r[5], dp, rp, SCALAR)
+            r[23], r[24], r[25], r[26], r[27], r[28] = do[4], do[5], do[2], do[3], do[0], do[1]
+            for i in range(select.shape[0]):
+                out[j, i, k] = r[select[i]]
+        if k < n:
+            for j in range(count):
+                state = (states[j, 0], states[j, 1], states[j, 2], states[j, 3], states[j, 4],
+                         states[j, 5], states[j, 6])
+                state, t_next, d_next = torque_plant_step(
+                    state, t, dt, row[j, 27], row[j, 28], rp, mass, inertia, substeps, table,
+                    omegas, phases, start, end, t, d, trace, 0, RECORD if j == 0 else REPLAY,
+                    wheel_angles, SCALAR)
+                (states[j, 0], states[j, 1], states[j, 2], states[j, 3], states[j, 4],
+                 states[j, 5], states[j, 6]) = state
+            t_known, d_known = t_next, d_next
+
+
+@_jit()
+def run_laws(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
+             sigma_xy: float, sigma_theta: float, laws: Any, kp: Any, lp: Any, rp: Any,
+             dp: Any, rows: Any, grid: Any, mass: float, inertia: float, substeps: int,
+             table: Any, omegas: Any, phases: Any, start: float, end: float, n: int,
+             dt: float) -> None:
+    """
+    One torque-robot run with every law of ``laws`` (LAW_CODES): ``out[j, i, k]``.
+
+    ``out[j]`` equals ``out`` of :func:`run_one` with law ``laws[j]`` and the same run
+    bit for bit (the laws share all gains but the law, as in a study).
+    """
+    count = laws.shape[0]
+    row = np.zeros((count, N_SIGNALS))
+    kin = np.zeros((count, 4))
+    for j in range(count):
+        kin[j, 0] = kp.g_hat_init
+    lim = np.zeros((count, 2))
+    dyn = np.zeros((count, 5))
+    states = np.zeros((count, 7))
+    trace = np.zeros((1, 3 * substeps + 1, 4))
+    _run_laws_steps(out, select, refs, x0, noise_on, noise, sigma_xy, sigma_theta, laws, kp,
+                    lp, rp, dp, rows, grid, mass, inertia, substeps, table, omegas, phases,
+                    start, end, n, dt, trace, row, kin, lim, dyn, states)
+
+
+@_jit()
+def run_laws_serial(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
+                    sigma_xy: Any, sigma_theta: Any, laws: Any, kp: Any, lp: Any, rp: Any,
+                    dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
+                    table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
+                    dt: float) -> None:
+    """:func:`run_laws` for runs i = 0..N-1 one after the other, into ``out[i]``."""
+    for i in range(x0.shape[0]):
+        run_laws(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
+                 sigma_theta[i], laws, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
+                 substeps, table[i], omegas[i], phases[i], start[i], end[i], n, dt)
+
+
+@_jit(parallel=True)
+def run_laws_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise: Any,
+                      sigma_xy: Any, sigma_theta: Any, laws: Any, kp: Any, lp: Any, rp: Any,
+                      dp: Any, rows: Any, grid: Any, mass: Any, inertia: Any, substeps: int,
+                      table: Any, omegas: Any, phases: Any, start: Any, end: Any, n: int,
+                      dt: float) -> None:
+    """:func:`run_laws_serial` with the runs spread over numba's threads (``prange``)."""
+    for i in numba.prange(x0.shape[0]):
+        run_laws(out[i], select, refs, x0[i], noise_on[i], noise[i], sigma_xy[i],
+                 sigma_theta[i], laws, kp, lp, rp, dp, rows, grid, mass[i], inertia[i],
+                 substeps, table[i], omegas[i], phases[i], start[i], end[i], n, dt)
 
 
 # The metrics' passes over a run's samples (fsmc_ros.core.metric_passes), compiled as written.
@@ -285,6 +410,7 @@ def run_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, noise
 register_jitable(inline='never')(_passes.position_error)
 error_pass = _jit()(_passes.error_pass)
 series_pass = _jit(nrt=False)(_passes.series_pass)
+series_pass4 = _jit(nrt=False)(_passes.series_pass4)
 effort_pass = _jit(nrt=False)(_passes.effort_pass)
 
 
@@ -306,5 +432,5 @@ def model_arguments(config: Any, fuzzy_gain: Any) -> tuple[Any, ...]:
 
 
 __all__ = ['CACHE_DIR', 'CACHE_ENABLED', 'effort_pass', 'error_pass', 'gains',
-           'model_arguments', 'run_one', 'run_parallel', 'run_serial', 'series_pass',
-           'set_threads']
+           'model_arguments', 'run_laws', 'run_laws_parallel', 'run_laws_serial', 'run_one',
+           'run_parallel', 'run_serial', 'series_pass', 'series_pass4', 'set_threads']
