@@ -201,10 +201,11 @@ def test_lockstep_nodes_follow_the_odom_stamps_without_a_clock_reader(graph):
     assert graph.spin_until(lambda: len(refs) >= 4)
     assert sorted(stamp_to_ns(r.header.stamp) for r in refs) == [0, 5_000_000, 10_000_000,
                                                                  15_000_000]
-    # an older /odom does not turn the nodes' time back
-    odom_pub.publish(odom(5_000_000, 0.1, 0.0, 0.0, 0.0, 0.0))
+    # an older /odom does not turn the nodes' time back, nor is it the generator's pose
+    odom_pub.publish(odom(5_000_000, 0.7, 0.0, 0.0, 0.0, 0.0))
     graph.spin_for(0.2)
     assert all(n.now_ns() == 10_000_000 for n in nodes)
+    assert nodes[2].robot_pose[0] == 0.1
 
 
 def test_plant_equals_core_in_lockstep(graph):

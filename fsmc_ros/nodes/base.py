@@ -284,12 +284,17 @@ class FsmcNode(Node):
         ``use_sim_time`` becomes true; that reader is removed here (it comes back if
         ``use_sim_time`` is turned off and on again, and then sets the same times).
         """
-        source = getattr(self, '_time_source', None)
-        reader = getattr(source, '_clock_sub', None)
-        if reader is not None:
-            self.destroy_subscription(reader)
-            source._clock_sub = None
         self._ros_clock = self.get_clock()
+        source = getattr(self, '_time_source', None)
+        if not hasattr(source, '_clock_sub'):
+            if self._ros_clock.ros_time_is_active:
+                self.get_logger().warning(
+                    'this rclpy has no TimeSource._clock_sub: the node keeps its /clock '
+                    'reader in lockstep (the same times, one delivery more per step)')
+            return
+        if source._clock_sub is not None:
+            self.destroy_subscription(source._clock_sub)
+            source._clock_sub = None
 
     def follow_odom_time(self, stamp_ns: int) -> None:
         """Lockstep: the node's sim time is now the stamp of an accepted /odom [ns]."""

@@ -50,7 +50,9 @@ def run_node(node_class: Callable[[], Node], args: list[str] | None = None,
     completes its work and returns the exit code (the recorder finishes its bag: non-zero if
     the recording failed). A parameter set that fails validation at start, or a bag that
     cannot be read or written, is a user error: one line ``PROG: error: ...`` on stderr
-    (``prog``: default the node's ``NODE_NAME``) and exit code 2.
+    (``prog``: default the node's ``NODE_NAME``) and exit code 2. The caller is expected to
+    exit with the code: a process still alive :data:`EXIT_DUMP_S` after the cleanup dumps
+    its threads' stacks on stderr (faulthandler), to name what holds its exit.
     """
     keep_discovery_local()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

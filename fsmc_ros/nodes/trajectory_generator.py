@@ -447,6 +447,8 @@ class TrajectoryGeneratorNode(FsmcNode):
             stamp, (x, y, theta, _, _) = read_odometry(data)
         except BadInput:
             return
+        if self.lockstep and self.last_tick_ns is not None and stamp < self.last_tick_ns:
+            return   # an /odom older than the run's tick: neither a pose nor a tick
         self.robot_pose = (x, y, theta)
         self.odom_received += 1
         if self._pending_plan is not None:
@@ -456,7 +458,7 @@ class TrajectoryGeneratorNode(FsmcNode):
             self._anchor(self.robot_pose)
             self.path_pub.publish(self._path(self.config, self.values))
             self.get_logger().info(f'reference now {self.trajectory.describe()}')
-        if self.lockstep and (self.last_tick_ns is None or stamp >= self.last_tick_ns):
+        if self.lockstep:
             self.follow_odom_time(stamp)
             self.on_tick(stamp)
 
