@@ -260,6 +260,8 @@ def test_matched_subscribers_come_from_the_newest_report_and_expectations_count_
     #                                                  bringup, the recorder
     assert ('simulated_plant', '/clock') not in plan.expected_subscribers('lockstep', False)
     assert ('simulated_plant', '/clock') not in plan.expected_subscribers('realtime', False)
+    # a lockstep step: /odom to 4 readers, /reference, /cmd_vel, the torques, both states
+    assert plan.lockstep_deliveries(load_config(None)) == 9
 
 
 def test_a_recorder_report_of_lost_messages_fails_the_run():

@@ -130,6 +130,8 @@ def test_the_velocity_graph_has_no_dynamic_controller_and_waits_for_its_own_read
     assert all(owner != 'dynamic_controller' for owner, _ in need)
     assert need[('simulated_plant', '/odom')] == 4   # generator, controller, bringup, recorder
     assert need[('simulated_plant', '/clock')] == 2     # the recorder x2 (the others: /odom)
+    # a lockstep step: /odom to 3 readers, /reference, /cmd_vel, the state, the ground truth
+    assert plan.lockstep_deliveries(config) == 7
     assert need[('kinematic_controller', '/cmd_vel')] == 2   # the plant, the recorder
     assert '/wheel_torques' not in plan.per_step_topics(config)
     assert '/simulated_plant/ground_truth' in plan.per_step_topics(config)

@@ -304,11 +304,13 @@ def bench_lockstep(duration: float = 3.0, dt: float = 0.001) -> dict[str, Any]:
     measured in the same run. ``lockstep_cpu_us_per_step`` is the CPU time of every process
     of the run (the nodes and bringup's collector) per step; over the cores it bounds the
     step from below whatever the scheduling: ``lockstep_cpu_bound_over_floor`` is that
-    bound over the same floor.
+    bound over the same floor. ``lockstep_deliveries_per_step``: the graph's reader
+    deliveries per step (:func:`fsmc_ros.graph.plan.lockstep_deliveries`; the floor has 3).
     """
     from fsmc_ros.bench.kernel import load_average
     from fsmc_ros.core.config import load_config
     from fsmc_ros.graph import run_graph
+    from fsmc_ros.graph.plan import lockstep_deliveries
     rtt = pingpong_rtt()
     config = load_config(None, {'scenario.duration': duration, 'scenario.dt': dt})
     result = run_graph(config, 'lockstep', domain_id=BENCH_DOMAIN_ID)
@@ -318,6 +320,7 @@ def bench_lockstep(duration: float = 3.0, dt: float = 0.001) -> dict[str, Any]:
     out = {'lockstep_steps_per_s': steps / result.run_wall_s, 'lockstep_steps': steps,
            'lockstep_step_us': step_us, 'pingpong_rtt_p50_us': rtt['p50'],
            'lockstep_step_over_floor': step_us / floor_us,
+           'lockstep_deliveries_per_step': lockstep_deliveries(config),
            'lockstep_load_average': load_average()}
     if len(result.run_cpu_s) > 1:   # the nodes' CPU time was readable (Linux)
         per = {k: v / steps * 1e6 for k, v in result.run_cpu_s.items()}

@@ -172,6 +172,16 @@ def expected_subscribers(mode: str, record: bool,
     return need
 
 
+def lockstep_deliveries(config: Config) -> int:
+    """
+    Reader deliveries per lockstep step of the graph of ``config`` (no recorder).
+
+    Every publisher of :func:`expected_subscribers` sends once per step (the generator one
+    reference, the one ahead), each to its expected readers, bringup's collector included.
+    """
+    return sum(expected_subscribers('lockstep', False, graph_model(config)).values())
+
+
 def _velocity_expected_subscribers(mode: str, record: bool) -> dict[tuple[str, str], int]:
     """Return the expectations of the velocity base graph (generator, kinematic, plant)."""
     extra = 1 if record else 0
