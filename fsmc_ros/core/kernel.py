@@ -144,6 +144,45 @@ def _jit(parallel: bool = False, nrt: bool = True) -> Any:
                       error_model='numpy', _nrt=nrt)
 
 
+@register_jitable
+def _records_wheel_angles(select: Any) -> bool:
+    """Whether ``select`` records a wheel angle (they feed nothing else: else not integrated)."""
+    found = False
+    for j in range(select.shape[0]):
+        found = found or select[j] == PHI_R or select[j] == PHI_L
+    return found
+
+
+@register_jitable(inline='always')
+def _disturbance_at(t: float, t_known: float, d_known: Any, table: Any, omegas: Any,
+                    phases: Any, start: float, end: float) -> Any:
+    """
+    Return the disturbance at t: the value known from the previous step, zero off its window.
+
+    The disturbance is a function of t alone, so a value evaluated at the end of the
+    previous step is not evaluated again; outside every window it is what
+    ``disturbance_value`` returns there.
+    """
+    if t == t_known:
+        return d_known
+    if not start < t < end:
+        return (0.0, 0.0, 0.0, 0.0)
+    return disturbance_value(table, omegas, phases, start, end, t, SCALAR)
+
+
+@register_jitable(inline='always')
+def _fill_row(row: Any, t: float, x: float, y: float, theta: float, v: float, omega: float,
+              phi_r: float, phi_l: float, x_r: float, y_r: float, th_r: float, v_r: float,
+              w_r: float, ko: Any, d: Any) -> None:
+    """Write a step's measured state, reference, kinematic outputs and disturbance to ``row``."""
+    row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
+        t, x, y, theta, v, omega, phi_r, phi_l)
+    row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
+    row[13], row[14], row[15], row[16], row[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
+    row[18], row[19], row[20], row[21], row[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
+    row[29], row[30], row[31], row[32] = d[0], d[1], d[2], d[3]
+
+
 @_jit(nrt=False)
 def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: Any,
                    sigma_xy: float, sigma_theta: float, model: int, law: int, kp: Any,
@@ -165,12 +204,8 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
     state = (x0[0], x0[1], x0[2], 0.0 + zero, 0.0 + zero, zero, zero)
     bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
              coef[7], coef[8], coef[9])
-    # The disturbance is a function of t: a value evaluated once is not evaluated again.
-    t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
-    # The torque robot's wheel angles feed nothing else: integrated only when recorded.
-    wheel_angles = False
-    for j in range(select.shape[0]):
-        wheel_angles = wheel_angles or select[j] == PHI_R or select[j] == PHI_L
+    t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)   # (_disturbance_at)
+    wheel_angles = _records_wheel_angles(select)
     for k in range(n + 1):
         t = k * dt
         if model == VELOCITY:
@@ -186,18 +221,9 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
         x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
         ko = kinematic_step(law, kin, lim, t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r,
                             w_r, False, 0.0, kp, lp, rp, rows, grid, SCALAR)
-        if t == t_known:
-            d = d_known  # evaluated at the end of the previous step
-        elif not start < t < end:
-            d = (0.0, 0.0, 0.0, 0.0)  # disturbance_value outside every window
-        else:
-            d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
-        row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = (
-            t, x, y, theta, v, omega, phi_r, phi_l)
-        row[8], row[9], row[10], row[11], row[12] = x_r, y_r, th_r, v_r, w_r
-        row[13], row[14], row[15], row[16], row[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
-        row[18], row[19], row[20], row[21], row[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
-        row[29], row[30], row[31], row[32] = d[0], d[1], d[2], d[3]
+        d = _disturbance_at(t, t_known, d_known, table, omegas, phases, start, end)
+        _fill_row(row, t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r, ko,
+                  d)
         if model == VELOCITY:
             row[23], row[24], row[25], row[26], row[27], row[28] = (
                 zero, zero, ko[0] - v, ko[1] - omega, zero, zero)
@@ -304,17 +330,10 @@ def _run_laws_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, n
         states[j, 3], states[j, 4] = 0.0 + zero, 0.0 + zero
         states[j, 5], states[j, 6] = zero, zero
     t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)
-    wheel_angles = False
-    for i in range(select.shape[0]):
-        wheel_angles = wheel_angles or select[i] == PHI_R or select[i] == PHI_L
+    wheel_angles = _records_wheel_angles(select)
     for k in range(n + 1):
         t = k * dt
-        if t == t_known:
-            d = d_known
-        elif not start < t < end:
-            d = (0.0, 0.0, 0.0, 0.0)
-        else:
-            d = disturbance_value(table, omegas, phases, start, end, t, SCALAR)
+        d = _disturbance_at(t, t_known, d_known, table, omegas, phases, start, end)
         x_r, y_r, th_r, v_r, w_r = refs[0, k], refs[1, k], refs[2, k], refs[3, k], refs[4, k]
         for j in range(count):
             x, y, theta = states[j, 0], states[j, 1], states[j, 2]
@@ -326,13 +345,8 @@ def _run_laws_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, n
             ko = kinematic_step(laws[j], kin[j], lim[j], t, dt, x, y, theta, v, omega, x_r,
                                 y_r, th_r, v_r, w_r, False, 0.0, kp, lp, rp, rows, grid,
                                 SCALAR)
-            r = row[j]
-            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7] = (
-                t, x, y, theta, v, omega, states[j, 5], states[j, 6])
-            r[8], r[9], r[10], r[11], r[12] = x_r, y_r, th_r, v_r, w_r
-            r[13], r[14], r[15], r[16], r[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
-            r[18], r[19], r[20], r[21], r[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
-            r[29], r[30], r[31], r[32] = d[0], d[1], d[2], d[3]
+            _fill_row(row[j], t, x, y, theta, v, omega, states[j, 5], states[j, 6], x_r, y_r,
+                      th_r, v_r, w_r, ko, d)
         for j in range(count):
             r = row[j]
             do = dynamic_step(dyn[j], dt, r[21], r[22], r[4], r[5], dp, rp, SCALAR)
