@@ -11,7 +11,7 @@
       wheel_radius: 0.03  # wheel radius R_a [m], (0, 1e+06]
       half_track: 0.15  # half the distance between the wheels, L [m], (0, 1e+06]
     kinematic:
-      law: paper  # kinematic law, one of paper, coupled, kanayama, smc_sign
+      law: paper  # kinematic law, one of paper, coupled, kanayama, smc_sign, offset_ism
       p: 10.0  # denominator p of the terminal power q/p (p > q), (0, 1e+06]
       q: 9.0  # numerator q of the terminal power q/p (q < p), (0, 1e+06]
       alpha: 50.0  # GFTSM linear gain alpha [1/s], (0, 1e+06]
@@ -28,6 +28,12 @@
       smc_gain_omega: 2.5  # smc_sign: switching gain on omega [rad/s], [0, 1e+06]
       k_phi: 4.0  # coupled, smc_sign: lateral gain of the surface theta_e + arctan(k_phi v_r y_e) [s/m^2], (0, 1e+06]
       den_min: 0.2  # coupled, smc_sign: lower bound of the divisor 1 + x_e dphi/dy_e of omega_c, (0, 1]
+      ism_offset: 0.3  # offset_ism: distance b of the controlled point ahead of the axle (more than the base's centre-of-rotation offset) [m], (0, 10]
+      ism_k: 1.5  # offset_ism: reaching gain K of the integral sliding surfaces [1/s], (0, 1e+06]
+      ism_lambda: 0.5  # offset_ism: integral gain lambda of sigma = e + lambda integral(e) [1/s], [0, 1e+06]
+      ism_d_max: 0.3  # offset_ism: bound of the integral action K lambda integral(e) on each axis (anti-windup) [m/s], [0, 1e+06]
+      ism_psi_tau: 2.0  # offset_ism: time constant of the heading-offset estimate psi_hat (0: no estimate) [s], [0, 1e+06]
+      ism_psi_max: 0.5  # offset_ism: bound of |psi_hat| [rad], [0, 1.5]
     fuzzy:
       s2_range: 1.0  # half-width of the s2 universe [-r, r] [m], (0, 1e+06]
       s2_dot_range: 4.0  # half-width of the s2_dot universe [m/s], (0, 1e+06]
@@ -70,6 +76,13 @@
       slip_right: 0.0  # right wheel slip ratio: ground speed = (1 - slip) R w, [0, 0.9]
       slip_left: 0.0  # left wheel slip ratio, [0, 0.9]
       encoder_ticks_per_rev: 0  # encoder resolution of the odometry (0: exact wheel angles) [1/rev], [0, 1e+07]
+      v_gain: 1.0  # ground speed over the speed the wheels command (tyre deflection, payload, floor), [0.1, 2]
+      omega_gain: 1.0  # turn rate over the rate the wheel speeds command (skid steer: 0.3-1.0, the inverse of the track expansion factor), [0.1, 2]
+      icr_offset: 0.0  # displacement of the instantaneous centre of rotation along the body x axis (skid steer): lateral velocity = -icr_offset omega [m], [-1, 1]
+      omega_stiction: 0.0  # turn deadband: a wheel-speed differential commanding less than this turn rate does not turn the base (Coulomb friction moment of the tyres) [rad/s], [0, 2]
+      v_bias: 0.0  # constant ground-speed bias (a slope) [m/s], [-1, 1]
+      omega_bias: 0.0  # constant turn-rate bias (a pulling wheel) [rad/s], [-2, 2]
+      odometry: encoders  # what /odom reports: encoders (the wheels' odometry, as diff_drive_controller's) or truth (a localisation or a simulator's ground truth), one of encoders, truth
     disturbance:
       dv:
         shape: sine  # shape [m/s], one of none, sine, step, noise

@@ -60,7 +60,7 @@ TYPES: dict[str, str] = {
 }
 
 KINEMATIC_STATE_FIELDS = ('x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c',
-                          'omega_c')
+                          'omega_c', 'd_v_hat', 'd_omega_hat', 'psi_hat')
 DYNAMIC_STATE_FIELDS = ('s3', 's4', 'v_c_dot', 'omega_c_dot', 'tau_r', 'tau_l')
 DISTURBANCE_FIELDS = ('dv', 'domega', 'r_v', 'r_omega')
 TORQUE_FIELDS = ('tau_r', 'tau_l')

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fsmc_ros.core.batch import simulate_batch, spec_from_configs
-from fsmc_ros.core.params import Config
+from fsmc_ros.core.params import Config, LAWS
 from fsmc_ros.core.simulation import SIGNALS, simulate
 
 
@@ -28,7 +28,7 @@ def _configs(law: str):
     ]
 
 
-@pytest.mark.parametrize('law', ['paper', 'coupled', 'kanayama', 'smc_sign'])
+@pytest.mark.parametrize('law', LAWS)
 def test_batch_equals_single_runs(law):
     # Tolerance 1e-12 relative to each signal's scale: numpy's vectorised power and arctan
     # may differ from libm in the last bit, and V_c' divides differences by dt.

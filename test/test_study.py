@@ -10,6 +10,7 @@ import pytest
 from fsmc_ros.commands import study as study_commands
 from fsmc_ros.studies.study import draw_samples, run_study, run_success, write_study
 from fsmc_ros.core.config import load_config
+from fsmc_ros.core.params import LAWS
 
 SMALL = dict(runs=4, duration=0.4, dt=0.002, laws=('coupled', 'kanayama'), progress=False)
 
@@ -62,7 +63,7 @@ def test_compare_command_json_and_plots(tmp_path, capsys):
                                  '--json', '--plots', str(tmp_path / 'fig')])
     assert args.func(args) == 0
     report = json.loads(capsys.readouterr().out)
-    assert set(report['laws']) == {'paper', 'coupled', 'kanayama', 'smc_sign'}
+    assert set(report['laws']) == set(LAWS)
     assert 'tv_rate_tau' in report['laws']['coupled']
     assert len(report['plots']) == 4 and all((tmp_path / 'fig').glob('*.png'))
 

@@ -10,16 +10,24 @@ What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
    h = dt / plant.substeps (the set point at time t is the one commanded at t - D);
 4. first-order wheel-speed lag, T w' = w_sp - w, solved exactly over each internal step:
    w(t + h) = w_sp + (w(t) - w_sp) e^(-h/T)  (T = 0: w = w_sp);
-5. ground speeds with slip ratios s_r, s_l: v = R ((1 - s_r) w_r + (1 - s_l) w_l) / 2,
-   omega = R ((1 - s_r) w_r - (1 - s_l) w_l) / (2 L), and the paper's kinematic
-   disturbances of eq. (3) as velocity disturbances:
-   x' = cos(theta) (v + dv), y' = sin(theta) (v + dv), theta' = omega + d_omega (RK4 on h);
+5. ground speeds with slip ratios s_r, s_l: v_w = R ((1 - s_r) w_r + (1 - s_l) w_l) / 2,
+   omega_w = R ((1 - s_r) w_r - (1 - s_l) w_l) / (2 L); then what the wheels do not say
+   (skid steer, floor, slope; doc/real_bases.md): v = g_v v_w + b_v,
+   omega = g_omega dz(omega_w, omega_s) + b_omega with the turn deadband
+   dz(u, s) = sign(u) max(|u| - s, 0), and the paper's kinematic disturbances of eq. (3) as
+   velocity disturbances (v + dv, omega + d_omega). A skid steer turns about a centre of
+   rotation displaced by x_icr along its x axis, so it also slides sideways at
+   v_y = -x_icr omega (Kozlowski and Pazderski, 2004):
+   x' = cos(theta) v - sin(theta) v_y, y' = sin(theta) v + cos(theta) v_y, theta' = omega
+   (RK4 on h);
 6. odometry at each control step from the encoder readings floor(phi / q) q, q = 2 pi / N
    (N ticks per revolution; N = 0: exact angles), integrated as diff_drive_controller does
    (second-order Runge-Kutta on the heading): ds = R (dphi_r + dphi_l) / 2,
    dtheta = R (dphi_r - dphi_l) / (2 L), x += ds cos(theta + dtheta / 2), ...; its velocities
    are ds / dt and dtheta / dt. Slip moves the base less than the wheels turn, so the
-   odometry drifts from the truth.
+   odometry drifts from the truth. With ``base.odometry: truth`` the base reports its true
+   pose and body velocities (v, omega) instead (a localisation, or a simulator's ground
+   truth).
 
 The dynamic disturbances R(t) of eq. (40) act on torques and have no meaning here.
 
@@ -44,11 +52,17 @@ TWO_PI = 2.0 * math.pi
 
 
 # Indices of the base's memory (a list, or an array when compiled) besides its state.
-K, V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ODOM_X, ODOM_Y, ODOM_THETA, ENC_R, ENC_L = range(12)
-MEMORY = 12
-# Fields of the coefficient tuple of velocity_base_step (base_coefficients).
+(K, V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ODOM_X, ODOM_Y, ODOM_THETA, ENC_R, ENC_L, TRUE_V,
+ TRUE_W) = range(14)
+MEMORY = 14
+# Fields of the coefficient tuple of velocity_base_step (base_coefficients); ``skid`` is 1.0
+# when a field of SKID_FIELDS differs from its default (else the step is the plain one).
 COEFFICIENTS = ('substeps', 'h', 'delay', 'depth', 'decay', 'decay_half', 'angle_gain', 'cont',
-                'slip_right', 'slip_left', 'ticks')
+                'slip_right', 'slip_left', 'ticks', 'v_gain', 'omega_gain', 'icr_offset',
+                'omega_stiction', 'v_bias', 'omega_bias', 'skid', 'truth')
+# The base's parameters that the wheels do not see, with their neutral values.
+SKID_FIELDS = {'v_gain': 1.0, 'omega_gain': 1.0, 'icr_offset': 0.0, 'omega_stiction': 0.0,
+               'v_bias': 0.0, 'omega_bias': 0.0}
 
 
 @jitable
@@ -122,7 +136,8 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
 
     ``delay`` is in internal steps; a value given overrides the one of ``base`` (a run of a
     batch). The lag over an internal step h is exact: decay e^(-h/T), e^(-h/(2T)) and the
-    angle gain T (1 - e^(-h/T)), the integral of e^(-s/T) over [0, h].
+    angle gain T (1 - e^(-h/T)), the integral of e^(-s/T) over [0, h]. The fields of
+    :data:`SKID_FIELDS` and ``odometry`` come from ``base``.
     """
     substeps = int(plant.substeps)
     h = float(dt) / substeps
@@ -134,19 +149,36 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
             1.0 if tc > 0.0 else 0.0,
             float(base.slip_right if slip_right is None else slip_right),
             float(base.slip_left if slip_left is None else slip_left),
-            float(base.encoder_ticks_per_rev if ticks is None else ticks))
+            float(base.encoder_ticks_per_rev if ticks is None else ticks),
+            *(float(getattr(base, name)) for name in SKID_FIELDS),
+            1.0 if any(getattr(base, n) != v for n, v in SKID_FIELDS.items()) else 0.0,
+            1.0 if base.odometry == 'truth' else 0.0)
+
+
+@jitable
+def turn_deadband(u: float, stiction: float) -> float:
+    """dz(u, s) = sign(u) max(|u| - s, 0): the turn rate [rad/s] a differential u leaves."""
+    if u > stiction:
+        return u - stiction
+    if u < -stiction:
+        return u + stiction
+    return 0.0 * u
 
 
 @jitable
 def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: float,
-                 disturbed: bool, d: Any) -> tuple[float, float]:
+                 disturbed: bool, d: Any, skid: bool, coef: Any) -> tuple[float, float]:
     """
     Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip.
 
-    ``d`` = (dv, d_omega, ...) at the time of the evaluation when ``disturbed``.
+    ``d`` = (dv, d_omega, ...) at the time of the evaluation when ``disturbed``; with
+    ``skid`` the gains, deadband and biases of ``coef`` (:data:`COEFFICIENTS` 11-16) apply.
     """
     v = c_v * (gr * a + gl * b)
     w = c_w * (gr * a - gl * b)
+    if skid:
+        v = coef[11] * v + coef[15]
+        w = coef[12] * turn_deadband(w, coef[14]) + coef[16]
     if disturbed:
         v, w = v + d[0], w + d[1]
     return v, w
@@ -170,6 +202,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     """
     substeps, h, delay, depth = coef[0], coef[1], coef[2], coef[3]
     e, e2, ag, cont, slip_r, slip_l = coef[4], coef[5], coef[6], coef[7], coef[8], coef[9]
+    skid, icr = coef[17] != 0.0, coef[13]
     ra, half = robot.wheel_radius, robot.half_track
     v_l = speed_limit(v_cmd, memory[V_H0], memory[V_H1], dt, params.v_max, params.accel_v_max,
                       params.jerk_v_max, lib)
@@ -188,6 +221,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
                                 state[6])
     zero = (0.0, 0.0, 0.0, 0.0)
     d2 = zero
+    vd, wd = 0.0 * x, 0.0 * x
     for i in range(substeps):
         t0 = t + i * h
         m = (k * substeps + i - delay) // substeps  # control step whose command acts now
@@ -209,9 +243,9 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
             t_known = t0 + h
             d2 = disturbance_value(table, omegas, phases, start, end, t_known, lib)
             d_known = d2
-        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0)
-        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1)
-        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2)
+        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0, skid, coef)
+        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1, skid, coef)
+        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2, skid, coef)
         # RK4 of the pose with the speeds known in closed form over the step.
         k1x, k1y, k1t = lib.cos(th) * va, lib.sin(th) * va, wa
         th2 = th + 0.5 * h * k1t
@@ -220,6 +254,12 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         k3x, k3y, k3t = lib.cos(th3) * vb, lib.sin(th3) * vb, wb
         th4 = th + h * k3t
         k4x, k4y, k4t = lib.cos(th4) * vd, lib.sin(th4) * vd, wd
+        if skid and icr != 0.0:
+            # The sideways slide v_y = -x_icr omega, in the world frame.
+            k1x, k1y = k1x + lib.sin(th) * icr * wa, k1y - lib.cos(th) * icr * wa
+            k2x, k2y = k2x + lib.sin(th2) * icr * wb, k2y - lib.cos(th2) * icr * wb
+            k3x, k3y = k3x + lib.sin(th3) * icr * wb, k3y - lib.cos(th3) * icr * wb
+            k4x, k4y = k4x + lib.sin(th4) * icr * wd, k4y - lib.cos(th4) * icr * wd
         x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
         y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
         th = th + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
@@ -229,18 +269,20 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         wr, wl = wr_e, wl_e
     state[0], state[1], state[2], state[3], state[4], state[5], state[6] = (
         x, y, th, wr, wl, pr, pl)
+    memory[TRUE_V], memory[TRUE_W] = vd, wd
     memory[K] = k + 1
     return t_known, d_known
 
 
 @jitable
 def velocity_base_odometry(state: Any, memory: Any, dt: float, has_dt: bool, ticks: float,
-                           robot: Any, lib: Any = SCALAR) -> tuple[Any, ...]:
+                           truth: bool, robot: Any, lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Read the encoders and integrate the odometry: (x, y, theta, v, omega).
 
     ``dt`` [s] is the time since the previous reading (``has_dt`` False at the first:
-    v = omega = 0).
+    v = omega = 0). With ``truth`` the reading is the true pose and body velocities (the
+    encoders are read all the same).
     """
     er = encoder_reading(state[5], ticks, lib)
     el = encoder_reading(state[6], ticks, lib)
@@ -252,6 +294,10 @@ def velocity_base_odometry(state: Any, memory: Any, dt: float, has_dt: bool, tic
     mid = th + 0.5 * dth
     x, y, th = x + ds * lib.cos(mid), y + ds * lib.sin(mid), th + dth
     memory[ODOM_X], memory[ODOM_Y], memory[ODOM_THETA] = x, y, th
+    if truth:
+        if not has_dt or dt <= 0.0:
+            return state[0], state[1], state[2], 0.0 * ds, 0.0 * dth
+        return state[0], state[1], state[2], memory[TRUE_V], memory[TRUE_W]
     if not has_dt or dt <= 0.0:
         return x, y, th, 0.0 * ds, 0.0 * dth
     return x, y, th, ds / dt, dth / dt
@@ -283,7 +329,7 @@ class VelocityBase:
         self.coef = base_coefficients(base, plant, dt, time_constant, delay, slip_right,
                                       slip_left, ticks)
         self.substeps, self.h, self.delay = self.coef[0], self.coef[1], self.coef[2]
-        self.ticks = self.coef[10]
+        self.ticks, self.truth = self.coef[10], self.coef[18] != 0.0
         self._dist = disturbance.tables if disturbance is not None else _NO_DISTURBANCE
         self.reset(0.0, 0.0, 0.0)
 
@@ -292,7 +338,7 @@ class VelocityBase:
         zero = 0.0 * x
         self._state = [x, y, theta, zero, zero, zero, zero]
         self.memory = [0.0] * MEMORY
-        for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L):
+        for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L, TRUE_V, TRUE_W):
             self.memory[i] = zero
         self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
         self.set_points = table2d([0.0, 0.0] for _ in range(self.coef[3]))
@@ -331,7 +377,8 @@ class VelocityBase:
         ``dt`` [s] is the time since the previous reading (None at the first: v = omega = 0).
         """
         return velocity_base_odometry(self._state, self.memory, 0.0 if dt is None else dt,
-                                      dt is not None, self.ticks, self.robot, self.lib)
+                                      dt is not None, self.ticks, self.truth, self.robot,
+                                      self.lib)
 
     def wheel_speeds(self) -> tuple[Any, Any]:
         """Return the current true wheel angular speeds (right, left) [rad/s]."""

@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
-from fsmc_ros.core.base import base_coefficients, COEFFICIENTS, delay_substeps
+from fsmc_ros.core.base import base_coefficients, COEFFICIENTS, delay_substeps, SKID_FIELDS
 from fsmc_ros.core.config import flatten
 from fsmc_ros.core.disturbance import (AMPLITUDE, END, FREQUENCY, NOISE_COMPONENTS, NOISE_GAIN,
                                        PHASE, SHAPE, SHAPES, START)
@@ -35,10 +35,11 @@ METRIC_SIGNALS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c', 'tau_r', 'tau_l')
 PER_RUN_KEYS = ('scenario.initial_error', 'plant.mass_scale', 'plant.inertia_scale',
                 'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed',
                 'base.wheel_time_constant', 'base.delay_steps', 'base.delay',
-                'base.slip_right', 'base.slip_left', 'base.encoder_ticks_per_rev')
+                'base.slip_right', 'base.slip_left', 'base.encoder_ticks_per_rev',
+                *(f'base.{name}' for name in SKID_FIELDS))
 # BatchSpec fields of the velocity base (None: the shared config's value for every run).
 BASE_FIELDS = ('wheel_time_constant', 'delay_steps', 'delay', 'slip_right', 'slip_left',
-               'encoder_ticks_per_rev')
+               'encoder_ticks_per_rev', *SKID_FIELDS)
 BLOCK = 64  # runs per call of the kernel (their odometry noise is drawn at once)
 
 
@@ -87,6 +88,12 @@ class BatchSpec:
     slip_right: np.ndarray | None = None            # slip ratio
     slip_left: np.ndarray | None = None             # slip ratio
     encoder_ticks_per_rev: np.ndarray | None = None  # 0: exact angles
+    v_gain: np.ndarray | None = None          # ground speed / commanded
+    omega_gain: np.ndarray | None = None      # turn rate / commanded
+    icr_offset: np.ndarray | None = None      # [m] centre of rotation ahead of the axle
+    omega_stiction: np.ndarray | None = None  # [rad/s] turn deadband
+    v_bias: np.ndarray | None = None          # [m/s]
+    omega_bias: np.ndarray | None = None      # [rad/s]
 
     @property
     def size(self) -> int:
@@ -227,7 +234,7 @@ def disturbance_tables(spec: BatchSpec) -> tuple[np.ndarray, ...]:
 
 
 def base_tables(config: Config, spec: BatchSpec) -> np.ndarray:
-    """Per run, the velocity base's coefficients (base.base_coefficients), (N, 11)."""
+    """Per run, the velocity base's coefficients (base.base_coefficients), (N, 19)."""
     b, size, dt = config.base, spec.size, config.scenario.dt
     if config.plant.model != 'velocity':
         return np.zeros((size, len(COEFFICIENTS)))
@@ -237,12 +244,16 @@ def base_tables(config: Config, spec: BatchSpec) -> np.ndarray:
         return np.full(size, getattr(b, name)) if arr is None else np.asarray(arr)
 
     cols = [per_run(name) for name in BASE_FIELDS]
+    skid = [per_run(name) for name in SKID_FIELDS]
+    varied = any(getattr(spec, name) is not None for name in SKID_FIELDS)
     rows = []
-    for tc, k, d, s_r, s_l, ticks in zip(*cols):
+    for i, (tc, k, d, s_r, s_l, ticks) in enumerate(zip(*cols[:6])):
+        run_base = b if not varied else dataclasses.replace(
+            b, **{name: float(col[i]) for name, col in zip(SKID_FIELDS, skid)})
         delay = delay_substeps(dataclasses.replace(b, delay_steps=int(k), delay=float(d)),
                                config.plant, dt)
-        rows.append(base_coefficients(b, config.plant, dt, float(tc), delay, float(s_r),
-                                      float(s_l), float(ticks)))
+        rows.append(base_coefficients(run_base, config.plant, dt, float(tc), delay,
+                                      float(s_r), float(s_l), float(ticks)))
     return np.array(rows, dtype=float).reshape(size, len(COEFFICIENTS))
 
 

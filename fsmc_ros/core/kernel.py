@@ -37,7 +37,7 @@ from fsmc_ros.core.base import K, MEMORY, ODOM_THETA, ODOM_X, ODOM_Y
 from fsmc_ros.core.base import velocity_base_odometry, velocity_base_step
 from fsmc_ros.core.disturbance import disturbance_value
 from fsmc_ros.core.dynamic import dynamic_step
-from fsmc_ros.core.kinematic import kinematic_step
+from fsmc_ros.core.kinematic import kinematic_step, STATE_SIZE
 from fsmc_ros.core.mathlib import SCALAR
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, LimitParams,
@@ -132,7 +132,7 @@ def gains(params: Any, cls: Any) -> Any:
     return cls(*(float(getattr(params, f)) for f in cls._fields))
 
 
-N_SIGNALS = 36  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
+N_SIGNALS = 39  # len(simulation.SIGNALS) + len(simulation.TRUTH_SIGNALS)
 TORQUE, VELOCITY = 0, 1  # plant.model codes
 PHI_R, PHI_L = 6, 7  # the wheel angles' indices in the row (simulation.SIGNALS)
 
@@ -181,6 +181,7 @@ def _fill_row(row: Any, t: float, x: float, y: float, theta: float, v: float, om
     row[13], row[14], row[15], row[16], row[17] = ko[2], ko[3], ko[4], ko[5], ko[6]
     row[18], row[19], row[20], row[21], row[22] = ko[7], ko[8], ko[9], ko[0], ko[1]
     row[29], row[30], row[31], row[32] = d[0], d[1], d[2], d[3]
+    row[33], row[34], row[35] = ko[11], ko[12], ko[13]
 
 
 @_jit(nrt=False)
@@ -203,14 +204,16 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
     zero = 0.0 * x0[0]
     state = (x0[0], x0[1], x0[2], 0.0 + zero, 0.0 + zero, zero, zero)
     bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
-             coef[7], coef[8], coef[9])
+             coef[7], coef[8], coef[9], coef[10], coef[11], coef[12], coef[13], coef[14],
+             coef[15], coef[16], coef[17], coef[18])
+    truth = coef[18] != 0.0
     t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)   # (_disturbance_at)
     wheel_angles = _records_wheel_angles(select)
     for k in range(n + 1):
         t = k * dt
         if model == VELOCITY:
-            x, y, theta, v, omega = velocity_base_odometry(bst, mem, dt, k > 0, coef[10], rp,
-                                                           SCALAR)
+            x, y, theta, v, omega = velocity_base_odometry(bst, mem, dt, k > 0, coef[10],
+                                                           truth, rp, SCALAR)
             phi_r, phi_l = bst[5], bst[6]
         else:
             x, y, theta, v, omega, phi_r, phi_l = state
@@ -227,7 +230,7 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
         if model == VELOCITY:
             row[23], row[24], row[25], row[26], row[27], row[28] = (
                 zero, zero, ko[0] - v, ko[1] - omega, zero, zero)
-            row[33], row[34], row[35] = bst[0], bst[1], bst[2]
+            row[36], row[37], row[38] = bst[0], bst[1], bst[2]
         else:
             do = dynamic_step(dyn, dt, ko[0], ko[1], v, omega, dp, rp, SCALAR)
             row[23], row[24], row[25], row[26], row[27], row[28] = (
@@ -261,7 +264,7 @@ def run_one(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: An
     over [t_k, t_k + dt] with the command held.
     """
     row = np.empty(N_SIGNALS)
-    kin = np.zeros(4)
+    kin = np.zeros(STATE_SIZE)
     kin[0] = kp.g_hat_init
     lim = np.zeros(2)
     dyn = np.zeros(5)
@@ -380,7 +383,7 @@ def run_laws(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, noise: A
     """
     count = laws.shape[0]
     row = np.zeros((count, N_SIGNALS))
-    kin = np.zeros((count, 4))
+    kin = np.zeros((count, STATE_SIZE))
     for j in range(count):
         kin[j, 0] = kp.g_hat_init
     lim = np.zeros((count, 2))

@@ -14,7 +14,9 @@ s2_dot is the model value of eq. (10) with the measured body velocities (v, omeg
     s2_dot = x_e' - y_e' = (y_e omega + v_r cos theta_e - v) - (-x_e omega + v_r sin theta_e)
 
 ``kinematic.law`` selects the law: ``paper`` (above), or ``coupled``, ``kanayama``,
-``smc_sign`` of :mod:`fsmc_ros.core.laws`, all on the same ``step`` interface.
+``smc_sign``, ``offset_ism`` of :mod:`fsmc_ros.core.laws`, all on the same ``step``
+interface. ``offset_ism`` (doc/offset_ism.md) carries integral states that remove
+persistent disturbances; they are part of the controller state and of its outputs.
 
 One step is :func:`kinematic_step`, the one source of the interpreted controller (the nodes)
 and of the compiled loop (:mod:`fsmc_ros.core.kernel`).
@@ -25,7 +27,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 from fsmc_ros.core.fuzzy import FuzzyGain, surface_lookup
-from fsmc_ros.core.laws import coupled_law, kanayama_law, smc_sign_law
+from fsmc_ros.core.laws import coupled_law, kanayama_law, offset_ism_law, smc_sign_law
 from fsmc_ros.core.limits import CommandLimiter, limit_command, unlimited
 from fsmc_ros.core.mathlib import jitable, SCALAR, sig
 from fsmc_ros.core.params import (FuzzyParams, KinematicParams, LAWS, LimitParams,
@@ -46,6 +48,9 @@ class KinematicOutput(NamedTuple):
     g: Any            # fuzzy output G [m/s]
     g_hat: Any        # switching gain G_hat used at this step [m/s]
     saturated: Any    # a velocity or acceleration limit was active
+    d_v_hat: Any      # offset_ism: integral action on v, K lambda z1 [m/s] (else 0)
+    d_omega_hat: Any  # offset_ism: integral action on omega, K lambda z2 / b [rad/s]
+    psi_hat: Any      # offset_ism: heading-offset estimate [rad]
 
 
 @jitable
@@ -83,10 +88,12 @@ def s2_derivative(x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any, v_r: Any
 
 # kinematic.law as an integer code, the form the compiled loop takes.
 LAW_CODES = {law: i for i, law in enumerate(LAWS)}
-PAPER, COUPLED, KANAYAMA, SMC_SIGN = (LAW_CODES[law] for law in
-                                      ('paper', 'coupled', 'kanayama', 'smc_sign'))
-# Indices of the controller state of kinematic_step (a list, or an array when compiled).
-G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT = range(4)
+PAPER, COUPLED, KANAYAMA, SMC_SIGN, OFFSET_ISM = (
+    LAW_CODES[law] for law in ('paper', 'coupled', 'kanayama', 'smc_sign', 'offset_ism'))
+# Indices of the controller state of kinematic_step (a list, or an array when compiled):
+# Z1, Z2 the integrals of offset_ism's point error [m s], PSI_HAT its heading offset [rad].
+G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT, Z1, Z2, PSI_HAT = range(7)
+STATE_SIZE = 7
 
 
 @jitable
@@ -143,9 +150,17 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
         state[HAS_PREV_V_R] = 1.0
     x_e, y_e, theta_e = error_posture(x, y, theta, x_r, y_r, theta_r, lib)
     g_hat = state[G_HAT]
-    v_c, omega_c, s1, s2, s2_dot = kinematic_law(law, x_e, y_e, theta_e, v, omega, v_r,
-                                                 omega_r, state[V_R_DOT], g_hat, params, lib)
-    if law == PAPER or law == COUPLED:
+    zero = 0.0 * x_e
+    e1 = e2 = zero
+    if law == OFFSET_ISM:
+        v_c, omega_c, e1, e2, s2, s1, s2_dot = offset_ism_law(
+            x, y, theta, v, omega, x_r, y_r, theta_r, v_r, omega_r, state[Z1], state[Z2],
+            state[PSI_HAT], g_hat, params, lib)
+    else:
+        v_c, omega_c, s1, s2, s2_dot = kinematic_law(law, x_e, y_e, theta_e, v, omega, v_r,
+                                                     omega_r, state[V_R_DOT], g_hat, params,
+                                                     lib)
+    if law == PAPER or law == COUPLED or law == OFFSET_ISM:
         # G of the fuzzy system (Sec. 3.3) on the control surface ``rows``, ``grid``.
         g = surface_lookup(rows, grid, s2, s2_dot)
         state[G_HAT] = lib.minimum(g_hat + params.k1 * lib.fabs(g) * dt, params.g_hat_max)
@@ -154,11 +169,29 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
     v_l, omega_l, saturated = limit_command(limiter[0], limiter[1], v_c, omega_c, dt, limits,
                                             robot, lib)
     limiter[0], limiter[1] = v_l, omega_l
-    if saturated and not unlimited(limits):
+    cut = saturated and not unlimited(limits)
+    if cut:
         # Anti-windup (conditional integration): while a limit cuts the command, the
         # error it leaves is not the law's to remove, so G_hat does not grow.
         state[G_HAT] = g_hat
-    return v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat, saturated
+    if law != OFFSET_ISM:
+        return (v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat, saturated, zero,
+                zero, zero)
+    gain = params.ism_k * params.ism_lambda
+    d_v, d_w = gain * state[Z1], gain * state[Z2] / params.ism_offset
+    psi = state[PSI_HAT]
+    if not cut and gain > 0.0:
+        # The integrals, conditionally and within |K lambda z| <= ism_d_max.
+        z_max = params.ism_d_max / gain
+        state[Z1] = lib.minimum(lib.maximum(state[Z1] + e1 * dt, -z_max), z_max)
+        state[Z2] = lib.minimum(lib.maximum(state[Z2] + e2 * dt, -z_max), z_max)
+    if params.ism_psi_tau > 0.0 and lib.fabs(v_r) > 0.0:
+        # First-order filter of theta - theta_r, exact for a held input over dt.
+        a = 1.0 - lib.exp(-dt / params.ism_psi_tau)
+        p = psi - a * (theta_e + psi)
+        state[PSI_HAT] = lib.minimum(lib.maximum(p, -params.ism_psi_max), params.ism_psi_max)
+    return (v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat, saturated, d_v, d_w,
+            psi)
 
 
 class KinematicController:
@@ -178,7 +211,7 @@ class KinematicController:
         self.fuzzy = FuzzyGain(fuzzy)
         self.limiter = CommandLimiter(limits, robot)
         self.law = LAW_CODES[params.law]
-        self._state = [float(params.g_hat_init), 0.0, 0.0, 0.0]
+        self._state = [float(params.g_hat_init)] + [0.0] * (STATE_SIZE - 1)
 
     @property
     def g_hat(self) -> float:
@@ -189,14 +222,23 @@ class KinematicController:
     def g_hat(self, value: float) -> None:
         self._state[G_HAT] = value
 
+    def reset_integrals(self) -> None:
+        """Zero the integral states and psi_hat of ``offset_ism`` (watchdog, deactivate)."""
+        self._state[Z1] = self._state[Z2] = self._state[PSI_HAT] = 0.0
+
+    def take_integrals(self, other: KinematicController) -> None:
+        """Continue from the integral states of ``other`` (a reconfigured controller)."""
+        for i in (Z1, Z2, PSI_HAT):
+            self._state[i] = other._state[i]
+
     @property
     def v_r_dot(self) -> float:
         """Return the v_r' [m/s^2] used at the last step."""
         return self._state[V_R_DOT]
 
     def reset(self) -> None:
-        """Restart the adaptation (G_hat = G_hat(0)) and the limiter (base at rest)."""
-        self._state = [float(self.params.g_hat_init), 0.0, 0.0, 0.0]
+        """Restart the adaptation (G_hat = G_hat(0), integrals and psi_hat zero), the limiter."""
+        self._state = [float(self.params.g_hat_init)] + [0.0] * (STATE_SIZE - 1)
         self.limiter.reset()
 
     def step(self, t: float, dt: float, x: Any, y: Any, theta: Any, v: Any, omega: Any,

@@ -142,3 +142,55 @@ def kanayama_law(x_e: Any, y_e: Any, theta_e: Any, v_r: Any, omega_r: Any,
     v_c = v_r * lib.cos(theta_e) + params.k_x * x_e
     omega_c = omega_r + v_r * (params.k_y * y_e + params.k_theta * lib.sin(theta_e))
     return v_c, omega_c
+
+
+@jitable
+def offset_point_error(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: Any,
+                       psi_hat: Any, params: KinematicParams,
+                       lib: Any = SCALAR) -> tuple[Any, Any]:
+    """
+    Error (e1, e2) [m] of the point P ahead of the axle, in the body frame (doc/offset_ism.md).
+
+    P = (x, y) + b (cos theta, sin theta), its target P* = (x_r, y_r) + b (cos theta*,
+    sin theta*) with theta* = theta_r + psi_hat (the heading offset a sliding base keeps);
+    e = R(theta)^T (P* - P), b = ``ism_offset``.
+    """
+    b = params.ism_offset
+    th_s = theta_r + psi_hat
+    ex = x_r + b * lib.cos(th_s) - x - b * lib.cos(theta)
+    ey = y_r + b * lib.sin(th_s) - y - b * lib.sin(theta)
+    c, s = lib.cos(theta), lib.sin(theta)
+    return c * ex + s * ey, -s * ex + c * ey
+
+
+@jitable
+def offset_ism_law(x: Any, y: Any, theta: Any, v: Any, omega: Any, x_r: Any, y_r: Any,
+                   theta_r: Any, v_r: Any, omega_r: Any, z1: Any, z2: Any, psi_hat: Any,
+                   g_hat: Any, params: KinematicParams,
+                   lib: Any = SCALAR) -> tuple[Any, ...]:
+    """
+    Compute the ``offset_ism`` law: integral sliding mode on the offset point P.
+
+    Surfaces sigma = e + lambda z (z the body-frame integral of e, a state of the
+    controller), the exponential reaching law sigma' = -K sigma - G_hat sigma / (|sigma| +
+    delta) on each axis, and the nominal kinematics of P, P' = R(theta) (v, b omega):
+        u = f - omega J e + lambda e + K sigma + G_hat sigma / (|sigma| + delta),
+        v_c = u1, omega_c = u2 / b,
+    f = R(theta)^T P*' the reference's velocity at P* (psi_hat held), J e = (-e2, e1).
+    Return (v_c [m/s], omega_c [rad/s], e1 [m], e2 [m], sigma1 [m], sigma2 [m],
+    sigma1' [m/s] from the measured (v, omega)).
+    """
+    b, k, lam = params.ism_offset, params.ism_k, params.ism_lambda
+    e1, e2 = offset_point_error(x, y, theta, x_r, y_r, theta_r, psi_hat, params, lib)
+    th_s = theta_r + psi_hat
+    px = v_r * lib.cos(theta_r) - b * omega_r * lib.sin(th_s)
+    py = v_r * lib.sin(theta_r) + b * omega_r * lib.cos(th_s)
+    c, s = lib.cos(theta), lib.sin(theta)
+    f1, f2 = c * px + s * py, -s * px + c * py
+    sg1, sg2 = e1 + lam * z1, e2 + lam * z2
+    sw1 = g_hat * sg1 / (lib.fabs(sg1) + params.delta)
+    sw2 = g_hat * sg2 / (lib.fabs(sg2) + params.delta)
+    u1 = f1 + omega * e2 + lam * e1 + k * sg1 + sw1
+    u2 = f2 - omega * e1 + lam * e2 + k * sg2 + sw2
+    sg1_dot = omega * e2 + f1 - v + lam * e1
+    return u1, u2 / b, e1, e2, sg1, sg2, sg1_dot

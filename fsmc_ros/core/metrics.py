@@ -33,6 +33,7 @@ THETA_THRESHOLD = 0.05  # [rad] threshold of the heading convergence times
 DIVERGENCE_FACTOR = 10.0
 DIVERGENCE_FLOOR = 0.1  # [m]
 CHATTER_FREQUENCY_HZ = 5.0  # [Hz] default cut-off of the high-frequency energy share
+STEADY_WINDOW_S = 10.0  # [s] window of steady_position_error (at most a quarter of the run)
 
 DEFINITIONS: dict[str, str] = {
     'convergence_time_before_s':
@@ -58,6 +59,10 @@ DEFINITIONS: dict[str, str] = {
     'final_true_position_error':
         'velocity model: |(x_r - x_true, y_r - y_true)| at the last sample, the true pose '
         'rather than the odometry (they differ under slip) [m]; null for the torque model',
+    'steady_position_error':
+        f'mean position error over the last {STEADY_WINDOW_S:g} s of the run (the last '
+        'quarter of a run shorter than 4 x that): the true pose where it is recorded '
+        '(velocity model: x_true, y_true against x_r, y_r), else |(x_e, y_e)| [m]',
     'diverged': f'the error grew without bound: a non-finite value, or a final position '
                 f'error above {DIVERGENCE_FACTOR:g} x max(initial error, '
                 f'{DIVERGENCE_FLOOR:g} m)',
@@ -242,6 +247,24 @@ def compute_metrics(series: Mapping[str, np.ndarray], disturbance_window: tuple[
                                 spectral)[0]
 
 
+def steady_window(t: np.ndarray) -> int:
+    """Index of the first sample of the steady window: the last min(10 s, T / 4)."""
+    span = float(t[-1] - t[0])
+    start = t[-1] - min(STEADY_WINDOW_S, 0.25 * span)
+    return int(np.searchsorted(t, start, side='left'))
+
+
+def _steady_errors(t: np.ndarray, rows: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Per row, the mean position error over the steady window [m] (DEFINITIONS)."""
+    i = steady_window(t)
+    if all(k in rows for k in ('x_true', 'y_true', 'x_r', 'y_r')):
+        ex = rows['x_r'][:, i:] - rows['x_true'][:, i:]
+        ey = rows['y_r'][:, i:] - rows['y_true'][:, i:]
+    else:
+        ex, ey = rows['x_e'][:, i:], rows['y_e'][:, i:]
+    return np.mean(np.hypot(ex, ey), axis=1)
+
+
 def compute_metrics_rows(series: Mapping[str, np.ndarray],
                          windows: Sequence[tuple[float, float]], threshold: float = 0.05,
                          chatter_cutoff_hz: float = CHATTER_FREQUENCY_HZ,
@@ -304,6 +327,7 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
         col['final_true_position_error'] = np.hypot(
             rows['x_r'][:, -1] - rows['x_true'][:, -1],
             rows['y_r'][:, -1] - rows['y_true'][:, -1]).tolist()
+    col['steady_position_error'] = _steady_errors(t, rows).tolist()
     col['threshold_m'] = [float(threshold)] * count
     col['disturbance_start_s'] = [_json_float(float(w[0])) for w in windows]
     col['samples'] = [n] * count

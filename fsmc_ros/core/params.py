@@ -20,7 +20,7 @@ INF = math.inf
 FINITE_MAX = 1e6
 MAX_MESSAGE = 300  # characters of an error message (values can be long lists)
 # The kinematic laws (core/laws.py, core/kinematic.py), by their parameter name.
-LAWS: tuple[str, ...] = ('paper', 'coupled', 'kanayama', 'smc_sign')
+LAWS: tuple[str, ...] = ('paper', 'coupled', 'kanayama', 'smc_sign', 'offset_ism')
 
 
 def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = INF,
@@ -146,6 +146,18 @@ class KinematicParams(Params):
                         'arctan(k_phi v_r y_e)', 's/m^2', 0.0, lo_open=True)
     den_min: float = spec(0.2, 'coupled, smc_sign: lower bound of the divisor 1 + x_e '
                           'dphi/dy_e of omega_c', '', 0.0, 1.0, lo_open=True)
+    ism_offset: float = spec(0.3, 'offset_ism: distance b of the controlled point ahead of '
+                             'the axle (more than the base\'s centre-of-rotation offset)',
+                             'm', 0.0, 10.0, lo_open=True)
+    ism_k: float = spec(1.5, 'offset_ism: reaching gain K of the integral sliding surfaces',
+                        '1/s', 0.0, lo_open=True)
+    ism_lambda: float = spec(0.5, 'offset_ism: integral gain lambda of sigma = e + lambda '
+                             'integral(e)', '1/s', 0.0)
+    ism_d_max: float = spec(0.3, 'offset_ism: bound of the integral action K lambda '
+                            'integral(e) on each axis (anti-windup)', 'm/s', 0.0)
+    ism_psi_tau: float = spec(2.0, 'offset_ism: time constant of the heading-offset estimate '
+                              'psi_hat (0: no estimate)', 's', 0.0)
+    ism_psi_max: float = spec(0.5, 'offset_ism: bound of |psi_hat|', 'rad', 0.0, 1.5)
 
     def validate(self) -> None:
         """Require p > q (terminal power q/p in (0, 1)) and G_hat(0) <= G_hat_max."""
@@ -326,6 +338,25 @@ class BaseParams(Params):
     slip_left: float = spec(0.0, 'left wheel slip ratio', '', 0.0, 0.9)
     encoder_ticks_per_rev: float = spec(0, 'encoder resolution of the odometry (0: exact '
                                         'wheel angles)', '1/rev', 0, 10_000_000, integer=True)
+    # What the base does that its wheels do not say (skid steer, floor, slope; the
+    # controller's robot.* does not know it): doc/real_bases.md.
+    v_gain: float = spec(1.0, 'ground speed over the speed the wheels command (tyre '
+                         'deflection, payload, floor)', '', 0.1, 2.0)
+    omega_gain: float = spec(1.0, 'turn rate over the rate the wheel speeds command (skid '
+                             'steer: 0.3-1.0, the inverse of the track expansion factor)', '',
+                             0.1, 2.0)
+    icr_offset: float = spec(0.0, 'displacement of the instantaneous centre of rotation along '
+                             'the body x axis (skid steer): lateral velocity = -icr_offset '
+                             'omega', 'm', -1.0, 1.0)
+    omega_stiction: float = spec(0.0, 'turn deadband: a wheel-speed differential commanding '
+                                 'less than this turn rate does not turn the base (Coulomb '
+                                 'friction moment of the tyres)', 'rad/s', 0.0, 2.0)
+    v_bias: float = spec(0.0, 'constant ground-speed bias (a slope)', 'm/s', -1.0, 1.0)
+    omega_bias: float = spec(0.0, 'constant turn-rate bias (a pulling wheel)', 'rad/s', -2.0,
+                             2.0)
+    odometry: str = spec('encoders', "what /odom reports: encoders (the wheels' odometry, as "
+                         "diff_drive_controller's) or truth (a localisation or a simulator's "
+                         'ground truth)', choices=('encoders', 'truth'))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -39,6 +39,7 @@ SIGNALS: tuple[str, ...] = (
     'x_r', 'y_r', 'theta_r', 'v_r', 'omega_r',
     'x_e', 'y_e', 'theta_e', 's1', 's2', 's2_dot', 'g', 'g_hat', 'v_c', 'omega_c',
     'v_c_dot', 'omega_c_dot', 's3', 's4', 'tau_r', 'tau_l', 'dv', 'domega', 'r_v', 'r_omega',
+    'd_v_hat', 'd_omega_hat', 'psi_hat',
 )
 SIGNAL_UNITS: dict[str, str] = {
     't': 's', 'x': 'm', 'y': 'm', 'theta': 'rad', 'v': 'm/s', 'omega': 'rad/s',
@@ -47,6 +48,7 @@ SIGNAL_UNITS: dict[str, str] = {
     's2_dot': 'm/s', 'g': 'm/s', 'g_hat': 'm/s', 'v_c': 'm/s', 'omega_c': 'rad/s',
     'v_c_dot': 'm/s^2', 'omega_c_dot': 'rad/s^2', 's3': 'm/s', 's4': 'rad/s', 'tau_r': 'N*m',
     'tau_l': 'N*m', 'dv': 'm/s', 'domega': 'rad/s', 'r_v': 'N', 'r_omega': 'N*m',
+    'd_v_hat': 'm/s', 'd_omega_hat': 'rad/s', 'psi_hat': 'rad',
 }
 # Recorded after SIGNALS by the velocity model: the true pose (x, y, theta are odometry).
 TRUTH_SIGNALS: tuple[str, ...] = ('x_true', 'y_true', 'theta_true')
@@ -130,7 +132,8 @@ def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, 
         d = dist(t)
         yield (t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
                ko[2], ko[3], ko[4], ko[5], ko[6], ko[7], ko[8], ko[9], ko[0], ko[1],
-               do[4], do[5], do[2], do[3], do[0], do[1], d[0], d[1], d[2], d[3])
+               do[4], do[5], do[2], do[3], do[0], do[1], d[0], d[1], d[2], d[3],
+               ko[11], ko[12], ko[13])
         if k < n:
             plant_step(t, dt, do[0], do[1])
 
@@ -161,7 +164,7 @@ def closed_loop_velocity(kin: KinematicController, base: VelocityBase, dist: Any
         yield (t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
                ko[2], ko[3], ko[4], ko[5], ko[6], ko[7], ko[8], ko[9], ko[0], ko[1],
                zero, zero, ko[0] - v, ko[1] - omega, zero, zero, d[0], d[1], d[2], d[3],
-               xt, yt, tht)
+               ko[11], ko[12], ko[13], xt, yt, tht)
         if k < n:
             base_step(t, dt, ko[0], ko[1])
 

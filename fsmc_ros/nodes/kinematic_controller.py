@@ -10,7 +10,9 @@ Topics (names remappable):
 - pub ``/cmd_vel`` (geometry_msgs/TwistStamped, or Twist with ``use_stamped_cmd_vel:
   false``; reliable, volatile, depth 1000): (v_c [m/s], omega_c [rad/s]) after the limits;
 - pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
-  ``x_e,y_e,theta_e,s1,s2,s2_dot,g,g_hat,v_c,omega_c@<stamp of the /odom used>``;
+  ``x_e,y_e,theta_e,s1,s2,s2_dot,g,g_hat,v_c,omega_c,d_v_hat,d_omega_hat,psi_hat@<stamp of
+  the /odom used>`` (the last three: the integral action and heading-offset estimate of
+  ``offset_ism``, zero for the other laws);
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 
 Realtime: one step per new ``/odom`` with the latest reference (the control rate is the
@@ -163,6 +165,8 @@ class KinematicControllerNode(FsmcLifecycleNode):
         if old is not None:
             new.g_hat = min(old.g_hat, new.params.g_hat_max)
             new.limiter.reset(old.limiter.prev_v, old.limiter.prev_omega)
+            if new.params.law == old.params.law:
+                new.take_integrals(old)
         self.controller = new
         self.check_stability(config)
         self._configure_goal(config)
@@ -266,7 +270,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
         out = law.step(ns_to_seconds(stamp), dt, x, y, theta, v, omega,
                        x_r, y_r, theta_r, v_r, omega_r)
         state = (out.x_e, out.y_e, out.theta_e, out.s1, out.s2, out.s2_dot, out.g, out.g_hat,
-                 out.v_c, out.omega_c)
+                 out.v_c, out.omega_c, out.d_v_hat, out.d_omega_hat, out.psi_hat)
         if not all(map(math.isfinite, state)):
             self.nan_outputs += 1
             self.controller.reset()
@@ -317,6 +321,8 @@ class KinematicControllerNode(FsmcLifecycleNode):
             self.publish_diagnostics()
         assert self.controller is not None
         self.controller.limiter.reset()
+        # integral states restart: what they learnt belongs to the motion that stopped
+        self.controller.reset_integrals()
         self.last_step_ns = None  # the next step starts afresh with dt = scenario.dt
         self.zero_commands += 1
         self._publish_cmd(0.0, 0.0, now, now)
