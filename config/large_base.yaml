@@ -8,7 +8,12 @@
       wheel_radius: 0.1  # [m]
       half_track: 0.25  # [m]
     kinematic:
-      law: coupled
+      law: offset_ism  # integral sliding mode on an offset point (doc/offset_ism.md)
+      ism_offset: 0.3  # controlled point ahead of the axle [m]
+      ism_k: 1.5  # reaching gain [1/s]
+      ism_lambda: 0.5  # integral gain [1/s]
+      ism_d_max: 0.3  # bound of the integral action [m/s]
+      ism_psi_tau: 8.0  # heading-offset estimate time constant [s]
       k: 1.5  # [1/s]
       alpha: 2.0  # [1/s]
       beta: 1.0  # [rad^(1-q/p)/s]

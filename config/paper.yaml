@@ -32,7 +32,7 @@
       ism_k: 1.5  # offset_ism: reaching gain K of the integral sliding surfaces [1/s], (0, 1e+06]
       ism_lambda: 0.5  # offset_ism: integral gain lambda of sigma = e + lambda integral(e) [1/s], [0, 1e+06]
       ism_d_max: 0.3  # offset_ism: bound of the integral action K lambda integral(e) on each axis (anti-windup) [m/s], [0, 1e+06]
-      ism_psi_tau: 2.0  # offset_ism: time constant of the heading-offset estimate psi_hat (0: no estimate) [s], [0, 1e+06]
+      ism_psi_tau: 8.0  # offset_ism: time constant of the heading-offset estimate psi_hat (0: no estimate) [s], [0, 1e+06]
       ism_psi_max: 0.5  # offset_ism: bound of |psi_hat| [rad], [0, 1.5]
     fuzzy:
       s2_range: 1.0  # half-width of the s2 universe [-r, r] [m], (0, 1e+06]

@@ -65,7 +65,9 @@ def test_cost_counts_a_failing_run_and_caps_its_terms():
     good = run_terms(base, spec, ranges.recovery, scales)
     assert np.all(good[:, 0] == 0.0)
     # gains far too small to converge: every run fails, errors grow
-    slow = base.with_values(kinematic__k=1e-3, kinematic__alpha=1e-3, kinematic__beta=1e-3)
+    slow = base.with_values(kinematic__k=1e-3, kinematic__alpha=1e-3, kinematic__beta=1e-3,
+                            kinematic__ism_k=1e-3, kinematic__ism_lambda=0.0,
+                            kinematic__g_hat_max=0.0)
     bad = run_terms(slow, spec, ranges.recovery, scales)
     assert good.shape == bad.shape == (4, 4)
     assert np.all(bad[:, 0] == 1.0)
@@ -85,10 +87,10 @@ def test_tune_command_writes_a_parameter_file_that_loads(short_base, tmp_path, c
         assert key in report
     assert all(math.isfinite(v) for v in report['gains'].values())
     tuned = load_config(str(out))
-    assert tuned.kinematic.law == report['law'] == 'coupled'
+    base = load_config(str(short_base))
+    assert tuned.kinematic.law == report['law'] == base.kinematic.law
     for name, value in report['gains'].items():
         assert getattr(tuned.kinematic, name) == value
-    base = load_config(str(short_base))
     assert tuned.plant == base.plant and tuned.limits == base.limits
     assert tuned.base == base.base
     text = out.read_text(encoding='utf-8')
@@ -96,7 +98,8 @@ def test_tune_command_writes_a_parameter_file_that_loads(short_base, tmp_path, c
     assert '/**:' in text and 'kinematic_controller:' in text
     # the node sections of the source follow, and none of them overrides a tuned gain
     flat = values_from_yaml_text(text)
-    assert flat['kinematic.k'] == report['gains']['k']
+    for name, value in report['gains'].items():
+        assert flat[f'kinematic.{name}'] == value
     # fsmc sim takes the file as it is
     assert main(['sim', '--config', str(out), '--json']) == 0
     sim = json.loads(capsys.readouterr().out)

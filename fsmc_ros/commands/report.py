@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from typing import Any
 
+from fsmc_ros.core.config import parse_overrides
 from fsmc_ros.core.metrics import DEFINITIONS, PATH_DEFINITIONS
 
 
@@ -71,3 +73,15 @@ def report_run(command: str, config: Any, metrics: dict[str, Any], as_json: bool
     print_metrics(metrics, f'{command}{mode}: {metrics["trajectory"]} '
                            f'({metrics["reference"]} reference), {metrics["controller"]} law, '
                            f'{sc.duration:g} s at dt = {sc.dt:g} s{suffix}')
+
+
+def add_param_arg(p: argparse.ArgumentParser) -> None:
+    """Add ``-p NAME:=VALUE`` (repeatable): a parameter over the config, the ROS 2 way."""
+    p.add_argument('-p', '--param', dest='params', action='append', default=[],
+                   metavar='NAME:=VALUE', help='set one parameter over the config, e.g. '
+                   '-p base.omega_gain:=0.6 (repeatable; checked like a YAML value)')
+
+
+def overrides_of(args: argparse.Namespace) -> dict[str, Any]:
+    """Return the ``-p`` overrides of the command line as dotted values."""
+    return parse_overrides(getattr(args, 'params', None))

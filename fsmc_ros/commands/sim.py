@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from fsmc_ros.commands.report import fmt, report_run
+from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, report_run
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.paper import PAPER_INITIAL_ERROR, PAPER_TABLE1, TABLE1_KEYS
 from fsmc_ros.core.params import Config, LAWS
@@ -23,6 +23,7 @@ def config_from_args(args: argparse.Namespace, **extra: Any) -> Config:
     controller = getattr(args, 'controller', None)
     if controller is not None:
         overrides['kinematic.law'] = controller
+    overrides.update(overrides_of(args))
     overrides.update(extra)
     return load_config(args.config, overrides)
 
@@ -140,6 +141,7 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument('--duration', type=float, help='simulated duration [s]')
     p.add_argument('--dt', type=float, help='control step [s]')
     p.add_argument('--threshold', type=float, help='convergence threshold [m] (default 0.05)')
+    add_param_arg(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
 

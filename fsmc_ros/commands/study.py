@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fsmc_ros.commands.report import fmt, UsageError
+from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, UsageError
 from fsmc_ros.core.params import LAWS
 from fsmc_ros.core.trajectory import PATHS
 
@@ -37,7 +37,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     laws = args.laws or list(LAWS)
     if getattr(args, 'path', None):
         return _compare_path(args, laws)
-    results = compare_laws(args.trajectory, args.config, args.reference, laws)
+    results = compare_laws(args.trajectory, args.config, args.reference, laws,
+                           overrides_of(args))
     report = compare_report(args.trajectory, results)
     if args.plots:
         report['plots'] = [str(p) for p in plot_compare(results, Path(args.plots))]
@@ -78,12 +79,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     if (args.duration is not None and args.duration <= 0.0) or (args.dt is not None
                                                                 and args.dt <= 0.0):
         raise UsageError('--duration and --dt must be > 0')
-    config = load_config(args.config) if args.config else None
+    overrides = overrides_of(args)
+    config = load_config(args.config, overrides) if args.config or overrides else None
+    if args.base_errors == 'classes' and (config is None or config.plant.model != 'velocity'):
+        raise UsageError('--base-errors classes: needs a velocity base (a --config with '
+                         'plant.model: velocity)')
     if getattr(args, 'path', None):
         return _study_path(args, config)
     result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
                        laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
                        reference=args.reference, jobs=args.jobs,
+                       base_errors=args.base_errors == 'classes',
                        progress=not args.no_progress,
                        scheduler=check_scheduler(args.scheduler))
     _note_time_scale(config, result.settings)
@@ -189,6 +195,7 @@ def add_parsers(subparsers: Any) -> None:
                    help='reference form (default consistent)')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--laws', nargs='+', choices=LAWS, help='laws (default all)')
+    add_param_arg(p)
     p.add_argument('--plots', help='write overlaid figures (PNG) into this directory')
     p.add_argument('--path', help='follow the route of a waypoint file instead (path metrics)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -205,6 +212,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('--reference', choices=('paper', 'consistent'), default='consistent')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--laws', nargs='+', choices=LAWS, help='laws (default all)')
+    add_param_arg(p)
+    p.add_argument('--base-errors', choices=('none', 'classes'), default='none',
+                   help="velocity base: also draw each run's base from the classes of a "
+                   'real base (turn and speed gains, centre-of-rotation offset, turn '
+                   'deadband, biases; ranges in doc/real_bases.md)')
     p.add_argument('--jobs', type=int, help='worker processes (default: one per law, at most '
                                             'the CPU count)')
     p.add_argument('--scheduler', metavar='tcp://HOST:PORT',

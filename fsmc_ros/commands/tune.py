@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fsmc_ros.commands.report import fmt, UsageError
+from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, UsageError
 from fsmc_ros.core.params import LAWS
 
 # The validation figures printed before / after, from the cost's terms.
@@ -33,7 +33,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     check_scheduler(args.scheduler)
     if args.out and Path(args.out).is_dir():
         raise UsageError(f'--out {args.out}: is a directory, expected a file name')
-    config = load_config(args.config)
+    config = load_config(args.config, overrides_of(args))
     result = tune(config, laws=args.laws, budget=args.budget, seed=args.seed, runs=args.runs,
                   validation_runs=args.validation_runs, scheduler=args.scheduler,
                   jobs=args.jobs, progress=not args.no_progress)
@@ -83,6 +83,7 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser('tune', help='tune the gains of a base over the study\'s '
                                            'distribution (differential evolution)')
     p.add_argument('--config', required=True, help='parameter file of the base (YAML)')
+    add_param_arg(p)
     p.add_argument('--laws', nargs='+', choices=LAWS,
                    help="laws to tune (default: the config's); the best on validation is "
                         'written')

@@ -166,7 +166,7 @@ class GoalFollower:
         x_e, y_e, theta_e = error_posture(x, y, theta, x_r, y_r, theta_r)
         zero = 0.0
         return KinematicOutput(v_l, omega_l, x_e, y_e, theta_e, zero, x_e - y_e, zero, zero,
-                               self.tracker.g_hat, saturated)
+                               self.tracker.g_hat, saturated, zero, zero, zero)
 
 
 __all__ = ['ArrivalLaw', 'ArrivalStatus', 'GoalFollower', 'PHASES']

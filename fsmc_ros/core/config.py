@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 from typing import Any
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import yaml
 
@@ -132,6 +132,26 @@ def values_from_yaml_text(text: str, source: str = '<string>') -> dict[str, Any]
         _flatten_mapping(_unwrap_ros(data), '', flat)
     except ConfigError as exc:
         raise ConfigError(f'{source}: {exc}') from None
+    return flat
+
+
+def parse_overrides(items: Sequence[str] | None) -> dict[str, Any]:
+    """
+    Parse ROS 2 style ``NAME:=VALUE`` overrides (``-p base.omega_gain:=0.6``) to dotted values.
+
+    The value is read as a YAML scalar, as in a parameter file; the name and the value are
+    then checked like a file's (unknown parameter, range) by :func:`load_config`.
+    """
+    flat: dict[str, Any] = {}
+    for item in items or ():
+        name, sep, value = item.partition(':=')
+        name = name.strip()
+        if not sep or not name or not value.strip():
+            raise ConfigError(f'-p {item}: expected NAME:=VALUE, e.g. -p base.omega_gain:=0.6')
+        parsed = values_from_yaml_text(f'{name}: {value}', f'-p {item}')
+        if len(parsed) != 1:
+            raise ConfigError(f'-p {item}: expected one scalar value')
+        flat.update(parsed)
     return flat
 
 

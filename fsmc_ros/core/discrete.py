@@ -64,7 +64,8 @@ def loop_rates(config: Any, v_r: float) -> list[tuple]:
     paper, coupled: the linear surface k + G_hat_max / delta and the angular alpha + beta;
     coupled adds the lateral loop y_e' = -k_phi v_r^2 y_e of its arctan surface; kanayama:
     K_x, v_r K_theta and v_r sqrt(K_y) (its linearisation's damping and natural rates);
-    smc_sign: k and alpha. The torque robot adds the dynamic law mu + epsilon / delta_d.
+    smc_sign: k and alpha; offset_ism: K + lambda + G_hat_max / delta of each axis of its
+    point (doc/offset_ism.md). The torque robot adds the dynamic law mu + epsilon / delta_d.
     """
     p = config.kinematic
     rates: list[tuple] = []
@@ -77,6 +78,10 @@ def loop_rates(config: Any, v_r: float) -> list[tuple]:
         rates.append(('kinematic.k_x', p.k_x))
         rates.append(('v_r kinematic.k_theta', v_r * p.k_theta))
         rates.append(('v_r sqrt(kinematic.k_y)', v_r * math.sqrt(p.k_y)))
+    if p.law == 'offset_ism':
+        # each axis of the offset point: sigma' = -(K + G/delta) sigma, e' = -lambda e on it
+        rates.append(('kinematic.ism_k + ism_lambda + g_hat_max/delta',
+                      p.ism_k + p.ism_lambda + p.g_hat_max / p.delta))
     if p.law == 'smc_sign':
         rates.append(('kinematic.k', p.k))
         rates.append(('kinematic.alpha', p.alpha))

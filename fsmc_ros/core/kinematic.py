@@ -180,14 +180,19 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
     gain = params.ism_k * params.ism_lambda
     d_v, d_w = gain * state[Z1], gain * state[Z2] / params.ism_offset
     psi = state[PSI_HAT]
-    if not cut and gain > 0.0:
-        # The integrals, conditionally and within |K lambda z| <= ism_d_max.
+    if gain > 0.0:
+        # The integrals within |K lambda z| <= ism_d_max; while a limit cuts the command,
+        # an axis integrates only where that lowers its command (clamping anti-windup).
         z_max = params.ism_d_max / gain
-        state[Z1] = lib.minimum(lib.maximum(state[Z1] + e1 * dt, -z_max), z_max)
-        state[Z2] = lib.minimum(lib.maximum(state[Z2] + e2 * dt, -z_max), z_max)
+        if not cut or e1 * v_c < 0.0:
+            state[Z1] = lib.minimum(lib.maximum(state[Z1] + e1 * dt, -z_max), z_max)
+        if not cut or e2 * omega_c < 0.0:
+            state[Z2] = lib.minimum(lib.maximum(state[Z2] + e2 * dt, -z_max), z_max)
     if params.ism_psi_tau > 0.0 and lib.fabs(v_r) > 0.0:
-        # First-order filter of theta - theta_r, exact for a held input over dt.
-        a = 1.0 - lib.exp(-dt / params.ism_psi_tau)
+        # First-order filter of theta - theta_r, exact for a held input over dt; it learns
+        # the slide's heading offset while the point tracks (|e| within about delta).
+        w = params.delta * params.delta
+        a = (1.0 - lib.exp(-dt / params.ism_psi_tau)) * w / (w + e1 * e1 + e2 * e2)
         p = psi - a * (theta_e + psi)
         state[PSI_HAT] = lib.minimum(lib.maximum(p, -params.ism_psi_max), params.ism_psi_max)
     return (v_l, omega_l, x_e, y_e, theta_e, s1, s2, s2_dot, g, g_hat, saturated, d_v, d_w,

@@ -155,7 +155,7 @@ class KinematicParams(Params):
                              'integral(e)', '1/s', 0.0)
     ism_d_max: float = spec(0.3, 'offset_ism: bound of the integral action K lambda '
                             'integral(e) on each axis (anti-windup)', 'm/s', 0.0)
-    ism_psi_tau: float = spec(2.0, 'offset_ism: time constant of the heading-offset estimate '
+    ism_psi_tau: float = spec(8.0, 'offset_ism: time constant of the heading-offset estimate '
                               'psi_hat (0: no estimate)', 's', 0.0)
     ism_psi_max: float = spec(0.5, 'offset_ism: bound of |psi_hat|', 'rad', 0.0, 1.5)
 

@@ -38,11 +38,11 @@ SUMMARY_KEYS = ('convergence_time_before_s', 'convergence_time_after_s', 'mean_a
                 'mean_abs_ye', 'mean_abs_theta_e', 'max_position_error', 'max_abs_tau',
                 'tv_rate_v_c', 'tv_rate_omega_c', 'tv_rate_tau', 'hf_share_tau',
                 'max_abs_v_c', 'max_abs_omega_c', 'final_position_error',
-                'final_true_position_error')
+                'final_true_position_error', 'steady_position_error')
 COMPARE_KEYS = ('convergence_time_before_s', 'convergence_time_after_s', 'mean_abs_xe',
                 'mean_abs_ye', 'mean_abs_theta_e', 'max_position_error', 'max_abs_tau',
                 'control_effort', 'tv_rate_v_c', 'tv_rate_omega_c', 'tv_rate_tau',
-                'hf_share_v_c', 'hf_share_omega_c', 'hf_share_tau')
+                'hf_share_v_c', 'hf_share_omega_c', 'hf_share_tau', 'steady_position_error')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +64,15 @@ class StudyRanges:
     delay_scale: tuple[float, float] = (0.7, 1.3)  # x (delay_steps dt + delay)
     slip: float = 0.02                   # slip ratio of each wheel in [0, r]
     ticks_scale: tuple[float, float] = (0.5, 1.0)  # x base.encoder_ticks_per_rev
+    # Velocity base with --base-errors classes: the base itself, drawn (the controller's
+    # robot.* stays): the classes of issue 22 (doc/real_bases.md).
+    base_errors: bool = False
+    v_gain: tuple[float, float] = (0.8, 1.2)       # base.v_gain
+    omega_gain: tuple[float, float] = (0.5, 1.2)   # base.omega_gain
+    icr_offset: tuple[float, float] = (0.0, 0.15)  # [m] base.icr_offset
+    omega_stiction: tuple[float, float] = (0.0, 0.1)  # [rad/s] base.omega_stiction
+    v_bias: float = 0.05                 # [m/s] base.v_bias in [-r, r]
+    omega_bias: float = 0.1              # [rad/s] base.omega_bias in [-r, r]
 
     def describe(self) -> dict[str, Any]:
         """Return the ranges as a JSON-ready dict."""
@@ -140,6 +149,16 @@ def draw_samples(runs: int, seed: int, base: Config,
                      encoder_ticks_per_rev=ticks.astype(np.int64))
         columns.update(wheel_time_constant_s=lag, delay_s=extra['delay'], slip_right=slip_r,
                        slip_left=slip_l, encoder_ticks_per_rev=extra['encoder_ticks_per_rev'])
+        if ranges.base_errors:
+            # Drawn last again: a study without base errors draws what it always drew.
+            skid = dict(v_gain=rng.uniform(*ranges.v_gain, n),
+                        omega_gain=rng.uniform(*ranges.omega_gain, n),
+                        icr_offset=rng.uniform(*ranges.icr_offset, n),
+                        omega_stiction=rng.uniform(*ranges.omega_stiction, n),
+                        v_bias=rng.uniform(-ranges.v_bias, ranges.v_bias, n),
+                        omega_bias=rng.uniform(-ranges.omega_bias, ranges.omega_bias, n))
+            extra.update(skid)
+            columns.update({f'base_{k}': v for k, v in skid.items()})
     spec = BatchSpec(initial_error=np.column_stack([e_xy, e_th]), mass_scale=mass,
                      inertia_scale=inertia, odom_noise_xy=noise_xy, odom_noise_theta=noise_th,
                      noise_seed=noise_seed, disturbance=channels, **extra)
@@ -259,7 +278,7 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
               config: Config | None = None, trajectory: str = 'sine',
               reference: str = 'consistent', ranges: StudyRanges | None = None,
               jobs: int | None = None, progress: bool = True,
-              scheduler: str | None = None) -> StudyResult:
+              scheduler: str | None = None, base_errors: bool = False) -> StudyResult:
     """
     Run the Monte-Carlo study for every law; reproducible from ``seed``.
 
@@ -268,6 +287,8 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
     :meth:`StudyRanges.for_config`. The runs go in chunks of :data:`cluster.CHUNK_RUNS` per
     law to ``jobs`` local processes (default: the CPU count) or, with ``scheduler``
     (``tcp://HOST:PORT``), to a Dask cluster: the same chunks, so the same numbers.
+    ``base_errors`` (a velocity base) also draws the base's own classes
+    (:class:`StudyRanges`: v_gain .. omega_bias) for every run.
     """
     for law in laws:
         if law not in LAWS:
@@ -282,6 +303,10 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
         dt = config.scenario.dt if velocity else 0.001
     if ranges is None:
         ranges = StudyRanges.for_config(config)
+    if base_errors:
+        if not velocity:
+            raise ValueError('--base-errors: needs a velocity base (plant.model: velocity)')
+        ranges = dataclasses.replace(ranges, base_errors=True)
     base = config.with_values(
         scenario__duration=duration, scenario__dt=dt, scenario__trajectory=trajectory,
         scenario__reference=reference)
@@ -396,11 +421,16 @@ def plot_study(result: StudyResult, out: Path) -> list[Path]:
 
 
 def compare_laws(trajectory: str, config_path: str | None = None,
-                 reference: str = 'consistent', laws: Sequence[str] = LAWS) -> dict[str, Any]:
-    """Simulate one scenario with every law; the paper's initial error on its trajectories."""
+                 reference: str = 'consistent', laws: Sequence[str] = LAWS,
+                 params: dict[str, Any] | None = None) -> dict[str, Any]:
+    """
+    Simulate one scenario with every law; the paper's initial error on its trajectories.
+
+    ``params`` are dotted parameter values over the config (``-p``).
+    """
     from fsmc_ros.core.simulation import simulate
     # scenario.initial_error: auto (the default) is the paper's for its trajectories.
-    overrides: dict[str, Any] = {'scenario.trajectory': trajectory,
+    overrides: dict[str, Any] = {**(params or {}), 'scenario.trajectory': trajectory,
                                  'scenario.reference': reference}
     results = {}
     for law in laws:

@@ -57,6 +57,7 @@ TUNED_GAINS: dict[str, tuple[str, ...]] = {
     'coupled': ('k', 'alpha', 'beta', 'k1', 'g_hat_max', 'k_phi'),
     'kanayama': ('k_x', 'k_y', 'k_theta'),
     'smc_sign': ('k', 'alpha', 'smc_gain_v', 'smc_gain_omega', 'k_phi'),
+    'offset_ism': ('ism_k', 'ism_lambda', 'ism_offset', 'k1', 'g_hat_max'),
 }
 W_FAIL, W_ERROR, W_CHATTER, W_EFFORT = 1.0, 1.0, 0.1, 0.05
 TERM_CAP = 10.0
@@ -121,15 +122,17 @@ def gain_bounds(config: Config, law: str) -> list[tuple[str, float, float]]:
     A decade either side of the config's value (the paper's default where the config has 0),
     inside the parameter's range, and the rate gains below the discrete stability bound
     a_max = bound(d) / dt of the base's rate and loop delay d (:mod:`fsmc_ros.core.discrete`):
-    k, alpha, beta, k_x <= a_max; g_hat_max <= a_max delta; k_theta <= a_max / v;
-    k_y <= (a_max / v)^2; k_phi <= a_max / v^2, v the reference's peak speed.
+    k, alpha, beta, k_x, ism_k, ism_lambda <= a_max; g_hat_max <= a_max delta;
+    k_theta <= a_max / v; k_y <= (a_max / v)^2; k_phi <= a_max / v^2, v the reference's peak
+    speed.
     """
     specs = parameter_specs()
     defaults = Config().kinematic
     a_max = discrete_gain_bound(loop_delay_steps(config)) / config.scenario.dt
     v = peak_speed(config)
     p = config.kinematic
-    caps = {'k': a_max, 'alpha': a_max, 'beta': a_max, 'k_x': a_max,
+    caps = {'k': a_max, 'alpha': a_max, 'beta': a_max, 'k_x': a_max, 'ism_k': a_max,
+            'ism_lambda': a_max,
             'g_hat_max': a_max * p.delta, 'k_theta': a_max / v, 'k_y': (a_max / v) ** 2,
             'k_phi': a_max / (v * v)}
     out = []
