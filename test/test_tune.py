@@ -103,7 +103,7 @@ def test_tune_command_writes_a_parameter_file_that_loads(short_base, tmp_path, c
     # fsmc sim takes the file as it is
     assert main(['sim', '--config', str(out), '--json']) == 0
     sim = json.loads(capsys.readouterr().out)
-    assert sim['controller'] == 'coupled'
+    assert sim['controller'] == base.kinematic.law
 
 
 def test_tune_command_prints_before_and_after(short_base, capsys):
