@@ -1,5 +1,5 @@
 """
-A robot's log: a bag with the base's topic names, written by ``mcap_ros2.writer``.
+A robot's log: a bag with the base's topic names (``mcap_ros2.writer``, the bag writer).
 
 The bag holds what ``ros2 bag record`` keeps on a velocity-controlled base running the
 package's trajectory generator and kinematic controller: ``/reference``,
@@ -13,6 +13,7 @@ import io
 import json
 import math
 
+import numpy as np
 import pytest
 
 from fsmc_ros import cli
@@ -152,3 +153,64 @@ def test_recomputed_errors_equal_the_recorded_state(tmp_path):
         assert state[key] == pytest.approx(run.series[key], abs=1e-12), key
     with BagReader(bag) as reader:
         assert reader.metadata_record('fsmc_ros')['law'] == 'paper'
+
+
+def write_realtime_log(path, data, every, latency_ns):
+    """
+    Write a realtime run as the recorder logs it, with the base's topic names.
+
+    The package's bag writer; wall-clock stamps; the controller answers every ``every``-th
+    /odom and stamps its TwistStamped with its own clock, ``latency_ns`` after the /odom.
+    """
+    from fsmc_ros.bag import cdr
+    from fsmc_ros.bag.simbag import _odometry
+    from fsmc_ros.bag.writer import BagWriter
+    odom_type, cmd_type = 'nav_msgs/msg/Odometry', 'geometry_msgs/msg/TwistStamped'
+    t0_ns = 1_700_000_000 * 10**9
+    with BagWriter(path) as bag:
+        for topic, type_name in (('/reference', odom_type), (ODOM, odom_type),
+                                 (CMD, cmd_type)):
+            bag.add_topic(topic, type_name)
+        for k in range(len(data['t'])):
+            ns = t0_ns + int(round(data['t'][k] * 1e9))
+            bag.write('/reference', cdr.encode(odom_type, _odometry(
+                ns, data['x_r'][k], data['y_r'][k], data['theta_r'][k], data['v_r'][k],
+                data['omega_r'][k])), ns, ns)
+            bag.write(ODOM, cdr.encode(odom_type, _odometry(
+                ns, data['x'][k], data['y'][k], data['theta'][k], data['v'][k],
+                data['omega'][k])), ns, ns)
+            if k % every == 0:
+                sent = ns + latency_ns
+                twist = {'linear': {'x': data['v_c'][k], 'y': 0.0, 'z': 0.0},
+                         'angular': {'x': 0.0, 'y': 0.0, 'z': data['omega_c'][k]}}
+                cmd = {'header': {'stamp': _stamp(sent), 'frame_id': 'base_link'},
+                       'twist': twist}
+                bag.write(CMD, cdr.encode(cmd_type, cmd), sent, sent)
+
+
+@pytest.mark.parametrize('every', [1, 2])
+def test_realtime_commands_on_their_own_clock_give_the_command_metrics(tmp_path, sim, every):
+    """
+    Commands stamped 0.7 ms after the /odom they answer are held at the odometry times.
+
+    At odometry sample k the command in force is the last one sent before it: that of
+    sample j = the largest multiple of ``every`` below k (j = 0 at k = 0, before any
+    command the first one).
+    """
+    from fsmc_ros.core.metrics import high_frequency_share, total_variation_rate
+    data, _ = sim
+    bag = tmp_path / 'realtime'
+    write_realtime_log(bag, data, every, 700_000)
+    code, out, err = run_main(['analyze', bag, '--json', *REMAP])
+    assert code == 0, err
+    got = json.loads(out)
+    k = np.arange(len(data['t']))
+    held = np.where(k == 0, 0, every * ((k - 1) // every))
+    t = data['t'] - data['t'][0]
+    for name, key in (('v_c', 'v_c'), ('omega_c', 'omega_c')):
+        u = data[name][held]
+        assert got[f'max_abs_{key}'] == pytest.approx(np.max(np.abs(u)), rel=1e-12)
+        assert got[f'tv_rate_{key}'] == pytest.approx(total_variation_rate(t, u), rel=1e-6)
+        assert got[f'hf_share_{key}'] == pytest.approx(high_frequency_share(t, u), rel=1e-6)
+    for key in TORQUE_KEYS:
+        assert got[key] is None, key  # no torques in a velocity base's log

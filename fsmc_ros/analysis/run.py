@@ -9,8 +9,11 @@ stamps), so a bag without the controllers' ``~/state`` topics can still be analy
 
 A robot's log names its topics after the base (``/diff_drive_controller/odom``): ``remap``
 maps each topic the analysis reads (``/odom``, ``/reference``, ``/cmd_vel``, ...) to the
-bag's name for it, like a ROS remap. ``/cmd_vel`` may be Twist or TwistStamped; torques
-and controller states are used only where recorded; every other topic is ignored.
+bag's name for it, like a ROS remap. ``/cmd_vel`` may be Twist or TwistStamped; commands
+stamped like the odometry (one per step: lockstep, offline) are taken as they are, others
+(a realtime controller stamps them with its own clock) as the command in force at each
+odometry time (zero-order hold). Torques and controller states are used only where
+recorded; every other topic is ignored.
 A velocity base's ``/simulated_plant/ground_truth`` gives ``x_true``, ``y_true``,
 ``theta_true`` on the same time base.
 """
@@ -183,6 +186,19 @@ def _same_times(a: np.ndarray, b: np.ndarray) -> bool:
     return len(a) == len(b) and bool(np.all(np.abs(a - b) <= SAME_TIME_S))
 
 
+def _held(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, ...]:
+    """
+    Return the columns of ``values`` (stamped ``ts``) in force at each time of ``t``.
+
+    Zero-order hold: the latest value at or before each time; before the first value, the
+    first one.
+    """
+    order = np.argsort(ts, kind='stable')
+    idx = np.clip(np.searchsorted(ts[order], t, side='right') - 1, 0, len(ts) - 1)
+    values = values[order][idx]
+    return tuple(values[:, i] for i in range(values.shape[1]))
+
+
 def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, ...]:
     """
     Resample a topic's values at the odometry times.
@@ -191,8 +207,7 @@ def _on_time_base(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> tuple[np
     latest value at each time (zero-order hold).
     """
     if len(ts) != len(t):
-        idx = np.clip(np.searchsorted(ts, t, side='right') - 1, 0, len(ts) - 1)
-        values = values[idx]
+        return _held(t, ts, values)
     return tuple(values[:, i] for i in range(values.shape[1]))
 
 
@@ -287,12 +302,17 @@ def load_run(path: str | os.PathLike, tolerant: bool = False,
         if data is not None and data.ndim == 2 and data.shape[1] >= 2 and len(data):
             series['tau_r'], series['tau_l'] = _on_time_base(
                 t, tq['t'] - (origin if tq['t'][0] > WALL_CLOCK_S else 0.0), data[:, :2])
-    if tp.CMD_VEL in arrays:
+    if tp.CMD_VEL in arrays and len(arrays[tp.CMD_VEL]['t']):
         cmd = arrays[tp.CMD_VEL]
         tc = cmd.get('stamp', cmd['t'])
         extra['cmd_vel'] = {'t': tc - origin, 'v_c': cmd['v'], 'omega_c': cmd['omega']}
         if _same_times(tc, t_odom[order]):
             series['v_c'], series['omega_c'] = cmd['v'], cmd['omega']
+        else:
+            # A realtime controller stamps its command with its own clock, after the /odom
+            # it answers: the metrics take the command in force at each odometry time.
+            series['v_c'], series['omega_c'] = _held(
+                t, tc - origin, np.column_stack([cmd['v'], cmd['omega']]))
     for topic, key in ((tp.KINEMATIC_STATE, 'kinematic'), (tp.DYNAMIC_STATE, 'dynamic'),
                        (tp.DISTURBANCE, 'disturbance')):
         if topic in arrays and arrays[topic].get('data') is not None:
