@@ -249,6 +249,37 @@ def test_mcap_library_layouts_are_read(tmp_path, variant):
     assert code == 0 and '| Count: 60 |' in out and '| Count: 20 |' in out, err
 
 
+# The conformance matrix of the summary's repeated records: rosbag2 and the mcap writers
+# may repeat the channels, the schemas, both or neither in the summary (conformance
+# variants rch, rsh); a record that is not repeated is only in the data section (inside
+# the chunks of a chunked file).
+SUMMARY_LAYOUTS = {
+    'unchunked': {'use_chunking': False},
+    'chunked, no indexes': {'index_types': IndexType.NONE},
+    'chunked, chunk and message indexes': {},
+    'small chunks, chunk and message indexes': {'chunk_size': 200},  # 28 chunks
+}
+REPEATED = {'neither': (False, False), 'rch': (True, False), 'rsh': (False, True),
+            'rch-rsh': (True, True)}
+
+
+@pytest.mark.parametrize('repeated', sorted(REPEATED))
+@pytest.mark.parametrize('layout', sorted(SUMMARY_LAYOUTS))
+def test_summary_repeating_channels_or_schemas_or_neither(tmp_path, layout, repeated):
+    msgs = sample_messages()
+    path = tmp_path / 'r.mcap'
+    channels, schemas = REPEATED[repeated]
+    write_library_file(path, msgs, repeat_channels=channels, repeat_schemas=schemas,
+                       **SUMMARY_LAYOUTS[layout])
+    with open(path, 'rb') as stream:  # the file has the layout it is meant to have
+        summary = make_reader(stream).get_summary()
+    assert bool(summary.channels) == channels and bool(summary.schemas) == schemas
+    assert_reads(path, msgs)
+    code, out, err = run_main(['bag', 'info', path])
+    assert code == 0 and 'Topic: /cmd_vel | Type: geometry_msgs/msg/Twist | Count: 60' in out \
+        and 'Topic: /chatter | Type: std_msgs/msg/String | Count: 20' in out, err
+
+
 def test_mcap_ros2_writer_file_is_read_and_recovered(tmp_path):
     """The issue's example: mcap_ros2.writer, Schema/Channel in chunks; truncations."""
     path = tmp_path / 'w.mcap'

@@ -3,8 +3,10 @@ Bag reader: rosbag2 bag directories and bare ``.mcap`` files, strict or tolerant
 
 Records are parsed by the ``mcap`` library (see ``mcap_io`` for the bounds kept here). A
 finished file is read through its summary (``SeekingReader.get_summary``): schemas,
-channels, statistics, chunk indexes and message indexes, without decompressing a chunk;
-the Footer's summary CRC and the chunk CRCs are checked. A file without a usable summary
+channels, statistics, chunk indexes and message indexes, without decompressing a chunk
+(except, when the summary repeats the channels but not their schemas, the first chunks, up
+to those holding the Schema records); the Footer's summary CRC and the chunk CRCs are
+checked. A file without a usable summary
 (no chunk or message indexes, Schema and Channel records only inside chunks, top-level
 messages), and every file in tolerant mode, is read linearly by the library's
 StreamReader (data-section CRC checked when strict), decompressing each chunk once to
@@ -281,6 +283,7 @@ class BagReader:
         # pass); the chunk CRCs are checked on every decompression, and the message indexes
         # against their chunks when messages() reads them.
         end_at = footer.summary_start
+        first_chunk = len(self._chunks)
         indexed = 0
         for ci in chunk_indexes:
             if not ci.message_index_offsets or \
@@ -299,10 +302,38 @@ class BagReader:
                                           ci.chunk_start_offset, index))
         if indexed != stats.message_count:
             return False  # top-level messages, or indexes that do not cover every message
+        if not self._schemas_from_chunks(data[:end_at], self._chunks[first_chunk:], scan):
+            return False  # a schema neither in the summary nor in a chunk: read linearly
         for mi in metadata_indexes:
             rec = mio.record_at(data[:end_at], mi.offset, Opcode.METADATA)
             self.metadata_records.append((rec.name, rec.metadata))
         return True
+
+    @staticmethod
+    def _schemas_from_chunks(data: memoryview, chunks: list[_ChunkRef],
+                             scan: _FileScan) -> bool:
+        """
+        Find the schemas the summary's channels use but the summary does not repeat.
+
+        The specification lets a summary repeat the channels without their schemas (the
+        writer's ``repeat_channels`` without ``repeat_schemas``): each Schema record is then
+        only inside a chunk, before the first message of a channel that uses it. The chunks
+        are decompressed in file order until every such schema is found (usually the first
+        one); False when one is in none of them.
+        """
+        missing = {c.schema_id for c in scan.channels.values()
+                   if c.schema_id and c.schema_id not in scan.schemas}
+        for ref in sorted(chunks, key=lambda c: c.offset):
+            if not missing:
+                break
+            raw = mio.decompress_chunk(mio.record_at(data, ref.offset, Opcode.CHUNK))
+            for opcode, _, body in mio.chunk_records(raw):
+                if opcode == Opcode.SCHEMA:
+                    rec = mio.parse(opcode, body)
+                    if rec.id in missing:
+                        scan.schemas[rec.id] = rec
+                        missing.discard(rec.id)
+        return not missing
 
     def _scan_linear(self, number: int, file: Path, data: memoryview,
                      scan: _FileScan) -> None:
