@@ -159,6 +159,75 @@ def test_shared_bag_values_equal_mcap_ros2(name, topic):
         assert np.array_equal(values, np.asarray(column, dtype=float), equal_nan=True), key
 
 
+def reencoded(src, dst, encoding):
+    """Copy an MCAP file record by record with every channel's message encoding replaced."""
+    schemas, channels = {}, {}
+    with open(src, 'rb') as stream, open(dst, 'wb') as out:
+        writer = Writer(out)
+        writer.start(profile='ros2', library='test')
+        for record in StreamReader(stream).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = writer.register_schema(record.name, record.encoding,
+                                                            record.data)
+            elif isinstance(record, Channel):
+                channels[record.id] = writer.register_channel(
+                    record.topic, encoding, schemas[record.schema_id], record.metadata)
+            elif isinstance(record, Message):
+                writer.add_message(channels[record.channel_id], record.log_time, record.data,
+                                   record.publish_time, record.sequence)
+        writer.finish()
+
+
+def wrong_rmw_test(tmp_path):
+    """rosbag2's wrong_rmw_test bag: its cdr_test with the encoding 'wrong_format'."""
+    bag = tmp_path / 'wrong_rmw_test'
+    bag.mkdir()
+    reencoded(BAGS / 'cdr_test' / 'cdr_test_0.mcap', bag / 'wrong_rmw_test_0.mcap',
+              'wrong_format')
+    text = (BAGS / 'cdr_test' / 'metadata.yaml').read_text()
+    (bag / 'metadata.yaml').write_text(
+        text.replace('serialization_format: cdr', 'serialization_format: wrong_format')
+        .replace('cdr_test_0.mcap', 'wrong_rmw_test_0.mcap'))
+    return bag
+
+
+@NEEDS_BAGS
+def test_bag_info_lists_an_encoding_it_cannot_decode(tmp_path):
+    """Like ros2 bag info: topics, types, counts and the encoding; decoding refuses."""
+    bag = wrong_rmw_test(tmp_path)
+    code, out, err = run_main(['bag', 'info', bag])
+    assert code == 0, err
+    assert 'Messages:          7' in out
+    for topic, type_name, count in (('/array_topic', 'test_msgs/msg/Arrays', 4),
+                                    ('/test_topic', 'test_msgs/msg/BasicTypes', 3)):
+        assert f'Topic: {topic} | Type: {type_name} | Count: {count} | ' \
+            'Serialization Format: wrong_format' in out
+    with BagReader(bag) as reader:
+        assert counts_of(reader) == SHARED['cdr_test']
+        for read in (lambda: list(reader.messages()),
+                     lambda: list(reader.messages(['/test_topic'])),
+                     lambda: read_arrays(reader, ['/array_topic'])):
+            with pytest.raises(BagError, match="message encoding 'wrong_format'"):
+                read()
+        assert read_arrays(reader) == {}  # all topics: those it can decode, none here
+    with pytest.raises(BagError, match="message encoding 'wrong_format'"):
+        recover(bag, tmp_path / 'copy')  # the copy would call the bytes cdr
+
+
+def test_analyze_refuses_an_encoding_it_cannot_decode_with_one_line(tmp_path):
+    code, _, err = run_main(['sim', '--duration', '0.2', '--dt', '0.01', '--out',
+                             tmp_path / 'sim'])
+    assert code == 0, err
+    bag = tmp_path / 'odd.mcap'
+    reencoded(tmp_path / 'sim' / 'sim_0.mcap', bag, 'wrong_format')
+    code, out, err = run_main(['bag', 'info', bag])
+    assert code == 0 and 'Topic: /odom | Type: nav_msgs/msg/Odometry | Count: 21 | ' \
+        'Serialization Format: wrong_format' in out, err
+    code, out, err = run_main(['analyze', bag])
+    assert code == 2 and err.startswith('fsmc: error: ') and err.count('\n') == 1, err
+    assert "message encoding 'wrong_format'" in err
+
+
 @NEEDS_BAGS
 def test_shared_split_bag_reads_all_files_and_recovers(tmp_path):
     counts = recover(BAGS / 'wbag', tmp_path / 'copy')

@@ -81,3 +81,22 @@ def test_replay_of_a_bag_of_types_not_installed_is_one_line(tmp_path):
     proc = subprocess.run([fsmc, 'replay', str(bags / 'cdr_test'), '--topics', '/test_topic'],
                           capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 2 and 'test_msgs/msg/BasicTypes is not installed' in proc.stderr
+
+
+def test_replay_of_an_encoding_it_cannot_decode_is_one_line(tmp_path):
+    """A Twist topic whose channel says 'wrong_format': bag info lists it, replay refuses."""
+    from pathlib import Path
+    from test_bag_layouts import reencoded
+    plain = tmp_path / 'plain'
+    with BagWriter(plain) as bag:
+        bag.add_topic(TOPIC, 'geometry_msgs/msg/Twist')
+        bag.write(TOPIC, cdr.encode('geometry_msgs/msg/Twist', {'linear': {'x': 1.0}}), T0)
+    odd = tmp_path / 'odd.mcap'
+    reencoded(plain / 'plain_0.mcap', odd, 'wrong_format')
+    fsmc = str(Path(sys.executable).with_name('fsmc'))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
+    proc = subprocess.run([fsmc, 'replay', str(odd)], capture_output=True, text=True,
+                          timeout=60, env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith('fsmc: error: ') and proc.stderr.count('\n') == 1
+    assert f"topic {TOPIC} has message encoding 'wrong_format'" in proc.stderr

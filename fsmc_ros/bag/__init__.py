@@ -15,6 +15,7 @@ Public API::
         .message_count, .start_ns, .end_ns, .duration_ns, .files, .ros_distro
         .metadata_records, .metadata_record(name)
         .messages(topics=None) -> (topic, type, bytes, log_time_ns, publish_time_ns)
+        .check_decodable(topics=None)   BagError for a topic that is not CDR-encoded
     read_topic_arrays(bag, topic) -> dict[str, np.ndarray]
     recover(broken, out) -> dict[str, int]
     cdr.encode(type_name, msg_dict) / cdr.decode(type_name, data)

@@ -36,7 +36,7 @@ import numpy as np
 from . import cdr
 from .errors import BagError
 from .msgdefs import fields_from_schema, fields_of, normalize_type
-from .reader import BagReader
+from .reader import BagReader, CDR
 
 _REC_HEAD = 31  # opcode u8, length u64, channel u16, sequence u32, log u64, publish u64
 
@@ -148,9 +148,11 @@ def read_arrays(bag: str | os.PathLike | BagReader, topics: list[str] | None = N
     """Decode several topics (default: all) in one pass over the chunks; topic -> arrays."""
     reader = BagReader(bag, tolerant=tolerant) if isinstance(bag, (str, os.PathLike)) else bag
     try:
-        # service-event topics are listed by `bag info` and not decoded
-        names = [n for n, t in reader.topics.items() if not t.service] if topics is None \
+        # service-event topics and other encodings are listed by `bag info`, not decoded
+        names = [n for n, t in reader.topics.items()
+                 if not t.service and t.serialization_format == CDR] if topics is None \
             else list(topics)
+        reader.check_decodable(names)
         decoders = {name: _TopicDecoder(reader, name) for name in names}
         by_channel = {}
         for name in names:

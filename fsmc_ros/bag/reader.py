@@ -33,6 +33,7 @@ from .errors import BagError
 from .mcap_io import Opcode
 
 
+CDR = 'cdr'  # the only message encoding decoded (rosbag2's serialization format)
 MAX_METADATA_BYTES = 1 << 20  # rosbag2 writes a few kB; PyYAML needs seconds per MB
 # libyaml parses fast and refuses deep nesting early; the Python parser took a minute on
 # 50 000 nested brackets and then overflowed the stack
@@ -399,21 +400,24 @@ class BagReader:
                     continue  # the chunk with its Schema record was lost: orphan messages
                 raise _Fatal(f'{file}: channel {channel.topic} refers to missing schema '
                              f'{channel.schema_id}')
-            if channel.message_encoding != 'cdr':
-                raise _Fatal(f'{file}: channel {channel.topic} has message encoding '
-                             f'{channel.message_encoding!r} (expected cdr)')
+            # any encoding is listed (like ros2 bag info); only decoding refuses non-cdr
             info = self.topics.get(channel.topic)
             if info is None:
                 info = TopicInfo(
                     channel.topic, schema.name,
                     qos=normalize_qos(channel.metadata.get('offered_qos_profiles', '')),
                     definition=schema.data.decode('utf-8', 'replace'),
+                    serialization_format=channel.message_encoding,
                     type_hash=channel.metadata.get('topic_type_hash', ''),
                     service=is_service_event(channel.topic, schema.name))
                 self.topics[channel.topic] = info
             elif info.type != schema.name:
                 raise BagError(f'{file}: topic {channel.topic} has two types, {info.type} '
                                f'and {schema.name}')
+            elif info.serialization_format != channel.message_encoding:
+                raise BagError(f'{file}: topic {channel.topic} has two message encodings, '
+                               f'{info.serialization_format!r} and '
+                               f'{channel.message_encoding!r}')
             info.channel_ids.append((number, channel.id))
             self._channels[(number, channel.id)] = info
 
@@ -478,6 +482,21 @@ class BagReader:
                     pass
         return ''
 
+    def check_decodable(self, topics: list[str] | None = None) -> None:
+        """
+        Raise BagError if one of ``topics`` (default: all) is not CDR-encoded.
+
+        Such a topic is listed (``bag info``) but its bytes cannot be decoded or republished
+        as CDR: every reader of message data calls this first.
+        """
+        names = self.topics if topics is None else topics
+        for name in names:
+            info = self.topics.get(name)
+            if info is not None and info.serialization_format != CDR:
+                raise BagError(f'{self.path}: topic {name} has message encoding '
+                               f'{info.serialization_format!r}; only {CDR} messages can be '
+                               'decoded (fsmc bag info lists it)')
+
     def metadata_record(self, name: str) -> dict[str, str] | None:
         """Return the last MCAP Metadata record called ``name``, None when there is none."""
         found = [items for n, items in self.metadata_records if n == name]
@@ -526,7 +545,9 @@ class BagReader:
         Yield (topic, type, serialized CDR bytes, log_time_ns, publish_time_ns).
 
         Messages come in log-time order (ties keep file order); only ``topics`` if given.
+        Raises BagError (see :meth:`check_decodable`) for a topic that is not CDR.
         """
+        self.check_decodable(topics)
         wanted = None if topics is None else set(topics)
         heap: list[tuple[int, int, int, int, int, bytes]] = []
         serial = 0

@@ -121,6 +121,7 @@ class Replay(FsmcNode):
         missing = sorted(set(topics or ()) - set(reader.topics))
         if missing:
             raise BagError(f'{reader.path}: no topic {", ".join(missing)} in the bag')
+        reader.check_decodable(self.topics)  # raw bytes go out as CDR: refuse other encodings
         self.pubs = {}
         skipped = []
         for name in list(self.topics):
