@@ -4,11 +4,13 @@ Dynamic controller node: ``/cmd_vel`` + ``/odom`` -> ``/wheel_torques`` (exponen
 Topics (names remappable):
 
 - sub ``/cmd_vel`` (geometry_msgs/TwistStamped, or Twist with ``use_stamped_cmd_vel:
-  false``; reliable, volatile, depth 1000): commanded (v_c [m/s], omega_c [rad/s]);
-- sub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 1000): measured (v, omega);
-- pub ``/wheel_torques`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000),
+  false``; reliable, volatile; depth 10 000 in lockstep, 1 in realtime): commanded
+  (v_c [m/s], omega_c [rad/s]);
+- sub ``/odom`` (nav_msgs/Odometry; reliable, volatile; depth 10 000 in lockstep, 1 in
+  realtime): measured (v, omega);
+- pub ``/wheel_torques`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10 000),
   labelled ``tau_r,tau_l@<stamp of the /odom used>``: wheel torques [N*m];
-- pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
+- pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10 000), labelled
   ``s3,s4,v_c_dot,omega_c_dot,tau_r,tau_l@<stamp of the /odom used>``;
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 

@@ -3,13 +3,13 @@ Kinematic controller node: ``/reference`` + ``/odom`` -> ``/cmd_vel`` (GFTSM + f
 
 Topics (names remappable):
 
-- sub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 1000): measured pose and body
-  twist;
-- sub ``/reference`` (nav_msgs/Odometry, reliable, volatile, depth 1000): reference pose and
-  feed-forward (v_r, omega_r) in ``twist``;
+- sub ``/odom`` (nav_msgs/Odometry; reliable, volatile; depth 10 000 in lockstep, 1 in
+  realtime): measured pose and body twist;
+- sub ``/reference`` (nav_msgs/Odometry; reliable, volatile; depth 10 000 in lockstep, 1 in
+  realtime): reference pose and feed-forward (v_r, omega_r) in ``twist``;
 - pub ``/cmd_vel`` (geometry_msgs/TwistStamped, or Twist with ``use_stamped_cmd_vel:
-  false``; reliable, volatile, depth 1000): (v_c [m/s], omega_c [rad/s]) after the limits;
-- pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
+  false``; reliable, volatile, depth 10 000): (v_c [m/s], omega_c [rad/s]) after the limits;
+- pub ``~/state`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10 000), labelled
   ``x_e,y_e,theta_e,s1,s2,s2_dot,g,g_hat,v_c,omega_c@<stamp of the /odom used>``;
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 

@@ -9,20 +9,21 @@ speed limiter, command delay, wheel-speed lag, slip, encoder odometry) driven by
 Topics (names remappable):
 
 - sub ``/wheel_torques`` (torque model; std_msgs/Float64MultiArray [tau_r, tau_l] N*m,
-  reliable, volatile, depth 10); exactly two finite values, else ignored and counted on
-  /diagnostics;
+  reliable, volatile; depth 10 000 in lockstep, 1 in realtime); exactly two finite values,
+  else ignored and counted on /diagnostics;
 - sub ``/cmd_vel`` (velocity model; geometry_msgs/TwistStamped, or Twist with
-  ``use_stamped_cmd_vel: false``): (v [m/s], omega [rad/s]); NaN/inf ignored and counted;
-- pub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 1000): pose in ``frame_id``
+  ``use_stamped_cmd_vel: false``; reliable, volatile; depth 10 000 in lockstep, 1 in
+  realtime): (v [m/s], omega [rad/s]); NaN/inf ignored and counted;
+- pub ``/odom`` (nav_msgs/Odometry, reliable, volatile, depth 10 000): pose in ``frame_id``
   (``odom``), body twist of ``child_frame_id`` (``base_link``);
-- pub ``/joint_states`` (sensor_msgs/JointState, reliable, volatile, depth 1000):
+- pub ``/joint_states`` (sensor_msgs/JointState, reliable, volatile, depth 10 000):
   ``right_wheel_joint``, ``left_wheel_joint``: angle [rad], speed [rad/s], applied torque
   [N*m] (velocity model: true wheel angles and speeds, no effort);
 - pub ``~/ground_truth`` (velocity model; geometry_msgs/PoseStamped, reliable, volatile,
-  depth 1000): the true pose, stamped like ``/odom`` (the odometry drifts from it);
-- pub ``/disturbance`` (std_msgs/Float64MultiArray, reliable, volatile, depth 1000), labelled
+  depth 10 000): the true pose, stamped like ``/odom`` (the odometry drifts from it);
+- pub ``/disturbance`` (std_msgs/Float64MultiArray, reliable, volatile, depth 10 000), labelled
   ``dv,domega,r_v,r_omega@<stamp>``: the injected disturbance [m/s, rad/s, N, N*m];
-- pub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 1000): in lockstep, or in
+- pub ``/clock`` (rosgraph_msgs/Clock, reliable, volatile, depth 10 000): in lockstep, or in
   realtime with ``publish_clock: true``;
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 

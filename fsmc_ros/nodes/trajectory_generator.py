@@ -3,7 +3,7 @@ Trajectory generator node: ``/reference`` (nav_msgs/Odometry) and ``/reference_p
 
 Topics (names remappable):
 
-- pub ``/reference`` (nav_msgs/Odometry, reliable, volatile, depth 1000): reference pose
+- pub ``/reference`` (nav_msgs/Odometry, reliable, volatile, depth 10 000): reference pose
   (x_r [m], y_r [m], theta_r [rad] as a quaternion) in ``frame_id`` and the feed-forward
   v_r [m/s] (``twist.linear.x``) and omega_r [rad/s] (``twist.angular.z``);
 - pub ``/reference_path`` (nav_msgs/Path, reliable, transient local, depth 1): the whole
@@ -12,9 +12,10 @@ Topics (names remappable):
 
 - sub ``plan`` (nav_msgs/Path, reliable, volatile, depth 5): a route to follow, e.g. from
   Nav2's planner (``-r plan:=/plan``);
-- sub ``odom`` (nav_msgs/Odometry): the robot's pose, for ``scenario.anchor: start_pose``
-  and for a plan that arrives before any reference; in lockstep (reliable, depth 10 000)
-  its stamps are the ticks of the run and the node's sim time (no ``/clock`` reader);
+- sub ``odom`` (nav_msgs/Odometry; reliable, volatile; depth 10 000 in lockstep, 1 in
+  realtime): the robot's pose, for ``scenario.anchor: start_pose`` and for a plan that
+  arrives before any reference; in lockstep its stamps are the ticks of the run and the
+  node's sim time (no ``/clock`` reader);
 - pub ``goal`` (geometry_msgs/PoseStamped, reliable, transient local, depth 1): the goal of
   the route being followed (below);
 - pub ``route_waypoints`` (nav_msgs/Path, reliable, transient local, depth 1): that route's
