@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import sys
 from pathlib import Path
 from typing import Any
 from collections.abc import Mapping
@@ -37,6 +36,7 @@ from fsmc_ros.core.config import Config
 from fsmc_ros.core.kinematic import error_posture
 from fsmc_ros.core.mathlib import ARRAY
 from fsmc_ros.core.metrics import compute_metrics, path_metrics
+from fsmc_ros.core.progress import ProgressBar
 from fsmc_ros.core.params import PathParams
 from fsmc_ros.core.path import polyline_length
 
@@ -55,7 +55,7 @@ TYPES = {tp.ODOM: ('nav_msgs/msg/Odometry',), tp.REFERENCE: ('nav_msgs/msg/Odome
 
 
 class _Progress:
-    """A reader proxy that draws a progress bar on stderr while its chunks are decoded."""
+    """A reader proxy that shows a progress bar on stderr while its chunks are decoded."""
 
     def __init__(self, reader: BagReader, label: str) -> None:
         self._reader = reader
@@ -67,24 +67,16 @@ class _Progress:
 
     def chunk_buffers(self, channels=None):
         """
-        Yield the reader's chunks, drawing the bar as they go.
+        Yield the reader's chunks, updating the bar as they go.
 
         Chunks without the wanted topics are skipped by the reader; they count as done.
         """
-        width, shown = 30, -1
+        bar = ProgressBar(self.total, self._label)
         for i, item in enumerate(self._reader.chunk_buffers(channels), 1):
-            done = min(i, self.total) * width // max(self.total, 1)
-            if done != shown:
-                self._draw(done, width)
-                shown = done
+            bar.update(min(i, self.total))
             yield item
-        self._draw(width, width)
-        sys.stderr.write('\n')
-
-    def _draw(self, done: int, width: int) -> None:
-        sys.stderr.write(f'\r{self._label} [{"#" * done}{"." * (width - done)}] '
-                         f'{100 * done // width:3d} %')
-        sys.stderr.flush()
+        bar.update(self.total)
+        bar.close()
 
 
 @dataclasses.dataclass

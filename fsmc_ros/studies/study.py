@@ -18,7 +18,6 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,7 @@ from fsmc_ros.core.batch import batch_metrics, BatchSpec, ChannelArrays, SHAPES
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
+from fsmc_ros.core.progress import ProgressBar
 from fsmc_ros.studies.cluster import chunks, Executor, report_progress, task_threads
 
 STUDY_SHAPES = ('sine', 'step', 'noise')
@@ -182,35 +182,6 @@ def study_tasks(base: Config, spec: BatchSpec, laws: Sequence[str]
     not depend on where they run.
     """
     return [(base, slice_spec(spec, part), list(laws)) for part in chunks(spec.size)]
-
-
-class ProgressBar:
-    """A one-line progress bar on a stream (stderr), redrawn in place."""
-
-    def __init__(self, total: int, label: str, stream: Any = None, width: int = 30) -> None:
-        self.total = max(total, 1)
-        self.label = label
-        self.stream = stream if stream is not None else sys.stderr
-        self.width = width
-        self.t0 = time.perf_counter()
-
-    def update(self, done: float, note: str = '') -> None:
-        """Redraw with ``done`` of ``total`` finished."""
-        frac = min(max(done / self.total, 0.0), 1.0)
-        fill = int(round(frac * self.width))
-        bar = '#' * fill + '-' * (self.width - fill)
-        elapsed = time.perf_counter() - self.t0
-        self.stream.write(f'\r{self.label} [{bar}] {100 * frac:5.1f}% {elapsed:6.1f} s {note}')
-        self.stream.flush()
-
-    def callback(self, done: float, total: int) -> None:
-        """Redraw with ``done`` tasks finished (the progress callback of an Executor)."""
-        self.update(done)
-
-    def close(self) -> None:
-        """End the line."""
-        self.stream.write('\n')
-        self.stream.flush()
 
 
 @dataclasses.dataclass

@@ -45,11 +45,12 @@ import numpy as np
 from fsmc_ros.core.batch import BatchSpec, METRIC_SIGNALS, simulate_batch
 from fsmc_ros.core.discrete import discrete_gain_bound, gain_checks, loop_delay_steps
 from fsmc_ros.core.params import Config, ConfigError, flatten, LAWS, parameter_specs
+from fsmc_ros.core.progress import ProgressBar
 from fsmc_ros.core.trajectory import config_time_scale, reference_peaks, \
     trajectory_from_scenario
 from fsmc_ros.studies.cluster import chunks, Executor, report_progress, task_threads
-from fsmc_ros.studies.study import (draw_samples, ProgressBar, run_success, slice_spec,
-                                    StudyRanges, StudySamples)
+from fsmc_ros.studies.study import (draw_samples, run_success, slice_spec, StudyRanges,
+                                    StudySamples)
 
 # The gains tuned per law (kinematic.*): the ones its command uses.
 TUNED_GAINS: dict[str, tuple[str, ...]] = {
