@@ -159,6 +159,75 @@ def test_shared_bag_values_equal_mcap_ros2(name, topic):
         assert np.array_equal(values, np.asarray(column, dtype=float), equal_nan=True), key
 
 
+def reencoded(src, dst, encoding):
+    """Copy an MCAP file record by record with every channel's message encoding replaced."""
+    schemas, channels = {}, {}
+    with open(src, 'rb') as stream, open(dst, 'wb') as out:
+        writer = Writer(out)
+        writer.start(profile='ros2', library='test')
+        for record in StreamReader(stream).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = writer.register_schema(record.name, record.encoding,
+                                                            record.data)
+            elif isinstance(record, Channel):
+                channels[record.id] = writer.register_channel(
+                    record.topic, encoding, schemas[record.schema_id], record.metadata)
+            elif isinstance(record, Message):
+                writer.add_message(channels[record.channel_id], record.log_time, record.data,
+                                   record.publish_time, record.sequence)
+        writer.finish()
+
+
+def wrong_rmw_test(tmp_path):
+    """rosbag2's wrong_rmw_test bag: its cdr_test with the encoding 'wrong_format'."""
+    bag = tmp_path / 'wrong_rmw_test'
+    bag.mkdir()
+    reencoded(BAGS / 'cdr_test' / 'cdr_test_0.mcap', bag / 'wrong_rmw_test_0.mcap',
+              'wrong_format')
+    text = (BAGS / 'cdr_test' / 'metadata.yaml').read_text()
+    (bag / 'metadata.yaml').write_text(
+        text.replace('serialization_format: cdr', 'serialization_format: wrong_format')
+        .replace('cdr_test_0.mcap', 'wrong_rmw_test_0.mcap'))
+    return bag
+
+
+@NEEDS_BAGS
+def test_bag_info_lists_an_encoding_it_cannot_decode(tmp_path):
+    """Like ros2 bag info: topics, types, counts and the encoding; decoding refuses."""
+    bag = wrong_rmw_test(tmp_path)
+    code, out, err = run_main(['bag', 'info', bag])
+    assert code == 0, err
+    assert 'Messages:          7' in out
+    for topic, type_name, count in (('/array_topic', 'test_msgs/msg/Arrays', 4),
+                                    ('/test_topic', 'test_msgs/msg/BasicTypes', 3)):
+        assert f'Topic: {topic} | Type: {type_name} | Count: {count} | ' \
+            'Serialization Format: wrong_format' in out
+    with BagReader(bag) as reader:
+        assert counts_of(reader) == SHARED['cdr_test']
+        for read in (lambda: list(reader.messages()),
+                     lambda: list(reader.messages(['/test_topic'])),
+                     lambda: read_arrays(reader, ['/array_topic'])):
+            with pytest.raises(BagError, match="message encoding 'wrong_format'"):
+                read()
+        assert read_arrays(reader) == {}  # all topics: those it can decode, none here
+    with pytest.raises(BagError, match="message encoding 'wrong_format'"):
+        recover(bag, tmp_path / 'copy')  # the copy would call the bytes cdr
+
+
+def test_analyze_refuses_an_encoding_it_cannot_decode_with_one_line(tmp_path):
+    code, _, err = run_main(['sim', '--duration', '0.2', '--dt', '0.01', '--out',
+                             tmp_path / 'sim'])
+    assert code == 0, err
+    bag = tmp_path / 'odd.mcap'
+    reencoded(tmp_path / 'sim' / 'sim_0.mcap', bag, 'wrong_format')
+    code, out, err = run_main(['bag', 'info', bag])
+    assert code == 0 and 'Topic: /odom | Type: nav_msgs/msg/Odometry | Count: 21 | ' \
+        'Serialization Format: wrong_format' in out, err
+    code, out, err = run_main(['analyze', bag])
+    assert code == 2 and err.startswith('fsmc: error: ') and err.count('\n') == 1, err
+    assert "message encoding 'wrong_format'" in err
+
+
 @NEEDS_BAGS
 def test_shared_split_bag_reads_all_files_and_recovers(tmp_path):
     counts = recover(BAGS / 'wbag', tmp_path / 'copy')
@@ -247,6 +316,37 @@ def test_mcap_library_layouts_are_read(tmp_path, variant):
     assert_reads(path, msgs)
     code, out, err = run_main(['bag', 'info', path])
     assert code == 0 and '| Count: 60 |' in out and '| Count: 20 |' in out, err
+
+
+# The conformance matrix of the summary's repeated records: rosbag2 and the mcap writers
+# may repeat the channels, the schemas, both or neither in the summary (conformance
+# variants rch, rsh); a record that is not repeated is only in the data section (inside
+# the chunks of a chunked file).
+SUMMARY_LAYOUTS = {
+    'unchunked': {'use_chunking': False},
+    'chunked, no indexes': {'index_types': IndexType.NONE},
+    'chunked, chunk and message indexes': {},
+    'small chunks, chunk and message indexes': {'chunk_size': 200},  # 28 chunks
+}
+REPEATED = {'neither': (False, False), 'rch': (True, False), 'rsh': (False, True),
+            'rch-rsh': (True, True)}
+
+
+@pytest.mark.parametrize('repeated', sorted(REPEATED))
+@pytest.mark.parametrize('layout', sorted(SUMMARY_LAYOUTS))
+def test_summary_repeating_channels_or_schemas_or_neither(tmp_path, layout, repeated):
+    msgs = sample_messages()
+    path = tmp_path / 'r.mcap'
+    channels, schemas = REPEATED[repeated]
+    write_library_file(path, msgs, repeat_channels=channels, repeat_schemas=schemas,
+                       **SUMMARY_LAYOUTS[layout])
+    with open(path, 'rb') as stream:  # the file has the layout it is meant to have
+        summary = make_reader(stream).get_summary()
+    assert bool(summary.channels) == channels and bool(summary.schemas) == schemas
+    assert_reads(path, msgs)
+    code, out, err = run_main(['bag', 'info', path])
+    assert code == 0 and 'Topic: /cmd_vel | Type: geometry_msgs/msg/Twist | Count: 60' in out \
+        and 'Topic: /chatter | Type: std_msgs/msg/String | Count: 20' in out, err
 
 
 def test_mcap_ros2_writer_file_is_read_and_recovered(tmp_path):

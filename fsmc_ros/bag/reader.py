@@ -3,8 +3,10 @@ Bag reader: rosbag2 bag directories and bare ``.mcap`` files, strict or tolerant
 
 Records are parsed by the ``mcap`` library (see ``mcap_io`` for the bounds kept here). A
 finished file is read through its summary (``SeekingReader.get_summary``): schemas,
-channels, statistics, chunk indexes and message indexes, without decompressing a chunk;
-the Footer's summary CRC and the chunk CRCs are checked. A file without a usable summary
+channels, statistics, chunk indexes and message indexes, without decompressing a chunk
+(except, when the summary repeats the channels but not their schemas, the first chunks, up
+to those holding the Schema records); the Footer's summary CRC and the chunk CRCs are
+checked. A file without a usable summary
 (no chunk or message indexes, Schema and Channel records only inside chunks, top-level
 messages), and every file in tolerant mode, is read linearly by the library's
 StreamReader (data-section CRC checked when strict), decompressing each chunk once to
@@ -31,6 +33,7 @@ from .errors import BagError
 from .mcap_io import Opcode
 
 
+CDR = 'cdr'  # the only message encoding decoded (rosbag2's serialization format)
 MAX_METADATA_BYTES = 1 << 20  # rosbag2 writes a few kB; PyYAML needs seconds per MB
 # libyaml parses fast and refuses deep nesting early; the Python parser took a minute on
 # 50 000 nested brackets and then overflowed the stack
@@ -281,6 +284,7 @@ class BagReader:
         # pass); the chunk CRCs are checked on every decompression, and the message indexes
         # against their chunks when messages() reads them.
         end_at = footer.summary_start
+        first_chunk = len(self._chunks)
         indexed = 0
         for ci in chunk_indexes:
             if not ci.message_index_offsets or \
@@ -299,10 +303,38 @@ class BagReader:
                                           ci.chunk_start_offset, index))
         if indexed != stats.message_count:
             return False  # top-level messages, or indexes that do not cover every message
+        if not self._schemas_from_chunks(data[:end_at], self._chunks[first_chunk:], scan):
+            return False  # a schema neither in the summary nor in a chunk: read linearly
         for mi in metadata_indexes:
             rec = mio.record_at(data[:end_at], mi.offset, Opcode.METADATA)
             self.metadata_records.append((rec.name, rec.metadata))
         return True
+
+    @staticmethod
+    def _schemas_from_chunks(data: memoryview, chunks: list[_ChunkRef],
+                             scan: _FileScan) -> bool:
+        """
+        Find the schemas the summary's channels use but the summary does not repeat.
+
+        The specification lets a summary repeat the channels without their schemas (the
+        writer's ``repeat_channels`` without ``repeat_schemas``): each Schema record is then
+        only inside a chunk, before the first message of a channel that uses it. The chunks
+        are decompressed in file order until every such schema is found (usually the first
+        one); False when one is in none of them.
+        """
+        missing = {c.schema_id for c in scan.channels.values()
+                   if c.schema_id and c.schema_id not in scan.schemas}
+        for ref in sorted(chunks, key=lambda c: c.offset):
+            if not missing:
+                break
+            raw = mio.decompress_chunk(mio.record_at(data, ref.offset, Opcode.CHUNK))
+            for opcode, _, body in mio.chunk_records(raw):
+                if opcode == Opcode.SCHEMA:
+                    rec = mio.parse(opcode, body)
+                    if rec.id in missing:
+                        scan.schemas[rec.id] = rec
+                        missing.discard(rec.id)
+        return not missing
 
     def _scan_linear(self, number: int, file: Path, data: memoryview,
                      scan: _FileScan) -> None:
@@ -368,21 +400,24 @@ class BagReader:
                     continue  # the chunk with its Schema record was lost: orphan messages
                 raise _Fatal(f'{file}: channel {channel.topic} refers to missing schema '
                              f'{channel.schema_id}')
-            if channel.message_encoding != 'cdr':
-                raise _Fatal(f'{file}: channel {channel.topic} has message encoding '
-                             f'{channel.message_encoding!r} (expected cdr)')
+            # any encoding is listed (like ros2 bag info); only decoding refuses non-cdr
             info = self.topics.get(channel.topic)
             if info is None:
                 info = TopicInfo(
                     channel.topic, schema.name,
                     qos=normalize_qos(channel.metadata.get('offered_qos_profiles', '')),
                     definition=schema.data.decode('utf-8', 'replace'),
+                    serialization_format=channel.message_encoding,
                     type_hash=channel.metadata.get('topic_type_hash', ''),
                     service=is_service_event(channel.topic, schema.name))
                 self.topics[channel.topic] = info
             elif info.type != schema.name:
                 raise BagError(f'{file}: topic {channel.topic} has two types, {info.type} '
                                f'and {schema.name}')
+            elif info.serialization_format != channel.message_encoding:
+                raise BagError(f'{file}: topic {channel.topic} has two message encodings, '
+                               f'{info.serialization_format!r} and '
+                               f'{channel.message_encoding!r}')
             info.channel_ids.append((number, channel.id))
             self._channels[(number, channel.id)] = info
 
@@ -447,6 +482,21 @@ class BagReader:
                     pass
         return ''
 
+    def check_decodable(self, topics: list[str] | None = None) -> None:
+        """
+        Raise BagError if one of ``topics`` (default: all) is not CDR-encoded.
+
+        Such a topic is listed (``bag info``) but its bytes cannot be decoded or republished
+        as CDR: every reader of message data calls this first.
+        """
+        names = self.topics if topics is None else topics
+        for name in names:
+            info = self.topics.get(name)
+            if info is not None and info.serialization_format != CDR:
+                raise BagError(f'{self.path}: topic {name} has message encoding '
+                               f'{info.serialization_format!r}; only {CDR} messages can be '
+                               'decoded (fsmc bag info lists it)')
+
     def metadata_record(self, name: str) -> dict[str, str] | None:
         """Return the last MCAP Metadata record called ``name``, None when there is none."""
         found = [items for n, items in self.metadata_records if n == name]
@@ -495,7 +545,9 @@ class BagReader:
         Yield (topic, type, serialized CDR bytes, log_time_ns, publish_time_ns).
 
         Messages come in log-time order (ties keep file order); only ``topics`` if given.
+        Raises BagError (see :meth:`check_decodable`) for a topic that is not CDR.
         """
+        self.check_decodable(topics)
         wanted = None if topics is None else set(topics)
         heap: list[tuple[int, int, int, int, int, bytes]] = []
         serial = 0
