@@ -106,16 +106,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     velocity = s.get('plant_model') == 'velocity'
     tv_key = 'tv_rate_omega_c' if velocity else 'tv_rate_tau'  # no torques on a velocity base
     head = ('success', 'mean|x_e| p50', 'p95', 'mean|y_e| p50', 'p95',
-            'TV(w_c)/s p50' if velocity else 'TV(tau)/s p50')
-    print(f"  {'law':<10}" + ''.join(f'{h:>15}' for h in head))
+            'TV(w_c)/s p50' if velocity else 'TV(tau)/s p50', 'steady p50', 'p95', 'max')
+    print(f"  {'law':<10}" + ''.join(f'{h:>14}' for h in head))
     for law, row in summary['laws'].items():
         m = row['metrics']
         cells = [f"{100 * row['success_rate']:.1f} %"]
         for key, q in (('mean_abs_xe', 'median'), ('mean_abs_xe', 'p95'),
                        ('mean_abs_ye', 'median'), ('mean_abs_ye', 'p95'),
-                       (tv_key, 'median')):
+                       (tv_key, 'median'), ('steady_position_error', 'median'),
+                       ('steady_position_error', 'p95'), ('steady_position_error', 'max')):
             cells.append(fmt(m[key].get(q)))
-        print(f'  {law:<10}' + ''.join(f'{c:>15}' for c in cells))
+        print(f'  {law:<10}' + ''.join(f'{c:>14}' for c in cells))
     print(f'Success: {SUCCESS_DEFINITION} (recovery '
           f"{s['ranges']['recovery']:g} s, threshold {s['threshold_m']:g} m).")
     for p in summary.get('files', []):

@@ -31,6 +31,8 @@ from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajector
 
 # Signals the metrics need; the default record of a batch.
 METRIC_SIGNALS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c', 'tau_r', 'tau_l')
+# What the velocity model adds: the true pose and the reference (steady_position_error).
+TRUTH_METRIC_SIGNALS = ('x_r', 'y_r', 'x_true', 'y_true')
 # Flat parameter names that may differ between the runs of one batch.
 PER_RUN_KEYS = ('scenario.initial_error', 'plant.mass_scale', 'plant.inertia_scale',
                 'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed',
@@ -477,7 +479,8 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     Per law, the metrics of every run, as ``simulate_batch(...).metrics()`` bit for bit.
 
     For each law: ``simulate_batch(config with kinematic.law = law, spec,
-    record=METRIC_SIGNALS).metrics(threshold, chatter_cutoff_hz)``.
+    record=METRIC_SIGNALS).metrics(threshold, chatter_cutoff_hz)`` (the velocity model also
+    records :data:`TRUTH_METRIC_SIGNALS`: the true pose's steady error).
 
     The runs go block by block, every law on a block before the next: the block's odometry
     noise is drawn once for all laws, and only one block's signals are held (a study needs
@@ -490,7 +493,9 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     """
     clock = time.perf_counter
     spent = {'simulate_s': 0.0, 'metrics_s': 0.0}
-    inp = _inputs(config, spec, None, METRIC_SIGNALS)
+    record = METRIC_SIGNALS + (TRUTH_METRIC_SIGNALS if config.plant.model == 'velocity'
+                               else ())
+    inp = _inputs(config, spec, None, record)
     size, n = spec.size, inp.n
     windows = _windows(config, spec)
     configs = {law: config.with_values(kinematic__law=law) for law in laws}
