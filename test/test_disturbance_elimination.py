@@ -200,3 +200,13 @@ def test_study_draws_the_base_classes_when_asked(capsys):
     assert run.base.omega_gain == float(s.omega_gain[4])
     assert main(['study', '--base-errors', 'classes', '--runs', '2']) == 2
     assert 'velocity base' in capsys.readouterr().err
+
+
+def test_offset_ism_integrates_the_turn_while_only_the_speed_is_at_its_limit():
+    # the point is 0.2 m behind and 0.2 m to the left: v_c is cut to v_max, omega is only
+    # scaled with it (curvature kept) and below omega_max, so z2 integrates on
+    kc = _controller(LimitParams(v_max=0.05, omega_max=5.0))
+    out = kc.step(0.0, 0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.2, 0.0, 0.0, 0.0)
+    assert out.saturated and out.v_c == pytest.approx(0.05) and 0.0 < out.omega_c < 5.0
+    assert kc._state[Z1] == 0.0
+    assert kc._state[Z2] == pytest.approx(0.2 * 0.02)

@@ -166,7 +166,8 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
         state[G_HAT] = lib.minimum(g_hat + params.k1 * lib.fabs(g) * dt, params.g_hat_max)
     else:
         g = g_hat = 0.0 * s2
-    v_l, omega_l, saturated = limit_command(limiter[0], limiter[1], v_c, omega_c, dt, limits,
+    prev_v, prev_omega = limiter[0], limiter[1]
+    v_l, omega_l, saturated = limit_command(prev_v, prev_omega, v_c, omega_c, dt, limits,
                                             robot, lib)
     limiter[0], limiter[1] = v_l, omega_l
     cut = saturated and not unlimited(limits)
@@ -181,12 +182,24 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
     d_v, d_w = gain * state[Z1], gain * state[Z2] / params.ism_offset
     psi = state[PSI_HAT]
     if gain > 0.0:
-        # The integrals within |K lambda z| <= ism_d_max; while a limit cuts the command,
-        # an axis integrates only where that lowers its command (clamping anti-windup).
+        # The integrals within |K lambda z| <= ism_d_max; an axis whose output is at a limit
+        # integrates only where that lowers its command (clamping anti-windup). The other
+        # axis, only scaled with it to keep the curvature, integrates on: its output still
+        # grows with its command. The wheel-speed limit is counted against v.
         z_max = params.ism_d_max / gain
-        if not cut or e1 * v_c < 0.0:
+        cut_v, cut_w = cut, cut
+        if cut:
+            near = 1.0 - 1e-9
+            wheels = lib.maximum(lib.fabs(v_l + robot.half_track * omega_l),
+                                 lib.fabs(v_l - robot.half_track * omega_l))
+            cut_v = (wheels >= near * limits.wheel_speed_max * robot.wheel_radius
+                     or lib.fabs(v_l) >= near * limits.v_max
+                     or lib.fabs(v_l - prev_v) >= near * limits.accel_v_max * dt)
+            cut_w = (lib.fabs(omega_l) >= near * limits.omega_max
+                     or lib.fabs(omega_l - prev_omega) >= near * limits.accel_omega_max * dt)
+        if not cut_v or e1 * v_c < 0.0:
             state[Z1] = lib.minimum(lib.maximum(state[Z1] + e1 * dt, -z_max), z_max)
-        if not cut or e2 * omega_c < 0.0:
+        if not cut_w or e2 * omega_c < 0.0:
             state[Z2] = lib.minimum(lib.maximum(state[Z2] + e2 * dt, -z_max), z_max)
     if params.ism_psi_tau > 0.0 and lib.fabs(v_r) > 0.0:
         # First-order filter of theta - theta_r, exact for a held input over dt; it learns
