@@ -61,6 +61,8 @@
       domega: {amplitude: 0.3, start: 30.0, end: 32.0}  # [rad/s]
       r_v: {shape: none}
       r_omega: {shape: none}
+    path:
+      observer_tau: 0.5  # arrival: velocity disturbance observer (biases, deadband) [s]
     scenario:
       trajectory: circle
       reference: consistent

@@ -210,3 +210,34 @@ def test_offset_ism_integrates_the_turn_while_only_the_speed_is_at_its_limit():
     assert out.saturated and out.v_c == pytest.approx(0.05) and 0.0 < out.omega_c < 5.0
     assert kc._state[Z1] == 0.0
     assert kc._state[Z2] == pytest.approx(0.2 * 0.02)
+
+
+def _route_end(config):
+    from fsmc_ros.core.path import load_waypoints, path_reference_from_config
+    from fsmc_ros.core.path_sim import simulate_path
+    ref = path_reference_from_config(load_waypoints('config/routes/s_turns.csv'), config)
+    run = simulate_path(config, ref)
+    r = run.result
+    final = math.hypot(ref.goal[0] - r['x_true'][-1], ref.goal[1] - r['y_true'][-1])
+    return run.status, final
+
+
+@pytest.mark.parametrize('extra', [['base.v_bias:=0.05'], ['base.omega_bias:=0.1'],
+                                   ['base.omega_stiction:=0.1', 'base.omega_bias:=-0.1',
+                                    'base.omega_gain:=0.5', 'base.v_gain:=0.8',
+                                    'base.v_bias:=-0.05']])
+def test_arrival_holds_the_goal_against_biases_with_its_observer(extra):
+    cfg = load_config('real_base.yaml', parse_overrides(['base.odometry:=truth', *extra]))
+    assert cfg.path.observer_tau > 0.0
+    status, final = _route_end(cfg)
+    assert status.reached_t is not None and final <= cfg.path.goal_tolerance
+    # without the observer a drift at zero command is not held
+    if extra == ['base.v_bias:=0.05']:
+        status, final = _route_end(cfg.with_values(path__observer_tau=0.0))
+        assert final > cfg.path.goal_tolerance
+
+
+def test_skid_base_reaches_the_goal_of_a_route():
+    cfg = load_config('skid_base.yaml')
+    status, final = _route_end(cfg)
+    assert status.reached_t is not None and final <= cfg.path.goal_tolerance

@@ -27,6 +27,15 @@ up a few centimetres rather than by turning round. Phases:
 The halved inner tolerances are a hysteresis: the goal condition (metrics.at_goal) uses
 the full ones. Every command goes through the tracking controller's limiter (velocity,
 wheel speed, acceleration), and |v_c| <= the path's cruise speed, |omega_c| <= its turn rate.
+
+A base that drifts at zero command (a slope, a pulling wheel) or does not turn below a
+deadband cannot be held by the law alone. With ``path.observer_tau`` = tau > 0 a velocity
+disturbance observer runs from the start of the terminal phase: d_hat tracks, through a
+first-order filter of time constant tau, the measured body velocity (v, omega) minus the
+command sent one step before, and the command sent is the law's minus d_hat. A base
+v = g u + b gives d_hat' = ((g - 1) u + b - g d_hat) / tau: d_hat converges at the rate
+g / tau to the offset that holds the goal; inside a deadband (g = 0) d_hat ramps until the
+base moves. tau must exceed the base's delay and lag (a few times T + delay).
 """
 
 from __future__ import annotations
@@ -127,6 +136,9 @@ class GoalFollower:
         self.arrival = ArrivalLaw(reference.goal, reference.goal_yaw, params, v_cap, omega_cap)
         self.status = ArrivalStatus()
         self.end_time = float(reference.duration)  # [s]
+        # the arrival's disturbance observer: estimate and last command sent (v, omega)
+        self.d_hat = [0.0, 0.0]      # [m/s, rad/s]
+        self.sent = [0.0, 0.0]       # [m/s, rad/s]
 
     @property
     def limiter(self) -> Any:
@@ -138,6 +150,7 @@ class GoalFollower:
         self.tracker.reset()
         self.arrival.phase, self.arrival.direction = 'approach', 0.0
         self.status = ArrivalStatus()
+        self.d_hat, self.sent = [0.0, 0.0], [0.0, 0.0]
 
     def step(self, t: float, dt: float, x: Any, y: Any, theta: Any, v: Any, omega: Any,
              x_r: Any, y_r: Any, theta_r: Any, v_r: Any, omega_r: Any,
@@ -146,8 +159,10 @@ class GoalFollower:
         """Command for the measured state and the reference at t [s] (see the module doc)."""
         if t < self.end_time:
             self.status.phase = 'track'
-            return self.tracker.step(t, dt, x, y, theta, v, omega, x_r, y_r, theta_r, v_r,
-                                     omega_r, v_r_dot, omega_r_dot)
+            out = self.tracker.step(t, dt, x, y, theta, v, omega, x_r, y_r, theta_r, v_r,
+                                    omega_r, v_r_dot, omega_r_dot)
+            self.sent = [out.v_c, out.omega_c]
+            return out
         p = self.params
         rho, _, yaw_e = self.arrival.errors(x, y, theta)
         ok = bool(at_goal(rho, v, yaw_e, p.goal_tolerance, p.goal_speed_tolerance,
@@ -162,11 +177,23 @@ class GoalFollower:
             self.status.reached_yaw_error = None if yaw_e is None else abs(yaw_e)
         v_c, omega_c = self.arrival.command(x, y, theta)
         self.status.phase = self.arrival.phase
+        if p.observer_tau > 0.0:
+            v_c, omega_c = self._observe(v_c, omega_c, v, omega, dt)
         v_l, omega_l, saturated = self.tracker.limiter.apply(v_c, omega_c, dt)
+        self.sent = [v_l, omega_l]
         x_e, y_e, theta_e = error_posture(x, y, theta, x_r, y_r, theta_r)
         zero = 0.0
         return KinematicOutput(v_l, omega_l, x_e, y_e, theta_e, zero, x_e - y_e, zero, zero,
-                               self.tracker.g_hat, saturated, zero, zero, zero)
+                               self.tracker.g_hat, saturated, -self.d_hat[0], -self.d_hat[1],
+                               zero)
+
+    def _observe(self, v_c: float, omega_c: float, v: float, omega: float,
+                 dt: float) -> tuple[float, float]:
+        """Update d_hat from the measured (v, omega) and return the command less d_hat."""
+        a = 1.0 - math.exp(-dt / self.params.observer_tau)
+        for i, measured in enumerate((v, omega)):
+            self.d_hat[i] += a * (measured - self.sent[i] - self.d_hat[i])
+        return v_c - self.d_hat[0], omega_c - self.d_hat[1]
 
 
 __all__ = ['ArrivalLaw', 'ArrivalStatus', 'GoalFollower', 'PHASES']

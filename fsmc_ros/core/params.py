@@ -438,6 +438,9 @@ class PathParams(Params):
                           0.0, lo_open=True)
     k_yaw: float = spec(2.0, 'arrival: gain of the final turn to the goal yaw', '1/s', 0.0,
                         lo_open=True)
+    observer_tau: float = spec(0.0, 'arrival: time constant of the velocity disturbance '
+                               'observer that holds the goal against biases and a turn '
+                               'deadband (0: none)', 's', 0.0, 100.0)
     settle_time: float = spec(0.5, 'a path run ends this long after the goal is reached', 's',
                               0.0)
     goal_timeout: float = spec(30.0, 'a path run gives up this long after the reference ends',
