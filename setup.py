@@ -13,6 +13,7 @@ NODES = [
     'simulated_plant',
     'recorder',
     'replay',
+    'live_view',
 ]
 
 setup(
@@ -46,6 +47,9 @@ setup(
         'dask[distributed]>=2024.1',
         # the compiled closed loop (core/kernel.py): single runs, batches, studies
         'numba>=0.60',
+        # the live view (nodes/live_view.py, fsmc replay --foxglove): Foxglove's own server of
+        # its WebSocket protocol (the successor of the deprecated foxglove-websocket)
+        'foxglove-sdk>=0.30',
     ],
     extras_require={
         'ros': [
@@ -65,6 +69,8 @@ setup(
             'colcon-core',
             'colcon-ros',
             'colcon-python-setup-py',
+            # an independent client of the live view's Foxglove WebSocket protocol
+            'websockets',
         ],
     },
     zip_safe=True,

@@ -35,6 +35,10 @@ DYNAMIC_STATE = '/dynamic_controller/state'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 RECORDER_COUNTS = '/recorder/counts'
+# The live view's outputs (nodes/live_view.py): RViz markers, and its Foxglove-only channels
+LIVE_VIEW_MARKERS = '/live_view/markers'      # visualization_msgs/MarkerArray
+LIVE_VIEW_SCENE = '/live_view/scene'          # foxglove.SceneUpdate (WebSocket only)
+LIVE_VIEW_TRANSFORM = '/live_view/transform'  # foxglove.FrameTransform odom -> base_link
 
 # What the recorder records by default: every topic of the graph.
 RECORDED: tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TORQUES, JOINT_STATES,

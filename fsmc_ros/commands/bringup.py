@@ -28,6 +28,26 @@ def _namespace(text: str) -> str:
     return ns
 
 
+def listen_address(text: str) -> tuple[str, int]:
+    """Parse ``--foxglove [HOST:]PORT`` (host default 127.0.0.1) for argparse."""
+    from fsmc_ros.nodes.foxglove_server import parse_address
+    try:
+        return parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def check_listen_address(address: tuple[str, int] | None, option: str = '--foxglove') -> None:
+    """Raise UsageError (one line) unless a server can listen on ``address`` now."""
+    if address is None:
+        return
+    from fsmc_ros.nodes.foxglove_server import check_address
+    try:
+        check_address(*address)
+    except ValueError as exc:
+        raise UsageError(f'{option}: {exc}') from None
+
+
 def cmd_bringup(args: argparse.Namespace) -> int:
     """Run the node graph and print the Table 1 metrics of the run."""
     overrides: dict[str, Any] = {}
@@ -40,12 +60,18 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     config = load_config(args.config, overrides)
     if args.record and Path(args.record).exists():
         raise UsageError(f'--record {args.record}: already exists')
+    live_view = getattr(args, 'foxglove', None)
+    check_listen_address(live_view)
+    if live_view:
+        host, port = live_view
+        print(f'fsmc: live view on ws://{host}:{port} (Foxglove: open connection, '
+              'Foxglove WebSocket; layout config/foxglove/fsmc.json)', file=sys.stderr)
     path = getattr(args, 'path', None)
     if path:
         config = _route_config(config, path, args.duration)
     try:
         result = run_graph(config, args.mode, record=args.record, namespace=args.namespace,
-                           path_file=path)
+                           path_file=path, live_view=live_view)
     except GraphError as exc:
         print(f'fsmc: error: {exc}', file=sys.stderr)
         return 1
@@ -115,5 +141,10 @@ def add_parser(subparsers: Any) -> None:
                         'different namespaces can share a domain')
     p.add_argument('--path', help='follow the route of a waypoint file (as fsmc sim --path) '
                    'and end once at rest at its goal')
+    p.add_argument('--foxglove', nargs='?', const='127.0.0.1:8765', type=listen_address,
+                   metavar='[HOST:]PORT',
+                   help='also run the live view: the graph over Foxglove WebSocket on '
+                        '[HOST:]PORT (default 127.0.0.1:8765; host 127.0.0.1 unless given) '
+                        'and RViz markers on live_view/markers')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_bringup)

@@ -68,7 +68,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
               node_params: dict[str, dict[str, Any]] | None = None,
               log_dir: str | None = None, python: str = sys.executable,
               on_collector: Callable[[Any], None] | None = None,
-              namespace: str = '/', path_file: str | None = None) -> GraphResult:
+              namespace: str = '/', path_file: str | None = None,
+              live_view: tuple[str, int] | None = None) -> GraphResult:
     """
     Run the graph of ``config`` in ``mode`` for ``config.scenario.duration``; return its result.
 
@@ -84,6 +85,10 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
     Raises :class:`GraphError` naming the node if a node dies, never connects or the run
     does not finish; every process started is stopped in any case. ``on_collector`` is
     called with the in-process collector once it exists (for benchmarks that watch it).
+
+    With ``live_view`` = (host, port) the live view node (:mod:`fsmc_ros.nodes.live_view`)
+    runs beside the graph, in its namespace, serving it over Foxglove WebSocket there; the
+    run starts once it serves.
     """
     if mode not in ('realtime', 'lockstep'):
         raise ValueError(f'mode = {mode!r}: expected realtime or lockstep')
@@ -105,7 +110,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
         on_collector(collector)
     procs: dict[str, subprocess.Popen] = {}
     files = []
-    names = list(graph_nodes(config)) + (['recorder'] if record else [])
+    names = list(graph_nodes(config)) + (['recorder'] if record else []) + (
+        ['live_view'] if live_view else [])
     codes: dict[str, int | None] = {}
     run_wall = 0.0
     run_cpu: dict[str, float] = {}
@@ -119,6 +125,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
                 cmd += ['-p', f'output:={record}', '-p', 'run_config:=true']
                 if mode == 'lockstep':
                     cmd += ['-p', 'use_sim_time:=true']
+            if name == 'live_view':
+                cmd += ['-p', f'host:={live_view[0]}', '-p', f'port:={int(live_view[1])}']
             out = open(logs / f'{name}.log', 'wb')
             files.append(out)
             procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
@@ -127,6 +135,9 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
         while True:
             check_alive(procs, logs)
             missing = collector.missing(mode, bool(record))
+            if live_view and collector.node.count_publishers(
+                    collector.resolve(tp.LIVE_VIEW_MARKERS)) < 1:
+                missing.append('live_view')   # it advertises its markers once it serves
             if not missing:
                 break
             if time.monotonic() > deadline:
