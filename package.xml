@@ -19,6 +19,8 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- the live view's RViz markers (nodes/live_view.py) -->
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -36,6 +38,11 @@
        started by the user, see the README); imported only when a scheduler is given, so the
        nodes never need it. Not an exec_depend: no rosdep key for it was verified (Debian
        ships python3-distributed); pip install 'dask[distributed]', as setup.py does. -->
+
+  <!-- foxglove-sdk: the live view's Foxglove WebSocket server (nodes/foxglove_server.py),
+       Foxglove's own implementation of the protocol (foxglove-websocket is deprecated in
+       its favour). Not an exec_depend: no rosdep key for it was verified (it is on PyPI
+       only); pip install foxglove-sdk, as setup.py does. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
