@@ -39,6 +39,7 @@ RECORDER_COUNTS = '/recorder/counts'
 LIVE_VIEW_MARKERS = '/live_view/markers'      # visualization_msgs/MarkerArray
 LIVE_VIEW_SCENE = '/live_view/scene'          # foxglove.SceneUpdate (WebSocket only)
 LIVE_VIEW_TRANSFORM = '/live_view/transform'  # foxglove.FrameTransform odom -> base_link
+LIVE_VIEW_LIMITS = '/live_view/limits'        # JSON: the command limits, for the plots
 
 # What the recorder records by default: every topic of the graph.
 RECORDED: tuple[str, ...] = (REFERENCE, REFERENCE_PATH, ODOM, CMD_VEL, WHEEL_TORQUES, JOINT_STATES,

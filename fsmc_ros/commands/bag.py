@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 from fsmc_ros.bag import BagError, BagReader, recover
 from fsmc_ros.bag.playback import add_replay_arguments
+from fsmc_ros.commands.report import UsageError
 
 
 def _guarded(handler: Callable[[argparse.Namespace], int]
@@ -95,10 +96,33 @@ def bag_recover(args: argparse.Namespace) -> int:
 
 @_guarded
 def replay(args: argparse.Namespace) -> int:
-    """Republish a bag over ROS 2 (see fsmc_ros.nodes.replay)."""
+    """Republish a bag over ROS 2 (see fsmc_ros.nodes.replay), or serve it to Foxglove."""
+    if args.foxglove is not None:
+        return _replay_foxglove(args)
     from fsmc_ros.nodes.replay import run_replay  # rclpy: only when replaying
     return run_replay(args.bag, rate=args.rate, topics=args.topics, clock=args.clock,
                       loop=args.loop)
+
+
+def _replay_foxglove(args: argparse.Namespace) -> int:
+    """Serve the bag over Foxglove WebSocket with playback control (nodes/foxglove_replay)."""
+    if args.topics or args.clock:
+        raise UsageError('--foxglove serves every topic of the bag and no /clock: '
+                         'drop --topics / --clock')
+    from fsmc_ros.commands.bringup import check_listen_address
+    from fsmc_ros.nodes.foxglove_replay import serve_bag
+    check_listen_address(args.foxglove)
+    host, port = args.foxglove
+
+    def announce(url: str) -> None:
+        print(f'fsmc: serving {args.bag} on {url} (Foxglove: open connection, Foxglove '
+              'WebSocket; play, pause, seek and speed from its player); Ctrl-C ends',
+              file=sys.stderr)
+
+    try:
+        return serve_bag(args.bag, host, port, args.rate, args.loop, announce)
+    except ValueError as exc:
+        raise UsageError(f'--foxglove: {exc}') from None
 
 
 def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -121,5 +145,10 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``replay BAG [--rate R] [--topics ...] [--clock] [--loop]``."""
     parser = subparsers.add_parser('replay', help='republish a bag with its timing and QoS')
     add_replay_arguments(parser)
+    from fsmc_ros.commands.bringup import listen_address
+    parser.add_argument('--foxglove', nargs='?', const='127.0.0.1:8765', type=listen_address,
+                        metavar='[HOST:]PORT',
+                        help='serve the bag over Foxglove WebSocket instead of ROS 2, with '
+                             "Foxglove's playback control (default 127.0.0.1:8765)")
     parser.set_defaults(func=replay)
     return parser

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import math
 import socket
 import threading
 from typing import Any
@@ -40,6 +41,10 @@ DEFAULT_HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
 DEFAULT_BACKLOG = 256          # [messages] outbox of each client (the SDK's default: 1024)
 SDK_LOGGER = 'foxglove'
+# /live_view/limits: the command limits as plottable lines (null where unlimited)
+LIMITS_SCHEMA = {'type': 'object', 'title': 'fsmc_ros.CommandLimits', 'properties': {
+    name: {'type': ['number', 'null']}
+    for name in ('v_max', 'v_min', 'omega_max', 'omega_min')}}
 
 
 def parse_address(text: str, default_host: str = DEFAULT_HOST) -> tuple[str, int]:
@@ -197,6 +202,7 @@ class FoxgloveServer:
         self.channels: dict[str, Channel] = {}
         self.scene = SceneUpdateChannel(scene_topic)
         self.transform = FrameTransformChannel(transform_topic)
+        self.limits = Channel(tp.LIVE_VIEW_LIMITS, schema=LIMITS_SCHEMA)
 
     @property
     def port(self) -> int:
@@ -218,6 +224,18 @@ class FoxgloveServer:
         self.channels[topic] = channel
         return channel
 
+    def log_limits(self, v_max: float, omega_max: float, log_time: int) -> None:
+        """Log the command limits |v_c| <= v_max [m/s], |omega_c| <= omega_max [rad/s]."""
+        if not self.limits.has_sinks():
+            return
+
+        def value(x: float) -> float | None:
+            return x if math.isfinite(x) else None
+
+        self.limits.log({'v_max': value(v_max), 'v_min': value(-v_max),
+                         'omega_max': value(omega_max), 'omega_min': value(-omega_max)},
+                        log_time=log_time)
+
     def stop(self) -> None:
         """Stop the server and close its channels."""
         self.server.stop()
@@ -225,6 +243,7 @@ class FoxgloveServer:
             channel.close()
         self.scene.close()
         self.transform.close()
+        self.limits.close()
         logging.getLogger(SDK_LOGGER).removeHandler(self.monitor)
 
 

@@ -106,7 +106,7 @@ class LiveView(FsmcNode):
 
     NODE_NAME = 'live_view'
     GRAPH_NODE = False
-    SECTIONS = ('robot',)   # the footprint: 2 * half_track (+ wheels) square
+    SECTIONS = ('robot', 'limits')   # the footprint (2 * half_track); the command limits
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
@@ -181,6 +181,7 @@ class LiveView(FsmcNode):
         now = self.now_ns()
         if self.server.scene.has_sinks():
             self.server.scene.log(self.scene.scene_update(now), log_time=now)
+        self.server.log_limits(self.config.limits.v_max, self.config.limits.omega_max, now)
         if self.markers_pub.get_subscription_count() > 0:
             self.markers_pub.publish(self.scene.markers(ns_to_stamp(now)))
 
