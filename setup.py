@@ -26,6 +26,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/routes', glob('config/routes/*.csv')),
+        ('share/' + package_name + '/config/foxglove', glob('config/foxglove/*.json')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],
     # The ROS 2 wheels are deliberately not in install_requires: on a ROS install rclpy comes
