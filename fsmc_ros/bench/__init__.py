@@ -122,6 +122,8 @@ BENCHMARKS: dict[str, Callable[[], dict[str, Any]]] = {
     'nodes_latency': _lazy('fsmc_ros.bench.nodes', 'bench_odom_to_cmd_latency'),
     'nodes_realtime': _lazy('fsmc_ros.bench.nodes', 'bench_realtime_missed_periods'),
     'nodes_lockstep': _lazy('fsmc_ros.bench.nodes', 'bench_lockstep'),
+    # the live view's cost to the control path (fsmc bench --only live_view)
+    'live_view': _lazy('fsmc_ros.bench.nodes', 'bench_live_view_latency'),
     'bag_decode': bench_bag_decode,
     'recorder': bench_recorder,
     'study': _lazy('fsmc_ros.bench.study', 'bench_study'),

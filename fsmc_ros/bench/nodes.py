@@ -13,14 +13,19 @@ Benchmarks of the node graph, for ``fsmc bench`` (each returns a flat dict of fi
 - :func:`bench_realtime_missed_periods`: the realtime graph at 200 Hz; the plant counts the
   periods whose torques (labelled with the stamp of the state they answer) arrived after
   the next tick;
-- :func:`bench_lockstep`: lockstep steps per second of the whole graph.
+- :func:`bench_lockstep`: lockstep steps per second of the whole graph;
+- :func:`bench_live_view_latency`: the /odom -> /cmd_vel round trip with the live view
+  serving one subscribed Foxglove client, over the same without the live view, in
+  alternating blocks of one run.
 
-``python -m fsmc_ros.bench.nodes echo`` runs the ping-pong echo node.
+``python -m fsmc_ros.bench.nodes echo`` runs the ping-pong echo node; ``... wsclient PORT``
+the live view benchmark's WebSocket client.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -332,12 +337,213 @@ def bench_lockstep(duration: float = 3.0, dt: float = 0.001) -> dict[str, Any]:
     return out
 
 
+LIVE_VIEW_DOMAIN_ID = 183   # its own: the controller must see no other bench's /odom
+# alternating blocks with and without the live view, each: on a loaded 2-core machine one
+# block's p50 varies by 30 % from the next, so many short blocks
+LIVE_VIEW_PAIRS = 8
+LIVE_VIEW_ROUNDS = 150       # round trips per block
+
+
+def _round_trips(node: Any, ex: Any, pub: Any, got: list[float], rounds: int) -> list[float]:
+    """Publish ``rounds`` /odom messages one at a time; each reply's round trip [us]."""
+    out = []
+    for k in range(rounds):
+        n = len(got)
+        msg = _odom_msg(node.get_clock().now().nanoseconds, 0.01 * (k % 100))
+        t0 = time.perf_counter()
+        pub.publish(msg)
+        limit = t0 + 1.0
+        while len(got) == n and time.perf_counter() < limit:
+            ex.spin_once(timeout_sec=0.1)
+        if len(got) > n:
+            out.append((got[-1] - t0) * 1e6)
+    return out
+
+
+def bench_live_view_latency(pairs: int = LIVE_VIEW_PAIRS, rounds: int = LIVE_VIEW_ROUNDS,
+                            client: bool = True) -> dict[str, Any]:
+    """
+    /odom -> /cmd_vel p50 with the live view serving one subscribed client, over without.
+
+    One kinematic controller process; blocks of ``rounds`` round trips alternate (the
+    order swapped every pair) between: the live view process running with a WebSocket
+    client process subscribed to /odom and /cmd_vel (reading every frame), and neither
+    running (``client`` False: the live view with no client, to tell the two costs apart).
+    ``live_view_latency_ratio`` is the p50 of all "with" rounds over the p50 of all
+    "without" rounds; ``live_view_client_frames`` what the client received (it was served).
+    """
+    import socket
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from fsmc_ros.bench.kernel import load_average
+    from fsmc_ros.graph.processes import cpu_seconds, stop_processes
+    from fsmc_ros.nodes.process import keep_discovery_local, localhost_env
+    from fsmc_ros.nodes.qos import DATA_QOS
+    keep_discovery_local()
+    env = localhost_env()
+    env['ROS_DOMAIN_ID'] = str(LIVE_VIEW_DOMAIN_ID)
+    controller = {'kinematic_controller': _start(
+        ['fsmc_ros.nodes.kinematic_controller', '--ros-args', '-p', 'odom_timeout:=0.0',
+         '-p', 'reference_timeout:=0.0'], env)}
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=LIVE_VIEW_DOMAIN_ID)
+    node = rclpy.create_node('fsmc_bench_live_view', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    got: list[float] = []
+    lat: dict[str, list[float]] = {'with': [], 'without': []}
+    frames = 0
+    cpu: dict[str, float] = {}   # [s] CPU of each process in the "with" blocks, and wall
+    try:
+        odom_pub = node.create_publisher(Odometry, tp.ODOM, DATA_QOS)
+        ref_pub = node.create_publisher(Odometry, tp.REFERENCE, DATA_QOS)
+        node.create_subscription(TwistStamped, tp.CMD_VEL,
+                                 lambda m: got.append(time.perf_counter()), DATA_QOS)
+
+        def wait(check: Any, what: str, timeout: float = 60.0) -> None:
+            deadline = time.monotonic() + timeout
+            while not check():
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'live view benchmark: {what}')
+                ex.spin_once(timeout_sec=0.05)
+
+        wait(lambda: odom_pub.get_subscription_count() >= 1 and ref_pub.get_subscription_count()
+             >= 1 and node.count_publishers(tp.CMD_VEL) >= 1, 'the controller did not connect')
+        ref_pub.publish(_odom_msg(node.get_clock().now().nanoseconds, 0.5))
+        _round_trips(node, ex, odom_pub, got, 50)   # warm the path up
+        for pair in range(pairs):
+            for kind in (('with', 'without') if pair % 2 == 0 else ('without', 'with')):
+                if kind == 'without':
+                    wait(lambda: odom_pub.get_subscription_count() == 1,
+                         'the live view did not go')
+                    lat[kind] += _round_trips(node, ex, odom_pub, got, rounds)
+                    continue
+                with socket.socket() as s:
+                    s.bind(('127.0.0.1', 0))
+                    port = s.getsockname()[1]
+                view = {'live_view': _start(['fsmc_ros.nodes.live_view', '--ros-args', '-p',
+                                             f'port:={port}'], env)}
+                ws = subprocess.Popen(
+                    [sys.executable, '-m', 'fsmc_ros.bench.nodes', 'wsclient',
+                     str(port if client else 0)],
+                    env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                    start_new_session=True)
+                try:
+                    wait(lambda: odom_pub.get_subscription_count() >= 2,
+                         'the live view did not subscribe')
+                    # the client subscribes once the live view advertised /odom and /cmd_vel
+                    _round_trips(node, ex, odom_pub, got, 20)
+                    if client and ws.stdout.readline().strip() != 'subscribed':
+                        raise RuntimeError('live view benchmark: the client did not subscribe')
+                    _round_trips(node, ex, odom_pub, got, 20)
+                    procs = dict(view, client=ws, **controller)
+                    cpu0, wall0 = cpu_seconds(procs), time.monotonic()
+                    lat[kind] += _round_trips(node, ex, odom_pub, got, rounds)
+                    cpu1, wall = cpu_seconds(procs), time.monotonic() - wall0
+                    for name in ('live_view', 'client', 'kinematic_controller'):
+                        if name in cpu0 and name in cpu1:
+                            cpu[name] = cpu.get(name, 0.0) + cpu1[name] - cpu0[name]
+                    cpu['wall'] = cpu.get('wall', 0.0) + wall
+                finally:
+                    ws.send_signal(signal.SIGINT)
+                    try:
+                        out, _ = ws.communicate(timeout=10)
+                        frames += int(out.split()[-1]) if out.split() else 0
+                    except (subprocess.TimeoutExpired, ValueError):
+                        ws.kill()
+                        ws.communicate()
+                    stop_processes(view)
+        with_p, without_p = _percentiles(lat['with']), _percentiles(lat['without'])
+        return {'live_view_latency_ratio': with_p['p50'] / without_p['p50'],
+                'live_view_latency_p50_us': with_p['p50'],
+                'live_view_absent_latency_p50_us': without_p['p50'],
+                'live_view_latency_p99_us': with_p['p99'],
+                'live_view_absent_latency_p99_us': without_p['p99'],
+                'live_view_rounds': min(len(lat['with']), len(lat['without'])),
+                'live_view_client_frames': frames,
+                'live_view_load_average': load_average(),
+                # CPU share [cores] of the live view, the client and the controller while
+                # served (the "with" blocks)
+                **{f'live_view_cpu_cores_{k}': v / cpu['wall'] for k, v in cpu.items()
+                   if k != 'wall' and cpu.get('wall')}}
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        stop_processes(controller)
+
+
+def ws_client_main(port: int) -> int:
+    """
+    The live view benchmark's Foxglove client: subscribe to /odom and /cmd_vel, read on.
+
+    Prints ``subscribed`` once subscribed, and on SIGINT the number of frames received.
+    """
+    import asyncio
+    import json
+    import websockets
+    frames = [0]
+    if not port:   # no client (bench_live_view_latency(client=False))
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        signal.sigwait({signal.SIGINT, signal.SIGTERM})
+        print(0, flush=True)
+        return 0
+
+    async def run() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        loop.add_signal_handler(signal.SIGINT, stop.set)
+        loop.add_signal_handler(signal.SIGTERM, stop.set)
+        deadline = time.monotonic() + 60.0
+        while True:
+            try:
+                ws = await websockets.connect(f'ws://127.0.0.1:{port}', max_size=None,
+                                              subprotocols=['foxglove.sdk.v1'])
+                break
+            except OSError:
+                if time.monotonic() > deadline or stop.is_set():
+                    return
+                await asyncio.sleep(0.1)
+        channels: dict[str, int] = {}
+        subscribed = False
+
+        async def read() -> None:
+            nonlocal subscribed
+            async for msg in ws:   # every frame, as a viewer takes them
+                if isinstance(msg, bytes):
+                    frames[0] += msg[0] == 0x01
+                    continue
+                op = json.loads(msg)
+                if op['op'] == 'advertise':
+                    channels.update({c['topic']: c['id'] for c in op['channels']})
+                if not subscribed and {tp.ODOM, tp.CMD_VEL} <= set(channels):
+                    subscribed = True
+                    await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                        {'id': i, 'channelId': channels[t]}
+                        for i, t in enumerate((tp.ODOM, tp.CMD_VEL))]}))
+                    print('subscribed', flush=True)
+
+        reader = asyncio.ensure_future(read())
+        await asyncio.wait([reader, asyncio.ensure_future(stop.wait())],
+                           return_when=asyncio.FIRST_COMPLETED)
+        reader.cancel()
+        await ws.close()
+
+    asyncio.run(run())
+    print(frames[0], flush=True)
+    return 0
+
+
 BENCHMARKS = {
     'node_messages': bench_message_costs,
     'node_callback': bench_controller_callback,
     'node_latency': bench_odom_to_cmd_latency,
     'node_realtime': bench_realtime_missed_periods,
     'node_lockstep': bench_lockstep,
+    'live_view': bench_live_view_latency,
 }
 
 
@@ -378,6 +584,8 @@ def echo_main(args: list[str] | None = None) -> int:
 if __name__ == '__main__':
     if len(sys.argv) > 1 and sys.argv[1] == 'echo':
         sys.exit(echo_main(sys.argv[2:]))
+    if len(sys.argv) > 2 and sys.argv[1] == 'wsclient':
+        sys.exit(ws_client_main(int(sys.argv[2])))
     import json
     out: dict[str, Any] = {}
     for name in sys.argv[1:] or list(BENCHMARKS):

@@ -13,9 +13,11 @@ Live view node: the graph's topics over the Foxglove WebSocket protocol, and RVi
 
 and publishes the same scene for RViz on ``live_view/markers``
 (``visualization_msgs/MarkerArray``, frame ``odom``). A separate, lifecycle-free process: it
-subscribes best effort (a reliable writer never waits for it), its callbacks only hand bytes
-to the SDK's bounded per-client outboxes (:mod:`fsmc_ros.nodes.foxglove_server`), so it
-cannot slow a controller. Topic names are relative: ``__ns`` and remaps apply.
+runs at a lower CPU priority (nice +10), subscribes best effort (a reliable writer never
+waits for it), is never woken per message
+(a timer takes the readers' queues every ``poll_period``), and only hands bytes to the
+SDK's bounded per-client outboxes (:mod:`fsmc_ros.nodes.foxglove_server`), so it cannot
+slow a controller. Topic names are relative: ``__ns`` and remaps apply.
 
 ROS parameters (read-only; a bad value, a port in use or a bad address is one line
 ``live_view: error: ...`` and exit code 2):
@@ -26,6 +28,8 @@ ROS parameters (read-only; a bad value, a port in use or a bad address is one li
     client loses its oldest messages past it (counted), never a queue that grows.
   scene_period (double, s, default 0.1): period of the scene and the markers.
   transform_period (double, s, default 0.02): the transform at most this often.
+  poll_period (double, s, default 0.02): the readers' queues (200 messages a topic) are
+    taken this often; a message is forwarded at most that much later.
   trail_length (int, default 5000): points of the robot's trail kept.
   discovery_period (double, s, default 0.5): how often the graph is polled for topics.
   diagnostic_period (double, s, default 1): period of its status on ``/diagnostics``
@@ -34,6 +38,7 @@ ROS parameters (read-only; a bad value, a port in use or a bad address is one li
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Any
 
@@ -48,7 +53,8 @@ from fsmc_ros.nodes.messages import ns_to_stamp
 from fsmc_ros.nodes.process import run_node
 from fsmc_ros.nodes.recorder import message_class
 from fsmc_ros.nodes.scene import Scene
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+import rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
 # the graph's topics as the nodes name them: relative, but /diagnostics and /clock (which a
@@ -57,7 +63,8 @@ GRAPH_TOPICS = [t if t in (tp.DIAGNOSTICS, tp.CLOCK) else tp.relative(t)
                 for t in tp.RECORDED + (tp.PLAN,)]
 SCENE_INPUTS = {tp.ODOM: 'odom', tp.REFERENCE: 'reference', tp.REFERENCE_PATH: 'reference_path',
                 tp.GOAL: 'goal'}
-VIEW_DEPTH = 10    # [messages] reader queue of a streamed topic (the newest are what counts)
+NICE = 10          # the live view yields the CPU to the graph (nice +10, see lower_priority)
+VIEW_DEPTH = 200   # [messages] reader queue of a streamed topic: 0.2 s at 1 kHz per poll
 
 
 def node_params() -> dict[str, NodeParam]:
@@ -76,6 +83,9 @@ def node_params() -> dict[str, NodeParam]:
                                       'often', 's', 0.0, 10.0, read_only=True),
         'trail_length': NodeParam(5000, "points of the robot's trail kept", '', 2, 1_000_000,
                                   read_only=True),
+        'poll_period': NodeParam(0.02, "the readers' queues are taken this often (the "
+                                 'process is never woken per message)', 's', 0.0, 1.0,
+                                 lo_open=True, read_only=True),
         'discovery_period': NodeParam(0.5, 'how often the graph is polled for topics', 's',
                                       0.0, 10.0, lo_open=True, read_only=True),
         'diagnostic_period': NodeParam(1.0, 'period of the status on /diagnostics', 's', 0.0,
@@ -131,11 +141,19 @@ class LiveView(FsmcNode):
             backlog=int(values['backlog']), log=self.get_logger().warning,
             scene_topic=self.resolve_topic_name(tp.relative(tp.LIVE_VIEW_SCENE)),
             transform_topic=self.resolve_topic_name(tp.relative(tp.LIVE_VIEW_TRANSFORM)))
+        # The readers live on a node no executor waits on: DDS queues their messages and
+        # nothing in this process runs per message; _poll takes the queues in batches. The
+        # names are resolved by this node (namespace and remaps apply) and passed absolute.
+        self.reader = rclpy.create_node(f'{self.get_name()}_reader', context=self.context,
+                                        namespace=self.get_namespace(),
+                                        use_global_arguments=False,
+                                        start_parameter_services=False)
         self.markers_pub = self.create_publisher(MarkerArray, tp.relative(
             tp.LIVE_VIEW_MARKERS), QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE))
         self.create_timer(float(values['discovery_period']), self._discover,
                           clock=self.steady_clock)
+        self.create_timer(float(values['poll_period']), self._poll, clock=self.steady_clock)
         self.create_timer(float(values['scene_period']), self._publish_scene,
                           clock=self.steady_clock)
         self.create_timer(float(values['diagnostic_period']), self.publish_diagnostics,
@@ -159,19 +177,30 @@ class LiveView(FsmcNode):
             kind = self.scene_inputs.get(topic)
             self.forwarded[topic] = 0
             qos = view_qos(self.get_publishers_info_by_topic(topic))
-            self._subs[topic] = self.create_subscription(
-                msg_type, topic, lambda data, t=topic, c=channel, k=kind:
-                    self._on_message(t, c, k, data), qos, raw=True)
+            sub = self.reader.create_subscription(msg_type, topic, _never_called, qos, raw=True)
+            self._subs[topic] = (sub, channel, kind)
             self.get_logger().info(f'serving {topic} ({type_name})')
 
-    def _on_message(self, topic: str, channel: Any, kind: str | None, data: bytes) -> None:
+    def _poll(self) -> None:
+        """Take every queued message of every topic; forward it raw; update the scene."""
+        for topic, entry in self._subs.items():
+            if entry is None:
+                continue
+            sub, channel, kind = entry
+            for _ in range(2 * VIEW_DEPTH):   # bounded: a flood waits for the next poll
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                # the receive time on this node's clock, as the recorder's log_time
+                now = info.get('received_timestamp') or self.now_ns()
+                channel.log(data, log_time=now)      # into the bounded outboxes: never waits
+                self.forwarded[topic] += 1
+                if kind is not None:
+                    self.scene.take(kind, data)
         now = self.now_ns()
-        channel.log(data, log_time=now)      # into the bounded outboxes: never waits
-        self.forwarded[topic] += 1
-        if kind is None:
-            return
-        self.scene.take(kind, data)
-        if kind == 'odom' and now - self._last_transform >= self.transform_period_ns:
+        if now - self._last_transform >= self.transform_period_ns:
             transform = self.scene.transform()
             if transform is not None and self.server.transform.has_sinks():
                 self._last_transform = now
@@ -212,15 +241,37 @@ class LiveView(FsmcNode):
         return int(self.values['backlog'])
 
     def finish(self) -> int:
-        """Stop the server."""
+        """Stop the server and drop the readers."""
         if self.server is not None:
             self.server.stop()
+        reader = getattr(self, 'reader', None)
+        if reader is not None:
+            reader.destroy_node()
         return 0
 
 
+def _never_called(data: bytes) -> None:
+    """The readers' callback: no executor waits on them (LiveView._poll takes them)."""
+
+
 def main(args: list[str] | None = None) -> int:
-    """Run the live view until SIGINT or SIGTERM; return the exit code."""
+    """Run the live view (at a lower CPU priority) until SIGINT or SIGTERM; return the code."""
+    lower_priority()
     return run_node(LiveView, args)
+
+
+def lower_priority(increment: int = NICE) -> None:
+    """
+    Lower this process's CPU priority by ``increment`` (``nice``), before any thread starts.
+
+    On Linux a nice value is per thread and inherited by the threads created after it, so
+    called first it covers the middleware's and the SDK's threads too: on a busy machine
+    the controllers' processes run first, the viewer gets what is left.
+    """
+    try:
+        os.nice(increment)
+    except (AttributeError, OSError):
+        pass   # not POSIX, or not permitted: the view runs at the usual priority
 
 
 if __name__ == '__main__':
