@@ -478,7 +478,7 @@ def bench_live_view_latency(pairs: int = LIVE_VIEW_PAIRS, rounds: int = LIVE_VIE
 
 def ws_client_main(port: int) -> int:
     """
-    The live view benchmark's Foxglove client: subscribe to /odom and /cmd_vel, read on.
+    Run the live view benchmark's Foxglove client: subscribe to /odom and /cmd_vel, read.
 
     Prints ``subscribed`` once subscribed, and on SIGINT the number of frames received.
     """

@@ -167,7 +167,7 @@ class BagPlayer:
             return min(max(wait, 0.0), MAX_SLEEP)
 
     def _at_end(self) -> float:
-        """The bag is over: start again with ``loop``, else say Ended (lock held)."""
+        """End the pass: start again with ``loop``, else say Ended (lock held)."""
         self.current = self.end_ns
         if self.loop:
             self._rewind(self.start_ns)

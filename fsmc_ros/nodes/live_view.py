@@ -251,7 +251,7 @@ class LiveView(FsmcNode):
 
 
 def _never_called(data: bytes) -> None:
-    """The readers' callback: no executor waits on them (LiveView._poll takes them)."""
+    """Do nothing: no executor waits on the readers (LiveView._poll takes their queues)."""
 
 
 def main(args: list[str] | None = None) -> int:
