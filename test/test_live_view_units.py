@@ -226,3 +226,45 @@ def test_replay_serves_a_bag_with_playback_control(tmp_path):
     # at twice the speed: about 2 s of bag time per s of wall time
     rate = (seeked[-1][2] - seeked[0][2]) / 1e9 / (seeked[-1][1] - seeked[0][1])
     assert 1.5 < rate < 2.5, rate
+
+
+def test_a_slow_client_loses_its_oldest_messages_and_is_counted():
+    """
+    A client that stops reading: logging never waits for it, the event is counted.
+
+    (The SDK's "outbox full" record is throttled to one per 30 s per process: this is the
+    only test of this process that makes one.)
+    """
+    from websockets.sync.client import connect
+    from fsmc_ros.nodes.foxglove_server import FoxgloveServer
+    server = FoxgloveServer('127.0.0.1', 0, backlog=16)
+    try:
+        channel = server.add_topic('/odom', 'nav_msgs/msg/Odometry')
+        ws = connect(f'ws://127.0.0.1:{server.port}', subprotocols=['foxglove.sdk.v1'],
+                     max_queue=4)   # reads 4 messages ahead, then no more: a stuck viewer
+        ws.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        channels = {}
+        while '/odom' not in channels:   # serverInfo, then the advertisements
+            op = json.loads(ws.recv(timeout=5))
+            channels.update({c['topic']: c['id'] for c in op.get('channels', [])})
+        ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': 1, 'channelId': channels['/odom']}]}))
+        deadline = time.monotonic() + 10
+        while not channel.has_sinks():
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        payload = b'\x00\x01\x00\x00' + bytes(20_000)
+        t0 = time.monotonic()
+        for k in range(20_000):      # 400 MB: more than every socket buffer holds
+            channel.log(payload, log_time=k)
+            if server.monitor.figures()['slow client events']:
+                break
+        logging = time.monotonic() - t0
+        figures = server.monitor.figures()
+        assert figures['slow client events'] >= 1, figures
+        assert figures['clients'] == 1 and figures['clients connected'] == 1, figures
+        # logging never waited for the stuck client
+        assert logging < 5.0, logging
+        ws.socket.close()   # vanish
+    finally:
+        server.stop()

@@ -64,6 +64,10 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     check_listen_address(live_view)
     if live_view:
         host, port = live_view
+        if port == 0:   # any free port: chosen here, so that it can be printed
+            from fsmc_ros.nodes.foxglove_server import free_port
+            port = free_port(host)
+            live_view = (host, port)
         print(f'fsmc: live view on ws://{host}:{port} (Foxglove: open connection, '
               'Foxglove WebSocket; layout config/foxglove/fsmc.json)', file=sys.stderr)
     path = getattr(args, 'path', None)

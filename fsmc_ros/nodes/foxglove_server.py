@@ -96,6 +96,14 @@ def check_address(host: str, port: int) -> None:
             raise ValueError(f'cannot listen on {host}:{port}: {exc.strerror or exc}') from None
 
 
+def free_port(host: str = DEFAULT_HOST) -> int:
+    """Return a TCP port free on ``host`` now (the system's choice)."""
+    family, kind, proto, _, addr = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+    with socket.socket(family, kind, proto) as sock:
+        sock.bind(addr)
+        return int(sock.getsockname()[1])
+
+
 class ClientMonitor(logging.Handler):
     """
     Counts the server's clients: connections, disconnections, full outboxes, subscriptions.
@@ -247,5 +255,5 @@ class FoxgloveServer:
         logging.getLogger(SDK_LOGGER).removeHandler(self.monitor)
 
 
-__all__ = ['check_address', 'ClientMonitor', 'DEFAULT_BACKLOG', 'DEFAULT_HOST', 'DEFAULT_PORT',
+__all__ = ['check_address', 'ClientMonitor', 'free_port', 'DEFAULT_BACKLOG', 'DEFAULT_HOST', 'DEFAULT_PORT',
            'FoxgloveServer', 'parse_address']
