@@ -255,5 +255,5 @@ class FoxgloveServer:
         logging.getLogger(SDK_LOGGER).removeHandler(self.monitor)
 
 
-__all__ = ['check_address', 'ClientMonitor', 'free_port', 'DEFAULT_BACKLOG', 'DEFAULT_HOST', 'DEFAULT_PORT',
-           'FoxgloveServer', 'parse_address']
+__all__ = ['check_address', 'ClientMonitor', 'DEFAULT_BACKLOG', 'DEFAULT_HOST', 'DEFAULT_PORT',
+           'FoxgloveServer', 'free_port', 'LIMITS_SCHEMA', 'parse_address']
