@@ -13,6 +13,7 @@ NODES = [
     'simulated_plant',
     'recorder',
     'replay',
+    'live_view',
 ]
 
 setup(
@@ -25,6 +26,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/routes', glob('config/routes/*.csv')),
+        ('share/' + package_name + '/config/foxglove', glob('config/foxglove/*.json')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],
     # The ROS 2 wheels are deliberately not in install_requires: on a ROS install rclpy comes
@@ -46,6 +48,9 @@ setup(
         'dask[distributed]>=2024.1',
         # the compiled closed loop (core/kernel.py): single runs, batches, studies
         'numba>=0.60',
+        # the live view (nodes/live_view.py, fsmc replay --foxglove): Foxglove's own server of
+        # its WebSocket protocol (the successor of the deprecated foxglove-websocket)
+        'foxglove-sdk>=0.30',
     ],
     extras_require={
         'ros': [
@@ -65,6 +70,8 @@ setup(
             'colcon-core',
             'colcon-ros',
             'colcon-python-setup-py',
+            # an independent client of the live view's Foxglove WebSocket protocol
+            'websockets',
         ],
     },
     zip_safe=True,
