@@ -16,6 +16,7 @@ from fsmc_ros.commands.report import RUN_LABELS  # noqa: E402
 from fsmc_ros.core.simulation import build_trajectory, simulate  # noqa: E402
 
 REAL_BASE = os.path.join(os.path.dirname(__file__), '..', 'config', 'real_base.yaml')
+SKID_BASE = os.path.join(os.path.dirname(__file__), '..', 'config', 'skid_base.yaml')
 SCENARIO_KEYS = RUN_LABELS
 LOCKSTEP_DOMAIN = 47
 CLI_DOMAIN = 48
@@ -80,6 +81,29 @@ def test_lockstep_velocity_graph_equals_offline_simulation():
         else:
             assert result.metrics[key] == value, key
     assert result.metrics['max_abs_tau'] is None and result.metrics['control_effort'] is None
+
+
+@pytest.mark.graph
+def test_lockstep_skid_base_with_every_base_class_equals_offline_simulation():
+    # skid_base: offset_ism, v_gain, omega_gain, icr_offset, stiction, bias, truth odometry
+    from fsmc_ros.graph import run_graph
+    config = load_config(SKID_BASE, {'scenario.duration': 2.0, 'base.v_bias': 0.01})
+    assert config.kinematic.law == 'offset_ism' and config.base.odometry == 'truth'
+    result = run_graph(config, 'lockstep', domain_id=LOCKSTEP_DOMAIN)
+    offline = simulate(config)
+    assert all(code == 0 for code in result.exit_codes.values()), result.exit_codes
+    assert len(result.series['t']) == len(offline['t']) == 101
+    for name in ('x', 'y', 'v', 'omega', 'x_e', 'y_e', 'theta_e', 'g_hat', 'v_c', 'omega_c',
+                 'd_v_hat', 'd_omega_hat', 'psi_hat', 'x_true', 'y_true'):
+        np.testing.assert_allclose(result.series[name], offline[name], rtol=0, atol=1e-9,
+                                   err_msg=name)
+    assert np.max(np.abs(offline['d_omega_hat'])) > 0.0  # the integral acted
+    expected = offline.metrics()
+    for key, value in expected.items():
+        if isinstance(value, float):
+            assert result.metrics[key] == pytest.approx(value, abs=1e-9), key
+        else:
+            assert result.metrics[key] == value, key
 
 
 @pytest.mark.graph
