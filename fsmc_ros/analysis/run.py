@@ -301,3 +301,64 @@ def load_run(path: str | os.PathLike, tolerant: bool = False,
             cols['t'] = ts - origin if len(ts) and ts[0] > WALL_CLOCK_S else ts
             extra[key] = cols
     return Run(path.name, series, extra, config, present, route)
+
+
+VELOCITY_LOG_TOPICS = (tp.ODOM, tp.CMD_VEL)
+
+
+def load_velocity_log(path: str | os.PathLike, tolerant: bool = False,
+                      remap: Mapping[str, str] | None = None) -> tuple[Any, Config | None]:
+    """
+    Read a bag's ``/odom`` and ``/cmd_vel``: a ``VelocityLog`` and the recorded Config (or None).
+
+    The log is a :class:`~fsmc_ros.core.identify.VelocityLog`.
+    The time base and the one-per-stamp rule are those of :func:`load_run`; the commands are
+    held at each odometry time (the latest at or before it, zero before the first). A bag
+    without one of the two topics (after ``remap``) raises ``BagError`` naming those it has.
+    When the bag records its run configuration, the window of its velocity disturbance
+    (dv, d_omega: not in the base model) is marked excluded.
+    """
+    from fsmc_ros.core.identify import VelocityLog
+    path = Path(path)
+    names = {topic: dict(remap or {}).get(topic, topic) for topic in VELOCITY_LOG_TOPICS}
+    with BagReader(path, tolerant=tolerant) as reader:
+        missing = [names[t] + (f' (for {t})' if names[t] != t else '')
+                   for t in VELOCITY_LOG_TOPICS if names[t] not in reader.topics]
+        if missing:
+            have = ', '.join(sorted(reader.topics)) or 'none'
+            raise BagError(f'{path}: no {" or ".join(missing)} topic; identification needs '
+                           f'{" and ".join(VELOCITY_LOG_TOPICS)} (use --remap FROM:=TO); '
+                           f'the bag has: {have}')
+        for topic in VELOCITY_LOG_TOPICS:
+            info = reader.topics[names[topic]]
+            if _normal(info.type) not in TYPES[topic]:
+                raise BagError(f'{path}: {names[topic]} is {info.type}, identification needs '
+                               f'{" or ".join(TYPES[topic])}')
+        config = bag_config(reader)
+        raw = read_arrays(reader, [names[t] for t in VELOCITY_LOG_TOPICS])
+    odom, cmd = raw[names[tp.ODOM]], raw[names[tp.CMD_VEL]]
+    if len(odom['t']) < 2 or len(cmd['t']) < 1:
+        raise BagError(f'{path}: fewer than two {names[tp.ODOM]} or no {names[tp.CMD_VEL]} '
+                       'messages')
+    t_odom = odom.get('stamp', odom['t'])
+    order = np.argsort(t_odom, kind='stable')
+    order = order[np.r_[True, np.diff(t_odom[order]) > 0]]
+    t_abs = t_odom[order]
+    tc = cmd.get('stamp', cmd['t'])
+    if len(tc) and tc[0] <= WALL_CLOCK_S < t_abs[0]:
+        tc = cmd['t']  # unstamped Twist: its log time
+    co = np.argsort(tc, kind='stable')
+    idx = np.searchsorted(tc[co], t_abs + SAME_TIME_S, side='right') - 1
+    held = idx >= 0
+    pick = co[np.clip(idx, 0, len(co) - 1)]
+    v_cmd = np.where(held, cmd['v'][pick], 0.0)
+    w_cmd = np.where(held, cmd['omega'][pick], 0.0)
+    t = t_abs - t_abs[0]
+    exclude = None
+    if config is not None:
+        d = config.disturbance
+        start, end = d.window(d.KINEMATIC)
+        if end > start and (d.dv.amplitude != 0.0 or d.domega.amplitude != 0.0):
+            exclude = (t_abs >= start) & (t_abs <= end + 1e-9)
+    return VelocityLog(path.name, t, v_cmd, w_cmd, odom['v'][order], odom['omega'][order],
+                       odom['x'][order], odom['y'][order], odom['yaw'][order], exclude), config
