@@ -98,7 +98,9 @@ class VelocityLog:
     @property
     def dt(self) -> float:
         """Return the median odometry period [s]."""
-        return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0
+        if len(self.t) < 2:
+            return 0.0
+        return round(float(np.median(np.diff(self.t))), 9)  # stamps are whole ns
 
 
 @dataclasses.dataclass

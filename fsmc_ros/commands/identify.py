@@ -1,0 +1,150 @@
+"""``fsmc identify``: a velocity base's model from its own log (doc/identify.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from fsmc_ros.commands.report import UsageError
+
+UNITS = {'delay_steps': 'steps', 'delay': 's', 'wheel_time_constant': 's', 'v_gain': '',
+         'omega_gain': '', 'v_bias': 'm/s', 'omega_bias': 'rad/s', 'omega_stiction': 'rad/s',
+         'icr_offset': 'm'}
+
+
+def _config(args: argparse.Namespace, recorded: Any) -> tuple[Any, str]:
+    """Return the config the fit starts from and where it came from."""
+    from fsmc_ros.bag.runconfig import RECORD
+    from fsmc_ros.core.config import load_config
+    if args.config:
+        return load_config(args.config), args.config
+    if recorded is not None:
+        return recorded, f"the bag's {RECORD} metadata record"
+    return load_config(None), 'the defaults (the bag records no run configuration)'
+
+
+def _plot(result: Any, directory: str) -> list[str]:
+    """Overlay measured and predicted v, omega and the XY path of each log; return files."""
+    import numpy as np
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for i, (log, pred) in enumerate(zip(result.logs, result.predicted)):
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+        for ax, key, unit in ((axes[0], 'v', 'm/s'), (axes[1], 'omega', 'rad/s')):
+            ax.plot(log.t, getattr(log, key), label='measured (/odom)', lw=1.2)
+            ax.plot(log.t, pred[key], '--', label='model (replayed /cmd_vel)', lw=1.0)
+            ax.axvline(log.t[(2 * len(log.t)) // 3], color='0.6', lw=0.8)
+            ax.set_xlabel('t [s]')
+            ax.set_ylabel(f'{key} [{unit}]')
+            ax.legend(loc='best', fontsize=8)
+        fit = (result.fit_percent_v, result.fit_percent_omega)
+        axes[0].set_title(f'v: fit {fit[0]:.1f} % on the held-out third (right of the line)')
+        axes[1].set_title(f'omega: fit {fit[1]:.1f} %')
+        # the model's path from the log's first pose
+        x0, y0, th0 = log.x[0], log.y[0], log.theta[0]
+        c, s = np.cos(th0), np.sin(th0)
+        px, py = pred['x'] - pred['x'][0], pred['y'] - pred['y'][0]
+        axes[2].plot(log.x, log.y, label='measured')
+        axes[2].plot(x0 + c * px - s * py, y0 + s * px + c * py, '--', label='model')
+        axes[2].set_aspect('equal', adjustable='datalim')
+        axes[2].set_xlabel('x [m]')
+        axes[2].set_ylabel('y [m]')
+        axes[2].set_title('path (open loop: drift is expected)')
+        axes[2].legend(loc='best', fontsize=8)
+        fig.tight_layout()
+        name = f'identify_{i}_{Path(log.name).stem or "log"}'
+        for ext in ('png', 'pdf'):
+            path = out / f'{name}.{ext}'
+            fig.savefig(path)
+            written.append(str(path))
+        plt.close(fig)
+    return written
+
+
+def _print(result: Any, bags: list[str], source: str, out: str | None) -> None:
+    """Print the identification as a table: value, 95 % interval, unit."""
+    print(f'fsmc identify: {", ".join(bags)} ({result.samples} samples, odometry period '
+          f'{result.dt * 1e3:.4g} ms; config from {source})')
+    for key, value in result.parameters.items():
+        name = key.split('.', 1)[1]
+        iv = result.intervals.get(key)
+        if iv is not None:
+            cell = f'[{iv[0]:.4g}, {iv[1]:.4g}]'
+        elif name in result.not_identifiable:
+            cell = 'not identifiable (kept)'
+        else:
+            cell = ''
+        print(f'  {key:<26} {value:>10.4g} {UNITS[name]:<6} {cell}')
+    print(f'  {"total command delay":<26} {result.delay_total_s:>10.4g} s      '
+          f'(to dt/substeps = {result.dt / result.substeps * 1e3:.3g} ms)')
+    print(f'  {"wheel_separation_multiplier":<26} {result.wheel_separation_multiplier:>10.4g}'
+          '        (diff_drive_controller: turn rate = commanded)')
+    print(f'  fit on the held-out last third: v {result.fit_percent_v:.1f} %, '
+          f'omega {result.fit_percent_omega:.1f} %')
+    o = result.observed
+    print(f"  observed: |v| <= {o['v_max']:.3g} m/s, |omega| <= {o['omega_max']:.3g} rad/s, "
+          f"|dv/dt| <= {o['accel_v_max']:.3g} m/s^2, |domega/dt| <= "
+          f"{o['accel_omega_max']:.3g} rad/s^2 (commands: {o['cmd_v_max']:.3g} m/s, "
+          f"{o['cmd_omega_max']:.3g} rad/s)")
+    if out:
+        print(f'wrote {out}')
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Identify the base of one or several bags; print, write the config, plot."""
+    from fsmc_ros.analysis.run import load_velocity_log, parse_remap
+    from fsmc_ros.core.config import render_yaml
+    from fsmc_ros.core.identify import identify, IdentificationError
+    remap = parse_remap(args.remap)
+    logs, recorded = [], None
+    for bag in args.bags:
+        log, config = load_velocity_log(bag, tolerant=args.tolerant, remap=remap)
+        logs.append(log)
+        recorded = recorded if recorded is not None else config
+    config, source = _config(args, recorded)
+    try:
+        result = identify(logs, config)
+    except IdentificationError as exc:
+        raise UsageError(str(exc)) from None
+    for line in result.warnings:
+        print(f'fsmc: warning: {line}', file=sys.stderr)
+    if args.out:
+        header = (f'fsmc identify {" ".join(args.bags)}: the base fitted to the log (fit '
+                  f'v {result.fit_percent_v:.1f} %, omega {result.fit_percent_omega:.1f} % '
+                  f'on the held-out third); the rest from {source}.')
+        Path(args.out).write_text(render_yaml(result.config, header), encoding='utf-8')
+    written = _plot(result, args.plots) if args.plots else []
+    if args.json:
+        print(json.dumps(result.to_dict(), sort_keys=True))
+        return 0
+    _print(result, list(args.bags), source, args.out)
+    if written:
+        print(f'wrote {len(written)} figure files to {args.plots}')
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``identify``."""
+    p = sub.add_parser('identify', help="fit a velocity base's model to its log "
+                       '(/cmd_vel, /odom)')
+    p.add_argument('bags', nargs='+', help='bag directories or .mcap files')
+    p.add_argument('--remap', action='append', metavar='FROM:=TO',
+                   help='read /odom or /cmd_vel from the bag topic TO; repeatable')
+    p.add_argument('--config', help='the base config: limiter, plant.substeps, '
+                   'base.odometry, and the rest of the file written (default: the bag\'s '
+                   'recorded config, else the defaults)')
+    p.add_argument('--out', metavar='IDENTIFIED.yaml', help='write the full config with the '
+                   'fitted base')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--plots', metavar='DIR', help='overlay measured and predicted v, omega '
+                   'and the path (PNG and PDF)')
+    p.add_argument('--tolerant', action='store_true',
+                   help='read unfinished bags (recover complete chunks)')
+    p.set_defaults(func=cmd_identify)
