@@ -127,4 +127,5 @@ BENCHMARKS: dict[str, Callable[[], dict[str, Any]]] = {
     'study': _lazy('fsmc_ros.bench.study', 'bench_study'),
     'tune': _lazy('fsmc_ros.bench.tune', 'bench_tune'),
     'path': bench_path,
+    'identify': _lazy('fsmc_ros.bench.identify', 'bench_identify'),
 }

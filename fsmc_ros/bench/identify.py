@@ -1,0 +1,26 @@
+"""``fsmc bench --only identify``: fit the velocity base to a 60 s, 50 Hz log."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+
+def bench_identify(repeats: int = 2) -> dict[str, Any]:
+    """Time :func:`fsmc_ros.core.identify.identify` on a 60 s, 50 Hz excitation log (warm)."""
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.core.excitation import Excitation, open_loop_log
+    from fsmc_ros.core.identify import identify
+    config = load_config('real_base.yaml', {
+        'base.odometry': 'truth', 'base.delay_steps': 1, 'base.delay': 0.01,
+        'base.wheel_time_constant': 0.08, 'base.v_gain': 0.95, 'base.omega_gain': 0.7,
+        'base.v_bias': 0.01, 'base.omega_bias': -0.03, 'scenario.dt': 0.02})
+    log = open_loop_log(config, Excitation(v_max=0.4, omega_max=1.2, duration=60.0, seed=1))
+    identify([log], config)  # compile the replay (cached on disk after the first run)
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = identify([log], config)
+        best = min(best, time.perf_counter() - t0)
+    return {'identify_60s_log_s': best, 'identify_60s_log_samples': result.samples,
+            'identify_60s_fit_percent_omega': result.fit_percent_omega}
