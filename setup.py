@@ -13,6 +13,7 @@ NODES = [
     'simulated_plant',
     'recorder',
     'replay',
+    'excitation',
 ]
 
 setup(

@@ -250,3 +250,37 @@ def test_excitation_sequence_and_open_loop_log() -> None:
     assert result.parameters['base.delay_steps'] == 2
     assert result.parameters['base.omega_gain'] == pytest.approx(0.6, rel=0.01)
     assert result.fit_percent_omega > 99.0
+
+
+def test_excitation_node_watchdogs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The node holds the base until /odom, follows the sequence, stops outside the radius."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', '45')
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from fsmc_ros.nodes.excitation import ExcitationNode
+    rclpy.init(args=['--ros-args', '-p', 'radius:=0.5', '-p', 'v_max:=0.2', '-p', 'seed:=4'])
+    try:
+        node = ExcitationNode()
+        sent: list[tuple[float, float]] = []
+        monkeypatch.setattr(node, '_publish', lambda v, w, now: sent.append((v, w)))
+        node.on_timer()
+        assert sent == [(0.0, 0.0)] and not node.exit_requested   # no /odom yet
+        odom = Odometry()
+        odom.pose.pose.orientation.w = 1.0
+        node.on_odom(odom)
+        node.on_timer()
+        assert sent[-1] != (0.0, 0.0) and abs(sent[-1][0]) <= 0.2
+        odom.pose.pose.position.x = 0.6
+        node.on_odom(odom)
+        node.on_timer()
+        assert sent[-1] == (0.0, 0.0) and node.exit_requested
+        assert 'radius' in node.stop_reason and node.finish() == 1
+        node.exit_requested = False
+        node.last_odom_ns -= int(1e9)   # /odom a second old
+        node.position = (0.0, 0.0)
+        node.on_timer()
+        assert node.exit_requested and node.stop_reason == '/odom is stale'
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
