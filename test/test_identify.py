@@ -30,7 +30,8 @@ DRAWS = [
 
 
 def _sim_bag(path: Path, traj: str, delay: float, lag: float, g_v: float, g_w: float,
-             b_v: float, b_w: float, duration: float = 30.0) -> Path:
+             b_v: float, b_w: float, duration: float = 30.0, odometry: str = 'truth',
+             disturbance: bool = False) -> Path:
     """Write ``fsmc sim --config real_base.yaml --out`` with this base (no disturbance)."""
     steps = int(delay / DT + 1e-9)
     config = path.parent / f'{path.name}.yaml'
@@ -38,9 +39,10 @@ def _sim_bag(path: Path, traj: str, delay: float, lag: float, g_v: float, g_w: f
         '/**:\n  ros__parameters:\n    base:\n'
         f'      delay_steps: {steps}\n      delay: {delay - steps * DT:.6f}\n'
         f'      wheel_time_constant: {lag}\n      v_gain: {g_v}\n      omega_gain: {g_w}\n'
-        f'      v_bias: {b_v}\n      omega_bias: {b_w}\n      odometry: truth\n'
+        f'      v_bias: {b_v}\n      omega_bias: {b_w}\n      odometry: {odometry}\n'
         # the closed loop's disturbance (30-32 s) is not in the model: off for these bags
-        '    disturbance:\n      dv: {amplitude: 0.0}\n      domega: {amplitude: 0.0}\n',
+        + ('' if disturbance else
+           '    disturbance:\n      dv: {amplitude: 0.0}\n      domega: {amplitude: 0.0}\n'),
         encoding='utf-8')
     rc = main(['sim', '--config', str(_merged(config)), '--trajectory', traj,
                '--duration', str(duration), '--out', str(path), '--json'])
@@ -284,3 +286,31 @@ def test_excitation_node_watchdogs(monkeypatch: pytest.MonkeyPatch) -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_wheel_odometry_of_real_base(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """
+    real_base.yaml as shipped (1024-tick encoders): delay and lag; the rest is not seen.
+
+    Wheel odometry does not see what the ground does (gains, biases): reported as not
+    identifiable, kept neutral, and a warning says so.
+    """
+    bag = _sim_bag(tmp_path / 'encoders', 'figure8', 0.02, 0.05, 1.0, 1.0, 0.0, 0.0,
+                   duration=40.0, odometry='encoders', disturbance=True)
+    rc, got, err = _identify(capsys, str(bag))
+    assert rc == 0, err
+    assert abs(got['delay_total_s'] - 0.02) <= DT
+    assert abs(got['base.wheel_time_constant'] - 0.05) <= 0.01
+    assert got['fit_percent_v'] >= 90.0 and got['fit_percent_omega'] >= 80.0, got
+    assert {'v_gain', 'omega_gain', 'v_bias', 'icr_offset'} <= set(got['not_identifiable'])
+    assert got['base.omega_gain'] == 1.0 and 'wheel odometry' in err
+
+
+def test_disturbance_window_is_left_out(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """The recorded config's dv, d_omega window (30-32 s) is excluded: the fit stays exact."""
+    bag = _sim_bag(tmp_path / 'disturbed', 'circle', 0.04, 0.08, 0.9, 0.7, 0.0, 0.0,
+                   duration=40.0, disturbance=True)
+    rc, got, err = _identify(capsys, str(bag))
+    assert rc == 0, err
+    assert abs(got['base.omega_gain'] - 0.7) <= 0.01 and abs(got['base.v_gain'] - 0.9) <= 0.01
+    assert got['fit_percent_v'] >= 95.0 and got['fit_percent_omega'] >= 95.0

@@ -63,6 +63,7 @@ MIN_SAMPLES = 150         # shortest log (all bags together) [odometry samples]
 MIN_DURATION_S = 3.0      # [s]
 MIN_SPREAD = {'v': 0.01, 'omega': 0.03}  # least spread (std) of a limited command [m/s, rad/s]
 FIT_WARNING_PERCENT = 80.0
+ENCODER_SMOOTH_S = 0.1    # moving average of wheel-odometry velocities in the fit [s]
 WARMUP_S = 1.0            # residuals skipped at the start of a log that starts moving [s]
 MOVING = {'v': 0.01, 'omega': 0.02}  # the log starts moving above these [m/s, rad/s]
 AXIS_TOPIC = {'v': 'linear.x', 'omega': 'angular.z'}
@@ -233,6 +234,14 @@ def _masks(logs: Sequence[VelocityLog], dt: float) -> tuple[list[np.ndarray], li
     return train, test
 
 
+def smooth(y: np.ndarray, width: int) -> np.ndarray:
+    """Return the centred moving average of ``width`` samples (1: y itself; edges shorter)."""
+    if width <= 1:
+        return y
+    kernel_ = np.ones(width)
+    return np.convolve(y, kernel_, 'same') / np.convolve(np.ones_like(y), kernel_, 'same')
+
+
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     """Return 100 (1 - ||y - yhat|| / ||y - mean(y)||) (normalized RMSE fit, %)."""
     den = float(np.linalg.norm(y - np.mean(y)))
@@ -345,6 +354,12 @@ def identify(logs: Sequence[VelocityLog], config: Config,
     scale_v = max(float(np.std(tv)), 1e-3)
     scale_w = max(float(np.std(tw)), 1e-3)
     truth = config.base.odometry == 'truth'
+    # wheel odometry: each velocity is a difference of quantized angles, whose error is as
+    # large as the signal at small speeds; measured and predicted are compared after the
+    # same moving average (ENCODER_SMOOTH_S), which leaves the model's response comparable
+    width = 1 if truth else max(int(round(ENCODER_SMOOTH_S / dt)), 1)
+    y_v = [smooth(y, width) for y in y_v]
+    y_w = [smooth(y, width) for y in y_w]
     free = list(FITTED)
     fixed = dict(NEUTRAL)
     not_identifiable: list[str] = []
@@ -367,8 +382,8 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         outs = model.replay(values_of(p, names), delay)
         parts = []
         for out, m, yv, yw in zip(outs, train, y_v, y_w):
-            parts.append((out[3][m] - yv[m]) / scale_v)
-            parts.append((out[4][m] - yw[m]) / scale_w)
+            parts.append((smooth(out[3], width)[m] - yv[m]) / scale_v)
+            parts.append((smooth(out[4], width)[m] - yw[m]) / scale_w)
         return np.concatenate(parts)
 
     def fit(names: list[str], delay: int, x0: np.ndarray) -> Any:
@@ -393,7 +408,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             outs = model.replay(values, delay)
             cost = 0.0
             for axis, row, ys, sc in (('v', 3, y_v, scale_v), ('omega', 4, y_w, scale_w)):
-                u = np.concatenate([out[row][m] for out, m in zip(outs, train)])
+                u = np.concatenate([smooth(out[row], width)[m] for out, m in zip(outs, train)])
                 y = np.concatenate([yy[m] for yy, m in zip(ys, train)])
                 if linear:
                     a = np.column_stack([u, np.ones_like(u)])
@@ -484,7 +499,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
     fits = {}
     for axis, row, ys in (('v', 3, y_v), ('omega', 4, y_w)):
         y = np.concatenate([yy[m] for yy, m in zip(ys, test)])
-        yhat = np.concatenate([out[row][m] for out, m in zip(outs, test)])
+        yhat = np.concatenate([smooth(out[row], width)[m] for out, m in zip(outs, test)])
         fits[axis] = fit_percent(y, yhat)
         if fits[axis] < FIT_WARNING_PERCENT:
             warnings.append(f'fit of {axis} on the held-out last third is {fits[axis]:.1f} % '
