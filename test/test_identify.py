@@ -162,7 +162,7 @@ def test_second_order_base_reports_its_lower_fit(tmp_path: Path,
 
 
 def test_written_file_loads_in_sim_and_tune(bags: list, tmp_path: Path,
-                                           capsys: pytest.CaptureFixture) -> None:
+                                            capsys: pytest.CaptureFixture) -> None:
     """IDENTIFIED.yaml is a full config: velocity model, dt = odometry period, fitted base."""
     bag, draw = bags[1]
     out = tmp_path / 'identified.yaml'
@@ -314,3 +314,21 @@ def test_disturbance_window_is_left_out(tmp_path: Path, capsys: pytest.CaptureFi
     assert rc == 0, err
     assert abs(got['base.omega_gain'] - 0.7) <= 0.01 and abs(got['base.v_gain'] - 0.9) <= 0.01
     assert got['fit_percent_v'] >= 95.0 and got['fit_percent_omega'] >= 95.0
+
+
+def test_skid_steer_deadband_and_icr(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A skid steer: turn deadband and ICR offset from a truth odometry, the delay still."""
+    extra = tmp_path / 'skid.yaml'
+    extra.write_text('/**:\n  ros__parameters:\n    base:\n      omega_gain: 0.6\n'
+                     '      icr_offset: 0.1\n      omega_stiction: 0.05\n      v_bias: 0.01\n'
+                     '      odometry: truth\n    disturbance:\n      dv: {amplitude: 0.0}\n'
+                     '      domega: {amplitude: 0.0}\n', encoding='utf-8')
+    bag = tmp_path / 'skid'
+    assert main(['sim', '--config', str(_merged(extra)), '--trajectory', 'figure8',
+                 '--duration', '30', '--out', str(bag), '--json']) == 0
+    rc, got, err = _identify(capsys, str(bag))
+    assert rc == 0, err
+    assert abs(got['delay_total_s'] - 0.02) <= 1e-9   # real_base: one step
+    assert got['base.omega_stiction'] == pytest.approx(0.05, abs=0.005)
+    assert got['base.icr_offset'] == pytest.approx(0.1, abs=0.005)
+    assert got['wheel_separation_multiplier'] == pytest.approx(1 / 0.6, rel=0.01)

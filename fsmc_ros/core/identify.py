@@ -63,6 +63,8 @@ MIN_SAMPLES = 150         # shortest log (all bags together) [odometry samples]
 MIN_DURATION_S = 3.0      # [s]
 MIN_SPREAD = {'v': 0.01, 'omega': 0.03}  # least spread (std) of a limited command [m/s, rad/s]
 FIT_WARNING_PERCENT = 80.0
+MAX_RESCREENS = 3         # delay re-screenings with a fitted turn deadband
+STICTION_RESCREEN = 1e-3  # a fitted deadband above this re-screens the delay [rad/s]
 ENCODER_SMOOTH_S = 0.1    # moving average of wheel-odometry velocities in the fit [s]
 WARMUP_S = 1.0            # residuals skipped at the start of a log that starts moving [s]
 MOVING = {'v': 0.01, 'omega': 0.02}  # the log starts moving above these [m/s, rad/s]
@@ -395,11 +397,11 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                                                for n in names]),
                              method='trf', xtol=1e-8, ftol=1e-8, max_nfev=200)
 
-    def screen(delay: int, names: list[str]) -> tuple[float, dict[str, float]]:
+    def screen(delay: int, names: list[str], stiction: float) -> tuple[float, dict[str, float]]:
         # the cost of a delay with the lag searched (bounded scalar minimization) and the
         # gains and biases, in which the replayed response is affine, solved for exactly
         linear = 'v_gain' in names
-        neutral = dict(fixed, omega_stiction=0.0)
+        neutral = dict(fixed, omega_stiction=stiction)
 
         def project(tc: float) -> tuple[float, dict[str, float]]:
             values = dict(neutral, wheel_time_constant=tc)
@@ -428,15 +430,18 @@ def identify(logs: Sequence[VelocityLog], config: Config,
 
     def search(names: list[str]) -> tuple[int, Any, dict[int, float]]:
         # whole odometry steps, then every internal step within one step of the best,
-        # screened; then full least-squares fits at the best and its neighbours
+        # screened; a full least-squares fit at the best; with a turn deadband fitted, the
+        # steps within one odometry step are screened again with it, until the best delay
+        # stays (the deadband is what the screening leaves out)
         s = model.substeps
         top = max(1, int(round(max_delay_s / model.h)))
         costs: dict[int, float] = {}
         starts: dict[int, dict[str, float]] = {}
+        stiction = 0.0
 
         def try_delay(d: int) -> None:
             if 0 <= d <= top and d not in costs:
-                costs[d], starts[d] = screen(d, names)
+                costs[d], starts[d] = screen(d, names, stiction)
 
         for d in range(0, top + 1, s):
             try_delay(d)
@@ -444,11 +449,25 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         for d in range(centre - s + 1, centre + s):
             try_delay(d)
         centre = min(costs, key=costs.__getitem__)
-        start = starts[centre]
-        result = fit(names, centre, np.array([START[n] if n == 'omega_stiction' else start[n]
-                                              for n in names]))
-        costs[centre] = float(result.cost)
-        return centre, result, costs
+        fits: dict[int, Any] = {}
+        for _ in range(MAX_RESCREENS + 1):
+            start = dict(starts[centre], omega_stiction=max(stiction, START['omega_stiction']))
+            fits[centre] = fit(names, centre, np.array([start[n] for n in names]))
+            fitted = dict(zip(names, fits[centre].x)).get('omega_stiction', 0.0)
+            if fitted <= STICTION_RESCREEN:
+                break
+            stiction = float(fitted)
+            costs.clear()
+            for d in range(centre - s, centre + s + 1):
+                try_delay(d)
+            new = min(costs, key=costs.__getitem__)
+            if new == centre or new in fits:
+                break
+            centre = new
+        best = min(fits, key=lambda d: fits[d].cost)
+        for d, r in fits.items():
+            costs[d] = float(r.cost)
+        return best, fits[best], costs
 
     names = list(free)
     while True:
