@@ -332,3 +332,28 @@ def test_skid_steer_deadband_and_icr(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert got['base.omega_stiction'] == pytest.approx(0.05, abs=0.005)
     assert got['base.icr_offset'] == pytest.approx(0.1, abs=0.005)
     assert got['wheel_separation_multiplier'] == pytest.approx(1 / 0.6, rel=0.01)
+
+
+def test_sim_excite_bags_identified_together(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture) -> None:
+    """``fsmc sim --excite SEED --out BAG``: two seeds of one base, fitted as one."""
+    extra = tmp_path / 'base.yaml'
+    extra.write_text('/**:\n  ros__parameters:\n    base:\n      delay_steps: 2\n'
+                     '      wheel_time_constant: 0.1\n      v_gain: 0.9\n      omega_gain: 0.55\n'
+                     '      odometry: truth\n    scenario:\n      duration: 20.0\n',
+                     encoding='utf-8')
+    config = _merged(extra)
+    bags = [tmp_path / f'excite{seed}' for seed in (1, 2)]
+    for seed, bag in enumerate(bags, 1):
+        assert main(['sim', '--config', str(config), '--excite', str(seed), '--out',
+                     str(bag)]) == 0
+    rc, got, err = _identify(capsys, *map(str, bags))
+    assert rc == 0, err
+    assert got['samples'] == 2 * 1001
+    assert got['base.delay_steps'] == 2 and got['base.delay'] == 0.0
+    assert got['base.omega_gain'] == pytest.approx(0.55, rel=1e-3)
+    assert got['base.wheel_time_constant'] == pytest.approx(0.1, rel=1e-3)
+    capsys.readouterr()
+    assert main(['sim', '--config', 'paper.yaml', '--excite', '1', '--out',
+                 str(tmp_path / 'torque')]) == 2
+    assert 'velocity base' in capsys.readouterr().err

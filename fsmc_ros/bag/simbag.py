@@ -147,3 +147,30 @@ def write_sim_bag(result: Any, path: str | os.PathLike, route: Any = None) -> in
                                              [d[f][k] for f in tp.DYNAMIC_STATE_FIELDS]))
             count += len(topics)
     return count
+
+
+def write_velocity_log(log: Any, config: Any, path: str | os.PathLike) -> int:
+    """
+    Write a :class:`~fsmc_ros.core.identify.VelocityLog` as ``/odom`` and ``/cmd_vel``.
+
+    What a robot's identification log holds (``fsmc sim --excite``), in sim time, with the
+    Config as the ``fsmc_ros`` Metadata record; return the message count.
+    """
+    count = 0
+    with BagWriter(path) as bag:
+        bag.add_metadata(RECORD, config_record(config))
+        for name in (tp.ODOM, tp.CMD_VEL, tp.CLOCK):
+            bag.add_topic(name, tp.TYPES[name], [default_qos()])
+        for k in range(len(log.t)):
+            ns = int(round(float(log.t[k]) * 1e9))
+            bag.write(tp.CLOCK, cdr.encode(tp.TYPES[tp.CLOCK], {'clock': _stamp(ns)}), ns, ns)
+            bag.write(tp.ODOM, cdr.encode(tp.TYPES[tp.ODOM], _odometry(
+                ns, float(log.x[k]), float(log.y[k]), float(log.theta[k]), float(log.v[k]),
+                float(log.omega[k]))), ns, ns)
+            bag.write(tp.CMD_VEL, cdr.encode(tp.TYPES[tp.CMD_VEL], {
+                'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
+                'twist': {'linear': {'x': float(log.v_cmd[k]), 'y': 0.0, 'z': 0.0},
+                          'angular': {'x': 0.0, 'y': 0.0, 'z': float(log.omega_cmd[k])}}}),
+                ns, ns)
+            count += 3
+    return count

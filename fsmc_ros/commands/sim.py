@@ -31,6 +31,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
     from fsmc_ros.core.simulation import run_warnings, simulate
     config = config_from_args(args)
+    if getattr(args, 'excite', None) is not None:
+        return _sim_excite(args, config)
     if getattr(args, 'path', None):
         return _sim_path(args, config)
     result = simulate(config)
@@ -44,6 +46,35 @@ def cmd_sim(args: argparse.Namespace) -> int:
     report_run('fsmc sim', config, metrics, args.json, bag=out,
                trajectory=result.trajectory, reference=result.reference,
                plant_model=config.plant.model, time_scale=result.time_scale.scale)
+    return 0
+
+
+def _sim_excite(args: argparse.Namespace, config: Config) -> int:
+    """``fsmc sim --excite SEED --out BAG``: the base open loop on the excitation sequence."""
+    from fsmc_ros.bag.simbag import write_velocity_log
+    from fsmc_ros.commands.report import UsageError
+    from fsmc_ros.core.excitation import Excitation, open_loop_log
+    if config.plant.model != 'velocity':
+        raise UsageError('--excite needs a velocity base (plant.model: velocity, e.g. '
+                         '--config real_base.yaml)')
+    if not getattr(args, 'out', None):
+        raise UsageError('--excite writes an identification bag: give --out BAG')
+    margin = 0.8   # of the controller's limits, as a safe sequence on a robot would be
+    excitation = Excitation(v_max=margin * min(config.limits.v_max, config.base.v_max),
+                            omega_max=margin * min(config.limits.omega_max,
+                                                   config.base.omega_max),
+                            duration=config.scenario.duration, seed=int(args.excite))
+    log = open_loop_log(config, excitation)
+    write_velocity_log(log, config, args.out)
+    line = {'bag': args.out, 'excitation_seed': int(args.excite), 'samples': len(log.t),
+            'v_max': excitation.v_max, 'omega_max': excitation.omega_max,
+            'duration': excitation.duration}
+    if args.json:
+        print(json.dumps(line, sort_keys=True))
+    else:
+        print(f'fsmc sim --excite: wrote {args.out}: the base open loop on excitation seed '
+              f'{line["excitation_seed"]} ({len(log.t)} samples, |v| <= '
+              f'{excitation.v_max:.3g} m/s, |omega| <= {excitation.omega_max:.3g} rad/s)')
     return 0
 
 
@@ -149,6 +180,9 @@ def add_parsers(sub: Any) -> None:
     add_scenario_args(p)
     p.add_argument('--controller', choices=LAWS, help='kinematic law (default paper)')
     p.add_argument('--out', help='also write the run as a rosbag2 MCAP bag directory')
+    p.add_argument('--excite', type=int, metavar='SEED',
+                   help='instead of the closed loop: the base open loop on the seeded '
+                   'identification sequence (needs --out; for fsmc identify)')
     p.add_argument('--path', help='follow the route of a waypoint file (CSV x,y[,yaw][,v] '
                    'or YAML frame_id, waypoints) and stop at its goal')
     p.set_defaults(func=cmd_sim)
