@@ -204,6 +204,10 @@ def test_refuses_constant_commands(tmp_path: Path, capsys: pytest.CaptureFixture
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('fsmc: error: the v axis cannot be')
     assert 'constant' in lines[0]
+    fast = _write_log(tmp_path / 'fast', t, np.full_like(t, 0.5), w_cmd, 0.5 * t, zero, zero,
+                      np.full_like(t, 0.5), w_cmd)   # one speed from the first sample on
+    rc, _, err = _identify(capsys, str(fast))
+    assert rc == 2 and 'the v axis cannot be identified' in err
     short = _write_log(tmp_path / 'short', t[:50], zero[:50], w_cmd[:50], zero[:50],
                        zero[:50], zero[:50], zero[:50], w_cmd[:50])
     rc, _, err = _identify(capsys, str(short))

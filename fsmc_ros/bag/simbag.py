@@ -167,10 +167,9 @@ def write_velocity_log(log: Any, config: Any, path: str | os.PathLike) -> int:
             bag.write(tp.ODOM, cdr.encode(tp.TYPES[tp.ODOM], _odometry(
                 ns, float(log.x[k]), float(log.y[k]), float(log.theta[k]), float(log.v[k]),
                 float(log.omega[k]))), ns, ns)
-            bag.write(tp.CMD_VEL, cdr.encode(tp.TYPES[tp.CMD_VEL], {
-                'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
-                'twist': {'linear': {'x': float(log.v_cmd[k]), 'y': 0.0, 'z': 0.0},
-                          'angular': {'x': 0.0, 'y': 0.0, 'z': float(log.omega_cmd[k])}}}),
-                ns, ns)
+            cmd = {'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
+                   'twist': {'linear': {'x': float(log.v_cmd[k]), 'y': 0.0, 'z': 0.0},
+                             'angular': {'x': 0.0, 'y': 0.0, 'z': float(log.omega_cmd[k])}}}
+            bag.write(tp.CMD_VEL, cdr.encode(tp.TYPES[tp.CMD_VEL], cmd), ns, ns)
             count += 3
     return count

@@ -265,8 +265,7 @@ def check_excitation(logs: Sequence[VelocityLog], config: Config) -> None:
         limit = float(getattr(config.base, AXIS_LIMIT[axis]))
         limited = np.clip(cmd, -limit, limit)
         unit = 'm/s' if axis == 'v' else 'rad/s'
-        # the first command after rest is a step: count it (logs start at rest)
-        spread = float(np.std(np.concatenate([[0.0], limited])))
+        spread = float(np.std(limited))
         if spread >= MIN_SPREAD[axis] and np.ptp(limited) > 0.0:
             continue
         if float(np.std(cmd)) >= MIN_SPREAD[axis]:
@@ -485,6 +484,10 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         wide = [n for n, hw in zip(names, half)
                 if n in rank_bad or not math.isfinite(hw) or hw > IDENTIFIABLE_HALF_WIDTH[n]]
         if not wide:
+            break
+        if len(names) == 1:   # the last one is kept, wide as it is
+            warnings.append(f'base.{names[0]} is poorly determined by this log (95 % interval '
+                            f'+-{half[0]:.3g})')
             break
         worst = max(wide, key=lambda n: half[names.index(n)] / IDENTIFIABLE_HALF_WIDTH[n])
         warnings.append(f'base.{worst} is not identifiable from this log (95 % interval '
