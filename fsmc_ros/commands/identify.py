@@ -41,6 +41,9 @@ def _plot(result: Any, directory: str) -> list[str]:
             ax.plot(log.t, getattr(log, key), label='measured (/odom)', lw=1.2)
             ax.plot(log.t, pred[key], '--', label='model (replayed /cmd_vel)', lw=1.0)
             ax.axvline(log.t[(2 * len(log.t)) // 3], color='0.6', lw=0.8)
+            if log.exclude is not None and log.exclude.any():
+                ax.fill_between(log.t, 0, 1, where=log.exclude, color='0.85',
+                                transform=ax.get_xaxis_transform(), label='left out')
             ax.set_xlabel('t [s]')
             ax.set_ylabel(f'{key} [{unit}]')
             ax.legend(loc='best', fontsize=8)

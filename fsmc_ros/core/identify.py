@@ -198,7 +198,8 @@ class _Model:
                                           time_constant=tc, delay=delay, ticks=0.0),
                         dtype=float)
         coef[11], coef[12] = values['v_gain'], values['omega_gain']
-        coef[13], coef[14] = 0.0, values['omega_stiction']
+        # the sideways slide moves only the pose (the XY path of the replay)
+        coef[13], coef[14] = values.get('icr_offset', 0.0), values['omega_stiction']
         coef[15], coef[16] = values['v_bias'], values['omega_bias']
         coef[17] = 1.0
         return coef
@@ -517,7 +518,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         intervals['base.icr_offset'] = [icr - icr_half, icr + icr_half]
     parameters = {'base.delay_steps': delay_steps, 'base.delay': rest,
                   **{f'base.{n}': values[n] for n in FITTED}, 'base.icr_offset': icr}
-    outs = model.replay(values, delay)
+    outs = model.replay(dict(values, icr_offset=icr), delay)
     fits = {}
     for axis, row, ys in (('v', 3, y_v), ('omega', 4, y_w)):
         y = np.concatenate([yy[m] for yy, m in zip(ys, test)])
