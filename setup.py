@@ -14,6 +14,7 @@ NODES = [
     'recorder',
     'replay',
     'live_view',
+    'excitation',
 ]
 
 setup(
