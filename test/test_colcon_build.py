@@ -1,5 +1,6 @@
 """`colcon build` in a temporary workspace; each installed node executable starts and stops."""
 
+import ast
 import shutil
 import signal
 import subprocess
@@ -47,8 +48,13 @@ def install(tmp_path_factory):
 
 
 def test_colcon_installs_every_node_executable(install):
+    # what setup.py installs: every node's script (read, not imported: it calls setup())
+    tree = ast.parse((ROOT / 'setup.py').read_text(encoding='utf-8'))
+    all_nodes = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+                     and getattr(n.targets[0], 'id', '') == 'NODES')
+    assert set(NODES) < set(all_nodes) and {'live_view', 'excitation'} <= set(all_nodes)
     lib = install / 'fsmc_ros' / 'lib' / 'fsmc_ros'
-    for name in NODES:
+    for name in all_nodes:
         assert (lib / name).is_file(), name
         assert (lib / name).stat().st_mode & 0o111, f'{name} is not executable'
     share = install / 'fsmc_ros' / 'share'
