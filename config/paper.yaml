@@ -147,5 +147,6 @@
       k_rho: 1.0  # arrival: distance gain of the point-stabilizing law [1/s], (0, 1e+06]
       k_alpha: 3.0  # arrival: bearing gain of the point-stabilizing law [1/s], (0, 1e+06]
       k_yaw: 2.0  # arrival: gain of the final turn to the goal yaw [1/s], (0, 1e+06]
+      observer_tau: 0.0  # arrival: time constant of the velocity disturbance observer that holds the goal against biases and a turn deadband (0: none) [s], [0, 100]
       settle_time: 0.5  # a path run ends this long after the goal is reached [s], [0, 1e+06]
       goal_timeout: 30.0  # a path run gives up this long after the reference ends [s], (0, 1e+06]

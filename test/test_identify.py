@@ -174,6 +174,17 @@ def test_written_file_loads_in_sim_and_tune(bags: list, tmp_path: Path,
     assert config.base.omega_gain == pytest.approx(got['base.omega_gain'])
     assert config.base.wheel_time_constant == pytest.approx(got['base.wheel_time_constant'])
     assert main(['sim', '--config', str(out), '--duration', '5', '--json']) == 0
+    capsys.readouterr()
+    # fsmc sim replays the log's commands open loop through the identified base: the fit of
+    # the identified model is high, that of a base with a 4x lag is lower
+    assert main(['sim', '--config', str(out), '--replay', str(bag), '--json']) == 0
+    replay = json.loads(capsys.readouterr().out)
+    assert replay['fit_percent_v'] >= 95.0 and replay['fit_percent_omega'] >= 95.0
+    slow = 4.0 * config.base.wheel_time_constant
+    assert main(['sim', '--config', str(out), '-p', f'base.wheel_time_constant:={slow}',
+                 '--replay', str(bag), '--json']) == 0
+    worse = json.loads(capsys.readouterr().out)
+    assert worse['fit_percent_v'] < replay['fit_percent_v'] - 5.0
     tuned = tmp_path / 'tuned.yaml'
     assert main(['tune', '--config', str(out), '--budget', '5', '--runs', '2',
                  '--validation-runs', '2', '--jobs', '1', '--no-progress', '--out',

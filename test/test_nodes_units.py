@@ -130,7 +130,8 @@ def test_kinematic_controller_equals_core(graph):
         assert stamp_to_ns(cmd.header.stamp) == stamp
         assert cmd.twist.linear.x == out.v_c and cmd.twist.angular.z == out.omega_c
         assert list(states[k].data) == [out.x_e, out.y_e, out.theta_e, out.s1, out.s2,
-                                        out.s2_dot, out.g, out.g_hat, out.v_c, out.omega_c]
+                                        out.s2_dot, out.g, out.g_hat, out.v_c, out.omega_c,
+                                        out.d_v_hat, out.d_omega_hat, out.psi_hat]
         assert array_stamp_ns(states[k]) == stamp
         assert array_fields(states[k])[0] == 'x_e'
     # limits.v_max is applied by the node (through the core limiter) and was active

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, report_run
+from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, report_run, UsageError
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.paper import PAPER_INITIAL_ERROR, PAPER_TABLE1, TABLE1_KEYS
 from fsmc_ros.core.params import Config, LAWS
@@ -34,6 +34,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if getattr(args, 'excite', None) is not None:
         return _sim_excite(args, config)
+    if getattr(args, 'replay', None):
+        return _sim_replay(args, config)
     if getattr(args, 'path', None):
         return _sim_path(args, config)
     result = simulate(config)
@@ -50,10 +52,32 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim_replay(args: argparse.Namespace, config: Config) -> int:
+    """``fsmc sim --config IDENTIFIED.yaml --replay BAG``: the log's commands, open loop."""
+    from fsmc_ros.analysis.run import load_velocity_log
+    from fsmc_ros.core.identify import replay_log
+    if config.plant.model != 'velocity':
+        raise UsageError('--replay needs a velocity base (plant.model: velocity, e.g. a '
+                         'config written by fsmc identify --out)')
+    log, _ = load_velocity_log(args.replay)
+    if len(log.t) < 2:
+        raise UsageError(f'--replay {args.replay}: fewer than two odometry samples')
+    run = replay_log(config, log)
+    line = {'bag': args.replay, 'fit_percent_v': run['fit_percent_v'],
+            'fit_percent_omega': run['fit_percent_omega'], 'samples': run['samples'],
+            'dt': log.dt}
+    if args.json:
+        print(json.dumps(line, sort_keys=True))
+    else:
+        print(f"fsmc sim --replay: {args.replay}: its /cmd_vel open loop through the base of "
+              f"the config, {run['samples']} samples at {log.dt * 1000:g} ms: fit v "
+              f"{run['fit_percent_v']:.1f} %, omega {run['fit_percent_omega']:.1f} %")
+    return 0
+
+
 def _sim_excite(args: argparse.Namespace, config: Config) -> int:
     """``fsmc sim --excite SEED --out BAG``: the base open loop on the excitation sequence."""
     from fsmc_ros.bag.simbag import write_velocity_log
-    from fsmc_ros.commands.report import UsageError
     from fsmc_ros.core.excitation import Excitation, open_loop_log
     if config.plant.model != 'velocity':
         raise UsageError('--excite needs a velocity base (plant.model: velocity, e.g. '
@@ -185,6 +209,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument('--excite', type=int, metavar='SEED',
                    help='instead of the closed loop: the base open loop on the seeded '
                    'identification sequence (needs --out; for fsmc identify)')
+    p.add_argument('--replay', metavar='BAG',
+                   help="instead of the closed loop: the bag's /cmd_vel open loop through the "
+                   "config's base, and the fit to its /odom (e.g. --config identified.yaml)")
     p.add_argument('--path', help='follow the route of a waypoint file (CSV x,y[,yaw][,v] '
                    'or YAML frame_id, waypoints) and stop at its goal')
     p.set_defaults(func=cmd_sim)

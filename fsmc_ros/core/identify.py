@@ -324,6 +324,31 @@ def _icr_offset(logs: Sequence[VelocityLog], train: Sequence[np.ndarray]
     return icr, Z95 * math.sqrt(s2 / sa), None
 
 
+def replay_log(config: Config, log: VelocityLog) -> dict[str, Any]:
+    """
+    Replay a log's commands open loop through the base of ``config``; the fit per axis.
+
+    What ``fsmc sim --config IDENTIFIED.yaml --replay BAG`` prints: the predicted odometry
+    (``v``, ``omega``, ``x``, ``y``, ``theta``) at the log's times, and the fit % of v and
+    omega over the samples not excluded (the comparison of :func:`identify`).
+    """
+    from fsmc_ros.core.base import delay_substeps, SKID_FIELDS
+    dt = log.dt
+    config = config.with_values(plant__model='velocity', scenario__dt=dt)
+    model = _Model(config, [log], dt)
+    b = config.base
+    values = {'wheel_time_constant': b.wheel_time_constant,
+              **{name: float(getattr(b, name)) for name in SKID_FIELDS}}
+    out = model.replay(values, delay_substeps(b, config.plant, dt))[0]
+    keep = np.ones(len(log.t), bool) if log.exclude is None else ~log.exclude
+    width = 1 if b.odometry == 'truth' else max(int(round(ENCODER_SMOOTH_S / dt)), 1)
+    fits = [fit_percent(smooth(y, width)[keep], smooth(p, width)[keep])
+            for y, p in ((log.v, out[3]), (log.omega, out[4]))]
+    predicted = dict(zip(('x', 'y', 'theta', 'v', 'omega'), out))
+    return {'predicted': predicted, 'fit_percent_v': fits[0], 'fit_percent_omega': fits[1],
+            'samples': int(keep.sum())}
+
+
 def identify(logs: Sequence[VelocityLog], config: Config,
              max_delay_s: float = MAX_DELAY_S) -> Identification:
     """
