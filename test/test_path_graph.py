@@ -32,7 +32,7 @@ from test_reliability_nodes import LiveGraph  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
-DOMAIN_ID = 205          # this module: 205 (lockstep), 206 (realtime), 207 (in-process)
+DOMAIN_ID = 205  # this module: 205 (lockstep), 206 and 208 (realtime), 207 (in-process)
 ROUTE = """x,y,yaw
 0.0,0.0,
 1.0,0.0,
@@ -253,3 +253,45 @@ def test_generator_empty_path_holds_and_a_nan_path_is_refused():
         assert (x, y, v) == (held.x, held.y, 0.0)
     finally:
         g.close()
+
+
+def test_realtime_skid_base_follows_a_plan_to_its_goal():
+    # issue 22: the skid-steer base (offset_ism, every base class, true-pose odometry) with
+    # a planner's nav_msgs/Path on /plan: "goal reached" on /diagnostics, at rest there
+    from fsmc_ros.core.config import find_config
+    from nav_msgs.msg import Odometry, Path
+    config = load_config(str(find_config('skid_base.yaml')), {'scenario.duration': 600.0})
+    lg = LiveGraph(DOMAIN_ID + 3, config, {'simulated_plant': {'start_time': 0.0},
+                                           'trajectory_generator': {'start_time': -1.0}})
+    g = lg.g
+    poses = []
+    g.probe.create_subscription(Odometry, '/odom', lambda m: poses.append(
+        (m.pose.pose.position.x, m.pose.pose.position.y, m.twist.twist.linear.x)),
+        reliable_qos(100))
+    plan_pub = g.probe.create_publisher(Path, '/plan', reliable_qos(5))
+    try:
+        for name in ('simulated_plant', 'trajectory_generator', 'kinematic_controller'):
+            lg.start(name)
+        assert g.connected(plan_pub), 'trajectory_generator never subscribed to /plan'
+        t_up = time.monotonic()
+        assert lg.spin_until(lambda: len(poses) > 10 and lg.diag(
+            'kinematic_controller', t_up, lambda lv, msg, v: True), 30.0), \
+            f'graph never came up (logs in {lg.logs})'
+        x0, y0, _ = poses[-1]
+        goal = (x0 + 2.0, y0 + 1.0)   # an L-like route, turning left then straight
+        t_plan = time.monotonic()
+        plan_pub.publish(_path_msg([(x0, y0), (x0 + 1.0, y0), (x0 + 1.5, y0 + 0.5),
+                                    (x0 + 1.7, y0 + 1.0), goal]))
+
+        def reached():
+            return lg.diag('kinematic_controller', t_plan, lambda lv, msg, v:
+                           msg.startswith('goal reached')) is not None
+        ok = lg.spin_until(reached, 60.0)
+        lg.alive()
+        assert ok, f'no "goal reached" within 60 s; last pose {poses[-1]} (logs in {lg.logs})'
+        lg.spin_until(lambda: False, 1.0)   # at rest: it stays there
+        x, y, v = poses[-1]
+        assert math.hypot(x - goal[0], y - goal[1]) < config.path.goal_tolerance
+        assert abs(v) < config.path.goal_speed_tolerance
+    finally:
+        lg.close()
