@@ -11,6 +11,7 @@ equals the single simulation of the same parameters bit for bit (the tests hold 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -416,6 +417,12 @@ def _run_laws_block(run: Any, out: np.ndarray, inp: _Inputs, models: Sequence[tu
         table[lo:hi], omegas[lo:hi], phases[lo:hi], start[lo:hi], end[lo:hi], inp.n, inp.dt)
 
 
+def _compiling(run: Any, lo: int) -> Any:
+    """Around the first block's call of kernel ``run``: say that it compiles, if it does."""
+    from fsmc_ros.core import compiled
+    return compiled.compiling(run.py_func.__name__) if lo == 0 else contextlib.nullcontext()
+
+
 def _model(config: Config) -> tuple[Any, ...]:
     from fsmc_ros.core import kernel
     return kernel.model_arguments(config, FuzzyGain(config.fuzzy))
@@ -448,7 +455,8 @@ def simulate_batch(runs: Any, spec: BatchSpec | None = None,
     run, block = _runner(size, threads)
     for lo in range(0, size, block):
         hi = min(size, lo + block)
-        _run_block(run, out[lo:hi], inp, model, lo, hi, _odometry_noise(inp, lo, hi))
+        with _compiling(run, lo):
+            _run_block(run, out[lo:hi], inp, model, lo, hi, _odometry_noise(inp, lo, hi))
         if progress is not None:
             progress(int(round(n * hi / size)), n)
     data = {s: out[:, j, :].T for j, s in enumerate(inp.order)}
@@ -499,11 +507,13 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
         t0 = clock()
         noise = _odometry_noise(inp, lo, hi, noise_buffer)
         if together:
-            _run_laws_block(run, out[:hi - lo], inp, [models[law] for law in laws], lo, hi,
-                            noise)
+            with _compiling(run, lo):
+                _run_laws_block(run, out[:hi - lo], inp, [models[law] for law in laws], lo,
+                                hi, noise)
         for j, law in enumerate(laws):
             if not together:
-                _run_block(run, out[:hi - lo, 0], inp, models[law], lo, hi, noise)
+                with _compiling(run, lo + j):
+                    _run_block(run, out[:hi - lo, 0], inp, models[law], lo, hi, noise)
             t1 = clock()
             series = out[:hi - lo, j if together else 0]
             data = {s: series[:, i, :].T for i, s in enumerate(inp.order)}
@@ -522,6 +532,23 @@ def batch_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     return result
 
 
+def prepare_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
+                    threads: int | None = None) -> None:
+    """
+    Compile (or load) what ``batch_metrics(config, spec, laws, threads=threads)`` runs.
+
+    The same call on two steps of the first two runs: the same kernels with the same
+    argument types, and the metric passes. A study calls it before its workers fork, so
+    that they inherit the compiled code instead of each compiling it.
+    """
+    from fsmc_ros.core.metrics import compiled_passes
+    dt = config.scenario.dt
+    short = config.with_values(scenario__duration=2.0 * dt)
+    compiled_passes()
+    batch_metrics(short, spec.subset(0, min(2, spec.size)), laws, threads=threads,
+                  spectral=False)
+
+
 __all__ = ['base_tables', 'batch_metrics', 'BatchResult', 'BLOCK', 'disturbance_tables',
-           'BatchSpec', 'ChannelArrays', 'METRIC_SIGNALS', 'PER_RUN_KEYS', 'simulate_batch',
-           'spec_from_configs']
+           'BatchSpec', 'ChannelArrays', 'METRIC_SIGNALS', 'PER_RUN_KEYS', 'prepare_metrics',
+           'simulate_batch', 'spec_from_configs']

@@ -38,8 +38,22 @@ _UNIT_SETS = ((-1.0, -1.0, -0.5), (-1.0, -0.5, 0.0), (-0.5, 0.0, 0.5), (0.0, 0.5
 
 
 def _trimf(u: np.ndarray, abc: tuple[float, float, float]) -> np.ndarray:
-    import skfuzzy
-    return skfuzzy.trimf(u, list(abc))
+    """
+    Triangular membership on ``u``: ``skfuzzy.trimf(u, abc)``, the same operations.
+
+    Written out so that building the surface on a cold cache does not import scikit-fuzzy
+    (0.5 s, more than the build); the tests hold it equal to scikit-fuzzy's bit for bit.
+    """
+    a, b, c = (float(v) for v in abc)
+    y = np.zeros(len(u))
+    if a != b:
+        idx = np.nonzero(np.logical_and(a < u, u < b))[0]
+        y[idx] = (u[idx] - a) / float(b - a)
+    if b != c:
+        idx = np.nonzero(np.logical_and(b < u, u < c))[0]
+        y[idx] = (c - u[idx]) / float(c - b)
+    y[np.nonzero(u == b)] = 1
+    return y
 
 
 def _memberships(universe: np.ndarray, r: float) -> list[np.ndarray]:

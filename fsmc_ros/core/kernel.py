@@ -13,7 +13,9 @@ calls are glibc's, so a compiled run equals the interpreted one bit for bit.
 
 The compile cache lives in :func:`fsmc_ros.core.cache.numba_cache_dir`, in a sub-directory
 named by a digest of the package version and of the sources compiled in (numba itself
-checks only the file of the entry point). An unwritable cache compiles in memory.
+checks only the file of the entry point; :func:`fsmc_ros.core.compiled.kernel_cache_dir`).
+An unwritable cache compiles in memory. Which loop a command runs on a cold cache, and
+what it says meanwhile: :mod:`fsmc_ros.core.compiled` (doc/first_run.md).
 """
 
 from __future__ import annotations
@@ -23,12 +25,11 @@ import dataclasses
 import importlib.abc
 import os
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fsmc_ros.core import cache as _cache
+from fsmc_ros.core import cache as _cache, compiled as _compiled
 from fsmc_ros.core import disturbance as _disturbance, dynamic as _dynamic, fuzzy as _fuzzy
 from fsmc_ros.core import kinematic as _kinematic, laws as _laws, limits as _limits
 from fsmc_ros.core import base as _base, mathlib as _mathlib, metric_passes as _passes
@@ -44,19 +45,14 @@ from fsmc_ros.core.params import (BaseParams, DynamicParams, KinematicParams, Li
                                   RobotParams)
 from fsmc_ros.core.plant import EVALUATE, RECORD, REPLAY, torque_plant_step
 
+# The modules compiled in (their files and this one name the cache: compiled.SOURCE_FILES).
 _SOURCES = (_mathlib, _laws, _kinematic, _dynamic, _limits, _plant, _disturbance, _fuzzy,
             _base, _passes)
-
-
-def _source_digest() -> str:
-    files = [Path(m.__file__) for m in _SOURCES] + [Path(__file__)]
-    return _cache.digest(f.read_text(encoding='utf-8') for f in files)
-
 
 BASE_CACHE_DIR = _cache.numba_cache_dir()
 if 'NUMBA_CACHE_DIR' not in os.environ:
     os.environ['NUMBA_CACHE_DIR'] = str(BASE_CACHE_DIR)  # read by numba at import
-CACHE_DIR = BASE_CACHE_DIR / f'kernel-{_source_digest()}'
+CACHE_DIR = _compiled.CACHE_DIR
 # An unwritable cache directory is no error: the kernel is then compiled in memory.
 CACHE_ENABLED = _cache.writable_dir(CACHE_DIR)
 

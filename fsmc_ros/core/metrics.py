@@ -83,9 +83,31 @@ def settle_time(t: np.ndarray, ok: np.ndarray) -> float | None:
     return float(t[0]) if len(bad) == 0 else float(t[bad[-1] + 1])
 
 
-def _compiled() -> Any:
-    """Return the kernel module: the compiled :mod:`fsmc_ros.core.metric_passes`."""
-    from fsmc_ros.core import kernel
+def _compiled(rows: int = 1) -> Any:
+    """
+    Return the metric passes for ``rows`` runs: compiled (the kernel module) or as written.
+
+    :func:`fsmc_ros.core.compiled.metric_passes_engine` chooses: the passes as written
+    (:mod:`fsmc_ros.core.metric_passes`, the same floats) for a few runs on a cold cache.
+    """
+    from fsmc_ros.core import compiled
+    if compiled.metric_passes_engine(rows) == 'interpreted':
+        from fsmc_ros.core import metric_passes
+        return metric_passes
+    return compiled_passes()
+
+
+def compiled_passes() -> Any:
+    """Return the kernel module with its metric passes compiled (or loaded) in this process."""
+    from fsmc_ros.core import compiled, kernel
+    if not compiled.loaded('passes'):
+        with compiled.compiling('passes'):
+            # one call of each with the argument types of the metrics' calls
+            t, u = np.zeros(3), np.zeros(3)
+            kernel.error_pass(t, u, u, u, 1.0, 0.05, 0.1, np.empty(ERROR_SLOTS))
+            kernel.series_pass(u, np.empty((1, 2))[0])
+            kernel.series_pass4(u, u, u, u, np.empty((1, 4, 2))[0])
+            kernel.effort_pass(t, u, u)
     return kernel
 
 
@@ -103,7 +125,7 @@ def _rows(u: Any) -> np.ndarray:
 
 def _series_sums(u: np.ndarray) -> np.ndarray:
     """Per row of the (rows, n) series: (total variation, max |u|), shape (rows, 2)."""
-    passes = _compiled().series_pass
+    passes = _compiled(len(u)).series_pass
     out = np.empty((len(u), 2))
     for i in range(len(u)):
         passes(u[i], out[i])
@@ -118,7 +140,7 @@ def _chatter_sums(rows: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     # All four: one pass per row over the four (the same sums, fewer waits).
     u0, u1, u2, u3 = (rows[k] for k in CHATTER_SIGNALS)
     out = np.empty((len(u0), len(CHATTER_SIGNALS), 2))
-    passes = _compiled().series_pass4
+    passes = _compiled(len(u0)).series_pass4
     for i in range(len(u0)):
         passes(u0[i], u1[i], u2[i], u3[i], out[i])
     return {k: out[:, c] for c, k in enumerate(CHATTER_SIGNALS)}
@@ -263,7 +285,7 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
         if v.shape != (count, len(t)):
             raise ValueError(f'series {k!r} has shape {v.shape}, expected '
                              f'({count}, {len(t)}) for {count} runs of {len(t)} samples')
-    kernel = _compiled()
+    kernel = _compiled(count)
     err = np.empty((count, ERROR_SLOTS))
     for i, (t_d, _) in enumerate(windows):
         kernel.error_pass(t, rows['x_e'][i], rows['y_e'][i], rows['theta_e'][i], float(t_d),

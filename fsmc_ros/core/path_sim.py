@@ -135,7 +135,7 @@ def simulate_path(config: Config, reference: PathReference,
             break
     table = np.array(rows, dtype=float)
     data = {name: table[:, i].copy() for i, name in enumerate(names)}
-    result = SimResult(data, config, reference.name, reference.form)
+    result = SimResult(data, config, reference.name, reference.form, engine='interpreted')
     return PathRun(result, reference, follower.status)
 
 

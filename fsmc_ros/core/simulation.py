@@ -63,6 +63,7 @@ class SimResult:
     trajectory: str
     reference: str
     time_scale: TimeScale = TimeScale(1.0, '', False)
+    engine: str = 'compiled'  # the loop that ran: compiled or interpreted
 
     def __getattr__(self, name: str) -> np.ndarray:
         """Signal by attribute."""
@@ -189,11 +190,34 @@ def run_frame(config: Config, trajectory: Trajectory | None = None
     return traj, scale, dt, step_count(config.scenario.duration, dt)
 
 
-def simulate(config: Config = Config(), trajectory: Trajectory | None = None) -> SimResult:
-    """Run the closed loop of ``config`` (scenario, gains, plant, disturbances), compiled."""
+def simulate(config: Config = Config(), trajectory: Trajectory | None = None,
+             engine: str | None = None) -> SimResult:
+    """
+    Run the closed loop of ``config`` (scenario, gains, plant, disturbances).
+
+    ``engine``: ``compiled`` (the kernel, compiled first if it is not in the cache),
+    ``interpreted`` (:func:`simulate_interpreted`), or None: compiled unless the kernel is
+    neither in this process nor in the cache, then interpreted while a background process
+    compiles it (:func:`fsmc_ros.core.compiled.single_run_engine`). The results are the
+    same bit for bit; ``SimResult.engine`` says which ran.
+    """
+    from fsmc_ros.core import compiled
+    traj, scale, dt, n = run_frame(config, trajectory)
+    if engine is None:
+        engine = compiled.single_run_engine(n)
+    if engine == 'interpreted':
+        return simulate_interpreted(config, trajectory)
+    if engine != 'compiled':
+        raise ValueError(f'engine {engine!r}: expected compiled, interpreted or None')
+    with compiled.compiling('run_serial'):
+        return _simulate_compiled(config, traj, scale, dt, n)
+
+
+def _simulate_compiled(config: Config, traj: Trajectory, scale: TimeScale, dt: float,
+                       n: int) -> SimResult:
+    """:func:`simulate` through the kernel's single run (:func:`kernel.run_serial`)."""
     from fsmc_ros.core import kernel
     sc = config.scenario
-    traj, scale, dt, n = run_frame(config, trajectory)
     velocity = config.plant.model == 'velocity'
     names = SIGNALS + TRUTH_SIGNALS if velocity else SIGNALS
     noise = OdometryNoise(config.plant)
@@ -247,7 +271,7 @@ def simulate_interpreted(config: Config = Config(),
         rows = list(closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt))
     table = np.array(rows, dtype=float)
     data = {name: table[:, i].copy() for i, name in enumerate(names)}
-    return SimResult(data, config, traj.name, traj.form, scale)
+    return SimResult(data, config, traj.name, traj.form, scale, 'interpreted')
 
 
 def time_scale_note(scale: TimeScale, traj: Trajectory) -> str | None:

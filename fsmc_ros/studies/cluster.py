@@ -125,16 +125,25 @@ class Executor:
                                    f'{msg}') from None
         return self._client
 
+    def where(self, tasks: int) -> str:
+        """Where :meth:`map` runs ``tasks`` tasks: ``here``, ``workers`` (forked) or ``dask``."""
+        if self.scheduler:
+            return 'dask'
+        if self.jobs == 1 or tasks == 1 or \
+                'fork' not in multiprocessing.get_all_start_methods():
+            return 'here'
+        return 'workers'
+
     def map(self, func: Callable[[Any], Any], tasks: Sequence[Any],
             progress: Progress | None = None) -> list[Any]:
         """Return ``[func(t) for t in tasks]``, run here, in local processes or on Dask."""
         tasks = list(tasks)
         if not tasks:
             return []
-        if self.scheduler:
+        where = self.where(len(tasks))
+        if where == 'dask':
             return self._map_dask(func, tasks, progress)
-        if self.jobs == 1 or len(tasks) == 1 or \
-                'fork' not in multiprocessing.get_all_start_methods():
+        if where == 'here':
             return self._map_here(func, tasks, progress)
         return self._map_local(func, tasks, progress)
 

@@ -26,7 +26,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fsmc_ros.core.batch import batch_metrics, BatchSpec, ChannelArrays, SHAPES
+from fsmc_ros.core.batch import (batch_metrics, BatchSpec, ChannelArrays, prepare_metrics,
+                                 SHAPES)
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
@@ -293,6 +294,12 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
     bar = ProgressBar(len(tasks), f'study {runs} runs x {len(laws)} laws') \
         if progress else None
     with Executor(scheduler, jobs) as executor:
+        where = executor.where(len(tasks))
+        if where != 'dask':
+            # Compile (or load) the kernels here, once, before the workers fork: they
+            # inherit them (a Dask worker compiles into its own machine's cache).
+            prepare_metrics(base, samples.spec, laws,
+                            threads=None if where == 'here' else 1)
         outputs = executor.map(_run_chunk, tasks, bar.callback if bar is not None else None)
     if bar is not None:
         bar.update(len(tasks))

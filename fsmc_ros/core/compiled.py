@@ -1,0 +1,332 @@
+"""
+Whether the compiled loop is ready, and what a command does while it is not.
+
+numba compiles the kernel of :mod:`fsmc_ros.core.kernel` once per install into the user
+cache (``<cache>/numba/kernel-<digest>``, :func:`kernel_cache_dir`); a compile takes tens of
+seconds, a load from the cache a fraction of one. This module decides, without importing
+numba, which loop a command runs (doc/first_run.md):
+
+- a single simulation (:func:`single_run_engine`) runs compiled when its kernel is
+  compiled in this process or marked ready in the cache, else interpreted (the same
+  source, the same results bit for bit), and a detached, low-priority process compiles
+  the kernel for the next runs (:func:`start_background_compile`);
+- a batch or a study compiles what it runs, once, in the process that calls it (a study:
+  before its worker processes fork, so they inherit it), saying so on stderr first
+  (:func:`compiling`).
+
+A kernel is *ready* when its stamp ``ready-<name>`` is in the cache directory: written by
+the process that compiled (or loaded) it with the cache writable, holding the numba
+install it was compiled with. ``FSMC_ENGINE=compiled`` or ``interpreted`` forces a loop;
+``FSMC_BACKGROUND_COMPILE=0`` keeps single runs from starting a background compile.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+from collections.abc import Iterator, Sequence
+
+from fsmc_ros.core import cache as _cache
+
+# The sources compiled into the kernel (fsmc_ros/core/<file>): the cache directory is named
+# by their digest, since numba itself checks only the file of the entry point.
+SOURCE_FILES = ('mathlib.py', 'laws.py', 'kinematic.py', 'dynamic.py', 'limits.py',
+                'plant.py', 'disturbance.py', 'fuzzy.py', 'base.py', 'metric_passes.py',
+                'kernel.py')
+# The kernels, by the entry point that runs them, and what they are to a user.
+KERNELS = {'run_serial': 'single-run', 'run_parallel': 'batch',
+           'run_laws_serial': 'study', 'run_laws_parallel': 'study', 'passes': 'metrics'}
+# [s] compile times measured on a loaded 2-core machine (2026-12), said until this install
+# has measured its own (compile-times.json in the numba cache).
+DEFAULT_COMPILE_S = {'run_serial': 20.0, 'run_parallel': 25.0, 'run_laws_serial': 15.0,
+                     'run_laws_parallel': 20.0, 'passes': 2.0}
+# A cold single run longer than this many steps compiles rather than run interpreted
+# (~30 us a step interpreted: ~6 s, the order of a compile).
+INTERPRETED_STEPS_MAX = 200_000
+# At most this many runs' metrics are computed by the interpreted passes on a cold cache.
+INTERPRETED_ROWS_MAX = 8
+ENGINES = ('auto', 'compiled', 'interpreted')
+LOCK = 'compiling.pid'
+LOG = 'background-compile.log'
+_NOTED: set[str] = set()
+
+
+def kernel_cache_dir() -> Path:
+    """Return the kernel's compile cache: ``<numba cache>/kernel-<digest of the sources>``."""
+    here = Path(__file__).parent
+    text = (here.joinpath(name).read_text(encoding='utf-8') for name in SOURCE_FILES)
+    return _cache.numba_cache_dir() / f'kernel-{_cache.digest(text)}'
+
+
+CACHE_DIR = kernel_cache_dir()
+
+
+def note(message: str) -> None:
+    """Print ``fsmc: message`` on stderr (what a command is doing before a wait)."""
+    print(f'fsmc: {message}', file=sys.stderr, flush=True)
+
+
+def engine_setting() -> str:
+    """Return ``FSMC_ENGINE`` (auto, compiled or interpreted; auto when unset)."""
+    value = os.environ.get('FSMC_ENGINE', 'auto').strip().lower() or 'auto'
+    if value not in ENGINES:
+        raise ValueError(f'FSMC_ENGINE={value!r}: expected one of {", ".join(ENGINES)}')
+    return value
+
+
+def _numba_install() -> str:
+    """Return what identifies the numba install and the Python (the stamps' content)."""
+    spec = importlib.util.find_spec('numba')
+    origin = spec.origin if spec is not None and spec.origin else ''
+    try:
+        mtime = os.stat(origin).st_mtime_ns if origin else 0
+    except OSError:
+        mtime = 0
+    return f'{origin} {mtime} {sys.version_info[0]}.{sys.version_info[1]}'
+
+
+def _stamp(name: str) -> Path:
+    return CACHE_DIR / f'ready-{name}'
+
+
+def is_ready(name: str) -> bool:
+    """Whether kernel ``name`` is in the cache for this numba install (its stamp)."""
+    try:
+        return _stamp(name).read_text(encoding='utf-8') == _numba_install()
+    except OSError:
+        return False
+
+
+def _dispatchers(name: str) -> list[Any]:
+    """The kernel module's dispatchers of ``name`` (the four metric passes for passes)."""
+    kernel = sys.modules.get('fsmc_ros.core.kernel')
+    if kernel is None:
+        return []
+    names = (('error_pass', 'series_pass', 'series_pass4', 'effort_pass')
+             if name == 'passes' else (name,))
+    return [getattr(kernel, n) for n in names]
+
+
+def loaded(name: str) -> bool:
+    """Whether kernel ``name`` is compiled (or loaded) in this process already."""
+    found = _dispatchers(name)
+    return bool(found) and all(d.signatures for d in found)
+
+
+def _compiled_here(name: str) -> bool:
+    """Whether this process compiled (not loaded from the cache) some of kernel ``name``."""
+    return any(any(d.stats.cache_misses.values()) for d in _dispatchers(name))
+
+
+def _times_file() -> Path:
+    return _cache.numba_cache_dir() / 'compile-times.json'
+
+
+def estimate_s(name: str) -> float:
+    """Return the expected compile time of kernel ``name`` [s]: this install's last, or ours."""
+    try:
+        value = float(json.loads(_times_file().read_text(encoding='utf-8'))[name])
+    except (OSError, ValueError, KeyError, TypeError):
+        return DEFAULT_COMPILE_S[name]
+    return value if value > 0.0 else DEFAULT_COMPILE_S[name]
+
+
+def _record(name: str, seconds: float | None) -> None:
+    """Stamp kernel ``name`` ready and keep its compile time (an unwritable cache: nothing)."""
+    if not _cache.writable_dir(CACHE_DIR):
+        return
+    try:
+        _stamp(name).write_text(_numba_install(), encoding='utf-8')
+        if seconds is not None:
+            try:
+                times = json.loads(_times_file().read_text(encoding='utf-8'))
+            except (OSError, ValueError):
+                times = {}
+            times = times if isinstance(times, dict) else {}
+            times[name] = round(seconds, 1)
+            _times_file().write_text(json.dumps(times, sort_keys=True), encoding='utf-8')
+    except OSError:
+        pass
+
+
+def cache_enabled() -> bool:
+    """Whether numba can keep the kernel in the cache (else every process compiles it)."""
+    return _cache.writable_dir(CACHE_DIR)
+
+
+@contextlib.contextmanager
+def compiling(name: str) -> Iterator[None]:
+    """
+    Around the first call of kernel ``name``: say on stderr that it compiles, then stamp it.
+
+    Nothing is said when it is compiled in this process already or ready in the cache;
+    the stamp and the compile time are written only when the call compiled or loaded it.
+    """
+    if loaded(name):
+        yield
+        return
+    ready = is_ready(name)
+    if not ready:
+        where = (f'cache {CACHE_DIR}' if cache_enabled()
+                 else 'the cache is not writable: in memory, for this process only')
+        note(f'compiling the {KERNELS[name]} kernel, once per install: '
+             f'~{estimate_s(name):.0f} s ({where})')
+    t0 = time.perf_counter()
+    yield
+    if not ready and loaded(name):
+        _record(name, time.perf_counter() - t0 if _compiled_here(name) else None)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def background_compile_pid() -> int | None:
+    """Return the pid of the background compile of this cache, if one runs."""
+    try:
+        pid = int((CACHE_DIR / LOCK).read_text(encoding='utf-8').split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    return pid if _alive(pid) else None
+
+
+def start_background_compile(names: Sequence[str]) -> int | None:
+    """
+    Compile kernels ``names`` in a detached, low-priority process; return its pid.
+
+    One at a time per cache (the lock file ``compiling.pid``): a compile that runs already
+    is not started twice (its pid is returned). None when disabled
+    (``FSMC_BACKGROUND_COMPILE=0``) or when the cache is not writable (a compile would not
+    outlive its process). Its output goes to ``background-compile.log`` in the cache.
+    """
+    if os.environ.get('FSMC_BACKGROUND_COMPILE', '1').strip() == '0' or not cache_enabled():
+        return None
+    running = background_compile_pid()
+    if running is not None:
+        return running
+    lock = CACHE_DIR / LOCK
+    with contextlib.suppress(OSError):
+        lock.unlink()  # a stale lock: its process is gone
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except OSError:
+        return background_compile_pid()  # another process took it just now
+    args = [sys.executable, '-m', 'fsmc_ros.core.compiled', *names]
+    env = dict(os.environ, FSMC_ENGINE='compiled')
+    env.pop('FSMC_BACKGROUND_COMPILE', None)
+    try:
+        pid = os.posix_spawn(sys.executable, args, env, setsid=True, file_actions=[
+            (os.POSIX_SPAWN_OPEN, 0, os.devnull, os.O_RDONLY, 0),
+            (os.POSIX_SPAWN_OPEN, 1, str(CACHE_DIR / LOG),
+             os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644),
+            (os.POSIX_SPAWN_DUP2, 1, 2)])
+    except OSError:
+        os.close(fd)
+        with contextlib.suppress(OSError):
+            lock.unlink()
+        return None
+    os.write(fd, f'{pid}\n'.encode())
+    os.close(fd)
+    return pid
+
+
+def single_run_engine(steps: int) -> str:
+    """
+    Return the loop of a single run of ``steps`` steps: ``compiled`` or ``interpreted``.
+
+    Compiled when forced, when the kernel is in this process or ready in the cache, or
+    when the run is too long to run interpreted; else interpreted, said once per process on
+    stderr, with a background compile started for the next runs.
+    """
+    forced = engine_setting()
+    if forced != 'auto':
+        return forced
+    if loaded('run_serial') or is_ready('run_serial') or steps > INTERPRETED_STEPS_MAX:
+        return 'compiled'
+    if 'single' not in _NOTED:
+        _NOTED.add('single')
+        pid = start_background_compile(['run_serial', 'passes'])
+        if pid is not None:
+            then = (f'compiling it in the background for the next runs (pid {pid}, once '
+                    f'per install: ~{estimate_s("run_serial"):.0f} s; log in {CACHE_DIR / LOG})')
+        elif not cache_enabled():
+            then = 'the compile cache is not writable, so single runs stay interpreted'
+        else:
+            then = 'FSMC_BACKGROUND_COMPILE=0: no background compile'
+        note('the compiled loop is not in the cache yet: this run is interpreted (the same '
+             f'results, bit for bit); {then}')
+    return 'interpreted'
+
+
+def metric_passes_engine(rows: int) -> str:
+    """
+    Return the loop of the metrics' passes over ``rows`` runs: ``compiled`` or ``interpreted``.
+
+    Interpreted on a cold cache for at most :data:`INTERPRETED_ROWS_MAX` runs (a single
+    run, a comparison of laws); else compiled, compiling them first if needed.
+    """
+    forced = engine_setting()
+    if forced != 'auto':
+        return forced
+    if loaded('passes') or is_ready('passes') or rows > INTERPRETED_ROWS_MAX:
+        return 'compiled'
+    return 'interpreted'
+
+
+def compile_kernels(names: Sequence[str]) -> None:
+    """Compile (or load) kernels ``names`` in this process, stamping them ready in the cache."""
+    from fsmc_ros.core import batch, metrics
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.core.params import LAWS
+    from fsmc_ros.core.simulation import simulate
+    config = load_config(None, {'scenario.duration': 0.01})
+    for name in names:
+        if name == 'run_serial':
+            simulate(config, engine='compiled')
+        elif name == 'passes':
+            metrics.compiled_passes()
+        elif name in KERNELS:
+            # the study's path: every law together (run_laws_*), or one law (run_*)
+            laws = LAWS if name.startswith('run_laws') else LAWS[:1]
+            spec = batch.spec_from_configs([config, config])[1]
+            batch.prepare_metrics(config, spec, laws,
+                                  threads=1 if name.endswith('_serial') else 2)
+        else:
+            raise ValueError(f'unknown kernel {name!r}; known: {", ".join(KERNELS)}')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m fsmc_ros.core.compiled NAME...``: the background compile's entry point."""
+    names = list(sys.argv[1:] if argv is None else argv) or ['run_serial', 'passes']
+    with contextlib.suppress(OSError):
+        os.nice(10)
+    try:
+        print(f'{time.strftime("%Y-%m-%d %H:%M:%S")} pid {os.getpid()}: compiling '
+              f'{" ".join(names)} into {CACHE_DIR}', file=sys.stderr, flush=True)
+        compile_kernels(names)
+        print(f'{time.strftime("%Y-%m-%d %H:%M:%S")} pid {os.getpid()}: done',
+              file=sys.stderr, flush=True)
+    finally:
+        try:
+            if (CACHE_DIR / LOCK).read_text(encoding='utf-8').split()[0] == str(os.getpid()):
+                (CACHE_DIR / LOCK).unlink()
+        except (OSError, IndexError):
+            pass
+    return 0
+
+
+if __name__ == '__main__':
+    from fsmc_ros.core.compiled import main as _main  # the module, not a second copy of it
+    sys.exit(_main())
