@@ -12,6 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # DDS must never leave loopback; set before anything imports rclpy.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(90 + os.getpid() % 10))
+# No detached background compiles from the tests (test_first_run starts one on purpose).
+os.environ.setdefault('FSMC_BACKGROUND_COMPILE', '0')
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 

@@ -52,7 +52,8 @@ def _assert_identical(a, b, where):
 @pytest.mark.parametrize('law', LAWS)
 def test_compiled_loop_equals_the_interpreted_source_bit_for_bit(law, variant):
     config = _config(law, variant)
-    compiled = simulate(config)
+    compiled = simulate(config, engine='compiled')
+    assert compiled.engine == 'compiled'
     interpreted = simulate_interpreted(config)
     _assert_identical(compiled.data, interpreted.data, (law, variant))
     # and the run did something: it moved and felt the disturbance window
@@ -64,7 +65,7 @@ def test_compiled_velocity_base_equals_the_interpreted_source(file):
     config = load_config(file, {'scenario.duration': 3.0, 'kinematic.law': 'coupled',
                                 'plant.odom_noise_xy': 0.002, 'plant.noise_seed': 5})
     assert config.plant.model == 'velocity'
-    compiled = simulate(config)
+    compiled = simulate(config, engine='compiled')
     _assert_identical(compiled.data, simulate_interpreted(config).data, file)
     assert 'x_true' in compiled.data
 
@@ -149,7 +150,7 @@ def test_unwritable_caches_fall_back_to_memory(tmp_path):
         'from fsmc_ros.core import kernel\n'
         'from fsmc_ros.core.config import load_config\n'
         'from fsmc_ros.core.simulation import simulate\n'
-        "r = simulate(load_config(None, {'scenario.duration': 0.2}))\n"
+        "r = simulate(load_config(None, {'scenario.duration': 0.2}), engine='compiled')\n"
         'print(kernel.CACHE_ENABLED, len(r["x"]))\n')
     # Both cache roots below a regular file: neither can be created.
     out = _run(code, {'NUMBA_CACHE_DIR': str(blocker / 'numba'),
@@ -164,7 +165,7 @@ def test_compile_cache_and_fuzzy_surface_go_to_the_user_cache(tmp_path):
         'from fsmc_ros.core import kernel\n'
         'from fsmc_ros.core.config import load_config\n'
         'from fsmc_ros.core.simulation import simulate\n'
-        "simulate(load_config(None, {'scenario.duration': 0.2}))\n"
+        "simulate(load_config(None, {'scenario.duration': 0.2}), engine='compiled')\n"
         'print(kernel.CACHE_DIR)\n')
     out = _run(code, {'NUMBA_CACHE_DIR': str(tmp_path / 'nb'),
                       'XDG_CACHE_HOME': str(tmp_path / 'xdg')})

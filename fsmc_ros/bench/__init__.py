@@ -3,7 +3,8 @@ The benchmarks, all in this package: ``fsmc bench`` runs :data:`BENCHMARKS`.
 
 ``bag`` (decode and recorder), ``nodes`` (callbacks, latency, realtime and lockstep graph),
 ``study`` (the Monte-Carlo study), ``kernel`` (the compiled loop: warm, cold process,
-compile); the fuzzy surface is here.
+compile), ``first_run`` (a fresh install's first runs against its second ones); the fuzzy
+surface is here.
 
 Each benchmark is a function returning a flat dict of figures; ratios are always taken
 against a reference measured in the same run on the same machine.
@@ -101,11 +102,12 @@ def bench_velocity_base(repeats: int = 3) -> dict[str, Any]:
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.simulation import simulate
     config = load_config('real_base.yaml', {'scenario.duration': 10.0})
-    simulate(config.with_values(scenario__duration=0.1))  # build the fuzzy surface once
+    # build the fuzzy surface, compile or load the kernel once
+    simulate(config.with_values(scenario__duration=0.1), engine='compiled')
     best = float('inf')
     for _ in range(repeats):
         t0 = time.perf_counter()
-        simulate(config)
+        simulate(config, engine='compiled')
         best = min(best, time.perf_counter() - t0)
     return {'velocity_base_sim_10s_wall_s': best,
             'velocity_base_sim_realtime_factor': 10.0 / best}
@@ -115,6 +117,7 @@ BENCHMARKS: dict[str, Callable[[], dict[str, Any]]] = {
     'sim': bench_simulation,
     'sim_cold': _lazy('fsmc_ros.bench.kernel', 'bench_cold_process'),
     'kernel_compile': _lazy('fsmc_ros.bench.kernel', 'bench_kernel_compile'),
+    'first_run': _lazy('fsmc_ros.bench.first_run', 'bench_first_run'),
     'velocity_base_sim': bench_velocity_base,
     'fuzzy': bench_fuzzy,
     'nodes_messages': _lazy('fsmc_ros.bench.nodes', 'bench_message_costs'),

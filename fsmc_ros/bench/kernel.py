@@ -15,13 +15,17 @@ on a shared machine.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
+
+from fsmc_ros.core import compiled
 
 STEPS = 10_001  # 10 s at 1 ms
 
@@ -63,17 +67,28 @@ def _libm_floor() -> Any:
     return floor
 
 
+@functools.lru_cache(maxsize=None)
+def libm_floor_s(repeats: int = 5) -> float:
+    """
+    Return the best of ``repeats`` wall times of :data:`STEPS` floor steps [s].
+
+    Measured once per process, so that every ratio of one ``fsmc bench`` run divides by
+    the same floor (``sim`` and ``study``).
+    """
+    floor = _libm_floor()
+    floor(10, 0.3)
+    return _best(lambda: floor(STEPS, 0.3), repeats)
+
+
 def bench_kernel_sim(repeats: int = 5) -> dict[str, Any]:
     """Wall time of 10 s of the paper's loop at 1 ms: compiled, interpreted, the libm floor."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.simulation import simulate, simulate_interpreted
     config = load_config(None, {'scenario.duration': 10.0, 'scenario.dt': 0.001})
-    simulate(config)  # compile or load the kernel, build or load the fuzzy surface
-    compiled = _best(lambda: simulate(config), repeats)
+    simulate(config, engine='compiled')  # compile or load the kernel, build or load the surface
+    compiled = _best(lambda: simulate(config, engine='compiled'), repeats)
     interpreted = _best(lambda: simulate_interpreted(config), 1)
-    floor = _libm_floor()
-    floor(10, 0.3)
-    floor_s = _best(lambda: floor(STEPS, 0.3), repeats)
+    floor_s = libm_floor_s(repeats)
     return {'sim_10s_wall_s': compiled, 'sim_realtime_factor': 10.0 / compiled,
             'sim_step_ns': compiled / STEPS * 1e9,
             'sim_interpreted_10s_wall_s': interpreted,
@@ -81,6 +96,20 @@ def bench_kernel_sim(repeats: int = 5) -> dict[str, Any]:
             'libm_floor_step_ns': floor_s / STEPS * 1e9,
             'sim_step_over_libm_floor': compiled / floor_s,
             'sim_load_average': load_average()}
+
+
+def wait_background_compile(kernel_dir: Path, timeout: float = 900.0) -> float:
+    """Wait until no background compile holds ``kernel_dir``; return the seconds waited."""
+    t0 = time.perf_counter()
+    lock = kernel_dir / compiled.LOCK
+    while time.perf_counter() - t0 < timeout:
+        try:
+            pid = int(lock.read_text(encoding='utf-8').split()[0])
+            os.kill(pid, 0)
+        except (OSError, ValueError, IndexError):
+            break  # no lock, or its process is gone
+        time.sleep(0.2)
+    return time.perf_counter() - t0
 
 
 def _fresh(args: list[str], env: dict[str, str]) -> float:
@@ -94,7 +123,8 @@ def bench_cold_process(repeats: int = 3) -> dict[str, Any]:
     """End-to-end wall time of a fresh ``fsmc sim --json`` on a warm cache (best of 3)."""
     env = dict(os.environ)
     sim = [sys.executable, '-m', 'fsmc_ros.cli', 'sim', '--json']
-    _fresh(sim, env)  # warm the caches
+    _fresh(sim, env)  # warm the caches (on a cold one: interpreted, and a background compile)
+    wait_background_compile(compiled.CACHE_DIR)
     cold = min(_fresh(sim, env) for _ in range(repeats))
     numpy_only = min(_fresh([sys.executable, '-c', 'import numpy'], env)
                      for _ in range(repeats))
@@ -113,7 +143,7 @@ from fsmc_ros.core.config import load_config
 from fsmc_ros.core.simulation import simulate
 config = load_config(None, {'scenario.duration': 0.1})
 t1 = time.perf_counter()
-simulate(config)
+simulate(config, engine='compiled')
 t2 = time.perf_counter()
 simulate_batch([config, config.with_values(plant__mass_scale=1.5)], threads=2)
 t3 = time.perf_counter()

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
 import numpy as np
 
+from fsmc_ros.bench.kernel import libm_floor_s, STEPS
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.params import LAWS
 from fsmc_ros.studies.study import run_study
@@ -52,16 +54,22 @@ def bench_study(runs: int = 1000, serial_runs: int = 5) -> dict[str, Any]:
                                      scenario__trajectory='sine',
                                      scenario__reference='consistent')
     spec = result.samples.spec
-    simulate(spec.run_config(base, 0))   # load the compiled single run first
+    simulate(spec.run_config(base, 0), engine='compiled')   # load the compiled single run first
     per_run = []
     for law in LAWS:
         cfg_law = base.with_values(kinematic__law=law)
         t0 = time.perf_counter()
         for i in range(min(serial_runs, runs)):
-            simulate(spec.run_config(cfg_law, i))
+            simulate(spec.run_config(cfg_law, i), engine='compiled')
         per_run.append((time.perf_counter() - t0) / min(serial_runs, runs))
     serial = float(np.mean(per_run)) * runs * len(LAWS)
+    # The floor: every run-law's steps at the libm floor's cost, spread over the cores.
+    cores = os.cpu_count() or 1
+    steps = int(round(base.scenario.duration / base.scenario.dt)) + 1
+    floor_s = runs * len(LAWS) * steps * libm_floor_s() / STEPS / cores
     return {**_breakdown(base, spec), 'study_1000_runs_s': result.wall_s,
+            'study_floor_s': floor_s, 'study_over_floor': result.wall_s / floor_s,
+            'study_cores': cores,
             'study_runs': runs, 'study_laws': len(LAWS),
             'study_serial_estimate_s': serial,
             'study_speedup_vs_serial': serial / result.wall_s,

@@ -549,6 +549,20 @@ def prepare_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
                   spectral=False)
 
 
+def prepare_batch(config: Config, spec: BatchSpec, threads: int | None = None) -> None:
+    """
+    Compile (or load) what ``simulate_batch(config, spec, threads=threads)`` runs.
+
+    As :func:`prepare_metrics`, for the batches of a tuning (the metric signals, their
+    metrics): two steps of the first two runs.
+    """
+    from fsmc_ros.core.metrics import compiled_passes
+    short = config.with_values(scenario__duration=2.0 * config.scenario.dt)
+    compiled_passes()
+    simulate_batch(short, spec.subset(0, min(2, spec.size)), record=METRIC_SIGNALS,
+                   threads=threads).metrics(spectral=False)
+
+
 __all__ = ['base_tables', 'batch_metrics', 'BatchResult', 'BLOCK', 'disturbance_tables',
-           'BatchSpec', 'ChannelArrays', 'METRIC_SIGNALS', 'PER_RUN_KEYS', 'prepare_metrics',
-           'simulate_batch', 'spec_from_configs']
+           'BatchSpec', 'ChannelArrays', 'METRIC_SIGNALS', 'PER_RUN_KEYS', 'prepare_batch',
+           'prepare_metrics', 'simulate_batch', 'spec_from_configs']

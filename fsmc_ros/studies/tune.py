@@ -42,7 +42,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fsmc_ros.core.batch import BatchSpec, METRIC_SIGNALS, simulate_batch
+from fsmc_ros.core.batch import BatchSpec, METRIC_SIGNALS, prepare_batch, simulate_batch
 from fsmc_ros.core.discrete import discrete_gain_bound, gain_checks, loop_delay_steps
 from fsmc_ros.core.params import Config, ConfigError, flatten, LAWS, parameter_specs
 from fsmc_ros.core.trajectory import config_time_scale, reference_peaks, \
@@ -329,6 +329,10 @@ def tune(config: Config, laws: Sequence[str] | None = None,
     out: dict[str, LawTuning] = {}
     with Executor(scheduler, jobs) as executor:
         executor.connect()
+        where = executor.where(jobs)
+        if where != 'dask':
+            # compile (or load) the batch kernel once, here, before the workers fork
+            prepare_batch(base, train.spec, threads=None if where == 'here' else 1)
         for law in laws:
             out[law] = _tune_law(base, law, train, valid, ranges, scales, executor, budget,
                                  opt_seed, progress, differential_evolution, qmc)

@@ -1,0 +1,216 @@
+"""The first run on a cold compile cache: which loop runs, what it says, what compiles where."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fsmc_ros.core import compiled
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.metrics import compute_metrics
+from fsmc_ros.core.simulation import metric_series, simulate, simulate_interpreted
+
+INTERPRETED_LINE = 'this run is interpreted'
+
+
+def _env(tmp_path, **extra):
+    """The environment of a fresh install: every cache below ``tmp_path``, no overrides."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('NUMBA_CACHE_DIR', 'FSMC_ENGINE', 'FSMC_BACKGROUND_COMPILE')}
+    env['XDG_CACHE_HOME'] = str(tmp_path / 'xdg')
+    env.update(extra)
+    return env
+
+
+def _fsmc(args, env, timeout=600):
+    return subprocess.run([sys.executable, '-m', 'fsmc_ros.cli', *args], env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _wait_gone(pid, timeout):
+    """Wait until process ``pid`` (not our child) is gone; stop it and fail after timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.2)
+    os.kill(pid, signal.SIGTERM)
+    pytest.fail(f'the background compile {pid} still ran after {timeout} s')
+
+
+def test_cold_sim_runs_interpreted_compiles_in_the_background_then_runs_compiled(tmp_path):
+    env = _env(tmp_path)
+    sim = ['sim', '--json', '--duration', '1.0']
+    first = _fsmc(sim, env)
+    assert first.returncode == 0, first.stderr
+    assert INTERPRETED_LINE in first.stderr
+    assert 'compiling it in the background' in first.stderr
+    pid = int(first.stderr.split('(pid ')[1].split(',')[0])
+    _wait_gone(pid, 600)
+    (kernel_dir,) = (tmp_path / 'xdg' / 'fsmc_ros' / 'numba').glob('kernel-*')
+    assert (kernel_dir / 'ready-run_serial').is_file()
+    assert (kernel_dir / 'ready-passes').is_file()
+    assert not (kernel_dir / compiled.LOCK).exists()
+    log = (kernel_dir / compiled.LOG).read_text()
+    assert 'compiling the single-run kernel, once per install' in log and 'done' in log
+    times = json.loads((tmp_path / 'xdg' / 'fsmc_ros' / 'numba' / 'compile-times.json')
+                       .read_text())
+    assert times['run_serial'] > 0.0
+    warm = _fsmc(sim, env)
+    assert warm.returncode == 0, warm.stderr
+    assert INTERPRETED_LINE not in warm.stderr and 'compiling' not in warm.stderr
+    assert json.loads(warm.stdout) == json.loads(first.stdout)
+
+
+def test_cold_sim_without_background_compile_says_so(tmp_path):
+    out = _fsmc(['sim', '--json', '--duration', '0.5'],
+                _env(tmp_path, FSMC_BACKGROUND_COMPILE='0'))
+    assert out.returncode == 0, out.stderr
+    assert INTERPRETED_LINE in out.stderr and 'no background compile' in out.stderr
+    assert not list((tmp_path / 'xdg').rglob(compiled.LOCK))
+    assert 'mean_abs_xe' in out.stdout
+
+
+@pytest.fixture
+def cold(tmp_path, monkeypatch):
+    """A cold cache for this process: no stamps, nothing compiled here, no background."""
+    from fsmc_ros.core import kernel  # noqa: F401  (imported on the real cache directory)
+    monkeypatch.setattr(compiled, 'CACHE_DIR', tmp_path / 'kernel')
+    monkeypatch.setattr(compiled, 'loaded', lambda name: False)
+    monkeypatch.setattr(compiled, '_NOTED', set())
+    monkeypatch.delenv('FSMC_ENGINE', raising=False)
+    monkeypatch.setenv('FSMC_BACKGROUND_COMPILE', '0')
+    return tmp_path / 'kernel'
+
+
+def test_single_run_follows_the_stamp_and_the_loops_agree_bit_for_bit(cold, capsys):
+    config = load_config(None, {'scenario.duration': 1.0, 'kinematic.law': 'coupled',
+                                'plant.odom_noise_xy': 0.003, 'plant.noise_seed': 4})
+    cold_run = simulate(config)
+    assert cold_run.engine == 'interpreted'
+    assert INTERPRETED_LINE in capsys.readouterr().err
+    simulate(config)
+    assert capsys.readouterr().err == ''  # said once per process
+    compiled._record('run_serial', None)
+    assert compiled.is_ready('run_serial')
+    warm_run = simulate(config)
+    assert warm_run.engine == 'compiled'
+    for name, series in cold_run.data.items():
+        assert np.array_equal(series.view(np.int64), warm_run[name].view(np.int64)), name
+
+
+def test_a_stamp_of_another_numba_install_is_not_ready(cold):
+    cold.mkdir()
+    (cold / 'ready-run_serial').write_text('/elsewhere/numba/__init__.py 1 3.11')
+    assert not compiled.is_ready('run_serial')
+    assert compiled.single_run_engine(1000) == 'interpreted'
+
+
+def test_a_long_cold_run_compiles_rather_than_run_interpreted(cold, monkeypatch):
+    monkeypatch.setattr(compiled, 'INTERPRETED_STEPS_MAX', 100)
+    assert compiled.single_run_engine(100) == 'interpreted'
+    assert compiled.single_run_engine(101) == 'compiled'
+
+
+def test_the_engine_setting_forces_a_loop(cold, monkeypatch):
+    monkeypatch.setenv('FSMC_ENGINE', 'compiled')
+    assert compiled.single_run_engine(10) == 'compiled'
+    assert compiled.metric_passes_engine(1) == 'compiled'
+    monkeypatch.setenv('FSMC_ENGINE', 'interpreted')
+    assert compiled.single_run_engine(10 ** 9) == 'interpreted'
+    monkeypatch.setenv('FSMC_ENGINE', 'fast')
+    with pytest.raises(ValueError, match='FSMC_ENGINE'):
+        compiled.single_run_engine(10)
+
+
+def test_a_running_background_compile_is_not_started_twice(cold, monkeypatch):
+    monkeypatch.setenv('FSMC_BACKGROUND_COMPILE', '1')
+    cold.mkdir()
+    (cold / compiled.LOCK).write_text(f'{os.getpid()}\n')  # a live process holds it
+    assert compiled.start_background_compile(['run_serial']) == os.getpid()
+    assert (cold / compiled.LOCK).read_text() == f'{os.getpid()}\n'
+
+
+def test_the_metric_passes_as_written_equal_the_compiled_ones(cold, monkeypatch):
+    config = load_config(None, {'scenario.reference': 'consistent'})  # 10 s, converges
+    result = simulate_interpreted(config)
+    series = metric_series(result.data, config)
+    assert compiled.metric_passes_engine(1) == 'interpreted'
+    as_written = compute_metrics(series, result.disturbance_window)
+    monkeypatch.setenv('FSMC_ENGINE', 'compiled')
+    assert compute_metrics(series, result.disturbance_window) == as_written
+    assert as_written['convergence_time_before_s'] is not None
+    # more runs than INTERPRETED_ROWS_MAX compile them even on a cold cache
+    monkeypatch.delenv('FSMC_ENGINE')
+    assert compiled.metric_passes_engine(compiled.INTERPRETED_ROWS_MAX + 1) == 'compiled'
+
+
+def test_the_memberships_equal_scikit_fuzzy_bit_for_bit():
+    import skfuzzy
+    from fsmc_ros.core import fuzzy
+    u = np.linspace(-2.0, 2.0, 401)
+    for abc in fuzzy._UNIT_SETS:
+        abc = tuple(1.5 * v for v in abc)
+        assert np.array_equal(fuzzy._trimf(u, abc), skfuzzy.trimf(u, list(abc)))
+
+
+def test_the_cache_is_named_by_every_source_compiled_in():
+    from fsmc_ros.core import kernel
+    names = {Path(m.__file__).name for m in kernel._SOURCES} | {'kernel.py'}
+    assert names == set(compiled.SOURCE_FILES)
+    assert kernel.CACHE_DIR == compiled.CACHE_DIR
+
+
+STUDY = '''
+import os, sys
+from numba.core import event
+log = open(sys.argv[1], 'a', buffering=1)
+
+
+class Compiles(event.Listener):
+    def on_start(self, e):
+        log.write(f"compile {os.getpid()} {e.data['dispatcher'].py_func.__name__}\\n")
+
+    def on_end(self, e):
+        pass
+
+
+event.register('numba:compile', Compiles())
+os.register_at_fork(after_in_child=lambda: log.write(f'fork {os.getpid()}\\n'))
+from fsmc_ros.studies.study import run_study
+run_study(runs=501, seed=1, duration=0.05, dt=0.001, jobs=2, progress=False)
+log.write(f'parent {os.getpid()}\\n')
+'''
+
+
+def test_a_study_compiles_once_in_the_parent_before_its_workers(tmp_path):
+    env = _env(tmp_path)
+    log = tmp_path / 'events.log'
+    out = subprocess.run([sys.executable, '-c', STUDY, str(log)], env=env,
+                         capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr
+    assert 'compiling the study kernel, once per install' in out.stderr
+    lines = [line.split() for line in log.read_text().splitlines()]
+    parent = next(int(w[1]) for w in lines if w[0] == 'parent')
+    forks = [i for i, w in enumerate(lines) if w[0] == 'fork']
+    compiles = [i for i, w in enumerate(lines) if w[0] == 'compile']
+    assert len(forks) == 2  # two chunks, two worker processes
+    assert compiles and max(compiles) < min(forks)  # all compiled before the first fork
+    assert {int(lines[i][1]) for i in compiles} == {parent}
+    assert 'run_laws_serial' in {lines[i][2] for i in compiles}  # the workers' kernel
+    # the second study on this cache compiles nothing and says nothing of it
+    log.unlink()
+    again = subprocess.run([sys.executable, '-c', STUDY, str(log)], env=env,
+                           capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr
+    assert 'compiling' not in again.stderr
+    assert not [w for w in (line.split() for line in log.read_text().splitlines())
+                if w[0] == 'compile']
