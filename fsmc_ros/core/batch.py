@@ -538,15 +538,21 @@ def prepare_metrics(config: Config, spec: BatchSpec, laws: Sequence[str],
     Compile (or load) what ``batch_metrics(config, spec, laws, threads=threads)`` runs.
 
     The same call on two steps of the first two runs: the same kernels with the same
-    argument types, and the metric passes. A study calls it before its workers fork, so
-    that they inherit the compiled code instead of each compiling it.
+    argument types; and the metric passes, compiled meanwhile in a child process
+    (:func:`fsmc_ros.core.compiled.compile_aside`). A study calls it before its workers
+    fork, so that they inherit the compiled code instead of each compiling it.
     """
+    from fsmc_ros.core import compiled
     from fsmc_ros.core.metrics import compiled_passes
     dt = config.scenario.dt
     short = config.with_values(scenario__duration=2.0 * dt)
-    compiled_passes()
+    # The metric passes compile in a child on another core while this process compiles the
+    # kernel (the two runs' metrics here take the passes as written meanwhile).
+    aside = compiled.compile_aside(['passes'])
     batch_metrics(short, spec.subset(0, min(2, spec.size)), laws, threads=threads,
                   spectral=False)
+    compiled.join_aside(aside)
+    compiled_passes()
 
 
 def prepare_batch(config: Config, spec: BatchSpec, threads: int | None = None) -> None:
@@ -556,11 +562,14 @@ def prepare_batch(config: Config, spec: BatchSpec, threads: int | None = None) -
     As :func:`prepare_metrics`, for the batches of a tuning (the metric signals, their
     metrics): two steps of the first two runs.
     """
+    from fsmc_ros.core import compiled
     from fsmc_ros.core.metrics import compiled_passes
     short = config.with_values(scenario__duration=2.0 * config.scenario.dt)
-    compiled_passes()
+    aside = compiled.compile_aside(['passes'])
     simulate_batch(short, spec.subset(0, min(2, spec.size)), record=METRIC_SIGNALS,
                    threads=threads).metrics(spectral=False)
+    compiled.join_aside(aside)
+    compiled_passes()
 
 
 __all__ = ['base_tables', 'batch_metrics', 'BatchResult', 'BLOCK', 'disturbance_tables',

@@ -55,6 +55,7 @@ ENGINES = ('auto', 'compiled', 'interpreted')
 LOCK = 'compiling.pid'
 LOG = 'background-compile.log'
 _NOTED: set[str] = set()
+_LOADED: set[str] = set()  # kernels compiled or loaded in this process
 
 
 def kernel_cache_dir() -> Path:
@@ -115,8 +116,13 @@ def _dispatchers(name: str) -> list[Any]:
 
 def loaded(name: str) -> bool:
     """Whether kernel ``name`` is compiled (or loaded) in this process already."""
+    if name in _LOADED:
+        return True  # a dispatcher does not forget (and asking it costs ~0.1 ms)
     found = _dispatchers(name)
-    return bool(found) and all(d.signatures for d in found)
+    if found and all(d.signatures for d in found):
+        _LOADED.add(name)
+        return True
+    return False
 
 
 def _compiled_here(name: str) -> bool:
@@ -242,6 +248,40 @@ def start_background_compile(names: Sequence[str]) -> int | None:
     return pid
 
 
+def compile_aside(names: Sequence[str]) -> Any:
+    """
+    Start compiling kernels ``names`` in a child process beside this one; return it (Popen).
+
+    For a compile this process would do after its own: on another core, the two overlap.
+    None when nothing is to compile, on one core, or with an unwritable cache (the child's
+    compile would not reach this process).
+    """
+    import subprocess
+    todo = [n for n in names if not loaded(n) and not is_ready(n)]
+    if not todo or (os.cpu_count() or 1) < 2 or not cache_enabled() or \
+            engine_setting() == 'interpreted':
+        return None
+    env = dict(os.environ, FSMC_ENGINE='compiled')
+    try:
+        return subprocess.Popen([sys.executable, '-m', 'fsmc_ros.core.compiled', '--now',
+                                 *todo], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def join_aside(child: Any, timeout: float = 600.0) -> None:
+    """Wait for a :func:`compile_aside` child (stopped after ``timeout`` [s])."""
+    if child is None:
+        return
+    import subprocess
+    try:
+        child.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        child.wait()
+
+
 def single_run_engine(steps: int) -> str:
     """
     Return the loop of a single run of ``steps`` steps: ``compiled`` or ``interpreted``.
@@ -308,10 +348,18 @@ def compile_kernels(names: Sequence[str]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m fsmc_ros.core.compiled NAME...``: the background compile's entry point."""
-    names = list(sys.argv[1:] if argv is None else argv) or ['run_serial', 'passes']
-    with contextlib.suppress(OSError):
-        os.nice(10)
+    """
+    ``python -m fsmc_ros.core.compiled [--now] NAME...``: compile kernels, then exit.
+
+    The background compile's entry point (at nice 10); ``--now``: at the caller's priority
+    (:func:`compile_aside`, a compile someone waits for).
+    """
+    names = list(sys.argv[1:] if argv is None else argv)
+    now = '--now' in names
+    names = [n for n in names if n != '--now'] or ['run_serial', 'passes']
+    if not now:
+        with contextlib.suppress(OSError):
+            os.nice(10)
     try:
         print(f'{time.strftime("%Y-%m-%d %H:%M:%S")} pid {os.getpid()}: compiling '
               f'{" ".join(names)} into {CACHE_DIR}', file=sys.stderr, flush=True)
