@@ -26,7 +26,7 @@ CLI = [sys.executable, '-m', 'fsmc_ros.cli']
 
 
 def _env(cache: str) -> dict[str, str]:
-    """This environment on an empty cache, with the loop choice left to the command."""
+    """Return this environment on an empty cache, the loop choice left to the command."""
     env = {k: v for k, v in os.environ.items()
            if k not in ('NUMBA_CACHE_DIR', 'FSMC_ENGINE', 'FSMC_BACKGROUND_COMPILE')}
     env['XDG_CACHE_HOME'] = cache

@@ -105,7 +105,7 @@ def is_ready(name: str) -> bool:
 
 
 def _dispatchers(name: str) -> list[Any]:
-    """The kernel module's dispatchers of ``name`` (the four metric passes for passes)."""
+    """Return the dispatchers of kernel ``name`` (the four metric passes for passes)."""
     kernel = sys.modules.get('fsmc_ros.core.kernel')
     if kernel is None:
         return []
