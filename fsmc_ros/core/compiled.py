@@ -208,6 +208,25 @@ def background_compile_pid() -> int | None:
     return pid if _alive(pid) else None
 
 
+def _spawn_detached(args: list[str], env: dict[str, str], log: Path) -> int:
+    """
+    Start ``args`` in a session of its own, output appended to ``log``; return its pid.
+
+    ``posix_spawn`` leaves no Popen object behind (whose collection would warn while the
+    child still runs); elsewhere a Popen in a new session.
+    """
+    if hasattr(os, 'posix_spawn'):
+        return os.posix_spawn(args[0], args, env, setsid=True, file_actions=[
+            (os.POSIX_SPAWN_OPEN, 0, os.devnull, os.O_RDONLY, 0),
+            (os.POSIX_SPAWN_OPEN, 1, str(log), os.O_WRONLY | os.O_CREAT | os.O_APPEND,
+             0o644),
+            (os.POSIX_SPAWN_DUP2, 1, 2)])
+    import subprocess
+    with open(log, 'ab') as out:
+        return subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True).pid
+
+
 def start_background_compile(names: Sequence[str]) -> int | None:
     """
     Compile kernels ``names`` in a detached, low-priority process; return its pid.
@@ -233,11 +252,7 @@ def start_background_compile(names: Sequence[str]) -> int | None:
     env = dict(os.environ, FSMC_ENGINE='compiled')
     env.pop('FSMC_BACKGROUND_COMPILE', None)
     try:
-        pid = os.posix_spawn(sys.executable, args, env, setsid=True, file_actions=[
-            (os.POSIX_SPAWN_OPEN, 0, os.devnull, os.O_RDONLY, 0),
-            (os.POSIX_SPAWN_OPEN, 1, str(CACHE_DIR / LOG),
-             os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644),
-            (os.POSIX_SPAWN_DUP2, 1, 2)])
+        pid = _spawn_detached(args, env, CACHE_DIR / LOG)
     except OSError:
         os.close(fd)
         with contextlib.suppress(OSError):
