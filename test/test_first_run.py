@@ -189,6 +189,22 @@ from fsmc_ros.studies.study import run_study
 run_study(runs=501, seed=1, duration=0.05, dt=0.001, jobs=2, progress=False)
 log.write(f'parent {os.getpid()}\\n')
 '''
+TUNE = STUDY.split('from fsmc_ros.studies.study')[0] + '''
+from fsmc_ros.core.config import load_config
+from fsmc_ros.studies.tune import tune
+tune(load_config(), budget=5, runs=4, validation_runs=4, jobs=2, progress=False,
+     duration=0.05)
+log.write(f'parent {os.getpid()}\\n')
+'''
+
+
+def _events(log):
+    """(parent pid, fork line indices, compile line indices, the lines) of an events log."""
+    lines = [line.split() for line in log.read_text().splitlines()]
+    parent = next(int(w[1]) for w in lines if w[0] == 'parent')
+    forks = [i for i, w in enumerate(lines) if w[0] == 'fork']
+    compiles = [i for i, w in enumerate(lines) if w[0] == 'compile']
+    return parent, forks, compiles, lines
 
 
 def test_a_study_compiles_once_in_the_parent_before_its_workers(tmp_path):
@@ -198,10 +214,7 @@ def test_a_study_compiles_once_in_the_parent_before_its_workers(tmp_path):
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
     assert 'compiling the study kernel, once per install' in out.stderr
-    lines = [line.split() for line in log.read_text().splitlines()]
-    parent = next(int(w[1]) for w in lines if w[0] == 'parent')
-    forks = [i for i, w in enumerate(lines) if w[0] == 'fork']
-    compiles = [i for i, w in enumerate(lines) if w[0] == 'compile']
+    parent, forks, compiles, lines = _events(log)
     assert len(forks) == 2  # two chunks, two worker processes
     assert compiles and max(compiles) < min(forks)  # all compiled before the first fork
     assert {int(lines[i][1]) for i in compiles} == {parent}
@@ -214,3 +227,15 @@ def test_a_study_compiles_once_in_the_parent_before_its_workers(tmp_path):
     assert 'compiling' not in again.stderr
     assert not [w for w in (line.split() for line in log.read_text().splitlines())
                 if w[0] == 'compile']
+
+
+def test_a_tuning_compiles_in_the_parent_before_its_workers(tmp_path):
+    log = tmp_path / 'events.log'
+    out = subprocess.run([sys.executable, '-c', TUNE, str(log)], env=_env(tmp_path),
+                         capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr
+    assert 'compiling the single-run kernel, once per install' in out.stderr
+    parent, forks, compiles, lines = _events(log)
+    assert forks and compiles and max(compiles) < min(forks)
+    assert {int(lines[i][1]) for i in compiles} == {parent}
+    assert 'run_serial' in {lines[i][2] for i in compiles}  # the workers' batch kernel
