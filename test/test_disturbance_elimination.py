@@ -84,7 +84,8 @@ def test_compiled_loop_equals_the_interpreted_one_with_every_new_parameter():
                                          'base.encoder_ticks_per_rev': 512,
                                          'base.odometry': 'encoders', 'base.v_bias': 0.01,
                                          'plant.odom_noise_xy': 0.002})
-    a, b = simulate(cfg), simulate_interpreted(cfg)
+    a, b = simulate(cfg, engine='compiled'), simulate_interpreted(cfg)
+    assert a.engine == 'compiled'
     for name, series in b.data.items():
         assert np.array_equal(a[name], series), name
 
