@@ -41,11 +41,12 @@ SOURCE_FILES = ('mathlib.py', 'laws.py', 'kinematic.py', 'dynamic.py', 'limits.p
                 'kernel.py')
 # The kernels, by the entry point that runs them, and what they are to a user.
 KERNELS = {'run_serial': 'single-run', 'run_parallel': 'batch',
-           'run_laws_serial': 'study', 'run_laws_parallel': 'study', 'passes': 'metrics'}
+           'run_laws_serial': 'study', 'run_laws_parallel': 'study', 'passes': 'metrics',
+           'replay_base': 'identification replay'}
 # [s] compile times measured on a loaded 2-core machine (2026-12), said until this install
 # has measured its own (compile-times.json in the numba cache).
 DEFAULT_COMPILE_S = {'run_serial': 20.0, 'run_parallel': 25.0, 'run_laws_serial': 15.0,
-                     'run_laws_parallel': 20.0, 'passes': 2.0}
+                     'run_laws_parallel': 20.0, 'passes': 2.0, 'replay_base': 8.0}
 # A cold single run longer than this many steps compiles rather than run interpreted
 # (~30 us a step interpreted: ~6 s, the order of a compile).
 INTERPRETED_STEPS_MAX = 200_000

@@ -35,13 +35,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fsmc_ros.core import kernel
-from fsmc_ros.core.base import base_coefficients, MEMORY, velocity_base_odometry
-from fsmc_ros.core.base import velocity_base_step
-from fsmc_ros.core.mathlib import SCALAR
+from fsmc_ros.core import compiled, kernel
+from fsmc_ros.core.base import base_coefficients
 from fsmc_ros.core.params import Config, ConfigError
 
-import numba  # noqa: E402,I100  (after the kernel set numba's cache directory)
 
 # The parameters fitted by least squares, in order, with their start values and bounds.
 FITTED = ('wheel_time_constant', 'v_gain', 'omega_gain', 'v_bias', 'omega_bias',
@@ -152,30 +149,6 @@ class Identification:
         return out
 
 
-@numba.njit(cache=kernel.CACHE_ENABLED, nogil=True, error_model='numpy')
-def _replay(out: Any, v_cmd: Any, w_cmd: Any, rp: Any, bp: Any, coef: Any,
-            dt: float) -> None:  # pragma: no cover - compiled
-    """Replay commands through the base from rest: out[0..4, k] = odometry x, y, th, v, w."""
-    bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
-             coef[7], coef[8], coef[9], coef[10], coef[11], coef[12], coef[13], coef[14],
-             coef[15], coef[16], coef[17], coef[18])
-    truth = coef[18] != 0.0
-    bst = np.zeros(7)
-    mem = np.zeros(MEMORY)
-    set_points = np.zeros((max(int(coef[3]), 1), 2))
-    table = np.zeros((4, 7))
-    omegas = np.zeros((4, 32))
-    phases = np.zeros((4, 32))
-    d0 = (0.0, 0.0, 0.0, 0.0)
-    for k in range(v_cmd.shape[0]):
-        x, y, th, v, w = velocity_base_odometry(bst, mem, dt, k > 0, coef[10], truth, rp,
-                                                SCALAR)
-        out[0, k], out[1, k], out[2, k], out[3, k], out[4, k] = x, y, th, v, w
-        velocity_base_step(bst, mem, set_points, k * dt, dt, v_cmd[k], w_cmd[k], rp, bp,
-                           bcoef, False, table, omegas, phases, math.inf, -math.inf,
-                           math.nan, d0, SCALAR)
-
-
 class _Model:
     """The base of a config with some parameters free: replays the logs for a vector."""
 
@@ -210,9 +183,10 @@ class _Model:
         outs = []
         for log in self.logs:
             out = np.empty((5, len(log.t)))
-            _replay(out, np.ascontiguousarray(log.v_cmd, dtype=float),
-                    np.ascontiguousarray(log.omega_cmd, dtype=float), self.rp, self.bp, coef,
-                    self.dt)
+            with compiled.compiling('replay_base'):
+                kernel.replay_base(out, np.ascontiguousarray(log.v_cmd, dtype=float),
+                                   np.ascontiguousarray(log.omega_cmd, dtype=float), self.rp,
+                                   self.bp, coef, self.dt)
             outs.append(out)
         return outs
 

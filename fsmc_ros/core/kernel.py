@@ -23,6 +23,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import importlib.abc
+import math
 import os
 import sys
 from typing import Any
@@ -170,6 +171,14 @@ def _disturbance_at(t: float, t_known: float, d_known: Any, table: Any, omegas: 
 
 
 @register_jitable(inline='always')
+def _step_coefficients(coef: Any) -> Any:
+    """The tuple velocity_base_step takes, from a row of base.base_coefficients (floats)."""
+    return (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
+            coef[7], coef[8], coef[9], coef[10], coef[11], coef[12], coef[13], coef[14],
+            coef[15], coef[16], coef[17], coef[18])
+
+
+@register_jitable(inline='always')
 def _fill_row(row: Any, t: float, x: float, y: float, theta: float, v: float, omega: float,
               phi_r: float, phi_l: float, x_r: float, y_r: float, th_r: float, v_r: float,
               w_r: float, ko: Any, d: Any) -> None:
@@ -202,9 +211,7 @@ def _run_one_steps(out: Any, select: Any, refs: Any, x0: Any, noise_on: bool, no
     """
     zero = 0.0 * x0[0]
     state = (x0[0], x0[1], x0[2], 0.0 + zero, 0.0 + zero, zero, zero)
-    bcoef = (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
-             coef[7], coef[8], coef[9], coef[10], coef[11], coef[12], coef[13], coef[14],
-             coef[15], coef[16], coef[17], coef[18])
+    bcoef = _step_coefficients(coef)
     truth = coef[18] != 0.0
     t_known, d_known = np.nan, (0.0, 0.0, 0.0, 0.0)   # (_disturbance_at)
     wheel_angles = _records_wheel_angles(select)
@@ -420,6 +427,34 @@ def run_laws_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, 
                  substeps, table[i], omegas[i], phases[i], start[i], end[i], n, dt)
 
 
+@_jit()
+def replay_base(out: Any, v_cmd: Any, w_cmd: Any, rp: Any, bp: Any, coef: Any,
+                dt: float) -> None:
+    """
+    Replay commands through the velocity base from rest: out[0..4, k] = odometry x, y, th, v, w.
+
+    The open loop of ``fsmc identify`` and ``fsmc sim --replay`` (core/identify.py): the
+    base step of the closed loop with the logged commands ``v_cmd``, ``w_cmd`` held over each
+    odometry period ``dt``, no disturbance; ``coef`` from ``base.base_coefficients``.
+    """
+    bcoef = _step_coefficients(coef)
+    truth = coef[18] != 0.0
+    bst = np.zeros(7)
+    mem = np.zeros(MEMORY)
+    set_points = np.zeros((max(int(coef[3]), 1), 2))
+    table = np.zeros((4, 7))
+    omegas = np.zeros((4, 32))
+    phases = np.zeros((4, 32))
+    d0 = (0.0, 0.0, 0.0, 0.0)
+    for k in range(v_cmd.shape[0]):
+        x, y, th, v, w = velocity_base_odometry(bst, mem, dt, k > 0, coef[10], truth, rp,
+                                                SCALAR)
+        out[0, k], out[1, k], out[2, k], out[3, k], out[4, k] = x, y, th, v, w
+        velocity_base_step(bst, mem, set_points, k * dt, dt, v_cmd[k], w_cmd[k], rp, bp,
+                           bcoef, False, table, omegas, phases, math.inf, -math.inf,
+                           math.nan, d0, SCALAR)
+
+
 # The metrics' passes over a run's samples (fsmc_ros.core.metric_passes), compiled as written.
 # a call, not inlined by numba: its inliner warned about the conditional expression
 # (NumbaIRAssumptionWarning)
@@ -448,5 +483,6 @@ def model_arguments(config: Any, fuzzy_gain: Any) -> tuple[Any, ...]:
 
 
 __all__ = ['CACHE_DIR', 'CACHE_ENABLED', 'effort_pass', 'error_pass', 'gains',
-           'model_arguments', 'run_laws', 'run_laws_parallel', 'run_laws_serial', 'run_one',
-           'run_parallel', 'run_serial', 'series_pass', 'series_pass4', 'set_threads']
+           'model_arguments', 'replay_base', 'run_laws', 'run_laws_parallel',
+           'run_laws_serial', 'run_one', 'run_parallel', 'run_serial', 'series_pass',
+           'series_pass4', 'set_threads']
