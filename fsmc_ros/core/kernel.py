@@ -172,7 +172,7 @@ def _disturbance_at(t: float, t_known: float, d_known: Any, table: Any, omegas: 
 
 @register_jitable(inline='always')
 def _step_coefficients(coef: Any) -> Any:
-    """The tuple velocity_base_step takes, from a row of base.base_coefficients (floats)."""
+    """Return the tuple velocity_base_step takes, from a row of base.base_coefficients."""
     return (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
             coef[7], coef[8], coef[9], coef[10], coef[11], coef[12], coef[13], coef[14],
             coef[15], coef[16], coef[17], coef[18])
