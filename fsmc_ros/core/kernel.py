@@ -95,12 +95,11 @@ def _import_numba_arraymath() -> None:
 
 _import_numba_arraymath()
 # The plant step is inlined into the loop: as a call, each array it takes (the tables, the
-# disturbance trace) costs reference counting per step. The kinematic step, the fuzzy
-# lookup and the velocity base are calls: inlined, numba types their code again at every
-# call site (the single-run kernel compiled in 21 s instead of 12-14 s, the study's in 16-18 s
-# instead of 13-14 s, CPU time on a loaded 2-core machine, alternating runs), and the loop
-# ran no faster (10 s of the paper's loop 3.1 ms either way; a study's run-law the same).
-_INLINE = {'torque_plant_step', 'trace_load', 'trace_store', 'dynamic_step'}
+# disturbance trace) costs reference counting per step. So is the kinematic step: as a call
+# the loop ran 10-12 % slower (best of 300 kernel calls, alternating processes), although
+# it compiles 6 s faster. The fuzzy lookup and the velocity base are calls: inlined, numba
+# types their code again at every call site, and the loop ran no faster.
+_INLINE = {'torque_plant_step', 'trace_load', 'trace_store', 'kinematic_step', 'dynamic_step'}
 # The disturbance (a loop, inlined it trips numba's IR checks) allocates nothing: compiled
 # without the runtime, the arrays it reads cost no reference counting either.
 _NO_NRT = {'disturbance_value'}
