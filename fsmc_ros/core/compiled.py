@@ -17,7 +17,8 @@ numba, which loop a command runs (doc/first_run.md):
 A kernel is *ready* when its stamp ``ready-<name>`` is in the cache directory: written by
 the process that compiled (or loaded) it with the cache writable, holding the numba
 install it was compiled with. ``FSMC_ENGINE=compiled`` or ``interpreted`` forces a loop;
-``FSMC_BACKGROUND_COMPILE=0`` keeps single runs from starting a background compile.
+``FSMC_BACKGROUND_COMPILE=0`` keeps single runs from starting a background compile. The
+compiles themselves: :mod:`fsmc_ros.core.precompile`.
 """
 
 from __future__ import annotations
@@ -248,7 +249,7 @@ def start_background_compile(names: Sequence[str]) -> int | None:
         fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
     except OSError:
         return background_compile_pid()  # another process took it just now
-    args = [sys.executable, '-m', 'fsmc_ros.core.compiled', *names]
+    args = [sys.executable, '-m', 'fsmc_ros.core.precompile', *names]
     env = dict(os.environ, FSMC_ENGINE='compiled')
     env.pop('FSMC_BACKGROUND_COMPILE', None)
     try:
@@ -278,7 +279,7 @@ def compile_aside(names: Sequence[str]) -> Any:
         return None
     env = dict(os.environ, FSMC_ENGINE='compiled')
     try:
-        return subprocess.Popen([sys.executable, '-m', 'fsmc_ros.core.compiled', '--now',
+        return subprocess.Popen([sys.executable, '-m', 'fsmc_ros.core.precompile', '--now',
                                  *todo], env=env, stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
@@ -338,58 +339,3 @@ def metric_passes_engine(rows: int) -> str:
     if loaded('passes') or is_ready('passes') or rows > INTERPRETED_ROWS_MAX:
         return 'compiled'
     return 'interpreted'
-
-
-def compile_kernels(names: Sequence[str]) -> None:
-    """Compile (or load) kernels ``names`` in this process, stamping them ready in the cache."""
-    from fsmc_ros.core import batch, metrics
-    from fsmc_ros.core.config import load_config
-    from fsmc_ros.core.params import LAWS
-    from fsmc_ros.core.simulation import simulate
-    config = load_config(None, {'scenario.duration': 0.01})
-    for name in names:
-        if name == 'run_serial':
-            simulate(config, engine='compiled')
-        elif name == 'passes':
-            metrics.compiled_passes()
-        elif name in KERNELS:
-            # the study's path: every law together (run_laws_*), or one law (run_*)
-            laws = LAWS if name.startswith('run_laws') else LAWS[:1]
-            spec = batch.spec_from_configs([config, config])[1]
-            batch.prepare_metrics(config, spec, laws,
-                                  threads=1 if name.endswith('_serial') else 2)
-        else:
-            raise ValueError(f'unknown kernel {name!r}; known: {", ".join(KERNELS)}')
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """
-    ``python -m fsmc_ros.core.compiled [--now] NAME...``: compile kernels, then exit.
-
-    The background compile's entry point (at nice 10); ``--now``: at the caller's priority
-    (:func:`compile_aside`, a compile someone waits for).
-    """
-    names = list(sys.argv[1:] if argv is None else argv)
-    now = '--now' in names
-    names = [n for n in names if n != '--now'] or ['run_serial', 'passes']
-    if not now:
-        with contextlib.suppress(OSError):
-            os.nice(10)
-    try:
-        print(f'{time.strftime("%Y-%m-%d %H:%M:%S")} pid {os.getpid()}: compiling '
-              f'{" ".join(names)} into {CACHE_DIR}', file=sys.stderr, flush=True)
-        compile_kernels(names)
-        print(f'{time.strftime("%Y-%m-%d %H:%M:%S")} pid {os.getpid()}: done',
-              file=sys.stderr, flush=True)
-    finally:
-        try:
-            if (CACHE_DIR / LOCK).read_text(encoding='utf-8').split()[0] == str(os.getpid()):
-                (CACHE_DIR / LOCK).unlink()
-        except (OSError, IndexError):
-            pass
-    return 0
-
-
-if __name__ == '__main__':
-    from fsmc_ros.core.compiled import main as _main  # the module, not a second copy of it
-    sys.exit(_main())
