@@ -242,3 +242,22 @@ def test_skid_base_reaches_the_goal_of_a_route():
     cfg = load_config('skid_base.yaml')
     status, final = _route_end(cfg)
     assert status.reached_t is not None and final <= cfg.path.goal_tolerance
+
+
+@pytest.mark.parametrize('omega_r', [0.3, 0.0, -0.5])
+def test_advance_reference_follows_the_reference_unicycle(omega_r):
+    from fsmc_ros.core.trajectory import advance_reference
+    # the exact arc: integrate x' = v cos(theta), y' = v sin(theta), theta' = omega finely
+    x, y, th = 1.0, -2.0, 0.4
+    n, delta = 20000, 0.05
+    h = delta / n
+    xi, yi, ti = x, y, th
+    for _ in range(n):
+        mid = ti + 0.5 * h * omega_r
+        xi, yi, ti = xi + 0.3 * h * math.cos(mid), yi + 0.3 * h * math.sin(mid), \
+            ti + h * omega_r
+    got = advance_reference(x, y, th, 0.3, omega_r, delta)
+    assert got == pytest.approx((xi, yi, ti), abs=1e-12)
+    assert advance_reference(x, y, th, 0.3, omega_r, 0.0) == (x, y, th)
+    back = advance_reference(*got, 0.3, omega_r, -delta)
+    assert back == pytest.approx((x, y, th), abs=1e-12)

@@ -195,6 +195,29 @@ class TimeScale(NamedTuple):
     forced: bool     # s was given as a number rather than chosen
 
 
+def advance_reference(x_r: float, y_r: float, theta_r: float, v_r: float, omega_r: float,
+                      delta: float) -> tuple[float, float, float]:
+    """
+    Move a reference pose [m, m, rad] ``delta`` seconds along its own motion (v_r, omega_r).
+
+    The exact arc of the reference unicycle of eq. (3): what a controller stepping on an
+    odometry reading ``delta`` after (or before, delta < 0) the reference's stamp tracks.
+    delta = 0 returns the pose unchanged.
+    """
+    if delta == 0.0:
+        return x_r, y_r, theta_r
+    dth = omega_r * delta
+    if abs(dth) < 1e-9:
+        # the chord of a nearly straight arc, to second order
+        mid = theta_r + 0.5 * dth
+        return (x_r + v_r * delta * math.cos(mid), y_r + v_r * delta * math.sin(mid),
+                theta_r + dth)
+    radius = v_r / omega_r
+    th = theta_r + dth
+    return (x_r + radius * (math.sin(th) - math.sin(theta_r)),
+            y_r - radius * (math.cos(th) - math.cos(theta_r)), th)
+
+
 def reference_peaks(traj: Trajectory, duration: float, half_track: float,
                     wheel_radius: float, samples: int = 4001) -> dict[str, float]:
     """

@@ -15,7 +15,8 @@ Topics (names remappable):
   ``offset_ism``, zero for the other laws);
 - pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 10).
 
-Realtime: one step per new ``/odom`` with the latest reference (the control rate is the
+Realtime: one step per new ``/odom`` with the latest reference, moved to the odom stamp
+along its own (v_r, omega_r) (``extrapolate_reference``; the control rate is the
 odometry rate); t = the odom stamp, dt = the difference of successive stamps (the first step
 uses ``scenario.dt``). With ``max_rate`` > 0 an /odom stamped less than 1/``max_rate`` after
 the last step only updates the state (a flood of /odom cannot flood /cmd_vel; set it above
@@ -60,6 +61,7 @@ from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.path_sim import arrival_caps
 from fsmc_ros.core.params import Config
+from fsmc_ros.core.trajectory import advance_reference
 from fsmc_ros import topics as tp
 from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam
 from fsmc_ros.nodes.messages import (BadInput, make_array, ns_to_seconds, quaternion_to_yaw,
@@ -87,6 +89,9 @@ def node_params() -> dict[str, NodeParam]:
                                        's', 0.0, 3600.0),
         'max_rate': NodeParam(0.0, 'realtime: most control steps per second (0: one per '
                               '/odom)', 'Hz', 0.0, 10000.0),
+        'extrapolate_reference': NodeParam(True, 'realtime: move the latest /reference to the '
+                                           "/odom stamp along its own (v_r, omega_r): the "
+                                           "two nodes' timers are not in phase"),
         'watchdog_period': NodeParam(0.02, 'period of the watchdog check', 's', 0.0, 10.0,
                                      lo_open=True, read_only=True),
         'frame_id': NodeParam('base_link', 'frame_id of the TwistStamped command',
@@ -262,6 +267,13 @@ class KinematicControllerNode(FsmcLifecycleNode):
         assert self.odom is not None and self.ref is not None and self.controller is not None
         x, y, theta, v, omega = self.odom[1]
         x_r, y_r, theta_r, v_r, omega_r = self.ref[1]
+        if not self.lockstep and self.values['extrapolate_reference']:
+            # the reference at the odometry's time, not at the generator's last tick (up to
+            # a period apart); bounded by the watchdog's timeout when it has one
+            delta = ns_to_seconds(stamp - self.ref[0])
+            bound = float(self.values['reference_timeout']) or 1.0
+            delta = max(-bound, min(bound, delta))
+            x_r, y_r, theta_r = advance_reference(x_r, y_r, theta_r, v_r, omega_r, delta)
         dt = (ns_to_seconds(stamp - self.last_step_ns) if self.last_step_ns is not None
               else self.config.scenario.dt)
         if dt <= 0.0:
