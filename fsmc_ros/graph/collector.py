@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from fsmc_ros import topics as tp
+from fsmc_ros.core.trajectory import advance_reference
 from fsmc_ros.graph.plan import (COLLECTOR_DEPTH, expected_subscribers, graph_topic, GraphError,
                                  NODES, VELOCITY_NODES)
 
@@ -235,11 +236,21 @@ def collected_series(collector: Collector, t0_ns: int, stamps: list[int]) -> dic
         for i, name in enumerate(('x_true', 'y_true', 'theta_true')):
             out[name] = arr[:, i]
     ref = getattr(collector, 'ref', {})
-    if ref:     # the reference in force at each stamp (lockstep: of that stamp)
+    if ref:
+        # the reference in force at each stamp, moved to that stamp along its own motion as
+        # the controller does (realtime: the generator ticks out of phase with the base;
+        # lockstep: of that stamp, unchanged)
         ref_stamps = sorted(ref)
         idx = np.searchsorted(np.array(ref_stamps), np.array(stamps), side='right') - 1
-        rows = np.array([ref[ref_stamps[i]] if i >= 0 else (np.nan,) * 5 for i in idx],
+        rows = np.array([_at_stamp(ref[ref_stamps[i]], s - ref_stamps[i]) if i >= 0
+                         else (np.nan,) * 5 for i, s in zip(idx, stamps)],
                         dtype=float).reshape(-1, 5)
         for i, name in enumerate(('x_r', 'y_r', 'theta_r', 'v_r', 'omega_r')):
             out[name] = rows[:, i]
     return out
+
+
+def _at_stamp(row: tuple[float, ...], after_ns: int) -> tuple[float, ...]:
+    """A reference row (x_r, y_r, theta_r, v_r, omega_r) moved ``after_ns`` along its arc."""
+    x_r, y_r, th_r, v_r, w_r = row
+    return (*advance_reference(x_r, y_r, th_r, v_r, w_r, after_ns / tp.NS_PER_S), v_r, w_r)
