@@ -52,13 +52,18 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _velocity_only(config: Config, option: str, example: str) -> None:
+    """Refuse ``option`` with one line unless the config is a velocity base."""
+    if config.plant.model != 'velocity':
+        raise UsageError(f'{option} needs a velocity base (plant.model: velocity, e.g. '
+                         f'{example})')
+
+
 def _sim_replay(args: argparse.Namespace, config: Config) -> int:
     """``fsmc sim --config IDENTIFIED.yaml --replay BAG``: the log's commands, open loop."""
     from fsmc_ros.analysis.run import load_velocity_log
     from fsmc_ros.core.identify import replay_log
-    if config.plant.model != 'velocity':
-        raise UsageError('--replay needs a velocity base (plant.model: velocity, e.g. a '
-                         'config written by fsmc identify --out)')
+    _velocity_only(config, '--replay', 'a config written by fsmc identify --out')
     log, _ = load_velocity_log(args.replay)
     if len(log.t) < 2:
         raise UsageError(f'--replay {args.replay}: fewer than two odometry samples')
@@ -79,9 +84,7 @@ def _sim_excite(args: argparse.Namespace, config: Config) -> int:
     """``fsmc sim --excite SEED --out BAG``: the base open loop on the excitation sequence."""
     from fsmc_ros.bag.simbag import write_velocity_log
     from fsmc_ros.core.excitation import Excitation, open_loop_log
-    if config.plant.model != 'velocity':
-        raise UsageError('--excite needs a velocity base (plant.model: velocity, e.g. '
-                         '--config real_base.yaml)')
+    _velocity_only(config, '--excite', '--config real_base.yaml')
     if not getattr(args, 'out', None):
         raise UsageError('--excite writes an identification bag: give --out BAG')
     margin = 0.8   # of the controller's limits, as a safe sequence on a robot would be
