@@ -251,6 +251,6 @@ def collected_series(collector: Collector, t0_ns: int, stamps: list[int]) -> dic
 
 
 def _at_stamp(row: tuple[float, ...], after_ns: int) -> tuple[float, ...]:
-    """A reference row (x_r, y_r, theta_r, v_r, omega_r) moved ``after_ns`` along its arc."""
+    """Move a reference row (x_r, y_r, theta_r, v_r, omega_r) ``after_ns`` along its arc."""
     x_r, y_r, th_r, v_r, w_r = row
     return (*advance_reference(x_r, y_r, th_r, v_r, w_r, after_ns / tp.NS_PER_S), v_r, w_r)
