@@ -229,7 +229,7 @@ class KinematicController:
         self.fuzzy = FuzzyGain(fuzzy)
         self.limiter = CommandLimiter(limits, robot)
         self.law = LAW_CODES[params.law]
-        self._state = [float(params.g_hat_init)] + [0.0] * (STATE_SIZE - 1)
+        self.reset_state()
 
     @property
     def g_hat(self) -> float:
@@ -239,6 +239,10 @@ class KinematicController:
     @g_hat.setter
     def g_hat(self, value: float) -> None:
         self._state[G_HAT] = value
+
+    def reset_state(self) -> None:
+        """Set the controller state to its start: G_hat = G_hat(0), everything else zero."""
+        self._state = [float(self.params.g_hat_init)] + [0.0] * (STATE_SIZE - 1)
 
     def reset_integrals(self) -> None:
         """Zero the integral states and psi_hat of ``offset_ism`` (watchdog, deactivate)."""
@@ -256,7 +260,7 @@ class KinematicController:
 
     def reset(self) -> None:
         """Restart the adaptation (G_hat = G_hat(0), integrals and psi_hat zero), the limiter."""
-        self._state = [float(self.params.g_hat_init)] + [0.0] * (STATE_SIZE - 1)
+        self.reset_state()
         self.limiter.reset()
 
     def step(self, t: float, dt: float, x: Any, y: Any, theta: Any, v: Any, omega: Any,
