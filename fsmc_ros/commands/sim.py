@@ -52,6 +52,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report_line(args: argparse.Namespace, line: dict[str, Any], text: str) -> int:
+    """Print ``line`` as JSON with --json, else ``text``; return the exit code 0."""
+    print(json.dumps(line, sort_keys=True) if args.json else text)
+    return 0
+
+
 def _velocity_only(config: Config, option: str, example: str) -> None:
     """Refuse ``option`` with one line unless the config is a velocity base."""
     if config.plant.model != 'velocity':
@@ -71,13 +77,10 @@ def _sim_replay(args: argparse.Namespace, config: Config) -> int:
     line = {'bag': args.replay, 'fit_percent_v': run['fit_percent_v'],
             'fit_percent_omega': run['fit_percent_omega'], 'samples': run['samples'],
             'dt': log.dt}
-    if args.json:
-        print(json.dumps(line, sort_keys=True))
-    else:
-        print(f"fsmc sim --replay: {args.replay}: its /cmd_vel open loop through the base of "
-              f"the config, {run['samples']} samples at {log.dt * 1000:g} ms: fit v "
-              f"{run['fit_percent_v']:.1f} %, omega {run['fit_percent_omega']:.1f} %")
-    return 0
+    return _report_line(args, line, (
+        f"fsmc sim --replay: {args.replay}: its /cmd_vel open loop through the base of the "
+        f"config, {run['samples']} samples at {log.dt * 1000:g} ms: fit v "
+        f"{run['fit_percent_v']:.1f} %, omega {run['fit_percent_omega']:.1f} %"))
 
 
 def _sim_excite(args: argparse.Namespace, config: Config) -> int:
@@ -97,13 +100,10 @@ def _sim_excite(args: argparse.Namespace, config: Config) -> int:
     line = {'bag': args.out, 'excitation_seed': int(args.excite), 'samples': len(log.t),
             'v_max': excitation.v_max, 'omega_max': excitation.omega_max,
             'duration': excitation.duration}
-    if args.json:
-        print(json.dumps(line, sort_keys=True))
-    else:
-        print(f'fsmc sim --excite: wrote {args.out}: the base open loop on excitation seed '
-              f'{line["excitation_seed"]} ({len(log.t)} samples, |v| <= '
-              f'{excitation.v_max:.3g} m/s, |omega| <= {excitation.omega_max:.3g} rad/s)')
-    return 0
+    return _report_line(args, line, (
+        f'fsmc sim --excite: wrote {args.out}: the base open loop on excitation seed '
+        f'{line["excitation_seed"]} ({len(log.t)} samples, |v| <= {excitation.v_max:.3g} m/s, '
+        f'|omega| <= {excitation.omega_max:.3g} rad/s)'))
 
 
 def _sim_path(args: argparse.Namespace, config: Config) -> int:
