@@ -36,7 +36,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fsmc_ros.core import compiled, kernel
-from fsmc_ros.core.base import base_coefficients
+from fsmc_ros.core.base import base_coefficients, COEFFICIENTS, SKID_FIELDS
 from fsmc_ros.core.params import Config, ConfigError
 
 
@@ -170,11 +170,11 @@ class _Model:
         coef = np.array(base_coefficients(self.config.base, self.config.plant, self.dt,
                                           time_constant=tc, delay=delay, ticks=0.0),
                         dtype=float)
-        coef[11], coef[12] = values['v_gain'], values['omega_gain']
-        # the sideways slide moves only the pose (the XY path of the replay)
-        coef[13], coef[14] = values.get('icr_offset', 0.0), values['omega_stiction']
-        coef[15], coef[16] = values['v_bias'], values['omega_bias']
-        coef[17] = 1.0
+        # the fitted classes in their slots of base.COEFFICIENTS (the sideways slide moves only
+        # the pose: the XY path of the replay); the skid step always, whatever the values
+        for name in SKID_FIELDS:
+            coef[COEFFICIENTS.index(name)] = values.get(name, SKID_FIELDS[name])
+        coef[COEFFICIENTS.index('skid')] = 1.0
         return coef
 
     def replay(self, values: dict[str, float], delay: int) -> list[np.ndarray]:
@@ -306,7 +306,7 @@ def replay_log(config: Config, log: VelocityLog) -> dict[str, Any]:
     (``v``, ``omega``, ``x``, ``y``, ``theta``) at the log's times, and the fit % of v and
     omega over the samples not excluded (the comparison of :func:`identify`).
     """
-    from fsmc_ros.core.base import delay_substeps, SKID_FIELDS
+    from fsmc_ros.core.base import delay_substeps
     dt = log.dt
     config = config.with_values(plant__model='velocity', scenario__dt=dt)
     model = _Model(config, [log], dt)
