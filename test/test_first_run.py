@@ -20,10 +20,15 @@ INTERPRETED_LINE = 'this run is interpreted'
 
 
 def _env(tmp_path, **extra):
-    """The environment of a fresh install: every cache below ``tmp_path``, no overrides."""
+    """
+    The environment of a fresh install: every cache below ``tmp_path``, no overrides.
+
+    No install cache (the kernels not compiled at install) unless ``extra`` names one.
+    """
     env = {k: v for k, v in os.environ.items()
            if k not in ('NUMBA_CACHE_DIR', 'FSMC_ENGINE', 'FSMC_BACKGROUND_COMPILE')}
     env['XDG_CACHE_HOME'] = str(tmp_path / 'xdg')
+    env['FSMC_INSTALL_CACHE'] = ''
     env.update(extra)
     return env
 
@@ -167,6 +172,65 @@ def test_the_cache_is_named_by_every_source_compiled_in():
     names = {Path(m.__file__).name for m in kernel._SOURCES} | {'kernel.py'}
     assert names == set(compiled.SOURCE_FILES)
     assert kernel.CACHE_DIR == compiled.CACHE_DIR
+
+
+def _install_cache_of_this_session(tmp_path, stamp=None):
+    """An install cache holding this session's compiled single-run kernel and passes."""
+    from fsmc_ros.core import metrics
+    simulate(load_config(None, {'scenario.duration': 0.01}), engine='compiled')
+    metrics.compiled_passes()
+    assert compiled.is_ready('run_serial') and compiled.is_ready('passes')
+    target = tmp_path / 'inst' / 'fsmc_ros' / 'numba' / compiled.CACHE_DIR.name
+    for path in compiled.CACHE_DIR.rglob('*'):
+        if path.is_file() and path.name not in (compiled.LOCK, compiled.LOG):
+            dest = target / path.relative_to(compiled.CACHE_DIR)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(path.read_bytes())
+            if stamp is not None and path.name.startswith('ready-'):
+                dest.write_text(stamp)
+    return tmp_path / 'inst'
+
+
+def test_an_install_cache_seeds_an_empty_user_cache_and_nothing_compiles(tmp_path):
+    install = _install_cache_of_this_session(tmp_path)
+    sim = ['sim', '--json', '--duration', '1.0']
+    seeded = _fsmc(sim, _env(tmp_path, FSMC_INSTALL_CACHE=str(install)))
+    assert seeded.returncode == 0, seeded.stderr
+    assert seeded.stderr == ''  # compiled from the first run: no interpreted run, no compile
+    (kernel_dir,) = (tmp_path / 'xdg' / 'fsmc_ros' / 'numba').glob('kernel-*')
+    assert kernel_dir.name == compiled.CACHE_DIR.name
+    assert (kernel_dir / 'ready-run_serial').is_file() and (kernel_dir / 'ready-passes').is_file()
+    assert any(p.suffix == '.nbc' for p in kernel_dir.rglob('*'))  # numba's code, copied
+    # the same figures as the interpreted run of a package installed without the cache
+    interpreted = _fsmc(sim, _env(tmp_path / 'bare', FSMC_BACKGROUND_COMPILE='0'))
+    assert INTERPRETED_LINE in interpreted.stderr
+    assert json.loads(seeded.stdout) == json.loads(interpreted.stdout)
+
+
+def test_an_install_cache_of_another_numba_is_not_taken(tmp_path):
+    install = _install_cache_of_this_session(tmp_path, stamp='/elsewhere/numba 1 3.11')
+    out = _fsmc(['sim', '--json', '--duration', '0.5'],
+                _env(tmp_path, FSMC_INSTALL_CACHE=str(install), FSMC_BACKGROUND_COMPILE='0'))
+    assert out.returncode == 0, out.stderr
+    assert INTERPRETED_LINE in out.stderr
+    assert not list((tmp_path / 'xdg').rglob('ready-*'))
+
+
+def test_precompile_install_compiles_the_kernels_into_the_install_cache(tmp_path, monkeypatch,
+                                                                        capsys):
+    from fsmc_ros.core import precompile
+    monkeypatch.setenv('FSMC_INSTALL_CACHE', str(tmp_path / 'inst'))
+    # two of the kernels, one process each (the whole set takes ~20 s on two cores)
+    monkeypatch.setattr(precompile, 'INSTALL_GROUPS', (('passes',), ('replay_base',)))
+    assert precompile.install(jobs=2) == 0
+    err = capsys.readouterr().err
+    assert 'compiling every kernel into the install cache' in err
+    kernel_dir = tmp_path / 'inst' / 'fsmc_ros' / 'numba' / compiled.CACHE_DIR.name
+    assert {p.name for p in kernel_dir.glob('ready-*')} == {'ready-passes', 'ready-replay_base'}
+    assert compiled._install_ready(kernel_dir)
+    monkeypatch.setenv('FSMC_INSTALL_CACHE', '')
+    assert precompile.install() == 2
+    assert 'no install cache' in capsys.readouterr().err
 
 
 STUDY = '''

@@ -138,7 +138,7 @@ def test_batch_records_only_the_asked_signals():
 
 
 def _run(code, env):
-    full = dict(os.environ, **env)
+    full = dict(os.environ, FSMC_INSTALL_CACHE='', **env)  # the user cache alone
     return subprocess.run([sys.executable, '-c', code], env=full, capture_output=True,
                           text=True, timeout=600)
 

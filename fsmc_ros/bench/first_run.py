@@ -1,12 +1,14 @@
 """
 The first run of a fresh install against the second, for ``fsmc bench`` (doc/first_run.md).
 
-Each command runs twice in fresh processes on a temporary, empty cache directory
+Each command runs twice in fresh processes on a temporary, empty user cache
 (``XDG_CACHE_HOME``; ``NUMBA_CACHE_DIR`` unset, so numba's cache is below it): the first
-run is what a new user waits for, the second is a warm run. ``fsmc sim --json`` on the
-cold cache runs interpreted and starts a background compile; the second run is taken once
-that compile has finished (the compiled path, warm). ``fsmc study --runs 1000`` has a cache
-of its own: its first run compiles the study kernel once, before its workers start.
+run is what a new user waits for, the second is a warm run. Twice over: with the kernels
+compiled at install (``python -m fsmc_ros.core.precompile --install``, what ``.ci/setup``
+does, into a temporary install cache timed as ``install_compile_s``), and without an
+install cache (``*_no_install_cache_*``): then ``fsmc sim --json`` runs interpreted and
+starts a background compile, its second run taken once that compile has finished, and the
+first ``fsmc study --runs 1000`` compiles the study kernel once, before its workers start.
 """
 
 from __future__ import annotations
@@ -25,19 +27,21 @@ from fsmc_ros.bench.kernel import load_average, wait_background_compile
 CLI = [sys.executable, '-m', 'fsmc_ros.cli']
 
 
-def _env(cache: str) -> dict[str, str]:
-    """Return this environment on an empty cache, the loop choice left to the command."""
+def _env(cache: str, install: str) -> dict[str, str]:
+    """Return this environment on an empty user cache and install cache ``install``."""
     env = {k: v for k, v in os.environ.items()
            if k not in ('NUMBA_CACHE_DIR', 'FSMC_ENGINE', 'FSMC_BACKGROUND_COMPILE')}
-    env['XDG_CACHE_HOME'] = cache
+    env.update(XDG_CACHE_HOME=cache, FSMC_INSTALL_CACHE=install)
     return env
 
 
-def _timed(args: list[str], env: dict[str, str]) -> tuple[float, str]:
+def _timed(args: list[str], env: dict[str, str],
+           module: str = 'fsmc_ros.cli') -> tuple[float, str]:
     """Wall time of one command in a fresh process [s], and its stderr."""
     t0 = time.perf_counter()
-    out = subprocess.run(CLI + args, env=env, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, text=True, check=True, timeout=1800)
+    out = subprocess.run([sys.executable, '-m', module, *args], env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         check=True, timeout=1800)
     return time.perf_counter() - t0, out.stderr
 
 
@@ -53,32 +57,50 @@ def _engine(stderr: str) -> str:
     return 'interpreted' if 'this run is interpreted' in stderr else 'compiled'
 
 
-def bench_first_run(study_runs: int = 1000) -> dict[str, Any]:
-    """First and second wall time of ``fsmc sim --json`` and ``fsmc study``, empty caches."""
+def _first_and_warm(install: str, suffix: str, study_runs: int) -> dict[str, Any]:
+    """The first and second runs of sim and study on empty user caches, keys ``*suffix``."""
     figures: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix='fsmc_first_sim_') as cache:
-        env = _env(cache)
+        env = _env(cache, install)
         sim = ['sim', '--json']
         first, err = _timed(sim, env)
-        figures['first_sim_engine'] = _engine(err)
+        figures[f'first_sim{suffix}_engine'] = _engine(err)
         (kernel_dir,) = (Path(cache) / 'fsmc_ros' / 'numba').glob('kernel-*')
-        figures['first_sim_background_wait_s'] = wait_background_compile(kernel_dir)
+        figures[f'first_sim{suffix}_background_wait_s'] = wait_background_compile(kernel_dir)
         warm, err = _timed(sim, env)
-        figures.update(first_sim_s=first, warm_sim_s=warm, first_sim_over_warm=first / warm,
-                       warm_sim_engine=_engine(err))
+        figures.update({f'first_sim{suffix}_s': first, f'warm_sim{suffix}_s': warm,
+                        f'first_sim{suffix}_over_warm': first / warm,
+                        f'warm_sim{suffix}_engine': _engine(err)})
         times = _compile_times(cache)
-        figures['sim_background_compile_s'] = (times.get('run_serial', 0.0)
-                                               + times.get('passes', 0.0))
+        figures[f'sim{suffix}_background_compile_s'] = (times.get('run_serial', 0.0)
+                                                        + times.get('passes', 0.0))
     with tempfile.TemporaryDirectory(prefix='fsmc_first_study_') as cache:
-        env = _env(cache)
+        env = _env(cache, install)
         study = ['study', '--runs', str(study_runs), '--json', '--no-progress']
         first, err = _timed(study, env)
-        figures['first_study_said_compiling'] = 'compiling the study kernel' in err
+        figures[f'first_study{suffix}_said_compiling'] = 'compiling the study kernel' in err
         warm, _ = _timed(study, env)
         times = _compile_times(cache)
-        figures.update(first_study_s=first, warm_study_s=warm,
-                       first_study_over_warm=first / warm,
-                       study_compile_s=times.get('run_laws_serial',
-                                                 times.get('run_laws_parallel', 0.0)),
-                       first_run_load_average=load_average())
+        figures.update({f'first_study{suffix}_s': first, f'warm_study{suffix}_s': warm,
+                        f'first_study{suffix}_over_warm': first / warm,
+                        f'study{suffix}_compile_s': times.get(
+                            'run_laws_serial', times.get('run_laws_parallel', 0.0))})
+    return figures
+
+
+def bench_first_run(study_runs: int = 1000) -> dict[str, Any]:
+    """
+    First and second wall time of ``fsmc sim --json`` and ``fsmc study``, empty user caches.
+
+    As installed by ``.ci/setup`` (the kernels compiled into an install cache first,
+    ``install_compile_s``: here a temporary one) and, ``*_no_install_cache_*``, as a
+    package installed without it (each command compiles what it runs, or runs interpreted).
+    """
+    with tempfile.TemporaryDirectory(prefix='fsmc_install_') as install:
+        env = _env(install, install)
+        compile_s, _ = _timed(['--install'], env, module='fsmc_ros.core.precompile')
+        figures: dict[str, Any] = {'install_compile_s': compile_s}
+        figures.update(_first_and_warm(install, '', study_runs))
+    figures.update(_first_and_warm('', '_no_install_cache', study_runs))
+    figures['first_run_load_average'] = load_average()
     return figures

@@ -154,7 +154,7 @@ print(t2 - t1, t3 - t2, t1 - t0)
 def bench_kernel_compile() -> dict[str, Any]:
     """First run on an empty compile cache (a subprocess with a temporary NUMBA_CACHE_DIR)."""
     with tempfile.TemporaryDirectory(prefix='fsmc_numba_') as tmp:
-        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp, FSMC_INSTALL_CACHE='')  # compile here
         out = subprocess.run([sys.executable, '-c', _COMPILE], env=env, capture_output=True,
                              text=True, check=True, timeout=1200)
         single, batch, imports = (float(v) for v in out.stdout.split())

@@ -3,8 +3,10 @@ Whether the compiled loop is ready, and what a command does while it is not.
 
 numba compiles the kernel of :mod:`fsmc_ros.core.kernel` once per install into the user
 cache (``<cache>/numba/kernel-<digest>``, :func:`kernel_cache_dir`); a compile takes tens of
-seconds, a load from the cache a fraction of one. This module decides, without importing
-numba, which loop a command runs (doc/first_run.md):
+seconds, a load from the cache a fraction of one. ``.ci/setup`` compiles every kernel at
+install into the install cache, which an empty user cache copies on import
+(:func:`seed_from_install`): then nothing below compiles. This module decides, without
+importing numba, which loop a command runs (doc/first_run.md):
 
 - a single simulation (:func:`single_run_engine`) runs compiled when its kernel is
   compiled in this process or marked ready in the cache, else interpreted (the same
@@ -68,6 +70,33 @@ def kernel_cache_dir() -> Path:
 
 
 CACHE_DIR = kernel_cache_dir()
+
+
+def _install_ready(source: Path) -> bool:
+    """Whether an install cache's kernel directory holds a stamp for this numba install."""
+    install = _numba_install()
+    for stamp in source.glob('ready-*'):
+        try:
+            if stamp.read_text(encoding='utf-8') == install:
+                return True
+        except OSError:
+            continue
+    return False
+
+
+def seed_from_install() -> int:
+    """
+    Copy the install's compiled kernels into the user cache when it lacks them.
+
+    The kernels compiled at install (``python -m fsmc_ros.core.precompile --install``) are
+    in ``<install cache>/numba/kernel-<digest>`` (:func:`fsmc_ros.core.cache.install_cache_root`):
+    a user cache without them takes them, with their stamps, so that no command of a
+    prepared install compiles (doc/first_run.md). Returns the number of files copied.
+    """
+    if all(_stamp(name).is_file() for name in KERNELS):
+        return 0
+    return _cache.seed_from_install(Path('numba') / CACHE_DIR.name, CACHE_DIR, _install_ready,
+                                    skip=(LOCK, LOG))
 
 
 def note(message: str) -> None:
@@ -340,3 +369,6 @@ def metric_passes_engine(rows: int) -> str:
     if loaded('passes') or is_ready('passes') or rows > INTERPRETED_ROWS_MAX:
         return 'compiled'
     return 'interpreted'
+
+
+seed_from_install()
