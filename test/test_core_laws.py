@@ -113,6 +113,21 @@ def test_torque_law_inverts_the_nominal_model():
         assert a_w == pytest.approx(wcd + 80 * s4 / (abs(s4) + 0.95) + 30 * s4, rel=1e-12)
 
 
+def test_the_paper_law_gives_eq18_and_the_eq15_surface_bit_for_bit():
+    # kinematic_law takes the terminal power once for omega_c and s1: the same floats as
+    # angular_law and as the surface written out
+    from fsmc_ros.core.kinematic import kinematic_law, LAW_CODES
+    from fsmc_ros.core.mathlib import sig
+    rng = np.random.default_rng(3)
+    for x_e, y_e, th_e, v, w, w_r in rng.uniform(-2.0, 2.0, (200, 6)):
+        _, w_c, s1, s2, _ = kinematic_law(LAW_CODES['paper'], x_e, y_e, th_e, v, w, 1.0, w_r,
+                                          0.0, 0.3, PAPER_K)
+        assert w_c == angular_law(th_e, w_r, PAPER_K)
+        assert s1 == ((w_r - w) + PAPER_K.alpha * th_e
+                      + PAPER_K.beta * sig(th_e, PAPER_K.q / PAPER_K.p))
+        assert s2 == x_e - y_e
+
+
 def test_lyapunov_angular_eq22():
     # With omega = omega_c and no disturbance, theta_e' = omega_r - omega_c and
     # V' = theta_e theta_e' = -beta |theta_e|^(q/p + 1) - alpha theta_e^2 <= 0.

@@ -268,3 +268,26 @@ def test_a_slow_client_loses_its_oldest_messages_and_is_counted():
         ws.socket.close()   # vanish
     finally:
         server.stop()
+
+
+LOWER = '''
+import os, threading
+from fsmc_ros.nodes.live_view import lower_priority
+lower_priority()
+seen = []
+t = threading.Thread(target=lambda: seen.append(os.sched_getscheduler(0)))
+t.start()
+t.join()
+print(os.sched_getscheduler(0), seen[0], os.sched_getscheduler(0) == os.SCHED_IDLE, os.nice(0))
+'''
+
+
+@pytest.mark.skipif(not hasattr(os, 'SCHED_IDLE'), reason='SCHED_IDLE is Linux-only')
+def test_the_live_view_runs_idle_and_its_later_threads_too():
+    out = subprocess.run([sys.executable, '-c', LOWER], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    from fsmc_ros.nodes.live_view import NICE
+    main, thread, idle, nice = out.stdout.split()
+    assert idle == 'True' and main == thread == str(os.SCHED_IDLE)
+    assert int(nice) >= NICE   # and nice +10, for where the policy is refused

@@ -63,10 +63,16 @@ def error_posture(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: Any,
 
 
 @jitable
+def terminal_term(theta_e: Any, params: KinematicParams, lib: Any = SCALAR) -> Any:
+    """The terminal term beta sig(theta_e)^(q/p) of eq. (15) and (18) [rad/s]."""
+    return params.beta * sig(theta_e, params.q / params.p, lib)
+
+
+@jitable
 def angular_law(theta_e: Any, omega_r: Any, params: KinematicParams,
                 lib: Any = SCALAR) -> Any:
     """GFTSM angular velocity omega_c [rad/s], eq. (18)."""
-    return omega_r + params.beta * sig(theta_e, params.q / params.p, lib) + params.alpha * theta_e
+    return omega_r + terminal_term(theta_e, params, lib) + params.alpha * theta_e
 
 
 @jitable
@@ -106,9 +112,11 @@ def kinematic_law(law: int, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any
     ``g_hat`` [m/s] is the switching gain of this step (``paper`` and ``coupled``).
     """
     if law == PAPER:
-        omega_c = angular_law(theta_e, omega_r, params, lib)
-        s1 = ((omega_r - omega) + params.alpha * theta_e
-              + params.beta * sig(theta_e, params.q / params.p, lib))
+        # The power of the terminal term once for both (a libm pow is ~10 % of a step):
+        # omega_c is angular_law's, eq. (18), and s1 the surface of eq. (15).
+        terminal = terminal_term(theta_e, params, lib)
+        omega_c = omega_r + terminal + params.alpha * theta_e
+        s1 = ((omega_r - omega) + params.alpha * theta_e + terminal)
         s2 = x_e - y_e
         s2_dot = s2_derivative(x_e, y_e, theta_e, v, omega, v_r, lib)
         v_c = linear_law(x_e, y_e, v_r, omega_r, g_hat, params, lib)

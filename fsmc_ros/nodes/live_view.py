@@ -13,9 +13,9 @@ Live view node: the graph's topics over the Foxglove WebSocket protocol, and RVi
 
 and publishes the same scene for RViz on ``live_view/markers``
 (``visualization_msgs/MarkerArray``, frame ``odom``). A separate, lifecycle-free process: it
-runs at a lower CPU priority (nice +10), subscribes best effort (a reliable writer never
-waits for it), is never woken per message
-(a timer takes the readers' queues every ``poll_period``), and only hands bytes to the
+runs only on CPU time the graph leaves (``SCHED_IDLE``, else nice +10), subscribes best
+effort (a reliable writer never waits for it), is never woken per message (a timer takes
+the readers' queues every ``poll_period``), and only hands bytes to the
 SDK's bounded per-client outboxes (:mod:`fsmc_ros.nodes.foxglove_server`), so it cannot
 slow a controller. Topic names are relative: ``__ns`` and remaps apply.
 
@@ -262,16 +262,22 @@ def main(args: list[str] | None = None) -> int:
 
 def lower_priority(increment: int = NICE) -> None:
     """
-    Lower this process's CPU priority by ``increment`` (``nice``), before any thread starts.
+    Run this process only on CPU time the graph leaves: ``SCHED_IDLE``, else ``nice``.
 
-    On Linux a nice value is per thread and inherited by the threads created after it, so
-    called first it covers the middleware's and the SDK's threads too: on a busy machine
-    the controllers' processes run first, the viewer gets what is left.
+    Called first, before any thread starts: on Linux the policy and the nice value are per
+    thread and inherited by the threads created after them, so they cover the middleware's
+    and the SDK's threads too. ``SCHED_IDLE`` (Linux) lets any normal thread that wakes
+    preempt the viewer at once, so a controller woken by /odom never waits for it; where it
+    is not permitted, nice +``increment`` makes the viewer yield on a busy machine.
     """
     try:
         os.nice(increment)
     except (AttributeError, OSError):
         pass   # not POSIX, or not permitted: the view runs at the usual priority
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass   # not Linux, or not permitted: nice alone
 
 
 if __name__ == '__main__':
