@@ -222,7 +222,11 @@ def test_precompile_install_compiles_the_kernels_into_the_install_cache(tmp_path
     monkeypatch.setenv('FSMC_INSTALL_CACHE', str(tmp_path / 'inst'))
     # two of the kernels, one process each (the whole set takes ~20 s on two cores)
     monkeypatch.setattr(precompile, 'INSTALL_GROUPS', (('passes',), ('replay_base',)))
+    stale = tmp_path / 'inst' / 'fsmc_ros' / 'numba' / 'kernel-0123456789abcdef0123'
+    stale.mkdir(parents=True)
+    (stale / 'ready-run_serial').write_text('an earlier checkout')
     assert precompile.install(jobs=2) == 0
+    assert not stale.exists()   # another source's kernels: pruned
     err = capsys.readouterr().err
     assert 'compiling every kernel into the install cache' in err
     kernel_dir = tmp_path / 'inst' / 'fsmc_ros' / 'numba' / compiled.CACHE_DIR.name

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -108,8 +110,16 @@ def install(jobs: int | None = None) -> int:
         for line in failed:
             print(f'fsmc: compiling into the install cache failed: {line}', file=sys.stderr)
         return 1
+    _prune(root / 'numba')
     compiled.note(f'the kernels are in the install cache ({time.perf_counter() - t0:.0f} s)')
     return 0
+
+
+def _prune(numba_dir: Path) -> None:
+    """Remove the install cache's kernels of other sources (an earlier checkout's)."""
+    for old in numba_dir.glob('kernel-*'):
+        if old.name != compiled.CACHE_DIR.name and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
