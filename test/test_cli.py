@@ -65,6 +65,15 @@ def test_bench_fuzzy_ratio(capsys):
     assert out['fuzzy_speedup_vs_skfuzzy'] > 1.0
 
 
+def test_the_sim_and_study_ratios_divide_by_one_floor_measurement():
+    # bench_kernel_sim and bench_study both take libm_floor_s(): one measurement a process
+    from fsmc_ros.bench import kernel
+    kernel.libm_floor_s.cache_clear()
+    first = kernel.libm_floor_s()
+    assert kernel.libm_floor_s() == first > 0.0
+    assert kernel.libm_floor_s.cache_info().misses == 1
+
+
 def test_console_script_no_traceback():
     proc = subprocess.run([sys.executable, '-m', 'fsmc_ros.cli', 'sim', '--trajectory', 'x'],
                           capture_output=True, text=True, timeout=120)

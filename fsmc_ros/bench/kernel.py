@@ -67,17 +67,20 @@ def _libm_floor() -> Any:
     return floor
 
 
-@functools.lru_cache(maxsize=None)
-def libm_floor_s(repeats: int = 5) -> float:
-    """
-    Return the best of ``repeats`` wall times of :data:`STEPS` floor steps [s].
+FLOOR_REPEATS = 5
 
-    Measured once per process, so that every ratio of one ``fsmc bench`` run divides by
-    the same floor (``sim`` and ``study``).
+
+@functools.lru_cache(maxsize=None)
+def libm_floor_s() -> float:
+    """
+    Return the best of :data:`FLOOR_REPEATS` wall times of :data:`STEPS` floor steps [s].
+
+    Measured once per process (no argument: one cache entry), so that every ratio of one
+    ``fsmc bench`` run divides by the same floor (``sim`` and ``study``).
     """
     floor = _libm_floor()
     floor(10, 0.3)
-    return _best(lambda: floor(STEPS, 0.3), repeats)
+    return _best(lambda: floor(STEPS, 0.3), FLOOR_REPEATS)
 
 
 def bench_kernel_sim(repeats: int = 5) -> dict[str, Any]:
@@ -88,7 +91,7 @@ def bench_kernel_sim(repeats: int = 5) -> dict[str, Any]:
     simulate(config, engine='compiled')  # compile or load the kernel, build or load the surface
     compiled = _best(lambda: simulate(config, engine='compiled'), repeats)
     interpreted = _best(lambda: simulate_interpreted(config), 1)
-    floor_s = libm_floor_s(repeats)
+    floor_s = libm_floor_s()
     return {'sim_10s_wall_s': compiled, 'sim_realtime_factor': 10.0 / compiled,
             'sim_step_ns': compiled / STEPS * 1e9,
             'sim_interpreted_10s_wall_s': interpreted,
