@@ -12,7 +12,7 @@ from fsmc_ros.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / 'README.md'] + sorted((ROOT / 'doc').glob('*.md'))
-README_MAX_LINES = 260
+README_MAX_LINES = 250
 PENDING = '<!-- filled at merge'
 
 FENCE = re.compile(r'^```.*?^```[ \t]*$', re.M | re.S)
