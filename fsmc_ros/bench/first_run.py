@@ -58,7 +58,7 @@ def _engine(stderr: str) -> str:
 
 
 def _first_and_warm(install: str, suffix: str, study_runs: int) -> dict[str, Any]:
-    """The first and second runs of sim and study on empty user caches, keys ``*suffix``."""
+    """Return the first and second runs of sim and study on empty user caches (``*suffix``)."""
     figures: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix='fsmc_first_sim_') as cache:
         env = _env(cache, install)

@@ -64,7 +64,7 @@ def error_posture(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: Any,
 
 @jitable
 def terminal_term(theta_e: Any, params: KinematicParams, lib: Any = SCALAR) -> Any:
-    """The terminal term beta sig(theta_e)^(q/p) of eq. (15) and (18) [rad/s]."""
+    """Return the terminal term beta sig(theta_e)^(q/p) of eq. (15) and (18) [rad/s]."""
     return params.beta * sig(theta_e, params.q / params.p, lib)
 
 
