@@ -207,6 +207,22 @@ def test_an_install_cache_seeds_an_empty_user_cache_and_nothing_compiles(tmp_pat
     assert json.loads(seeded.stdout) == json.loads(interpreted.stdout)
 
 
+def test_stamps_of_another_install_on_the_user_cache_are_replaced_by_the_installs(tmp_path):
+    # another venv (another numba install) used this user cache first: its stamps do not
+    # hold for this one, and must not keep the install's kernels out
+    install = _install_cache_of_this_session(tmp_path)
+    kernel_dir = tmp_path / 'xdg' / 'fsmc_ros' / 'numba' / compiled.CACHE_DIR.name
+    kernel_dir.mkdir(parents=True)
+    for name in compiled.KERNELS:
+        (kernel_dir / f'ready-{name}').write_text('/other/venv/numba/__init__.py 1 3.11')
+    out = _fsmc(['sim', '--json', '--duration', '0.5'],
+                _env(tmp_path, FSMC_INSTALL_CACHE=str(install), FSMC_BACKGROUND_COMPILE='0'))
+    assert out.returncode == 0, out.stderr
+    assert out.stderr == ''   # compiled, nothing compiled
+    assert (kernel_dir / 'ready-run_serial').read_text() == \
+        (install / 'fsmc_ros' / 'numba' / compiled.CACHE_DIR.name / 'ready-run_serial').read_text()
+
+
 def test_an_install_cache_of_another_numba_is_not_taken(tmp_path):
     install = _install_cache_of_this_session(tmp_path, stamp='/elsewhere/numba 1 3.11')
     out = _fsmc(['sim', '--json', '--duration', '0.5'],

@@ -53,14 +53,16 @@ def install_cache_root() -> Path | None:
 
 
 def seed_from_install(relative: Path, target: Path, ready: Callable[[Path], bool],
-                      skip: Sequence[str] = ()) -> int:
+                      skip: Sequence[str] = (),
+                      stale: Callable[[Path], bool] = lambda path: False) -> int:
     """
     Copy the files of ``<install cache>/relative`` that ``target`` lacks; return how many.
 
-    Only when ``ready(source_dir)`` holds; every file is written under a temporary name and
-    renamed (two processes seeding at once write the same bytes), files named ``ready-*``
-    last, so that a stamp never precedes what it stamps. Names in ``skip`` are not copied;
-    neither is anything when the target is unwritable or the install cache is missing.
+    Only when ``ready(source_dir)`` holds; a file ``target`` has is replaced only where
+    ``stale(its path)`` says so. Every file is written under a temporary name and renamed
+    (two processes seeding at once write the same bytes), files named ``ready-*`` last, so
+    that a stamp never precedes what it stamps. Names in ``skip`` are not copied; neither
+    is anything when the target is unwritable or the install cache is missing.
     """
     root = install_cache_root()
     if root is None:
@@ -74,7 +76,7 @@ def seed_from_install(relative: Path, target: Path, ready: Callable[[Path], bool
         copied = 0
         for path in files:
             dest = target / path.relative_to(source)
-            if dest.exists():
+            if dest.exists() and not stale(dest):
                 continue
             dest.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=dest.parent, suffix='.seed.tmp')

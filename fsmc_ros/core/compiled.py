@@ -93,10 +93,23 @@ def seed_from_install() -> int:
     a user cache without them takes them, with their stamps, so that no command of a
     prepared install compiles (doc/first_run.md). Returns the number of files copied.
     """
-    if all(_stamp(name).is_file() for name in KERNELS):
+    if all(is_ready(name) for name in KERNELS):
         return 0
+    # A stamp of another numba install (another venv on this user cache) is replaced by the
+    # install's; numba's files are named by the source's path, so another checkout's sit
+    # beside the install's.
     return _cache.seed_from_install(Path('numba') / CACHE_DIR.name, CACHE_DIR, _install_ready,
-                                    skip=(LOCK, LOG))
+                                    skip=(LOCK, LOG), stale=_stale_stamp)
+
+
+def _stale_stamp(path: Path) -> bool:
+    """Whether ``path`` is a stamp that is not of this numba install."""
+    if not path.name.startswith('ready-'):
+        return False
+    try:
+        return path.read_text(encoding='utf-8') != _numba_install()
+    except OSError:
+        return True
 
 
 def note(message: str) -> None:
