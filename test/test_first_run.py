@@ -223,6 +223,33 @@ def test_stamps_of_another_install_on_the_user_cache_are_replaced_by_the_install
         (install / 'fsmc_ros' / 'numba' / compiled.CACHE_DIR.name / 'ready-run_serial').read_text()
 
 
+ONE_RUN = '''
+import sys
+from fsmc_ros.cli import main
+code = main(['sim', '--json'] + sys.argv[1:])
+print('numba' in sys.modules, file=sys.stderr)
+sys.exit(code)
+'''
+
+
+def test_one_short_sim_runs_interpreted_where_loading_numba_would_take_longer(tmp_path):
+    install = _install_cache_of_this_session(tmp_path)
+    env = _env(tmp_path, FSMC_INSTALL_CACHE=str(install), FSMC_BACKGROUND_COMPILE='0')
+
+    def sim(*args, **extra):
+        out = subprocess.run([sys.executable, '-c', ONE_RUN, *args], capture_output=True,
+                             text=True, timeout=600, env=dict(env, **extra))
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout), out.stderr.split()
+    # the paper's 10 s at 1 ms (10 001 steps) on a warm cache: interpreted, silently
+    short, err = sim('--duration', '10')
+    assert err == ['False']   # numba never imported: neither the loop nor the passes
+    assert short == sim('--duration', '10', FSMC_ENGINE='compiled')[0]   # the same figures
+    # past ONE_RUN_STEPS_MAX steps the compiled loop is sooner
+    assert 20_000 > compiled.ONE_RUN_STEPS_MAX
+    assert sim('--duration', '20')[1] == ['True']
+
+
 def test_an_install_cache_of_another_numba_is_not_taken(tmp_path):
     install = _install_cache_of_this_session(tmp_path, stamp='/elsewhere/numba 1 3.11')
     out = _fsmc(['sim', '--json', '--duration', '0.5'],

@@ -53,8 +53,14 @@ def _compile_times(cache: str) -> dict[str, float]:
         return {}
 
 
-def _engine(stderr: str) -> str:
-    return 'interpreted' if 'this run is interpreted' in stderr else 'compiled'
+def _said_interpreted(stderr: str) -> bool:
+    """
+    Return whether a run said on stderr that it ran interpreted on a cold cache.
+
+    A short ``fsmc sim`` on a warm cache may run interpreted too, silently, when that
+    finishes first (doc/first_run.md).
+    """
+    return 'this run is interpreted' in stderr
 
 
 def _first_and_warm(install: str, suffix: str, study_runs: int) -> dict[str, Any]:
@@ -64,13 +70,13 @@ def _first_and_warm(install: str, suffix: str, study_runs: int) -> dict[str, Any
         env = _env(cache, install)
         sim = ['sim', '--json']
         first, err = _timed(sim, env)
-        figures[f'first_sim{suffix}_engine'] = _engine(err)
+        figures[f'first_sim{suffix}_said_interpreted'] = _said_interpreted(err)
         (kernel_dir,) = (Path(cache) / 'fsmc_ros' / 'numba').glob('kernel-*')
         figures[f'first_sim{suffix}_background_wait_s'] = wait_background_compile(kernel_dir)
         warm, err = _timed(sim, env)
         figures.update({f'first_sim{suffix}_s': first, f'warm_sim{suffix}_s': warm,
                         f'first_sim{suffix}_over_warm': first / warm,
-                        f'warm_sim{suffix}_engine': _engine(err)})
+                        f'warm_sim{suffix}_said_interpreted': _said_interpreted(err)})
         times = _compile_times(cache)
         figures[f'sim{suffix}_background_compile_s'] = (times.get('run_serial', 0.0)
                                                         + times.get('passes', 0.0))

@@ -38,12 +38,14 @@ def cmd_sim(args: argparse.Namespace) -> int:
         return _sim_replay(args, config)
     if getattr(args, 'path', None):
         return _sim_path(args, config)
-    result = simulate(config)
-    out = getattr(args, 'out', None)
-    if out:
-        from fsmc_ros.bag.simbag import write_sim_bag
-        write_sim_bag(result, out)
-    metrics = result.metrics()
+    from fsmc_ros.core import compiled
+    with compiled.one_run():   # a short run finishes sooner than numba loads
+        result = simulate(config)
+        out = getattr(args, 'out', None)
+        if out:
+            from fsmc_ros.bag.simbag import write_sim_bag
+            write_sim_bag(result, out)
+        metrics = result.metrics()
     for line in run_warnings(result, metrics):
         print(f'fsmc: warning: {line}', file=sys.stderr)
     report_run('fsmc sim', config, metrics, args.json, bag=out,

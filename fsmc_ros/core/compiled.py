@@ -55,11 +55,16 @@ DEFAULT_COMPILE_S = {'run_serial': 20.0, 'run_parallel': 25.0, 'run_laws_serial'
 INTERPRETED_STEPS_MAX = 200_000
 # At most this many runs' metrics are computed by the interpreted passes on a cold cache.
 INTERPRETED_ROWS_MAX = 8
+# A process's one simulation of at most this many steps runs interpreted while numba is not
+# imported, even on a warm cache: importing numba and loading the kernel take ~0.43 s (the
+# 2-core development VM, 2026-12), ~18 000 interpreted steps (fsmc bench: sim_cold_process_s).
+ONE_RUN_STEPS_MAX = 15_000
 ENGINES = ('auto', 'compiled', 'interpreted')
 LOCK = 'compiling.pid'
 LOG = 'background-compile.log'
 _NOTED: set[str] = set()
 _LOADED: set[str] = set()  # kernels compiled or loaded in this process
+_ONE_RUN = [False]  # inside one_run(): this process runs one simulation and its metrics
 
 
 def kernel_cache_dir() -> Path:
@@ -341,19 +346,44 @@ def join_aside(child: Any, timeout: float = 600.0) -> None:
         child.wait()
 
 
+@contextlib.contextmanager
+def one_run() -> Iterator[None]:
+    """
+    Around the one simulation of a command (``fsmc sim``) and its metrics.
+
+    Inside, a run of at most :data:`ONE_RUN_STEPS_MAX` steps and its metrics run
+    interpreted while numba is not imported (the same results, bit for bit): loading the
+    compiled loop would take longer than running it.
+    """
+    before = _ONE_RUN[0]
+    _ONE_RUN[0] = True
+    try:
+        yield
+    finally:
+        _ONE_RUN[0] = before
+
+
+def _sooner_interpreted(steps: int) -> bool:
+    """Whether, inside :func:`one_run`, ``steps`` finish sooner than numba would load."""
+    return _ONE_RUN[0] and steps <= ONE_RUN_STEPS_MAX and 'numba' not in sys.modules
+
+
 def single_run_engine(steps: int) -> str:
     """
     Return the loop of a single run of ``steps`` steps: ``compiled`` or ``interpreted``.
 
     Compiled when forced, when the kernel is in this process or ready in the cache, or
     when the run is too long to run interpreted; else interpreted, said once per process on
-    stderr, with a background compile started for the next runs.
+    stderr, with a background compile started for the next runs. Inside :func:`one_run`,
+    a short run in a process without numba is interpreted, silently: it finishes first.
     """
     forced = engine_setting()
     if forced != 'auto':
         return forced
-    if loaded('run_serial') or is_ready('run_serial') or steps > INTERPRETED_STEPS_MAX:
+    if loaded('run_serial'):
         return 'compiled'
+    if is_ready('run_serial') or steps > INTERPRETED_STEPS_MAX:
+        return 'interpreted' if _sooner_interpreted(steps) else 'compiled'
     if 'single' not in _NOTED:
         _NOTED.add('single')
         pid = start_background_compile(['run_serial', 'passes'])
@@ -373,13 +403,16 @@ def metric_passes_engine(rows: int) -> str:
     """
     Return the loop of the metrics' passes over ``rows`` runs: ``compiled`` or ``interpreted``.
 
-    Interpreted on a cold cache for at most :data:`INTERPRETED_ROWS_MAX` runs (a single
-    run, a comparison of laws); else compiled, compiling them first if needed.
+    Interpreted for at most :data:`INTERPRETED_ROWS_MAX` runs (a single run, a comparison
+    of laws) on a cold cache, or inside :func:`one_run` while numba is not imported; else
+    compiled, compiling them first if needed.
     """
     forced = engine_setting()
     if forced != 'auto':
         return forced
-    if loaded('passes') or is_ready('passes') or rows > INTERPRETED_ROWS_MAX:
+    if loaded('passes') or rows > INTERPRETED_ROWS_MAX:
+        return 'compiled'
+    if is_ready('passes') and not (_ONE_RUN[0] and 'numba' not in sys.modules):
         return 'compiled'
     return 'interpreted'
 
