@@ -56,8 +56,8 @@ INTERPRETED_STEPS_MAX = 200_000
 # At most this many runs' metrics are computed by the interpreted passes on a cold cache.
 INTERPRETED_ROWS_MAX = 8
 # A process's one simulation of at most this many steps runs interpreted while numba is not
-# imported, even on a warm cache: importing numba and loading the kernel take ~0.43 s (the
-# 2-core development VM, 2026-12), ~18 000 interpreted steps (fsmc bench: sim_cold_process_s).
+# imported, even on a warm cache: importing numba and loading the kernel take ~0.4 s (the
+# 2-core development VM, 2026-12), ~15 000 interpreted steps (fsmc bench: sim_cold_process_s).
 ONE_RUN_STEPS_MAX = 15_000
 ENGINES = ('auto', 'compiled', 'interpreted')
 LOCK = 'compiling.pid'
