@@ -26,6 +26,7 @@ compiles themselves: :mod:`fsmc_ros.core.precompile`.
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib.util
 import json
 import os
@@ -79,14 +80,7 @@ CACHE_DIR = kernel_cache_dir()
 
 def _install_ready(source: Path) -> bool:
     """Whether an install cache's kernel directory holds a stamp for this numba install."""
-    install = _numba_install()
-    for stamp in source.glob('ready-*'):
-        try:
-            if stamp.read_text(encoding='utf-8') == install:
-                return True
-        except OSError:
-            continue
-    return False
+    return any(_stamp_holds(stamp) for stamp in source.glob('ready-*'))
 
 
 def seed_from_install() -> int:
@@ -109,12 +103,7 @@ def seed_from_install() -> int:
 
 def _stale_stamp(path: Path) -> bool:
     """Whether ``path`` is a stamp that is not of this numba install."""
-    if not path.name.startswith('ready-'):
-        return False
-    try:
-        return path.read_text(encoding='utf-8') != _numba_install()
-    except OSError:
-        return True
+    return path.name.startswith('ready-') and not _stamp_holds(path)
 
 
 def note(message: str) -> None:
@@ -130,6 +119,7 @@ def engine_setting() -> str:
     return value
 
 
+@functools.lru_cache(maxsize=1)
 def _numba_install() -> str:
     """Return what identifies the numba install and the Python (the stamps' content)."""
     spec = importlib.util.find_spec('numba')
@@ -145,12 +135,17 @@ def _stamp(name: str) -> Path:
     return CACHE_DIR / f'ready-{name}'
 
 
-def is_ready(name: str) -> bool:
-    """Whether kernel ``name`` is in the cache for this numba install (its stamp)."""
+def _stamp_holds(path: Path) -> bool:
+    """Whether the stamp file ``path`` is of this numba install."""
     try:
-        return _stamp(name).read_text(encoding='utf-8') == _numba_install()
+        return path.read_text(encoding='utf-8') == _numba_install()
     except OSError:
         return False
+
+
+def is_ready(name: str) -> bool:
+    """Whether kernel ``name`` is in the cache for this numba install (its stamp)."""
+    return _stamp_holds(_stamp(name))
 
 
 def _dispatchers(name: str) -> list[Any]:
