@@ -66,8 +66,11 @@ def test_bench_fuzzy_ratio(capsys):
 
 
 def test_the_sim_and_study_ratios_divide_by_one_floor_measurement():
-    # bench_kernel_sim and bench_study both take libm_floor_s(): one measurement a process
+    # bench_kernel_sim and bench_study both take libm_floor_s(): with no parameter there is
+    # one cache entry, so one measurement a process (an argument made a second entry)
+    import inspect
     from fsmc_ros.bench import kernel
+    assert not inspect.signature(kernel.libm_floor_s).parameters
     kernel.libm_floor_s.cache_clear()
     first = kernel.libm_floor_s()
     assert kernel.libm_floor_s() == first > 0.0
