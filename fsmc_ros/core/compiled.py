@@ -358,9 +358,14 @@ def one_run() -> Iterator[None]:
         _ONE_RUN[0] = before
 
 
+def _one_run_without_numba() -> bool:
+    """Whether this is inside :func:`one_run`, in a process that has not imported numba."""
+    return _ONE_RUN[0] and 'numba' not in sys.modules
+
+
 def _sooner_interpreted(steps: int) -> bool:
     """Whether, inside :func:`one_run`, ``steps`` finish sooner than numba would load."""
-    return _ONE_RUN[0] and steps <= ONE_RUN_STEPS_MAX and 'numba' not in sys.modules
+    return steps <= ONE_RUN_STEPS_MAX and _one_run_without_numba()
 
 
 def single_run_engine(steps: int) -> str:
@@ -407,7 +412,7 @@ def metric_passes_engine(rows: int) -> str:
         return forced
     if loaded('passes') or rows > INTERPRETED_ROWS_MAX:
         return 'compiled'
-    if is_ready('passes') and not (_ONE_RUN[0] and 'numba' not in sys.modules):
+    if is_ready('passes') and not _one_run_without_numba():
         return 'compiled'
     return 'interpreted'
 

@@ -112,8 +112,9 @@ def kinematic_law(law: int, x_e: Any, y_e: Any, theta_e: Any, v: Any, omega: Any
     ``g_hat`` [m/s] is the switching gain of this step (``paper`` and ``coupled``).
     """
     if law == PAPER:
-        # The power of the terminal term once for both (a libm pow is ~10 % of a step):
-        # omega_c is angular_law's, eq. (18), and s1 the surface of eq. (15).
+        # The power of the terminal term once for both (the interpreted step's pow; in the
+        # compiled loop LLVM merged the two): omega_c is angular_law's, eq. (18), and s1 the
+        # surface of eq. (15).
         terminal = terminal_term(theta_e, params, lib)
         omega_c = omega_r + terminal + params.alpha * theta_e
         s1 = ((omega_r - omega) + params.alpha * theta_e + terminal)
