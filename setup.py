@@ -52,6 +52,9 @@ setup(
         # the live view (nodes/live_view.py, fsmc replay --foxglove): Foxglove's own server of
         # its WebSocket protocol (the successor of the deprecated foxglove-websocket)
         'foxglove-sdk>=0.30',
+        # the physics plant (fsmc_ros/physics, plant.model: mujoco): DeepMind's MuJoCo, a
+        # maintained contact and friction engine with official wheels for every platform
+        'mujoco>=3.2',
     ],
     extras_require={
         'ros': [
