@@ -51,7 +51,7 @@ def discrete_gain_bound(delay_steps: float) -> float:
 
 def loop_delay_steps(config: Any) -> float:
     """Loop delay d [control steps] of the plant model (0 for the torque robot)."""
-    if config.plant.model != 'velocity':
+    if not config.plant.commands_velocity:
         return 0.0
     b, dt = config.base, config.scenario.dt
     return float(b.delay_steps) + b.delay / dt + b.wheel_time_constant / dt
@@ -85,7 +85,7 @@ def loop_rates(config: Any, v_r: float) -> list[tuple]:
     if p.law == 'smc_sign':
         rates.append(('kinematic.k', p.k))
         rates.append(('kinematic.alpha', p.alpha))
-    if config.plant.model != 'velocity':
+    if not config.plant.commands_velocity:
         d = config.dynamic
         rates.append(('dynamic.mu_v + epsilon_v/delta_v', d.mu_v + d.epsilon_v / d.delta_v))
         rates.append(('dynamic.mu_omega + epsilon_omega/delta_omega',

@@ -116,7 +116,7 @@ def controller_limits(config: Any) -> LimitParams:
     silently cutting it.
     """
     lim = config.limits
-    if config.plant.model != 'velocity':
+    if not config.plant.commands_velocity:
         return lim
     b = config.base
     return dataclasses.replace(lim, v_max=min(lim.v_max, b.v_max),

@@ -26,18 +26,19 @@ LAWS: tuple[str, ...] = ('paper', 'coupled', 'kanayama', 'smc_sign', 'offset_ism
 def spec(default: Any, desc: str, unit: str = '', lo: float = -INF, hi: float = INF,
          lo_open: bool = False, hi_open: bool = False, allow_inf: bool = False,
          choices: tuple[str, ...] | None = None, integer: bool = False,
-         auto: bool = False) -> Any:
+         auto: bool = False, text: bool = False) -> Any:
     """
     Declare a parameter field with its description, unit and allowed range.
 
-    ``auto=True`` also accepts the string ``'auto'`` (the value is then chosen by the code).
+    ``auto=True`` also accepts the string ``'auto'`` (the value is then chosen by the code);
+    ``text=True`` declares a string (a list of strings when the default is a list).
     """
     if hi == INF and not allow_inf:
         hi = FINITE_MAX
     if lo == -INF:
         lo = -FINITE_MAX
     meta = dict(desc=desc, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
-                allow_inf=allow_inf, choices=choices, integer=integer, auto=auto)
+                allow_inf=allow_inf, choices=choices, integer=integer, auto=auto, text=text)
     if isinstance(default, (list, tuple)):
         return dataclasses.field(default_factory=lambda: tuple(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -47,6 +48,8 @@ def range_text(meta: dict[str, Any]) -> str:
     """Human-readable allowed range of a field, e.g. ``(0, inf)`` or ``one of a, b``."""
     if meta['choices']:
         return 'one of ' + ', '.join(meta['choices'])
+    if meta.get('text'):
+        return 'text'
     lo_b = '(' if meta['lo_open'] else '['
     hi_b = ')' if meta['hi_open'] or (meta['hi'] == INF and not meta['allow_inf']) else ']'
     text = f"{lo_b}{meta['lo']:g}, {meta['hi']:g}{hi_b}"
@@ -67,6 +70,18 @@ def _check_number(name: str, value: Any, meta: dict[str, Any]) -> float:
     return int(x) if meta['integer'] else x
 
 
+def _check_text(name: str, value: Any, listed: bool) -> Any:
+    """Return a text value (a tuple of non-empty strings for a list field) or raise."""
+    if not listed:
+        if not isinstance(value, str):
+            raise ValueError(f'{name} = {value!r}: expected a text')
+        return value
+    if (not isinstance(value, (list, tuple)) or not value
+            or not all(isinstance(v, str) and v for v in value)):
+        raise ValueError(f'{name} = {value!r}: expected a list of one or more names')
+    return tuple(value)
+
+
 class Params:
     """Base of the parameter dataclasses: validates every field after construction."""
 
@@ -84,6 +99,9 @@ class Params:
             if meta['choices']:
                 if value not in meta['choices']:
                     raise ValueError(f'{name} = {value!r}: expected {range_text(meta)}')
+            elif meta.get('text'):
+                listed = f.default is dataclasses.MISSING   # a tuple: a default_factory
+                object.__setattr__(self, f.name, _check_text(name, value, listed))
             elif (isinstance(f.default, tuple) or f.default is dataclasses.MISSING
                   or (meta.get('auto') and f.name == 'initial_error'
                       and isinstance(value, (list, tuple)))):
@@ -267,6 +285,7 @@ class DisturbanceParams:
 
     CHANNELS = ('dv', 'domega', 'r_v', 'r_omega')
     KINEMATIC = ('dv', 'domega')  # the channels a velocity-controlled base feels
+    DYNAMIC = ('r_v', 'r_omega')  # the channels the MuJoCo plant feels under torques
     UNITS = {'dv': 'm/s', 'domega': 'rad/s', 'r_v': 'N', 'r_omega': 'N*m'}
 
     @staticmethod
@@ -288,9 +307,10 @@ class PlantParams(Params):
     """The simulated plant: true model (may differ from the nominal one) and integration."""
 
     SECTION = 'plant'
-    model: str = spec('torque', "plant model: torque (the paper's robot, eq. 3 and 40) or "
-                      'velocity (a velocity-controlled base, base.*)',
-                      choices=('torque', 'velocity'))
+    model: str = spec('torque', "plant model: torque (the paper's robot, eq. 3 and 40), "
+                      'velocity (a velocity-controlled base, base.*) or mujoco (a MuJoCo '
+                      'physics model, plant.mjcf and physics.*)',
+                      choices=('torque', 'velocity', 'mujoco'))
     mass_scale: float = spec(1.0, 'true mass / nominal mass (model mismatch)', '', 0.0,
                              lo_open=True)
     inertia_scale: float = spec(1.0, 'true inertia / nominal inertia', '', 0.0, lo_open=True)
@@ -299,6 +319,62 @@ class PlantParams(Params):
     odom_noise_xy: float = spec(0.0, 'std of the position noise on odometry', 'm', 0.0)
     odom_noise_theta: float = spec(0.0, 'std of the heading noise on odometry', 'rad', 0.0)
     noise_seed: float = spec(0, 'seed of the odometry noise', '', 0, 2 ** 31 - 1, integer=True)
+    # plant.model: mujoco (fsmc_ros/physics, doc/physics.md)
+    mjcf: str = spec('robots/paper_robot.xml', 'mujoco: the robot and ground, an MJCF (or a '
+                     'URDF MuJoCo compiles); a relative path is looked up like a config file',
+                     text=True)
+    left_wheel_joints: tuple = spec(('left_wheel_joint',), 'mujoco: the hinge joints of the '
+                                    'left wheels, one or more (as diff_drive_controller\'s '
+                                    'left_wheel_names)', text=True)
+    right_wheel_joints: tuple = spec(('right_wheel_joint',), 'mujoco: the hinge joints of the '
+                                     'right wheels, one or more', text=True)
+    actuation: str = spec('torque', "mujoco: what drives the wheels: torque (the dynamic "
+                          "controller's tau_R, tau_L on motor actuators, eq. 50-53) or "
+                          'velocity (/cmd_vel through base.* limits and delay to wheel '
+                          'velocity servos)', choices=('torque', 'velocity'))
+
+    @property
+    def commands_velocity(self) -> bool:
+        """Whether the kinematic command drives the plant directly (no dynamic controller)."""
+        return self.model == 'velocity' or (self.model == 'mujoco'
+                                            and self.actuation == 'velocity')
+
+    @property
+    def has_truth(self) -> bool:
+        """Whether a run records the true pose beside the odometry (x_true, ...)."""
+        return self.model != 'torque'
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsParams(Params):
+    """
+    The world of a MuJoCo plant (``plant.model: mujoco``): step, ground, payload, servos.
+
+    ``friction`` 0 keeps the MJCF's own. The servos are the package's (the MJCF's actuators
+    on the wheel joints are replaced: :mod:`fsmc_ros.physics.model`).
+    """
+
+    SECTION = 'physics'
+    timestep: float = spec(0.001, 'physics step (at least 500 Hz; scenario.dt must be a whole '
+                           'number of them)', 's', 1e-5, 0.002)
+    friction: float = spec(0.0, 'sliding friction of the wheels and the floor (0: the '
+                           "MJCF's)", '', 0.0, 5.0)
+    payload_mass: float = spec(0.0, 'mass of a payload fixed to base_link', 'kg', 0.0, 1000.0)
+    payload_offset: tuple = spec((0.0, 0.0, 0.0), "payload's centre of mass in base_link "
+                                 '(x forward, y left, z up)', 'm', -5.0, 5.0)
+    slope: float = spec(0.0, 'inclination of the ground (gravity tilted: the odom frame lies '
+                        'in the slope)', 'rad', 0.0, 0.6)
+    slope_direction: float = spec(0.0, 'direction in the odom frame in which the ground '
+                                  'descends (0: +x)', 'rad', -math.pi, math.pi)
+    motor_torque_max: float = spec(0.0, 'torque actuation: the wheel motors\' torque limit (0: '
+                                   'none)', 'N*m', 0.0)
+    servo_kp: float = spec(400.0, 'velocity actuation: wheel servo gain on the integrated '
+                           'speed error (a PI loop on wheel speed: kp is its integral gain)',
+                           'N*m/rad', 0.0, lo_open=True)
+    servo_kv: float = spec(40.0, 'velocity actuation: wheel servo gain on the wheel speed',
+                           'N*m*s/rad', 0.0)
+    servo_torque_max: float = spec(40.0, 'velocity actuation: wheel servo torque limit',
+                                   'N*m', 0.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -458,6 +534,7 @@ class Config:
     limits: LimitParams = dataclasses.field(default_factory=LimitParams)
     plant: PlantParams = dataclasses.field(default_factory=PlantParams)
     base: BaseParams = dataclasses.field(default_factory=BaseParams)
+    physics: PhysicsParams = dataclasses.field(default_factory=PhysicsParams)
     disturbance: DisturbanceParams = dataclasses.field(default_factory=DisturbanceParams)
     scenario: ScenarioParams = dataclasses.field(default_factory=ScenarioParams)
     path: PathParams = dataclasses.field(default_factory=PathParams)
@@ -483,6 +560,7 @@ SECTION_CLASSES = {
     'limits': LimitParams,
     'plant': PlantParams,
     'base': BaseParams,
+    'physics': PhysicsParams,
     'scenario': ScenarioParams,
     'path': PathParams,
 }

@@ -13,23 +13,21 @@ from __future__ import annotations
 
 import dataclasses
 from typing import Any
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
 from fsmc_ros.core.arrival import ArrivalStatus, GoalFollower
-from fsmc_ros.core.base import VelocityBase
 from fsmc_ros.core.disturbance import Disturbance
-from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.mathlib import wrap_angle
 from fsmc_ros.core.metrics import at_goal, PATH_DEFINITIONS, path_metrics
 from fsmc_ros.core.params import Config, PathParams
 from fsmc_ros.core.path import PathReference
-from fsmc_ros.core.plant import OdometryNoise, Plant
-from fsmc_ros.core.simulation import (closed_loop, closed_loop_velocity, SIGNALS, SimResult,
-                                      step_count, TRUTH_SIGNALS)
+from fsmc_ros.core.plant import OdometryNoise
+from fsmc_ros.core.simulation import (model_loop, SIGNALS, SimResult, step_count,
+                                      TRUTH_SIGNALS)
 
 
 @dataclasses.dataclass
@@ -103,8 +101,14 @@ def settled_index(series: Mapping[str, np.ndarray], goal: tuple[float, float],
 
 def simulate_path(config: Config, reference: PathReference,
                   duration: float | None = None,
-                  initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> PathRun:
-    """Run the closed loop of ``config`` on ``reference`` (see the module docstring)."""
+                  initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                  plant: Any = None) -> PathRun:
+    """
+    Run the closed loop of ``config`` on ``reference`` (see the module docstring).
+
+    ``plant``: a MuJoCo plant for ``plant.model: mujoco`` (:func:`fsmc_ros.physics.
+    simulate_path` passes it).
+    """
     sc = config.scenario
     dt = sc.dt
     total = duration if duration is not None else reference.duration + config.path.goal_timeout
@@ -112,20 +116,10 @@ def simulate_path(config: Config, reference: PathReference,
     follower = path_follower(config, reference)
     dist = Disturbance(config.disturbance)
     noise = OdometryNoise(config.plant)
-    times = np.arange(n + 1) * dt
-    refs = reference.evaluate(times)
-    names = SIGNALS
-    loop: Iterator[tuple[Any, ...]]
-    if config.plant.model == 'velocity':   # the velocity-controlled base: no torques
-        base = VelocityBase(config.robot, config.base, config.plant, dist, dt)
-        base.reset(*reference.initial_pose(initial_error))
-        loop = closed_loop_velocity(follower, base, dist, noise, refs, n, dt)
-        names = SIGNALS + TRUTH_SIGNALS
-    else:
-        dyn = DynamicController(config.dynamic, config.robot)
-        plant = Plant(config.robot, config.plant, dist)
-        plant.reset(*reference.initial_pose(initial_error))
-        loop = closed_loop(follower, dyn, plant, dist, noise, refs, n, dt)
+    refs = reference.evaluate(np.arange(n + 1) * dt)
+    names = SIGNALS + TRUTH_SIGNALS if config.plant.has_truth else SIGNALS
+    loop = model_loop(config, follower, dist, noise, refs, n, dt,
+                      reference.initial_pose(initial_error), plant)
     rows = []
     settle = config.path.settle_time
     for row in loop:
@@ -135,7 +129,8 @@ def simulate_path(config: Config, reference: PathReference,
             break
     table = np.array(rows, dtype=float)
     data = {name: table[:, i].copy() for i, name in enumerate(names)}
-    result = SimResult(data, config, reference.name, reference.form, engine='interpreted')
+    result = SimResult(data, config, reference.name, reference.form,
+                       engine='interpreted' if plant is None else 'physics')
     return PathRun(result, reference, follower.status)
 
 

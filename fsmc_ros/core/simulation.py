@@ -92,14 +92,21 @@ class SimResult:
 
 
 def disturbance_window(config: Config) -> tuple[float, float]:
-    """(start, end) [s] of the disturbances the plant model feels (dv, d_omega: velocity)."""
+    """
+    Return (start, end) [s] of the disturbances the plant model feels.
+
+    A velocity base feels dv, d_omega; the MuJoCo plant under torques R_v, R_omega only
+    (:mod:`fsmc_ros.physics.plant`); the torque robot all four.
+    """
     d = config.disturbance
-    return d.window(d.KINEMATIC) if config.plant.model == 'velocity' else d.window()
+    if config.plant.commands_velocity:
+        return d.window(d.KINEMATIC)
+    return d.window(d.DYNAMIC) if config.plant.model == 'mujoco' else d.window()
 
 
 def metric_series(data: dict[str, np.ndarray], config: Config) -> dict[str, np.ndarray]:
     """Return the recorded series the metrics use (no torques for the velocity model)."""
-    if config.plant.model == 'velocity':
+    if config.plant.commands_velocity:
         return {k: v for k, v in data.items() if k not in TORQUE_ONLY}
     return data
 
@@ -110,19 +117,27 @@ def step_count(duration: float, dt: float) -> int:
 
 
 def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, dist: Any,
-                noise: Any, refs: Any, n: int, dt: float) -> Iterator[tuple[Any, ...]]:
+                noise: Any, refs: Any, n: int, dt: float,
+                truth: bool = False) -> Iterator[tuple[Any, ...]]:
     """
     Advance the loop over steps 0..n and yield each step's signals in :data:`SIGNALS` order.
 
     The one step sequence of the offline runs, single (floats) and batch (arrays): at
     t_k = k dt the controllers see the measured state, then the plant integrates over
     [t_k, t_k + dt] with the torques held. ``refs`` holds the reference over the steps.
+    ``truth``: the plant has an odometry (``plant.odometry(dt)``, the MuJoCo plant) that
+    the controllers see, and :data:`TRUTH_SIGNALS` follow SIGNALS.
     """
     ref_lists = [a.tolist() for a in refs[:5]]
     kin_step, dyn_step, plant_step = kin.step, dyn.step, plant.step
     for k in range(n + 1):
         t = k * dt
-        x, y, theta, v, omega, phi_r, phi_l = plant.state
+        if truth:
+            x, y, theta, v, omega = plant.odometry(dt if k > 0 else None)
+            true_pose = plant.state
+            phi_r, phi_l = true_pose[5], true_pose[6]
+        else:
+            x, y, theta, v, omega, phi_r, phi_l = plant.state
         if noise.enabled:
             nx, ny, nth = noise.sample()
             x, y, theta = x + nx, y + ny, theta + nth
@@ -131,10 +146,11 @@ def closed_loop(kin: KinematicController, dyn: DynamicController, plant: Plant, 
         ko = kin_step(t, dt, x, y, theta, v, omega, x_r, y_r, th_r, v_r, w_r)
         do = dyn_step(t, dt, ko[0], ko[1], v, omega)
         d = dist(t)
-        yield (t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
+        row = (t, x, y, theta, v, omega, phi_r, phi_l, x_r, y_r, th_r, v_r, w_r,
                ko[2], ko[3], ko[4], ko[5], ko[6], ko[7], ko[8], ko[9], ko[0], ko[1],
                do[4], do[5], do[2], do[3], do[0], do[1], d[0], d[1], d[2], d[3],
                ko[11], ko[12], ko[13])
+        yield row + tuple(true_pose[:3]) if truth else row
         if k < n:
             plant_step(t, dt, do[0], do[1])
 
@@ -205,6 +221,8 @@ def simulate(config: Config = Config(), trajectory: Trajectory | None = None,
     same bit for bit; ``SimResult.engine`` says which ran.
     """
     from fsmc_ros.core import compiled
+    if config.plant.model == 'mujoco':
+        raise ValueError('plant.model: mujoco runs through fsmc_ros.physics.simulate')
     traj, scale, dt, n = run_frame(config, trajectory)
     if engine is None:
         engine = compiled.single_run_engine(n)
@@ -246,13 +264,15 @@ def _simulate_compiled(config: Config, traj: Trajectory, scale: TimeScale, dt: f
     return SimResult(data, config, traj.name, traj.form, scale)
 
 
-def simulate_interpreted(config: Config = Config(),
-                         trajectory: Trajectory | None = None) -> SimResult:
+def simulate_interpreted(config: Config = Config(), trajectory: Trajectory | None = None,
+                         plant: Any = None) -> SimResult:
     """
     :func:`simulate` step by step through the interpreted classes (:func:`closed_loop`).
 
     The same source as the compiled loop, run by Python: the reference of the tests and of
-    ``fsmc bench``.
+    ``fsmc bench``. ``plant``: a plant built by the caller for ``plant.model: mujoco``
+    (:class:`fsmc_ros.physics.plant.MujocoPlant`, with the interfaces of both models and
+    an odometry), driven by the loop its ``plant.actuation`` names.
     """
     sc = config.scenario
     traj, scale, dt, n = run_frame(config, trajectory)
@@ -260,21 +280,38 @@ def simulate_interpreted(config: Config = Config(),
                               config.robot)
     dist = Disturbance(config.disturbance)
     noise = OdometryNoise(config.plant)
-    times = np.arange(n + 1) * dt
-    names = SIGNALS
-    if config.plant.model == 'velocity':
-        base = VelocityBase(config.robot, config.base, config.plant, dist, dt)
-        base.reset(*traj.initial_pose(sc.initial_error))
-        rows = list(closed_loop_velocity(kin, base, dist, noise, traj.evaluate(times), n, dt))
-        names = SIGNALS + TRUTH_SIGNALS
-    else:
-        dyn = DynamicController(config.dynamic, config.robot)
-        plant = Plant(config.robot, config.plant, dist)
-        plant.reset(*traj.initial_pose(sc.initial_error))
-        rows = list(closed_loop(kin, dyn, plant, dist, noise, traj.evaluate(times), n, dt))
+    refs = traj.evaluate(np.arange(n + 1) * dt)
+    rows = list(model_loop(config, kin, dist, noise, refs, n, dt,
+                           traj.initial_pose(sc.initial_error), plant))
+    names = SIGNALS + TRUTH_SIGNALS if config.plant.has_truth else SIGNALS
     table = np.array(rows, dtype=float)
     data = {name: table[:, i].copy() for i, name in enumerate(names)}
-    return SimResult(data, config, traj.name, traj.form, scale, 'interpreted')
+    engine = 'physics' if plant is not None else 'interpreted'
+    return SimResult(data, config, traj.name, traj.form, scale, engine)
+
+
+def model_loop(config: Config, follower: Any, dist: Disturbance, noise: OdometryNoise,
+               refs: Any, n: int, dt: float, pose: Any,
+               plant: Any = None) -> Iterator[tuple[Any, ...]]:
+    """
+    Return the closed loop of ``config``'s plant model, placed at ``pose`` (x, y, theta).
+
+    ``follower``: the kinematic controller (or a path follower); ``plant``: a MuJoCo plant
+    built by the caller (``plant.model: mujoco``), else the model's own is built here.
+    """
+    if config.plant.model == 'mujoco' and plant is None:
+        raise ValueError('plant.model: mujoco runs through fsmc_ros.physics (a plant to '
+                         'pass here)')
+    if config.plant.commands_velocity:
+        base = plant if plant is not None else VelocityBase(
+            config.robot, config.base, config.plant, dist, dt)
+        base.reset(*pose)
+        return closed_loop_velocity(follower, base, dist, noise, refs, n, dt)
+    dyn = DynamicController(config.dynamic, config.robot)
+    torque_plant = plant if plant is not None else Plant(config.robot, config.plant, dist)
+    torque_plant.reset(*pose)
+    return closed_loop(follower, dyn, torque_plant, dist, noise, refs, n, dt,
+                       truth=plant is not None)
 
 
 def time_scale_note(scale: TimeScale, traj: Trajectory) -> str | None:

@@ -294,7 +294,7 @@ def config_time_scale(config: Any, traj: Trajectory | None = None) -> TimeScale:
     lim = config.limits
     limits = {'v': lim.v_max, 'omega': lim.omega_max, 'wheel': lim.wheel_speed_max,
               'accel_v': lim.accel_v_max, 'accel_omega': lim.accel_omega_max}
-    if config.plant.model == 'velocity':
+    if config.plant.commands_velocity:
         b = config.base
         for key, value in (('v', b.v_max), ('omega', b.omega_max), ('accel_v', b.accel_v_max),
                            ('accel_omega', b.accel_omega_max)):
