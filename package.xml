@@ -34,6 +34,9 @@
   <!-- the compiled closed loop (core/kernel.py); rosdep key python3-numba -->
   <exec_depend>python3-numba</exec_depend>
   <!-- scikit-fuzzy and mcap have no rosdep keys in Jazzy: pip install scikit-fuzzy mcap -->
+  <!-- mujoco: the physics plant (fsmc_ros/physics, plant.model: mujoco), DeepMind's engine
+       from its official wheels; no rosdep key for it was verified: pip install mujoco, as
+       setup.py does. Only the physics plant imports it. -->
   <!-- dask.distributed: fsmc study / tune / analyze on a Dask cluster (scheduler and workers
        started by the user, see the README); imported only when a scheduler is given, so the
        nodes never need it. Not an exec_depend: no rosdep key for it was verified (Debian

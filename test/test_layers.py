@@ -10,6 +10,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / 'fsmc_ros'
 RANK = {
     'core': 0,
     'topics': 1,
+    'physics': 1,
     'bag': 2,
     'analysis': 3,
     'studies': 3,

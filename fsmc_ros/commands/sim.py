@@ -30,7 +30,8 @@ def config_from_args(args: argparse.Namespace, **extra: Any) -> Config:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
-    from fsmc_ros.core.simulation import run_warnings, simulate
+    from fsmc_ros.core.simulation import run_warnings
+    from fsmc_ros.physics.simulation import simulate
     config = config_from_args(args)
     if getattr(args, 'excite', None) is not None:
         return _sim_excite(args, config)
@@ -60,11 +61,13 @@ def _report_line(args: argparse.Namespace, line: dict[str, Any], text: str) -> i
     return 0
 
 
-def _velocity_only(config: Config, option: str, example: str) -> None:
+def _velocity_only(config: Config, option: str, example: str, physics: bool = False) -> None:
     """Refuse ``option`` with one line unless the config is a velocity base."""
-    if config.plant.model != 'velocity':
-        raise UsageError(f'{option} needs a velocity base (plant.model: velocity, e.g. '
-                         f'{example})')
+    if config.plant.model == 'velocity' or (physics and config.plant.commands_velocity):
+        return
+    also = ' or mujoco with plant.actuation: velocity' if physics else ''
+    raise UsageError(f'{option} needs a velocity base (plant.model: velocity{also}, e.g. '
+                     f'{example})')
 
 
 def _sim_replay(args: argparse.Namespace, config: Config) -> int:
@@ -89,7 +92,7 @@ def _sim_excite(args: argparse.Namespace, config: Config) -> int:
     """``fsmc sim --excite SEED --out BAG``: the base open loop on the excitation sequence."""
     from fsmc_ros.bag.simbag import write_velocity_log
     from fsmc_ros.core.excitation import Excitation, open_loop_log
-    _velocity_only(config, '--excite', '--config real_base.yaml')
+    _velocity_only(config, '--excite', '--config real_base.yaml', physics=True)
     if not getattr(args, 'out', None):
         raise UsageError('--excite writes an identification bag: give --out BAG')
     margin = 0.8   # of the controller's limits, as a safe sequence on a robot would be
@@ -97,7 +100,12 @@ def _sim_excite(args: argparse.Namespace, config: Config) -> int:
                             omega_max=margin * min(config.limits.omega_max,
                                                    config.base.omega_max),
                             duration=config.scenario.duration, seed=int(args.excite))
-    log = open_loop_log(config, excitation)
+    plant = None
+    if config.plant.model == 'mujoco':
+        from fsmc_ros.physics.simulation import make_plant
+        plant = make_plant(config.with_values(**{f'disturbance__{ch}__shape': 'none' for ch in
+                                                 ('dv', 'domega', 'r_v', 'r_omega')}))
+    log = open_loop_log(config, excitation, base=plant)
     write_velocity_log(log, config, args.out)
     line = {'bag': args.out, 'excitation_seed': int(args.excite), 'samples': len(log.t),
             'v_max': excitation.v_max, 'omega_max': excitation.omega_max,
@@ -111,7 +119,7 @@ def _sim_excite(args: argparse.Namespace, config: Config) -> int:
 def _sim_path(args: argparse.Namespace, config: Config) -> int:
     """``fsmc sim --path FILE``: follow the route from its start until settled at the goal."""
     from fsmc_ros.core.path import load_waypoints, path_reference_from_config
-    from fsmc_ros.core.path_sim import simulate_path
+    from fsmc_ros.physics.simulation import simulate_path
     reference = path_reference_from_config(load_waypoints(args.path), config)
     run = simulate_path(config, reference, duration=args.duration)
     duration = float(run.result.t[-1])
@@ -128,7 +136,7 @@ def _sim_path(args: argparse.Namespace, config: Config) -> int:
 def table1_rows(config_path: str | None, reference: str,
                 dt: float | None = None) -> dict[str, dict[str, Any]]:
     """Metrics of the paper's three scenarios in one reference form."""
-    from fsmc_ros.core.simulation import simulate
+    from fsmc_ros.physics.simulation import simulate
     rows = {}
     for name in PAPER_PATHS:
         overrides = {'scenario.trajectory': name, 'scenario.reference': reference,

@@ -84,12 +84,16 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.base_errors == 'classes' and (config is None or config.plant.model != 'velocity'):
         raise UsageError('--base-errors classes: needs a velocity base (a --config with '
                          'plant.model: velocity)')
+    if args.base_errors == 'physics' and (config is None or config.plant.model != 'mujoco'):
+        raise UsageError('--base-errors physics: needs a MuJoCo plant (a --config with '
+                         'plant.model: mujoco, e.g. config/mujoco_skid_steer.yaml)')
     if getattr(args, 'path', None):
         return _study_path(args, config)
     result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
                        laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
                        reference=args.reference, jobs=args.jobs,
                        base_errors=args.base_errors == 'classes',
+                       physics_errors=args.base_errors == 'physics',
                        progress=not args.no_progress,
                        scheduler=check_scheduler(args.scheduler))
     _note_time_scale(config, result.settings)
@@ -103,7 +107,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     print(f"fsmc study: {s['runs']} runs of {s['duration_s']:g} s at dt = {s['dt_s']:g} s, "
           f"{s['trajectory']} ({s['reference']} reference), seed {s['seed']}, "
           f"{result.wall_s:.1f} s wall")
-    velocity = s.get('plant_model') == 'velocity'
+    velocity = s.get('plant_model') == 'velocity' or s.get('actuation') == 'velocity'
     tv_key = 'tv_rate_omega_c' if velocity else 'tv_rate_tau'  # no torques on a velocity base
     head = ('success', 'mean|x_e| p50', 'p95', 'mean|y_e| p50', 'p95',
             'TV(w_c)/s p50' if velocity else 'TV(tau)/s p50', 'steady p50', 'p95', 'max')
@@ -214,10 +218,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--laws', nargs='+', choices=LAWS, help='laws (default all)')
     add_param_arg(p)
-    p.add_argument('--base-errors', choices=('none', 'classes'), default='none',
-                   help="velocity base: also draw each run's base from the classes of a "
-                   'real base (turn and speed gains, centre-of-rotation offset, turn '
-                   'deadband, biases; ranges in doc/real_bases.md)')
+    p.add_argument('--base-errors', choices=('none', 'classes', 'physics'), default='none',
+                   help="classes (a velocity base): also draw each run's base from the "
+                   'classes of a real base (turn and speed gains, centre-of-rotation offset, '
+                   'turn deadband, biases; ranges in doc/real_bases.md); physics (a MuJoCo '
+                   "plant): the ground's friction, a payload and a slope (doc/physics.md)")
     p.add_argument('--jobs', type=int, help='worker processes (default: one per law, at most '
                                             'the CPU count)')
     p.add_argument('--scheduler', metavar='tcp://HOST:PORT',

@@ -11,6 +11,8 @@ the node that publishes it (``excitation``) adds the watchdogs (stale /odom, rad
 
 from __future__ import annotations
 
+from typing import Any
+
 import dataclasses
 import math
 from typing import TYPE_CHECKING
@@ -65,13 +67,14 @@ class Excitation:
         return arr[:, 0], arr[:, 1]
 
 
-def open_loop_log(config: Config, excitation: Excitation,
-                  name: str = 'excitation') -> VelocityLog:
+def open_loop_log(config: Config, excitation: Excitation, name: str = 'excitation',
+                  base: Any = None) -> VelocityLog:
     """
     Run the base of ``config`` open loop on the sequence: a ``VelocityLog`` (no ROS, no bag).
 
     The command at t_k is applied over [t_k, t_k + dt] after the odometry of t_k is read,
-    as in the closed loop of :mod:`fsmc_ros.core.simulation`.
+    as in the closed loop of :mod:`fsmc_ros.core.simulation`. ``base``: a plant with the
+    velocity base's interface built by the caller (the MuJoCo plant), else the config's.
     """
     from fsmc_ros.core.base import VelocityBase
     from fsmc_ros.core.identify import VelocityLog
@@ -79,7 +82,8 @@ def open_loop_log(config: Config, excitation: Excitation,
     n = int(round(excitation.duration / dt)) + 1
     t = np.arange(n) * dt
     v_cmd, w_cmd = excitation.commands(t)
-    base = VelocityBase(config.robot, config.base, config.plant, None, dt)
+    if base is None:
+        base = VelocityBase(config.robot, config.base, config.plant, None, dt)
     rows = []
     for k in range(n):
         rows.append(base.odometry(dt if k > 0 else None))

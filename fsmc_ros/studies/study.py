@@ -87,7 +87,9 @@ class StudyRanges:
         A velocity base is slow (v_max of the order of 1 m/s): initial errors up to 1 m and
         pi/4, the disturbance between 25 and 40 s of the run, and 10 s to settle after it.
         """
-        if config.plant.model != 'velocity':
+        if config.plant.model == 'mujoco' and not config.plant.commands_velocity:
+            return cls(mismatch=0.0)   # the physics has its own mass: no mismatch to draw
+        if not config.plant.commands_velocity:
             return cls()
         return cls(position_error=1.0, heading_error=math.pi / 4, start=(25.0, 40.0),
                    mismatch=0.0, recovery=10.0)
@@ -250,7 +252,8 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
               config: Config | None = None, trajectory: str = 'sine',
               reference: str = 'consistent', ranges: StudyRanges | None = None,
               jobs: int | None = None, progress: bool = True,
-              scheduler: str | None = None, base_errors: bool = False) -> StudyResult:
+              scheduler: str | None = None, base_errors: bool = False,
+              physics_errors: bool = False) -> StudyResult:
     """
     Run the Monte-Carlo study for every law; reproducible from ``seed``.
 
@@ -260,7 +263,9 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
     law to ``jobs`` local processes (default: the CPU count) or, with ``scheduler``
     (``tcp://HOST:PORT``), to a Dask cluster: the same chunks, so the same numbers.
     ``base_errors`` (a velocity base) also draws the base's own classes
-    (:class:`StudyRanges`: v_gain .. omega_bias) for every run.
+    (:class:`StudyRanges`: v_gain .. omega_bias) for every run. A MuJoCo config runs on
+    physics (:mod:`fsmc_ros.studies.physics_study`); ``physics_errors`` also draws its
+    friction, payload and slope.
     """
     for law in laws:
         if law not in LAWS:
@@ -268,7 +273,9 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
     if not laws:
         raise ValueError('--laws: name at least one law')
     config = config if config is not None else load_config()
-    velocity = config.plant.model == 'velocity'
+    velocity = config.plant.commands_velocity
+    if physics_errors and config.plant.model != 'mujoco':
+        raise ValueError('--base-errors physics: needs a MuJoCo plant (plant.model: mujoco)')
     if duration is None:
         duration = config.scenario.duration if velocity else 10.0
     if dt is None:
@@ -282,6 +289,10 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
     base = config.with_values(
         scenario__duration=duration, scenario__dt=dt, scenario__trajectory=trajectory,
         scenario__reference=reference)
+    if base.plant.model == 'mujoco':
+        from fsmc_ros.studies.physics_study import run_physics_study
+        return run_physics_study(runs, seed, base, laws, ranges, physics_errors, jobs,
+                                 progress, scheduler)
     samples = draw_samples(runs, seed, base, ranges)
     laws = list(laws)
     t0 = time.perf_counter()
@@ -406,7 +417,7 @@ def compare_laws(trajectory: str, config_path: str | None = None,
 
     ``params`` are dotted parameter values over the config (``-p``).
     """
-    from fsmc_ros.core.simulation import simulate
+    from fsmc_ros.physics.simulation import simulate
     # scenario.initial_error: auto (the default) is the paper's for its trajectories.
     overrides: dict[str, Any] = {**(params or {}), 'scenario.trajectory': trajectory,
                                  'scenario.reference': reference}
