@@ -71,6 +71,8 @@ class Collector:
             data += [('truth', PoseStamped, tp.GROUND_TRUTH), ('ref', Odometry, tp.REFERENCE)]
         else:
             data.append(('dyn', Float64MultiArray, tp.DYNAMIC_STATE))
+        if model == 'torque_truth':   # the MuJoCo plant on motors: its true pose too
+            data += [('truth', PoseStamped, tp.GROUND_TRUTH), ('ref', Odometry, tp.REFERENCE)]
         # the subscriptions whose publishers must be there before a run (not /reference: the
         # kinematic controller's expectations cover it)
         self.data_subs = [self.node.create_subscription(

@@ -51,8 +51,18 @@ class GraphError(RuntimeError):
 
 
 def graph_model(config: Config | None) -> str:
-    """Return the plant model of a graph run (``plant.model``; torque without a config)."""
-    return config.plant.model if config is not None else 'torque'
+    """
+    Return the graph of a run: 'velocity' (no dynamic controller), 'torque' or 'torque_truth'.
+
+    ``plant.model`` velocity, and mujoco on velocity servos (``plant.actuation``), run the
+    velocity base's graph; torque the paper's (also without a config); mujoco on motors the
+    paper's with the plant's ``~/ground_truth`` collected ('torque_truth').
+    """
+    if config is None:
+        return 'torque'
+    if config.plant.commands_velocity:
+        return 'velocity'
+    return 'torque_truth' if config.plant.has_truth else 'torque'
 
 
 def graph_nodes(config: Config | None = None) -> tuple[str, ...]:
@@ -129,7 +139,7 @@ def graph_params_file(config: Config, mode: str, directory: Path,
             ('simulated_plant', tp.CLOCK), 0)
         sections['simulated_plant']['start_state_subscribers'] = need.get(
             ('simulated_plant', tp.JOINT_STATES), 0)
-        if velocity:
+        if ('simulated_plant', tp.GROUND_TRUTH) in need:
             sections['simulated_plant']['start_truth_subscribers'] = need[
                 ('simulated_plant', tp.GROUND_TRUTH)]
     else:
@@ -169,6 +179,8 @@ def expected_subscribers(mode: str, record: bool,
     if record:
         need[('simulated_plant', tp.JOINT_STATES)] = 1
         need[('simulated_plant', tp.DISTURBANCE)] = 1
+    if model == 'torque_truth':
+        need[('simulated_plant', tp.GROUND_TRUTH)] = 1 + extra   # bringup
     return need
 
 

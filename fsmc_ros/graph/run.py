@@ -337,10 +337,13 @@ def _check_lockstep_complete(collector: Collector, n: int, dt: float) -> None:
     from fsmc_ros.nodes.messages import seconds_to_ns
     want = [seconds_to_ns(k * dt) for k in range(n + 1)]
     stores = [(tp.ODOM, collector.odom), (tp.KINEMATIC_STATE, collector.kin)]
-    if getattr(collector, 'model', 'torque') == 'velocity':
+    model = getattr(collector, 'model', 'torque')
+    if model == 'velocity':
         stores.append((tp.GROUND_TRUTH, collector.truth))
     else:
         stores.append((tp.DYNAMIC_STATE, collector.dyn))
+    if model == 'torque_truth':
+        stores.append((tp.GROUND_TRUTH, collector.truth))
     for topic, store in stores:
         lost = [s for s in want if s not in store]
         if lost:

@@ -1,10 +1,14 @@
 """
 Simulated plant node: ``/wheel_torques`` (or ``/cmd_vel``) -> ``/odom``, ``/joint_states``.
 
-Two models (``plant.model``, read-only): ``torque``, the paper's robot driven by wheel
-torques, and ``velocity``, a velocity-controlled base (:mod:`fsmc_ros.core.base`: its own
+Three models (``plant.model``, read-only): ``torque``, the paper's robot driven by wheel
+torques, ``velocity``, a velocity-controlled base (:mod:`fsmc_ros.core.base`: its own
 speed limiter, command delay, wheel-speed lag, slip, encoder odometry) driven by
-``/cmd_vel`` as a base driver or diff_drive_controller is.
+``/cmd_vel`` as a base driver or diff_drive_controller is, and ``mujoco``, a robot on
+MuJoCo physics (:mod:`fsmc_ros.physics`) driven by either (``plant.actuation``); the
+MuJoCo plant is built at start (``plant.*``, ``physics.*``, ``base.*`` and ``robot.*`` do not
+change at runtime) and publishes its odometry and ``~/ground_truth`` as the velocity
+model does.
 
 Topics (names remappable):
 
@@ -60,6 +64,7 @@ from typing import Any, Deque
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fsmc_ros.core.base import VelocityBase
+from fsmc_ros.core.config import ConfigError
 from fsmc_ros.core.disturbance import Disturbance
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.plant import OdometryNoise, Plant, wheel_speeds
@@ -131,14 +136,22 @@ class SimulatedPlantNode(FsmcNode):
 
     NODE_NAME = 'simulated_plant'
     # path and limits: the start pose of a route (path_file) is that of its reference
-    SECTIONS = ('robot', 'plant', 'base', 'disturbance', 'scenario', 'path', 'limits')
-    READ_ONLY = ('plant.model',)   # the node's input topic depends on it
+    SECTIONS = ('robot', 'plant', 'base', 'physics', 'disturbance', 'scenario', 'path',
+                'limits')
+    # the node's input topic depends on them
+    READ_ONLY = ('plant.model', 'plant.actuation')
+    # what the MuJoCo plant is built from, once (validate refuses a change)
+    PHYSICS_SECTIONS = ('robot', 'plant', 'base', 'physics')
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(node_params(), **kwargs)
-        self.velocity = self.config.plant.model == 'velocity'
+        # /cmd_vel in (a velocity base, or the MuJoCo plant on velocity servos)
+        self.velocity = self.config.plant.commands_velocity
+        self.physics = self.config.plant.model == 'mujoco'
+        # a plant with an odometry of its own: the velocity base or the MuJoCo plant
+        self.odometric = self.velocity or self.physics
         self.plant: Plant | None = None
-        self.base: VelocityBase | None = None
+        self.base: Any = None   # VelocityBase or MujocoPlant
         self.noise: OdometryNoise | None = None
         # the input watchdog: /wheel_torques (torque model) or /cmd_vel (velocity model)
         self.torque_in = (self.input_monitor(tp.CMD_VEL, 'cmd_vel_timeout') if self.velocity
@@ -171,10 +184,11 @@ class SimulatedPlantNode(FsmcNode):
         self.clock_pub = (self.create_publisher(ClockMsg, tp.CLOCK, CLOCK_QOS)
                           if self.lockstep or self.values['publish_clock'] else None)
         self.truth_pub = None
-        if self.velocity:
-            self.stamped = bool(self.values['use_stamped_cmd_vel'])
+        if self.odometric:
             self._truth_wire = pose_wire(self.values['frame_id'])
             self.truth_pub = self.create_publisher(PoseStamped, '~/ground_truth', DATA_QOS)
+        if self.velocity:
+            self.stamped = bool(self.values['use_stamped_cmd_vel'])
             self.create_subscription(TwistStamped if self.stamped else Twist,
                                      tp.relative(tp.CMD_VEL), self.on_cmd_vel, self.input_qos,
                                      raw=True)
@@ -199,7 +213,13 @@ class SimulatedPlantNode(FsmcNode):
             raise ValueError('scenario.dt cannot change during a lockstep run' if self.lockstep
                              else 'scenario.dt (the odometry period) cannot change at runtime')
         trajectory_from_scenario(config.scenario)
-        if self.velocity:
+        if self.physics:
+            changed = [s for s in self.PHYSICS_SECTIONS
+                       if getattr(config, s) != getattr(self.config, s)]
+            if changed:
+                raise ValueError(f'the MuJoCo plant is built at start: {", ".join(changed)}.* '
+                                 'cannot change at runtime')
+        elif self.velocity:
             VelocityBase(config.robot, config.base, config.plant,
                          Disturbance(config.disturbance), config.scenario.dt)
         else:
@@ -212,7 +232,7 @@ class SimulatedPlantNode(FsmcNode):
                                                   else 'torque_timeout'])
             if values['start_time'] != self.values['start_time'] and not self.started:
                 self.start_ns = None  # re-read on the next tick
-        if self.velocity:
+        if self.odometric:
             self._configure_base(config, initial, values)
             return
         traj = trajectory_from_scenario(config.scenario)
@@ -235,8 +255,16 @@ class SimulatedPlantNode(FsmcNode):
         """
         traj, _ = build_trajectory(config)
         dist = Disturbance(config.disturbance)
-        base = VelocityBase(config.robot, config.base, config.plant, dist, config.scenario.dt)
         self.plant = None
+        if self.physics:
+            self._disturbance = dist
+            if initial or self.base is None:
+                self.base = _mujoco_plant(config, dist)
+                self.base.reset(*self._initial_pose(config, values, traj))
+                self.noise = OdometryNoise(config.plant)
+                self._read_odometry(self.base, first=True)
+            return   # built once: validate() refuses a change of what it is built from
+        base = VelocityBase(config.robot, config.base, config.plant, dist, config.scenario.dt)
         if initial or self.base is None:
             base.reset(*self._initial_pose(config, values, traj))
             self.noise = OdometryNoise(config.plant)
@@ -249,7 +277,7 @@ class SimulatedPlantNode(FsmcNode):
         self.base = base
         self._disturbance = dist
 
-    def _read_odometry(self, base: VelocityBase, first: bool = False) -> None:
+    def _read_odometry(self, base: Any, first: bool = False) -> None:
         """Read the encoders once for the step just reached, as closed_loop_velocity does."""
         assert self.noise is not None
         x, y, theta, v, omega = base.odometry(None if first else self.config.scenario.dt)
@@ -294,7 +322,7 @@ class SimulatedPlantNode(FsmcNode):
         return all(math.isfinite(s) for s in state)
 
     def _build_state(self, stamp_ns: int, t: float) -> list[tuple[Any, Any]]:
-        if self.velocity:
+        if self.odometric:
             return self._build_base_state(stamp_ns, t)
         assert self.plant is not None and self.noise is not None
         x, y, theta, v, omega, phi_r, phi_l = self.plant.state
@@ -330,14 +358,15 @@ class SimulatedPlantNode(FsmcNode):
                                     *yaw_to_quaternion(float(theta)), float(v), float(omega))
 
     def _build_base_state(self, stamp_ns: int, t: float) -> list[tuple[Any, Any]]:
-        """Velocity model: the last odometry reading, the true wheels and pose, at t_k."""
+        """Velocity or MuJoCo model: the last odometry, the true wheels and pose, at t_k."""
         assert self.base is not None
         x, y, theta, v, omega = self._odometry
         odom = self._fill_odom(stamp_ns, x, y, theta, v, omega)
         xt, yt, tht, w_r, w_l, phi_r, phi_l = self.base.state
-        # no effort: the base's driver closes the wheel loops, there is no torque to report
+        # no effort on a velocity base: its driver closes the wheel loops
+        effort = () if self.velocity else (float(self.tau[0]), float(self.tau[1]))
         joints = self._joint_wire.fill(stamp_ns, float(phi_r), float(phi_l), float(w_r),
-                                       float(w_l))
+                                       float(w_l), *effort)
         truth = self._truth_wire.fill(stamp_ns, float(xt), float(yt),
                                       *yaw_to_quaternion(float(tht)))
         out: list[tuple[Any, Any]] = [(self.odom_pub, odom)]
@@ -543,6 +572,17 @@ class SimulatedPlantNode(FsmcNode):
             level = max(level, DiagnosticStatus.ERROR)
             problems.append('simulated state not finite: /odom stopped')
         return level, '; '.join(problems) or state, values
+
+
+def _mujoco_plant(config: Config, dist: Disturbance) -> Any:
+    """Build the MuJoCo plant (its model errors are ConfigError: a one-line refusal)."""
+    from fsmc_ros.physics.plant import MujocoPlant
+    try:
+        return MujocoPlant(config, dist)
+    except ConfigError:
+        raise
+    except (ValueError, RuntimeError) as exc:   # the engine's own
+        raise ConfigError(f'the MuJoCo plant cannot be built: {exc}') from None
 
 
 def main(args: list[str] | None = None) -> int:
