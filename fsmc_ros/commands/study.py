@@ -89,13 +89,15 @@ def cmd_study(args: argparse.Namespace) -> int:
                          'plant.model: mujoco, e.g. config/mujoco_skid_steer.yaml)')
     if getattr(args, 'path', None):
         return _study_path(args, config)
-    result = run_study(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
-                       laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
-                       reference=args.reference, jobs=args.jobs,
-                       base_errors=args.base_errors == 'classes',
-                       physics_errors=args.base_errors == 'physics',
-                       progress=not args.no_progress,
-                       scheduler=check_scheduler(args.scheduler))
+    common = dict(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
+                  laws=args.laws or LAWS, config=config, trajectory=args.trajectory,
+                  reference=args.reference, jobs=args.jobs, progress=not args.no_progress,
+                  scheduler=check_scheduler(args.scheduler))
+    if config is not None and config.plant.model == 'mujoco':
+        from fsmc_ros.studies.physics_study import run_physics_study
+        result = run_physics_study(**common, physics_errors=args.base_errors == 'physics')
+    else:
+        result = run_study(**common, base_errors=args.base_errors == 'classes')
     _note_time_scale(config, result.settings)
     summary: dict[str, Any] = result.summary()
     if args.out:

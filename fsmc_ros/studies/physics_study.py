@@ -25,7 +25,9 @@ from fsmc_ros.core.batch import BatchSpec
 from fsmc_ros.core.params import Config, DisturbanceParams
 from fsmc_ros.core.progress import ProgressBar
 from fsmc_ros.studies.cluster import chunks, Executor, report_progress
-from fsmc_ros.studies.study import draw_samples, run_success, StudyRanges, StudyResult
+from fsmc_ros.core.params import LAWS
+from fsmc_ros.studies.study import (draw_samples, run_success, study_setup, StudyRanges,
+                                    StudyResult)
 
 # runs per task: a physics run takes seconds, so small tasks keep every process busy
 PHYSICS_CHUNK_RUNS = 4
@@ -92,14 +94,23 @@ def _physics_chunk(task: tuple[Config, BatchSpec, Any, list[str], int, int]
     return out
 
 
-def run_physics_study(runs: int, seed: int, base: Config, laws: Sequence[str],
-                      ranges: StudyRanges, physics: bool, jobs: int | None = None,
-                      progress: bool = True, scheduler: str | None = None) -> StudyResult:
+def run_physics_study(runs: int = 50, seed: int = 0, duration: float | None = None,
+                      dt: float | None = None, laws: Sequence[str] = LAWS,
+                      config: Config | None = None, trajectory: str = 'sine',
+                      reference: str = 'consistent', ranges: StudyRanges | None = None,
+                      jobs: int | None = None, progress: bool = True,
+                      scheduler: str | None = None,
+                      physics_errors: bool = False) -> StudyResult:
     """
-    Run the study of ``base`` (a MuJoCo config, its scenario set) for every law.
+    Run the study of a MuJoCo ``config`` for every law (the arguments of ``run_study``).
 
-    ``physics``: also draw the robot's world (:class:`PhysicsRanges`).
+    ``physics_errors``: also draw the robot's world (:class:`PhysicsRanges`).
     """
+    base, ranges = study_setup(config, laws, duration, dt, trajectory, reference, ranges,
+                               physics_errors=physics_errors)
+    if base.plant.model != 'mujoco':
+        raise ValueError('run_physics_study: needs a MuJoCo config (plant.model: mujoco)')
+    physics = physics_errors
     samples = draw_samples(runs, seed, base, ranges)
     prange = PhysicsRanges()
     draws = draw_physics(runs, seed, base, prange) if physics else None

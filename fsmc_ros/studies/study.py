@@ -247,25 +247,14 @@ def _distribution(values: np.ndarray, runs: int) -> dict[str, Any]:
             'p95': float(q[3]), 'max': float(q[4])}
 
 
-def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
-              dt: float | None = None, laws: Sequence[str] = LAWS,
-              config: Config | None = None, trajectory: str = 'sine',
-              reference: str = 'consistent', ranges: StudyRanges | None = None,
-              jobs: int | None = None, progress: bool = True,
-              scheduler: str | None = None, base_errors: bool = False,
-              physics_errors: bool = False) -> StudyResult:
+def study_setup(config: Config | None, laws: Sequence[str], duration: float | None,
+                dt: float | None, trajectory: str, reference: str,
+                ranges: StudyRanges | None, base_errors: bool = False,
+                physics_errors: bool = False) -> tuple[Config, StudyRanges]:
     """
-    Run the Monte-Carlo study for every law; reproducible from ``seed``.
+    Return the base config of a study's runs and its ranges (see :func:`run_study`).
 
-    ``duration`` and ``dt`` default to 10 s at 1 ms for the torque robot and to the
-    config's own for a velocity base (its odometry rate); ``ranges`` to
-    :meth:`StudyRanges.for_config`. The runs go in chunks of :data:`cluster.CHUNK_RUNS` per
-    law to ``jobs`` local processes (default: the CPU count) or, with ``scheduler``
-    (``tcp://HOST:PORT``), to a Dask cluster: the same chunks, so the same numbers.
-    ``base_errors`` (a velocity base) also draws the base's own classes
-    (:class:`StudyRanges`: v_gain .. omega_bias) for every run. A MuJoCo config runs on
-    physics (:mod:`fsmc_ros.studies.physics_study`); ``physics_errors`` also draws its
-    friction, payload and slope.
+    Refuse unknown laws and errors the plant model cannot have (ValueError).
     """
     for law in laws:
         if law not in LAWS:
@@ -283,16 +272,39 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
     if ranges is None:
         ranges = StudyRanges.for_config(config)
     if base_errors:
-        if not velocity:
+        if config.plant.model != 'velocity':
             raise ValueError('--base-errors: needs a velocity base (plant.model: velocity)')
         ranges = dataclasses.replace(ranges, base_errors=True)
     base = config.with_values(
         scenario__duration=duration, scenario__dt=dt, scenario__trajectory=trajectory,
         scenario__reference=reference)
+    return base, ranges
+
+
+def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
+              dt: float | None = None, laws: Sequence[str] = LAWS,
+              config: Config | None = None, trajectory: str = 'sine',
+              reference: str = 'consistent', ranges: StudyRanges | None = None,
+              jobs: int | None = None, progress: bool = True,
+              scheduler: str | None = None, base_errors: bool = False) -> StudyResult:
+    """
+    Run the Monte-Carlo study for every law; reproducible from ``seed``.
+
+    ``duration`` and ``dt`` default to 10 s at 1 ms for the torque robot and to the
+    config's own for a velocity base (its odometry rate); ``ranges`` to
+    :meth:`StudyRanges.for_config`. The runs go in chunks of :data:`cluster.CHUNK_RUNS` per
+    law to ``jobs`` local processes (default: the CPU count) or, with ``scheduler``
+    (``tcp://HOST:PORT``), to a Dask cluster: the same chunks, so the same numbers.
+    ``base_errors`` (a velocity base) also draws the base's own classes
+    (:class:`StudyRanges`: v_gain .. omega_bias) for every run. A MuJoCo config runs on
+    physics: :func:`fsmc_ros.studies.physics_study.run_physics_study`.
+    """
+    base, ranges = study_setup(config, laws, duration, dt, trajectory, reference, ranges,
+                               base_errors)
+    velocity = base.plant.commands_velocity
     if base.plant.model == 'mujoco':
-        from fsmc_ros.studies.physics_study import run_physics_study
-        return run_physics_study(runs, seed, base, laws, ranges, physics_errors, jobs,
-                                 progress, scheduler)
+        raise ValueError('a MuJoCo config is studied by studies.physics_study.'
+                         'run_physics_study')
     samples = draw_samples(runs, seed, base, ranges)
     laws = list(laws)
     t0 = time.perf_counter()
