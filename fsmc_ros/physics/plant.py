@@ -33,7 +33,6 @@ import math
 from typing import Any
 
 import mujoco
-import numpy as np
 
 from fsmc_ros.core import base as vbase
 from fsmc_ros.core.base import speed_limit, velocity_base_odometry
@@ -76,6 +75,10 @@ class MujocoPlant:
         self._tables = disturbance.tables if disturbance is not None else None
         self.applied = _ZERO4
         self.unstable_at: float | None = None  # [s] when the engine's state blew up
+        p = self.physics
+        self._sides = tuple([int(i) for i in idx] for idx in (
+            p.right_qvel, p.left_qvel, p.right_qpos, p.left_qpos))
+        self._snapshot: tuple[tuple[float, ...], tuple[float, ...]] | None = None
         self.reset(0.0, 0.0, 0.0)
 
     # -- state -------------------------------------------------------------------------
@@ -89,6 +92,8 @@ class MujocoPlant:
         d.qpos[a:a + 3] = (x, y, p.height)
         d.qpos[a + 3:a + 7] = (math.cos(theta / 2.0), 0.0, 0.0, math.sin(theta / 2.0))
         mujoco.mj_forward(m, d)
+        self.unstable_at = None
+        self._snapshot = None
         self.memory = [0.0] * vbase.MEMORY
         self.memory[vbase.ODOM_X], self.memory[vbase.ODOM_Y] = x, y
         self.memory[vbase.ODOM_THETA] = theta
@@ -98,25 +103,39 @@ class MujocoPlant:
         self._history = [(0.0, 0.0), (0.0, 0.0)]   # limiter outputs at t - dt, t - 2 dt
         self._queue = [(0.0, 0.0)] * (self._delay_steps + 1)
         self.applied = _ZERO4
-        self.unstable_at = None
+
+    def _read(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """
+        Return (pose, wheels) of the engine's current state, read once per state.
+
+        pose: base_link's (x, y, theta, v, omega) [m, m, rad, m/s, rad/s]; wheels: (w_r,
+        w_l [rad/s], phi_r, phi_l [rad]), each side's mean joint.
+        """
+        if self._snapshot is not None:
+            return self._snapshot
+        p = self.physics
+        qpos, qvel = self.data.qpos.tolist(), self.data.qvel.tolist()
+        a, b = p.root_qpos, p.root_qvel
+        theta = yaw_of(qpos[a + 3:a + 7])
+        vx, vy = qvel[b], qvel[b + 1]            # world frame [m/s]
+        v = math.cos(theta) * vx + math.sin(theta) * vy
+        # the free joint's angular velocity is in the body frame: its yaw rate when upright
+        pose = (qpos[a], qpos[a + 1], theta, v, qvel[b + 5])
+        if self.unstable_at is not None:
+            pose = _NAN5
+        r_v, l_v, r_q, l_q = self._sides
+        wheels = (sum(qvel[i] for i in r_v) / len(r_v), sum(qvel[i] for i in l_v) / len(l_v),
+                  sum(qpos[i] for i in r_q) / len(r_q), sum(qpos[i] for i in l_q) / len(l_q))
+        self._snapshot = (pose, wheels)
+        return self._snapshot
 
     def _wheels(self) -> tuple[float, float, float, float, float]:
         """(unused, w_r, w_l [rad/s], phi_r, phi_l [rad]): each side's mean joint."""
-        p, d = self.physics, self.data
-        return (0.0, float(np.mean(d.qvel[p.right_qvel])), float(np.mean(d.qvel[p.left_qvel])),
-                float(np.mean(d.qpos[p.right_qpos])), float(np.mean(d.qpos[p.left_qpos])))
+        return (0.0,) + self._read()[1]
 
     def true_pose(self) -> tuple[float, float, float, float, float]:
         """Return base_link's (x, y, theta, v, omega): pose [m, m, rad], body velocities."""
-        if self.unstable_at is not None:
-            return _NAN5
-        p, d = self.physics, self.data
-        a, b = p.root_qpos, p.root_qvel
-        theta = yaw_of(d.qpos[a + 3:a + 7])
-        vx, vy = d.qvel[b], d.qvel[b + 1]            # world frame [m/s]
-        v = math.cos(theta) * vx + math.sin(theta) * vy
-        # the free joint's angular velocity is in the body frame: its yaw rate when upright
-        return float(d.qpos[a]), float(d.qpos[a + 1]), theta, v, float(d.qvel[b + 5])
+        return self._read()[0]
 
     @property
     def state(self) -> tuple[float, ...]:
@@ -186,6 +205,7 @@ class MujocoPlant:
             d.ctrl[p.right_act] = a / len(p.right_act)
             d.ctrl[p.left_act] = b / len(p.left_act)
             mujoco.mj_step(m, d, self.substeps)
+        self._snapshot = None
         if d.warning[_BADQACC].number:
             # MuJoCo has reset its state: the run cannot go on (its pose reads NaN from now)
             self.unstable_at = t + dt
