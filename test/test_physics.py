@@ -288,3 +288,13 @@ def test_study_base_errors_physics_needs_a_mujoco_config():
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert out.stderr.strip().startswith('fsmc: error: --base-errors physics: needs a MuJoCo')
+
+
+def test_the_physics_benchmark_reports_each_robot_and_the_engines_share():
+    from fsmc_ros.bench.physics import bench_physics_sim, ROBOTS
+    figures = bench_physics_sim(duration=0.5, repeats=1)
+    for name in ROBOTS:
+        assert figures[f'physics_sim_realtime_factor_{name}'] > 0.0
+        # the engine alone cannot take longer than the run that contains it (timer noise)
+        assert 0.0 < figures[f'physics_mj_step_share_{name}'] < 1.2
+        assert figures[f'physics_hz_{name}'] >= 500.0

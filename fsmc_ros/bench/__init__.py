@@ -133,4 +133,7 @@ BENCHMARKS: dict[str, Callable[[], dict[str, Any]]] = {
     'tune': _lazy('fsmc_ros.bench.tune', 'bench_tune'),
     'path': bench_path,
     'identify': _lazy('fsmc_ros.bench.identify', 'bench_identify'),
+    # the MuJoCo plant: realtime factors, mj_step's share, the realtime graph on physics
+    'physics_sim': _lazy('fsmc_ros.bench.physics', 'bench_physics_sim'),
+    'physics_realtime': _lazy('fsmc_ros.bench.physics', 'bench_physics_realtime'),
 }
