@@ -56,13 +56,17 @@
       accel_omega_max: .inf  # angular acceleration limit [rad/s^2], (0, inf]
       wheel_speed_max: .inf  # wheel angular speed limit (scales v and omega together) [rad/s], (0, inf]
     plant:
-      model: torque  # plant model: torque (the paper's robot, eq. 3 and 40) or velocity (a velocity-controlled base, base.*), one of torque, velocity
+      model: torque  # plant model: torque (the paper's robot, eq. 3 and 40), velocity (a velocity-controlled base, base.*) or mujoco (a MuJoCo physics model, plant.mjcf and physics.*), one of torque, velocity, mujoco
       mass_scale: 1.0  # true mass / nominal mass (model mismatch), (0, 1e+06]
       inertia_scale: 1.0  # true inertia / nominal inertia, (0, 1e+06]
       substeps: 1  # RK4 sub-steps per control step (velocity model: also the resolution dt/substeps of base.delay), [1, 1000]
       odom_noise_xy: 0.0  # std of the position noise on odometry [m], [0, 1e+06]
       odom_noise_theta: 0.0  # std of the heading noise on odometry [rad], [0, 1e+06]
       noise_seed: 0  # seed of the odometry noise, [0, 2.14748e+09]
+      mjcf: robots/paper_robot.xml  # mujoco: the robot and ground, an MJCF (or a URDF MuJoCo compiles); a relative path is looked up like a config file, text
+      left_wheel_joints: [left_wheel_joint]  # mujoco: the hinge joints of the left wheels, one or more (as diff_drive_controller's left_wheel_names), text
+      right_wheel_joints: [right_wheel_joint]  # mujoco: the hinge joints of the right wheels, one or more, text
+      actuation: torque  # mujoco: what drives the wheels: torque (the dynamic controller's tau_R, tau_L on motor actuators, eq. 50-53) or velocity (/cmd_vel through base.* limits and delay to wheel velocity servos), one of torque, velocity
     base:
       v_max: .inf  # base speed limiter: |v| (diff_drive's linear.x.max_velocity) [m/s], (0, inf]
       accel_v_max: .inf  # base speed limiter: |dv/dt| (linear.x.max_acceleration) [m/s^2], (0, inf]
@@ -83,6 +87,17 @@
       v_bias: 0.0  # constant ground-speed bias (a slope) [m/s], [-1, 1]
       omega_bias: 0.0  # constant turn-rate bias (a pulling wheel) [rad/s], [-2, 2]
       odometry: encoders  # what /odom reports: encoders (the wheels' odometry, as diff_drive_controller's) or truth (a localisation or a simulator's ground truth), one of encoders, truth
+    physics:
+      timestep: 0.001  # physics step (at least 500 Hz; scenario.dt must be a whole number of them) [s], [1e-05, 0.002]
+      friction: 0.0  # sliding friction of the wheels and the floor (0: the MJCF's), [0, 5]
+      payload_mass: 0.0  # mass of a payload fixed to base_link [kg], [0, 1000]
+      payload_offset: [0.0, 0.0, 0.0]  # payload's centre of mass in base_link (x forward, y left, z up) [m], [-5, 5]
+      slope: 0.0  # inclination of the ground (gravity tilted: the odom frame lies in the slope) [rad], [0, 0.6]
+      slope_direction: 0.0  # direction in the odom frame in which the ground descends (0: +x) [rad], [-3.14159, 3.14159]
+      motor_torque_max: 0.0  # torque actuation: the wheel motors' torque limit (0: none) [N*m], [0, 1e+06]
+      servo_kp: 400.0  # velocity actuation: wheel servo gain on the integrated speed error (a PI loop on wheel speed: kp is its integral gain) [N*m/rad], (0, 1e+06]
+      servo_kv: 40.0  # velocity actuation: wheel servo gain on the wheel speed [N*m*s/rad], [0, 1e+06]
+      servo_torque_max: 40.0  # velocity actuation: wheel servo torque limit [N*m], (0, 1e+06]
     disturbance:
       dv:
         shape: sine  # shape [m/s], one of none, sine, step, noise

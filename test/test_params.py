@@ -16,6 +16,10 @@ def _bad_values(meta):
     """Values outside a parameter's declared range, each of which must be refused."""
     if meta['choices']:
         return ['no-such-choice', 3.0]
+    if meta.get('text'):   # a name, or a list of names (plant.mjcf, plant.*_wheel_joints)
+        if isinstance(meta['default'], list):
+            return [[], [3.0], ['joint', ''], 'joint', None]
+        return [3.0, True, None, ['a']]
     bad = [math.nan, 'text', True, None]
     if not meta['allow_inf']:
         bad.append(math.inf)
