@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from typing import Any
 
@@ -35,6 +36,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if getattr(args, 'excite', None) is not None:
         return _sim_excite(args, config)
+    if getattr(args, 'constant', None) is not None:
+        return _sim_constant(args, config)
     if getattr(args, 'replay', None):
         return _sim_replay(args, config)
     if getattr(args, 'path', None):
@@ -100,12 +103,7 @@ def _sim_excite(args: argparse.Namespace, config: Config) -> int:
                             omega_max=margin * min(config.limits.omega_max,
                                                    config.base.omega_max),
                             duration=config.scenario.duration, seed=int(args.excite))
-    plant = None
-    if config.plant.model == 'mujoco':
-        from fsmc_ros.physics.simulation import make_plant
-        plant = make_plant(config.with_values(**{f'disturbance__{ch}__shape': 'none' for ch in
-                                                 ('dv', 'domega', 'r_v', 'r_omega')}))
-    log = open_loop_log(config, excitation, base=plant)
+    log = open_loop_log(config, excitation, base=_open_loop_plant(config))
     write_velocity_log(log, config, args.out)
     line = {'bag': args.out, 'excitation_seed': int(args.excite), 'samples': len(log.t),
             'v_max': excitation.v_max, 'omega_max': excitation.omega_max,
@@ -114,6 +112,39 @@ def _sim_excite(args: argparse.Namespace, config: Config) -> int:
         f'fsmc sim --excite: wrote {args.out}: the base open loop on excitation seed '
         f'{line["excitation_seed"]} ({len(log.t)} samples, |v| <= {excitation.v_max:.3g} m/s, '
         f'|omega| <= {excitation.omega_max:.3g} rad/s)'))
+
+
+def _open_loop_plant(config: Config) -> Any:
+    """The MuJoCo plant of an open-loop run, undisturbed (None: the base model's own)."""
+    if config.plant.model != 'mujoco':
+        return None
+    from fsmc_ros.physics.simulation import make_plant
+    return make_plant(config.with_values(**{f'disturbance__{ch}__shape': 'none' for ch in
+                                            ('dv', 'domega', 'r_v', 'r_omega')}))
+
+
+def _sim_constant(args: argparse.Namespace, config: Config) -> int:
+    """``fsmc sim --constant V W``: the base's response to a constant command, open loop."""
+    from fsmc_ros.core.excitation import ConstantCommand, open_loop_log, response_summary
+    _velocity_only(config, '--constant', '--config config/mujoco_skid_steer.yaml',
+                   physics=True)
+    v_cmd, w_cmd = (float(x) for x in args.constant)
+    if not all(map(math.isfinite, (v_cmd, w_cmd))):
+        raise UsageError('--constant V W: expected two finite numbers [m/s, rad/s]')
+    command = ConstantCommand(v_cmd, w_cmd, config.scenario.duration)
+    log = open_loop_log(config, command, 'constant', base=_open_loop_plant(config))
+    if getattr(args, 'out', None):
+        from fsmc_ros.bag.simbag import write_velocity_log
+        write_velocity_log(log, config, args.out)
+    line = response_summary(log, v_cmd, w_cmd)
+    line.update({'duration': config.scenario.duration, 'plant_model': config.plant.model})
+    return _report_line(args, line, (
+        f'fsmc sim --constant {v_cmd:g} {w_cmd:g}: {config.plant.model} plant, '
+        f'{config.scenario.duration:g} s open loop; over its second half: v '
+        f"{line['v_mean']:.4g} m/s (x{line['v_over_command']:.3g} the command, peak to peak "
+        f"{line['v_peak_to_peak']:.3g}), omega {line['omega_mean']:.4g} rad/s "
+        f"(x{line['omega_over_command']:.3g}, std {line['omega_std']:.3g}, peak to peak "
+        f"{line['omega_peak_to_peak']:.3g}, swing period {line['omega_swing_period_s']:.3g} s)"))
 
 
 def _sim_path(args: argparse.Namespace, config: Config) -> int:
@@ -225,6 +256,10 @@ def add_parsers(sub: Any) -> None:
     p.add_argument('--replay', metavar='BAG',
                    help="instead of the closed loop: the bag's /cmd_vel open loop through the "
                    "config's base, and the fit to its /odom (e.g. --config identified.yaml)")
+    p.add_argument('--constant', nargs=2, type=float, metavar=('V', 'W'),
+                   help='instead of the closed loop: the base open loop on a constant '
+                   'command (v [m/s], omega [rad/s]) for the duration; prints its response '
+                   '(mean, swing) over the second half (--out BAG also writes the log)')
     p.add_argument('--path', help='follow the route of a waypoint file (CSV x,y[,yaw][,v] '
                    'or YAML frame_id, waypoints) and stop at its goal')
     p.set_defaults(func=cmd_sim)

@@ -11,11 +11,9 @@ the node that publishes it (``excitation``) adds the watchdogs (stale /odom, rad
 
 from __future__ import annotations
 
-from typing import Any
-
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
@@ -67,7 +65,50 @@ class Excitation:
         return arr[:, 0], arr[:, 1]
 
 
-def open_loop_log(config: Config, excitation: Excitation, name: str = 'excitation',
+@dataclasses.dataclass(frozen=True)
+class ConstantCommand:
+    """A constant command (v [m/s], omega [rad/s]) for ``duration`` [s]: a step response."""
+
+    v: float
+    omega: float
+    duration: float
+
+    def commands(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the commands at the times t [s] (zero from ``duration`` on)."""
+        on = (np.asarray(t, dtype=float) < self.duration).astype(float)
+        return self.v * on, self.omega * on
+
+
+def response_summary(log: VelocityLog, v_cmd: float, omega_cmd: float,
+                     settle: float = 0.5) -> dict[str, float]:
+    """
+    Summarise the response to a constant command over its last (1 - ``settle``) share.
+
+    Mean, standard deviation and peak-to-peak of v [m/s] and omega [rad/s], their ratio to
+    the command, and the dominant period [s] of omega's swing (inf when it does not swing).
+    """
+    t = np.asarray(log.t, dtype=float)
+    keep = t >= settle * t[-1]
+    out: dict[str, float] = {'v_command': v_cmd, 'omega_command': omega_cmd}
+    for name, series, cmd in (('v', log.v, v_cmd), ('omega', log.omega, omega_cmd)):
+        x = np.asarray(series, dtype=float)[keep]
+        out[f'{name}_mean'] = float(np.mean(x))
+        out[f'{name}_std'] = float(np.std(x))
+        out[f'{name}_peak_to_peak'] = float(np.ptp(x))
+        out[f'{name}_over_command'] = float(np.mean(x) / cmd) if cmd != 0.0 else math.nan
+    w = np.asarray(log.omega, dtype=float)[keep]
+    w = w - np.mean(w)
+    if len(w) > 8 and np.std(w) > 1e-6:
+        spectrum = np.abs(np.fft.rfft(w))
+        freqs = np.fft.rfftfreq(len(w), float(t[1] - t[0]))
+        k = int(np.argmax(spectrum[1:])) + 1
+        out['omega_swing_period_s'] = float(1.0 / freqs[k])
+    else:
+        out['omega_swing_period_s'] = math.inf
+    return out
+
+
+def open_loop_log(config: Config, excitation: Any, name: str = 'excitation',
                   base: Any = None) -> VelocityLog:
     """
     Run the base of ``config`` open loop on the sequence: a ``VelocityLog`` (no ROS, no bag).
