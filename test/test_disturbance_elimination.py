@@ -232,10 +232,11 @@ def test_arrival_holds_the_goal_against_biases_with_its_observer(extra):
     assert cfg.path.observer_tau > 0.0
     status, final = _route_end(cfg)
     assert status.reached_t is not None and final <= cfg.path.goal_tolerance
-    # without the observer a drift at zero command is not held
+    # without the observer the hold is proportional: a drift at zero command leaves its
+    # point b_v / k_rho = 5 cm from where the hold began
     if extra == ['base.v_bias:=0.05']:
-        status, final = _route_end(cfg.with_values(path__observer_tau=0.0))
-        assert final > cfg.path.goal_tolerance
+        status, without = _route_end(cfg.with_values(path__observer_tau=0.0))
+        assert without > 2.0 * final
 
 
 def test_skid_base_reaches_the_goal_of_a_route():

@@ -98,7 +98,8 @@ class Run:
             r = self.route
             m = path_metrics(self.series, r.polyline, r.goal, r.goal_yaw, r.end_s,
                              polyline_length(r.polyline), path.goal_tolerance,
-                             path.goal_speed_tolerance, path.yaw_goal_tolerance)
+                             path.goal_speed_tolerance, path.yaw_goal_tolerance,
+                             path.settle_time)
             m['path_duration_s'] = r.duration_s
             out.update(m)
         return out

@@ -359,9 +359,10 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
 
 # Metrics of a path run (issue 12); the goal condition is also the arrival controller's.
 PATH_DEFINITIONS: dict[str, str] = {
-    'goal_reached_s': 'first time, once the reference has stopped at the goal, with the robot '
-                      'within path.goal_tolerance of it (and of the goal yaw, when given), '
-                      'slower than path.goal_speed_tolerance; null if never [s]',
+    'goal_reached_s': 'first time, once the reference has stopped at the goal, from which the '
+                      'robot stays within path.goal_tolerance of it (and of the goal yaw, '
+                      'when given), slower than path.goal_speed_tolerance, for '
+                      'path.settle_time; null if never [s]',
     'final_position_error': 'distance from the robot to the goal at the last sample [m]',
     'final_speed': '|v| of the robot at the last sample [m/s]',
     'final_yaw_error': '|wrap(goal yaw - theta)| at the last sample (null: no goal yaw) [rad]',
@@ -410,11 +411,35 @@ def cross_track_errors(polyline: np.ndarray, x: Any, y: Any) -> np.ndarray:
     return best
 
 
+def first_settled(t: Any, ok: Any, settle_time: float) -> tuple[int, int] | None:
+    """
+    Return (i0, i1): the first run of samples i0..i1 where ``ok`` holds over ``settle_time``.
+
+    i1 is the first sample of the run at t >= t[i0] + settle_time [s]; None if none lasts
+    that long. With settle_time 0, i0 = i1 is the first sample where ``ok`` holds.
+    """
+    t = np.asarray(t, dtype=float)
+    ok = np.asarray(ok, dtype=bool)
+    edges = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    for i0, stop in zip(starts, ends):
+        i1 = i0 + int(np.searchsorted(t[i0:stop], t[i0] + settle_time - 1e-12))
+        if i1 < stop:
+            return int(i0), int(i1)
+    return None
+
+
 def path_metrics(series: Mapping[str, np.ndarray], polyline: np.ndarray,
                  goal: tuple[float, float], goal_yaw: float | None, path_duration_s: float,
                  path_length_m: float, goal_tolerance: float = 0.05,
-                 speed_tolerance: float = 0.02, yaw_tolerance: float = 0.1) -> dict[str, Any]:
-    """Path metrics of a run (keys of :data:`PATH_DEFINITIONS`) from ``t, x, y, theta, v``."""
+                 speed_tolerance: float = 0.02, yaw_tolerance: float = 0.1,
+                 settle_time: float = 0.0) -> dict[str, Any]:
+    """
+    Path metrics of a run (keys of :data:`PATH_DEFINITIONS`) from ``t, x, y, theta, v``.
+
+    The goal is reached when :func:`at_goal` has held for ``settle_time`` [s]
+    (:func:`first_settled`); ``goal_reached_s`` is the start of that stretch.
+    """
     t = np.asarray(series['t'], dtype=float)
     x = np.asarray(series['x'], dtype=float)
     y = np.asarray(series['y'], dtype=float)
@@ -426,9 +451,10 @@ def path_metrics(series: Mapping[str, np.ndarray], polyline: np.ndarray,
         yaw_err = np.abs(math.pi - (math.pi - (goal_yaw - theta)) % (2.0 * math.pi))
     ok = at_goal(dist, v, yaw_err, goal_tolerance, speed_tolerance, yaw_tolerance)
     ok &= t >= path_duration_s
+    settled = first_settled(t, ok, settle_time)
     cte = cross_track_errors(polyline, x, y)
     return {
-        'goal_reached_s': float(t[np.argmax(ok)]) if ok.any() else None,
+        'goal_reached_s': float(t[settled[0]]) if settled is not None else None,
         'final_position_error': float(dist[-1]),
         'final_speed': float(abs(v[-1])),
         'final_yaw_error': float(yaw_err[-1]) if yaw_err is not None else None,

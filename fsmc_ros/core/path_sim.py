@@ -24,7 +24,7 @@ from fsmc_ros.core.dynamic import DynamicController
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.mathlib import wrap_angle
-from fsmc_ros.core.metrics import at_goal, PATH_DEFINITIONS, path_metrics
+from fsmc_ros.core.metrics import at_goal, first_settled, PATH_DEFINITIONS, path_metrics
 from fsmc_ros.core.params import Config, PathParams
 from fsmc_ros.core.path import PathReference
 from fsmc_ros.core.plant import OdometryNoise, Plant
@@ -46,7 +46,7 @@ class PathRun:
         ref = self.reference
         return path_metrics(self.result.data, ref.polyline(), ref.goal, ref.goal_yaw,
                             ref.duration, ref.length, p.goal_tolerance,
-                            p.goal_speed_tolerance, p.yaw_goal_tolerance)
+                            p.goal_speed_tolerance, p.yaw_goal_tolerance, p.settle_time)
 
     def metrics(self) -> dict[str, Any]:
         """Table 1 metrics of the run and the path metrics, one flat dict."""
@@ -89,16 +89,8 @@ def settled_index(series: Mapping[str, np.ndarray], goal: tuple[float, float],
         yaw_e = np.abs(wrap_angle(goal_yaw - np.asarray(series['theta'], dtype=float)))
     ok = at_goal(dist, series['v'], yaw_e, path.goal_tolerance, path.goal_speed_tolerance,
                  path.yaw_goal_tolerance) & (t >= end_time)
-    since = None
-    for i in range(len(t)):
-        if not ok[i]:
-            since = None
-            continue
-        if since is None:
-            since = t[i]
-        if t[i] >= since + path.settle_time - 1e-12:
-            return i
-    return None
+    settled = first_settled(t, ok, path.settle_time)
+    return None if settled is None else settled[1]
 
 
 def simulate_path(config: Config, reference: PathReference,
@@ -127,11 +119,9 @@ def simulate_path(config: Config, reference: PathReference,
         plant.reset(*reference.initial_pose(initial_error))
         loop = closed_loop(follower, dyn, plant, dist, noise, refs, n, dt)
     rows = []
-    settle = config.path.settle_time
     for row in loop:
         rows.append(row)
-        since = follower.status.settled_since
-        if duration is None and since is not None and row[0] >= since + settle - 1e-12:
+        if duration is None and follower.status.reached_t is not None:
             break
     table = np.array(rows, dtype=float)
     data = {name: table[:, i].copy() for i, name in enumerate(names)}

@@ -212,7 +212,8 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
         p = config.path
         metrics.update(path_metrics(series, route.polyline(), route.goal, route.goal_yaw,
                                     route.duration, route.length, p.goal_tolerance,
-                                    p.goal_speed_tolerance, p.yaw_goal_tolerance))
+                                    p.goal_speed_tolerance, p.yaw_goal_tolerance,
+                                    p.settle_time))
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
                        run_wall, str(logs), collected.diagnostics, t0_ns, route, run_cpu)
 

@@ -385,9 +385,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
         self.follower = GoalFollower(self.controller, self.goal, config.path,
                                      *arrival_caps(config))
         if old is not None:  # a parameter change: keep the phase and the status
-            self.follower.arrival.phase = old.arrival.phase
-            self.follower.arrival.direction = old.arrival.direction
-            self.follower.status = old.status
+            self.follower.continue_from(old)
 
     def on_goal(self, msg: PoseStamped) -> None:
         """Follow a new route: track until its stamp, then the arrival phase."""

@@ -28,7 +28,7 @@ from fsmc_ros.core.params import Config, LAWS
 from fsmc_ros.core.path import load_waypoints, path_reference_from_config
 from fsmc_ros.core.path_sim import PathRun, simulate_path
 from fsmc_ros.studies.cluster import Executor
-from fsmc_ros.studies.study import StudyRanges
+from fsmc_ros.studies.study import base_class_draws, StudyRanges
 
 PATH_COMPARE_KEYS = ('goal_reached_s', 'final_position_error', 'final_speed',
                      'final_yaw_error', 'mean_cross_track_error', 'max_cross_track_error',
@@ -71,6 +71,7 @@ class PathStudyResult:
     metrics: dict[str, list[dict[str, Any]]]
     settings: dict[str, Any]
     wall_s: float
+    classes: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)  # base.* drawn
 
     def success(self, law: str) -> np.ndarray:
         """Whether each run of ``law`` reached the goal (:data:`PATH_SUCCESS_DEFINITION`)."""
@@ -95,14 +96,15 @@ class PathStudyResult:
 
 def _path_runs(task: Any) -> list[dict[str, Any]]:
     """All runs of one law (a worker process)."""
-    path_file, base, law, errors, noise = task
+    path_file, base, law, errors, noise, classes = task
     config = base.with_values(kinematic__law=law)
     route = path_reference_from_config(load_waypoints(path_file), config)
     rows = []
     for i, (e, (n_xy, n_th)) in enumerate(zip(errors, noise)):
+        drawn = {f'base__{k}': float(v[i]) for k, v in classes.items()}
         cfg = config.with_values(plant__odom_noise_xy=float(n_xy),
                                  plant__odom_noise_theta=float(n_th),
-                                 plant__noise_seed=i + 1)
+                                 plant__noise_seed=i + 1, **drawn)
         rows.append(simulate_path(cfg, route, initial_error=tuple(float(v) for v in e))
                     .metrics())
     return rows
@@ -112,12 +114,16 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
                    laws: Sequence[str] = LAWS, config: Config | None = None,
                    ranges: StudyRanges | None = None,
                    jobs: int | None = None,
-                   scheduler: str | None = None) -> PathStudyResult:
+                   scheduler: str | None = None,
+                   base_errors: bool = False) -> PathStudyResult:
     """
     Follow the route ``runs`` times per law from drawn initial errors; see the module doc.
 
-    One task per law, run here, in ``jobs`` local processes or on the Dask cluster of
-    ``scheduler`` (:mod:`fsmc_ros.studies.cluster`): the same numbers wherever.
+    ``base_errors`` (a velocity base) also draws each run's base from the classes of
+    :class:`~fsmc_ros.studies.study.StudyRanges` (turn and speed gains, centre of rotation,
+    deadband, biases), after the other draws. One task per law, run here, in ``jobs`` local
+    processes or on the Dask cluster of ``scheduler`` (:mod:`fsmc_ros.studies.cluster`): the
+    same numbers wherever.
     """
     if runs < 1:
         raise ValueError(f'--runs = {runs}: need at least 1 run')
@@ -129,8 +135,13 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
                               rng.uniform(-r.heading_error, r.heading_error, runs)])
     noise = np.column_stack([rng.uniform(0.0, r.odom_noise_xy, runs),
                              rng.uniform(0.0, r.odom_noise_theta, runs)])
+    classes: dict[str, np.ndarray] = {}
+    if base_errors:
+        if base.plant.model != 'velocity':
+            raise ValueError('base_errors: needs a velocity base (plant.model: velocity)')
+        classes = base_class_draws(rng, runs, r)
     wall0 = time.monotonic()
-    tasks = [(str(path_file), base, law, errors, noise) for law in laws]
+    tasks = [(str(path_file), base, law, errors, noise, classes) for law in laws]
     workers = max(1, min(jobs or len(laws), os.cpu_count() or 1, len(laws)))
     with Executor(scheduler, workers) as executor:
         rows = executor.map(_path_runs, tasks)
@@ -139,9 +150,12 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
                 'ranges': {'position_error': r.position_error,
                            'heading_error': r.heading_error,
                            'odom_noise_xy': r.odom_noise_xy,
-                           'odom_noise_theta': r.odom_noise_theta}}
+                           'odom_noise_theta': r.odom_noise_theta},
+                'base_errors': base_errors}
+    if base_errors:
+        settings['ranges'].update({k: getattr(r, k) for k in classes})
     return PathStudyResult(errors, noise, dict(zip(laws, rows)), settings,
-                           time.monotonic() - wall0)
+                           time.monotonic() - wall0, classes)
 
 
 __all__ = ['compare_path_laws', 'PATH_COMPARE_KEYS', 'path_compare_report',

@@ -101,6 +101,17 @@ class StudySamples:
     columns: dict[str, np.ndarray]
 
 
+def base_class_draws(rng: np.random.Generator, n: int,
+                     ranges: StudyRanges) -> dict[str, np.ndarray]:
+    """Draw n bases from the classes of ``ranges`` (base.* field name -> values)."""
+    return dict(v_gain=rng.uniform(*ranges.v_gain, n),
+                omega_gain=rng.uniform(*ranges.omega_gain, n),
+                icr_offset=rng.uniform(*ranges.icr_offset, n),
+                omega_stiction=rng.uniform(*ranges.omega_stiction, n),
+                v_bias=rng.uniform(-ranges.v_bias, ranges.v_bias, n),
+                omega_bias=rng.uniform(-ranges.omega_bias, ranges.omega_bias, n))
+
+
 def draw_samples(runs: int, seed: int, base: Config,
                  ranges: StudyRanges = StudyRanges()) -> StudySamples:
     """Draw ``runs`` scenarios reproducibly from ``seed`` (same seed, same samples)."""
@@ -152,12 +163,7 @@ def draw_samples(runs: int, seed: int, base: Config,
                        slip_left=slip_l, encoder_ticks_per_rev=extra['encoder_ticks_per_rev'])
         if ranges.base_errors:
             # Drawn last again: a study without base errors draws what it always drew.
-            skid = dict(v_gain=rng.uniform(*ranges.v_gain, n),
-                        omega_gain=rng.uniform(*ranges.omega_gain, n),
-                        icr_offset=rng.uniform(*ranges.icr_offset, n),
-                        omega_stiction=rng.uniform(*ranges.omega_stiction, n),
-                        v_bias=rng.uniform(-ranges.v_bias, ranges.v_bias, n),
-                        omega_bias=rng.uniform(-ranges.omega_bias, ranges.omega_bias, n))
+            skid = base_class_draws(rng, n, ranges)
             extra.update(skid)
             columns.update({f'base_{k}': v for k, v in skid.items()})
     spec = BatchSpec(initial_error=np.column_stack([e_xy, e_th]), mass_scale=mass,
