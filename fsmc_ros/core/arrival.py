@@ -66,7 +66,7 @@ from fsmc_ros.core.params import PathParams
 
 PHASES = ('track', 'approach', 'align', 'hold')
 ICR_SHARE = 0.8  # |x_hat| <= this share of the held point's offset b (b > x_icr)
-XY_INNER = 0.25  # the approach ends within this share of path.goal_tolerance
+XY_INNER = 0.5  # the approach ends within this share of path.goal_tolerance (hysteresis)
 
 
 @dataclasses.dataclass
@@ -315,6 +315,8 @@ class GoalFollower:
             # reached: at rest within the tolerances for path.settle_time (since then)
             st.reached_t = st.settled_since
             st.reached_position_error, st.reached_yaw_error = self._at_since
+            # stateful, as Nav2's goal checker: reached is done; the base is held there
+            self.arrival.phase, self.arrival.xy_reached = 'hold', True
         if self.status.phase == 'track':
             # the terminal phase begins: the centre of rotation as learnt while tracking,
             # and the heading to park at when the route gives no goal yaw
