@@ -1,0 +1,99 @@
+"""
+Issue 28, deliverable 2 (open): offset_ism on a base whose turn sticks and slips.
+
+Until the base model has its breakaway structure, a test-local plant: a skid steer (turn
+gain 0.6, centre of rotation 0.2 m ahead, 0.1 s wheel lag, one step of delay) whose wheels'
+turn differential u winds up a torsional compliance, phi' = u - omega_b; the body sticks
+(omega_b = 0) while |k phi| <= M_s and slips with J omega_b' = k phi - M_k sign(omega_b) -
+c omega_b (static friction M_s above the kinetic M_k: the breakaway), sticking again when
+omega_b crosses zero. Under a constant command of 0.45 rad/s it turns at 0.28 +- 0.25
+rad/s, the symptom of the issue's physics (0.16 +- 0.10).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.kinematic import KinematicController
+from fsmc_ros.core.limits import controller_limits
+from fsmc_ros.core.trajectory import trajectory_from_scenario
+
+
+class StickSlipSkid:
+    """The test-local stick-slip skid steer of the module doc (1 ms internal step)."""
+
+    def __init__(self, g=0.6, x_icr=0.2, lag=0.1, k=10.0, inertia=1.0, m_s=2.0, m_k=1.0,
+                 c=0.2, delay=1, h=0.001):
+        self.g, self.x_icr, self.lag, self.k, self.inertia = g, x_icr, lag, k, inertia
+        self.m_s, self.m_k, self.c, self.h = m_s, m_k, c, h
+        self.pose = [0.0, 0.0, 0.0]
+        self.v = self.w_wheels = self.phi = self.w_body = 0.0
+        self.stuck = True
+        self.queue = [(0.0, 0.0)] * delay
+
+    def step(self, dt, v_c, w_c):
+        """Apply (v_c [m/s], w_c [rad/s]) over dt [s]; return (v, omega) of the body."""
+        self.queue.append((v_c, w_c))
+        v_c, w_c = self.queue.pop(0)
+        a = self.h / self.lag
+        for _ in range(int(round(dt / self.h))):
+            self.v += a * (v_c - self.v)
+            self.w_wheels += a * (w_c - self.w_wheels)
+            self.phi += (self.g * self.w_wheels - self.w_body) * self.h
+            f = self.k * self.phi
+            if self.stuck and abs(f) > self.m_s:
+                self.stuck = False
+            if not self.stuck:
+                s = math.copysign(1.0, self.w_body if self.w_body != 0.0 else f)
+                torque = f - self.m_k * s - self.c * self.w_body
+                w = self.w_body + self.h * torque / self.inertia
+                if self.w_body != 0.0 and w * self.w_body <= 0.0 and abs(f) <= self.m_s:
+                    w, self.stuck = 0.0, True
+                self.w_body = w
+            x, y, th = self.pose
+            vy = -self.x_icr * self.w_body
+            self.pose = [x + self.h * (math.cos(th) * self.v - math.sin(th) * vy),
+                         y + self.h * (math.sin(th) * self.v + math.cos(th) * vy),
+                         th + self.h * self.w_body]
+        return self.v, self.w_body
+
+
+def circle_errors(duration=60.0, constant=None):
+    """Position errors [m] of skid_base.yaml's law on the 1 m circle, and the turn rates."""
+    cfg = load_config('skid_base.yaml')
+    dt = cfg.scenario.dt
+    times = np.arange(int(duration / dt) + 1) * dt
+    ref = trajectory_from_scenario(cfg.scenario).evaluate(times)
+    kc = KinematicController(cfg.kinematic, cfg.fuzzy, controller_limits(cfg), cfg.robot)
+    base = StickSlipSkid()
+    base.pose = [float(ref.x_r[0]), float(ref.y_r[0]), float(ref.theta_r[0])]
+    v = w = 0.0
+    err, rates = [], []
+    for k in range(len(ref.x_r)):
+        x, y, th = base.pose
+        if constant is None:
+            out = kc.step(k * dt, dt, x, y, th, v, w, float(ref.x_r[k]), float(ref.y_r[k]),
+                          float(ref.theta_r[k]), float(ref.v_r[k]), float(ref.omega_r[k]))
+            cmd = (out.v_c, out.omega_c)
+        else:
+            cmd = (0.0, constant)
+        err.append(math.hypot(ref.x_r[k] - x, ref.y_r[k] - y))
+        rates.append(w)
+        v, w = base.step(dt, *cmd)
+    return np.array(err), np.array(rates)
+
+
+def test_the_plant_sticks_and_slips_under_a_constant_command():
+    _, rates = circle_errors(30.0, constant=0.45)
+    late = rates[-500:]
+    assert 0.2 < late.mean() < 0.35 and late.std() > 0.2
+
+
+@pytest.mark.xfail(strict=True, reason='issue 28 deliverable 2 is open: offset_ism hunts on '
+                   'a stick-slip base (5.1 cm mean, 7.9 cm peak to peak here)')
+def test_offset_ism_holds_the_circle_on_a_stick_slip_base():
+    err, _ = circle_errors()
+    last = err[-501:]  # the last 10 s
+    assert np.percentile(last, 95) <= 0.02 and np.ptp(last) <= 0.02
