@@ -298,3 +298,12 @@ def test_the_physics_benchmark_reports_each_robot_and_the_engines_share():
         # the engine alone cannot take longer than the run that contains it (timer noise)
         assert 0.0 < figures[f'physics_mj_step_share_{name}'] < 1.2
         assert figures[f'physics_hz_{name}'] >= 500.0
+
+
+def test_fsmc_tune_on_physics_says_how_to_tune_a_physics_robot():
+    out = subprocess.run([sys.executable, '-m', 'fsmc_ros.cli', 'tune', '--config', SKID_STEER],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    line = out.stderr.strip()
+    assert line.startswith('fsmc: error: fsmc tune searches on the package') and '\n' not in line
+    assert 'fsmc identify' in line and 'calibrate' in line

@@ -34,6 +34,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.out and Path(args.out).is_dir():
         raise UsageError(f'--out {args.out}: is a directory, expected a file name')
     config = load_config(args.config, overrides_of(args))
+    if config.plant.model == 'mujoco':
+        # a search is 10^4-10^5 runs: on the package's compiled models, not on an engine
+        raise UsageError('fsmc tune searches on the package\'s models, not on MuJoCo: fit '
+                         'one to the robot (fsmc sim --config CONFIG --excite 1 --out rec; '
+                         'fsmc identify rec --out base.yaml) and tune that, or run fsmc '
+                         'calibrate against the physics plant (doc/physics.md)')
     result = tune(config, laws=args.laws, budget=args.budget, seed=args.seed, runs=args.runs,
                   validation_runs=args.validation_runs, scheduler=args.scheduler,
                   jobs=args.jobs, progress=not args.no_progress)
