@@ -9,25 +9,44 @@ What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
 3. command delay D = delay_steps dt + delay, realized as a whole number of internal steps
    h = dt / plant.substeps (the set point at time t is the one commanded at t - D);
 4. first-order wheel-speed lag, T w' = w_sp - w, solved exactly over each internal step:
-   w(t + h) = w_sp + (w(t) - w_sp) e^(-h/T)  (T = 0: w = w_sp);
+   w(t + h) = w_sp + (w(t) - w_sp) e^(-h/T)  (T = 0: w = w_sp); or, per axis, a
+   second-order response (a wheel-speed loop that overshoots, a chassis on soft tyres): on
+   the common and differential modes a = (w_r + w_l) / 2 (v = R a) and b = (w_r - w_l) / 2
+   (omega = R b / L), with natural frequency w_n and damping zeta of that axis
+   (``base.v_natural_frequency``, ``v_damping``, ``omega_natural_frequency``,
+   ``omega_damping``; w_n = 0 keeps the first-order lag on that axis):
+   a'' + 2 zeta w_n a' + w_n^2 a = w_n^2 a_sp. With the set point held over an internal
+   step, z = (a - a_sp, a') obeys z' = A z, A = [[0, 1], [-w_n^2, -2 zeta w_n]], solved
+   exactly: z(s) = e^(A s) z(0), and the wheel angle gains a_sp h + [1 0] (int_0^h e^(A s) ds)
+   z(0); both from the exponential of the block matrix [[A h, I h], [0, 0]] (scaling and
+   squaring, :func:`matrix_exponential`);
 5. ground speeds with slip ratios s_r, s_l: v_w = R ((1 - s_r) w_r + (1 - s_l) w_l) / 2,
    omega_w = R ((1 - s_r) w_r - (1 - s_l) w_l) / (2 L); then what the wheels do not say
    (skid steer, floor, slope; doc/real_bases.md): v = g_v v_w + b_v,
-   omega = g_omega dz(omega_w, omega_s) + b_omega with the turn deadband
-   dz(u, s) = sign(u) max(|u| - s, 0), and the paper's kinematic disturbances of eq. (3) as
+   omega = g_omega F(dz(omega_w, omega_s)) + b_omega with the turn deadband
+   dz(u, s) = sign(u) max(|u| - s, 0) and F the turn's stick-slip (``base.omega_breakaway``
+   s_b, ``omega_kinetic`` s_k <= s_b; F(u) = u when s_b = 0): a Coulomb friction moment
+   with stiction above its kinetic level, with memory m of the state (0 stuck, +-1 slipping
+   that way). Stuck, F = 0 until |u| > s_b, then m = sign(u); slipping,
+   F(u) = m max(m u - s_k, 0) until m u <= s_k, then m = 0. The state changes at the end of
+   an internal step (evaluated there), so the base breaks loose with a jump of s_b - s_k
+   and sticks again continuously. Then the paper's kinematic disturbances of eq. (3) as
    velocity disturbances (v + dv, omega + d_omega). A skid steer turns about a centre of
    rotation displaced by x_icr along its x axis, so it also slides sideways at
    v_y = -x_icr omega (Kozlowski and Pazderski, 2004):
-   x' = cos(theta) v - sin(theta) v_y, y' = sin(theta) v + cos(theta) v_y, theta' = omega
-   (RK4 on h);
+   x' = cos(theta) v - sin(theta) v_y + c_x, y' = sin(theta) v + cos(theta) v_y + c_y,
+   theta' = omega (RK4 on h), with (c_x, c_y) a world-frame drift (``base.drift_x``,
+   ``drift_y``: a slope pushes the base downhill whatever its heading; in the body frame it is
+   c_x cos(theta) + c_y sin(theta) forward and -c_x sin(theta) + c_y cos(theta) sideways, a
+   disturbance that turns with the base, unlike the body-frame biases);
 6. odometry at each control step from the encoder readings floor(phi / q) q, q = 2 pi / N
    (N ticks per revolution; N = 0: exact angles), integrated as diff_drive_controller does
    (second-order Runge-Kutta on the heading): ds = R (dphi_r + dphi_l) / 2,
    dtheta = R (dphi_r - dphi_l) / (2 L), x += ds cos(theta + dtheta / 2), ...; its velocities
    are ds / dt and dtheta / dt. Slip moves the base less than the wheels turn, so the
    odometry drifts from the truth. With ``base.odometry: truth`` the base reports its true
-   pose and body velocities (v, omega) instead (a localisation, or a simulator's ground
-   truth).
+   pose and body velocities (v + c_x cos(theta) + c_y sin(theta), omega) instead (a
+   localisation, or a simulator's ground truth).
 
 The dynamic disturbances R(t) of eq. (40) act on torques and have no meaning here.
 
@@ -52,17 +71,38 @@ TWO_PI = 2.0 * math.pi
 
 
 # Indices of the base's memory (a list, or an array when compiled) besides its state.
+# RATE_A, RATE_B: the rates a', b' [rad/s^2] of the second-order axes; SLIDE: the turn's
+# stick-slip state (0 stuck, +-1 slipping in that direction).
 (K, V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ODOM_X, ODOM_Y, ODOM_THETA, ENC_R, ENC_L, TRUE_V,
- TRUE_W) = range(14)
-MEMORY = 14
+ TRUE_W, RATE_A, RATE_B, SLIDE) = range(17)
+MEMORY = 17
 # Fields of the coefficient tuple of velocity_base_step (base_coefficients); ``skid`` is 1.0
 # when a field of SKID_FIELDS differs from its default (else the step is the plain one).
+# ``axes`` is 1.0 when an axis is second order (the step then runs per axis, with the
+# coefficients AXIS_COEFFICIENTS of each, prefixed v_ and w_); ``stick`` when the turn has a
+# breakaway; ``drift`` when the world-frame drift is not zero.
+AXIS_COEFFICIENTS = ('c0', 'p00', 'p01', 'p10', 'p11', 'm00', 'm01', 'g0', 'g1')
 COEFFICIENTS = ('substeps', 'h', 'delay', 'depth', 'decay', 'decay_half', 'angle_gain', 'cont',
                 'slip_right', 'slip_left', 'ticks', 'v_gain', 'omega_gain', 'icr_offset',
-                'omega_stiction', 'v_bias', 'omega_bias', 'skid', 'truth')
+                'omega_stiction', 'v_bias', 'omega_bias', 'skid', 'truth', 'axes',
+                *(f'v_{n}' for n in AXIS_COEFFICIENTS), *(f'w_{n}' for n in AXIS_COEFFICIENTS),
+                'omega_breakaway', 'omega_kinetic', 'stick', 'drift_x', 'drift_y', 'drift')
 # The base's parameters that the wheels do not see, with their neutral values.
 SKID_FIELDS = {'v_gain': 1.0, 'omega_gain': 1.0, 'icr_offset': 0.0, 'omega_stiction': 0.0,
                'v_bias': 0.0, 'omega_bias': 0.0}
+# The richer structures' parameters with their neutral values (off).
+STRUCTURE_FIELDS = {'v_natural_frequency': 0.0, 'v_damping': 1.0,
+                    'omega_natural_frequency': 0.0, 'omega_damping': 1.0,
+                    'omega_breakaway': 0.0, 'omega_kinetic': 0.0, 'drift_x': 0.0,
+                    'drift_y': 0.0}
+# Indices of the coefficients the step reads by name (numba needs each as a constant).
+(C_AXES, C_BREAK, C_KINETIC, C_STICK, C_DRIFT_X, C_DRIFT_Y, C_DRIFT) = (
+    COEFFICIENTS.index(n) for n in ('axes', 'omega_breakaway', 'omega_kinetic', 'stick',
+                                    'drift_x', 'drift_y', 'drift'))
+(CV0, CV1, CV2, CV3, CV4, CV5, CV6, CV7, CV8) = (
+    COEFFICIENTS.index(f'v_{n}') for n in AXIS_COEFFICIENTS)
+(CW0, CW1, CW2, CW3, CW4, CW5, CW6, CW7, CW8) = (
+    COEFFICIENTS.index(f'w_{n}') for n in AXIS_COEFFICIENTS)
 
 
 @jitable
@@ -127,6 +167,54 @@ def encoder_angle(phi: Any, ticks: Any, lib: Any = SCALAR) -> Any:
     return np.where(ticks > 0, np.floor(phi / q) * q, phi)
 
 
+def matrix_exponential(m: np.ndarray) -> np.ndarray:
+    """
+    Return e^M of a small square matrix: scaling and squaring of the Taylor series.
+
+    M is scaled by 2^-s to a norm at most 1/2, the series summed to 20 terms (a remainder
+    below 1e-25 of the leading term), then squared s times: machine precision for the
+    step matrices of :func:`second_order_coefficients` (no SciPy at this import).
+    """
+    m = np.asarray(m, dtype=float)
+    norm = float(np.max(np.sum(np.abs(m), axis=1))) if m.size else 0.0
+    s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    a = m / 2.0 ** s
+    term = np.eye(len(m))
+    out = term.copy()
+    for k in range(1, 21):
+        term = term @ a / k
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+def second_order_coefficients(frequency: float, damping: float, h: float) -> tuple[float, ...]:
+    """
+    Return one axis's :data:`AXIS_COEFFICIENTS` for w_n = ``frequency``, zeta, step h.
+
+    z = (a - a_sp, a') with the set point held: z(s) = e^(A s) z(0),
+    A = [[0, 1], [-w_n^2, -2 zeta w_n]]. c0 = 1 (the value at s = 0 is continuous),
+    p = e^(A h) (value and rate at h), m = the first row of e^(A h/2) (the value at h/2),
+    g = the first row of int_0^h e^(A s) ds (the wheel angle): the blocks of
+    exp([[A, I], [0, 0]] s).
+    """
+    a = np.array([[0.0, 1.0], [-frequency ** 2, -2.0 * damping * frequency]])
+    block = np.zeros((4, 4))
+    block[:2, :2] = a
+    block[:2, 2:] = np.eye(2)
+    full = matrix_exponential(block * h)
+    half = matrix_exponential(a * (0.5 * h))
+    return (1.0, float(full[0, 0]), float(full[0, 1]), float(full[1, 0]), float(full[1, 1]),
+            float(half[0, 0]), float(half[0, 1]), float(full[0, 2]), float(full[0, 3]))
+
+
+def first_order_coefficients(decay: float, decay_half: float, angle_gain: float,
+                             cont: float) -> tuple[float, ...]:
+    """Return one axis's :data:`AXIS_COEFFICIENTS` for the first-order lag (rate unused)."""
+    return (cont, decay, 0.0, 0.0, 0.0, decay_half, 0.0, angle_gain, 0.0)
+
+
 def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
                       time_constant: float | None = None, delay: int | None = None,
                       slip_right: float | None = None, slip_left: float | None = None,
@@ -136,8 +224,9 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
 
     ``delay`` is in internal steps; a value given overrides the one of ``base`` (a run of a
     batch). The lag over an internal step h is exact: decay e^(-h/T), e^(-h/(2T)) and the
-    angle gain T (1 - e^(-h/T)), the integral of e^(-s/T) over [0, h]. The fields of
-    :data:`SKID_FIELDS` and ``odometry`` come from ``base``.
+    angle gain T (1 - e^(-h/T)), the integral of e^(-s/T) over [0, h]; a second-order axis
+    is exact too (:func:`second_order_coefficients`). The fields of :data:`SKID_FIELDS`,
+    :data:`STRUCTURE_FIELDS` and ``odometry`` come from ``base``.
     """
     substeps = int(plant.substeps)
     h = float(dt) / substeps
@@ -145,14 +234,26 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
     d = int(delay_substeps(base, plant, dt) if delay is None else delay)
     decay = math.exp(-h / tc) if tc > 0.0 else 0.0
     decay_half = math.exp(-0.5 * h / tc) if tc > 0.0 else 0.0
-    return (substeps, h, d, d // substeps + 2, decay, decay_half, tc * (1.0 - decay),
-            1.0 if tc > 0.0 else 0.0,
+    cont = 1.0 if tc > 0.0 else 0.0
+    first = first_order_coefficients(decay, decay_half, tc * (1.0 - decay), cont)
+    axes = []
+    for axis in ('v', 'omega'):
+        wn = float(getattr(base, f'{axis}_natural_frequency'))
+        axes.append(second_order_coefficients(wn, float(getattr(base, f'{axis}_damping')), h)
+                    if wn > 0.0 else first)
+    stick = base.omega_breakaway > 0.0
+    drift = base.drift_x != 0.0 or base.drift_y != 0.0
+    return (substeps, h, d, d // substeps + 2, decay, decay_half, tc * (1.0 - decay), cont,
             float(base.slip_right if slip_right is None else slip_right),
             float(base.slip_left if slip_left is None else slip_left),
             float(base.encoder_ticks_per_rev if ticks is None else ticks),
             *(float(getattr(base, name)) for name in SKID_FIELDS),
-            1.0 if any(getattr(base, n) != v for n, v in SKID_FIELDS.items()) else 0.0,
-            1.0 if base.odometry == 'truth' else 0.0)
+            1.0 if stick or any(getattr(base, n) != v for n, v in SKID_FIELDS.items())
+            else 0.0,
+            1.0 if base.odometry == 'truth' else 0.0,
+            1.0 if axes[0] is not first or axes[1] is not first else 0.0, *axes[0], *axes[1],
+            float(base.omega_breakaway), float(base.omega_kinetic), 1.0 if stick else 0.0,
+            float(base.drift_x), float(base.drift_y), 1.0 if drift else 0.0)
 
 
 @jitable
@@ -166,22 +267,64 @@ def turn_deadband(u: float, stiction: float) -> float:
 
 
 @jitable
+def stick_slip(u: float, slide: float, kinetic: float) -> float:
+    """F(u) = m max(m u - s_k, 0) slipping (m = ``slide`` = +-1), 0 stuck (m = 0) [rad/s]."""
+    if slide > 0.0:
+        return max(u - kinetic, 0.0)
+    if slide < 0.0:
+        return min(u + kinetic, 0.0)
+    return 0.0 * u
+
+
+@jitable
+def slide_state(u: float, slide: float, breakaway: float, kinetic: float) -> float:
+    """Return the stick-slip state after a turn command u [rad/s]: breakaway, re-stick."""
+    if slide == 0.0:
+        if u > breakaway:
+            return 1.0
+        if u < -breakaway:
+            return -1.0
+        return 0.0
+    if slide * u <= kinetic:
+        return 0.0
+    return slide
+
+
+@jitable
 def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: float,
-                 disturbed: bool, d: Any, skid: bool, coef: Any) -> tuple[float, float]:
+                 disturbed: bool, d: Any, skid: bool, coef: Any,
+                 slide: float = 0.0) -> tuple[float, float]:
     """
     Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip.
 
     ``d`` = (dv, d_omega, ...) at the time of the evaluation when ``disturbed``; with
-    ``skid`` the gains, deadband and biases of ``coef`` (:data:`COEFFICIENTS` 11-16) apply.
+    ``skid`` the gains, deadband and biases of ``coef`` (:data:`COEFFICIENTS` 11-16) apply,
+    and the turn's stick-slip in the state ``slide`` when ``coef`` has one.
     """
     v = c_v * (gr * a + gl * b)
     w = c_w * (gr * a - gl * b)
     if skid:
         v = coef[11] * v + coef[15]
-        w = coef[12] * turn_deadband(w, coef[14]) + coef[16]
+        u = turn_deadband(w, coef[14])
+        if coef[C_STICK] != 0.0:
+            u = stick_slip(u, slide, coef[C_KINETIC])
+        w = coef[12] * u + coef[16]
     if disturbed:
         v, w = v + d[0], w + d[1]
     return v, w
+
+
+@jitable
+def axis_response(e: float, r: float, c0: float, p00: float, p01: float, p10: float,
+                  p11: float, m00: float, m01: float, g0: float,
+                  g1: float) -> tuple[float, float, float, float, float]:
+    """
+    One axis over an internal step from its error e = a - a_sp and rate r = a'.
+
+    Return the errors at s = 0, h/2 and h, the rate at h and the integral of the error over
+    [0, h] (:data:`AXIS_COEFFICIENTS`; first order: r stays 0).
+    """
+    return (c0 * e, m00 * e + m01 * r, p00 * e + p01 * r, p10 * e + p11 * r, g0 * e + g1 * r)
 
 
 @jitable
@@ -203,6 +346,9 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     substeps, h, delay, depth = coef[0], coef[1], coef[2], coef[3]
     e, e2, ag, cont, slip_r, slip_l = coef[4], coef[5], coef[6], coef[7], coef[8], coef[9]
     skid, icr = coef[17] != 0.0, coef[13]
+    axes, stick, drift = coef[C_AXES] != 0.0, coef[C_STICK] != 0.0, coef[C_DRIFT] != 0.0
+    slide = memory[SLIDE]
+    rate_a, rate_b = memory[RATE_A], memory[RATE_B]
     ra, half = robot.wheel_radius, robot.half_track
     v_l = speed_limit(v_cmd, memory[V_H0], memory[V_H1], dt, params.v_max, params.accel_v_max,
                       params.jerk_v_max, lib)
@@ -229,10 +375,23 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
             ur, ul = 0.0, 0.0
         else:
             ur, ul = set_points[m % depth, 0], set_points[m % depth, 1]
-        # Exact wheel speeds at s = 0, h/2, h of the lag, then the ground speeds.
-        wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
-        wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
-        wr_0, wl_0 = ur + (wr - ur) * cont, ul + (wl - ul) * cont
+        if axes:
+            # Per axis (common mode a, differential b), each first or second order.
+            ua, ub = 0.5 * (ur + ul), 0.5 * (ur - ul)
+            a0, am, ae, rate_a, ia = axis_response(
+                0.5 * (wr + wl) - ua, rate_a, coef[CV0], coef[CV1], coef[CV2], coef[CV3],
+                coef[CV4], coef[CV5], coef[CV6], coef[CV7], coef[CV8])
+            b0, bm, be, rate_b, ib = axis_response(
+                0.5 * (wr - wl) - ub, rate_b, coef[CW0], coef[CW1], coef[CW2], coef[CW3],
+                coef[CW4], coef[CW5], coef[CW6], coef[CW7], coef[CW8])
+            wr_0, wl_0 = ur + a0 + b0, ul + a0 - b0
+            wr_m, wl_m = ur + am + bm, ul + am - bm
+            wr_e, wl_e = ur + ae + be, ul + ae - be
+        else:
+            # Exact wheel speeds at s = 0, h/2, h of the lag, then the ground speeds.
+            wr_m, wl_m = ur + (wr - ur) * e2, ul + (wl - ul) * e2
+            wr_e, wl_e = ur + (wr - ur) * e, ul + (wl - ul) * e
+            wr_0, wl_0 = ur + (wr - ur) * cont, ul + (wl - ul) * cont
         d0, d1, d2 = zero, zero, zero
         if disturbed:
             if t0 == t_known:
@@ -243,9 +402,9 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
             t_known = t0 + h
             d2 = disturbance_value(table, omegas, phases, start, end, t_known, lib)
             d_known = d2
-        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0, skid, coef)
-        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1, skid, coef)
-        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2, skid, coef)
+        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0, skid, coef, slide)
+        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1, skid, coef, slide)
+        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2, skid, coef, slide)
         # RK4 of the pose with the speeds known in closed form over the step.
         k1x, k1y, k1t = lib.cos(th) * va, lib.sin(th) * va, wa
         th2 = th + 0.5 * h * k1t
@@ -263,13 +422,28 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
         y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
         th = th + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
-        # Exact wheel angles: integral of u + (w - u) e^(-s/T) over [0, h].
-        pr = pr + ur * h + (wr - ur) * ag
-        pl = pl + ul * h + (wl - ul) * ag
+        if drift:
+            # The world-frame drift: a constant velocity, exact over the step.
+            x = x + h * coef[C_DRIFT_X]
+            y = y + h * coef[C_DRIFT_Y]
+        if axes:
+            pr = pr + ur * h + ia + ib
+            pl = pl + ul * h + ia - ib
+        else:
+            # Exact wheel angles: integral of u + (w - u) e^(-s/T) over [0, h].
+            pr = pr + ur * h + (wr - ur) * ag
+            pl = pl + ul * h + (wl - ul) * ag
         wr, wl = wr_e, wl_e
+        if stick:
+            # The stick-slip state after the step, from the turn the wheels command at h.
+            slide = slide_state(turn_deadband(c_w * (gr * wr - gl * wl), coef[14]), slide,
+                                coef[C_BREAK], coef[C_KINETIC])
     state[0], state[1], state[2], state[3], state[4], state[5], state[6] = (
         x, y, th, wr, wl, pr, pl)
+    if drift:
+        vd = vd + coef[C_DRIFT_X] * lib.cos(th) + coef[C_DRIFT_Y] * lib.sin(th)
     memory[TRUE_V], memory[TRUE_W] = vd, wd
+    memory[RATE_A], memory[RATE_B], memory[SLIDE] = rate_a, rate_b, slide
     memory[K] = k + 1
     return t_known, d_known
 
@@ -338,7 +512,8 @@ class VelocityBase:
         zero = 0.0 * x
         self._state = [x, y, theta, zero, zero, zero, zero]
         self.memory = [0.0] * MEMORY
-        for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L, TRUE_V, TRUE_W):
+        for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L, TRUE_V, TRUE_W, RATE_A,
+                  RATE_B, SLIDE):
             self.memory[i] = zero
         self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
         self.set_points = table2d([0.0, 0.0] for _ in range(self.coef[3]))

@@ -186,7 +186,8 @@ class _Model:
             with compiled.compiling('replay_base'):
                 kernel.replay_base(out, np.ascontiguousarray(log.v_cmd, dtype=float),
                                    np.ascontiguousarray(log.omega_cmd, dtype=float), self.rp,
-                                   self.bp, coef, self.dt)
+                                   self.bp, coef, self.dt,
+                                   np.array([log.x[0], log.y[0], log.theta[0]], dtype=float))
             outs.append(out)
         return outs
 

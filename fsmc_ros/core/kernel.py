@@ -169,12 +169,20 @@ def _disturbance_at(t: float, t_known: float, d_known: Any, table: Any, omegas: 
     return disturbance_value(table, omegas, phases, start, end, t, SCALAR)
 
 
+if len(_base.COEFFICIENTS) != 44:  # the literal tuple of _step_coefficients below
+    raise ImportError(f'kernel: _step_coefficients reads 44 base coefficients, '
+                      f'base.COEFFICIENTS has {len(_base.COEFFICIENTS)}')
+
+
 @register_jitable(inline='always')
 def _step_coefficients(coef: Any) -> Any:
     """Return the tuple velocity_base_step takes, from a row of base.base_coefficients."""
     return (int(coef[0]), coef[1], int(coef[2]), int(coef[3]), coef[4], coef[5], coef[6],
             coef[7], coef[8], coef[9], coef[10], coef[11], coef[12], coef[13], coef[14],
-            coef[15], coef[16], coef[17], coef[18])
+            coef[15], coef[16], coef[17], coef[18], coef[19], coef[20], coef[21], coef[22],
+            coef[23], coef[24], coef[25], coef[26], coef[27], coef[28], coef[29], coef[30],
+            coef[31], coef[32], coef[33], coef[34], coef[35], coef[36], coef[37], coef[38],
+            coef[39], coef[40], coef[41], coef[42], coef[43])
 
 
 @register_jitable(inline='always')
@@ -427,19 +435,23 @@ def run_laws_parallel(out: Any, select: Any, refs: Any, x0: Any, noise_on: Any, 
 
 
 @_jit()
-def replay_base(out: Any, v_cmd: Any, w_cmd: Any, rp: Any, bp: Any, coef: Any,
-                dt: float) -> None:
+def replay_base(out: Any, v_cmd: Any, w_cmd: Any, rp: Any, bp: Any, coef: Any, dt: float,
+                pose: Any) -> None:
     """
     Replay commands through the velocity base from rest: out[0..4, k] = odometry x, y, th, v, w.
 
     The open loop of ``fsmc identify`` and ``fsmc sim --replay`` (core/identify.py): the
     base step of the closed loop with the logged commands ``v_cmd``, ``w_cmd`` held over each
-    odometry period ``dt``, no disturbance; ``coef`` from ``base.base_coefficients``.
+    odometry period ``dt``, no disturbance, from the pose ``pose`` = (x, y, theta) [m, m,
+    rad] (the world-frame drift depends on the heading); ``coef`` from
+    ``base.base_coefficients``.
     """
     bcoef = _step_coefficients(coef)
     truth = coef[18] != 0.0
     bst = np.zeros(7)
     mem = np.zeros(MEMORY)
+    bst[0], bst[1], bst[2] = pose[0], pose[1], pose[2]
+    mem[ODOM_X], mem[ODOM_Y], mem[ODOM_THETA] = pose[0], pose[1], pose[2]
     set_points = np.zeros((max(int(coef[3]), 1), 2))
     table = np.zeros((4, 7))
     omegas = np.zeros((4, 32))

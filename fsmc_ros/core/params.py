@@ -357,6 +357,36 @@ class BaseParams(Params):
     odometry: str = spec('encoders', "what /odom reports: encoders (the wheels' odometry, as "
                          "diff_drive_controller's) or truth (a localisation or a simulator's "
                          'ground truth)', choices=('encoders', 'truth'))
+    # Richer structures (core/base.py, doc/real_bases.md); the defaults leave them off.
+    v_natural_frequency: float = spec(0.0, 'natural frequency of a second-order response of '
+                                      'the v axis (wheel-speed loop that overshoots, soft '
+                                      'tyres), replacing its first-order lag (0: off)',
+                                      'rad/s', 0.0, 1000.0)
+    v_damping: float = spec(1.0, 'damping ratio of the second-order v response (< 1: '
+                            'overshoot and ringing)', '', 0.01, 10.0)
+    omega_natural_frequency: float = spec(0.0, 'natural frequency of a second-order response '
+                                          'of the omega axis, replacing its first-order lag '
+                                          '(0: off)', 'rad/s', 0.0, 1000.0)
+    omega_damping: float = spec(1.0, 'damping ratio of the second-order omega response', '',
+                                0.01, 10.0)
+    omega_breakaway: float = spec(0.0, 'turn breakaway (stick-slip): at rest in turn, the base '
+                                  'does not turn until the wheels command more than this '
+                                  'turn rate (0: off)', 'rad/s', 0.0, 2.0)
+    omega_kinetic: float = spec(0.0, 'turn resistance while slipping (<= omega_breakaway): '
+                                'the turn rate is the command less this until it sticks '
+                                'again', 'rad/s', 0.0, 2.0)
+    drift_x: float = spec(0.0, 'world-frame drift (a slope): velocity along the odom x axis, '
+                          'whatever the heading', 'm/s', -1.0, 1.0)
+    drift_y: float = spec(0.0, 'world-frame drift: velocity along the odom y axis', 'm/s',
+                          -1.0, 1.0)
+
+    def validate(self) -> None:
+        """Require omega_kinetic <= omega_breakaway (stiction above the kinetic level)."""
+        if self.omega_kinetic > self.omega_breakaway:
+            raise ValueError(f'base.omega_kinetic = {self.omega_kinetic!r}: must be <= '
+                             f'base.omega_breakaway = {self.omega_breakaway!r} (the level '
+                             'that breaks the base loose is above the one that keeps it '
+                             'slipping)')
 
 
 @dataclasses.dataclass(frozen=True)

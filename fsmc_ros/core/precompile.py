@@ -59,7 +59,7 @@ def _compile_replay(config: Config) -> None:
     with compiled.compiling('replay_base'):
         kernel.replay_base(np.empty((5, 3)), commands, commands,
                            kernel.gains(config.robot, kernel.RobotGains),
-                           kernel.gains(config.base, kernel.BaseGains), coef, dt)
+                           kernel.gains(config.base, kernel.BaseGains), coef, dt, np.zeros(3))
 
 
 # The kernels of an install, in groups of about equal compile time (one process each).
