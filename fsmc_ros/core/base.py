@@ -28,11 +28,11 @@ What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
    s_b, ``omega_kinetic`` s_k <= s_b; F(u) = u when s_b = 0): a Coulomb friction moment
    with stiction above its kinetic level, with memory m of the state (0 stuck, +-1 slipping
    that way). Stuck, F = 0 until |u| > s_b, then m = sign(u); slipping,
-   F(u) = m max(m u - s_k, 0) until m u <= s_k, then m = 0. The state changes at the end of
-   an internal step (evaluated there), so the base breaks loose with a jump of s_b - s_k
-   and sticks again continuously. Then the paper's kinematic disturbances of eq. (3) as
-   velocity disturbances (v + dv, omega + d_omega). A skid steer turns about a centre of
-   rotation displaced by x_icr along its x axis, so it also slides sideways at
+   F(u) = m max(m u - s_k, 0) until m u <= s_k, then m = 0. The state is that of the command
+   at the start of each internal step (held over it), so the base breaks loose with a jump
+   of s_b - s_k and sticks again continuously. Then the paper's kinematic disturbances of
+   eq. (3) as velocity disturbances (v + dv, omega + d_omega). A skid steer turns about a
+   centre of rotation displaced by x_icr along its x axis, so it also slides sideways at
    v_y = -x_icr omega (Kozlowski and Pazderski, 2004):
    x' = cos(theta) v - sin(theta) v_y + c_x, y' = sin(theta) v + cos(theta) v_y + c_y,
    theta' = omega (RK4 on h), with (c_x, c_y) a world-frame drift (``base.drift_x``,
@@ -402,6 +402,10 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
             t_known = t0 + h
             d2 = disturbance_value(table, omegas, phases, start, end, t_known, lib)
             d_known = d2
+        if stick:
+            # The stick-slip state of the step, from the turn the wheels command at s = 0.
+            slide = slide_state(turn_deadband(c_w * (gr * wr_0 - gl * wl_0), coef[14]), slide,
+                                coef[C_BREAK], coef[C_KINETIC])
         va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0, skid, coef, slide)
         vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1, skid, coef, slide)
         vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2, skid, coef, slide)
@@ -434,10 +438,6 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
             pr = pr + ur * h + (wr - ur) * ag
             pl = pl + ul * h + (wl - ul) * ag
         wr, wl = wr_e, wl_e
-        if stick:
-            # The stick-slip state after the step, from the turn the wheels command at h.
-            slide = slide_state(turn_deadband(c_w * (gr * wr - gl * wl), coef[14]), slide,
-                                coef[C_BREAK], coef[C_KINETIC])
     state[0], state[1], state[2], state[3], state[4], state[5], state[6] = (
         x, y, th, wr, wl, pr, pl)
     if drift:

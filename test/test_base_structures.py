@@ -1,0 +1,138 @@
+"""The velocity base's richer structures: second-order axes, turn stick-slip, world drift."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fsmc_ros.core.base import (base_coefficients, matrix_exponential,
+                                second_order_coefficients, VelocityBase)
+from fsmc_ros.core.config import load_config
+from fsmc_ros.core.params import BaseParams, ConfigError, PlantParams, RobotParams
+from fsmc_ros.core.simulation import simulate, simulate_interpreted
+
+ROBOT = RobotParams(wheel_radius=0.05, half_track=0.15)
+DT = 0.02
+
+
+def _base(substeps: int = 1, **kw: object) -> VelocityBase:
+    base = VelocityBase(ROBOT, BaseParams(odometry='truth', **kw),
+                        PlantParams(substeps=substeps), None, DT)
+    base.reset(0.0, 0.0, 0.0)
+    return base
+
+
+def _step_response(t: float, wn: float, zeta: float) -> float:
+    """Unit step response of w_n^2 / (s^2 + 2 zeta w_n s + w_n^2), zeta < 1."""
+    wd = wn * math.sqrt(1.0 - zeta ** 2)
+    return 1.0 - math.exp(-zeta * wn * t) * (math.cos(wd * t)
+                                             + zeta / math.sqrt(1.0 - zeta ** 2)
+                                             * math.sin(wd * t))
+
+
+def test_matrix_exponential_of_a_rotation_and_a_decay() -> None:
+    # exp([[0, w], [-w, 0]] t) is the rotation by w t; exp(diag(-a, -b)) is diagonal.
+    rot = matrix_exponential(np.array([[0.0, 3.0], [-3.0, 0.0]]) * 0.7)
+    c, s = math.cos(2.1), math.sin(2.1)
+    assert rot == pytest.approx(np.array([[c, s], [-s, c]]), abs=1e-14)
+    assert matrix_exponential(np.diag([-1.0, -40.0])) == pytest.approx(
+        np.diag([math.exp(-1.0), math.exp(-40.0)]), rel=1e-13, abs=1e-300)
+
+
+def test_second_order_axes_are_exact_step_responses() -> None:
+    # v: w_n 12 rad/s, zeta 0.3 (a 37 % overshoot); omega: 8 rad/s, 0.5; at every step
+    # the true body velocities are the analytic step responses, whatever the step.
+    for substeps in (1, 5):
+        b = _base(substeps, v_natural_frequency=12.0, v_damping=0.3,
+                  omega_natural_frequency=8.0, omega_damping=0.5)
+        peak = 0.0
+        for k in range(1, 51):
+            b.step((k - 1) * DT, DT, 0.4, 0.6)
+            _, _, _, v, w = b.odometry(DT)
+            t = k * DT
+            assert v == pytest.approx(0.4 * _step_response(t, 12.0, 0.3), abs=1e-12)
+            assert w == pytest.approx(0.6 * _step_response(t, 8.0, 0.5), abs=1e-12)
+            peak = max(peak, v)
+        assert peak / 0.4 - 1.0 == pytest.approx(math.exp(-0.3 * math.pi / math.sqrt(0.91)),
+                                                 abs=0.02)
+
+
+def test_one_second_order_axis_keeps_the_lag_on_the_other() -> None:
+    # omega second order, v with the first-order lag T = 0.1 s: v = 0.4 (1 - e^(-t/T)).
+    b = _base(wheel_time_constant=0.1, omega_natural_frequency=8.0, omega_damping=0.5)
+    plain = _base(wheel_time_constant=0.1)
+    for k in range(1, 26):
+        b.step((k - 1) * DT, DT, 0.4, 0.0)
+        plain.step((k - 1) * DT, DT, 0.4, 0.0)
+        v = b.odometry(DT)[3]
+        assert v == pytest.approx(0.4 * (1.0 - math.exp(-k * DT / 0.1)), rel=1e-12)
+        assert b.state == pytest.approx(plain.state, rel=1e-12, abs=1e-15)
+
+
+def test_second_order_coefficients_integrate_the_wheel_angle() -> None:
+    # The angle gain is the integral of the error: compare with the trapezoid of a fine grid.
+    c = second_order_coefficients(20.0, 0.2, 0.01)
+    s = np.linspace(0.0, 0.01, 20001)
+    e = [matrix_exponential(np.array([[0.0, 1.0], [-400.0, -8.0]]) * x)[0] for x in s]
+    ints = np.trapezoid(np.array(e), s, axis=0)
+    assert c[7:] == pytest.approx(tuple(ints), rel=1e-8)
+
+
+def test_breakaway_sticks_then_slips_with_hysteresis() -> None:
+    # No lag, s_b = 0.2, s_k = 0.1 rad/s: a ramp of the turn command up then down. Stuck
+    # until the command passes 0.2 (then omega = u - 0.1, a jump to 0.1), slipping down
+    # to u = 0.1 where it sticks again; the same the other way.
+    b = _base(omega_breakaway=0.2, omega_kinetic=0.1)
+    ramp = np.concatenate([np.linspace(0.0, 0.4, 41), np.linspace(0.4, -0.4, 81),
+                           np.linspace(-0.4, 0.0, 41)])
+    out = []
+    for k, u in enumerate(ramp):
+        b.step(k * DT, DT, 0.0, float(u))
+        out.append(b.odometry(DT)[4])
+    w = np.array(out)
+    up = ramp[:41]
+    assert np.all(w[:41][up <= 0.2 + 1e-12] == 0.0)
+    assert w[:41][up > 0.2 + 1e-12] == pytest.approx(up[up > 0.2 + 1e-12] - 0.1, abs=1e-12)
+    down = ramp[41:122]
+    wd = w[41:122]
+    sliding = down > 0.1 + 1e-12
+    assert wd[sliding] == pytest.approx(down[sliding] - 0.1, abs=1e-12)
+    stuck = (down <= 0.1 + 1e-12) & (down >= -0.2 - 1e-12)
+    assert np.abs(wd[stuck]).max() < 1e-12 and wd[stuck].size > 10
+    assert wd[down < -0.2 - 1e-12] == pytest.approx(down[down < -0.2 - 1e-12] + 0.1,
+                                                    abs=1e-12)
+
+
+def test_world_drift_turns_in_the_body_frame() -> None:
+    # drift (0.05, 0) m/s in the odom frame, the base turning at 0.5 rad/s in place: the
+    # pose moves 0.05 t along x, the forward velocity is 0.05 cos(theta).
+    b = _base(drift_x=0.05)
+    for k in range(1, 101):
+        b.step((k - 1) * DT, DT, 0.0, 0.5)
+        x, y, th, v, w = b.odometry(DT)
+        assert x == pytest.approx(0.05 * k * DT, abs=1e-12) and y == pytest.approx(0.0,
+                                                                                    abs=1e-12)
+        assert v == pytest.approx(0.05 * math.cos(th), abs=1e-12)
+    assert th == pytest.approx(1.0, abs=1e-12)
+
+
+def test_neutral_structures_keep_the_plain_coefficients() -> None:
+    plant = PlantParams(substeps=4)
+    plain = base_coefficients(BaseParams(wheel_time_constant=0.05), plant, DT)
+    assert plain[17:20] == (0.0, 0.0, 0.0) and plain[-1] == 0.0 and plain[-4] == 0.0
+    with pytest.raises(ValueError, match='omega_kinetic'):
+        BaseParams(omega_breakaway=0.1, omega_kinetic=0.2)
+    with pytest.raises(ConfigError, match='omega_kinetic'):
+        load_config('real_base.yaml', {'base.omega_kinetic': 0.1})
+
+
+def test_compiled_run_equals_the_interpreted_with_every_structure() -> None:
+    config = load_config('real_base.yaml', {
+        'scenario.duration': 6.0, 'base.odometry': 'truth', 'kinematic.law': 'coupled',
+        'base.v_natural_frequency': 15.0, 'base.v_damping': 0.3,
+        'base.omega_natural_frequency': 10.0, 'base.omega_damping': 0.5,
+        'base.omega_breakaway': 0.1, 'base.omega_kinetic': 0.05, 'base.drift_x': 0.02,
+        'base.drift_y': -0.01})
+    a, b = simulate(config, engine='compiled'), simulate_interpreted(config)
+    for name, arr in a.data.items():
+        assert np.array_equal(arr, b.data[name]), name
