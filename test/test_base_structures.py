@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from fsmc_ros.core.base import (base_coefficients, matrix_exponential,
-                                second_order_coefficients, VelocityBase)
+from fsmc_ros.core.base import (base_coefficients, exp2, second_order_coefficients,
+                                VelocityBase)
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.params import BaseParams, ConfigError, PlantParams, RobotParams
 from fsmc_ros.core.simulation import simulate, simulate_interpreted
@@ -30,13 +30,13 @@ def _step_response(t: float, wn: float, zeta: float) -> float:
                                              * math.sin(wd * t))
 
 
-def test_matrix_exponential_of_a_rotation_and_a_decay() -> None:
-    # exp([[0, w], [-w, 0]] t) is the rotation by w t; exp(diag(-a, -b)) is diagonal.
-    rot = matrix_exponential(np.array([[0.0, 3.0], [-3.0, 0.0]]) * 0.7)
-    c, s = math.cos(2.1), math.sin(2.1)
-    assert rot == pytest.approx(np.array([[c, s], [-s, c]]), abs=1e-14)
-    assert matrix_exponential(np.diag([-1.0, -40.0])) == pytest.approx(
-        np.diag([math.exp(-1.0), math.exp(-40.0)]), rel=1e-13, abs=1e-300)
+@pytest.mark.parametrize('zeta', [0.05, 0.3, 1.0, 1.0 + 1e-9, 2.5])
+def test_exp2_is_the_matrix_exponential(zeta: float) -> None:
+    # under-, critically and over-damped companion matrices against scipy's expm
+    from scipy.linalg import expm
+    a = np.array([[0.0, 1.0], [-100.0, -20.0 * zeta]])
+    for t in (1e-4, 0.005, 0.3):
+        assert exp2(a, t) == pytest.approx(expm(a * t), rel=1e-12, abs=1e-14)
 
 
 def test_second_order_axes_are_exact_step_responses() -> None:
@@ -73,7 +73,7 @@ def test_second_order_coefficients_integrate_the_wheel_angle() -> None:
     # The angle gain is the integral of the error: compare with the trapezoid of a fine grid.
     c = second_order_coefficients(20.0, 0.2, 0.01)
     s = np.linspace(0.0, 0.01, 20001)
-    e = [matrix_exponential(np.array([[0.0, 1.0], [-400.0, -8.0]]) * x)[0] for x in s]
+    e = [exp2(np.array([[0.0, 1.0], [-400.0, -8.0]]), x)[0] for x in s]
     ints = np.trapezoid(np.array(e), s, axis=0)
     assert c[7:] == pytest.approx(tuple(ints), rel=1e-8)
 
@@ -119,7 +119,8 @@ def test_world_drift_turns_in_the_body_frame() -> None:
 def test_neutral_structures_keep_the_plain_coefficients() -> None:
     plant = PlantParams(substeps=4)
     plain = base_coefficients(BaseParams(wheel_time_constant=0.05), plant, DT)
-    assert plain[17:20] == (0.0, 0.0, 0.0) and plain[-1] == 0.0 and plain[-4] == 0.0
+    assert plain[17:20] == (0.0, 0.0, 0.0) and plain[-2] == 0.0 and plain[-5] == 0.0
+    assert plain[-1] == 1.0   # the pose is integrated
     with pytest.raises(ValueError, match='omega_kinetic'):
         BaseParams(omega_breakaway=0.1, omega_kinetic=0.2)
     with pytest.raises(ConfigError, match='omega_kinetic'):

@@ -18,8 +18,8 @@ What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
    a'' + 2 zeta w_n a' + w_n^2 a = w_n^2 a_sp. With the set point held over an internal
    step, z = (a - a_sp, a') obeys z' = A z, A = [[0, 1], [-w_n^2, -2 zeta w_n]], solved
    exactly: z(s) = e^(A s) z(0), and the wheel angle gains a_sp h + [1 0] (int_0^h e^(A s) ds)
-   z(0); both from the exponential of the block matrix [[A h, I h], [0, 0]] (scaling and
-   squaring, :func:`matrix_exponential`);
+   z(0) = a_sp h + [1 0] A^-1 (e^(A h) - I) z(0); e^(A s) of the 2 x 2 matrix in closed form
+   (:func:`exp2`);
 5. ground speeds with slip ratios s_r, s_l: v_w = R ((1 - s_r) w_r + (1 - s_l) w_l) / 2,
    omega_w = R ((1 - s_r) w_r - (1 - s_l) w_l) / (2 L); then what the wheels do not say
    (skid steer, floor, slope; doc/real_bases.md): v = g_v v_w + b_v,
@@ -80,13 +80,15 @@ MEMORY = 17
 # when a field of SKID_FIELDS differs from its default (else the step is the plain one).
 # ``axes`` is 1.0 when an axis is second order (the step then runs per axis, with the
 # coefficients AXIS_COEFFICIENTS of each, prefixed v_ and w_); ``stick`` when the turn has a
-# breakaway; ``drift`` when the world-frame drift is not zero.
+# breakaway; ``drift`` when the world-frame drift is not zero; ``pose`` 0.0 integrates only
+# the heading (the open-loop replays of fsmc identify compare velocities).
 AXIS_COEFFICIENTS = ('c0', 'p00', 'p01', 'p10', 'p11', 'm00', 'm01', 'g0', 'g1')
 COEFFICIENTS = ('substeps', 'h', 'delay', 'depth', 'decay', 'decay_half', 'angle_gain', 'cont',
                 'slip_right', 'slip_left', 'ticks', 'v_gain', 'omega_gain', 'icr_offset',
                 'omega_stiction', 'v_bias', 'omega_bias', 'skid', 'truth', 'axes',
                 *(f'v_{n}' for n in AXIS_COEFFICIENTS), *(f'w_{n}' for n in AXIS_COEFFICIENTS),
-                'omega_breakaway', 'omega_kinetic', 'stick', 'drift_x', 'drift_y', 'drift')
+                'omega_breakaway', 'omega_kinetic', 'stick', 'drift_x', 'drift_y', 'drift',
+                'pose')
 # The base's parameters that the wheels do not see, with their neutral values.
 SKID_FIELDS = {'v_gain': 1.0, 'omega_gain': 1.0, 'icr_offset': 0.0, 'omega_stiction': 0.0,
                'v_bias': 0.0, 'omega_bias': 0.0}
@@ -96,9 +98,9 @@ STRUCTURE_FIELDS = {'v_natural_frequency': 0.0, 'v_damping': 1.0,
                     'omega_breakaway': 0.0, 'omega_kinetic': 0.0, 'drift_x': 0.0,
                     'drift_y': 0.0}
 # Indices of the coefficients the step reads by name (numba needs each as a constant).
-(C_AXES, C_BREAK, C_KINETIC, C_STICK, C_DRIFT_X, C_DRIFT_Y, C_DRIFT) = (
+(C_AXES, C_BREAK, C_KINETIC, C_STICK, C_DRIFT_X, C_DRIFT_Y, C_DRIFT, C_POSE) = (
     COEFFICIENTS.index(n) for n in ('axes', 'omega_breakaway', 'omega_kinetic', 'stick',
-                                    'drift_x', 'drift_y', 'drift'))
+                                    'drift_x', 'drift_y', 'drift', 'pose'))
 (CV0, CV1, CV2, CV3, CV4, CV5, CV6, CV7, CV8) = (
     COEFFICIENTS.index(f'v_{n}') for n in AXIS_COEFFICIENTS)
 (CW0, CW1, CW2, CW3, CW4, CW5, CW6, CW7, CW8) = (
@@ -167,26 +169,28 @@ def encoder_angle(phi: Any, ticks: Any, lib: Any = SCALAR) -> Any:
     return np.where(ticks > 0, np.floor(phi / q) * q, phi)
 
 
-def matrix_exponential(m: np.ndarray) -> np.ndarray:
+def exp2(a: np.ndarray, t: float) -> np.ndarray:
     """
-    Return e^M of a small square matrix: scaling and squaring of the Taylor series.
+    Return e^(A t) of a real 2 x 2 matrix A in closed form (Cayley-Hamilton).
 
-    M is scaled by 2^-s to a norm at most 1/2, the series summed to 20 terms (a remainder
-    below 1e-25 of the leading term), then squared s times: machine precision for the
-    step matrices of :func:`second_order_coefficients` (no SciPy at this import).
+    With tau = tr A, mu^2 = tau^2 / 4 - det A and B = A - (tau / 2) I:
+    e^(A t) = e^(tau t / 2) (cosh(mu t) I + t sinh(mu t) / (mu t) B); mu is imaginary for an
+    underdamped A (cos, sin), and sinh(x) / x its series near x = 0 (critical damping).
     """
-    m = np.asarray(m, dtype=float)
-    norm = float(np.max(np.sum(np.abs(m), axis=1))) if m.size else 0.0
-    s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-    a = m / 2.0 ** s
-    term = np.eye(len(m))
-    out = term.copy()
-    for k in range(1, 21):
-        term = term @ a / k
-        out = out + term
-    for _ in range(s):
-        out = out @ out
-    return out
+    tau = float(a[0, 0] + a[1, 1])
+    mu2 = 0.25 * tau * tau - float(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
+    b = a - 0.5 * tau * np.eye(2)
+    x2 = mu2 * t * t   # (mu t)^2, real
+    if abs(x2) < 1e-6:
+        ch = 1.0 + x2 / 2.0 + x2 * x2 / 24.0
+        sh = 1.0 + x2 / 6.0 + x2 * x2 / 120.0   # sinh(x) / x
+    elif x2 > 0.0:
+        x = math.sqrt(x2)
+        ch, sh = math.cosh(x), math.sinh(x) / x
+    else:
+        x = math.sqrt(-x2)
+        ch, sh = math.cos(x), math.sin(x) / x
+    return math.exp(0.5 * tau * t) * (ch * np.eye(2) + t * sh * b)
 
 
 def second_order_coefficients(frequency: float, damping: float, h: float) -> tuple[float, ...]:
@@ -196,17 +200,16 @@ def second_order_coefficients(frequency: float, damping: float, h: float) -> tup
     z = (a - a_sp, a') with the set point held: z(s) = e^(A s) z(0),
     A = [[0, 1], [-w_n^2, -2 zeta w_n]]. c0 = 1 (the value at s = 0 is continuous),
     p = e^(A h) (value and rate at h), m = the first row of e^(A h/2) (the value at h/2),
-    g = the first row of int_0^h e^(A s) ds (the wheel angle): the blocks of
-    exp([[A, I], [0, 0]] s).
+    g = the first row of int_0^h e^(A s) ds = A^-1 (e^(A h) - I) (the wheel angle).
     """
     a = np.array([[0.0, 1.0], [-frequency ** 2, -2.0 * damping * frequency]])
-    block = np.zeros((4, 4))
-    block[:2, :2] = a
-    block[:2, 2:] = np.eye(2)
-    full = matrix_exponential(block * h)
-    half = matrix_exponential(a * (0.5 * h))
+    full = exp2(a, h)
+    half = exp2(a, 0.5 * h)
+    # A^-1 = [[-2 zeta / w_n, -1 / w_n^2], [1, 0]]
+    inv = np.array([[-2.0 * damping / frequency, -1.0 / frequency ** 2], [1.0, 0.0]])
+    g = inv @ (full - np.eye(2))
     return (1.0, float(full[0, 0]), float(full[0, 1]), float(full[1, 0]), float(full[1, 1]),
-            float(half[0, 0]), float(half[0, 1]), float(full[0, 2]), float(full[0, 3]))
+            float(half[0, 0]), float(half[0, 1]), float(g[0, 0]), float(g[0, 1]))
 
 
 def first_order_coefficients(decay: float, decay_half: float, angle_gain: float,
@@ -236,24 +239,35 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
     decay_half = math.exp(-0.5 * h / tc) if tc > 0.0 else 0.0
     cont = 1.0 if tc > 0.0 else 0.0
     first = first_order_coefficients(decay, decay_half, tc * (1.0 - decay), cont)
-    axes = []
-    for axis in ('v', 'omega'):
-        wn = float(getattr(base, f'{axis}_natural_frequency'))
-        axes.append(second_order_coefficients(wn, float(getattr(base, f'{axis}_damping')), h)
-                    if wn > 0.0 else first)
-    stick = base.omega_breakaway > 0.0
-    drift = base.drift_x != 0.0 or base.drift_y != 0.0
+    values = {name: float(getattr(base, name)) for name in STRUCTURE_FIELDS}
     return (substeps, h, d, d // substeps + 2, decay, decay_half, tc * (1.0 - decay), cont,
             float(base.slip_right if slip_right is None else slip_right),
             float(base.slip_left if slip_left is None else slip_left),
             float(base.encoder_ticks_per_rev if ticks is None else ticks),
             *(float(getattr(base, name)) for name in SKID_FIELDS),
-            1.0 if stick or any(getattr(base, n) != v for n, v in SKID_FIELDS.items())
-            else 0.0,
-            1.0 if base.odometry == 'truth' else 0.0,
-            1.0 if axes[0] is not first or axes[1] is not first else 0.0, *axes[0], *axes[1],
-            float(base.omega_breakaway), float(base.omega_kinetic), 1.0 if stick else 0.0,
-            float(base.drift_x), float(base.drift_y), 1.0 if drift else 0.0)
+            1.0 if values['omega_breakaway'] > 0.0 or any(
+                getattr(base, n) != v for n, v in SKID_FIELDS.items()) else 0.0,
+            1.0 if base.odometry == 'truth' else 0.0, *structure_coefficients(values, h, first))
+
+
+def structure_coefficients(values: dict[str, float], h: float,
+                           first: tuple[float, ...]) -> tuple[float, ...]:
+    """
+    Return the coefficients from ``axes`` to ``pose`` for the :data:`STRUCTURE_FIELDS` values.
+
+    ``first`` is the first-order axis (:func:`first_order_coefficients`) an axis without a
+    natural frequency keeps; ``pose`` is 1.0.
+    """
+    axes = []
+    for axis in ('v', 'omega'):
+        wn = values[f'{axis}_natural_frequency']
+        axes.append(second_order_coefficients(wn, values[f'{axis}_damping'], h)
+                    if wn > 0.0 else first)
+    stick = values['omega_breakaway'] > 0.0
+    drift = values['drift_x'] != 0.0 or values['drift_y'] != 0.0
+    return (1.0 if axes[0] is not first or axes[1] is not first else 0.0, *axes[0], *axes[1],
+            values['omega_breakaway'], values['omega_kinetic'], 1.0 if stick else 0.0,
+            values['drift_x'], values['drift_y'], 1.0 if drift else 0.0, 1.0)
 
 
 @jitable
@@ -347,6 +361,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     e, e2, ag, cont, slip_r, slip_l = coef[4], coef[5], coef[6], coef[7], coef[8], coef[9]
     skid, icr = coef[17] != 0.0, coef[13]
     axes, stick, drift = coef[C_AXES] != 0.0, coef[C_STICK] != 0.0, coef[C_DRIFT] != 0.0
+    pose = coef[C_POSE] != 0.0
     slide = memory[SLIDE]
     rate_a, rate_b = memory[RATE_A], memory[RATE_B]
     ra, half = robot.wheel_radius, robot.half_track
@@ -410,21 +425,23 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1, skid, coef, slide)
         vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2, skid, coef, slide)
         # RK4 of the pose with the speeds known in closed form over the step.
-        k1x, k1y, k1t = lib.cos(th) * va, lib.sin(th) * va, wa
-        th2 = th + 0.5 * h * k1t
-        k2x, k2y, k2t = lib.cos(th2) * vb, lib.sin(th2) * vb, wb
-        th3 = th + 0.5 * h * k2t
-        k3x, k3y, k3t = lib.cos(th3) * vb, lib.sin(th3) * vb, wb
-        th4 = th + h * k3t
-        k4x, k4y, k4t = lib.cos(th4) * vd, lib.sin(th4) * vd, wd
-        if skid and icr != 0.0:
-            # The sideways slide v_y = -x_icr omega, in the world frame.
-            k1x, k1y = k1x + lib.sin(th) * icr * wa, k1y - lib.cos(th) * icr * wa
-            k2x, k2y = k2x + lib.sin(th2) * icr * wb, k2y - lib.cos(th2) * icr * wb
-            k3x, k3y = k3x + lib.sin(th3) * icr * wb, k3y - lib.cos(th3) * icr * wb
-            k4x, k4y = k4x + lib.sin(th4) * icr * wd, k4y - lib.cos(th4) * icr * wd
-        x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+        k1t, k2t, k3t, k4t = wa, wb, wb, wd
+        if pose:
+            th2 = th + 0.5 * h * k1t
+            th3 = th + 0.5 * h * k2t
+            th4 = th + h * k3t
+            k1x, k1y = lib.cos(th) * va, lib.sin(th) * va
+            k2x, k2y = lib.cos(th2) * vb, lib.sin(th2) * vb
+            k3x, k3y = lib.cos(th3) * vb, lib.sin(th3) * vb
+            k4x, k4y = lib.cos(th4) * vd, lib.sin(th4) * vd
+            if skid and icr != 0.0:
+                # The sideways slide v_y = -x_icr omega, in the world frame.
+                k1x, k1y = k1x + lib.sin(th) * icr * wa, k1y - lib.cos(th) * icr * wa
+                k2x, k2y = k2x + lib.sin(th2) * icr * wb, k2y - lib.cos(th2) * icr * wb
+                k3x, k3y = k3x + lib.sin(th3) * icr * wb, k3y - lib.cos(th3) * icr * wb
+                k4x, k4y = k4x + lib.sin(th4) * icr * wd, k4y - lib.cos(th4) * icr * wd
+            x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+            y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
         th = th + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
         if drift:
             # The world-frame drift: a constant velocity, exact over the step.

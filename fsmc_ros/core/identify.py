@@ -36,25 +36,45 @@ from collections.abc import Sequence
 import numpy as np
 
 from fsmc_ros.core import compiled, kernel
-from fsmc_ros.core.base import base_coefficients, COEFFICIENTS, SKID_FIELDS
+from fsmc_ros.core.base import (base_coefficients, COEFFICIENTS, first_order_coefficients,
+                                SKID_FIELDS, STRUCTURE_FIELDS, structure_coefficients)
 from fsmc_ros.core.params import Config, ConfigError
 
 
-# The parameters fitted by least squares, in order, with their start values and bounds.
+# The parameters of today's structure (first_order) fitted by least squares, in order, and
+# those the richer structures add (core/base.py), with start values and bounds.
 FITTED = ('wheel_time_constant', 'v_gain', 'omega_gain', 'v_bias', 'omega_bias',
           'omega_stiction')
+SECOND_ORDER = ('v_natural_frequency', 'v_damping', 'omega_natural_frequency', 'omega_damping')
+BREAKAWAY = ('omega_breakaway', 'omega_kinetic')
+DRIFT = ('drift_x', 'drift_y')
+ALL_FITTED = FITTED + SECOND_ORDER + BREAKAWAY + DRIFT
 START = {'wheel_time_constant': 0.05, 'v_gain': 1.0, 'omega_gain': 1.0, 'v_bias': 0.0,
-         'omega_bias': 0.0, 'omega_stiction': 0.0}
+         'omega_bias': 0.0, 'omega_stiction': 0.0, 'drift_x': 0.0, 'drift_y': 0.0}
 NEUTRAL = {'wheel_time_constant': 0.0, 'v_gain': 1.0, 'omega_gain': 1.0, 'v_bias': 0.0,
-           'omega_bias': 0.0, 'omega_stiction': 0.0, 'icr_offset': 0.0}
+           'omega_bias': 0.0, 'omega_stiction': 0.0, 'icr_offset': 0.0, **STRUCTURE_FIELDS}
 BOUNDS = {'wheel_time_constant': (0.0, 2.0), 'v_gain': (0.1, 2.0), 'omega_gain': (0.1, 2.0),
-          'v_bias': (-1.0, 1.0), 'omega_bias': (-2.0, 2.0), 'omega_stiction': (0.0, 2.0)}
+          'v_bias': (-1.0, 1.0), 'omega_bias': (-2.0, 2.0), 'omega_stiction': (0.0, 2.0),
+          'v_natural_frequency': (0.5, 300.0), 'v_damping': (0.05, 5.0),
+          'omega_natural_frequency': (0.5, 300.0), 'omega_damping': (0.05, 5.0),
+          'omega_breakaway': (0.0, 2.0), 'omega_kinetic': (0.0, 2.0), 'drift_x': (-1.0, 1.0),
+          'drift_y': (-1.0, 1.0)}
+# The typical size of a change of each parameter (least squares' x_scale) [its unit].
+X_SCALE = {'wheel_time_constant': 0.05, 'v_natural_frequency': 5.0,
+           'omega_natural_frequency': 5.0, 'v_damping': 0.1, 'omega_damping': 0.1,
+           'drift_x': 0.01, 'drift_y': 0.01}
 # A 95 % interval half as wide as this [unit of the parameter] says the log does not
 # determine the parameter.
 IDENTIFIABLE_HALF_WIDTH = {'wheel_time_constant': 0.5, 'v_gain': 0.25, 'omega_gain': 0.25,
                            'v_bias': 0.1, 'omega_bias': 0.2, 'omega_stiction': 0.1,
-                           'icr_offset': 0.1}
+                           'icr_offset': 0.1, 'v_natural_frequency': 20.0,
+                           'omega_natural_frequency': 20.0, 'v_damping': 0.5,
+                           'omega_damping': 0.5, 'omega_breakaway': 0.1,
+                           'omega_kinetic': 0.1, 'drift_x': 0.05, 'drift_y': 0.05}
+# A fitted value this close to a bound (times X_SCALE, else 0.1) sits on it.
+AT_BOUND = 1e-4
 Z95 = 1.959963984540054   # two-sided 95 % of the normal distribution
+CHI2_95 = Z95 ** 2        # 95 % of chi-square with one degree of freedom
 MAX_DELAY_S = 0.5         # the longest command delay searched [s]
 MIN_SAMPLES = 150         # shortest log (all bags together) [odometry samples]
 MIN_DURATION_S = 3.0      # [s]
@@ -67,6 +87,52 @@ WARMUP_S = 1.0            # residuals skipped at the start of a log that starts 
 MOVING = {'v': 0.01, 'omega': 0.02}  # the log starts moving above these [m/s, rad/s]
 AXIS_TOPIC = {'v': 'linear.x', 'omega': 'angular.z'}
 AXIS_LIMIT = {'v': 'v_max', 'omega': 'omega_max'}
+# Structure selection: the Bayesian information criterion of the held-out residuals,
+# n ln(max(RSS / n, RESOLUTION^2)) + k ln(n): residuals below RESOLUTION of each signal's
+# spread (the odometry's precision, not the model's) do not count.
+RESOLUTION = 1e-3
+# The second-order start grid: damping ratios and natural frequencies [rad/s].
+GRID_DAMPING = (0.1, 0.2, 0.35, 0.5, 0.7, 1.0, 1.5)
+GRID_FREQUENCY = tuple(float(f) for f in np.geomspace(2.0, 80.0, 12))
+BREAKAWAY_GRID = 30       # breakaway levels screened, up to BREAKAWAY_SHARE of the command
+BREAKAWAY_SHARE = 0.8
+# The structures, each as (second order, breakaway, drift); the one it starts from.
+STRUCTURES = {
+    'first_order': (False, False, False),
+    'second_order': (True, False, False),
+    'first_order+breakaway': (False, True, False),
+    'first_order+drift': (False, False, True),
+    'first_order+breakaway+drift': (False, True, True),
+    'second_order+breakaway': (True, True, False),
+    'second_order+drift': (True, False, True),
+    'second_order+breakaway+drift': (True, True, True),
+}
+PARENT = {'second_order': 'first_order', 'first_order+breakaway': 'first_order',
+          'first_order+drift': 'first_order',
+          'first_order+breakaway+drift': 'first_order+breakaway',
+          'second_order+breakaway': 'second_order', 'second_order+drift': 'second_order',
+          'second_order+breakaway+drift': 'second_order+breakaway'}
+# What /odom being wheel odometry leaves identifiable: the wheels' dynamics and the delay.
+WHEEL_STRUCTURES = ('first_order', 'second_order')
+# Topics of the package's controllers and generator: a log that has them is closed loop.
+CLOSED_LOOP_TOPICS = ('/kinematic_controller/state', '/dynamic_controller/state', '/reference')
+
+
+def structure_parameters(name: str) -> tuple[str, ...]:
+    """Return the base parameters a structure fits (besides the delay and icr_offset)."""
+    second, breakaway, drift = STRUCTURES[name]
+    names = SECOND_ORDER if second else ('wheel_time_constant',)
+    names += ('v_gain', 'omega_gain', 'v_bias', 'omega_bias')
+    names += BREAKAWAY if breakaway else ('omega_stiction',)
+    return names + (DRIFT if drift else ())
+
+
+def _lineage(name: str) -> list[str]:
+    """Return the structures fitted to fit ``name``, from first_order to it."""
+    chain = [name]
+    while chain[-1] in PARENT:
+        chain.append(PARENT[chain[-1]])
+    return chain[::-1]
 
 
 class IdentificationError(ConfigError):
@@ -94,6 +160,7 @@ class VelocityLog:
     y: np.ndarray
     theta: np.ndarray
     exclude: np.ndarray | None = None
+    topics: tuple[str, ...] = ()   # every topic of the bag (closed-loop detection)
 
     @property
     def dt(self) -> float:
@@ -111,7 +178,11 @@ class Identification:
     ``parameters`` maps ``base.<name>`` to the value (every parameter fitted or judged),
     ``intervals`` the same names to 95 % [lo, hi]; ``predicted`` one dict per log with the
     replayed ``v``, ``omega``, ``x``, ``y``, ``theta``; ``delay_costs`` the cost of each
-    delay candidate (internal steps -> cost).
+    delay candidate (internal steps -> cost) of first_order; ``structure`` the structure
+    chosen (or forced), ``comparison`` one row per structure fitted (:data:`STRUCTURES`):
+    structure, parameters, fit_percent_v, fit_percent_omega, bic, chosen; ``at_bound`` the
+    parameters whose fit sits on a bound of their range; ``closed_loop`` the reason the log
+    looks closed loop ('' when it does not).
     """
 
     parameters: dict[str, float]
@@ -129,6 +200,10 @@ class Identification:
     predicted: list[dict[str, np.ndarray]]
     delay_costs: dict[int, float]
     not_identifiable: list[str]
+    structure: str = 'first_order'
+    comparison: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    at_bound: list[str] = dataclasses.field(default_factory=list)
+    closed_loop: str = ''
 
     @property
     def wheel_separation_multiplier(self) -> float:
@@ -144,7 +219,10 @@ class Identification:
                     'samples': self.samples, 'warnings': list(self.warnings),
                     'intervals': {k: list(v) for k, v in self.intervals.items()},
                     'delay_total_s': self.delay_total_s, 'dt': self.dt,
-                    'not_identifiable': list(self.not_identifiable)})
+                    'not_identifiable': list(self.not_identifiable),
+                    'structure': self.structure,
+                    'comparison': [dict(row) for row in self.comparison],
+                    'at_bound': list(self.at_bound), 'closed_loop': self.closed_loop})
         out.update({f'observed.{k}': v for k, v in self.observed.items()})
         return out
 
@@ -164,7 +242,8 @@ class _Model:
         self.h = float(self.coef0[1])
         self.substeps = int(self.coef0[0])
 
-    def coefficients(self, values: dict[str, float], delay: int) -> np.ndarray:
+    def coefficients(self, values: dict[str, float], delay: int,
+                     pose: bool = True) -> np.ndarray:
         """Return the coefficients of :func:`velocity_base_step` for these values."""
         tc = values['wheel_time_constant']
         coef = np.array(base_coefficients(self.config.base, self.config.plant, self.dt,
@@ -175,11 +254,23 @@ class _Model:
         for name in SKID_FIELDS:
             coef[COEFFICIENTS.index(name)] = values.get(name, SKID_FIELDS[name])
         coef[COEFFICIENTS.index('skid')] = 1.0
+        axes = COEFFICIENTS.index('axes')
+        coef[axes:] = structure_coefficients(
+            {n: float(values.get(n, v)) for n, v in STRUCTURE_FIELDS.items()},
+            float(coef[1]), tuple(float(c) for c in first_order_coefficients(
+                coef[4], coef[5], coef[6], coef[7])))
+        coef[COEFFICIENTS.index('pose')] = 1.0 if pose else 0.0
         return coef
 
-    def replay(self, values: dict[str, float], delay: int) -> list[np.ndarray]:
-        """Return each log's replayed odometry, rows x, y, theta, v, omega."""
-        coef = self.coefficients(values, delay)
+    def replay(self, values: dict[str, float], delay: int,
+               pose: bool = False) -> list[np.ndarray]:
+        """
+        Return each log's replayed odometry, rows x, y, theta, v, omega.
+
+        Without ``pose`` the position rows are those of the start (only the heading and the
+        velocities are integrated: the fit compares velocities).
+        """
+        coef = self.coefficients(values, delay, pose)
         outs = []
         for log in self.logs:
             out = np.empty((5, len(log.t)))
@@ -269,19 +360,22 @@ def _observed(logs: Sequence[VelocityLog], dt: float) -> dict[str, float]:
             'cmd_v_max': float(np.max(np.abs(vc))), 'cmd_omega_max': float(np.max(np.abs(wc)))}
 
 
-def _icr_offset(logs: Sequence[VelocityLog], train: Sequence[np.ndarray]
+def _icr_offset(logs: Sequence[VelocityLog], train: Sequence[np.ndarray],
+                drift: tuple[float, float] = (0.0, 0.0)
                 ) -> tuple[float | None, float, str | None]:
     """
     Return icr_offset [m] and its 95 % half width from the pose, or (None, inf, why not).
 
     Per step, the displacement across the heading (body y) is -icr_offset dtheta for the
-    model's sideways slide v_y = -icr_offset omega (least squares over the training steps).
+    model's sideways slide v_y = -icr_offset omega (least squares over the training steps),
+    after the world-frame drift (c_x, c_y) [m/s]'s own, (-sin(theta) c_x + cos(theta) c_y) dt.
     """
     lat, dth = [], []
     for log, use in zip(logs, train):
         th = np.unwrap(log.theta)
         mid = 0.5 * (th[1:] + th[:-1])
-        dx, dy = np.diff(log.x), np.diff(log.y)
+        dx = np.diff(log.x) - drift[0] * np.diff(log.t)
+        dy = np.diff(log.y) - drift[1] * np.diff(log.t)
         keep = use[1:]
         lat.append((-np.sin(mid) * dx + np.cos(mid) * dy)[keep])
         dth.append(np.diff(th)[keep])
@@ -313,8 +407,9 @@ def replay_log(config: Config, log: VelocityLog) -> dict[str, Any]:
     model = _Model(config, [log], dt)
     b = config.base
     values = {'wheel_time_constant': b.wheel_time_constant,
-              **{name: float(getattr(b, name)) for name in SKID_FIELDS}}
-    out = model.replay(values, delay_substeps(b, config.plant, dt))[0]
+              **{name: float(getattr(b, name)) for name in SKID_FIELDS},
+              **{name: float(getattr(b, name)) for name in STRUCTURE_FIELDS}}
+    out = model.replay(values, delay_substeps(b, config.plant, dt), pose=True)[0]
     keep = np.ones(len(log.t), bool) if log.exclude is None else ~log.exclude
     width = 1 if b.odometry == 'truth' else max(int(round(ENCODER_SMOOTH_S / dt)), 1)
     fits = [fit_percent(smooth(y, width)[keep], smooth(p, width)[keep])
@@ -324,124 +419,142 @@ def replay_log(config: Config, log: VelocityLog) -> dict[str, Any]:
             'samples': int(keep.sum())}
 
 
-def identify(logs: Sequence[VelocityLog], config: Config,
-             max_delay_s: float = MAX_DELAY_S) -> Identification:
-    """
-    Fit the velocity base of ``config`` to the logs; return an :class:`Identification`.
+@dataclasses.dataclass
+class _Fit:
+    """One structure fitted: delay [internal steps], values, intervals, held-out fit."""
 
-    ``config`` gives what is not fitted: the base's speed limiter, slips, robot geometry,
-    ``plant.substeps`` (the delay's resolution) and ``base.odometry`` (what ``/odom``
-    reports). The logs must share one odometry period.
-    """
-    from scipy.optimize import least_squares, minimize_scalar
-    logs = list(logs)
-    dts = [log.dt for log in logs]
-    dt = float(np.median(dts))
-    if any(abs(d - dt) > 1e-3 * dt for d in dts):
-        raise IdentificationError('the logs have different odometry periods: '
-                                  + ', '.join(f'{d:.4g} s' for d in dts))
-    check_excitation(logs, config)
-    config = config.with_values(plant__model='velocity', scenario__dt=dt)
-    model = _Model(config, logs, dt)
-    warnings: list[str] = []
-    jitter = max(float(np.max(np.abs(np.diff(log.t) - dt))) for log in logs)
-    if jitter > 0.2 * dt:
-        warnings.append(f'the odometry period varies by up to {jitter * 1e3:.3g} ms around '
-                        f'{dt * 1e3:.3g} ms; the model steps at the median')
-    train, test = _masks(logs, dt)
-    y_v = [log.v for log in logs]
-    y_w = [log.omega for log in logs]
-    tv = np.concatenate([y[m] for y, m in zip(y_v, train)])
-    tw = np.concatenate([y[m] for y, m in zip(y_w, train)])
-    scale_v = max(float(np.std(tv)), 1e-3)
-    scale_w = max(float(np.std(tw)), 1e-3)
-    truth = config.base.odometry == 'truth'
-    # wheel odometry: each velocity is a difference of quantized angles, whose error is as
-    # large as the signal at small speeds; measured and predicted are compared after the
-    # same moving average (ENCODER_SMOOTH_S), which leaves the model's response comparable
-    width = 1 if truth else max(int(round(ENCODER_SMOOTH_S / dt)), 1)
-    y_v = [smooth(y, width) for y in y_v]
-    y_w = [smooth(y, width) for y in y_w]
-    free = list(FITTED)
-    fixed = dict(NEUTRAL)
-    not_identifiable: list[str] = []
-    if not truth:
-        # the wheels' odometry reports what the wheels do, not what the ground does
-        for name in ('v_gain', 'omega_gain', 'v_bias', 'omega_bias', 'omega_stiction'):
-            free.remove(name)
-            not_identifiable.append(name)
-        warnings.append('/odom is wheel odometry (base.odometry: encoders): v_gain, omega_gain, '
-                        'the biases, omega_stiction and icr_offset act on the ground, not on '
-                        'the wheels, and are not identifiable from it (kept neutral); record a '
-                        'localisation as /odom and set base.odometry: truth')
+    structure: str
+    delay: int
+    values: dict[str, float]
+    intervals: dict[str, list[float]]
+    warnings: list[str]
+    not_identifiable: list[str]
+    at_bound: list[str]
+    parameters: int                 # k of the criterion: the delay and the free parameters
+    costs: dict[int, float] = dataclasses.field(default_factory=dict)
+    fits: dict[str, float] = dataclasses.field(default_factory=dict)
+    bic: float = math.inf
 
-    def values_of(p: np.ndarray, names: list[str]) -> dict[str, float]:
+
+class _Fitter:
+    """The least-squares problems of :func:`identify` on one set of logs and masks."""
+
+    def __init__(self, model: _Model, logs: Sequence[VelocityLog], train: list[np.ndarray],
+                 test: list[np.ndarray], width: int, max_delay_s: float) -> None:
+        self.model = model
+        self.logs = list(logs)
+        self.train, self.test = train, test
+        self.width = width
+        self.top = max(1, int(round(max_delay_s / model.h)))
+        y_v = [log.v for log in logs]
+        y_w = [log.omega for log in logs]
+        tv = np.concatenate([y[m] for y, m in zip(y_v, train)])
+        tw = np.concatenate([y[m] for y, m in zip(y_w, train)])
+        self.scale = {'v': max(float(np.std(tv)), 1e-3), 'omega': max(float(np.std(tw)), 1e-3)}
+        # wheel odometry: each velocity is a difference of quantized angles, whose error is
+        # as large as the signal at small speeds; measured and predicted are compared after
+        # the same moving average (ENCODER_SMOOTH_S), which leaves the model's response
+        # comparable
+        self.y = {'v': [smooth(y, width) for y in y_v], 'omega': [smooth(y, width) for y in y_w]}
+
+    @staticmethod
+    def values_of(p: np.ndarray, names: Sequence[str], fixed: dict[str, float]
+                  ) -> dict[str, float]:
+        """Return ``fixed`` with the free ``names`` set to ``p``."""
         values = dict(fixed)
         values.update(dict(zip(names, (float(x) for x in p))))
         return values
 
-    def residuals(p: np.ndarray, names: list[str], delay: int) -> np.ndarray:
-        outs = model.replay(values_of(p, names), delay)
+    def residuals(self, values: dict[str, float], delay: int,
+                  masks: Sequence[np.ndarray] | None = None) -> np.ndarray:
+        """Return the residuals of v and omega, each over its measured spread, on ``masks``."""
+        masks = self.train if masks is None else masks
+        outs = self.model.replay(values, delay)
         parts = []
-        for out, m, yv, yw in zip(outs, train, y_v, y_w):
-            parts.append((smooth(out[3], width)[m] - yv[m]) / scale_v)
-            parts.append((smooth(out[4], width)[m] - yw[m]) / scale_w)
+        for out, m, yv, yw in zip(outs, masks, self.y['v'], self.y['omega']):
+            parts.append((smooth(out[3], self.width)[m] - yv[m]) / self.scale['v'])
+            parts.append((smooth(out[4], self.width)[m] - yw[m]) / self.scale['omega'])
         return np.concatenate(parts)
 
-    def fit(names: list[str], delay: int, x0: np.ndarray) -> Any:
+    def lsq(self, names: Sequence[str], delay: int, fixed: dict[str, float],
+            x0: np.ndarray | None = None, max_nfev: int = 200) -> Any:
+        """Fit ``names`` at ``delay`` by bounded least squares (trf) from x0 (or ``fixed``)."""
+        from scipy.optimize import least_squares
+        names = list(names)
         lo = np.array([BOUNDS[n][0] for n in names])
         hi = np.array([BOUNDS[n][1] for n in names])
+        if 'omega_kinetic' in names:   # at most the breakaway level (fixed meanwhile)
+            hi[names.index('omega_kinetic')] = max(fixed['omega_breakaway'], 1e-9)
+        if x0 is None:
+            x0 = np.array([fixed[n] for n in names], dtype=float)
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
-        return least_squares(residuals, x0, bounds=(lo, hi), args=(names, delay),
-                             x_scale=np.array([0.05 if n == 'wheel_time_constant' else 0.1
-                                               for n in names]),
-                             method='trf', xtol=1e-8, ftol=1e-8, max_nfev=200)
+        return least_squares(
+            lambda p: self.residuals(self.values_of(p, names, fixed), delay), x0,
+            bounds=(lo, hi), x_scale=np.array([X_SCALE.get(n, 0.1) for n in names]),
+            method='trf', xtol=1e-8, ftol=1e-8, max_nfev=max_nfev)
 
-    def screen(delay: int, names: list[str], stiction: float) -> tuple[float, dict[str, float]]:
-        # the cost of a delay with the lag searched (bounded scalar minimization) and the
-        # gains and biases, in which the replayed response is affine, solved for exactly
-        linear = 'v_gain' in names
-        neutral = dict(fixed, omega_stiction=stiction)
+    def project(self, values: dict[str, float], delay: int,
+                linear: Sequence[str] = ('v', 'omega')
+                ) -> tuple[dict[str, float], dict[str, float]]:
+        """
+        Return each axis's cost and the values, gains and biases of ``linear`` solved for.
 
-        def project(tc: float) -> tuple[float, dict[str, float]]:
-            values = dict(neutral, wheel_time_constant=tc)
-            if linear:
-                values.update(v_gain=1.0, omega_gain=1.0, v_bias=0.0, omega_bias=0.0)
-            outs = model.replay(values, delay)
-            cost = 0.0
-            for axis, row, ys, sc in (('v', 3, y_v, scale_v), ('omega', 4, y_w, scale_w)):
-                u = np.concatenate([smooth(out[row], width)[m] for out, m in zip(outs, train)])
-                y = np.concatenate([yy[m] for yy, m in zip(ys, train)])
-                if linear:
-                    a = np.column_stack([u, np.ones_like(u)])
-                    g, b = np.linalg.lstsq(a, y, rcond=None)[0]
-                    lo, hi = BOUNDS[f'{axis}_gain']
-                    values[f'{axis}_gain'] = float(np.clip(g, lo, hi))
-                    values[f'{axis}_bias'] = float(np.clip(b, *BOUNDS[f'{axis}_bias']))
-                    u = values[f'{axis}_gain'] * u + values[f'{axis}_bias']
-                cost += float(np.sum(((u - y) / sc) ** 2))
-            return 0.5 * cost, values
+        The replayed response is affine in the gain and bias of an axis (y = g u + b, u the
+        response with g = 1, b = 0): those are solved for exactly (clipped to their bounds).
+        """
+        values = dict(values)
+        for axis in linear:
+            values.update({f'{axis}_gain': 1.0, f'{axis}_bias': 0.0})
+        outs = self.model.replay(values, delay)
+        costs = {}
+        for axis, row in (('v', 3), ('omega', 4)):
+            u = np.concatenate([smooth(out[row], self.width)[m]
+                                for out, m in zip(outs, self.train)])
+            y = np.concatenate([yy[m] for yy, m in zip(self.y[axis], self.train)])
+            if axis in linear:
+                a = np.column_stack([u, np.ones_like(u)])
+                g, b = np.linalg.lstsq(a, y, rcond=None)[0]
+                values[f'{axis}_gain'] = float(np.clip(g, *BOUNDS[f'{axis}_gain']))
+                values[f'{axis}_bias'] = float(np.clip(b, *BOUNDS[f'{axis}_bias']))
+                u = values[f'{axis}_gain'] * u + values[f'{axis}_bias']
+            costs[axis] = 0.5 * float(np.sum(((u - y) / self.scale[axis]) ** 2))
+        return costs, values
 
-        if 'wheel_time_constant' not in names:
-            return project(fixed['wheel_time_constant'])
-        r = minimize_scalar(lambda tc: project(tc)[0], bounds=BOUNDS['wheel_time_constant'],
-                            method='bounded', options={'xatol': 1e-4})
-        return project(float(r.x))
+    def first_order(self, names: list[str], fixed: dict[str, float]
+                    ) -> tuple[int, Any, dict[int, float]]:
+        """
+        Search the delay of first_order and fit it: (delay, least-squares result, costs).
 
-    def search(names: list[str]) -> tuple[int, Any, dict[int, float]]:
-        # whole odometry steps, then every internal step within one step of the best,
-        # screened; a full least-squares fit at the best; with a turn deadband fitted, the
-        # steps within one odometry step are screened again with it, until the best delay
-        # stays (the deadband is what the screening leaves out)
-        s = model.substeps
-        top = max(1, int(round(max_delay_s / model.h)))
+        Whole odometry steps, then every internal step within one step of the best, each
+        screened (the lag by a bounded scalar search, the gains and biases solved); a full
+        least-squares fit at the best; with a turn deadband fitted, the steps within one
+        odometry step are screened again with it, until the best delay stays (the deadband
+        is what the screening leaves out).
+        """
+        from scipy.optimize import minimize_scalar
+        s = self.model.substeps
+        top = self.top
         costs: dict[int, float] = {}
         starts: dict[int, dict[str, float]] = {}
         stiction = 0.0
+        linear = ('v', 'omega') if 'v_gain' in names else ()
+
+        def screen(delay: int) -> tuple[float, dict[str, float]]:
+            neutral = dict(fixed, omega_stiction=stiction)
+
+            def cost(tc: float) -> tuple[float, dict[str, float]]:
+                c, values = self.project(dict(neutral, wheel_time_constant=tc), delay, linear)
+                return c['v'] + c['omega'], values
+
+            if 'wheel_time_constant' not in names:
+                return cost(fixed['wheel_time_constant'])
+            r = minimize_scalar(lambda tc: cost(tc)[0], bounds=BOUNDS['wheel_time_constant'],
+                                method='bounded', options={'xatol': 1e-4})
+            return cost(float(r.x))
 
         def try_delay(d: int) -> None:
             if 0 <= d <= top and d not in costs:
-                costs[d], starts[d] = screen(d, names, stiction)
+                costs[d], starts[d] = screen(d)
 
         for d in range(0, top + 1, s):
             try_delay(d)
@@ -452,7 +565,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         fits: dict[int, Any] = {}
         for _ in range(MAX_RESCREENS + 1):
             start = dict(starts[centre], omega_stiction=max(stiction, START['omega_stiction']))
-            fits[centre] = fit(names, centre, np.array([start[n] for n in names]))
+            fits[centre] = self.lsq(names, centre, fixed, np.array([start[n] for n in names]))
             fitted = dict(zip(names, fits[centre].x)).get('omega_stiction', 0.0)
             if fitted <= STICTION_RESCREEN:
                 break
@@ -469,19 +582,133 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             costs[d] = float(r.cost)
         return best, fits[best], costs
 
-    names = list(free)
+    def local_delay(self, names: list[str], delay: int, fixed: dict[str, float],
+                    result: Any) -> tuple[int, Any]:
+        """Move the delay by internal steps while the refit (warm) lowers the cost."""
+        best_d, best_r = delay, result
+        for step in (1, -1):
+            d, moved = best_d + step, False
+            while 0 <= d <= self.top:
+                r = self.lsq(names, d, fixed, best_r.x, max_nfev=60)
+                if r.cost >= best_r.cost:
+                    break
+                best_d, best_r, moved = d, r, True
+                d += step
+            if moved:
+                break
+        return best_d, best_r
+
+    def second_order_start(self, values: dict[str, float], delay: int,
+                           linear: Sequence[str]) -> dict[str, float]:
+        """Return values with each axis's (w_n, zeta) the best of a grid, gains solved."""
+        best: dict[str, tuple[float, dict[str, float]]] = {}
+        for zeta in GRID_DAMPING:
+            for wn in GRID_FREQUENCY:
+                trial = dict(values, wheel_time_constant=0.0, v_natural_frequency=wn,
+                             v_damping=zeta, omega_natural_frequency=wn, omega_damping=zeta)
+                costs, projected = self.project(trial, delay, linear)
+                for axis in ('v', 'omega'):
+                    if axis not in best or costs[axis] < best[axis][0]:
+                        best[axis] = (costs[axis], projected)
+        out = dict(values, wheel_time_constant=0.0)
+        for axis in ('v', 'omega'):
+            chosen = best[axis][1]
+            for name in (f'{axis}_natural_frequency', f'{axis}_damping', f'{axis}_gain',
+                         f'{axis}_bias'):
+                out[name] = chosen[name]
+        return out
+
+    def breakaway_costs(self, values: dict[str, float], delay: int,
+                        levels: Sequence[float]) -> list[tuple[float, dict[str, float]]]:
+        """Return (cost, values) of each breakaway level, the omega gain and bias solved."""
+        out = []
+        for level in levels:
+            trial = dict(values, omega_breakaway=float(level),
+                         omega_kinetic=min(values['omega_kinetic'], float(level)))
+            costs, projected = self.project(trial, delay, ('omega',))
+            out.append((costs['v'] + costs['omega'], projected))
+        return out
+
+    def breakaway_start(self, values: dict[str, float], delay: int, top: float
+                        ) -> dict[str, float]:
+        """Return values with the best (breakaway, kinetic) of a grid up to ``top`` [rad/s]."""
+        best: tuple[float, dict[str, float]] | None = None
+        for level in np.linspace(top / BREAKAWAY_GRID, top, BREAKAWAY_GRID):
+            for share in (0.0, 0.5, 1.0):
+                trial = dict(values, omega_stiction=0.0, omega_kinetic=share * float(level))
+                cost, projected = self.breakaway_costs(trial, delay, [level])[0]
+                if best is None or cost < best[0]:
+                    best = (cost, projected)
+        assert best is not None
+        return best[1]
+
+    def heldout(self, values: dict[str, float], delay: int) -> tuple[dict[str, float], float,
+                                                                     int]:
+        """Return the fit % of v and omega on the held-out third, its RSS and size."""
+        outs = self.model.replay(values, delay)
+        fits, rss, n = {}, 0.0, 0
+        for axis, row in (('v', 3), ('omega', 4)):
+            y = np.concatenate([yy[m] for yy, m in zip(self.y[axis], self.test)])
+            yhat = np.concatenate([smooth(out[row], self.width)[m]
+                                   for out, m in zip(outs, self.test)])
+            fits[axis] = fit_percent(y, yhat)
+            rss += float(np.sum(((yhat - y) / self.scale[axis]) ** 2))
+            n += len(y)
+        return fits, rss, n
+
+
+def _at_bound(name: str, value: float, fixed: dict[str, float]) -> float | None:
+    """Return the bound a fitted value sits on, or None."""
+    lo, hi = BOUNDS[name]
+    if name == 'omega_kinetic':
+        hi = fixed['omega_breakaway']
+    tol = AT_BOUND * X_SCALE.get(name, 0.1)
+    if value - lo <= tol:
+        return lo
+    if hi - value <= tol:
+        return hi
+    return None
+
+
+def _judge(fitter: _Fitter, structure: str, names: list[str], delay: int, result: Any,
+           fixed: dict[str, float], refit: Any) -> _Fit:
+    """
+    Intervals of a fit; parameters on a bound or not identifiable are fixed, the rest refit.
+
+    95 %: 1.96 sigma of s^2 (J^T J)^-1 at the optimum. A parameter on a bound of its range
+    is fixed there (an active constraint: "at its bound"); one whose interval is wider than
+    :data:`IDENTIFIABLE_HALF_WIDTH` is not identifiable: kept neutral, the others refitted
+    with ``refit(names, fixed) -> (delay, result)``.
+    """
+    fixed = dict(fixed)
+    warnings: list[str] = []
+    not_identifiable: list[str] = []
+    at_bound: list[str] = []
+    k0 = len(names)
     while True:
-        delay, result, costs = search(names)
+        values = fitter.values_of(result.x, names, fixed)
+        keep = []
+        for i, n in enumerate(names):
+            bound = _at_bound(n, values[n], fixed)
+            if bound is None:
+                keep.append(i)
+            else:
+                fixed[n] = values[n] = float(bound)
+                at_bound.append(n)
+        jac = result.jac[:, keep]
+        x = result.x[keep]
+        names = [names[i] for i in keep]
+        fixed.update(values)
         m, k = len(result.fun), len(names)
         s2 = 2.0 * float(result.cost) / max(m - k, 1)
-        jtj = result.jac.T @ result.jac
-        cov = np.linalg.pinv(jtj) * s2
-        half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        if np.linalg.matrix_rank(jtj) < k:
-            rank_bad = [n for n, col in zip(names, result.jac.T)
-                        if float(np.linalg.norm(col)) < 1e-9]
+        if k:
+            jtj = jac.T @ jac
+            cov = np.linalg.pinv(jtj) * s2
+            half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            rank_bad = ([n for n, col in zip(names, jac.T) if float(np.linalg.norm(col)) < 1e-9]
+                        if np.linalg.matrix_rank(jtj) < k else [])
         else:
-            rank_bad = []
+            half, rank_bad = np.zeros(0), []
         wide = [n for n, hw in zip(names, half)
                 if n in rank_bad or not math.isfinite(hw) or hw > IDENTIFIABLE_HALF_WIDTH[n]]
         if not wide:
@@ -495,15 +722,177 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                         f'+-{half[names.index(worst)]:.3g}): kept at {NEUTRAL[worst]:g}')
         not_identifiable.append(worst)
         names.remove(worst)
-    values = values_of(result.x, names)
-    intervals = {f'base.{n}': [float(result.x[i] - half[i]), float(result.x[i] + half[i])]
+        fixed[worst] = NEUTRAL[worst]
+        delay, result = refit(names, fixed)
+    intervals = {f'base.{n}': [float(x[i] - half[i]), float(x[i] + half[i])]
                  for i, n in enumerate(names)}
+    fit = _Fit(structure, delay, dict(fixed), intervals, warnings, not_identifiable, at_bound,
+               k0 + 1)
+    fit.values['_s2'] = s2
+    return fit
+
+
+def _breakaway_interval(fitter: _Fitter, fit: _Fit, top: float) -> None:
+    """
+    Add the 95 % interval of omega_breakaway: where the cost stays within chi2 s^2 / 2.
+
+    The response moves with the breakaway level only when a breakaway moves by an internal
+    step (a staircase): the interval is that of the likelihood ratio, the levels whose cost
+    (the omega gain and bias solved again) is within 0.5 chi2_95(1) s^2 of the least,
+    scanned in steps of ``top`` / 400 [rad/s].
+    """
+    values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
+    s_b = values['omega_breakaway']
+    step = top / 400.0
+    limit = None
+    ends = []
+    for direction in (-1.0, 1.0):
+        level, edge = s_b, s_b
+        for _ in range(200):
+            level = level + direction * step
+            if level <= 0.0 or level > BOUNDS['omega_breakaway'][1]:
+                break
+            cost = fitter.breakaway_costs(values, fit.delay, [level])[0][0]
+            if limit is None:
+                base = fitter.breakaway_costs(values, fit.delay, [s_b])[0][0]
+                limit = base + 0.5 * CHI2_95 * fit.values['_s2']
+            if cost > limit:
+                break
+            edge = level
+        ends.append(edge)
+    fit.intervals['base.omega_breakaway'] = [max(ends[0] - step, 0.0), ends[1] + step]
+
+
+def _closed_loop(logs: Sequence[VelocityLog]) -> str:
+    """Return why the logs look closed loop (a controller's topic), or ''."""
+    for log in logs:
+        found = [t for t in log.topics if t in CLOSED_LOOP_TOPICS
+                 or t.endswith('_controller/state')]
+        if found:
+            return f'{log.name} has {", ".join(sorted(found))}'
+    return ''
+
+
+def identify(logs: Sequence[VelocityLog], config: Config,
+             max_delay_s: float = MAX_DELAY_S, model: str | None = None) -> Identification:
+    """
+    Fit the velocity base of ``config`` to the logs; return an :class:`Identification`.
+
+    ``config`` gives what is not fitted: the base's speed limiter, slips, robot geometry,
+    ``plant.substeps`` (the delay's resolution) and ``base.odometry`` (what ``/odom``
+    reports). The logs must share one odometry period. Every structure of
+    :data:`STRUCTURES` is fitted (with wheel odometry: :data:`WHEEL_STRUCTURES`) and the one
+    of least BIC on the held-out third chosen; ``model`` forces one.
+    """
+    logs = list(logs)
+    dts = [log.dt for log in logs]
+    dt = float(np.median(dts))
+    if any(abs(d - dt) > 1e-3 * dt for d in dts):
+        raise IdentificationError('the logs have different odometry periods: '
+                                  + ', '.join(f'{d:.4g} s' for d in dts))
+    check_excitation(logs, config)
+    config = config.with_values(plant__model='velocity', scenario__dt=dt)
+    truth = config.base.odometry == 'truth'
+    candidates = list(STRUCTURES) if truth else list(WHEEL_STRUCTURES)
+    if model is not None and model not in candidates:
+        why = ('' if model not in STRUCTURES else
+               ': wheel odometry (base.odometry: encoders) sees only the wheels\' dynamics')
+        raise IdentificationError(f'--model {model}: expected one of '
+                                  f'{", ".join(candidates)}{why}')
+    base_model = _Model(config, logs, dt)
+    warnings: list[str] = []
+    jitter = max(float(np.max(np.abs(np.diff(log.t) - dt))) for log in logs)
+    if jitter > 0.2 * dt:
+        warnings.append(f'the odometry period varies by up to {jitter * 1e3:.3g} ms around '
+                        f'{dt * 1e3:.3g} ms; the model steps at the median')
+    closed = _closed_loop(logs)
+    if closed:
+        warnings.append(f'this log looks closed loop ({closed}): the commands answer the '
+                        'odometry, so an open-loop model fitted to it can be biased (a delay '
+                        "or lag that is the loop's own oscillation); run the excitation node "
+                        'for an identification log (doc/identify.md)')
+    train, test = _masks(logs, dt)
+    width = 1 if truth else max(int(round(ENCODER_SMOOTH_S / dt)), 1)
+    fitter = _Fitter(base_model, logs, train, test, width, max_delay_s)
+    hidden: list[str] = []
+    if not truth:
+        # the wheels' odometry reports what the wheels do, not what the ground does
+        hidden = ['v_gain', 'omega_gain', 'v_bias', 'omega_bias', 'omega_stiction']
+        warnings.append('/odom is wheel odometry (base.odometry: encoders): v_gain, omega_gain, '
+                        'the biases, omega_stiction and icr_offset act on the ground, not on '
+                        'the wheels, and are not identifiable from it (kept neutral); record a '
+                        'localisation as /odom and set base.odometry: truth')
+    wanted = candidates if model is None else _lineage(model)
+    cmd = np.concatenate([np.clip(np.abs(log.omega_cmd), 0.0, config.base.omega_max)
+                          for log in logs])
+    top_break = min(BREAKAWAY_SHARE * float(np.percentile(cmd, 95)),
+                    BOUNDS['omega_breakaway'][1])
+    fits: dict[str, _Fit] = {}
+    for name in [n for n in STRUCTURES if n in wanted]:
+        names = [n for n in structure_parameters(name) if n not in hidden]
+        second, breakaway, drift = STRUCTURES[name]
+        linear = ('omega',) if drift else ('v', 'omega')
+        if 'v_gain' not in names:
+            linear = ()
+        if name == 'first_order':
+            fixed = dict(NEUTRAL)
+
+            def refit(free: list[str], fixed: dict[str, float]) -> tuple[int, Any]:
+                d, r, _ = fitter.first_order(free, fixed)
+                return d, r
+
+            delay, result, costs = fitter.first_order(names, fixed)
+        else:
+            parent = fits[PARENT[name]]
+            fixed = {k: v for k, v in parent.values.items() if not k.startswith('_')}
+            fixed.update({n: NEUTRAL[n] for n in parent.not_identifiable})
+            delay = parent.delay
+            if second and not STRUCTURES[PARENT[name]][0]:
+                fixed = fitter.second_order_start(fixed, delay, linear)
+            if breakaway and not STRUCTURES[PARENT[name]][1]:
+                fixed = fitter.breakaway_start(fixed, delay, top_break)
+            lsq_names = [n for n in names if n != 'omega_breakaway']
+            result = fitter.lsq(lsq_names, delay, fixed)
+            delay, result = fitter.local_delay(lsq_names, delay, fixed, result)
+            if breakaway:
+                # the breakaway level moves the response in steps: a finer scan around it,
+                # then the rest again
+                fixed = fitter.values_of(result.x, lsq_names, fixed)
+                s_b = fixed['omega_breakaway']
+                step = top_break / BREAKAWAY_GRID
+                levels = np.linspace(max(s_b - step, step / 10.0), s_b + step, 21)
+                scan = fitter.breakaway_costs(fixed, delay, levels)
+                fixed = min(scan, key=lambda c: c[0])[1]
+                result = fitter.lsq(lsq_names, delay, fixed)
+            names = lsq_names
+            costs = {}
+
+            def refit(free: list[str], fixed: dict[str, float], delay: int = delay
+                      ) -> tuple[int, Any]:
+                return delay, fitter.lsq(free, delay, fixed)
+
+        fit = _judge(fitter, name, list(names), delay, result, fixed, refit)
+        if breakaway:
+            fit.parameters += 1
+            _breakaway_interval(fitter, fit, top_break)
+        fit.costs = costs
+        values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
+        fit.fits, rss, n = fitter.heldout(values, fit.delay)
+        fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
+        fits[name] = fit
+    chosen = fits[model] if model is not None else min(fits.values(), key=lambda f: f.bic)
+    values = {k: v for k, v in chosen.values.items() if not k.startswith('_')}
+    warnings.extend(chosen.warnings)
+    not_identifiable = hidden + chosen.not_identifiable
+    intervals = dict(chosen.intervals)
+    delay = chosen.delay
     # the delay: to the resolution h of the search
-    total = delay * model.h
-    delay_steps = int(delay // model.substeps)
-    rest = (delay - delay_steps * model.substeps) * model.h
-    intervals['base.delay'] = [max(rest - 0.5 * model.h, 0.0), rest + 0.5 * model.h]
-    icr, icr_half, why = (_icr_offset(logs, train) if truth else
+    total = delay * base_model.h
+    delay_steps = int(delay // base_model.substeps)
+    rest = (delay - delay_steps * base_model.substeps) * base_model.h
+    intervals['base.delay'] = [max(rest - 0.5 * base_model.h, 0.0), rest + 0.5 * base_model.h]
+    drift = (values['drift_x'], values['drift_y'])
+    icr, icr_half, why = (_icr_offset(logs, train, drift) if truth else
                           (None, math.inf, None))
     if icr is not None and icr_half > IDENTIFIABLE_HALF_WIDTH['icr_offset']:
         why = f'base.icr_offset is not identifiable from this log (95 % interval +-{icr_half:.3g})'
@@ -517,22 +906,24 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         icr = float(np.clip(icr, -1.0, 1.0))
         intervals['base.icr_offset'] = [icr - icr_half, icr + icr_half]
     parameters = {'base.delay_steps': delay_steps, 'base.delay': rest,
-                  **{f'base.{n}': values[n] for n in FITTED}, 'base.icr_offset': icr}
-    outs = model.replay(dict(values, icr_offset=icr), delay)
-    fits = {}
-    for axis, row, ys in (('v', 3, y_v), ('omega', 4, y_w)):
-        y = np.concatenate([yy[m] for yy, m in zip(ys, test)])
-        yhat = np.concatenate([smooth(out[row], width)[m] for out, m in zip(outs, test)])
-        fits[axis] = fit_percent(y, yhat)
-        if fits[axis] < FIT_WARNING_PERCENT:
-            warnings.append(f'fit of {axis} on the held-out last third is {fits[axis]:.1f} % '
-                            f'(< {FIT_WARNING_PERCENT:g} %): the model does not represent this '
-                            'base well (a dynamic it lacks, noise, or an unmodelled '
-                            'disturbance); the file is written all the same')
+                  **{f'base.{n}': values[n] for n in ALL_FITTED}, 'base.icr_offset': icr}
+    outs = base_model.replay(dict(values, icr_offset=icr), delay, pose=True)
+    for axis in ('v', 'omega'):
+        if chosen.fits[axis] < FIT_WARNING_PERCENT:
+            warnings.append(f'fit of {axis} on the held-out last third is '
+                            f'{chosen.fits[axis]:.1f} % (< {FIT_WARNING_PERCENT:g} %): the '
+                            'model does not represent this base well (a dynamic it lacks, '
+                            'noise, or an unmodelled disturbance); the file is written all '
+                            'the same')
     identified = config.with_values(**{k.replace('.', '__'): v for k, v in parameters.items()})
     predicted = [{'v': out[3], 'omega': out[4], 'x': out[0], 'y': out[1], 'theta': out[2]}
                  for out in outs]
-    return Identification(parameters, intervals, fits['v'], fits['omega'],
+    comparison = [{'structure': f.structure, 'parameters': f.parameters,
+                   'fit_percent_v': f.fits['v'], 'fit_percent_omega': f.fits['omega'],
+                   'bic': f.bic, 'chosen': f is chosen} for f in fits.values()]
+    first = fits.get('first_order')
+    return Identification(parameters, intervals, chosen.fits['v'], chosen.fits['omega'],
                           int(sum(len(log.t) for log in logs)), warnings,
-                          _observed(logs, dt), total, dt, model.substeps, identified, logs,
-                          predicted, costs, not_identifiable)
+                          _observed(logs, dt), total, dt, base_model.substeps, identified,
+                          logs, predicted, first.costs if first else {}, not_identifiable,
+                          chosen.structure, comparison, list(chosen.at_bound), closed)
