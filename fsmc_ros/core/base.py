@@ -57,6 +57,7 @@ every run of a batch has its own lag, delay, slip and encoder resolution.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -169,7 +170,7 @@ def encoder_angle(phi: Any, ticks: Any, lib: Any = SCALAR) -> Any:
     return np.where(ticks > 0, np.floor(phi / q) * q, phi)
 
 
-def exp2(a: np.ndarray, t: float) -> np.ndarray:
+def exp2(a: Any, t: float) -> np.ndarray:
     """
     Return e^(A t) of a real 2 x 2 matrix A in closed form (Cayley-Hamilton).
 
@@ -177,10 +178,14 @@ def exp2(a: np.ndarray, t: float) -> np.ndarray:
     e^(A t) = e^(tau t / 2) (cosh(mu t) I + t sinh(mu t) / (mu t) B); mu is imaginary for an
     underdamped A (cos, sin), and sinh(x) / x its series near x = 0 (critical damping).
     """
-    tau = float(a[0, 0] + a[1, 1])
-    mu2 = 0.25 * tau * tau - float(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
-    b = a - 0.5 * tau * np.eye(2)
-    x2 = mu2 * t * t   # (mu t)^2, real
+    return np.array(_exp2(float(a[0][0]), float(a[0][1]), float(a[1][0]), float(a[1][1]), t))
+
+
+def _exp2(a00: float, a01: float, a10: float, a11: float,
+          t: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Return e^(A t) of A = [[a00, a01], [a10, a11]] as nested tuples (:func:`exp2`)."""
+    tau = a00 + a11
+    x2 = (0.25 * tau * tau - (a00 * a11 - a01 * a10)) * t * t   # (mu t)^2, real
     if abs(x2) < 1e-6:
         ch = 1.0 + x2 / 2.0 + x2 * x2 / 24.0
         sh = 1.0 + x2 / 6.0 + x2 * x2 / 120.0   # sinh(x) / x
@@ -190,9 +195,13 @@ def exp2(a: np.ndarray, t: float) -> np.ndarray:
     else:
         x = math.sqrt(-x2)
         ch, sh = math.cos(x), math.sin(x) / x
-    return math.exp(0.5 * tau * t) * (ch * np.eye(2) + t * sh * b)
+    g = math.exp(0.5 * tau * t)
+    d = 0.5 * (a00 - a11)
+    return ((g * (ch + t * sh * d), g * t * sh * a01),
+            (g * t * sh * a10, g * (ch - t * sh * d)))
 
 
+@functools.lru_cache(maxsize=4096)
 def second_order_coefficients(frequency: float, damping: float, h: float) -> tuple[float, ...]:
     """
     Return one axis's :data:`AXIS_COEFFICIENTS` for w_n = ``frequency``, zeta, step h.
@@ -200,16 +209,16 @@ def second_order_coefficients(frequency: float, damping: float, h: float) -> tup
     z = (a - a_sp, a') with the set point held: z(s) = e^(A s) z(0),
     A = [[0, 1], [-w_n^2, -2 zeta w_n]]. c0 = 1 (the value at s = 0 is continuous),
     p = e^(A h) (value and rate at h), m = the first row of e^(A h/2) (the value at h/2),
-    g = the first row of int_0^h e^(A s) ds = A^-1 (e^(A h) - I) (the wheel angle).
+    g = the first row of int_0^h e^(A s) ds = A^-1 (e^(A h) - I) (the wheel angle), with
+    A^-1 = [[-2 zeta / w_n, -1 / w_n^2], [1, 0]].
     """
-    a = np.array([[0.0, 1.0], [-frequency ** 2, -2.0 * damping * frequency]])
-    full = exp2(a, h)
-    half = exp2(a, 0.5 * h)
-    # A^-1 = [[-2 zeta / w_n, -1 / w_n^2], [1, 0]]
-    inv = np.array([[-2.0 * damping / frequency, -1.0 / frequency ** 2], [1.0, 0.0]])
-    g = inv @ (full - np.eye(2))
-    return (1.0, float(full[0, 0]), float(full[0, 1]), float(full[1, 0]), float(full[1, 1]),
-            float(half[0, 0]), float(half[0, 1]), float(g[0, 0]), float(g[0, 1]))
+    a10, a11 = -frequency * frequency, -2.0 * damping * frequency
+    (p00, p01), (p10, p11) = _exp2(0.0, 1.0, a10, a11, h)
+    (m00, m01), _ = _exp2(0.0, 1.0, a10, a11, 0.5 * h)
+    i00, i01 = -2.0 * damping / frequency, -1.0 / (frequency * frequency)
+    g0 = i00 * (p00 - 1.0) + i01 * p10
+    g1 = i00 * p01 + i01 * (p11 - 1.0)
+    return (1.0, p00, p01, p10, p11, m00, m01, g0, g1)
 
 
 def first_order_coefficients(decay: float, decay_half: float, angle_gain: float,

@@ -92,8 +92,8 @@ AXIS_LIMIT = {'v': 'v_max', 'omega': 'omega_max'}
 # spread (the odometry's precision, not the model's) do not count.
 RESOLUTION = 1e-3
 # The second-order start grid: damping ratios and natural frequencies [rad/s].
-GRID_DAMPING = (0.1, 0.2, 0.35, 0.5, 0.7, 1.0, 1.5)
-GRID_FREQUENCY = tuple(float(f) for f in np.geomspace(2.0, 80.0, 12))
+GRID_DAMPING = (0.15, 0.3, 0.5, 0.7, 1.0)
+GRID_FREQUENCY = tuple(float(f) for f in np.geomspace(3.0, 60.0, 10))
 BREAKAWAY_GRID = 30       # breakaway levels screened, up to BREAKAWAY_SHARE of the command
 BREAKAWAY_SHARE = 0.8
 # The structures, each as (second order, breakaway, drift); the one it starts from.
@@ -491,7 +491,7 @@ class _Fitter:
         return least_squares(
             lambda p: self.residuals(self.values_of(p, names, fixed), delay), x0,
             bounds=(lo, hi), x_scale=np.array([X_SCALE.get(n, 0.1) for n in names]),
-            method='trf', xtol=1e-8, ftol=1e-8, max_nfev=max_nfev)
+            method='trf', xtol=1e-8, ftol=1e-8, max_nfev=max_nfev, tr_solver='lsmr')
 
     def project(self, values: dict[str, float], delay: int,
                 linear: Sequence[str] = ('v', 'omega')
@@ -582,41 +582,87 @@ class _Fitter:
             costs[d] = float(r.cost)
         return best, fits[best], costs
 
-    def local_delay(self, names: list[str], delay: int, fixed: dict[str, float],
-                    result: Any) -> tuple[int, Any]:
-        """Move the delay by internal steps while the refit (warm) lowers the cost."""
-        best_d, best_r = delay, result
+    def fit_at(self, names: list[str], delay: int, fixed: dict[str, float],
+               breakaway: bool, top: float, x0: np.ndarray | None = None,
+               max_nfev: int = 200) -> tuple[Any, dict[str, float]]:
+        """
+        Fit ``names`` at ``delay``; with a breakaway, alternate with a scan of its level.
+
+        The response moves with the breakaway level in steps (a breakaway moves by whole
+        internal steps): least squares cannot fit it, so it is scanned (21 levels within
+        one grid step, ``top`` / :data:`BREAKAWAY_GRID` [rad/s], of the last), then the rest
+        fitted again, while the cost falls (at most three times).
+        """
+        result = self.lsq(names, delay, fixed, x0, max_nfev)
+        if not breakaway:
+            return result, fixed
+        fixed = self.values_of(result.x, names, fixed)
+        step = top / BREAKAWAY_GRID
+        for _ in range(3):
+            s_b = fixed['omega_breakaway']
+            levels = np.linspace(max(s_b - step, step / 10.0), s_b + step, 21)
+            _, new = min(self.breakaway_costs(fixed, delay, levels), key=lambda c: c[0])
+            if new['omega_breakaway'] == s_b:
+                break
+            again = self.lsq(names, delay, new, None, max_nfev)
+            if again.cost >= result.cost:
+                break
+            result, fixed = again, self.values_of(again.x, names, new)
+        return result, fixed
+
+    def local_delay(self, delay: int, result: Any, fixed: dict[str, float],
+                    fit: Any) -> tuple[int, Any, dict[str, float]]:
+        """
+        Move the delay by internal steps while the refit lowers the cost.
+
+        ``fit(delay, fixed, x0) -> (result, fixed)`` fits at a delay from x0 (warm).
+        """
+        best = (delay, result, fixed)
         for step in (1, -1):
-            d, moved = best_d + step, False
+            d, moved = best[0] + step, False
             while 0 <= d <= self.top:
-                r = self.lsq(names, d, fixed, best_r.x, max_nfev=60)
-                if r.cost >= best_r.cost:
+                r, f = fit(d, best[2], best[1].x)
+                if r.cost >= best[1].cost:
                     break
-                best_d, best_r, moved = d, r, True
+                best, moved = (d, r, f), True
                 d += step
             if moved:
                 break
-        return best_d, best_r
+        return best
 
     def second_order_start(self, values: dict[str, float], delay: int,
-                           linear: Sequence[str]) -> dict[str, float]:
-        """Return values with each axis's (w_n, zeta) the best of a grid, gains solved."""
-        best: dict[str, tuple[float, dict[str, float]]] = {}
-        for zeta in GRID_DAMPING:
-            for wn in GRID_FREQUENCY:
-                trial = dict(values, wheel_time_constant=0.0, v_natural_frequency=wn,
-                             v_damping=zeta, omega_natural_frequency=wn, omega_damping=zeta)
-                costs, projected = self.project(trial, delay, linear)
-                for axis in ('v', 'omega'):
-                    if axis not in best or costs[axis] < best[axis][0]:
-                        best[axis] = (costs[axis], projected)
-        out = dict(values, wheel_time_constant=0.0)
-        for axis in ('v', 'omega'):
-            chosen = best[axis][1]
-            for name in (f'{axis}_natural_frequency', f'{axis}_damping', f'{axis}_gain',
-                         f'{axis}_bias'):
-                out[name] = chosen[name]
-        return out
+                           linear: Sequence[str]) -> tuple[int, dict[str, float]]:
+        """
+        Return a delay and values with each axis's (w_n, zeta) the best of a grid.
+
+        A first-order lag fitted to a base that rings takes a longer delay than the base's:
+        every whole odometry step up to one past ``delay`` is screened, each with the grid
+        (the gains and biases of ``linear`` solved), and the delay of least cost kept.
+        """
+        s = self.model.substeps
+        found: tuple[float, int, dict[str, float]] | None = None
+        for d in range(0, min(self.top, delay + s) + 1, s):
+            best: dict[str, tuple[float, dict[str, float]]] = {}
+            for zeta in GRID_DAMPING:
+                for wn in GRID_FREQUENCY:
+                    trial = dict(values, wheel_time_constant=0.0, v_natural_frequency=wn,
+                                 v_damping=zeta, omega_natural_frequency=wn,
+                                 omega_damping=zeta)
+                    costs, projected = self.project(trial, d, linear)
+                    for axis in ('v', 'omega'):
+                        if axis not in best or costs[axis] < best[axis][0]:
+                            best[axis] = (costs[axis], projected)
+            out = dict(values, wheel_time_constant=0.0)
+            for axis in ('v', 'omega'):
+                chosen = best[axis][1]
+                for name in (f'{axis}_natural_frequency', f'{axis}_damping', f'{axis}_gain',
+                             f'{axis}_bias'):
+                    out[name] = chosen[name]
+            total = best['v'][0] + best['omega'][0]
+            if found is None or total < found[0]:
+                found = (total, d, out)
+        assert found is not None
+        return found[1], found[2]
 
     def breakaway_costs(self, values: dict[str, float], delay: int,
                         levels: Sequence[float]) -> list[tuple[float, dict[str, float]]]:
@@ -748,7 +794,7 @@ def _breakaway_interval(fitter: _Fitter, fit: _Fit, top: float) -> None:
     ends = []
     for direction in (-1.0, 1.0):
         level, edge = s_b, s_b
-        for _ in range(200):
+        for _ in range(60):
             level = level + direction * step
             if level <= 0.0 or level > BOUNDS['omega_breakaway'][1]:
                 break
@@ -848,22 +894,19 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             fixed.update({n: NEUTRAL[n] for n in parent.not_identifiable})
             delay = parent.delay
             if second and not STRUCTURES[PARENT[name]][0]:
-                fixed = fitter.second_order_start(fixed, delay, linear)
+                delay, fixed = fitter.second_order_start(fixed, delay, linear)
             if breakaway and not STRUCTURES[PARENT[name]][1]:
                 fixed = fitter.breakaway_start(fixed, delay, top_break)
             lsq_names = [n for n in names if n != 'omega_breakaway']
-            result = fitter.lsq(lsq_names, delay, fixed)
-            delay, result = fitter.local_delay(lsq_names, delay, fixed, result)
-            if breakaway:
-                # the breakaway level moves the response in steps: a finer scan around it,
-                # then the rest again
-                fixed = fitter.values_of(result.x, lsq_names, fixed)
-                s_b = fixed['omega_breakaway']
-                step = top_break / BREAKAWAY_GRID
-                levels = np.linspace(max(s_b - step, step / 10.0), s_b + step, 21)
-                scan = fitter.breakaway_costs(fixed, delay, levels)
-                fixed = min(scan, key=lambda c: c[0])[1]
-                result = fitter.lsq(lsq_names, delay, fixed)
+
+            def fit_at(d: int, fixed: dict[str, float], x0: np.ndarray | None = None,
+                       lsq_names: list[str] = lsq_names, breakaway: bool = breakaway
+                       ) -> tuple[Any, dict[str, float]]:
+                return fitter.fit_at(lsq_names, d, fixed, breakaway, top_break, x0,
+                                     60 if x0 is not None else 200)
+
+            result, fixed = fit_at(delay, fixed)
+            delay, result, fixed = fitter.local_delay(delay, result, fixed, fit_at)
             names = lsq_names
             costs = {}
 
@@ -874,13 +917,14 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         fit = _judge(fitter, name, list(names), delay, result, fixed, refit)
         if breakaway:
             fit.parameters += 1
-            _breakaway_interval(fitter, fit, top_break)
         fit.costs = costs
         values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
         fit.fits, rss, n = fitter.heldout(values, fit.delay)
         fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
         fits[name] = fit
     chosen = fits[model] if model is not None else min(fits.values(), key=lambda f: f.bic)
+    if STRUCTURES[chosen.structure][1]:
+        _breakaway_interval(fitter, chosen, top_break)
     values = {k: v for k, v in chosen.values.items() if not k.startswith('_')}
     warnings.extend(chosen.warnings)
     not_identifiable = hidden + chosen.not_identifiable
