@@ -347,6 +347,7 @@ def load_velocity_log(path: str | os.PathLike, tolerant: bool = False,
                 raise BagError(f'{path}: {names[topic]} is {info.type}, identification needs '
                                f'{" or ".join(TYPES[topic])}')
         config = bag_config(reader)
+        topics = tuple(sorted(reader.topics))
         raw = read_arrays(reader, [names[t] for t in VELOCITY_LOG_TOPICS])
     odom, cmd = raw[names[tp.ODOM]], raw[names[tp.CMD_VEL]]
     if len(odom['t']) < 2 or len(cmd['t']) < 1:
@@ -373,4 +374,5 @@ def load_velocity_log(path: str | os.PathLike, tolerant: bool = False,
         if end > start and (d.dv.amplitude != 0.0 or d.domega.amplitude != 0.0):
             exclude = (t_abs >= start) & (t_abs <= end + 1e-9)
     return VelocityLog(path.name, t, v_cmd, w_cmd, odom['v'][order], odom['omega'][order],
-                       odom['x'][order], odom['y'][order], odom['yaw'][order], exclude), config
+                       odom['x'][order], odom['y'][order], odom['yaw'][order], exclude,
+                       topics), config

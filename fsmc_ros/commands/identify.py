@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -12,7 +13,12 @@ from fsmc_ros.commands.report import UsageError
 
 UNITS = {'delay_steps': 'steps', 'delay': 's', 'wheel_time_constant': 's', 'v_gain': '',
          'omega_gain': '', 'v_bias': 'm/s', 'omega_bias': 'rad/s', 'omega_stiction': 'rad/s',
-         'icr_offset': 'm'}
+         'icr_offset': 'm', 'v_natural_frequency': 'rad/s', 'v_damping': '',
+         'omega_natural_frequency': 'rad/s', 'omega_damping': '', 'omega_breakaway': 'rad/s',
+         'omega_kinetic': 'rad/s', 'drift_x': 'm/s', 'drift_y': 'm/s'}
+# The metrics --validate compares (predicted on the identified base against measured).
+VALIDATED = ('steady_position_error', 'convergence_time_before_s', 'max_abs_v_c',
+             'max_abs_omega_c')
 
 
 def _config(args: argparse.Namespace, recorded: Any) -> tuple[Any, str]:
@@ -71,14 +77,29 @@ def _plot(result: Any, directory: str) -> list[str]:
     return written
 
 
-def _print(result: Any, bags: list[str], source: str, out: str | None) -> None:
-    """Print the identification as a table: value, 95 % interval, unit."""
+def _print(result: Any, bags: list[str], source: str, out: str | None,
+           forced: bool = False) -> None:
+    """Print the structures compared, then the chosen one as a table: value, interval, unit."""
+    from fsmc_ros.core.identify import structure_parameters
     print(f'fsmc identify: {", ".join(bags)} ({result.samples} samples, odometry period '
           f'{result.dt * 1e3:.4g} ms; config from {source})')
-    for key, value in result.parameters.items():
-        name = key.split('.', 1)[1]
+    print('  structures (held-out last third; BIC = n ln(RSS/n) + k ln n, least chosen'
+          + (', --model forced' if forced else '') + '):')
+    print(f'    {"structure":<30} {"k":>3} {"fit v %":>8} {"fit w %":>8} {"BIC":>11}')
+    for row in result.comparison:
+        mark = '  <- chosen' if row['chosen'] else ''
+        print(f"    {row['structure']:<30} {row['parameters']:>3} "
+              f"{row['fit_percent_v']:>8.2f} {row['fit_percent_omega']:>8.2f} "
+              f"{row['bic']:>11.1f}{mark}")
+    print(f'  structure: {result.structure}')
+    shown = ('delay_steps', 'delay', *structure_parameters(result.structure), 'icr_offset')
+    for name in shown:
+        key = f'base.{name}'
+        value = result.parameters[key]
         iv = result.intervals.get(key)
-        if iv is not None:
+        if name in result.at_bound:
+            cell = f'at its bound ({value:g})'
+        elif iv is not None:
             cell = f'[{iv[0]:.4g}, {iv[1]:.4g}]'
         elif name in result.not_identifiable:
             cell = 'not identifiable (kept)'
@@ -113,9 +134,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
         recorded = recorded if recorded is not None else config
     config, source = _config(args, recorded)
     try:
-        result = identify(logs, config)
+        result = identify(logs, config, model=args.model)
     except IdentificationError as exc:
         raise UsageError(str(exc)) from None
+    validation = (validate(result, args.validate, args.tolerant, remap)
+                  if args.validate else None)
     for line in result.warnings:
         print(f'fsmc: warning: {line}', file=sys.stderr)
     if args.out:
@@ -125,12 +148,68 @@ def cmd_identify(args: argparse.Namespace) -> int:
         Path(args.out).write_text(render_yaml(result.config, header), encoding='utf-8')
     written = _plot(result, args.plots) if args.plots else []
     if args.json:
-        print(json.dumps(result.to_dict(), sort_keys=True))
+        out = result.to_dict()
+        if validation is not None:
+            out['validation'] = validation
+        print(json.dumps(out, sort_keys=True))
         return 0
-    _print(result, list(args.bags), source, args.out)
+    _print(result, list(args.bags), source, args.out, args.model is not None)
+    if validation is not None:
+        _print_validation(validation)
     if written:
         print(f'wrote {len(written)} figure files to {args.plots}')
     return 0
+
+
+def validate(result: Any, bag: str, tolerant: bool, remap: Any) -> dict[str, Any]:
+    """
+    Simulate a closed-loop bag's run on the identified base: predicted and measured metrics.
+
+    The bag's recorded config gives the law, its gains, the reference and the scenario;
+    its ``base.*`` and ``plant`` are replaced by the identified base (``plant.model:
+    velocity``). Measured: the bag's metrics as ``fsmc analyze`` computes them.
+    """
+    from fsmc_ros.analysis.run import load_run
+    from fsmc_ros.bag import BagError
+    from fsmc_ros.bag.runconfig import RECORD
+    from fsmc_ros.core.simulation import disturbance_window, simulate
+    try:
+        run = load_run(bag, tolerant=tolerant, remap=remap)
+    except BagError as exc:
+        raise UsageError(f'--validate: {exc}') from None
+    if run.config is None:
+        raise UsageError(f'--validate {bag}: the bag records no run configuration (the '
+                         f'{RECORD} metadata record of a run of the package, e.g. fsmc sim '
+                         '--out or the recorder in the graph): nothing to simulate')
+    recorded = run.config
+    measured = run.metrics(disturbance_window(recorded), recorded.scenario.threshold,
+                           recorded.path)
+    identified = result.config
+    config = recorded.replace(base=identified.base, plant=dataclasses.replace(
+        recorded.plant, model='velocity', substeps=identified.plant.substeps))
+    predicted = simulate(config).metrics()
+    rows = {}
+    for key in VALIDATED:
+        p, m = predicted.get(key), measured.get(key)
+        ratio = (p / m if p is not None and m is not None and m != 0.0 else None)
+        rows[key] = {'predicted': p, 'measured': m, 'ratio': ratio}
+    return {'bag': bag, 'law': recorded.kinematic.law,
+            'trajectory': recorded.scenario.trajectory,
+            'duration_s': recorded.scenario.duration, 'metrics': rows}
+
+
+def _print_validation(validation: dict[str, Any]) -> None:
+    """Print predicted against measured metrics, one table."""
+    print(f"validation on {validation['bag']} (law {validation['law']}, "
+          f"{validation['trajectory']}, {validation['duration_s']:g} s): the run simulated "
+          'on the identified base')
+    print(f'  {"metric":<28} {"predicted":>11} {"measured":>11} {"ratio":>7}')
+
+    def cell(x: Any, width: int, fmt: str = '.4g') -> str:
+        return f'{"never" if x is None else format(x, fmt):>{width}}'
+    for key, row in validation['metrics'].items():
+        print(f"  {key:<28} {cell(row['predicted'], 11)} {cell(row['measured'], 11)} "
+              f"{cell(row['ratio'], 7, '.3g')}")
 
 
 def add_parser(sub: Any) -> None:
@@ -150,4 +229,15 @@ def add_parser(sub: Any) -> None:
                    'and the path (PNG and PDF)')
     p.add_argument('--tolerant', action='store_true',
                    help='read unfinished bags (recover complete chunks)')
+    p.add_argument('--model', metavar='NAME', help='fit this structure only instead of '
+                   'choosing by held-out BIC: ' + ', '.join(_structures()))
+    p.add_argument('--validate', metavar='BAG2', help="a closed-loop run of the package's "
+                   'controller on the same base (with its recorded config): predict its '
+                   'metrics on the identified base and print them against the measured')
     p.set_defaults(func=cmd_identify)
+
+
+def _structures() -> list[str]:
+    """Return the structures ``--model`` takes."""
+    from fsmc_ros.core.identify import STRUCTURES
+    return list(STRUCTURES)
