@@ -147,13 +147,18 @@ def _second_order_bag(path: Path, zeta: float = 0.15, wn: float = 5.0) -> Path:
 
 def test_second_order_base_reports_its_lower_fit(tmp_path: Path,
                                                  capsys: pytest.CaptureFixture) -> None:
-    """A wheel loop the model lacks: the fit is below 80 %, a warning says so, file written."""
+    """
+    A wheel loop first_order lacks: below 80 %, a warning says so, file written.
+
+    Chosen by the data, the second-order structure represents it (test_identify_structures).
+    """
     bag = _second_order_bag(tmp_path / 'second_order')
     out = tmp_path / 'identified.yaml'
     config = tmp_path / 'truth.yaml'
     config.write_text('/**:\n  ros__parameters:\n    base:\n      odometry: truth\n',
                       encoding='utf-8')
-    rc, got, err = _identify(capsys, str(bag), '--config', str(config), '--out', str(out))
+    rc, got, err = _identify(capsys, str(bag), '--config', str(config), '--out', str(out),
+                             '--model', 'first_order')
     assert rc == 0, err
     assert min(got['fit_percent_v'], got['fit_percent_omega']) < 80.0, got
     assert any('held-out' in w and '< 80 %' in w for w in got['warnings'])

@@ -922,6 +922,29 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         fit.fits, rss, n = fitter.heldout(values, fit.delay)
         fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
         fits[name] = fit
+    # a child that only adds the drift must not fit its parent's parameters better than the
+    # parent did (the breakaway level's staircase has local minima): the parent is refitted
+    # from the child's values without the drift, and kept if that is better
+    for name, (second, breakaway, drift) in STRUCTURES.items():
+        parent = PARENT.get(name)
+        if not (drift and breakaway and parent in fits and name in fits) or STRUCTURES[
+                parent][2] or STRUCTURES[parent][:2] != (second, breakaway):
+            continue
+        old = fits[parent]
+        start = {k: v for k, v in fits[name].values.items() if not k.startswith('_')}
+        start.update(drift_x=0.0, drift_y=0.0)
+        free = [n for n in structure_parameters(parent)
+                if n not in hidden and n != 'omega_breakaway' and n not in old.at_bound
+                and n not in old.not_identifiable]
+        result, start = fitter.fit_at(free, fits[name].delay, start, True, top_break)
+        if 2.0 * result.cost < old.values['_s2'] * max(len(result.fun) - len(free), 1):
+            fit = _judge(fitter, parent, free, fits[name].delay, result, start,
+                         lambda f, x, d=fits[name].delay: (d, fitter.lsq(f, d, x)))
+            fit.parameters, fit.costs = old.parameters, old.costs
+            values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
+            fit.fits, rss, n = fitter.heldout(values, fit.delay)
+            fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
+            fits[parent] = fit
     chosen = fits[model] if model is not None else min(fits.values(), key=lambda f: f.bic)
     if STRUCTURES[chosen.structure][1]:
         _breakaway_interval(fitter, chosen, top_break)
