@@ -110,8 +110,8 @@ def test_world_drift_turns_in_the_body_frame() -> None:
     for k in range(1, 101):
         b.step((k - 1) * DT, DT, 0.0, 0.5)
         x, y, th, v, w = b.odometry(DT)
-        assert x == pytest.approx(0.05 * k * DT, abs=1e-12) and y == pytest.approx(0.0,
-                                                                                    abs=1e-12)
+        assert x == pytest.approx(0.05 * k * DT, abs=1e-12)
+        assert y == pytest.approx(0.0, abs=1e-12)
         assert v == pytest.approx(0.05 * math.cos(th), abs=1e-12)
     assert th == pytest.approx(1.0, abs=1e-12)
 

@@ -151,8 +151,9 @@ def test_validate_predicts_the_closed_loop(tmp_path: Path,
                  'second_order+drift', '--validate', str(run)]) == 0
     out = capsys.readouterr().out
     assert 'predicted' in out and 'measured' in out and 'steady_position_error' in out
-    assert main(['identify', str(bag), '--validate', str(bag)]) == 2
-    assert 'records no run configuration' in capsys.readouterr().err
+    assert main(['identify', str(bag), '--validate', str(bag)]) == 2   # not a closed loop
+    err = capsys.readouterr().err
+    assert err.startswith('fsmc: error: --validate') and len(err.strip().splitlines()) == 1
 
 
 def test_a_closed_loop_log_warns(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -755,6 +755,27 @@ def _judge(fitter: _Fitter, structure: str, names: list[str], delay: int, result
                         if np.linalg.matrix_rank(jtj) < k else [])
         else:
             half, rank_bad = np.zeros(0), []
+        # a parameter the residuals do not move at all, and do not move when it is set on
+        # its nearest bound either (a lag shorter than the internal step), sits on that bound
+        flat = []
+        for n in rank_bad:
+            lo, hi = BOUNDS[n]
+            bound = lo if values[n] - lo <= hi - values[n] else hi
+            if n == 'omega_kinetic':
+                continue
+            moved = fitter.residuals(dict(values, **{n: bound}), delay)
+            if np.array_equal(moved, result.fun):
+                flat.append(n)
+                fixed[n] = values[n] = float(bound)
+                at_bound.append(n)
+        if flat:
+            keep = [i for i, n in enumerate(names) if n not in flat]
+            names = [names[i] for i in keep]
+            jac, x, k = jac[:, keep], x[keep], len(keep)
+            s2 = 2.0 * float(result.cost) / max(m - k, 1)
+            cov = np.linalg.pinv(jac.T @ jac) * s2 if k else np.zeros((0, 0))
+            half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            rank_bad = [n for n in rank_bad if n not in flat]
         wide = [n for n, hw in zip(names, half)
                 if n in rank_bad or not math.isfinite(hw) or hw > IDENTIFIABLE_HALF_WIDTH[n]]
         if not wide:
