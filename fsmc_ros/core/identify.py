@@ -755,8 +755,9 @@ def _judge(fitter: _Fitter, structure: str, names: list[str], delay: int, result
                         if np.linalg.matrix_rank(jtj) < k else [])
         else:
             half, rank_bad = np.zeros(0), []
-        # a parameter the residuals do not move at all, and do not move when it is set on
-        # its nearest bound either (a lag shorter than the internal step), sits on that bound
+        # a parameter the residuals do not move (a zero column), and that its nearest bound
+        # fits as well (the cost within the likelihood ratio's 95 %, 0.5 chi2_95(1) s^2: a
+        # lag much shorter than the internal step), sits on that bound
         flat = []
         for n in rank_bad:
             lo, hi = BOUNDS[n]
@@ -764,7 +765,7 @@ def _judge(fitter: _Fitter, structure: str, names: list[str], delay: int, result
             if n == 'omega_kinetic':
                 continue
             moved = fitter.residuals(dict(values, **{n: bound}), delay)
-            if np.array_equal(moved, result.fun):
+            if 0.5 * float(moved @ moved) <= float(result.cost) + 0.5 * CHI2_95 * s2:
                 flat.append(n)
                 fixed[n] = values[n] = float(bound)
                 at_bound.append(n)
