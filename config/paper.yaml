@@ -87,6 +87,14 @@
       v_bias: 0.0  # constant ground-speed bias (a slope) [m/s], [-1, 1]
       omega_bias: 0.0  # constant turn-rate bias (a pulling wheel) [rad/s], [-2, 2]
       odometry: encoders  # what /odom reports: encoders (the wheels' odometry, as diff_drive_controller's) or truth (a localisation or a simulator's ground truth), one of encoders, truth
+      v_natural_frequency: 0.0  # natural frequency of a second-order response of the v axis (wheel-speed loop that overshoots, soft tyres), replacing its first-order lag (0: off) [rad/s], [0, 1000]
+      v_damping: 1.0  # damping ratio of the second-order v response (< 1: overshoot and ringing), [0.01, 10]
+      omega_natural_frequency: 0.0  # natural frequency of a second-order response of the omega axis, replacing its first-order lag (0: off) [rad/s], [0, 1000]
+      omega_damping: 1.0  # damping ratio of the second-order omega response, [0.01, 10]
+      omega_breakaway: 0.0  # turn breakaway (stick-slip): at rest in turn, the base does not turn until the wheels command more than this turn rate (0: off) [rad/s], [0, 2]
+      omega_kinetic: 0.0  # turn resistance while slipping (<= omega_breakaway): the turn rate is the command less this until it sticks again [rad/s], [0, 2]
+      drift_x: 0.0  # world-frame drift (a slope): velocity along the odom x axis, whatever the heading [m/s], [-1, 1]
+      drift_y: 0.0  # world-frame drift: velocity along the odom y axis [m/s], [-1, 1]
     physics:
       timestep: 0.001  # physics step (at least 500 Hz; scenario.dt must be a whole number of them) [s], [1e-05, 0.002]
       friction: 0.0  # sliding friction of the wheels and the floor (0: the MJCF's), [0, 5]
