@@ -148,6 +148,11 @@ def surface_lookup(rows: Any, grid: tuple[float, float, float, float, int], s2: 
     return g0 + (g1 - g0) * ti
 
 
+# FuzzyGain.rows by parameter set, the oldest dropped past _ROWS_MAX
+_ROWS: dict[Any, dict[tuple[int, int], float]] = {}
+_ROWS_MAX = 8
+
+
 class FuzzyGain:
     """
     G(s2, s2_dot) of Sec. 3.3 through its precomputed control surface.
@@ -168,9 +173,21 @@ class FuzzyGain:
 
     @property
     def rows(self) -> dict[tuple[int, int], float]:
-        """Return the surface as a :func:`table2d` (fast to index in Python; built on demand)."""
+        """
+        Return the surface as a :func:`table2d` (fast to index in Python; built on demand).
+
+        Built once a process per parameter set (0.3 s for the paper's 201 x 201 surface:
+        every interpreted run of a study or of the physics plant would pay it) and only
+        read after.
+        """
         if self._rows is None:
-            self._rows = table2d(self.table.tolist())
+            rows = _ROWS.get(self.params)
+            if rows is None:
+                rows = table2d(self.table.tolist())
+                if len(_ROWS) >= _ROWS_MAX:
+                    _ROWS.pop(next(iter(_ROWS)))
+                _ROWS[self.params] = rows
+            self._rows = rows
         return self._rows
 
     @property

@@ -79,6 +79,8 @@ class MujocoPlant:
         self._sides = tuple([int(i) for i in idx] for idx in (
             p.right_qvel, p.left_qvel, p.right_qpos, p.left_qpos))
         self._snapshot: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        self._acts = ([int(i) for i in p.right_act], [int(i) for i in p.left_act])
+        self._pushed = False   # a wrench is on base_link (xfrc_applied) from the last step
         self.reset(0.0, 0.0, 0.0)
 
     # -- state -------------------------------------------------------------------------
@@ -103,6 +105,7 @@ class MujocoPlant:
         self._history = [(0.0, 0.0), (0.0, 0.0)]   # limiter outputs at t - dt, t - 2 dt
         self._queue = [(0.0, 0.0)] * (self._delay_steps + 1)
         self.applied = _ZERO4
+        self._pushed = False
 
     def _read(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """
@@ -182,7 +185,6 @@ class MujocoPlant:
         dv, domega, r_v, r_omega = self._disturbance(t)
         if self.velocity:
             self.applied = (dv, domega, 0.0, 0.0)
-            d.xfrc_applied[p.root_body] = 0.0
             (u0v, u0w), (u1v, u1w) = self._history
             (vmax, amax, jmax), (wmax, awmax, jwmax) = self._limits
             v = speed_limit(a, u0v, u1v, dt, vmax, amax, jmax)
@@ -199,11 +201,17 @@ class MujocoPlant:
             mujoco.mj_step(m, d, self.substeps - split)
         else:
             self.applied = (0.0, 0.0, r_v, r_omega)
-            theta = self.true_pose()[2]
-            d.xfrc_applied[p.root_body] = (r_v * math.cos(theta), r_v * math.sin(theta), 0.0,
-                                           0.0, 0.0, r_omega)
-            d.ctrl[p.right_act] = a / len(p.right_act)
-            d.ctrl[p.left_act] = b / len(p.left_act)
+            if r_v != 0.0 or r_omega != 0.0 or self._pushed:
+                theta = self.true_pose()[2]
+                d.xfrc_applied[p.root_body] = (r_v * math.cos(theta), r_v * math.sin(theta),
+                                               0.0, 0.0, 0.0, r_omega)
+                self._pushed = r_v != 0.0 or r_omega != 0.0
+            ctrl = d.ctrl
+            right, left = self._acts
+            for i in right:
+                ctrl[i] = a / len(right)
+            for i in left:
+                ctrl[i] = b / len(left)
             mujoco.mj_step(m, d, self.substeps)
         self._snapshot = None
         if d.warning[_BADQACC].number:
@@ -214,9 +222,12 @@ class MujocoPlant:
     def _set_points(self, v: float, omega: float) -> None:
         """Wheel-speed set points [rad/s] of eq. (1)-(2) with the driver's R and L."""
         r, half = self.robot.wheel_radius, self.robot.half_track
-        p = self.physics
-        self.data.ctrl[p.right_act] = (v + half * omega) / r
-        self.data.ctrl[p.left_act] = (v - half * omega) / r
+        ctrl = self.data.ctrl
+        right, left = self._acts
+        for i in right:
+            ctrl[i] = (v + half * omega) / r
+        for i in left:
+            ctrl[i] = (v - half * omega) / r
 
     @property
     def limited(self) -> tuple[float, float]:
