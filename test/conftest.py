@@ -40,7 +40,12 @@ def node(request):
     rclpy.try_shutdown(context=context)
 
 
-def wait_subscribed(pub, proc, timeout: float = 20.0) -> None:
+# Deadlines, not sleeps: on a loaded 2-core machine a recorder subprocess took seconds to
+# start and to take what it was sent; a test waits for the condition, up to this long.
+DEADLINE_S = 60.0
+
+
+def wait_subscribed(pub, proc, timeout: float = DEADLINE_S) -> None:
     """Wait until the subprocess ``proc`` subscribed to ``pub``'s topic (fail if it died)."""
     deadline = time.monotonic() + timeout
     while pub.get_subscription_count() == 0:
@@ -48,6 +53,37 @@ def wait_subscribed(pub, proc, timeout: float = 20.0) -> None:
         assert time.monotonic() < deadline, 'recorder never subscribed'
         time.sleep(0.05)
     time.sleep(0.3)  # let discovery settle on the reader's side too
+
+
+def wait_recorded(node, proc, expected: dict, timeout: float = DEADLINE_S) -> dict:
+    """
+    Wait until the recorder ``proc`` reports ``expected`` (topic -> messages) recorded.
+
+    The recorder's own report, ``/recorder/counts`` (every flush period: the messages it wrote
+    per topic), is what is waited on, with ``node`` spun meanwhile: a fixed sleep before the
+    stop lost the last messages when the recorder was behind (a loaded machine, or samples
+    the middleware re-sent). Fail if the process died or the deadline passed; return the
+    last counts reported.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from fsmc_ros.topics import RECORDER_COUNTS
+    counts: dict = {}
+
+    def on_counts(msg):
+        for status in msg.status:
+            if status.name == 'recorder':
+                counts.update({kv.key: int(kv.value) for kv in status.values})
+
+    sub = node.create_subscription(DiagnosticArray, RECORDER_COUNTS, on_counts, 10)
+    deadline = time.monotonic() + timeout
+    try:
+        while any(counts.get(f'{t} messages', 0) < n for t, n in expected.items()):
+            assert proc.poll() is None, proc.communicate()[1].decode()
+            assert time.monotonic() < deadline, f'recorded {counts}, expected {expected}'
+            node.executor_for_test.spin_once(timeout_sec=0.1)
+    finally:
+        node.destroy_subscription(sub)
+    return counts
 
 
 TWIST_T0 = 1_700_000_000_000_000_000  # log time of the first message of write_twist_bag [ns]

@@ -16,7 +16,7 @@ import pytest  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
-from conftest import wait_subscribed  # noqa: E402
+from conftest import DEADLINE_S, wait_recorded, wait_subscribed  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr, recover  # noqa: E402
 from fsmc_ros.bench.bag import bench_recorder, start_recorder  # noqa: E402
 
@@ -26,6 +26,10 @@ ODOM = '/fsmc_bag_recorder_test/odom'
 LATCHED_TOPIC = '/fsmc_bag_recorder_test/reference_path'
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Deep enough for every message of a test: a KEEP_LAST writer of depth 10 drops its oldest
+# unacknowledged sample once a recorder (busy on a loaded machine) falls 10 behind, which is
+# the publisher's loss, not the recorder's (the graph's publishers are as deep: nodes/qos.py).
+DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def publish_odom(pub, seconds, rate_hz=100.0):
@@ -52,7 +56,7 @@ def canon(data):
 
 def finish(proc, sig):
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=20)
+    _, err = proc.communicate(timeout=DEADLINE_S)
     return proc.returncode, err.decode()
 
 
@@ -62,16 +66,14 @@ def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
     path_msg = Path()
     path_msg.header.frame_id = 'odom'
     path_pub.publish(path_msg)  # before the recorder exists: only transient-local gets it
-    odom_pub = node.create_publisher(Odometry, ODOM, 10)
+    odom_pub = node.create_publisher(Odometry, ODOM, DEEP)
     proc = start_recorder(tmp_path / 'bag', [ODOM, LATCHED_TOPIC], ENV)
     try:
         wait_subscribed(odom_pub, proc)
-        deadline = time.monotonic() + 10
-        while path_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(0.3)
+        wait_subscribed(path_pub, proc)
         sent = publish_odom(odom_pub, 1.5)
-        time.sleep(0.5)
+        # the recorder's own count, not a sleep: under load it was still behind at 0.5 s
+        wait_recorded(node, proc, {ODOM: len(sent), LATCHED_TOPIC: 1})
         code, err = finish(proc, sig)
     finally:
         if proc.poll() is None:
@@ -93,7 +95,7 @@ def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
 
 
 def test_sigkill_loses_at_most_one_second(node, tmp_path):
-    odom_pub = node.create_publisher(Odometry, ODOM, 10)
+    odom_pub = node.create_publisher(Odometry, ODOM, DEEP)
     proc = start_recorder(tmp_path / 'killed', [ODOM], ENV)
     try:
         wait_subscribed(odom_pub, proc)

@@ -27,7 +27,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 import yaml  # noqa: E402
 
-from conftest import wait_subscribed  # noqa: E402
+from conftest import DEADLINE_S, wait_recorded, wait_subscribed  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr  # noqa: E402
 
 ENV = dict(os.environ)
@@ -81,7 +81,7 @@ def publisher(node, topic, qos=DEEP):
         node.destroy_publisher(pub)
 
 
-def stop(proc, sig=signal.SIGINT, timeout=20):
+def stop(proc, sig=signal.SIGINT, timeout=DEADLINE_S):
     if proc.poll() is None:
         proc.send_signal(sig)
     try:
@@ -102,7 +102,8 @@ def test_signal_gives_a_finished_bag_with_every_message(node, tmp_path, sig):
         try:
             wait_subscribed(pub, proc)
             sent = publish(node, pub, 1.5)
-            time.sleep(0.5)
+            # the recorder's own count, not a sleep: under load it was still behind at 0.5 s
+            wait_recorded(node, proc, {topic: len(sent)})
         finally:
             code, err = stop(proc, sig)
     assert code == 0 and 'Traceback' not in err, err
@@ -205,8 +206,11 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
                 wait_subscribed(pub, proc)
                 # 8 kB of noise per message at 100 Hz: ~0.8 MB/s that zstd cannot shrink
                 sent = publish(node, pub, 4.0, width=1000, spin=True, rng=rng)
-                deadline = time.monotonic() + 5
-                while len(statuses) < 3 and time.monotonic() < deadline:
+                # Until the third ERROR, not for a fixed 5 s: under load the recorder took
+                # longer to receive the first MB (the disk fills only then), so the ERROR came
+                # after the deadline. It does come: 3.2 MB are sent and kept until acknowledged.
+                deadline = time.monotonic() + DEADLINE_S
+                while len(statuses) < 3 and time.monotonic() < deadline and proc.poll() is None:
                     node.executor_for_test.spin_once(timeout_sec=0.1)
             finally:
                 code, err = stop(proc)
