@@ -46,44 +46,57 @@ DEADLINE_S = 60.0
 
 
 def wait_subscribed(pub, proc, timeout: float = DEADLINE_S) -> None:
-    """Wait until the subprocess ``proc`` subscribed to ``pub``'s topic (fail if it died)."""
+    """
+    Wait until ``pub`` has matched a subscriber, the subprocess ``proc``'s (fail if it died).
+
+    Only the publisher's side: :func:`wait_recording` also waits for the recorder's.
+    """
     deadline = time.monotonic() + timeout
     while pub.get_subscription_count() == 0:
         assert proc.poll() is None, proc.communicate()[1].decode()
         assert time.monotonic() < deadline, 'recorder never subscribed'
         time.sleep(0.05)
-    time.sleep(0.3)  # let discovery settle on the reader's side too
 
 
-def wait_recorded(node, proc, expected: dict, timeout: float = DEADLINE_S) -> dict:
+def wait_recorder(node, proc, bag, expected: dict, timeout: float = DEADLINE_S) -> dict:
     """
-    Wait until the recorder ``proc`` reports ``expected`` (topic -> messages) recorded.
+    Wait until the recorder ``proc`` of ``bag`` reports at least ``expected`` (key -> number).
 
-    The recorder's own report, ``/recorder/counts`` (every flush period: the messages it wrote
-    per topic), is what is waited on, with ``node`` spun meanwhile: a fixed sleep before the
-    stop lost the last messages when the recorder was behind (a loaded machine, or samples
-    the middleware re-sent). Fail if the process died or the deadline passed; return the
-    last counts reported.
+    Its own report, ``/recorder/counts`` (every flush period; hardware_id the bag, so another
+    recorder's is not taken for it), is what is waited on, with ``node`` spun meanwhile:
+    ``<topic> publishers`` 1 once its reader matched the test's publisher (a publisher can
+    count the recorder's reader before the recorder has matched it), ``<topic> messages`` N
+    once it wrote N (a fixed sleep before the stop lost the last messages when the recorder
+    was behind, on a loaded machine). Fail if the process died or the deadline passed;
+    return the last report.
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from fsmc_ros.topics import RECORDER_COUNTS
-    counts: dict = {}
+    report: dict = {}
 
     def on_counts(msg):
         for status in msg.status:
-            if status.name == 'recorder':
-                counts.update({kv.key: int(kv.value) for kv in status.values})
+            if status.name == 'recorder' and status.hardware_id == str(bag):
+                report.update({kv.key: int(kv.value) for kv in status.values})
 
     sub = node.create_subscription(DiagnosticArray, RECORDER_COUNTS, on_counts, 10)
     deadline = time.monotonic() + timeout
     try:
-        while any(counts.get(f'{t} messages', 0) < n for t, n in expected.items()):
+        while any(report.get(key, 0) < n for key, n in expected.items()):
             assert proc.poll() is None, proc.communicate()[1].decode()
-            assert time.monotonic() < deadline, f'recorded {counts}, expected {expected}'
+            assert time.monotonic() < deadline, f'recorder reported {report}, not {expected}'
             node.executor_for_test.spin_once(timeout_sec=0.1)
     finally:
         node.destroy_subscription(sub)
-    return counts
+    return report
+
+
+def wait_recording(node, pubs, proc, bag, timeout: float = DEADLINE_S) -> None:
+    """Wait until the recorder ``proc`` of ``bag`` and the publishers ``pubs`` matched."""
+    for pub in pubs:
+        wait_subscribed(pub, proc, timeout)
+    wait_recorder(node, proc, bag, {f'{pub.topic_name} publishers': 1 for pub in pubs},
+                  timeout)
 
 
 TWIST_T0 = 1_700_000_000_000_000_000  # log time of the first message of write_twist_bag [ns]

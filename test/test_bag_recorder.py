@@ -16,12 +16,14 @@ import pytest  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
-from conftest import DEADLINE_S, wait_recorded, wait_subscribed  # noqa: E402
+from conftest import DEADLINE_S, wait_recorder, wait_recording  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr, recover  # noqa: E402
 from fsmc_ros.bench.bag import bench_recorder, start_recorder  # noqa: E402
 
 ENV = dict(os.environ)
-# names no other test of the tree publishes, so parallel runs cannot add messages
+# names no other test of the tree publishes, so parallel runs cannot add messages; each
+# test adds a suffix of its own: a stopped or killed recorder's reader can linger in the
+# publisher's discovery, which then counts it as the next recorder's
 ODOM = '/fsmc_bag_recorder_test/odom'
 LATCHED_TOPIC = '/fsmc_bag_recorder_test/reference_path'
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -62,18 +64,20 @@ def finish(proc, sig):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
-    path_pub = node.create_publisher(Path, LATCHED_TOPIC, LATCHED)
+    topic, latched = f'{ODOM}_{sig.name.lower()}', f'{LATCHED_TOPIC}_{sig.name.lower()}'
+    path_pub = node.create_publisher(Path, latched, LATCHED)
     path_msg = Path()
     path_msg.header.frame_id = 'odom'
     path_pub.publish(path_msg)  # before the recorder exists: only transient-local gets it
-    odom_pub = node.create_publisher(Odometry, ODOM, DEEP)
-    proc = start_recorder(tmp_path / 'bag', [ODOM, LATCHED_TOPIC], ENV)
+    odom_pub = node.create_publisher(Odometry, topic, DEEP)
+    bag = tmp_path / 'bag'
+    proc = start_recorder(bag, [topic, latched], ENV)
     try:
-        wait_subscribed(odom_pub, proc)
-        wait_subscribed(path_pub, proc)
+        wait_recording(node, [odom_pub, path_pub], proc, bag)
         sent = publish_odom(odom_pub, 1.5)
         # the recorder's own count, not a sleep: under load it was still behind at 0.5 s
-        wait_recorded(node, proc, {ODOM: len(sent), LATCHED_TOPIC: 1})
+        wait_recorder(node, proc, bag, {f'{topic} messages': len(sent),
+                                        f'{latched} messages': 1})
         code, err = finish(proc, sig)
     finally:
         if proc.poll() is None:
@@ -81,11 +85,11 @@ def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
         node.destroy_publisher(path_pub)
         node.destroy_publisher(odom_pub)
     assert code == 0 and 'Traceback' not in err, err
-    assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
-    with BagReader(tmp_path / 'bag') as reader:  # strict: summary and footer present
-        assert reader.topics[LATCHED_TOPIC].count == 1
-        assert reader.topics[LATCHED_TOPIC].qos[0]['durability'] == 'transient_local'
-        odom = [m for m in reader.messages() if m[0] == ODOM]
+    assert (bag / 'metadata.yaml').is_file()
+    with BagReader(bag) as reader:  # strict: summary and footer present
+        assert reader.topics[latched].count == 1
+        assert reader.topics[latched].qos[0]['durability'] == 'transient_local'
+        odom = [m for m in reader.messages() if m[0] == topic]
     assert [canon(m[2]) for m in odom] == [canon(data) for _, data in sent]
     # publish_time is the header stamp, log_time the receive time (not before it)
     for (_, _, data, log_time, pub_time), (_, sent_data) in zip(odom, sent):
@@ -95,10 +99,10 @@ def test_signal_gives_finished_bag_with_every_message(node, tmp_path, sig):
 
 
 def test_sigkill_loses_at_most_one_second(node, tmp_path):
-    odom_pub = node.create_publisher(Odometry, ODOM, DEEP)
-    proc = start_recorder(tmp_path / 'killed', [ODOM], ENV)
+    odom_pub = node.create_publisher(Odometry, ODOM + '_kill', DEEP)
+    proc = start_recorder(tmp_path / 'killed', [ODOM + '_kill'], ENV)
     try:
-        wait_subscribed(odom_pub, proc)
+        wait_recording(node, [odom_pub], proc, tmp_path / 'killed')
         sent = publish_odom(odom_pub, 3.5)
         kill_time = time.monotonic()
         proc.kill()
@@ -110,7 +114,7 @@ def test_sigkill_loses_at_most_one_second(node, tmp_path):
     counts = recover(tmp_path / 'killed', tmp_path / 'fixed')
     with BagReader(tmp_path / 'fixed') as reader:
         got = [canon(m[2]) for m in reader.messages()]
-    assert counts[ODOM] == len(got) >= len(old) > 200
+    assert counts[ODOM + '_kill'] == len(got) >= len(old) > 200
     assert got[:len(old)] == old
 
 
@@ -141,13 +145,14 @@ def test_run_config_goes_into_the_bag(node, tmp_path):
     # a topic of its own: the SIGKILLed recorder's reader of ODOM lingers in discovery, and
     # wait_subscribed would take it for this recorder's (then the topic was never recorded)
     topic = ODOM + '_run_config'
+    bag = tmp_path / 'bag'
     odom_pub = node.create_publisher(Odometry, topic, 10)
     proc = subprocess.Popen(
         [sys.executable, '-m', 'fsmc_ros.nodes.recorder', '--ros-args', '--params-file',
-         str(params), '-p', f'output:={tmp_path / "bag"}', '-p', f'topics:=[{topic}]',
+         str(params), '-p', f'output:={bag}', '-p', f'topics:=[{topic}]',
          '-p', 'run_config:=true'], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        wait_subscribed(odom_pub, proc)
+        wait_recording(node, [odom_pub], proc, bag)
         sent = publish_odom(odom_pub, 0.3)
         time.sleep(1.0)
         code, err = finish(proc, signal.SIGINT)
@@ -156,7 +161,7 @@ def test_run_config_goes_into_the_bag(node, tmp_path):
             proc.kill()
         node.destroy_publisher(odom_pub)
     assert code == 0, err
-    with BagReader(tmp_path / 'bag') as reader:
+    with BagReader(bag) as reader:
         assert bag_config(reader) == config
         assert reader.metadata_record('fsmc_ros')['law'] == 'kanayama'
         # (how many of the first messages arrive is test_signal_gives_...'s subject)

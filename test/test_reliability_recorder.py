@@ -27,7 +27,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 import yaml  # noqa: E402
 
-from conftest import DEADLINE_S, wait_recorded, wait_subscribed  # noqa: E402
+from conftest import DEADLINE_S, wait_recorder, wait_recording  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr  # noqa: E402
 
 ENV = dict(os.environ)
@@ -100,10 +100,10 @@ def test_signal_gives_a_finished_bag_with_every_message(node, tmp_path, sig):
     with publisher(node, topic) as pub:
         proc = start(bag, topic)
         try:
-            wait_subscribed(pub, proc)
+            wait_recording(node, [pub], proc, bag)
             sent = publish(node, pub, 1.5)
             # the recorder's own count, not a sleep: under load it was still behind at 0.5 s
-            wait_recorded(node, proc, {topic: len(sent)})
+            wait_recorder(node, proc, bag, {f'{topic} messages': len(sent)})
         finally:
             code, err = stop(proc, sig)
     assert code == 0 and 'Traceback' not in err, err
@@ -117,7 +117,7 @@ def test_sigkill_then_recover_keeps_everything_older_than_one_second(node, tmp_p
     with publisher(node, TOPIC + '_kill') as pub:
         proc = start(bag, TOPIC + '_kill')
         try:
-            wait_subscribed(pub, proc)
+            wait_recording(node, [pub], proc, bag)
             sent = publish(node, pub, 3.0)
             kill_time = time.monotonic()
             proc.kill()
@@ -203,12 +203,12 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
         with publisher(node, TOPIC + '_full') as pub:
             proc = start(bag, TOPIC + '_full', env=env, preexec_fn=preexec, flush=0.2)
             try:
-                wait_subscribed(pub, proc)
+                wait_recording(node, [pub], proc, bag)
                 # 8 kB of noise per message at 100 Hz: ~0.8 MB/s that zstd cannot shrink
                 sent = publish(node, pub, 4.0, width=1000, spin=True, rng=rng)
-                # Until the third ERROR, not for a fixed 5 s: under load the recorder took
-                # longer to receive the first MB (the disk fills only then), so the ERROR came
-                # after the deadline. It does come: 3.2 MB are sent and kept until acknowledged.
+                # Until the third ERROR, with a deadline, not for a fixed 5 s: the disk fills
+                # only once the recorder has taken 1 MB, later on a loaded machine. It does
+                # fill: 3.2 MB are sent, each sample kept until the recorder acknowledged it.
                 deadline = time.monotonic() + DEADLINE_S
                 while len(statuses) < 3 and time.monotonic() < deadline and proc.poll() is None:
                     node.executor_for_test.spin_once(timeout_sec=0.1)

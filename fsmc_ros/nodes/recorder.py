@@ -21,10 +21,13 @@ clock, so under sim time they do not wait for a /clock that only starts once the
 is subscribed.
 
 Every flush period it publishes on ``~/counts`` (``/recorder/counts``, a
-diagnostic_msgs/DiagnosticArray, not recorded) one status ``recorder`` with the number of
-messages written per topic (key ``<topic> messages``) and of messages the middleware
-reported lost (``message_lost`` event, key ``<topic> lost``): ``fsmc bringup`` waits for these
-counts to reach what the graph published before it stops the nodes. ``/diagnostics`` carries
+diagnostic_msgs/DiagnosticArray, not recorded) one status ``recorder`` (hardware_id: the bag)
+with the number of messages written per topic (key ``<topic> messages``), of the publishers
+its reader has matched (``<topic> publishers``: a publisher that counts the recorder as a
+subscriber may not be matched on the recorder's side yet, and what it sends before then
+arrives only once it is) and of messages the middleware reported lost (``message_lost``
+event, key ``<topic> lost``): ``fsmc bringup`` waits for these counts to reach what the
+graph published before it stops the nodes. ``/diagnostics`` carries
 only errors, repeated every flush period: a write failure, or that same status once a
 message was lost.
 
@@ -224,6 +227,9 @@ class Recorder(FsmcNode):
     def _publish_counts(self) -> None:
         values = [KeyValue(key=f'{topic} messages', value=str(n))
                   for topic, n in sorted(self.counts.items())]
+        values += [KeyValue(key=f'{topic} publishers',
+                            value=str(self._subs[topic].get_publisher_count()))
+                   for topic in sorted(self.counts)]
         values += [KeyValue(key=f'{topic} lost', value=str(n))
                    for topic, n in sorted(self.lost.items())]
         lost = sum(self.lost.values())
