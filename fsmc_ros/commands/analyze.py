@@ -10,23 +10,31 @@ from typing import Any
 from fsmc_ros.analysis.plots import plot_runs_report
 from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError
-from fsmc_ros.commands.report import print_metrics, UsageError
+from fsmc_ros.commands.report import (add_param_arg, overrides_of, params_text,
+                                     print_metrics, UsageError)
 from fsmc_ros.studies.cluster import check_scheduler, Executor
 
 
-def _config_for(run: Any, explicit: Any, overrides: dict[str, Any]) -> tuple[Any, str]:
-    """Return the Config a run is analysed with, and where it came from (one line)."""
+def _config_for(run: Any, explicit: Any,
+                overrides: list[tuple[str, dict[str, Any]]]) -> tuple[Any, str]:
+    """
+    Return the Config a run is analysed with, and where it came from (one line).
+
+    The bag's record (else the defaults), then each ``(source, values)`` of ``overrides``
+    in turn: what the ``--config`` file sets, then the ``-p`` values; ``explicit`` names
+    them (None: neither was given).
+    """
     from fsmc_ros.bag.runconfig import RECORD
-    from fsmc_ros.core.config import config_from_flat, flatten, load_config
+    from fsmc_ros.core.config import apply_overrides, load_config
     if run.config is not None:
-        base, source = run.config, f'the bag\'s {RECORD} metadata record'
+        config, source = run.config, f'the bag\'s {RECORD} metadata record'
     else:
-        base, source = load_config(None), 'the defaults (the bag records no run configuration)'
+        config, source = load_config(None), 'the defaults (the bag records no run configuration)'
     if explicit is None:
-        return base, source
-    flat = flatten(base)
-    flat.update(overrides)
-    return config_from_flat(flat), f'{source}, overridden by {explicit}'
+        return config, source
+    for where, values in overrides:
+        config = apply_overrides(config, values, where)
+    return config, f'{source}, overridden by {explicit}'
 
 
 def _file_values(path: str) -> dict[str, Any]:
@@ -41,8 +49,9 @@ def analyze_bag(task: tuple[Any, ...]) -> tuple[dict[str, Any], str, Any]:
     """
     Metrics of one bag, where its config came from, and its run if kept: one task.
 
-    ``task`` = (bag, tolerant, remap, --config path, its values, --threshold, keep the
-    run); module-level, so it runs alike here, in a local process or on a Dask worker.
+    ``task`` = (bag, tolerant, remap, what overrides the recorded config (--config, -p),
+    their (source, values) in order, --threshold, keep the run); module-level, so it runs
+    alike here, in a local process or on a Dask worker.
     """
     from fsmc_ros.core.simulation import disturbance_window
     bag, tolerant, remap, explicit, overrides, threshold, keep = task
@@ -61,7 +70,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from fsmc_ros.core.metrics import DEFINITIONS
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f'--jobs = {args.jobs}: need at least 1')
-    overrides = _file_values(args.config) if args.config else {}
+    overrides = [(args.config, _file_values(args.config))] if args.config else []
+    overrides.append(('-p', overrides_of(args)))
+    explicit = ' and '.join(x for x in (args.config, params_text(args)) if x) or None
     runs, results, sources = [], {}, {}
     quiet = len(args.bags) == 1 or args.json
     printed = [0]
@@ -73,7 +84,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
     try:
         remap = parse_remap(getattr(args, 'remap', None))
-        tasks = [(str(bag), args.tolerant, remap, args.config, overrides, args.threshold,
+        tasks = [(str(bag), args.tolerant, remap, explicit, overrides, args.threshold,
                   bool(args.plots)) for bag in args.bags]
         with Executor(check_scheduler(args.scheduler), args.jobs or 1) as executor:
             outputs = executor.map(analyze_bag, tasks, progress)
@@ -124,6 +135,10 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--threshold', type=float, help='convergence threshold [m]')
     p.add_argument('--config', help='parameter file whose values override the run\'s '
                    'recorded configuration (disturbance window, threshold)')
+    add_param_arg(p, over="the run's recorded configuration (the bag's record, else the "
+                  'defaults; then --config)', note=': what the analysis takes from it '
+                  '(scenario.threshold, the disturbance window, path.*); a --threshold '
+                  'option still wins')
     p.add_argument('--remap', action='append', metavar='FROM:=TO',
                    help='read the topic FROM (/odom, /reference, /cmd_vel, /wheel_torques, '
                    '...) from the bag topic TO; repeatable')

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 from fsmc_ros.bag import BagError, BagReader, recover
 from fsmc_ros.bag.playback import add_replay_arguments
-from fsmc_ros.commands.report import UsageError
+from fsmc_ros.commands.report import add_param_arg, overrides_of, UsageError
 
 
 def _guarded(handler: Callable[[argparse.Namespace], int]
@@ -97,8 +97,13 @@ def bag_recover(args: argparse.Namespace) -> int:
 @_guarded
 def replay(args: argparse.Namespace) -> int:
     """Republish a bag over ROS 2 (see fsmc_ros.nodes.replay), or serve it to Foxglove."""
+    overrides_of(args)   # a bad -p is one line before anything starts
     if args.foxglove is not None:
         return _replay_foxglove(args)
+    if args.params:
+        raise UsageError('-p sets the run configuration the bag records, which only '
+                         '--foxglove uses (limit lines, footprint); the ROS 2 replay '
+                         'republishes the recorded messages as they are')
     from fsmc_ros.nodes.replay import run_replay  # rclpy: only when replaying
     return run_replay(args.bag, rate=args.rate, topics=args.topics, clock=args.clock,
                       loop=args.loop)
@@ -120,7 +125,8 @@ def _replay_foxglove(args: argparse.Namespace) -> int:
               file=sys.stderr)
 
     try:
-        return serve_bag(args.bag, host, port, args.rate, args.loop, announce)
+        return serve_bag(args.bag, host, port, args.rate, args.loop, announce,
+                         overrides_of(args))
     except ValueError as exc:
         raise UsageError(f'--foxglove: {exc}') from None
 
@@ -142,7 +148,7 @@ def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``replay BAG [--rate R] [--topics ...] [--clock] [--loop]``."""
+    """Add ``replay BAG [--rate R] [--topics ...] [--clock] [--loop] [-p NAME:=VALUE]``."""
     parser = subparsers.add_parser('replay', help='republish a bag with its timing and QoS')
     add_replay_arguments(parser)
     from fsmc_ros.commands.bringup import listen_address
@@ -150,5 +156,9 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
                         metavar='[HOST:]PORT',
                         help='serve the bag over Foxglove WebSocket instead of ROS 2, with '
                              "Foxglove's playback control (default 127.0.0.1:8765)")
+    add_param_arg(parser, over="the run's configuration the bag records (its fsmc_ros "
+                  'metadata record, else the defaults)', note=': with --foxglove, the '
+                  "limit lines (limits.v_max, limits.omega_max) and the robot's footprint "
+                  '(robot.half_track); refused without it (the messages go out as recorded)')
     parser.set_defaults(func=replay)
     return parser

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from fsmc_ros.commands.report import report_run, UsageError
-from fsmc_ros.core.config import load_config
+from fsmc_ros.commands.report import (add_param_arg, config_of, report_run,
+                                     scenario_options, UsageError)
 from fsmc_ros.core.trajectory import PATHS
 from fsmc_ros.graph import GraphError, run_graph
 
@@ -50,14 +50,7 @@ def check_listen_address(address: tuple[str, int] | None, option: str = '--foxgl
 
 def cmd_bringup(args: argparse.Namespace) -> int:
     """Run the node graph and print the Table 1 metrics of the run."""
-    overrides: dict[str, Any] = {}
-    for name in ('trajectory', 'reference', 'duration', 'dt'):
-        value = getattr(args, name, None)
-        if value is not None:
-            overrides[f'scenario.{name}'] = value
-    if args.controller is not None:
-        overrides['kinematic.law'] = args.controller
-    config = load_config(args.config, overrides)
+    config = config_of(args, scenario_options(args))
     if args.record and Path(args.record).exists():
         raise UsageError(f'--record {args.record}: already exists')
     live_view = getattr(args, 'foxglove', None)
@@ -139,6 +132,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--duration', type=float, help='run duration [s] (sim time in lockstep)')
     p.add_argument('--dt', type=float, help='control step [s]')
+    add_param_arg(p, note=': the graph\'s nodes run with it (a --record bag records it)')
     p.add_argument('--record', metavar='BAG_DIR', help='also record the run to a bag')
     p.add_argument('--namespace', default='/', type=_namespace,
                    help='ROS namespace of every node and topic (default /): two graphs with '

@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fsmc_ros.commands.report import UsageError
+from fsmc_ros.commands.report import (add_param_arg, overrides_of, params_text, UsageError,
+                                     with_params)
 
 UNITS = {'delay_steps': 'steps', 'delay': 's', 'wheel_time_constant': 's', 'v_gain': '',
          'omega_gain': '', 'v_bias': 'm/s', 'omega_bias': 'rad/s', 'omega_stiction': 'rad/s',
@@ -16,14 +17,17 @@ UNITS = {'delay_steps': 'steps', 'delay': 's', 'wheel_time_constant': 's', 'v_ga
 
 
 def _config(args: argparse.Namespace, recorded: Any) -> tuple[Any, str]:
-    """Return the config the fit starts from and where it came from."""
+    """Return the config the fit starts from and where it came from (then ``-p`` over it)."""
     from fsmc_ros.bag.runconfig import RECORD
     from fsmc_ros.core.config import load_config
     if args.config:
-        return load_config(args.config), args.config
-    if recorded is not None:
-        return recorded, f"the bag's {RECORD} metadata record"
-    return load_config(None), 'the defaults (the bag records no run configuration)'
+        base, source = load_config(args.config), args.config
+    elif recorded is not None:
+        base, source = recorded, f"the bag's {RECORD} metadata record"
+    else:
+        base, source = load_config(None), 'the defaults (the bag records no run configuration)'
+    params = params_text(args)
+    return with_params(base, args), (f'{source} with {params}' if params else source)
 
 
 def _plot(result: Any, directory: str) -> list[str]:
@@ -106,6 +110,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from fsmc_ros.core.config import render_yaml
     from fsmc_ros.core.identify import identify, IdentificationError
     remap = parse_remap(args.remap)
+    overrides_of(args)   # a bad -p is refused before the bags are read
     logs, recorded = [], None
     for bag in args.bags:
         log, config = load_velocity_log(bag, tolerant=args.tolerant, remap=remap)
@@ -143,6 +148,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument('--config', help='the base config: limiter, plant.substeps, '
                    'base.odometry, and the rest of the file written (default: the bag\'s '
                    'recorded config, else the defaults)')
+    add_param_arg(p, over='the config the fit starts from (--config, else the bag\'s)',
+                  note=': what the fit keeps (limiter, plant.substeps, base.odometry) and the '
+                  'rest of --out')
     p.add_argument('--out', metavar='IDENTIFIED.yaml', help='write the full config with the '
                    'fitted base')
     p.add_argument('--json', action='store_true', help='print one JSON object')

@@ -6,8 +6,9 @@ import argparse
 import json
 from typing import Any
 
-from fsmc_ros.core.config import parse_overrides
+from fsmc_ros.core.config import apply_overrides, load_config, parse_overrides
 from fsmc_ros.core.metrics import DEFINITIONS, PATH_DEFINITIONS
+from fsmc_ros.core.params import Config
 
 
 # What report_run adds to a run's metrics about the run itself (fsmc analyze has no such
@@ -75,13 +76,61 @@ def report_run(command: str, config: Any, metrics: dict[str, Any], as_json: bool
                            f'{sc.duration:g} s at dt = {sc.dt:g} s{suffix}')
 
 
-def add_param_arg(p: argparse.ArgumentParser) -> None:
-    """Add ``-p NAME:=VALUE`` (repeatable): a parameter over the config, the ROS 2 way."""
+def add_param_arg(p: argparse.ArgumentParser, over: str = 'the config (after --config)',
+                  note: str = '') -> None:
+    """
+    Add ``-p NAME:=VALUE`` (repeatable): a parameter over the config, the ROS 2 way.
+
+    Every command that reads a configuration takes it from here; ``over`` says which
+    configuration it sets (``--help``), ``note`` what the command does with it.
+    """
     p.add_argument('-p', '--param', dest='params', action='append', default=[],
-                   metavar='NAME:=VALUE', help='set one parameter over the config, e.g. '
-                   '-p base.omega_gain:=0.6 (repeatable; checked like a YAML value)')
+                   metavar='NAME:=VALUE', help=f'set one parameter over {over}, e.g. '
+                   '-p base.omega_gain:=0.6 (repeatable, applied last; checked like a YAML '
+                   f'value, fsmc params lists the names){note}')
 
 
 def overrides_of(args: argparse.Namespace) -> dict[str, Any]:
-    """Return the ``-p`` overrides of the command line as dotted values."""
+    """Return the ``-p`` overrides of the command line as dotted values (names checked)."""
     return parse_overrides(getattr(args, 'params', None))
+
+
+def params_text(args: argparse.Namespace) -> str:
+    """Return the ``-p`` items as given (``-p kinematic.k:=30 ...``), or ``''`` if none."""
+    return ' '.join(f'-p {item}' for item in getattr(args, 'params', None) or ())
+
+
+def with_params(config: Config, args: argparse.Namespace) -> Config:
+    """Return ``config`` with the ``-p`` overrides of ``args`` applied and validated."""
+    return apply_overrides(config, overrides_of(args), '-p')
+
+
+def scenario_options(args: argparse.Namespace) -> dict[str, Any]:
+    """Return the dotted values of the scenario options given (``--trajectory`` ... ``--dt``)."""
+    options: dict[str, Any] = {}
+    for name in ('trajectory', 'reference', 'duration', 'dt', 'threshold'):
+        value = getattr(args, name, None)
+        if value is not None:
+            options[f'scenario.{name}'] = value
+    controller = getattr(args, 'controller', None)
+    if controller is not None:
+        options['kinematic.law'] = controller
+    return options
+
+
+def config_of(args: argparse.Namespace, options: dict[str, Any] | None = None,
+              fixed: dict[str, str] | None = None) -> Config:
+    """
+    Return the config of a command: ``--config`` (default paper.yaml), its options, then -p.
+
+    ``options`` are the dotted values of the command's own options (``--dt`` ...), checked
+    after the file; ``fixed`` maps the parameters the command sets itself (``table1``: each
+    row's trajectory) to the reason a ``-p`` of them is refused. An error is one line naming
+    the file, the option or ``-p``.
+    """
+    params = overrides_of(args)
+    for key, why in (fixed or {}).items():
+        if key in params:
+            raise UsageError(f'-p {key}: {why}')
+    config = apply_overrides(load_config(getattr(args, 'config', None)), options, 'options')
+    return apply_overrides(config, params, '-p')

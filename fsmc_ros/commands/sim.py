@@ -7,31 +7,18 @@ import json
 import sys
 from typing import Any
 
-from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, report_run, UsageError
+from fsmc_ros.commands.report import (add_param_arg, config_of, fmt, overrides_of,
+                                     report_run, scenario_options, UsageError)
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.paper import PAPER_INITIAL_ERROR, PAPER_TABLE1, TABLE1_KEYS
 from fsmc_ros.core.params import Config, LAWS
 from fsmc_ros.core.trajectory import PAPER_PATHS, PATHS
 
 
-def config_from_args(args: argparse.Namespace, **extra: Any) -> Config:
-    overrides: dict[str, Any] = {}
-    for name in ('trajectory', 'reference', 'duration', 'dt', 'threshold'):
-        value = getattr(args, name, None)
-        if value is not None:
-            overrides[f'scenario.{name}'] = value
-    controller = getattr(args, 'controller', None)
-    if controller is not None:
-        overrides['kinematic.law'] = controller
-    overrides.update(overrides_of(args))
-    overrides.update(extra)
-    return load_config(args.config, overrides)
-
-
 def cmd_sim(args: argparse.Namespace) -> int:
     """Run one offline simulation and print its metrics."""
     from fsmc_ros.core.simulation import run_warnings, simulate
-    config = config_from_args(args)
+    config = config_of(args, scenario_options(args))
     if getattr(args, 'excite', None) is not None:
         return _sim_excite(args, config)
     if getattr(args, 'replay', None):
@@ -125,24 +112,36 @@ def _sim_path(args: argparse.Namespace, config: Config) -> int:
     return 0
 
 
-def table1_rows(config_path: str | None, reference: str,
-                dt: float | None = None) -> dict[str, dict[str, Any]]:
-    """Metrics of the paper's three scenarios in one reference form."""
+def table1_rows(config_path: str | None, reference: str, dt: float | None = None,
+                params: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """Metrics of the paper's three scenarios in one reference form (``params``: -p values)."""
+    from fsmc_ros.core.config import apply_overrides
     from fsmc_ros.core.simulation import simulate
+    base = load_config(config_path)
     rows = {}
     for name in PAPER_PATHS:
         overrides = {'scenario.trajectory': name, 'scenario.reference': reference,
                      'scenario.initial_error': list(PAPER_INITIAL_ERROR[name])}
         if dt is not None:
             overrides['scenario.dt'] = dt
-        rows[name] = simulate(load_config(config_path, overrides)).metrics()
+        config = apply_overrides(apply_overrides(base, overrides, 'options'), params, '-p')
+        rows[name] = simulate(config).metrics()
     return rows
+
+
+# What table1 sets in each row itself: -p of them is refused, with the way to set them.
+TABLE1_FIXED = {key: f'table1 sets it in each row (the paper\'s three scenarios){how}; '
+                'fsmc sim runs one scenario of your own'
+                for key, how in (('scenario.trajectory', ''), ('scenario.initial_error', ''),
+                                 ('scenario.reference', ': --reference picks the form'))}
 
 
 def cmd_table1(args: argparse.Namespace) -> int:
     """Reproduce Table 1 in both reference forms, beside the paper's."""
     forms = ['paper', 'consistent'] if args.reference == 'both' else [args.reference]
-    results = {form: table1_rows(args.config, form, args.dt) for form in forms}
+    config_of(args, fixed=TABLE1_FIXED)   # the file and -p checked once, before any run
+    params = overrides_of(args)
+    results = {form: table1_rows(args.config, form, args.dt, params) for form in forms}
     if args.json:
         print(json.dumps({'paper': {k: dict(zip(
             TABLE1_KEYS, v)) for k, v in PAPER_TABLE1.items()},
@@ -227,5 +226,6 @@ def add_parsers(sub: Any) -> None:
     p.add_argument('--reference', choices=('paper', 'consistent', 'both'), default='both')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--dt', type=float, help='control step [s]')
+    add_param_arg(p, note=' (not the scenario: each row is one of the paper\'s)')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_table1)

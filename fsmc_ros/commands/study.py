@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, UsageError
+from fsmc_ros.commands.report import add_param_arg, config_of, fmt, UsageError
 from fsmc_ros.core.params import LAWS
 from fsmc_ros.core.trajectory import PATHS
 
@@ -31,14 +31,20 @@ def _note_time_scale(config: Any, settings: dict[str, Any]) -> None:
         print(f'fsmc: note: {note}', file=sys.stderr)
 
 
+# What compare sets in each run itself: -p of them is refused, with the option to use.
+COMPARE_FIXED = {'kinematic.law': 'compare runs every law: --laws picks them',
+                 'scenario.trajectory': 'compare sets it: --trajectory (or --path)',
+                 'scenario.reference': 'compare sets it: --reference'}
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     """Simulate one scenario with every law; print a side-by-side table, write figures."""
     from fsmc_ros.studies.study import COMPARE_KEYS, compare_laws, compare_report, plot_compare
     laws = args.laws or list(LAWS)
+    config = config_of(args, fixed=COMPARE_FIXED)
     if getattr(args, 'path', None):
-        return _compare_path(args, laws)
-    results = compare_laws(args.trajectory, args.config, args.reference, laws,
-                           overrides_of(args))
+        return _compare_path(args, config, laws)
+    results = compare_laws(args.trajectory, config, args.reference, laws)
     report = compare_report(args.trajectory, results)
     if args.plots:
         report['plots'] = [str(p) for p in plot_compare(results, Path(args.plots))]
@@ -69,7 +75,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_study(args: argparse.Namespace) -> int:
     """Run the Monte-Carlo study; print success rates; write CSV, JSON and PNGs with --out."""
-    from fsmc_ros.core.config import load_config
     from fsmc_ros.studies.cluster import check_scheduler
     from fsmc_ros.studies.study import LAWS, SUCCESS_DEFINITION, run_study, write_study
     if args.runs < 1:
@@ -79,8 +84,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     if (args.duration is not None and args.duration <= 0.0) or (args.dt is not None
                                                                 and args.dt <= 0.0):
         raise UsageError('--duration and --dt must be > 0')
-    overrides = overrides_of(args)
-    config = load_config(args.config, overrides) if args.config or overrides else None
+    config = config_of(args) if args.config or args.params else None
     if args.base_errors == 'classes' and (config is None or config.plant.model != 'velocity'):
         raise UsageError('--base-errors classes: needs a velocity base (a --config with '
                          'plant.model: velocity)')
@@ -124,12 +128,12 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
-def _compare_path(args: argparse.Namespace, laws: Any) -> int:
+def _compare_path(args: argparse.Namespace, config: Any, laws: Any) -> int:
     """``fsmc compare --path FILE``: every law follows the route; path metrics side by side."""
     from fsmc_ros.studies.path_study import (compare_path_laws, PATH_COMPARE_KEYS,
                                              path_compare_report)
     from fsmc_ros.studies.study import plot_compare
-    results = compare_path_laws(args.path, args.config, laws)
+    results = compare_path_laws(args.path, config, laws)
     report = path_compare_report(args.path, results)
     if args.plots:
         report['plots'] = [str(p) for p in plot_compare(

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, UsageError
+from fsmc_ros.commands.report import add_param_arg, config_of, fmt, UsageError
 from fsmc_ros.core.params import LAWS
 
 # The validation figures printed before / after, from the cost's terms.
@@ -19,7 +19,6 @@ ROWS = (('cost', 'cost J'), ('failure_rate', 'failure rate F'),
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Tune the gains of a base; print before / after on the validation seed; write --out."""
-    from fsmc_ros.core.config import load_config
     from fsmc_ros.studies.cluster import check_scheduler
     from fsmc_ros.studies.tune import render_params, tune
     if args.budget < 5:
@@ -33,7 +32,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     check_scheduler(args.scheduler)
     if args.out and Path(args.out).is_dir():
         raise UsageError(f'--out {args.out}: is a directory, expected a file name')
-    config = load_config(args.config, overrides_of(args))
+    config = config_of(args)
     result = tune(config, laws=args.laws, budget=args.budget, seed=args.seed, runs=args.runs,
                   validation_runs=args.validation_runs, scheduler=args.scheduler,
                   jobs=args.jobs, progress=not args.no_progress)

@@ -139,9 +139,11 @@ def parse_overrides(items: Sequence[str] | None) -> dict[str, Any]:
     """
     Parse ROS 2 style ``NAME:=VALUE`` overrides (``-p base.omega_gain:=0.6``) to dotted values.
 
-    The value is read as a YAML scalar, as in a parameter file; the name and the value are
-    then checked like a file's (unknown parameter, range) by :func:`load_config`.
+    The value is read as a YAML scalar, as in a parameter file, and the name must be a
+    parameter of the Config (``fsmc params`` lists them); the value is then checked with the
+    rest of the config (range, the checks across parameters) by :func:`apply_overrides`.
     """
+    known = parameter_specs()
     flat: dict[str, Any] = {}
     for item in items or ():
         name, sep, value = item.partition(':=')
@@ -151,8 +153,29 @@ def parse_overrides(items: Sequence[str] | None) -> dict[str, Any]:
         parsed = values_from_yaml_text(f'{name}: {value}', f'-p {item}')
         if len(parsed) != 1:
             raise ConfigError(f'-p {item}: expected one scalar value')
+        key = next(iter(parsed))
+        if key not in known:
+            raise ConfigError(f'-p {item}: unknown parameter {key} (fsmc params lists them)')
         flat.update(parsed)
     return flat
+
+
+def apply_overrides(config: Config, overrides: Mapping[str, Any] | None,
+                    source: str = '-p') -> Config:
+    """
+    Return ``config`` with the dotted ``overrides`` set, validated as a whole.
+
+    An unknown name or a bad value (range, type, a check across parameters) is a
+    :class:`ConfigError` that names ``source`` (what set the values: ``-p``, an option).
+    """
+    if not overrides:
+        return config
+    flat = flatten(config)
+    flat.update(overrides)
+    try:
+        return config_from_flat(flat)
+    except ConfigError as exc:
+        raise ConfigError(f'{source}: {exc}') from None
 
 
 def load_config(path: str | Path | None = None,

@@ -5,7 +5,9 @@ The bag's topics are advertised with encoding ``cdr`` and the ``ros2msg`` defini
 bag carries, and each message is logged as the bytes stored, with its log time; the scene
 (``live_view/scene``, ``live_view/transform``) is derived from the bag's ``/odom``,
 ``/reference``, ``/reference_path`` and ``/goal`` (:class:`fsmc_ros.nodes.scene.Scene`) and
-the limit lines (``live_view/limits``) from the run's Config in the bag, when it has one.
+the limit lines (``live_view/limits``) and the robot's footprint from the run's Config in
+the bag, when it has one, with ``fsmc replay -p NAME:=VALUE`` set over it (over the defaults
+where the bag records none).
 Nothing goes over DDS: only the WebSocket, on loopback unless told otherwise.
 
 Foxglove's playback control (foxglove-sdk ``Capability.PlaybackControl``, protocol
@@ -28,6 +30,8 @@ from foxglove.websocket import (PlaybackCommand, PlaybackControlRequest, Playbac
 from fsmc_ros import topics as tp
 from fsmc_ros.bag import BagError, BagReader
 from fsmc_ros.bag.runconfig import bag_config
+from fsmc_ros.core.config import apply_overrides
+from fsmc_ros.core.params import Config
 from fsmc_ros.nodes.foxglove_server import FoxgloveServer
 from fsmc_ros.nodes.scene import Scene
 
@@ -47,7 +51,8 @@ class BagPlayer:
     loop by :func:`serve_bag`, logs every message that is due and returns how long to sleep.
     """
 
-    def __init__(self, reader: BagReader, speed: float = 1.0, loop: bool = False) -> None:
+    def __init__(self, reader: BagReader, speed: float = 1.0, loop: bool = False,
+                 params: dict[str, Any] | None = None) -> None:
         self.reader = reader
         self.topics = [t for t, info in reader.topics.items() if not info.service]
         if not self.topics:
@@ -61,6 +66,9 @@ class BagPlayer:
         self.current = self.start_ns  # [ns] bag time of the playback
         self.served = 0
         config = bag_config(reader)
+        if params:   # -p over the run's Config (the defaults where the bag records none)
+            config = apply_overrides(config if config is not None else Config(), params, '-p')
+        self.config = config
         self.limits = ((config.limits.v_max, config.limits.omega_max)
                        if config is not None else None)
         side = 2.0 * (config.robot.half_track if config is not None else 0.15) + 0.1
@@ -178,17 +186,17 @@ class BagPlayer:
 
 
 def serve_bag(bag: str, host: str, port: int, speed: float = 1.0, loop: bool = False,
-              announce: Any = None) -> int:
+              announce: Any = None, params: dict[str, Any] | None = None) -> int:
     """
     Serve ``bag`` on ``host``:``port`` until SIGINT or SIGTERM; return the exit code (0).
 
     A bag that cannot be read raises BagError; a port in use or a bad address ValueError
-    (one line each). ``announce`` is called with the server's ``ws://`` address once it
-    listens.
+    (one line each); ``params`` (``-p``) that do not fit the run's Config ConfigError.
+    ``announce`` is called with the server's ``ws://`` address once it listens.
     """
     reader = BagReader(bag)
     try:
-        player = BagPlayer(reader, speed, loop)
+        player = BagPlayer(reader, speed, loop, params)
         server = FoxgloveServer(host, port, name=f'fsmc replay {bag}', playback=player.control,
                                 time_range=player.time_range())
         try:

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fsmc_ros.core.config import load_config
+from fsmc_ros.core.config import apply_overrides, load_config
 from fsmc_ros.core.metrics import PATH_DEFINITIONS
 from fsmc_ros.core.params import Config, LAWS
 from fsmc_ros.core.path import load_waypoints, path_reference_from_config
@@ -41,14 +41,20 @@ PATH_SUCCESS_DEFINITION = (
     'path.goal_timeout after the reference stopped')
 
 
-def compare_path_laws(path_file: str, config_path: str | None = None,
+def compare_path_laws(path_file: str, config: Config | None = None,
                       laws: Sequence[str] = LAWS) -> dict[str, PathRun]:
-    """Follow the route of ``path_file`` with every law (no initial error, as fsmc sim)."""
+    """
+    Follow the route of ``path_file`` with every law (no initial error, as fsmc sim).
+
+    ``config`` is the base (default config/paper.yaml; with ``fsmc compare``: --config and
+    -p); the law is set over it.
+    """
+    base = config if config is not None else load_config()
     results = {}
     for law in laws:
-        config = load_config(config_path, {'kinematic.law': law})
-        route = path_reference_from_config(load_waypoints(path_file), config)
-        results[law] = simulate_path(config, route)
+        run_config = apply_overrides(base, {'kinematic.law': law}, 'compare')
+        route = path_reference_from_config(load_waypoints(path_file), run_config)
+        results[law] = simulate_path(run_config, route)
     return results
 
 

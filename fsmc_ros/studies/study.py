@@ -27,7 +27,7 @@ import numpy as np
 
 from fsmc_ros.core.batch import (batch_metrics, BatchSpec, ChannelArrays, prepare_metrics,
                                  SHAPES)
-from fsmc_ros.core.config import load_config
+from fsmc_ros.core.config import apply_overrides, load_config
 from fsmc_ros.core.metrics import DEFINITIONS
 from fsmc_ros.core.params import Config, DisturbanceParams, LAWS
 from fsmc_ros.core.progress import ProgressBar
@@ -398,23 +398,22 @@ def plot_study(result: StudyResult, out: Path) -> list[Path]:
     return [box, smap]
 
 
-def compare_laws(trajectory: str, config_path: str | None = None,
-                 reference: str = 'consistent', laws: Sequence[str] = LAWS,
-                 params: dict[str, Any] | None = None) -> dict[str, Any]:
+def compare_laws(trajectory: str, config: Config | None = None,
+                 reference: str = 'consistent', laws: Sequence[str] = LAWS) -> dict[str, Any]:
     """
     Simulate one scenario with every law; the paper's initial error on its trajectories.
 
-    ``params`` are dotted parameter values over the config (``-p``).
+    ``config`` is the base (default config/paper.yaml; with ``fsmc compare``: --config and
+    -p); the trajectory, reference form and law are set over it.
     """
     from fsmc_ros.core.simulation import simulate
+    base = config if config is not None else load_config()
     # scenario.initial_error: auto (the default) is the paper's for its trajectories.
-    overrides: dict[str, Any] = {**(params or {}), 'scenario.trajectory': trajectory,
+    overrides: dict[str, Any] = {'scenario.trajectory': trajectory,
                                  'scenario.reference': reference}
-    results = {}
-    for law in laws:
-        results[law] = simulate(load_config(config_path, dict(overrides,
-                                                              **{'kinematic.law': law})))
-    return results
+    return {law: simulate(apply_overrides(base, dict(overrides, **{'kinematic.law': law}),
+                                          'compare'))
+            for law in laws}
 
 
 def compare_report(trajectory: str, results: dict[str, Any]) -> dict[str, Any]:
