@@ -149,7 +149,7 @@ class MujocoPlant:
 
     def odometry(self, dt: float | None) -> tuple[float, float, float, float, float]:
         """
-        Read the odometry (``base.odometry``): (x, y, theta, v, omega).
+        Read what /odom reports (``base.odometry``): x, y, theta, v, omega.
 
         ``dt`` [s] is the time since the previous reading (None at the first: v = omega =
         0 for the encoders).
