@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from fsmc_ros.commands.report import report_run, UsageError
+from fsmc_ros.commands.report import add_param_arg, overrides_of, report_run, UsageError
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.trajectory import PATHS
 from fsmc_ros.graph import GraphError, run_graph
@@ -57,6 +57,9 @@ def cmd_bringup(args: argparse.Namespace) -> int:
             overrides[f'scenario.{name}'] = value
     if args.controller is not None:
         overrides['kinematic.law'] = args.controller
+    if args.plant_only:
+        return _plant_only(args, overrides)
+    overrides.update(overrides_of(args))
     config = load_config(args.config, overrides)
     if args.record and Path(args.record).exists():
         raise UsageError(f'--record {args.record}: already exists')
@@ -91,6 +94,30 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     report_run('fsmc bringup', config, result.metrics, args.json, bag=args.record,
                suffix=suffix, mode=args.mode, time_scale=scale)
     return 0
+
+
+def _plant_only(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
+    """Run the simulated plant alone, as a robot's driver, until Ctrl-C (``--plant-only``)."""
+    from fsmc_ros.core.simulation import build_trajectory
+    from fsmc_ros.graph.robot import domain_id, run_plant_only
+    if args.record or args.path or getattr(args, 'foxglove', None):
+        raise UsageError('--plant-only runs the plant alone: no --record, --path or '
+                         '--foxglove')
+    # a robot has no scheduled disturbance: off unless -p sets one again
+    values = {f'disturbance.{c}.amplitude': 0.0 for c in ('dv', 'domega', 'r_v', 'r_omega')}
+    values.update(overrides)
+    values.update(overrides_of(args))
+    config = load_config(args.config, values)
+    traj, _ = build_trajectory(config)
+    x, y, th = traj.initial_pose(config.scenario.initial_error)
+    inputs = '/cmd_vel' if config.plant.commands_velocity else '/wheel_torques'
+
+    def ready() -> None:
+        print(f'fsmc bringup: simulated_plant alone ({config.plant.model} plant, realtime, '
+              f'ROS_DOMAIN_ID={domain_id()}): {inputs} in, /odom out, from ({x:.3f}, '
+              f'{y:.3f}, {th:.3f} rad); Ctrl-C stops it', file=sys.stderr, flush=True)
+
+    return run_plant_only(config, duration=args.duration, on_ready=ready)
 
 
 def _route_config(config: Any, path: str, duration: Any) -> Any:
@@ -150,5 +177,10 @@ def add_parser(subparsers: Any) -> None:
                    help='also run the live view: the graph over Foxglove WebSocket on '
                         '[HOST:]PORT (default 127.0.0.1:8765; host 127.0.0.1 unless given) '
                         'and RViz markers on live_view/markers')
+    p.add_argument('--plant-only', action='store_true',
+                   help='run only simulated_plant, in realtime, as a robot\'s driver (/cmd_vel '
+                        'in, /odom out; scheduled disturbances off) until Ctrl-C or '
+                        '--duration [s]; for fsmc calibrate and the nodes run by hand')
+    add_param_arg(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_bringup)
