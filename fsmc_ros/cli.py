@@ -13,8 +13,8 @@ import sys
 import traceback
 
 from fsmc_ros.bag import BagError
-from fsmc_ros.commands import analyze, bag, bench, bringup, identify, report, sim, study
-from fsmc_ros.commands import tune
+from fsmc_ros.commands import analyze, bag, bench, bringup, calibrate, identify, report, sim
+from fsmc_ros.commands import study, tune
 from fsmc_ros.core.config import ConfigError
 from fsmc_ros.graph import GraphError
 
@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_parsers(sub)
     tune.add_parser(sub)
     identify.add_parser(sub)
+    calibrate.add_parser(sub)
     return parser
 
 

@@ -74,6 +74,7 @@ class RobotLink:
         self.pose: tuple[float, float, float] | None = None
         self.velocity = (0.0, 0.0)
         self.odom_count = 0
+        self.stamp_ns = 0             # [ns] header stamp of the last /odom
         self.last_odom = -math.inf    # [s] time.monotonic() of the last /odom
         self._motion: list[tuple[float, float, float]] = []   # (monotonic, |v|, |omega|)
 
@@ -86,6 +87,7 @@ class RobotLink:
         except BadInput:
             return
         self.pose, self.velocity = (x, y, theta), (v, omega)
+        self.stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         self.odom_count += 1
         self.last_odom = time.monotonic()
         self._motion.append((self.last_odom, abs(v), abs(omega)))
@@ -136,12 +138,29 @@ class RobotLink:
 
     # -- output
 
-    def send(self, v: float, omega: float) -> None:
-        """Publish one command (v [m/s], omega [rad/s])."""
+    def wait_for_new_odom(self, count: int, timeout: float) -> bool:
+        """Spin until more than ``count`` odometry messages have arrived (False on timeout)."""
+        deadline = time.monotonic() + timeout
+        while self.odom_count <= count:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self.executor.spin_once(timeout_sec=min(left, 0.005))
+        return True
+
+    def send(self, v: float, omega: float, stamp_ns: int | None = None) -> None:
+        """
+        Publish one command (v [m/s], omega [rad/s]), stamped now or ``stamp_ns``.
+
+        A command computed from an odometry message carries its stamp, as the lockstep
+        controller's do: a log then says which state each command answers.
+        """
+        from fsmc_ros.nodes.messages import ns_to_stamp
         msg = self._twist_type()
         twist = msg
         if self.stamped:
-            msg.header.stamp = self.node.get_clock().now().to_msg()
+            msg.header.stamp = (self.node.get_clock().now().to_msg() if stamp_ns is None
+                                else ns_to_stamp(stamp_ns))
             msg.header.frame_id = 'base_link'
             twist = msg.twist
         twist.linear.x, twist.angular.z = float(v), float(omega)
