@@ -208,10 +208,9 @@ def check_robot(link: Any, plan: Plan, yes: bool) -> dict[str, Any]:
             raise UsageError('no confirmation: stdin is not a terminal (answer the prompt, or '
                              'pass --yes for a scripted run)')
         print(text, file=sys.stderr)
-        try:
-            answer = input('Is that area free, and may the robot move? [y/N] ')
-        except EOFError:
-            answer = ''
+        print('Is that area free, and may the robot move? [y/N] ', end='', file=sys.stderr,
+              flush=True)
+        answer = sys.stdin.readline()
         if answer.strip().lower() not in ('y', 'yes'):
             raise UsageError('not confirmed: the robot did not move')
     return {'pose': [x, y, th], 'start_pose': list(goal), 'extent_m': extent}

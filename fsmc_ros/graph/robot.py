@@ -54,14 +54,18 @@ class RobotLink:
         from geometry_msgs.msg import Twist, TwistStamped
         from nav_msgs.msg import Odometry
         from fsmc_ros import topics as tp
-        from fsmc_ros.nodes.process import keep_discovery_local, make_executor
+        from rclpy.executors import SingleThreadedExecutor
+        from fsmc_ros.nodes.process import keep_discovery_local
         from fsmc_ros.nodes.qos import DATA_QOS
         keep_discovery_local()
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id(),
+        # args=[]: not this process's command line (its -p, --remap are not ROS arguments)
+        rclpy.init(args=[], context=self.context, domain_id=domain_id(),
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = make_executor(context=self.context)
+        # (not the events executor: 50 messages a second need no speed, and it wants a
+        # stderr with a file descriptor)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.odom_topic, self.cmd_topic, self.stamped = odom_topic, cmd_topic, stamped
         # best effort matches a reliable and a best-effort odometry publisher alike
@@ -316,7 +320,9 @@ def run_plant_only(config: Any, log_dir: str | None = None, duration: float | No
     logs = Path(log_dir or tempfile.mkdtemp(prefix='fsmc_plant_'))
     logs.mkdir(parents=True, exist_ok=True)
     params = plant_params(config, logs)
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    # both stop it (also where a shell started it in the background, SIGINT ignored)
+    previous = {sig: signal.signal(sig, _raise_interrupt)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     procs = {'simulated_plant': node_process('simulated_plant', logs / 'simulated_plant.log',
                                              ['--params-file', str(params)])}
     codes: dict[str, int | None] = {}
@@ -341,7 +347,8 @@ def run_plant_only(config: Any, log_dir: str | None = None, duration: float | No
         pass
     finally:
         codes = stop_nodes(procs)
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     code = codes.get('simulated_plant')
     return 0 if code in (0, None, -signal.SIGINT) else int(code)
 

@@ -1,0 +1,214 @@
+"""``fsmc calibrate`` against ``fsmc bringup --plant-only``: the refusals, Ctrl-C, a whole run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from fsmc_ros.cli import main  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+REAL_BASE = str(ROOT / 'config' / 'real_base.yaml')
+# Fast DDS takes domains up to 232: the shared plant's, the creeping one's, the whole run's
+PLANT_DOMAIN = 230
+MOVING_DOMAIN = 231
+RUN_DOMAIN = 232
+# a base the config does not know: a skid steer's turn rate and centre of rotation, seen by
+# a true-pose odometry (a localisation), which the calibration is told
+UNKNOWN_BASE = ('-p', 'base.omega_gain:=0.7', '-p', 'base.icr_offset:=0.1')
+TRUTH = ('-p', 'base.odometry:=truth')
+
+
+def _env(domain: int) -> dict[str, str]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    return env
+
+
+class Plant:
+    """``fsmc bringup --plant-only`` in its own process, on its own domain."""
+
+    def __init__(self, tmp: Path, domain: int, *params: str) -> None:
+        self.log = tmp / f'plant_{domain}.log'
+        with open(self.log, 'wb') as out:
+            self.proc = subprocess.Popen(
+                [sys.executable, '-m', 'fsmc_ros.cli', 'bringup', '--plant-only', '--config',
+                 REAL_BASE, *params], env=_env(domain), stdout=out, stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL)
+        deadline = time.monotonic() + 90.0
+        while 'Ctrl-C stops it' not in self.log.read_text(errors='replace'):
+            assert self.proc.poll() is None, self.log.read_text(errors='replace')
+            assert time.monotonic() < deadline, 'the plant never started'
+            time.sleep(0.2)
+
+    def stop(self) -> None:
+        """Stop it as a user does (Ctrl-C); it stops its node."""
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            assert self.proc.wait(timeout=30) == 0, self.log.read_text(errors='replace')
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+
+
+@pytest.fixture(scope='module')
+def plant(tmp_path_factory: pytest.TempPathFactory):
+    """The shipped base, simulated alone in realtime, as a robot's driver."""
+    p = Plant(tmp_path_factory.mktemp('plant'), PLANT_DOMAIN)
+    yield p
+    p.stop()
+
+
+def _calibrate(domain: int, *args: str, timeout: float = 120.0,
+               stdin: int | None = subprocess.DEVNULL) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'fsmc_ros.cli', 'calibrate', *args],
+                          env=_env(domain), capture_output=True, text=True, timeout=timeout,
+                          stdin=stdin)
+
+
+def _one_error_line(err: str) -> str:
+    # (after a prompt the line starts behind it: a terminal echoes the answer's newline)
+    lines = [ln[ln.index('fsmc: error:'):] for ln in err.splitlines() if 'fsmc: error:' in ln]
+    assert len(lines) == 1 and 'Traceback' not in err, err
+    return lines[0]
+
+
+def test_refuses_limits_above_the_config(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture) -> None:
+    """--v-max, --omega-max above the config's limits: one line, exit 2, nothing written."""
+    out = tmp_path / 'cal'
+    for args, text in ((['--v-max', '0.6'], "--v-max 0.6 m/s is above the config's limit 0.5"),
+                       (['--omega-max', '2'], '--omega-max 2 rad/s is above'),
+                       (['--radius', '0'], '--radius = 0: expected a positive number'),
+                       (['--remap', '/scan:=/x'], 'expected /odom:=TOPIC')):
+        capsys.readouterr()
+        assert main(['calibrate', '--out', str(out), '--yes', *args]) == 2
+        assert text in _one_error_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_refuses_without_odometry(plant: Plant, tmp_path: Path,
+                                  monkeypatch: pytest.MonkeyPatch,
+                                  capsys: pytest.CaptureFixture) -> None:
+    """Nothing publishes the odometry topic: refused after the wait, one line, exit 2."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(PLANT_DOMAIN))   # it publishes /odom only
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    out = tmp_path / 'cal'
+    assert main(['calibrate', '--out', str(out), '--yes', '--remap',
+                 '/odom:=/base/odom']) == 2
+    line = _one_error_line(capsys.readouterr().err)
+    assert 'no odometry on /base/odom within 5 s' in line and not out.exists()
+
+
+def test_refuses_a_moving_robot(tmp_path: Path) -> None:
+    """A base that creeps (a slope, seen by a true-pose odometry) is not at rest: exit 2."""
+    p = Plant(tmp_path, MOVING_DOMAIN, *TRUTH, '-p', 'base.v_bias:=0.05')
+    try:
+        res = _calibrate(MOVING_DOMAIN, '--out', str(tmp_path / 'cal'), '--yes', *TRUTH)
+    finally:
+        p.stop()
+    assert res.returncode == 2, res.stderr
+    assert 'the robot is moving (|v| up to 0.05' in _one_error_line(res.stderr)
+    assert not (tmp_path / 'cal').exists()
+
+
+def test_refuses_without_confirmation(plant: Plant, tmp_path: Path) -> None:
+    """No --yes: no terminal is a refusal, and so is any answer but y on one; exit 2."""
+    res = _calibrate(PLANT_DOMAIN, '--out', str(tmp_path / 'cal'))
+    assert res.returncode == 2, res.stderr
+    assert 'no confirmation: stdin is not a terminal' in _one_error_line(res.stderr)
+    import pty
+    primary, secondary = pty.openpty()
+    try:
+        os.write(primary, b'n\n')
+        res = _calibrate(PLANT_DOMAIN, '--out', str(tmp_path / 'cal'), stdin=secondary)
+    finally:
+        os.close(primary)
+        os.close(secondary)
+    assert res.returncode == 2, res.stderr
+    assert 'Is that area free' in res.stderr
+    assert 'not confirmed: the robot did not move' in _one_error_line(res.stderr)
+    assert not (tmp_path / 'cal').exists()
+
+
+def test_ctrl_c_mid_excitation_stops_the_robot_and_keeps_the_bag(plant: Plant,
+                                                                 tmp_path: Path) -> None:
+    """SIGINT while the base moves: a zero command, the bag finished and readable, exit 130."""
+    from fsmc_ros.bag import BagReader, read_arrays
+    out = tmp_path / 'cal'
+    err_file = tmp_path / 'calibrate.err'
+    with open(err_file, 'wb') as err:
+        proc = subprocess.Popen([sys.executable, '-m', 'fsmc_ros.cli', 'calibrate', '--out',
+                                 str(out), '--yes', '--duration', '30'],
+                                env=_env(PLANT_DOMAIN), stdout=subprocess.PIPE, stderr=err,
+                                stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60.0
+        while 'excitation [' not in err_file.read_text(errors='replace'):
+            assert proc.poll() is None, err_file.read_text(errors='replace')
+            assert time.monotonic() < deadline, 'the excitation never started'
+            time.sleep(0.1)
+        time.sleep(4.0)   # mid excitation: the base moves
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = err_file.read_text(errors='replace')
+    assert 'fsmc: interrupted: stopped: interrupted (Ctrl-C); zero command sent' in err, err
+    assert 'Traceback' not in err
+    with BagReader(out / 'excitation') as reader:   # finished: summary, indexes
+        assert {'/odom', '/cmd_vel'} <= set(reader.topics)
+        data = read_arrays(reader, ['/odom', '/cmd_vel'])
+    cmd, odom = data['/cmd_vel'], data['/odom']
+    assert max(abs(cmd['v']).max(), abs(cmd['omega']).max()) > 0.05   # it moved
+    assert cmd['v'][-1] == 0.0 and cmd['omega'][-1] == 0.0            # then a zero command
+    assert abs(odom['v'][-1]) < 0.01 and abs(odom['omega'][-1]) < 0.02  # at rest again
+    assert 2.0 < odom['t'][-1] - odom['t'][0] < 20.0
+    assert 'interrupted' in (out / 'report.md').read_text()
+
+
+@pytest.mark.long
+def test_calibrates_a_base_the_config_does_not_know(tmp_path: Path) -> None:
+    """
+    The whole loop on a skid steer the config does not know: identified, tuned, validated.
+
+    The identification finds the plant's turn gain and centre of rotation; the validation
+    run's measured steady error agrees with the prediction within 2x and the tuned gains do
+    better than the config as given on it (both measured on the plant).
+    """
+    p = Plant(tmp_path, RUN_DOMAIN, *UNKNOWN_BASE, *TRUTH)
+    out = tmp_path / 'cal'
+    try:
+        res = _calibrate(RUN_DOMAIN, '--out', str(out), '--yes', '--duration', '20',
+                         '--validation-duration', '30', '--budget', '40', '--runs', '20',
+                         '--baseline', *TRUTH, timeout=400)
+    finally:
+        p.stop()
+    print(res.stdout)
+    assert res.returncode == 0, res.stderr
+    for name in ('report.md', 'report.json', 'identified.yaml', 'tuned.yaml',
+                 'figures/validation.png', 'excitation/metadata.yaml',
+                 'validation/metadata.yaml', 'baseline/metadata.yaml'):
+        assert (out / name).exists(), name
+    report = json.loads((out / 'report.json').read_text())
+    ident = report['identification']
+    assert ident['base.omega_gain'] == pytest.approx(0.7, abs=0.03)
+    assert ident['base.icr_offset'] == pytest.approx(0.1, abs=0.01)
+    val = report['validation']
+    tuned = val['tuned']['measured']['steady_position_error']
+    shipped = val['baseline']['measured']['steady_position_error']
+    assert tuned < shipped, (tuned, shipped)
+    assert report['agreement']['within'], report['agreement']
+    assert 'steady error measured / predicted' in res.stdout
+    from fsmc_ros.core.config import load_config
+    load_config(str(out / 'tuned.yaml'))   # a parameters file the nodes and fsmc sim take
