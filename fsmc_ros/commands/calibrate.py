@@ -230,6 +230,7 @@ class Session:
         self.procs: dict[str, Any] = {}
         self.report: dict[str, Any] = {'warnings': []}
         self.here = (0.0, 0.0)
+        self.icr_offset = 0.0   # [m] the identified centre of rotation (drive_to_start)
 
     def warn(self, text: str) -> None:
         """Print a warning line and keep it for the report."""
@@ -349,7 +350,8 @@ class Session:
         try:
             left = self.link.drive_to(goal, min(self.plan.v_max, 0.3),
                                       min(self.plan.omega_max, 1.0),
-                                      lambda: self._guard(self.here, bound, 'bound'))
+                                      lambda: self._guard(self.here, bound, 'bound'),
+                                      icr_offset=self.icr_offset)
         except GraphError as exc:
             raise Stopped(f'drive to the start pose stopped: {exc}') from None
         return list(left)
@@ -449,6 +451,7 @@ def identify_step(session: Session, bag: Path) -> Any:
     figures = _plot(result, str(plan.out / 'figures'))
     summary = result.to_dict()
     summary.update(file=str(out), figures=figures)
+    session.icr_offset = float(result.config.base.icr_offset)
     session.report['identification'] = summary
     print(f'fsmc calibrate: identified {out}: fit v {result.fit_percent_v:.1f} %, omega '
           f'{result.fit_percent_omega:.1f} %', file=sys.stderr)

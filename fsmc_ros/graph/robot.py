@@ -185,14 +185,16 @@ class RobotLink:
 
     def drive_to(self, goal: tuple[float, float, float], v_max: float, omega_max: float,
                  guard: Callable[[], str | None], tolerance: tuple[float, float] = (0.02, 0.03),
-                 timeout: float = 120.0) -> tuple[float, float]:
+                 timeout: float = 120.0, icr_offset: float = 0.0) -> tuple[float, float]:
         """
         Drive at low speed to the pose ``goal`` (x, y, theta) and stop; return the errors left.
 
         Turn towards the goal point (or away from it, driving backwards, when it is behind),
         drive there with the heading held on it, then turn to ``theta``: proportional laws
         within ``v_max``, ``omega_max``, with a minimum turn rate so that a base that sticks
-        at small rates still turns. ``guard()`` is asked every period and returns a reason
+        at small rates still turns. The point driven is the centre of rotation,
+        ``icr_offset`` [m] ahead of the axle (a skid steer's, ``base.icr_offset``), which a
+        turn in place does not move. ``guard()`` is asked every period and returns a reason
         to stop (stale odometry, out of bounds), or None. Raises :class:`GraphError` with
         that reason, or when ``timeout`` [s] passes; the base gets a zero command first.
         """
@@ -200,6 +202,9 @@ class RobotLink:
         deadline = time.monotonic() + timeout
         omega_min = min(0.15, omega_max)
         settled = 0
+        # position, then heading; a skid steer's turn in place moves its axle sideways, so
+        # the position is driven again (at most twice) only if that moved it well out
+        heading, returns = False, 0
         while True:
             reason = guard()
             if reason is None and time.monotonic() > deadline:
@@ -209,20 +214,24 @@ class RobotLink:
                 raise GraphError(reason)
             assert self.pose is not None
             x, y, theta = self.pose
-            dx, dy = goal[0] - x, goal[1] - y
+            dx = goal[0] + icr_offset * math.cos(goal[2]) - x - icr_offset * math.cos(theta)
+            dy = goal[1] + icr_offset * math.sin(goal[2]) - y - icr_offset * math.sin(theta)
             dist = math.hypot(dx, dy)
+            if heading and dist > 5.0 * tol_xy and returns < 2:
+                heading, returns = False, returns + 1
             v = omega = 0.0
-            if dist > tol_xy:
+            if not heading and dist > tol_xy:
                 bearing = wrap(math.atan2(dy, dx) - theta)
                 back = abs(bearing) > 0.5 * math.pi
                 err = wrap(bearing - math.pi) if back else bearing
-                if abs(err) > 0.3:   # turn in place first
+                if abs(err) > 0.3 and dist > 2.0 * tol_xy:   # turn in place first
                     omega = math.copysign(max(omega_min, min(omega_max, 1.5 * abs(err))), err)
                 else:
                     v = min(v_max, 0.8 * dist + 0.02) * math.cos(err) * (-1.0 if back else 1.0)
                     omega = max(-omega_max, min(omega_max, 2.0 * err))
                 settled = 0
             else:
+                heading = True
                 err = wrap(goal[2] - theta)
                 if abs(err) > tol_th:
                     omega = math.copysign(max(omega_min, min(omega_max, 1.5 * abs(err))), err)
@@ -232,7 +241,7 @@ class RobotLink:
                     if settled >= 10 and abs(self.velocity[0]) < REST_V and \
                             abs(self.velocity[1]) < REST_OMEGA:
                         self.hold(0.2)
-                        return dist, abs(err)
+                        return math.hypot(goal[0] - x, goal[1] - y), abs(err)
             self.send(v, omega)
             self.spin(CONTROL_PERIOD)
 
