@@ -35,8 +35,8 @@ DEFAULT_CONFIG = 'real_base.yaml'
 COMPARED = ('steady_position_error', 'convergence_time_before_s', 'mean_abs_xe',
             'mean_abs_ye', 'mean_abs_theta_e', 'rms_position_error', 'max_abs_v_c',
             'max_abs_omega_c')
-NO_DISTURBANCE = {f'disturbance__{c}__amplitude': 0.0 for c in ('dv', 'domega', 'r_v',
-                                                                  'r_omega')}
+NO_DISTURBANCE = {f'disturbance__{c}__amplitude': 0.0
+                  for c in ('dv', 'domega', 'r_v', 'r_omega')}
 
 
 class Stopped(Exception):
@@ -66,7 +66,7 @@ class Plan:
 
     @property
     def remap(self) -> dict[str, str]:
-        """The analysis remap of the robot's topics."""
+        """Return the analysis remap of the robot's topics."""
         return {'/odom': self.odom, '/cmd_vel': self.cmd}
 
 
@@ -177,7 +177,7 @@ def validation_extent(config: Any, duration: float, here: tuple[float, float]) -
 
 
 def check_robot(link: Any, plan: Plan, yes: bool) -> dict[str, Any]:
-    """The checks before the robot moves; raise UsageError (exit 2) with the reason."""
+    """Check the robot before it moves; raise UsageError (exit 2) with the reason."""
     from fsmc_ros.graph.robot import domain_id, REST_OMEGA, REST_V
     if not link.wait_for_odom(ODOM_WAIT_S):
         raise UsageError(f'no odometry on {plan.odom} within {ODOM_WAIT_S:g} s (is the '
@@ -231,6 +231,7 @@ class Session:
         self.report: dict[str, Any] = {'warnings': []}
         self.here = (0.0, 0.0)
         self.icr_offset = 0.0   # [m] the identified centre of rotation (drive_to_start)
+        self.series: dict[str, dict[str, Any]] = {}   # measured runs, for the figure
 
     def warn(self, text: str) -> None:
         """Print a warning line and keep it for the report."""
@@ -419,8 +420,8 @@ class Session:
             self.stop_all()
         if reason is not None:
             raise Stopped(f'{name} run stopped: {reason}; zero command sent, {bag} kept')
-        measured = measure(bag, plan, start, plan.validation_duration,
-                           run_config.scenario.threshold)
+        measured, self.series[name] = measure(bag, plan, start, plan.validation_duration,
+                                              run_config.scenario.threshold)
         return {'bag': str(bag), 'start_pose': list(goal), 'start_pose_error': left,
                 'measured': measured}
 
@@ -500,8 +501,12 @@ def predict(config: Any, duration: float) -> tuple[dict[str, Any], dict[str, Any
 
 
 def measure(bag: Path, plan: Plan, start: float, duration: float,
-            threshold: float) -> dict[str, Any]:
-    """Analyse a validation bag (fsmc analyze's reader) over the run's own time span."""
+            threshold: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """
+    Analyse a validation bag (fsmc analyze's reader) over the run's own time span.
+
+    Return its metrics and its series, t = 0 at the start of the trajectory.
+    """
     import numpy as np
     from fsmc_ros.analysis.run import load_run, WALL_CLOCK_S
     from fsmc_ros.bag import BagReader, read_arrays
@@ -518,7 +523,7 @@ def measure(bag: Path, plan: Plan, start: float, duration: float,
     series['t'] = series['t'] - t0
     metrics = compute_metrics(series, (math.inf, math.inf), threshold)
     metrics['samples'] = int(np.count_nonzero(keep))
-    return metrics
+    return metrics, series
 
 
 # -- the report
@@ -600,8 +605,8 @@ def write_report(session: Session, status: str, code: int) -> None:
                   '', '| metric | ' + ' | '.join(c for c, _ in cols) + ' |',
                   '|---|' + '---|' * len(cols)]
         for key in COMPARED:
-            lines.append(f'| `{key}` | ' + ' | '.join(fmt((m or {}).get(key))
-                                                        for _, m in cols) + ' |')
+            cells = [fmt((m or {}).get(key)) for _, m in cols]
+            lines.append(f'| `{key}` | ' + ' | '.join(cells) + ' |')
         ratio = rep.get('agreement', {}).get('ratio')
         if ratio is not None:
             lines += ['', f'Steady error measured / predicted: {ratio:.3g} (agrees within '
@@ -672,7 +677,7 @@ def _print_summary(session: Session) -> None:
 
 
 def run_calibration(session: Session) -> int:
-    """Steps 2 to 6 after the checks; return the exit code (the report is written)."""
+    """Run steps 2 to 6 after the checks; return the exit code (then write the report)."""
     plan = session.plan
     rep = session.report
     rep['trajectory'] = plan.config.scenario.trajectory
@@ -682,7 +687,13 @@ def run_calibration(session: Session) -> int:
     before, s_before = predict(identified.config, plan.validation_duration)
     after, s_after = predict(tuned.config, plan.validation_duration)
     rep['prediction'] = {'before': _pick(before), 'after': _pick(after)}
-    series = {'predicted (tuned)': s_after}
+    e0, e1 = before.get('steady_position_error'), after.get('steady_position_error')
+    if e0 is not None and e1 is not None and e1 > e0:
+        session.warn(f'the tuned gains are predicted worse than the config\'s on this run\'s '
+                     f'steady error ({fmt(e1)} m against {fmt(e0)} m): the tune weighs the '
+                     "study's scenarios (cost J), not this run; keep the config's gains if "
+                     'this run is what matters')
+    series = {'predicted (config)': s_before, 'predicted (tuned)': s_after}
     extent = validation_extent(plan.config, plan.validation_duration, session.here)
     bound = max(extent, plan.radius) + BOUND_MARGIN_M
     rep['validation'] = {}
@@ -698,18 +709,14 @@ def run_calibration(session: Session) -> int:
     within = ratio is not None and 1.0 / AGREEMENT <= ratio <= AGREEMENT
     rep['agreement'] = {'ratio': ratio, 'within': within, 'factor': AGREEMENT}
     if not within:
-        session.warn(f'the measured steady error {fmt(run["measured"].get("steady_position_error"))} m '
-                     f'is not within {AGREEMENT:g}x of the predicted '
+        measured = run['measured'].get('steady_position_error')
+        session.warn(f'the measured steady error {fmt(measured)} m is not within '
+                     f'{AGREEMENT:g}x of the predicted '
                      f'{fmt(after.get("steady_position_error"))} m')
-    try:
-        from fsmc_ros.analysis.run import load_run
-        measured = load_run(Path(run['bag']), remap=plan.remap)
-        series['measured (tuned)'] = {k: measured.series[k] for k in
-                                      ('t', 'x', 'y', 'x_e', 'y_e', 'x_r', 'y_r')}
-    except Exception as exc:  # noqa: B902 - a figure is never worth a failed calibration
-        session.warn(f'no validation figure: {exc}')
+    for name, label in (('baseline', 'measured (config)'), ('validation', 'measured (tuned)')):
+        if name in session.series:
+            series[label] = session.series[name]
     rep['_series'] = series
-    del s_before
     return 0 if within else 1
 
 
