@@ -173,6 +173,5 @@ def add_parser(subparsers: Any) -> None:
                    help='run only simulated_plant, in realtime, as a robot\'s driver (/cmd_vel '
                         'in, /odom out; scheduled disturbances off) until Ctrl-C or '
                         '--duration [s]; for fsmc calibrate and the nodes run by hand')
-    add_param_arg(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_bringup)
