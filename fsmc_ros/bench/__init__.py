@@ -136,4 +136,6 @@ BENCHMARKS: dict[str, Callable[[], dict[str, Any]]] = {
     # the MuJoCo plant: realtime factors, mj_step's share, the realtime graph on physics
     'physics_sim': _lazy('fsmc_ros.bench.physics', 'bench_physics_sim'),
     'physics_realtime': _lazy('fsmc_ros.bench.physics', 'bench_physics_realtime'),
+    # fsmc calibrate's offline part (identify, tune, predictions) on a 60 s log
+    'calibrate_offline': _lazy('fsmc_ros.bench.calibrate', 'bench_calibrate_offline'),
 }

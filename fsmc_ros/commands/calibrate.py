@@ -31,6 +31,8 @@ AGREEMENT = 2.0          # measured steady error within this factor of the predi
 START_LEAD_S = 0.5       # [s] between setting the trajectory's start time and t = 0
 BOUND_MARGIN_M = 0.5     # [m] the validation stops beyond its path's extent plus this
 DEFAULT_CONFIG = 'real_base.yaml'
+# the tune's budget: evaluations x runs per evaluation (fsmc tune's defaults)
+DEFAULT_BUDGET, DEFAULT_RUNS = 400, 200
 # the metrics compared, predicted against measured (fsmc_ros.core.metrics.DEFINITIONS)
 COMPARED = ('steady_position_error', 'convergence_time_before_s', 'mean_abs_xe',
             'mean_abs_ye', 'mean_abs_theta_e', 'rms_position_error', 'max_abs_v_c',
@@ -781,9 +783,9 @@ def add_parser(subparsers: Any) -> None:
                    help="length of the validation run [s] (default the config's "
                         'scenario.duration)')
     p.add_argument('--law', choices=LAWS, help="the law tuned (default the config's)")
-    p.add_argument('--budget', type=int, default=400,
+    p.add_argument('--budget', type=int, default=DEFAULT_BUDGET,
                    help='cost evaluations of the tune (default 400)')
-    p.add_argument('--runs', type=int, default=200,
+    p.add_argument('--runs', type=int, default=DEFAULT_RUNS,
                    help='runs per evaluation of the tune (default 200)')
     p.add_argument('--seed', type=int, default=0,
                    help='seed of the excitation and the tune (default 0)')
