@@ -17,7 +17,7 @@ from typing import Any
 def bench_calibrate_offline(duration: float = 60.0, budget: int | None = None,
                             runs: int | None = None) -> dict[str, Any]:
     """Wall times [s] of calibrate's offline steps on a 60 s log of real_base.yaml."""
-    from fsmc_ros.commands.calibrate import DEFAULT_BUDGET, DEFAULT_RUNS, predict
+    from fsmc_ros.studies.calibration import DEFAULT_BUDGET, DEFAULT_RUNS, predict
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.excitation import Excitation, open_loop_log
     from fsmc_ros.core.identify import identify

@@ -22,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, UsageError
+from fsmc_ros.studies.calibration import (DEFAULT_BUDGET, DEFAULT_RUNS, NO_DISTURBANCE,
+                                          predict)
 
 ODOM_WAIT_S = 5.0        # [s] the first odometry must arrive within this
 ODOM_TIMEOUT_S = 0.5     # [s] odometry older than this stops the robot
@@ -31,14 +33,10 @@ AGREEMENT = 2.0          # measured steady error within this factor of the predi
 START_LEAD_S = 0.5       # [s] between setting the trajectory's start time and t = 0
 BOUND_MARGIN_M = 0.5     # [m] the validation stops beyond its path's extent plus this
 DEFAULT_CONFIG = 'real_base.yaml'
-# the tune's budget: evaluations x runs per evaluation (fsmc tune's defaults)
-DEFAULT_BUDGET, DEFAULT_RUNS = 400, 200
 # the metrics compared, predicted against measured (fsmc_ros.core.metrics.DEFINITIONS)
 COMPARED = ('steady_position_error', 'convergence_time_before_s', 'mean_abs_xe',
             'mean_abs_ye', 'mean_abs_theta_e', 'rms_position_error', 'max_abs_v_c',
             'max_abs_omega_c')
-NO_DISTURBANCE = {f'disturbance__{c}__amplitude': 0.0
-                  for c in ('dv', 'domega', 'r_v', 'r_omega')}
 
 
 class Stopped(Exception):
@@ -487,19 +485,6 @@ def tune_step(session: Session, identified: Any) -> Any:
         'validation_before': s['validation_before'], 'validation_after': s['validation_after'],
         'budget': plan.budget, 'runs': plan.runs, 'wall_s': result.wall_s}
     return result
-
-
-def predict(config: Any, duration: float) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Simulate the validation run of ``config`` (no disturbance); its metrics and series."""
-    from fsmc_ros.core.metrics import compute_metrics
-    from fsmc_ros.core.simulation import metric_series, simulate
-    run = config.with_values(scenario__duration=duration, **NO_DISTURBANCE)
-    sim = simulate(run)
-    # as measured on the robot: from its odometry, not from a true pose
-    series = {k: v for k, v in metric_series(sim.data, run).items()
-              if k not in ('x_true', 'y_true', 'theta_true')}
-    metrics = compute_metrics(series, (math.inf, math.inf), run.scenario.threshold)
-    return metrics, series
 
 
 def measure(bag: Path, plan: Plan, start: float, duration: float,

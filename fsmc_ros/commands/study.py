@@ -170,7 +170,8 @@ def _study_path(args: argparse.Namespace, config: Any) -> int:
     result = run_path_study(args.path, runs=args.runs, seed=args.seed,
                             laws=args.laws or STUDY_LAWS, config=config, jobs=args.jobs,
                             scheduler=check_scheduler(args.scheduler),
-                            base_errors=args.base_errors == 'classes')
+                            base_errors=args.base_errors == 'classes',
+                            physics_errors=args.base_errors == 'physics')
     summary: dict[str, Any] = result.summary()
     if args.out:
         out = Path(args.out)

@@ -26,8 +26,10 @@ from fsmc_ros.core.config import apply_overrides, load_config
 from fsmc_ros.core.metrics import PATH_DEFINITIONS
 from fsmc_ros.core.params import Config, LAWS
 from fsmc_ros.core.path import load_waypoints, path_reference_from_config
-from fsmc_ros.core.path_sim import PathRun, simulate_path
+from fsmc_ros.core.path_sim import PathRun
+from fsmc_ros.physics.simulation import simulate_path
 from fsmc_ros.studies.cluster import Executor
+from fsmc_ros.studies.physics_study import draw_physics, physics_world, PhysicsRanges
 from fsmc_ros.studies.study import base_class_draws, StudyRanges
 
 PATH_COMPARE_KEYS = ('goal_reached_s', 'final_position_error', 'final_speed',
@@ -102,7 +104,7 @@ class PathStudyResult:
 
 def _path_runs(task: Any) -> list[dict[str, Any]]:
     """All runs of one law (a worker process)."""
-    path_file, base, law, errors, noise, classes = task
+    path_file, base, law, errors, noise, classes, physics = task
     config = base.with_values(kinematic__law=law)
     route = path_reference_from_config(load_waypoints(path_file), config)
     rows = []
@@ -111,6 +113,8 @@ def _path_runs(task: Any) -> list[dict[str, Any]]:
         cfg = config.with_values(plant__odom_noise_xy=float(n_xy),
                                  plant__odom_noise_theta=float(n_th),
                                  plant__noise_seed=i + 1, **drawn)
+        if physics:
+            cfg = physics_world(cfg, physics, i)
         rows.append(simulate_path(cfg, route, initial_error=tuple(float(v) for v in e))
                     .metrics())
     return rows
@@ -121,7 +125,8 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
                    ranges: StudyRanges | None = None,
                    jobs: int | None = None,
                    scheduler: str | None = None,
-                   base_errors: bool = False) -> PathStudyResult:
+                   base_errors: bool = False, physics_errors: bool = False,
+                   physics_ranges: PhysicsRanges | None = None) -> PathStudyResult:
     """
     Follow the route ``runs`` times per law from drawn initial errors; see the module doc.
 
@@ -129,7 +134,9 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
     :class:`~fsmc_ros.studies.study.StudyRanges` (turn and speed gains, centre of rotation,
     deadband, biases), after the other draws. One task per law, run here, in ``jobs`` local
     processes or on the Dask cluster of ``scheduler`` (:mod:`fsmc_ros.studies.cluster`): the
-    same numbers wherever.
+    same numbers wherever. ``physics_errors`` (a MuJoCo plant) draws each run's world
+    instead (:class:`~fsmc_ros.studies.physics_study.PhysicsRanges`: friction, payload,
+    slope).
     """
     if runs < 1:
         raise ValueError(f'--runs = {runs}: need at least 1 run')
@@ -146,8 +153,13 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
         if base.plant.model != 'velocity':
             raise ValueError('base_errors: needs a velocity base (plant.model: velocity)')
         classes = base_class_draws(rng, runs, r)
+    physics: dict[str, np.ndarray] = {}
+    if physics_errors:
+        if base.plant.model != 'mujoco':
+            raise ValueError('physics_errors: needs a MuJoCo plant (plant.model: mujoco)')
+        physics = draw_physics(runs, seed, base, physics_ranges or PhysicsRanges())
     wall0 = time.monotonic()
-    tasks = [(str(path_file), base, law, errors, noise, classes) for law in laws]
+    tasks = [(str(path_file), base, law, errors, noise, classes, physics) for law in laws]
     workers = max(1, min(jobs or len(laws), os.cpu_count() or 1, len(laws)))
     with Executor(scheduler, workers) as executor:
         rows = executor.map(_path_runs, tasks)
@@ -160,6 +172,9 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
                 'base_errors': base_errors}
     if base_errors:
         settings['ranges'].update({k: getattr(r, k) for k in classes})
+    if physics_errors:
+        settings['ranges'].update((physics_ranges or PhysicsRanges()).describe())
+        settings['physics_errors'] = True
     return PathStudyResult(errors, noise, dict(zip(laws, rows)), settings,
                            time.monotonic() - wall0, classes)
 

@@ -66,18 +66,21 @@ def draw_physics(runs: int, seed: int, base: Config,
             'physics.slope_direction': rng.uniform(-math.pi, math.pi, n)}
 
 
-def physics_run_config(base: Config, spec: BatchSpec, draws: dict[str, np.ndarray] | None,
-                       i: int) -> Config:
-    """Return the Config of run i: the study's draws and, if any, the physics draws."""
-    config = spec.run_config(base, i)
-    if not draws:
-        return config
-    z = base.physics.payload_offset[2]
+def physics_world(config: Config, draws: dict[str, np.ndarray], i: int) -> Config:
+    """Return ``config`` in the world of run i of ``draws`` (:func:`draw_physics`)."""
+    z = config.physics.payload_offset[2]
     dotted = {k.replace('.', '__'): float(v[i]) for k, v in draws.items()
               if not k.startswith('physics.payload_offset')}
     dotted['physics__payload_offset'] = [float(draws['physics.payload_offset_x'][i]),
                                          float(draws['physics.payload_offset_y'][i]), z]
     return config.with_values(**dotted)
+
+
+def physics_run_config(base: Config, spec: BatchSpec, draws: dict[str, np.ndarray] | None,
+                       i: int) -> Config:
+    """Return the Config of run i: the study's draws and, if any, the physics draws."""
+    config = spec.run_config(base, i)
+    return physics_world(config, draws, i) if draws else config
 
 
 def _physics_chunk(task: tuple[Config, BatchSpec, Any, list[str], int, int]
@@ -99,12 +102,13 @@ def run_physics_study(runs: int = 50, seed: int = 0, duration: float | None = No
                       config: Config | None = None, trajectory: str = 'sine',
                       reference: str = 'consistent', ranges: StudyRanges | None = None,
                       jobs: int | None = None, progress: bool = True,
-                      scheduler: str | None = None,
-                      physics_errors: bool = False) -> StudyResult:
+                      scheduler: str | None = None, physics_errors: bool = False,
+                      physics_ranges: PhysicsRanges | None = None) -> StudyResult:
     """
     Run the study of a MuJoCo ``config`` for every law (the arguments of ``run_study``).
 
-    ``physics_errors``: also draw the robot's world (:class:`PhysicsRanges`).
+    ``physics_errors``: also draw the robot's world (``physics_ranges``, default
+    :class:`PhysicsRanges`).
     """
     base, ranges = study_setup(config, laws, duration, dt, trajectory, reference, ranges,
                                physics_errors=physics_errors)
@@ -112,7 +116,7 @@ def run_physics_study(runs: int = 50, seed: int = 0, duration: float | None = No
         raise ValueError('run_physics_study: needs a MuJoCo config (plant.model: mujoco)')
     physics = physics_errors
     samples = draw_samples(runs, seed, base, ranges)
-    prange = PhysicsRanges()
+    prange = physics_ranges or PhysicsRanges()
     draws = draw_physics(runs, seed, base, prange) if physics else None
     if draws:
         samples.columns.update({k.replace('.', '_'): v for k, v in draws.items()})
