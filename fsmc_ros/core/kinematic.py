@@ -97,9 +97,12 @@ LAW_CODES = {law: i for i, law in enumerate(LAWS)}
 PAPER, COUPLED, KANAYAMA, SMC_SIGN, OFFSET_ISM = (
     LAW_CODES[law] for law in ('paper', 'coupled', 'kanayama', 'smc_sign', 'offset_ism'))
 # Indices of the controller state of kinematic_step (a list, or an array when compiled):
-# Z1, Z2 the integrals of offset_ism's point error [m s], PSI_HAT its heading offset [rad].
-G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT, Z1, Z2, PSI_HAT = range(7)
-STATE_SIZE = 7
+# Z1, Z2 the integrals of offset_ism's point error [m s], PSI_HAT its heading offset [rad];
+# PREV_OMEGA, HAS_PREV_OMEGA, OMEGA_DOT the filtered derivative of the measured turn rate
+# [rad/s^2] of its turn damping.
+(G_HAT, PREV_V_R, HAS_PREV_V_R, V_R_DOT, Z1, Z2, PSI_HAT, PREV_OMEGA, HAS_PREV_OMEGA,
+ OMEGA_DOT) = range(10)
+STATE_SIZE = 10
 
 
 @jitable
@@ -162,9 +165,21 @@ def kinematic_step(law: int, state: Any, limiter: Any, t: float, dt: float, x: A
     zero = 0.0 * x_e
     e1 = e2 = zero
     if law == OFFSET_ISM:
+        if params.ism_turn_damping > 0.0:
+            # omega' of the turn damping: the backward difference of the measured turn rate
+            # through a first-order filter of time constant ism_turn_filter, exact for the
+            # difference held over dt (zero at the first step).
+            if state[HAS_PREV_OMEGA] != 0.0 and dt > 0.0:
+                a = 1.0
+                if params.ism_turn_filter > 0.0:
+                    a = 1.0 - lib.exp(-dt / params.ism_turn_filter)
+                rate = (omega - state[PREV_OMEGA]) / dt
+                state[OMEGA_DOT] = state[OMEGA_DOT] + a * (rate - state[OMEGA_DOT])
+            state[PREV_OMEGA] = omega
+            state[HAS_PREV_OMEGA] = 1.0
         v_c, omega_c, e1, e2, s2, s1, s2_dot = offset_ism_law(
             x, y, theta, v, omega, x_r, y_r, theta_r, v_r, omega_r, state[Z1], state[Z2],
-            state[PSI_HAT], g_hat, params, lib)
+            state[PSI_HAT], g_hat, state[OMEGA_DOT], params, lib)
     else:
         v_c, omega_c, s1, s2, s2_dot = kinematic_law(law, x_e, y_e, theta_e, v, omega, v_r,
                                                      omega_r, state[V_R_DOT], g_hat, params,
@@ -254,12 +269,13 @@ class KinematicController:
         self._state = [float(self.params.g_hat_init)] + [0.0] * (STATE_SIZE - 1)
 
     def reset_integrals(self) -> None:
-        """Zero the integral states and psi_hat of ``offset_ism`` (watchdog, deactivate)."""
-        self._state[Z1] = self._state[Z2] = self._state[PSI_HAT] = 0.0
+        """Zero the states of ``offset_ism``: integrals, psi_hat, omega' (watchdog, deactivate)."""
+        for i in (Z1, Z2, PSI_HAT, PREV_OMEGA, HAS_PREV_OMEGA, OMEGA_DOT):
+            self._state[i] = 0.0
 
     def take_integrals(self, other: KinematicController) -> None:
-        """Continue from the integral states of ``other`` (a reconfigured controller)."""
-        for i in (Z1, Z2, PSI_HAT):
+        """Continue from the ``offset_ism`` states of ``other`` (a reconfigured controller)."""
+        for i in (Z1, Z2, PSI_HAT, PREV_OMEGA, HAS_PREV_OMEGA, OMEGA_DOT):
             self._state[i] = other._state[i]
 
     @property

@@ -166,7 +166,7 @@ def offset_point_error(x: Any, y: Any, theta: Any, x_r: Any, y_r: Any, theta_r: 
 @jitable
 def offset_ism_law(x: Any, y: Any, theta: Any, v: Any, omega: Any, x_r: Any, y_r: Any,
                    theta_r: Any, v_r: Any, omega_r: Any, z1: Any, z2: Any, psi_hat: Any,
-                   g_hat: Any, params: KinematicParams,
+                   g_hat: Any, omega_dot: Any, params: KinematicParams,
                    lib: Any = SCALAR) -> tuple[Any, ...]:
     """
     Compute the ``offset_ism`` law: integral sliding mode on the offset point P.
@@ -175,8 +175,10 @@ def offset_ism_law(x: Any, y: Any, theta: Any, v: Any, omega: Any, x_r: Any, y_r
     controller), the exponential reaching law sigma' = -K sigma - G_hat sigma / (|sigma| +
     delta) on each axis, and the nominal kinematics of P, P' = R(theta) (v, b omega):
         u = f - omega J e + lambda e + K sigma + G_hat sigma / (|sigma| + delta),
-        v_c = u1, omega_c = u2 / b,
-    f = R(theta)^T P*' the reference's velocity at P* (psi_hat held), J e = (-e2, e1).
+        v_c = u1, omega_c = u2 / b - tau_a omega_dot,
+    f = R(theta)^T P*' the reference's velocity at P* (psi_hat held), J e = (-e2, e1);
+    ``omega_dot`` [rad/s^2] is the filtered derivative of the measured turn rate and
+    tau_a = ``ism_turn_damping`` damps a base whose turn sticks and slips (doc/offset_ism.md).
     Return (v_c [m/s], omega_c [rad/s], e1 [m], e2 [m], sigma1 [m], sigma2 [m],
     sigma1' [m/s] from the measured (v, omega)).
     """
@@ -193,4 +195,5 @@ def offset_ism_law(x: Any, y: Any, theta: Any, v: Any, omega: Any, x_r: Any, y_r
     u1 = f1 + omega * e2 + lam * e1 + k * sg1 + sw1
     u2 = f2 - omega * e1 + lam * e2 + k * sg2 + sw2
     sg1_dot = omega * e2 + f1 - v + lam * e1
-    return u1, u2 / b, e1, e2, sg1, sg2, sg1_dot
+    omega_c = u2 / b - params.ism_turn_damping * omega_dot
+    return u1, omega_c, e1, e2, sg1, sg2, sg1_dot

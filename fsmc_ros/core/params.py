@@ -176,6 +176,13 @@ class KinematicParams(Params):
     ism_psi_tau: float = spec(8.0, 'offset_ism: time constant of the heading-offset estimate '
                               'psi_hat (0: no estimate)', 's', 0.0)
     ism_psi_max: float = spec(0.5, 'offset_ism: bound of |psi_hat|', 'rad', 0.0, 1.5)
+    ism_turn_damping: float = spec(0.0, 'offset_ism: turn damping tau_a, the turn command\'s '
+                                   'feedback -tau_a d(omega)/dt of the measured turn '
+                                   'acceleration (damps the windup of a base whose turn '
+                                   'sticks and slips; 0: none)', 's', 0.0, 10.0)
+    ism_turn_filter: float = spec(0.05, 'offset_ism: time constant of the filtered derivative '
+                                  'of the measured turn rate (ism_turn_damping; 0: the raw '
+                                  'difference)', 's', 0.0, 10.0)
 
     def validate(self) -> None:
         """Require p > q (terminal power q/p in (0, 1)) and G_hat(0) <= G_hat_max."""
