@@ -22,6 +22,8 @@
       ism_lambda: 0.5  # integral gain [1/s]
       ism_d_max: 0.3  # bound of the integral action [m/s]
       ism_psi_tau: 8.0  # heading-offset estimate time constant [s]
+      ism_turn_damping: 0.3  # damps a turn that sticks and slips (doc/offset_ism.md) [s]
+      ism_turn_filter: 0.1  # its derivative's filter [s]
       k: 1.5  # coupled, paper [1/s]
       alpha: 2.0  # [1/s]
       beta: 1.0  # [rad^(1-q/p)/s]

@@ -1,5 +1,5 @@
 """
-Issue 28, deliverable 2 (open): offset_ism on a base whose turn sticks and slips.
+Issue 28, deliverable 2: offset_ism on a base whose turn sticks and slips.
 
 Until the base model has its breakaway structure, a test-local plant: a skid steer (turn
 gain 0.6, centre of rotation 0.2 m ahead, 0.1 s wheel lag, one step of delay) whose wheels'
@@ -7,7 +7,8 @@ turn differential u winds up a torsional compliance, phi' = u - omega_b; the bod
 (omega_b = 0) while |k phi| <= M_s and slips with J omega_b' = k phi - M_k sign(omega_b) -
 c omega_b (static friction M_s above the kinetic M_k: the breakaway), sticking again when
 omega_b crosses zero. Under a constant command of 0.45 rad/s it turns at 0.28 +- 0.25
-rad/s, the symptom of the issue's physics (0.16 +- 0.10).
+rad/s, the symptom of the issue's physics (0.16 +- 0.10). offset_ism's turn damping
+(kinematic.ism_turn_damping, doc/offset_ism.md) holds the circle on it.
 """
 
 import math
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 
 from fsmc_ros.core.config import load_config
+from fsmc_ros.core.discrete import gain_checks, turn_damping_bound, turn_damping_stable
 from fsmc_ros.core.kinematic import KinematicController
 from fsmc_ros.core.limits import controller_limits
 from fsmc_ros.core.trajectory import trajectory_from_scenario
@@ -60,9 +62,9 @@ class StickSlipSkid:
         return self.v, self.w_body
 
 
-def circle_errors(duration=60.0, constant=None):
+def circle_errors(duration=60.0, constant=None, overrides=None):
     """Position errors [m] of skid_base.yaml's law on the 1 m circle, and the turn rates."""
-    cfg = load_config('skid_base.yaml')
+    cfg = load_config('skid_base.yaml', overrides)
     dt = cfg.scenario.dt
     times = np.arange(int(duration / dt) + 1) * dt
     ref = trajectory_from_scenario(cfg.scenario).evaluate(times)
@@ -91,9 +93,58 @@ def test_the_plant_sticks_and_slips_under_a_constant_command():
     assert 0.2 < late.mean() < 0.35 and late.std() > 0.2
 
 
-@pytest.mark.xfail(strict=True, reason='issue 28 deliverable 2 is open: offset_ism hunts on '
-                   'a stick-slip base (5.1 cm mean, 7.9 cm peak to peak here)')
 def test_offset_ism_holds_the_circle_on_a_stick_slip_base():
     err, _ = circle_errors()
     last = err[-501:]  # the last 10 s
     assert np.percentile(last, 95) <= 0.02 and np.ptp(last) <= 0.02
+
+
+def test_without_the_turn_damping_the_loop_locks_into_the_stick_slip_cycle():
+    # The Routh condition of doc/offset_ism.md: with no damping the slipping base is stable
+    # under the law's heading rate a = 2.5 1/s only if a < c / (g J) = 0.33 1/s.
+    err, _ = circle_errors(overrides={'kinematic.ism_turn_damping': 0.0})
+    last = err[-501:]
+    assert np.percentile(last, 95) > 0.05 and np.ptp(last) > 0.05
+
+
+def _inner_loop_peak(gain, dt, delay, lag, filter_tau, steps=3000):
+    """The turn damping's inner loop as a recursion (no polynomial): |omega| late / early."""
+    p = math.exp(-dt / lag)
+    a = 1.0 - math.exp(-dt / filter_tau)
+    w, d, prev = 1.0, 0.0, 1.0
+    commands = [0.0] * delay
+    peak_early = peak_late = 0.0
+    for k in range(steps):
+        d += a * ((w - prev) / dt - d)     # the filtered difference of kinematic_step
+        prev = w
+        commands.append(-gain * d)          # g tau_a: the base's turn gain times the damping
+        w = p * w + (1.0 - p) * commands.pop(0)
+        if k < 200:
+            peak_early = max(peak_early, abs(w))
+        elif k > steps - 200:
+            peak_late = max(peak_late, abs(w))
+    return peak_late / peak_early
+
+
+@pytest.mark.parametrize('delay, lag, filter_tau', [(1, 0.1, 0.1), (1, 0.1, 0.02),
+                                                    (2, 0.07, 0.05), (0, 0.05, 0.1)])
+def test_the_turn_damping_bound_is_where_the_inner_loop_turns_unstable(delay, lag,
+                                                                      filter_tau):
+    dt = 0.02
+    bound = turn_damping_bound(dt, delay, lag, filter_tau)
+    assert turn_damping_stable(0.98 * bound, dt, delay, lag, filter_tau)
+    assert not turn_damping_stable(1.02 * bound, dt, delay, lag, filter_tau)
+    assert _inner_loop_peak(0.9 * bound, dt, delay, lag, filter_tau) < 1e-3
+    assert _inner_loop_peak(1.1 * bound, dt, delay, lag, filter_tau) > 1.0
+
+
+def test_skid_base_damping_is_within_its_bounds_and_past_the_stick_slip_need():
+    cfg = load_config('skid_base.yaml')
+    checks = gain_checks(cfg, cfg.scenario.v_r)
+    assert all(c.stable for c in checks) and any('ism_turn_damping' in c.name for c in checks)
+    # Routh on the slipping test plant: tau_a > a J / k - c / (g k), a = K + lambda + G/delta
+    p = cfg.kinematic
+    a = p.ism_k + p.ism_lambda + p.g_hat_max / p.delta
+    base = StickSlipSkid()
+    need = a * base.inertia / base.k - base.c / (base.g * base.k)
+    assert p.ism_turn_damping > 1.3 * need

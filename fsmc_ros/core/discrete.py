@@ -14,12 +14,25 @@ only if
 velocity base adds its command delay and its wheel lag T, counted as a delay of T / dt
 steps (the phase lag of a first-order lag at low frequency), so d = delay_steps + delay / dt
 + T / dt, used in the formula as a real number.
+
+The turn damping of ``offset_ism`` (omega_c -= tau_a D, D the filtered difference of the
+measured turn rate, doc/offset_ism.md) is an inner loop through the base model itself:
+turn gain g, the command delayed by d whole steps, the wheel lag p = exp(-dt / T) held over
+each step, the filter q = exp(-dt / tau_f). Its characteristic polynomial is
+
+    dt (z - p) (z - q) z^d + g tau_a (1 - p) (1 - q) (z - 1) = 0,
+
+and :func:`turn_damping_bound` is the largest g tau_a with every root inside the unit
+circle. Closed, the inner loop lengthens the turn's lag by about g tau_a: the offset point's
+loop is checked with that much more delay.
 """
 
 from __future__ import annotations
 
 import math
 from typing import Any, NamedTuple
+
+import numpy as np
 
 
 class GainCheck(NamedTuple):
@@ -47,6 +60,37 @@ def discrete_gain_bound(delay_steps: float) -> float:
     """Largest a dt for which e_{k+1} = e_k - a dt e_{k-d} is stable, d = ``delay_steps``."""
     d = max(0.0, float(delay_steps))
     return 2.0 * math.sin(math.pi / (2.0 * (2.0 * d + 1.0)))
+
+
+def turn_damping_stable(gain: float, dt: float, delay_steps: int, lag: float,
+                        filter_tau: float) -> bool:
+    """
+    Whether the turn damping's inner loop is stable at g tau_a = ``gain`` [s] (module doc).
+
+    ``delay_steps`` whole steps of command delay, ``lag`` [s] the wheels' time constant T,
+    ``filter_tau`` [s] that of the derivative's filter (0: the raw difference).
+    """
+    p = math.exp(-dt / lag) if lag > 0.0 else 0.0
+    q = math.exp(-dt / filter_tau) if filter_tau > 0.0 else 0.0
+    poly = dt * np.polymul([1.0, -p - q, p * q], [1.0] + [0.0] * int(delay_steps))
+    poly[-2:] += gain * (1.0 - p) * (1.0 - q) * np.array([1.0, -1.0])
+    return bool(np.max(np.abs(np.roots(poly))) < 1.0)
+
+
+def turn_damping_bound(dt: float, delay_steps: int, lag: float, filter_tau: float) -> float:
+    """
+    Largest g tau_a [s] for which the turn damping's inner loop is stable (module doc).
+
+    Bisection on :func:`turn_damping_stable` (stable at 0, unstable past the bound).
+    """
+    lo, hi = 0.0, 1.0
+    while turn_damping_stable(hi, dt, delay_steps, lag, filter_tau) and hi < 1e3:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if turn_damping_stable(mid, dt, delay_steps, lag,
+                                                  filter_tau) else (lo, mid)
+    return lo
 
 
 def loop_delay_steps(config: Any) -> float:
@@ -93,13 +137,36 @@ def loop_rates(config: Any, v_r: float) -> list[tuple]:
     return rates
 
 
+def turn_damping_check(config: Any) -> GainCheck | None:
+    """
+    The turn damping of ``offset_ism`` against :func:`turn_damping_bound` on the base model.
+
+    The rate is g tau_a / dt [1/s] (g = ``base.omega_gain``), so that rate x dt = g tau_a;
+    None when there is no damping or no velocity base model to check it on.
+    """
+    p, dt = config.kinematic, config.scenario.dt
+    if (p.law != 'offset_ism' or p.ism_turn_damping <= 0.0
+            or not config.plant.commands_velocity):
+        return None
+    b = config.base
+    delay = math.ceil(float(b.delay_steps) + b.delay / dt - 1e-9)
+    gain = b.omega_gain * p.ism_turn_damping
+    bound = turn_damping_bound(dt, delay, b.wheel_time_constant, p.ism_turn_filter)
+    return GainCheck('base.omega_gain x kinematic.ism_turn_damping / dt', gain / dt, gain,
+                     bound, float(delay))
+
+
 def gain_checks(config: Any, v_r: float) -> list[GainCheck]:
     """Every loop rate of ``config`` against its bound at ``scenario.dt`` (see module doc)."""
     dt = config.scenario.dt
     delay = loop_delay_steps(config)
+    damping = turn_damping_check(config)
+    if damping is not None:
+        delay += damping.product / dt   # the closed inner loop: about g tau_a more lag
     bound = discrete_gain_bound(delay)
-    return [GainCheck(name, rate, rate * dt, bound, delay)
-            for name, rate in loop_rates(config, v_r)]
+    checks = [GainCheck(name, rate, rate * dt, bound, delay)
+              for name, rate in loop_rates(config, v_r)]
+    return checks + ([damping] if damping is not None else [])
 
 
 def stability_warnings(config: Any, v_r: float) -> list[str]:
