@@ -34,6 +34,8 @@
       ism_d_max: 0.3  # offset_ism: bound of the integral action K lambda integral(e) on each axis (anti-windup) [m/s], [0, 1e+06]
       ism_psi_tau: 8.0  # offset_ism: time constant of the heading-offset estimate psi_hat (0: no estimate) [s], [0, 1e+06]
       ism_psi_max: 0.5  # offset_ism: bound of |psi_hat| [rad], [0, 1.5]
+      ism_turn_damping: 0.0  # offset_ism: turn damping tau_a, the turn command's feedback -tau_a d(omega)/dt of the measured turn acceleration (damps the windup of a base whose turn sticks and slips; 0: none) [s], [0, 10]
+      ism_turn_filter: 0.05  # offset_ism: time constant of the filtered derivative of the measured turn rate (ism_turn_damping; 0: the raw difference) [s], [0, 10]
     fuzzy:
       s2_range: 1.0  # half-width of the s2 universe [-r, r] [m], (0, 1e+06]
       s2_dot_range: 4.0  # half-width of the s2_dot universe [m/s], (0, 1e+06]

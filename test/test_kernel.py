@@ -70,6 +70,19 @@ def test_compiled_velocity_base_equals_the_interpreted_source(file):
     assert 'x_true' in compiled.data
 
 
+def test_compiled_offset_ism_with_turn_damping_equals_the_interpreted_source():
+    # skid_base.yaml damps the turn (kinematic.ism_turn_damping): the filtered derivative of
+    # the measured turn rate is controller state in both loops; the disturbance inside the run
+    config = load_config('skid_base.yaml', {'scenario.duration': 4.0,
+                                            'disturbance.domega.start': 1.0,
+                                            'disturbance.domega.end': 2.0})
+    assert config.kinematic.law == 'offset_ism' and config.kinematic.ism_turn_damping > 0.0
+    compiled = simulate(config, engine='compiled')
+    _assert_identical(compiled.data, simulate_interpreted(config).data, 'skid_base')
+    undamped = simulate(config.with_values(kinematic__ism_turn_damping=0.0), engine='compiled')
+    assert not np.array_equal(compiled['omega_c'], undamped['omega_c'])
+
+
 # What may differ between the runs of one batch (the rest is shared).
 PER_RUN = ('paper', 'odometry_noise', 'step_and_noise_disturbance')
 
