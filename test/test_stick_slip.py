@@ -128,8 +128,8 @@ def _inner_loop_peak(gain, dt, delay, lag, filter_tau, steps=3000):
 
 @pytest.mark.parametrize('delay, lag, filter_tau', [(1, 0.1, 0.1), (1, 0.1, 0.02),
                                                     (2, 0.07, 0.05), (0, 0.05, 0.1)])
-def test_the_turn_damping_bound_is_where_the_inner_loop_turns_unstable(delay, lag,
-                                                                      filter_tau):
+def test_the_turn_damping_bound_is_where_the_inner_loop_turns_unstable(
+        delay, lag, filter_tau):
     dt = 0.02
     bound = turn_damping_bound(dt, delay, lag, filter_tau)
     assert turn_damping_stable(0.98 * bound, dt, delay, lag, filter_tau)
