@@ -169,6 +169,7 @@
       goal_tolerance: 0.05  # distance to the goal within which it is reached [m], (0, 1e+06]
       yaw_goal_tolerance: 0.1  # heading error within which the goal yaw (when the path gives one) is reached [rad], (0, 3.14159]
       goal_speed_tolerance: 0.02  # robot speed below which it is at rest at the goal [m/s], (0, 1e+06]
+      goal_omega_tolerance: .inf  # turn rate below which the robot is at rest at the goal (Nav2 StoppedGoalChecker rot_stopped_velocity; inf: not checked) [rad/s], (0, inf]
       k_rho: 1.0  # arrival: distance gain of the point-stabilizing law [1/s], (0, 1e+06]
       k_alpha: 3.0  # arrival: bearing gain of the point-stabilizing law [1/s], (0, 1e+06]
       k_yaw: 2.0  # arrival: gain of the final turn to the goal yaw [1/s], (0, 1e+06]

@@ -65,6 +65,7 @@
       r_omega: {shape: none}
     path:
       observer_tau: 0.5  # arrival: velocity disturbance observer (biases, deadband) [s]
+      goal_omega_tolerance: 0.25  # at rest at the goal: turning slower than this [rad/s]
     scenario:
       trajectory: circle
       reference: consistent

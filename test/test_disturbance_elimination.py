@@ -201,6 +201,10 @@ def test_study_draws_the_base_classes_when_asked(capsys):
     assert run.base.omega_gain == float(s.omega_gain[4])
     assert main(['study', '--base-errors', 'classes', '--runs', '2']) == 2
     assert 'velocity base' in capsys.readouterr().err
+    # a velocity base's study runs its config's duration and step (no --duration, --dt)
+    assert main(['study', '--config', 'skid_base.yaml', '--base-errors', 'classes',
+                 '--trajectory', 'circle', '--runs', '2', '--no-progress']) == 0
+    assert '2 runs of 60 s at dt = 0.02 s' in capsys.readouterr().out
 
 
 def test_offset_ism_integrates_the_turn_while_only_the_speed_is_at_its_limit():

@@ -99,7 +99,7 @@ class Run:
             m = path_metrics(self.series, r.polyline, r.goal, r.goal_yaw, r.end_s,
                              polyline_length(r.polyline), path.goal_tolerance,
                              path.goal_speed_tolerance, path.yaw_goal_tolerance,
-                             path.settle_time)
+                             path.settle_time, path.goal_omega_tolerance)
             m['path_duration_s'] = r.duration_s
             out.update(m)
         return out

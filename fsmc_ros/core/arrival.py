@@ -303,7 +303,7 @@ class GoalFollower:
         p = self.params
         rho, _, yaw_e = self.arrival.errors(x, y, theta)
         ok = bool(at_goal(rho, v, yaw_e, p.goal_tolerance, p.goal_speed_tolerance,
-                          p.yaw_goal_tolerance))
+                          p.yaw_goal_tolerance, omega, p.goal_omega_tolerance))
         st = self.status
         if not ok:
             st.settled_since = None

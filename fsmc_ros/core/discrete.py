@@ -139,7 +139,7 @@ def loop_rates(config: Any, v_r: float) -> list[tuple]:
 
 def turn_damping_check(config: Any) -> GainCheck | None:
     """
-    The turn damping of ``offset_ism`` against :func:`turn_damping_bound` on the base model.
+    Check the turn damping of ``offset_ism`` against :func:`turn_damping_bound` (base model).
 
     The rate is g tau_a / dt [1/s] (g = ``base.omega_gain``), so that rate x dt = g tau_a;
     None when there is no damping or no velocity base model to check it on.

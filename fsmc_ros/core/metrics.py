@@ -361,8 +361,9 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
 PATH_DEFINITIONS: dict[str, str] = {
     'goal_reached_s': 'first time, once the reference has stopped at the goal, from which the '
                       'robot stays within path.goal_tolerance of it (and of the goal yaw, '
-                      'when given), slower than path.goal_speed_tolerance, for '
-                      'path.settle_time; null if never [s]',
+                      'when given), slower than path.goal_speed_tolerance (and turning '
+                      'slower than path.goal_omega_tolerance), for path.settle_time; null if '
+                      'never [s]',
     'final_position_error': 'distance from the robot to the goal at the last sample [m]',
     'final_speed': '|v| of the robot at the last sample [m/s]',
     'final_yaw_error': '|wrap(goal yaw - theta)| at the last sample (null: no goal yaw) [rad]',
@@ -374,16 +375,21 @@ PATH_DEFINITIONS: dict[str, str] = {
 
 
 def at_goal(distance: Any, speed: Any, yaw_error: Any, goal_tolerance: float,
-            speed_tolerance: float, yaw_tolerance: float) -> Any:
+            speed_tolerance: float, yaw_tolerance: float, omega: Any = None,
+            omega_tolerance: float = math.inf) -> Any:
     """
     Whether the robot is at rest at the goal: distance [m], |v| [m/s], |yaw error| [rad].
 
-    ``yaw_error`` is None (or NaN) when the path gives no goal yaw. Floats or arrays.
+    ``yaw_error`` is None (or NaN) when the path gives no goal yaw; |``omega``| [rad/s] is
+    checked against a finite ``omega_tolerance`` (a robot turning on the spot is not at
+    rest). Floats or arrays.
     """
     ok = (np.asarray(distance) < goal_tolerance) & (np.abs(np.asarray(speed)) < speed_tolerance)
     if yaw_error is not None:
         ye = np.abs(np.asarray(yaw_error, dtype=float))
         ok = ok & ((ye < yaw_tolerance) | np.isnan(ye))
+    if omega is not None and omega_tolerance < math.inf:
+        ok = ok & (np.abs(np.asarray(omega, dtype=float)) < omega_tolerance)
     return ok
 
 
@@ -433,12 +439,14 @@ def path_metrics(series: Mapping[str, np.ndarray], polyline: np.ndarray,
                  goal: tuple[float, float], goal_yaw: float | None, path_duration_s: float,
                  path_length_m: float, goal_tolerance: float = 0.05,
                  speed_tolerance: float = 0.02, yaw_tolerance: float = 0.1,
-                 settle_time: float = 0.0) -> dict[str, Any]:
+                 settle_time: float = 0.0,
+                 omega_tolerance: float = math.inf) -> dict[str, Any]:
     """
     Path metrics of a run (keys of :data:`PATH_DEFINITIONS`) from ``t, x, y, theta, v``.
 
     The goal is reached when :func:`at_goal` has held for ``settle_time`` [s]
-    (:func:`first_settled`); ``goal_reached_s`` is the start of that stretch.
+    (:func:`first_settled`); ``goal_reached_s`` is the start of that stretch. A finite
+    ``omega_tolerance`` [rad/s] also needs the series' ``omega``.
     """
     t = np.asarray(series['t'], dtype=float)
     x = np.asarray(series['x'], dtype=float)
@@ -449,7 +457,9 @@ def path_metrics(series: Mapping[str, np.ndarray], polyline: np.ndarray,
     if goal_yaw is not None:
         theta = np.asarray(series['theta'], dtype=float)
         yaw_err = np.abs(math.pi - (math.pi - (goal_yaw - theta)) % (2.0 * math.pi))
-    ok = at_goal(dist, v, yaw_err, goal_tolerance, speed_tolerance, yaw_tolerance)
+    omega = series['omega'] if omega_tolerance < math.inf else None
+    ok = at_goal(dist, v, yaw_err, goal_tolerance, speed_tolerance, yaw_tolerance, omega,
+                 omega_tolerance)
     ok &= t >= path_duration_s
     settled = first_settled(t, ok, settle_time)
     cte = cross_track_errors(polyline, x, y)

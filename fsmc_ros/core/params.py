@@ -545,6 +545,10 @@ class PathParams(Params):
                                      lo_open=True)
     goal_speed_tolerance: float = spec(0.02, 'robot speed below which it is at rest at the goal',
                                        'm/s', 0.0, lo_open=True)
+    goal_omega_tolerance: float = spec(INF, 'turn rate below which the robot is at rest at the '
+                                       'goal (Nav2 StoppedGoalChecker rot_stopped_velocity; '
+                                       'inf: not checked)', 'rad/s', 0.0, lo_open=True,
+                                       allow_inf=True)
     k_rho: float = spec(1.0, 'arrival: distance gain of the point-stabilizing law', '1/s', 0.0,
                         lo_open=True)
     k_alpha: float = spec(3.0, 'arrival: bearing gain of the point-stabilizing law', '1/s',

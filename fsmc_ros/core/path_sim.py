@@ -44,7 +44,8 @@ class PathRun:
         ref = self.reference
         return path_metrics(self.result.data, ref.polyline(), ref.goal, ref.goal_yaw,
                             ref.duration, ref.length, p.goal_tolerance,
-                            p.goal_speed_tolerance, p.yaw_goal_tolerance, p.settle_time)
+                            p.goal_speed_tolerance, p.yaw_goal_tolerance, p.settle_time,
+                            p.goal_omega_tolerance)
 
     def metrics(self) -> dict[str, Any]:
         """Table 1 metrics of the run and the path metrics, one flat dict."""
@@ -77,8 +78,8 @@ def settled_index(series: Mapping[str, np.ndarray], goal: tuple[float, float],
     That is the first sample at t >= since + ``path.settle_time``, where ``since`` is the
     start of the run of samples (at t >= ``end_time`` [s], when the reference has stopped)
     over which :func:`~fsmc_ros.core.metrics.at_goal` holds for the measured ``t, x, y,
-    theta, v`` of ``series``; None if the run never settles. A graph run on a route uses it
-    to end where the offline run ends.
+    theta, v`` (and ``omega``) of ``series``; None if the run never settles. A graph run on
+    a route uses it to end where the offline run ends.
     """
     t = np.asarray(series['t'], dtype=float)
     dist = np.hypot(np.asarray(series['x']) - goal[0], np.asarray(series['y']) - goal[1])
@@ -86,7 +87,8 @@ def settled_index(series: Mapping[str, np.ndarray], goal: tuple[float, float],
     if goal_yaw is not None:
         yaw_e = np.abs(wrap_angle(goal_yaw - np.asarray(series['theta'], dtype=float)))
     ok = at_goal(dist, series['v'], yaw_e, path.goal_tolerance, path.goal_speed_tolerance,
-                 path.yaw_goal_tolerance) & (t >= end_time)
+                 path.yaw_goal_tolerance, series.get('omega'),
+                 path.goal_omega_tolerance) & (t >= end_time)
     settled = first_settled(t, ok, path.settle_time)
     return None if settled is None else settled[1]
 

@@ -213,7 +213,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
         metrics.update(path_metrics(series, route.polyline(), route.goal, route.goal_yaw,
                                     route.duration, route.length, p.goal_tolerance,
                                     p.goal_speed_tolerance, p.yaw_goal_tolerance,
-                                    p.settle_time))
+                                    p.settle_time, p.goal_omega_tolerance))
     return GraphResult(mode, config, series, metrics, codes, time.monotonic() - wall0,
                        run_wall, str(logs), collected.diagnostics, t0_ns, route, run_cpu)
 
@@ -271,7 +271,8 @@ def _route_end(collector: Collector, route: Any, config: Config, t0_ns: int,
                 return False
             rows = np.array([odom[s] for s in stamps], dtype=float).reshape(-1, 5)
             series = {'t': (np.array(stamps, dtype=np.int64) - t0_ns) / 1e9,
-                      'x': rows[:, 0], 'y': rows[:, 1], 'theta': rows[:, 2], 'v': rows[:, 3]}
+                      'x': rows[:, 0], 'y': rows[:, 1], 'theta': rows[:, 2], 'v': rows[:, 3],
+                      'omega': rows[:, 4]}
             i = settled_index(series, route.goal, route.goal_yaw, route.duration, config.path)
             if i is None:
                 return False

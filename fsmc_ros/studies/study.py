@@ -335,7 +335,9 @@ def run_study(runs: int = 500, seed: int = 0, duration: float | None = None,
     metrics = {law: [m for out in outputs for m in out[law]] for law in laws}
     success = {law: np.array([run_success(m, w, ranges.recovery)
                               for m, w in zip(rows, windows)]) for law, rows in metrics.items()}
-    settings = {'runs': runs, 'seed': seed, 'duration_s': duration, 'dt_s': dt,
+    # the duration and step that ran (a velocity base's come from its config when None)
+    settings = {'runs': runs, 'seed': seed, 'duration_s': base.scenario.duration,
+                'dt_s': base.scenario.dt,
                 'plant_model': base.plant.model,
                 'trajectory': trajectory, 'reference': reference, 'laws': laws,
                 'threshold_m': base.scenario.threshold, 'ranges': ranges.describe()}
