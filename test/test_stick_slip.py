@@ -62,14 +62,14 @@ class StickSlipSkid:
         return self.v, self.w_body
 
 
-def circle_errors(duration=60.0, constant=None, overrides=None):
+def circle_errors(duration=60.0, constant=None, overrides=None, plant=None):
     """Position errors [m] of skid_base.yaml's law on the 1 m circle, and the turn rates."""
     cfg = load_config('skid_base.yaml', overrides)
     dt = cfg.scenario.dt
     times = np.arange(int(duration / dt) + 1) * dt
     ref = trajectory_from_scenario(cfg.scenario).evaluate(times)
     kc = KinematicController(cfg.kinematic, cfg.fuzzy, controller_limits(cfg), cfg.robot)
-    base = StickSlipSkid()
+    base = StickSlipSkid(**(plant or {}))
     base.pose = [float(ref.x_r[0]), float(ref.y_r[0]), float(ref.theta_r[0])]
     v = w = 0.0
     err, rates = [], []
@@ -93,8 +93,11 @@ def test_the_plant_sticks_and_slips_under_a_constant_command():
     assert 0.2 < late.mean() < 0.35 and late.std() > 0.2
 
 
-def test_offset_ism_holds_the_circle_on_a_stick_slip_base():
-    err, _ = circle_errors()
+@pytest.mark.parametrize('plant', [{}, {'k': 20.0}, {'m_s': 3.0}, {'c': 0.05}, {'g': 1.0},
+                                   {'lag': 0.2}, {'delay': 3}],
+                         ids=lambda p: ', '.join(f'{k} {v:g}' for k, v in p.items()) or 'nominal')
+def test_offset_ism_holds_the_circle_on_a_stick_slip_base(plant):
+    err, _ = circle_errors(plant=plant)
     last = err[-501:]  # the last 10 s
     assert np.percentile(last, 95) <= 0.02 and np.ptp(last) <= 0.02
 
