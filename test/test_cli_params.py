@@ -200,7 +200,7 @@ def _commands(sim_bag, excitation_bag):
     ('kinematic.k:=[1,', '-p kinematic.k:=[1,: malformed YAML'),
 ])
 def test_a_bad_p_is_one_line_and_exit_2_on_every_command(sim_bag, excitation_bag, bad,
-                                                          message, capsys):
+                                                         message, capsys):
     for name, argv in _commands(sim_bag, excitation_bag).items():
         capsys.readouterr()
         assert main([*argv, '-p', bad]) == 2, name

@@ -11,7 +11,7 @@ from fsmc_ros.analysis.plots import plot_runs_report
 from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError
 from fsmc_ros.commands.report import (add_param_arg, overrides_of, params_text,
-                                     print_metrics, UsageError)
+                                      print_metrics, UsageError)
 from fsmc_ros.studies.cluster import check_scheduler, Executor
 
 
@@ -138,7 +138,7 @@ def add_parser(subparsers: Any) -> None:
     add_param_arg(p, over="the run's recorded configuration (the bag's record, else the "
                   'defaults; then --config)', note=': what the analysis takes from it '
                   '(scenario.threshold, the disturbance window, path.*); a --threshold '
-                  'option still wins')
+                  'option still wins', example='scenario.threshold:=0.1')
     p.add_argument('--remap', action='append', metavar='FROM:=TO',
                    help='read the topic FROM (/odom, /reference, /cmd_vel, /wheel_torques, '
                    '...) from the bag topic TO; repeatable')

@@ -159,6 +159,7 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_param_arg(parser, over="the run's configuration the bag records (its fsmc_ros "
                   'metadata record, else the defaults)', note=': with --foxglove, the '
                   "limit lines (limits.v_max, limits.omega_max) and the robot's footprint "
-                  '(robot.half_track); refused without it (the messages go out as recorded)')
+                  '(robot.half_track); refused without it (the messages go out as recorded)',
+                  example='limits.v_max:=0.5')
     parser.set_defaults(func=replay)
     return parser

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from fsmc_ros.commands.report import (add_param_arg, config_of, report_run,
-                                     scenario_options, UsageError)
+                                      scenario_options, UsageError)
 from fsmc_ros.core.trajectory import PATHS
 from fsmc_ros.graph import GraphError, run_graph
 
@@ -132,7 +132,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--duration', type=float, help='run duration [s] (sim time in lockstep)')
     p.add_argument('--dt', type=float, help='control step [s]')
-    add_param_arg(p, note=': the graph\'s nodes run with it (a --record bag records it)')
+    add_param_arg(p, note=': the graph\'s nodes run with it (a --record bag records it)',
+                  example='kinematic.k:=20')
     p.add_argument('--record', metavar='BAG_DIR', help='also record the run to a bag')
     p.add_argument('--namespace', default='/', type=_namespace,
                    help='ROS namespace of every node and topic (default /): two graphs with '

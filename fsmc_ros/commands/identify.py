@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from fsmc_ros.commands.report import (add_param_arg, overrides_of, params_text, UsageError,
-                                     with_params)
+                                      with_params)
 
 UNITS = {'delay_steps': 'steps', 'delay': 's', 'wheel_time_constant': 's', 'v_gain': '',
          'omega_gain': '', 'v_bias': 'm/s', 'omega_bias': 'rad/s', 'omega_stiction': 'rad/s',
@@ -150,7 +150,7 @@ def add_parser(sub: Any) -> None:
                    'recorded config, else the defaults)')
     add_param_arg(p, over='the config the fit starts from (--config, else the bag\'s)',
                   note=': what the fit keeps (limiter, plant.substeps, base.odometry) and the '
-                  'rest of --out')
+                  'rest of --out', example='base.odometry:=truth')
     p.add_argument('--out', metavar='IDENTIFIED.yaml', help='write the full config with the '
                    'fitted base')
     p.add_argument('--json', action='store_true', help='print one JSON object')

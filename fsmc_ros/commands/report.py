@@ -77,7 +77,7 @@ def report_run(command: str, config: Any, metrics: dict[str, Any], as_json: bool
 
 
 def add_param_arg(p: argparse.ArgumentParser, over: str = 'the config (after --config)',
-                  note: str = '') -> None:
+                  note: str = '', example: str = 'base.omega_gain:=0.6') -> None:
     """
     Add ``-p NAME:=VALUE`` (repeatable): a parameter over the config, the ROS 2 way.
 
@@ -86,8 +86,8 @@ def add_param_arg(p: argparse.ArgumentParser, over: str = 'the config (after --c
     """
     p.add_argument('-p', '--param', dest='params', action='append', default=[],
                    metavar='NAME:=VALUE', help=f'set one parameter over {over}, e.g. '
-                   '-p base.omega_gain:=0.6 (repeatable, applied last; checked like a YAML '
-                   f'value, fsmc params lists the names){note}')
+                   f'-p {example} (repeatable, applied last; checked like a YAML value, '
+                   f'fsmc params lists the names){note}')
 
 
 def overrides_of(args: argparse.Namespace) -> dict[str, Any]:

@@ -8,7 +8,7 @@ import sys
 from typing import Any
 
 from fsmc_ros.commands.report import (add_param_arg, config_of, fmt, overrides_of,
-                                     report_run, scenario_options, UsageError)
+                                      report_run, scenario_options, UsageError)
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.paper import PAPER_INITIAL_ERROR, PAPER_TABLE1, TABLE1_KEYS
 from fsmc_ros.core.params import Config, LAWS
@@ -226,6 +226,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument('--reference', choices=('paper', 'consistent', 'both'), default='both')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--dt', type=float, help='control step [s]')
-    add_param_arg(p, note=' (not the scenario: each row is one of the paper\'s)')
+    add_param_arg(p, note=' (not the scenario: each row is one of the paper\'s)',
+                  example='kinematic.k:=20')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_table1)
