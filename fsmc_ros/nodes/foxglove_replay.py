@@ -68,7 +68,6 @@ class BagPlayer:
         config = bag_config(reader)
         if params:   # -p over the run's Config (the defaults where the bag records none)
             config = apply_overrides(config if config is not None else Config(), params, '-p')
-        self.config = config
         self.limits = ((config.limits.v_max, config.limits.omega_max)
                        if config is not None else None)
         side = 2.0 * (config.robot.half_track if config is not None else 0.15) + 0.1
