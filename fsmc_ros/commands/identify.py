@@ -229,7 +229,7 @@ def add_parser(sub: Any) -> None:
                    'recorded config, else the defaults)')
     add_param_arg(p, over='the config the fit starts from (--config, else the bag\'s)',
                   note=': what the fit keeps (limiter, plant.substeps, base.odometry) and the '
-                  'rest of --out')
+                  'rest of --out', example='base.odometry:=truth')
     p.add_argument('--out', metavar='IDENTIFIED.yaml', help='write the full config with the '
                    'fitted base')
     p.add_argument('--json', action='store_true', help='print one JSON object')

@@ -269,6 +269,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument('--reference', choices=('paper', 'consistent', 'both'), default='both')
     p.add_argument('--config', help='YAML parameter file (default config/paper.yaml)')
     p.add_argument('--dt', type=float, help='control step [s]')
-    add_param_arg(p, note=' (not the scenario: each row is one of the paper\'s)')
+    add_param_arg(p, note=' (not the scenario: each row is one of the paper\'s)',
+                  example='kinematic.k:=20')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_table1)
