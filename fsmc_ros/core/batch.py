@@ -330,6 +330,27 @@ class _Inputs:
     noise_on: np.ndarray  # odometry noise on, per run
     n: int                # steps
     dt: float             # [s]
+    noise: np.ndarray | None = None  # every run's odometry noise (batch_inputs), or None
+
+
+# What batch_inputs keeps of the odometry noise at most [bytes]; more is drawn per block.
+NOISE_KEEP_BYTES = 64 * 2 ** 20
+
+
+def batch_inputs(config: Config, spec: BatchSpec, record: Iterable[str] = SIGNALS,
+                 trajectory: Trajectory | None = None) -> _Inputs:
+    """
+    Return the kernel's inputs of a batch that do not depend on the law's gains, for re-use.
+
+    The reference, the disturbance and base tables, and the runs' odometry noise (when it
+    takes at most :data:`NOISE_KEEP_BYTES`): what every ``simulate_batch(config', spec,
+    record=record, inputs=...)`` of configs that differ from ``config`` in ``kinematic.*``
+    alone would compute again (a tuning's candidates). The caller keeps the match.
+    """
+    inp = _inputs(config, spec, trajectory, record)
+    if inp.noise_on.any() and spec.size * (inp.n + 1) * 3 * 8 <= NOISE_KEEP_BYTES:
+        inp.noise = _odometry_noise(inp, 0, spec.size)
+    return inp
 
 
 def _inputs(config: Config, spec: BatchSpec, trajectory: Trajectory | None,
@@ -386,6 +407,13 @@ def _odometry_noise(inp: _Inputs, lo: int, hi: int,
         rng = np.random.default_rng(int(inp.spec.noise_seed[lo + j]))
         rng.standard_normal(out=noise[j])
     return noise
+
+
+def _block_noise(inp: _Inputs, lo: int, hi: int) -> np.ndarray:
+    """Return the odometry noise of runs lo..hi-1: the kept draws, or drawn now."""
+    if inp.noise is not None:
+        return inp.noise[lo:hi]
+    return _odometry_noise(inp, lo, hi)
 
 
 def _run_block(run: Any, out: np.ndarray, inp: _Inputs, model: tuple[Any, ...], lo: int,
@@ -445,7 +473,7 @@ def simulate_batch(runs: Any, spec: BatchSpec | None = None,
                    trajectory: Trajectory | None = None,
                    record: Iterable[str] = SIGNALS,
                    progress: Callable[[int, int], None] | None = None,
-                   threads: int | None = None) -> BatchResult:
+                   threads: int | None = None, inputs: _Inputs | None = None) -> BatchResult:
     """
     Run N closed loops; ``runs`` is a sequence of Configs, or one Config with ``spec``.
 
@@ -455,13 +483,17 @@ def simulate_batch(runs: Any, spec: BatchSpec | None = None,
     threads (default: every core); 1 runs them in this thread (the study's worker
     processes). Every run is the compiled loop of
     :func:`fsmc_ros.core.simulation.simulate`: run i equals the single simulation of the
-    same parameters bit for bit.
+    same parameters bit for bit. ``inputs`` (:func:`batch_inputs` of a config that differs
+    from this one in ``kinematic.*`` alone, the same spec and record) skips their set-up.
     """
     if spec is None:
         config, spec = spec_from_configs(list(runs))
     else:
         config = runs
-    inp = _inputs(config, spec, trajectory, record)
+    if inputs is not None:
+        inp = dataclasses.replace(inputs, config=config)
+    else:
+        inp = _inputs(config, spec, trajectory, record)
     size, n = spec.size, inp.n
     out = np.empty((size, len(inp.order), n + 1))  # contiguous per run and signal
     model = _model(config)
@@ -469,7 +501,7 @@ def simulate_batch(runs: Any, spec: BatchSpec | None = None,
     for lo in range(0, size, block):
         hi = min(size, lo + block)
         with _compiling(run, lo):
-            _run_block(run, out[lo:hi], inp, model, lo, hi, _odometry_noise(inp, lo, hi))
+            _run_block(run, out[lo:hi], inp, model, lo, hi, _block_noise(inp, lo, hi))
         if progress is not None:
             progress(int(round(n * hi / size)), n)
     data = {s: out[:, j, :].T for j, s in enumerate(inp.order)}
@@ -588,6 +620,7 @@ def prepare_batch(config: Config, spec: BatchSpec, threads: int | None = None) -
     compiled_passes()
 
 
-__all__ = ['base_tables', 'batch_metrics', 'BatchResult', 'BLOCK', 'disturbance_tables',
-           'BatchSpec', 'ChannelArrays', 'METRIC_SIGNALS', 'PER_RUN_KEYS', 'prepare_batch',
-           'prepare_metrics', 'simulate_batch', 'spec_from_configs']
+__all__ = ['base_tables', 'batch_inputs', 'batch_metrics', 'BatchResult', 'BLOCK',
+           'disturbance_tables', 'BatchSpec', 'ChannelArrays', 'METRIC_SIGNALS',
+           'NOISE_KEEP_BYTES', 'PER_RUN_KEYS', 'prepare_batch', 'prepare_metrics',
+           'simulate_batch', 'spec_from_configs']

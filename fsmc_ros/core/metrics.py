@@ -357,6 +357,53 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
              for k, v in col.items()} for i in range(count)]
 
 
+# The metrics of a tuning's cost (fsmc_ros.studies.tune), and the series they read.
+COST_METRICS = ('mean_abs_xe', 'mean_abs_ye', 'mean_abs_theta_e', 'convergence_time_before_s',
+                'convergence_time_after_s', 'diverged', 'tv_rate_v_c', 'tv_rate_omega_c')
+COST_INPUTS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c')
+
+
+def cost_metrics_rows(series: Mapping[str, np.ndarray], starts: Sequence[float],
+                      threshold: float = 0.05) -> dict[str, np.ndarray]:
+    """
+    The metrics of :data:`COST_METRICS` of several runs, one array entry per run.
+
+    ``series`` as :func:`compute_metrics_rows` (with the series of :data:`COST_INPUTS`),
+    ``starts`` the runs' disturbance starts [s]. The same passes in the same order as
+    :func:`compute_metrics_rows`, so the values are its values bit for bit, as floats: NaN
+    where it gives None (a convergence time that never came), a non-finite value where it
+    gives None for one (a diverged run); ``diverged`` is boolean. No dict per run, no other
+    metric: a tuning evaluates thousands of runs for these few numbers.
+    """
+    t = np.ascontiguousarray(series['t'], dtype=float)
+    if len(t) < 2:
+        raise ValueError('a run needs at least two samples to compute metrics')
+    rows = {k: _rows(series[k]) for k in COST_INPUTS}
+    count = len(starts)
+    for k, v in rows.items():
+        if v.shape != (count, len(t)):
+            raise ValueError(f'series {k!r} has shape {v.shape}, expected '
+                             f'({count}, {len(t)}) for {count} runs of {len(t)} samples')
+    kernel = _compiled(count)
+    err = np.empty((count, ERROR_SLOTS))
+    x_e, y_e, theta_e = rows['x_e'], rows['y_e'], rows['theta_e']
+    for i, t_d in enumerate(starts):
+        kernel.error_pass(t, x_e[i], y_e[i], theta_e[i], float(t_d), float(threshold),
+                          THETA_THRESHOLD, err[i])
+    n = len(t)
+    out = {'mean_abs_xe': err[:, SUM_ABS_XE] / n, 'mean_abs_ye': err[:, SUM_ABS_YE] / n,
+           'mean_abs_theta_e': err[:, SUM_ABS_THETA_E] / n,
+           'convergence_time_before_s': err[:, SETTLE_BEFORE].copy(),
+           'convergence_time_after_s': err[:, SETTLE_AFTER].copy(),
+           'diverged': np.array([_is_diverged(first, last, finite == 1.0)
+                                 for first, last, finite
+                                 in err[:, [POS_FIRST, POS_LAST, POS_FINITE]].tolist()],
+                                dtype=bool).reshape(count)}
+    for key in ('v_c', 'omega_c'):
+        out[f'tv_rate_{key}'] = _tv_rows(t, [_series_sums(rows[key])])
+    return out
+
+
 # Metrics of a path run (issue 12); the goal condition is also the arrival controller's.
 PATH_DEFINITIONS: dict[str, str] = {
     'goal_reached_s': 'first time, once the reference has stopped at the goal, from which the '

@@ -37,20 +37,22 @@ import dataclasses
 import math
 import os
 import time
+import uuid
 from typing import Any
 from collections.abc import Sequence
 
 import numpy as np
 
-from fsmc_ros.core.batch import BatchSpec, METRIC_SIGNALS, prepare_batch, simulate_batch
+from fsmc_ros.core.batch import batch_inputs, BatchSpec, prepare_batch, simulate_batch
 from fsmc_ros.core.discrete import discrete_gain_bound, gain_checks, loop_delay_steps
+from fsmc_ros.core.metrics import COST_INPUTS, cost_metrics_rows
 from fsmc_ros.core.params import Config, ConfigError, flatten, LAWS, parameter_specs
 from fsmc_ros.core.progress import ProgressBar
 from fsmc_ros.core.trajectory import config_time_scale, reference_peaks, \
     trajectory_from_scenario
-from fsmc_ros.studies.cluster import chunks, Executor, report_progress, task_threads
-from fsmc_ros.studies.study import (draw_samples, run_success, slice_spec, StudyRanges,
-                                    StudySamples)
+from fsmc_ros.studies.cluster import (chunks, CHUNK_RUNS, Executor, report_progress,
+                                      task_threads)
+from fsmc_ros.studies.study import draw_samples, slice_spec, StudyRanges, StudySamples
 
 # The gains tuned per law (kinematic.*): the ones its command uses.
 TUNED_GAINS: dict[str, tuple[str, ...]] = {
@@ -148,35 +150,70 @@ def gain_bounds(config: Config, law: str) -> list[tuple[str, float, float]]:
     return out
 
 
-def run_terms(config: Config, spec: BatchSpec, recovery: float,
-              scales: CostScales) -> np.ndarray:
-    """Per-run cost terms (N, 4): failure, error, chattering, effort (module docstring)."""
-    result = simulate_batch(config, spec, record=METRIC_SIGNALS,
+def run_terms(config: Config, spec: BatchSpec, recovery: float, scales: CostScales,
+              inputs: Any = None) -> np.ndarray:
+    """
+    Per-run cost terms (N, 4): failure, error, chattering, effort (module docstring).
+
+    Only the series and metrics of the cost (:data:`fsmc_ros.core.metrics.COST_INPUTS`,
+    :func:`fsmc_ros.core.metrics.cost_metrics_rows`: the values of the full metrics bit for
+    bit). ``inputs``: the batch's kept inputs (:func:`fsmc_ros.core.batch.batch_inputs` of
+    ``config`` but its gains, ``spec`` and :data:`COST_INPUTS`).
+    """
+    result = simulate_batch(config, spec, record=COST_INPUTS,
                             progress=lambda k, n: report_progress(k / max(n, 1)),
-                            threads=task_threads())
-    metrics = result.metrics(spectral=False)  # the cost uses no high-frequency share
+                            threads=task_threads(), inputs=inputs)
     windows = result.windows()
+    rows = {k: (v if v.ndim == 1 else v.T) for k, v in result.data.items()}  # (runs, n)
+    m = cost_metrics_rows(rows, [w[0] for w in windows], config.scenario.threshold)
     v_c, w_c = result.data['v_c'], result.data['omega_c']
     with np.errstate(all='ignore'):
         effort = 0.5 * np.mean((v_c / scales.v) ** 2 + (w_c / scales.omega) ** 2, axis=0)
-    terms = np.empty((len(metrics), 4))
-    for i, (m, w) in enumerate(zip(metrics, windows)):
-        parts = [(m.get('mean_abs_xe'), scales.position), (m.get('mean_abs_ye'),
-                                                           scales.position),
-                 (m.get('mean_abs_theta_e'), scales.heading)]
-        error = sum(x / s if x is not None else math.inf for x, s in parts)
-        tv_v, tv_w = m.get('tv_rate_v_c'), m.get('tv_rate_omega_c')
-        chatter = ((tv_v if tv_v is not None else math.inf) / scales.accel_v
-                   + (tv_w if tv_w is not None else math.inf) / scales.accel_omega)
-        bad = bool(m.get('diverged')) or not run_success(m, w, recovery)
-        terms[i] = (1.0 if bad else 0.0, error, chatter, effort[i])
+        error = (m['mean_abs_xe'] / scales.position + m['mean_abs_ye'] / scales.position
+                 + m['mean_abs_theta_e'] / scales.heading)
+        chatter = (m['tv_rate_v_c'] / scales.accel_v
+                   + m['tv_rate_omega_c'] / scales.accel_omega)
+    # run_success of the study: converged before the disturbance, settled again within
+    # ``recovery`` of its end (and stayed); no disturbance: converged is enough
+    start = np.array([w[0] for w in windows])
+    end = np.array([w[1] for w in windows])
+    before, after = m['convergence_time_before_s'], m['convergence_time_after_s']
+    with np.errstate(invalid='ignore'):
+        recovered = ~np.isfinite(start) | (~np.isnan(after) & (after <= end + recovery))
+    success = ~np.isnan(before) & recovered
+    bad = m['diverged'] | ~success
+    terms = np.column_stack([bad.astype(float), error, chatter, effort])
     terms[~np.isfinite(terms)] = TERM_CAP
     return np.clip(terms, 0.0, TERM_CAP)
 
 
-def _terms_task(task: tuple[Config, BatchSpec, float, CostScales]) -> np.ndarray:
-    """One task of an :class:`Executor`: the cost terms of one chunk of runs."""
-    return run_terms(*task)
+# Per process: the kept inputs of the batches of the tasks it ran (key -> inputs, bytes).
+_KEPT: dict[Any, tuple[Any, int]] = {}
+KEEP_BYTES = 256 * 2 ** 20  # at most this much kept per process
+
+
+def _kept_inputs(key: Any, config: Config, spec: BatchSpec) -> Any:
+    """The batch inputs of ``key`` (a chunk of an Evaluator): kept, or made and kept now."""
+    if key in _KEPT:
+        return _KEPT[key][0]
+    inputs = batch_inputs(config, spec, COST_INPUTS)
+    size = 0 if inputs.noise is None else int(inputs.noise.nbytes)
+    while _KEPT and sum(b for _, b in _KEPT.values()) + size > KEEP_BYTES:
+        del _KEPT[next(iter(_KEPT))]  # the oldest first
+    _KEPT[key] = (inputs, size)
+    return inputs
+
+
+def _terms_task(task: tuple[Config, BatchSpec, float, CostScales, Any]) -> np.ndarray:
+    """
+    One task of an :class:`Executor`: the cost terms of one chunk of runs.
+
+    The task's key names its chunk (the same scenarios and config but the gains for every
+    task of the key), so a process sets up a chunk's batch once (None: no keeping).
+    """
+    config, spec, recovery, scales, key = task
+    inputs = None if key is None else _kept_inputs(key, config, spec)
+    return run_terms(config, spec, recovery, scales, inputs)
 
 
 def combine(terms: np.ndarray) -> dict[str, float]:
@@ -186,19 +223,32 @@ def combine(terms: np.ndarray) -> dict[str, float]:
     return {'cost': float(cost), **{k: float(v) for k, v in zip(TERMS, mean)}}
 
 
+WORST = np.array([[1.0, TERM_CAP, TERM_CAP, TERM_CAP]])  # the terms of an unstable set
+
+
 class Evaluator:
-    """The cost of gain sets over fixed scenarios, each set split in chunks of runs."""
+    """
+    The cost of gain sets over fixed scenarios, each set split in chunks of runs.
+
+    A chunk is one task (:data:`fsmc_ros.studies.cluster.CHUNK_RUNS` runs, or ``part_runs``);
+    the chunks of the gain sets of one call run together. Every process keeps a chunk's
+    batch inputs for the next gain set (:func:`_terms_task`): they do not depend on it.
+    """
 
     def __init__(self, base: Config, law: str, samples: StudySamples, recovery: float,
-                 scales: CostScales, executor: Executor, screen: bool = True) -> None:
+                 scales: CostScales, executor: Executor, screen: bool = True,
+                 part_runs: int = CHUNK_RUNS) -> None:
         self.screen = screen  # skip (worst cost) gain sets past the stability bound
         self.base = base.with_values(kinematic__law=law)
         self.names = TUNED_GAINS[law]
-        self.parts = [slice_spec(samples.spec, part) for part in chunks(samples.spec.size)]
+        self.slices = chunks(samples.spec.size, part_runs)
+        self.parts = [slice_spec(samples.spec, part) for part in self.slices]
+        self.size = samples.spec.size
         self.recovery = recovery
         self.scales = scales
         self.executor = executor
-        self.count = 0  # gain sets evaluated
+        self.token = uuid.uuid4().hex  # names this evaluator's chunks in the processes
+        self.count = 0.0  # gain sets evaluated (a set on a share of the chunks: that share)
         self.on_done: Any = None  # called with the count after every set
 
     def config(self, gains: Sequence[float]) -> Config:
@@ -211,32 +261,46 @@ class Evaluator:
         return any(not c.stable for c in gain_checks(config, peak_speed(config))
                    if 'kinematic.' in c.name)
 
-    def evaluate(self, gain_sets: Sequence[Sequence[float]]) -> list[dict[str, float]]:
-        """Cost and terms of every gain set (one batch of runs each, all sets at once)."""
+    def terms(self, gain_sets: Sequence[Sequence[float]],
+              parts: Sequence[Sequence[int]] | None = None) -> list[np.ndarray | None]:
+        """
+        Per gain set, the per-run terms (runs, 4) of its chunks ``parts[i]`` (default all).
+
+        The runs in chunk order; None for a set past its stability bound (not simulated).
+        All the sets' chunks are one map of tasks.
+        """
+        every = list(range(len(self.parts)))
+        parts = [every] * len(gain_sets) if parts is None else [list(p) for p in parts]
         configs = [self.config(g) for g in gain_sets]
-        run = [i for i, c in enumerate(configs) if not (self.screen and self.unstable(c))]
-        tasks = [(configs[i], part, self.recovery, self.scales)
-                 for i in run for part in self.parts]
+        run = [not (self.screen and self.unstable(c)) for c in configs]
+        tasks = [(configs[i], self.parts[p], self.recovery, self.scales, (self.token, p))
+                 for i in range(len(configs)) if run[i] for p in parts[i]]
+        share = sum(sum(self.slices[p].stop - self.slices[p].start for p in parts[i])
+                    for i in range(len(configs))) / self.size
         done0 = self.count
 
-        def progress(done: int, total: int) -> None:
+        def progress(done: float, total: int) -> None:
             if self.on_done is not None:
-                self.on_done(done0 + len(gain_sets) * done / max(total, 1))
+                self.on_done(done0 + share * done / max(total, 1))
 
         results = self.executor.map(_terms_task, tasks, progress)
-        out: list[dict[str, float]] = []
-        per = len(self.parts)
+        out: list[np.ndarray | None] = []
+        k = 0
         for i in range(len(configs)):
-            if i in run:
-                k = run.index(i)
-                out.append(combine(np.concatenate(results[k * per:(k + 1) * per])))
-            else:  # past its stability bound: not simulated, the worst cost
-                worst = np.array([[1.0, TERM_CAP, TERM_CAP, TERM_CAP]])
-                out.append(dict(combine(worst), unstable=1.0))
-        self.count += len(gain_sets)
+            if run[i]:
+                out.append(np.concatenate(results[k:k + len(parts[i])]))
+                k += len(parts[i])
+            else:
+                out.append(None)
+        self.count = done0 + share
         if self.on_done is not None:
             self.on_done(self.count)
         return out
+
+    def evaluate(self, gain_sets: Sequence[Sequence[float]]) -> list[dict[str, float]]:
+        """Cost and terms of every gain set (one batch of runs each, all sets at once)."""
+        return [combine(t) if t is not None else dict(combine(WORST), unstable=1.0)
+                for t in self.terms(gain_sets)]
 
 
 @dataclasses.dataclass
