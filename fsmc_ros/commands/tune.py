@@ -21,7 +21,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     """Tune the gains of a base; print before / after on the validation seed; write --out."""
     from fsmc_ros.core.config import load_config
     from fsmc_ros.studies.cluster import check_scheduler
-    from fsmc_ros.studies.tune import render_params, tune
+    from fsmc_ros.studies.tune import render_params, SEARCHES, tune
+    if args.search not in SEARCHES:
+        raise UsageError(f'--search {args.search!r}: expected one of {", ".join(SEARCHES)}')
     if args.budget < 5:
         raise UsageError(f'--budget = {args.budget}: need at least 5 evaluations')
     if args.runs < 1 or args.validation_runs < 1:
@@ -36,7 +38,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     config = load_config(args.config, overrides_of(args))
     result = tune(config, laws=args.laws, budget=args.budget, seed=args.seed, runs=args.runs,
                   validation_runs=args.validation_runs, scheduler=args.scheduler,
-                  jobs=args.jobs, progress=not args.no_progress)
+                  jobs=args.jobs, progress=not args.no_progress, search=args.search)
     summary: dict = result.summary()
     if args.out:
         try:
@@ -50,11 +52,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
     s = summary['settings']
     print(f"fsmc tune: {args.config}, {s['plant_model']} plant at dt = {s['dt_s']:g} s, "
           f"{s['trajectory']} ({s['reference']} reference), {s['duration_s']:g} s runs; "
-          f"{s['budget']} evaluations x {s['runs']} runs per law, seed {s['seed']}, "
-          f"{result.wall_s:.1f} s wall")
+          f"{s['search']} search, at most {s['budget']} evaluations x {s['runs']} runs per "
+          f"law, seed {s['seed']}, {result.wall_s:.1f} s wall")
     for law, t in result.laws.items():
         mark = '  (chosen)' if law == result.best else ''
-        print(f'  {law}{mark}: {t.evaluations} evaluations; training cost '
+        print(f'  {law}{mark}: {t.evaluations:.4g} evaluations in {t.generations} '
+              f'generations; training cost '
               f"{fmt(t.training_before.get('cost'))} -> {fmt(t.training_after['cost'])}")
         for name, g in t.gains.items():
             lo, hi = t.bounds[name]
@@ -78,8 +81,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers: Any) -> None:
     """Add ``tune`` to the ``fsmc`` sub-command parsers."""
-    from fsmc_ros.studies.tune import (DEFAULT_BUDGET, DEFAULT_RUNS,
-                                       DEFAULT_VALIDATION_RUNS)
+    from fsmc_ros.studies.tune import (DEFAULT_BUDGET, DEFAULT_RUNS, DEFAULT_SEARCH,
+                                       DEFAULT_VALIDATION_RUNS, SEARCHES)
     p = subparsers.add_parser('tune', help='tune the gains of a base over the study\'s '
                                            'distribution (differential evolution)')
     p.add_argument('--config', required=True, help='parameter file of the base (YAML)')
@@ -87,8 +90,13 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument('--laws', nargs='+', choices=LAWS,
                    help="laws to tune (default: the config's); the best on validation is "
                         'written')
+    p.add_argument('--search', default=DEFAULT_SEARCH, metavar='{' + ','.join(SEARCHES) + '}',
+                   help=f'fast: racing and a stop on convergence; thorough: the whole '
+                        f'budget, every set on every run (default {DEFAULT_SEARCH}; '
+                        f'doc/tuning.md)')
     p.add_argument('--budget', type=int, default=DEFAULT_BUDGET,
-                   help=f'cost evaluations per law (default {DEFAULT_BUDGET})')
+                   help=f'at most this many cost evaluations per law (default '
+                        f'{DEFAULT_BUDGET})')
     p.add_argument('--runs', type=int, default=DEFAULT_RUNS,
                    help=f'runs per evaluation (default {DEFAULT_RUNS})')
     p.add_argument('--validation-runs', type=int, default=DEFAULT_VALIDATION_RUNS,

@@ -69,6 +69,16 @@ DEFAULT_BUDGET = 400   # cost evaluations per law
 DEFAULT_RUNS = 200     # runs per evaluation (training scenarios)
 DEFAULT_VALIDATION_RUNS = 200
 TERMS = ('failure_rate', 'error', 'chattering', 'effort')
+WEIGHTS = np.array([W_FAIL, W_ERROR, W_CHATTER, W_EFFORT])
+# The searches (doc/tuning.md): fast (the default) and thorough (the first release's).
+SEARCHES = ('fast', 'thorough')
+DEFAULT_SEARCH = 'fast'
+FAST_PART_RUNS = 50         # runs per chunk of the fast search's racing
+FAST_STAGES = (1, 2)        # chunks evaluated before each racing decision (then all)
+RACE_Z = 2.0                # a set stops when this many standard errors worse
+FAST_TOL = 1e-3             # stop when the best J improved less than this ...
+FAST_PATIENCE = 3           # ... over this many generations
+FAST_RECOMBINATION = 0.7
 
 
 @dataclasses.dataclass(frozen=True)
@@ -315,7 +325,9 @@ class LawTuning:
     training_after: dict[str, float]
     validation_before: dict[str, float]
     validation_after: dict[str, float]
-    evaluations: int
+    evaluations: float  # gain sets evaluated (one on a share of the runs: that share)
+    generations: int
+    search: str
 
 
 @dataclasses.dataclass
@@ -358,25 +370,32 @@ def tuning_seeds(seed: int) -> tuple[int, int, int]:
 
 
 def population_size(budget: int, dims: int) -> int:
-    """Return the population of the differential evolution for a budget of evaluations."""
+    """Return the population of the thorough search's differential evolution for a budget."""
     return max(5, min(3 * dims, budget // 8))
+
+
+def fast_population_size(dims: int) -> int:
+    """Return the population of the fast search's differential evolution."""
+    return max(5, 2 * dims)
 
 
 def tune(config: Config, laws: Sequence[str] | None = None,
          budget: int = DEFAULT_BUDGET, seed: int = 0, runs: int = DEFAULT_RUNS,
          validation_runs: int = DEFAULT_VALIDATION_RUNS, scheduler: str | None = None,
          jobs: int | None = None, progress: bool = True,
-         duration: float | None = None) -> TuneResult:
+         duration: float | None = None, search: str = DEFAULT_SEARCH) -> TuneResult:
     """
     Tune the gains of every law of ``laws`` (default: the config's) for the base ``config``.
 
-    ``budget`` cost evaluations per law, each a batch of ``runs`` training scenarios;
-    before and after are compared on ``validation_runs`` scenarios of the validation seed.
-    The law with the lowest validation cost after tuning is chosen. ``duration`` [s]
-    overrides the study's run length (:func:`study_settings`).
+    At most ``budget`` cost evaluations per law, each a batch of ``runs`` training
+    scenarios; before and after are compared on ``validation_runs`` scenarios of the
+    validation seed. The law with the lowest validation cost after tuning is chosen.
+    ``duration`` [s] overrides the study's run length (:func:`study_settings`). ``search``:
+    ``fast`` (racing, a stop on convergence) or ``thorough`` (the whole budget, every set on
+    every run: the first release's search); doc/tuning.md.
     """
-    from scipy.optimize import differential_evolution
-    from scipy.stats import qmc
+    if search not in SEARCHES:
+        raise ValueError(f'--search {search!r}: expected one of {", ".join(SEARCHES)}')
     laws = list(laws) if laws else [config.kinematic.law]
     for law in laws:
         if law not in LAWS:
@@ -403,7 +422,7 @@ def tune(config: Config, laws: Sequence[str] | None = None,
             prepare_batch(base, train.spec, threads=None if where == 'here' else 1)
         for law in laws:
             out[law] = _tune_law(base, law, train, valid, ranges, scales, executor, budget,
-                                 opt_seed, progress, differential_evolution, qmc)
+                                 opt_seed, progress, search)
         # "before" is the config as given (its own law and gains), also when that law was
         # not among the tuned ones or another law is chosen.
         own = base.kinematic.law
@@ -411,12 +430,14 @@ def tune(config: Config, laws: Sequence[str] | None = None,
             before = out[own].validation_before
         else:
             ev = Evaluator(base, own, valid, ranges.recovery, scales, executor, screen=False)
-            before = ev.evaluate([[getattr(base.kinematic, n) for n in TUNED_GAINS[own]]])[0]
+            before = _with_noise(ev.terms([[getattr(base.kinematic, n)
+                                            for n in TUNED_GAINS[own]]])[0])
     best = min(laws, key=lambda law: (out[law].validation_after['cost'], laws.index(law)))
     tuned = config.with_values(kinematic__law=best,
                                **{f'kinematic__{n}': g for n, g in out[best].gains.items()})
     settings = {'seed': seed, 'training_seed': train_seed, 'validation_seed': val_seed,
-                'budget': budget, 'runs': runs, 'validation_runs': validation_runs,
+                'budget': budget, 'search': search, 'runs': runs,
+                'validation_runs': validation_runs,
                 'duration_s': duration, 'dt_s': dt, 'plant_model': base.plant.model,
                 'trajectory': base.scenario.trajectory, 'reference': base.scenario.reference,
                 'laws': laws, 'law_before': base.kinematic.law, 'ranges': ranges.describe(),
@@ -428,38 +449,78 @@ def tune(config: Config, laws: Sequence[str] | None = None,
 
 def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
               ranges: StudyRanges, scales: CostScales, executor: Executor, budget: int,
-              opt_seed: int, progress: bool, differential_evolution: Any,
-              qmc: Any) -> LawTuning:
+              opt_seed: int, progress: bool, search: str) -> LawTuning:
     bounds = gain_bounds(base, law)
     names = [b[0] for b in bounds]
     lo = np.log10([b[1] for b in bounds])
     hi = np.log10([b[2] for b in bounds])
-    trainer = Evaluator(base, law, train, ranges.recovery, scales, executor)
+    fast = search == 'fast'
+    trainer = Evaluator(base, law, train, ranges.recovery, scales, executor,
+                        part_runs=FAST_PART_RUNS if fast else CHUNK_RUNS)
     validator = Evaluator(base, law, valid, ranges.recovery, scales, executor, screen=False)
     before = {n: float(getattr(base.kinematic, n)) for n in names}
-    size = population_size(budget, len(names))
-    rng = np.random.default_rng([opt_seed, LAWS.index(law)])
-    init = qmc.LatinHypercube(d=len(names), rng=rng).random(size) * (hi - lo) + lo
     # The config's own gains (clipped into the box) are a member of the first population:
     # the search can only improve on them (on the training scenarios).
-    init[0] = np.clip(np.log10([max(v, 1e-12) for v in before.values()]), lo, hi)
-    bar = ProgressBar(budget, f'tune {law}: {budget} evaluations x {train.spec.size} runs') \
+    own = np.clip(np.log10([max(v, 1e-12) for v in before.values()]), lo, hi)
+    rng = np.random.default_rng([opt_seed, LAWS.index(law)])
+    bar = ProgressBar(budget, f'tune {law}: at most {budget} evaluations x '
+                              f'{train.spec.size} runs ({search} search)') \
         if progress else None
     best = [math.inf]
 
     def on_done(count: float) -> None:
         if bar is not None:
-            bar.update(count, f'best J {best[0]:.4f}' if math.isfinite(best[0]) else '')
+            bar.update(min(count, budget),
+                       f'best J {best[0]:.4f}' if math.isfinite(best[0]) else '')
 
     trainer.on_done = on_done
+    run = _fast_search if fast else _thorough_search
+    found, baseline, generations = run(trainer, lo, hi, own, rng, budget, opt_seed, best)
+    if bar is not None:
+        bar.update(budget, f'best J {best[0]:.4f}')
+        bar.close()
+    gains = {n: float(g) for n, g in zip(names, found['gains'])}
+    val = validator.terms([list(before.values()), list(gains.values())])
+    val_before, val_after = (_with_noise(t) for t in val)
+    return LawTuning(law, before, gains, {n: (b[1], b[2]) for n, b in zip(names, bounds)},
+                     baseline, found['result'], val_before, val_after,
+                     round(trainer.count, 3), generations, search)
+
+
+def _with_noise(terms: np.ndarray | None) -> dict[str, float]:
+    """:func:`combine`, with the standard error of the cost over the runs (``cost_se``)."""
+    if terms is None:
+        return dict(combine(WORST), unstable=1.0, cost_se=0.0)
+    per_run = terms @ WEIGHTS
+    se = float(np.std(per_run, ddof=1) / math.sqrt(len(per_run))) if len(per_run) > 1 \
+        else math.inf
+    return dict(combine(terms), cost_se=se)
+
+
+def _thorough_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.ndarray,
+                     rng: np.random.Generator, budget: int, opt_seed: int,
+                     best: list[float]) -> tuple[dict[str, Any], dict[str, float], int]:
+    """
+    The search of the first release: scipy's differential evolution, every set on every run.
+
+    Return the best set evaluated (its gains and training terms), the first population's
+    first member's terms (the config's gains) and the generations run.
+    """
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+    size = population_size(budget, len(lo))
+    init = qmc.LatinHypercube(d=len(lo), rng=rng).random(size) * (hi - lo) + lo
+    init[0] = own
     first: dict[str, Any] = {}
     # The best gain set evaluated (DE's selection is greedy: it is its result) and its terms.
     found: dict[str, Any] = {}
+    generations = [0]
 
     def cost(x: np.ndarray) -> np.ndarray:
         # vectorized: x is (dims, population), in log10 of the gains
         sets = [10.0 ** x[:, j] for j in range(x.shape[1])]
         results = trainer.evaluate(sets)
+        generations[0] += 1
         if not first:
             first['baseline'] = results[0]
         values = np.array([r['cost'] for r in results])
@@ -478,16 +539,149 @@ def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
         if isinstance(exc.__cause__, ConfigError):
             raise exc.__cause__ from None
         raise
-    if bar is not None:
-        bar.update(budget, f'best J {best[0]:.4f}')
-        bar.close()
-    gains = {n: float(g) for n, g in zip(names, found['gains'])}
-    training_after = found['result']
-    val_before, val_after = validator.evaluate([list(before.values()),
-                                                list(gains.values())])
-    return LawTuning(law, before, gains, {n: (b[1], b[2]) for n, b in zip(names, bounds)},
-                     first.get('baseline', {}), training_after, val_before, val_after,
-                     trainer.count)
+    return found, first.get('baseline', {}), generations[0]
+
+
+class _Member:
+    """A gain set of the fast search: its point in the unit box and its terms so far."""
+
+    def __init__(self, unit: np.ndarray, gains: np.ndarray) -> None:
+        self.unit = unit
+        self.gains = gains
+        self.terms = np.empty((0, 4))  # per run, of the first chunks (all: complete)
+        self.chunks = 0                # the chunks evaluated
+        self.unstable = False
+
+    def costs(self) -> np.ndarray:
+        """Per-run cost of the runs evaluated so far."""
+        return self.terms @ WEIGHTS
+
+    def estimate(self) -> float:
+        """The cost J of the runs evaluated so far (all of them once complete)."""
+        return combine(self.terms)['cost']
+
+
+def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.ndarray,
+                 rng: np.random.Generator, budget: int, opt_seed: int,
+                 best: list[float]) -> tuple[dict[str, Any], dict[str, float], int]:
+    """
+    Differential evolution with racing and a stop on convergence (doc/tuning.md).
+
+    ``best1bin`` as the thorough search (mutation dithered in [0.5, 1), recombination 0.7,
+    deferred updating), on a smaller population (:func:`fast_population_size`). A gain
+    set is evaluated chunk by chunk of the training runs (stages of
+    :data:`FAST_STAGES` chunks of :data:`FAST_PART_RUNS` runs, the sets of a generation
+    together): after each stage, one that is worse than its reference on the runs so far
+    by more than :data:`RACE_Z` standard errors of the paired per-run differences stops
+    there (common random numbers: the same runs for every set). The reference is the
+    trial's target in the population, or the best complete set where the target itself
+    stopped early; a trial that stopped early is rejected unless its target did too and it
+    does better on their common runs. The search stops when the best cost has improved by
+    less than :data:`FAST_TOL` over :data:`FAST_PATIENCE` generations, or at ``budget``
+    evaluations (a set on a share of the runs counts as that share).
+    """
+    dims = len(lo)
+    n_chunks = len(trainer.parts)
+    stages = sorted({min(s, n_chunks) for s in FAST_STAGES} | {n_chunks})
+    size = fast_population_size(dims)
+    opt = np.random.default_rng([opt_seed, 98])
+    unit0 = _latin_hypercube(rng, size, dims)
+    unit0[0] = (own - lo) / np.where(hi > lo, hi - lo, 1.0)
+
+    def member(unit: np.ndarray) -> _Member:
+        return _Member(unit, 10.0 ** (lo + unit * (hi - lo)))
+
+    def extend(needs: list[tuple[_Member, int]]) -> None:
+        """Evaluate each member's chunks up to its count, all in one map."""
+        needs = [(m, k) for m, k in needs if not m.unstable and k > m.chunks]
+        if not needs:
+            return
+        got = trainer.terms([m.gains for m, _ in needs],
+                            [range(m.chunks, k) for m, k in needs])
+        for (m, k), t in zip(needs, got):
+            if t is None:  # past its stability bound: the worst terms on every run
+                m.unstable = True
+                m.terms = np.repeat(WORST, trainer.size, axis=0)
+                m.chunks = n_chunks
+            else:
+                m.terms = np.concatenate([m.terms, t])
+                m.chunks = k
+
+    def worse(m: _Member, ref: _Member) -> bool:
+        """Whether m is worse than ref on their common runs beyond the racing margin."""
+        n = min(len(m.terms), len(ref.terms))
+        if n < 2:
+            return False
+        d = m.costs()[:n] - ref.costs()[:n]
+        return float(np.mean(d)) > RACE_Z * float(np.std(d, ddof=1)) / math.sqrt(n)
+
+    def race(cands: list[_Member], refs: list[_Member | None]) -> None:
+        """Evaluate the candidates stage by stage, each stopping when worse than its ref."""
+        live = list(range(len(cands)))
+        for stage in stages:
+            needs = [(cands[i], stage) for i in live]
+            needs += [(r, n_chunks) for r in {id(r): r for r in refs if r is not None
+                                              and r.chunks < n_chunks}.values()]
+            extend(needs)
+            live = [i for i in live if not cands[i].unstable and cands[i].chunks < n_chunks
+                    and not (refs[i] is not None and worse(cands[i], refs[i]))]
+            if not live:
+                return
+
+    pop = [member(u) for u in unit0]
+    pop[0].gains = 10.0 ** own  # the config's gains as the thorough search has them
+    # The first population: every member on the first stage, the best of it to the end, the
+    # others raced against that one.
+    extend([(m, stages[0]) for m in pop])
+    lead = min(pop, key=lambda m: (m.estimate(), pop.index(m)))
+    race(pop, [None if m is lead or m is pop[0] else lead for m in pop])
+    baseline = pop[0]
+    complete = [m for m in pop if m.chunks == n_chunks]
+    top = min(complete, key=lambda m: m.estimate())
+    history = [top.estimate()]
+    best[0] = history[-1]
+    generations = 1
+    while trainer.count + size <= budget + 1e-9:  # room for a generation of complete sets
+        f = opt.uniform(0.5, 1.0)
+        trials = []
+        for j in range(size):
+            r1, r2 = opt.choice([i for i in range(size) if i != j], 2, replace=False)
+            mutant = top.unit + f * (pop[r1].unit - pop[r2].unit)
+            cross = opt.random(dims) < FAST_RECOMBINATION
+            cross[opt.integers(dims)] = True
+            trial = np.where(cross, mutant, pop[j].unit)
+            out = (trial < 0.0) | (trial > 1.0)
+            trial[out] = opt.random(int(out.sum()))  # as scipy: a fresh draw in the box
+            trials.append(member(trial))
+        refs = [pop[j] if pop[j].chunks == n_chunks else top for j in range(size)]
+        race(trials, refs)
+        for j, t in enumerate(trials):
+            target = pop[j]
+            if t.chunks == n_chunks:
+                if t.estimate() <= target.estimate():
+                    pop[j] = t
+            elif target.chunks < n_chunks:  # both stopped early: compare on common runs
+                n = min(len(t.terms), len(target.terms))
+                if combine(t.terms[:n])['cost'] <= combine(target.terms[:n])['cost']:
+                    pop[j] = t
+        generations += 1
+        complete = [m for m in pop if m.chunks == n_chunks]
+        top = min(complete, key=lambda m: m.estimate())
+        history.append(top.estimate())
+        best[0] = history[-1]
+        if trainer.on_done is not None:
+            trainer.on_done(trainer.count)
+        if len(history) > FAST_PATIENCE and \
+                history[-1 - FAST_PATIENCE] - history[-1] < FAST_TOL:
+            break
+    return {'gains': top.gains, 'result': combine(top.terms)}, combine(baseline.terms), \
+        generations
+
+
+def _latin_hypercube(rng: np.random.Generator, size: int, dims: int) -> np.ndarray:
+    """A Latin hypercube sample (size, dims) in the unit box, as scipy's (not scrambled)."""
+    from scipy.stats import qmc
+    return qmc.LatinHypercube(d=dims, rng=rng).random(size)
 
 
 def render_params(result: TuneResult, source: str | None = None) -> str:
