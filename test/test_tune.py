@@ -15,6 +15,7 @@ from fsmc_ros.studies.tune import (combine, cost_scales, gain_bounds, run_terms,
                                    tune, TUNED_GAINS)
 
 SMALL = dict(budget=10, runs=6, validation_runs=6, progress=False, jobs=1, duration=0.6)
+THOROUGH = dict(SMALL, search='thorough')
 
 
 @pytest.fixture(scope='module')
@@ -122,6 +123,7 @@ def test_tune_command_prints_before_and_after(short_base, capsys):
     (['--seed', '-1'], '--seed = -1'),
     (['--scheduler', 'not-an-address'], '--scheduler'),
     (['--laws', 'nope'], 'invalid choice'),
+    (['--search', 'nope'], "--search 'nope': expected one of fast, thorough"),
 ])
 def test_bad_arguments_are_one_line_exit_2(short_base, capsys, args, message):
     assert main(['tune', '--config', str(short_base), *args]) == 2
@@ -171,3 +173,59 @@ def test_before_is_the_config_as_given_when_another_law_is_tuned():
     assert other['validation_cost_before'] == own['validation_cost_before']
     assert other['laws']['kanayama']['validation_before']['cost'] != \
         other['validation_cost_before']
+
+
+def test_the_thorough_search_is_the_first_releases():
+    """--search thorough gives the gains of the first release's search, bit for bit."""
+    kanayama = tune(load_config(None, {'scenario.dt': 0.005}), laws=['kanayama'], seed=1,
+                    **THOROUGH).summary()
+    assert kanayama['gains'] == {'k_x': 10.442413530534346, 'k_y': 7.596187809481881,
+                                 'k_theta': 53.283501037359905}
+    assert kanayama['validation_cost_after'] == 2.9825094192671497
+    real = tune(load_config('real_base.yaml', {'scenario.duration': 4.0}), seed=3,
+                **dict(THOROUGH, duration=None)).summary()
+    assert real['gains'] == {'ism_k': 0.8673756187962507, 'ism_lambda': 1.59877504047755,
+                             'ism_offset': 2.1175455101849705, 'k1': 5.369894323577688,
+                             'g_hat_max': 0.16779300621363955}
+    assert real['validation_cost_after'] == 1.8258775979953275
+
+
+def test_the_cost_terms_are_those_of_the_full_metrics():
+    """run_terms (the cost's own metrics, kept inputs) gives the full metrics' terms."""
+    from fsmc_ros.core.batch import batch_inputs, simulate_batch
+    from fsmc_ros.core.metrics import COST_INPUTS
+    from fsmc_ros.studies.study import run_success
+    base = load_config('real_base.yaml', {'scenario.duration': 34.0})
+    ranges = StudyRanges.for_config(base)
+    spec = draw_samples(6, 2, base, ranges).spec
+    scales = cost_scales(base, ranges)
+    kept = batch_inputs(base, spec, COST_INPUTS)
+    for config in (base, base.with_values(kinematic__ism_k=0.2, kinematic__ism_lambda=3.0)):
+        result = simulate_batch(config, spec, threads=1)
+        full = result.metrics(spectral=False)
+        terms = run_terms(config, spec, ranges.recovery, scales)
+        assert np.array_equal(terms, run_terms(config, spec, ranges.recovery, scales, kept))
+        for i, (m, w) in enumerate(zip(full, result.windows())):
+            fail = m['diverged'] or not run_success(m, w, ranges.recovery)
+            error = (m['mean_abs_xe'] / scales.position + m['mean_abs_ye'] / scales.position
+                     + m['mean_abs_theta_e'] / scales.heading)
+            chatter = (m['tv_rate_v_c'] / scales.accel_v
+                       + m['tv_rate_omega_c'] / scales.accel_omega)
+            assert terms[i, :3].tolist() == [float(fail), error, chatter]
+
+
+def test_the_fast_search_finds_the_thorough_searchs_cost_within_the_noise():
+    """On a small problem: fewer evaluations, the validation J within its standard error."""
+    config = load_config(None, {'scenario.dt': 0.01})
+    small = dict(budget=60, runs=100, validation_runs=100, progress=False, jobs=1,
+                 duration=1.0, laws=['kanayama'], seed=2)
+    fast = tune(config, search='fast', **small).summary()
+    thorough = tune(config, search='thorough', **small).summary()
+    f, t = fast['laws']['kanayama'], thorough['laws']['kanayama']
+    assert f['search'] == 'fast' and t['search'] == 'thorough'
+    assert f['evaluations'] < t['evaluations'] <= 60
+    assert f['training_after']['cost'] <= f['training_before']['cost']
+    se = max(fast['validation_after']['cost_se'], thorough['validation_after']['cost_se'])
+    assert 0.0 < se < math.inf
+    assert abs(fast['validation_cost_after'] - thorough['validation_cost_after']) <= se
+    assert fast['validation_cost_after'] < fast['validation_cost_before']
