@@ -366,7 +366,7 @@ COST_INPUTS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c')
 def cost_metrics_rows(series: Mapping[str, np.ndarray], starts: Sequence[float],
                       threshold: float = 0.05) -> dict[str, np.ndarray]:
     """
-    The metrics of :data:`COST_METRICS` of several runs, one array entry per run.
+    Return the metrics of :data:`COST_METRICS` of several runs, one array entry per run.
 
     ``series`` as :func:`compute_metrics_rows` (with the series of :data:`COST_INPUTS`),
     ``starts`` the runs' disturbance starts [s]. The same passes in the same order as

@@ -203,7 +203,7 @@ KEEP_BYTES = 256 * 2 ** 20  # at most this much kept per process
 
 
 def _kept_inputs(key: Any, config: Config, spec: BatchSpec) -> Any:
-    """The batch inputs of ``key`` (a chunk of an Evaluator): kept, or made and kept now."""
+    """Return the batch inputs of ``key`` (a chunk of an Evaluator), made once and kept."""
     if key in _KEPT:
         return _KEPT[key][0]
     inputs = batch_inputs(config, spec, COST_INPUTS)
@@ -274,9 +274,10 @@ class Evaluator:
     def terms(self, gain_sets: Sequence[Sequence[float]],
               parts: Sequence[Sequence[int]] | None = None) -> list[np.ndarray | None]:
         """
-        Per gain set, the per-run terms (runs, 4) of its chunks ``parts[i]`` (default all).
+        Return each gain set's per-run terms, an array (runs, 4), on its chunks ``parts[i]``.
 
-        The runs in chunk order; None for a set past its stability bound (not simulated).
+        By default every chunk; the runs in chunk order; None for a set past its stability
+        bound (not simulated).
         All the sets' chunks are one map of tasks.
         """
         every = list(range(len(self.parts)))
@@ -501,7 +502,7 @@ def _thorough_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np
                      rng: np.random.Generator, budget: int, opt_seed: int,
                      best: list[float]) -> tuple[dict[str, Any], dict[str, float], int]:
     """
-    The search of the first release: scipy's differential evolution, every set on every run.
+    Search as the first release: scipy's differential evolution, every set on every run.
 
     Return the best set evaluated (its gains and training terms), the first population's
     first member's terms (the config's gains) and the generations run.
@@ -557,7 +558,7 @@ class _Member:
         return self.terms @ WEIGHTS
 
     def estimate(self) -> float:
-        """The cost J of the runs evaluated so far (all of them once complete)."""
+        """Return the cost J of the runs evaluated so far (all of them once complete)."""
         return combine(self.terms)['cost']
 
 
@@ -576,9 +577,11 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
     there (common random numbers: the same runs for every set). The reference is the
     trial's target in the population, or the best complete set where the target itself
     stopped early; a trial that stopped early is rejected unless its target did too and it
-    does better on their common runs. The search stops when the best cost has improved by
-    less than :data:`FAST_TOL` over :data:`FAST_PATIENCE` generations, or at ``budget``
-    evaluations (a set on a share of the runs counts as that share).
+    does better on their common runs. The search stops when every member is complete (none
+    stopped early against the best) and the best cost has improved by less than
+    :data:`FAST_TOL` over :data:`FAST_PATIENCE` generations, or when ``budget`` evaluations
+    leave no room for another generation (a set on a share of the runs counts as that
+    share). Return as :func:`_thorough_search`.
     """
     dims = len(lo)
     n_chunks = len(trainer.parts)
@@ -656,11 +659,10 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
         refs = [pop[j] if pop[j].chunks == n_chunks else top for j in range(size)]
         race(trials, refs)
         for j, t in enumerate(trials):
+            # DE's selection, on the runs both have (all of them for two complete sets); a
+            # trial that stopped early against a complete target is rejected
             target = pop[j]
-            if t.chunks == n_chunks:
-                if t.estimate() <= target.estimate():
-                    pop[j] = t
-            elif target.chunks < n_chunks:  # both stopped early: compare on common runs
+            if t.chunks == n_chunks or target.chunks < n_chunks:
                 n = min(len(t.terms), len(target.terms))
                 if combine(t.terms[:n])['cost'] <= combine(target.terms[:n])['cost']:
                     pop[j] = t
@@ -671,7 +673,9 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
         best[0] = history[-1]
         if trainer.on_done is not None:
             trainer.on_done(trainer.count)
-        if len(history) > FAST_PATIENCE and \
+        # Converged: every member is complete (none is clearly worse than the best) and the
+        # best has stopped improving.
+        if len(complete) == size and len(history) > FAST_PATIENCE and \
                 history[-1 - FAST_PATIENCE] - history[-1] < FAST_TOL:
             break
     return {'gains': top.gains, 'result': combine(top.terms)}, combine(baseline.terms), \
@@ -679,7 +683,7 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
 
 
 def _latin_hypercube(rng: np.random.Generator, size: int, dims: int) -> np.ndarray:
-    """A Latin hypercube sample (size, dims) in the unit box, as scipy's (not scrambled)."""
+    """Draw a Latin hypercube sample (size, dims) in the unit box (scipy's qmc)."""
     from scipy.stats import qmc
     return qmc.LatinHypercube(d=dims, rng=rng).random(size)
 
