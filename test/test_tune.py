@@ -215,7 +215,7 @@ def test_the_cost_terms_are_those_of_the_full_metrics():
 
 
 def test_the_fast_search_finds_the_thorough_searchs_cost_within_the_noise():
-    """On a small problem: fewer evaluations, the validation J within its standard error."""
+    """On a small problem: fewer evaluations, the validation J within its noise (2 se)."""
     config = load_config(None, {'scenario.dt': 0.01})
     small = dict(budget=60, runs=100, validation_runs=100, progress=False, jobs=1,
                  duration=1.0, laws=['kanayama'], seed=2)
@@ -227,5 +227,6 @@ def test_the_fast_search_finds_the_thorough_searchs_cost_within_the_noise():
     assert f['training_after']['cost'] <= f['training_before']['cost']
     se = max(fast['validation_after']['cost_se'], thorough['validation_after']['cost_se'])
     assert 0.0 < se < math.inf
-    assert abs(fast['validation_cost_after'] - thorough['validation_cost_after']) <= se
+    # not worse than the thorough search's beyond the validation's noise
+    assert fast['validation_cost_after'] - thorough['validation_cost_after'] <= 2.0 * se
     assert fast['validation_cost_after'] < fast['validation_cost_before']

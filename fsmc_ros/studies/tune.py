@@ -73,8 +73,8 @@ WEIGHTS = np.array([W_FAIL, W_ERROR, W_CHATTER, W_EFFORT])
 # The searches (doc/tuning.md): fast (the default) and thorough (the first release's).
 SEARCHES = ('fast', 'thorough')
 DEFAULT_SEARCH = 'fast'
-FAST_PART_RUNS = 50         # runs per chunk of the fast search's racing
-FAST_STAGES = (1, 2)        # chunks evaluated before each racing decision (then all)
+FAST_PART_RUNS = 25         # runs per chunk of the fast search's racing
+FAST_STAGES = (1, 2, 4)     # chunks evaluated before each racing decision (then all)
 RACE_Z = 2.0                # a set stops when this many standard errors worse
 FAST_TOL = 1e-3             # stop when the best J improved less than this ...
 FAST_PATIENCE = 3           # ... over this many generations
