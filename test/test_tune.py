@@ -217,13 +217,13 @@ def test_the_cost_terms_are_those_of_the_full_metrics():
 def test_the_fast_search_finds_the_thorough_searchs_cost_within_the_noise():
     """On a small problem: fewer evaluations, the validation J within its noise (2 se)."""
     config = load_config(None, {'scenario.dt': 0.01})
-    small = dict(budget=60, runs=100, validation_runs=100, progress=False, jobs=1,
+    small = dict(budget=150, runs=100, validation_runs=100, progress=False, jobs=1,
                  duration=1.0, laws=['kanayama'], seed=2)
     fast = tune(config, search='fast', **small).summary()
     thorough = tune(config, search='thorough', **small).summary()
     f, t = fast['laws']['kanayama'], thorough['laws']['kanayama']
     assert f['search'] == 'fast' and t['search'] == 'thorough'
-    assert f['evaluations'] < t['evaluations'] <= 60
+    assert f['evaluations'] < t['evaluations'] <= 150
     assert f['training_after']['cost'] <= f['training_before']['cost']
     se = max(fast['validation_after']['cost_se'], thorough['validation_after']['cost_se'])
     assert 0.0 < se < math.inf

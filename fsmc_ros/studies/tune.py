@@ -76,8 +76,8 @@ DEFAULT_SEARCH = 'fast'
 FAST_PART_RUNS = 25         # runs per chunk of the fast search's racing
 FAST_STAGES = (1, 2, 4)     # chunks evaluated before each racing decision (then all)
 RACE_Z = 2.0                # a set stops when this many standard errors worse
-FAST_TOL = 1e-3             # stop when the best J improved less than this ...
-FAST_PATIENCE = 3           # ... over this many generations
+FAST_TOL_SE = 0.25          # stop when the best J improved less than this many of its
+FAST_PATIENCE = 3           # standard errors (over the training runs) in this many generations
 FAST_RECOMBINATION = 0.7
 
 
@@ -579,7 +579,8 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
     stopped early; a trial that stopped early is rejected unless its target did too and it
     does better on their common runs. The search stops when every member is complete (none
     stopped early against the best) and the best cost has improved by less than
-    :data:`FAST_TOL` over :data:`FAST_PATIENCE` generations, or when ``budget`` evaluations
+    :data:`FAST_TOL_SE` of its standard errors over the training runs in
+    :data:`FAST_PATIENCE` generations, or when ``budget`` evaluations
     leave no room for another generation (a set on a share of the runs counts as that
     share). Return as :func:`_thorough_search`.
     """
@@ -675,8 +676,9 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
             trainer.on_done(trainer.count)
         # Converged: every member is complete (none is clearly worse than the best) and the
         # best has stopped improving.
+        tol = FAST_TOL_SE * _with_noise(top.terms)['cost_se']
         if len(complete) == size and len(history) > FAST_PATIENCE and \
-                history[-1 - FAST_PATIENCE] - history[-1] < FAST_TOL:
+                history[-1 - FAST_PATIENCE] - history[-1] < tol:
             break
     return {'gains': top.gains, 'result': combine(top.terms)}, combine(baseline.terms), \
         generations
