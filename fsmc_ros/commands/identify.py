@@ -246,6 +246,6 @@ def add_parser(sub: Any) -> None:
 
 
 def _structures() -> list[str]:
-    """Return the structures ``--model`` takes."""
-    from fsmc_ros.core.identify import STRUCTURES
+    """Return the structures ``--model`` takes (no compiler loaded: fsmc_ros.core.structures)."""
+    from fsmc_ros.core.structures import STRUCTURES
     return list(STRUCTURES)

@@ -39,6 +39,7 @@ from fsmc_ros.core import compiled, kernel
 from fsmc_ros.core.base import (base_coefficients, COEFFICIENTS, first_order_coefficients,
                                 SKID_FIELDS, STRUCTURE_FIELDS, structure_coefficients)
 from fsmc_ros.core.params import Config, ConfigError
+from fsmc_ros.core.structures import PARENT, STRUCTURES, WHEEL_STRUCTURES
 
 
 # The parameters of today's structure (first_order) fitted by least squares, in order, and
@@ -96,24 +97,6 @@ GRID_DAMPING = (0.15, 0.3, 0.5, 0.7, 1.0)
 GRID_FREQUENCY = tuple(float(f) for f in np.geomspace(3.0, 60.0, 10))
 BREAKAWAY_GRID = 30       # breakaway levels screened, up to BREAKAWAY_SHARE of the command
 BREAKAWAY_SHARE = 0.8
-# The structures, each as (second order, breakaway, drift); the one it starts from.
-STRUCTURES = {
-    'first_order': (False, False, False),
-    'second_order': (True, False, False),
-    'first_order+breakaway': (False, True, False),
-    'first_order+drift': (False, False, True),
-    'first_order+breakaway+drift': (False, True, True),
-    'second_order+breakaway': (True, True, False),
-    'second_order+drift': (True, False, True),
-    'second_order+breakaway+drift': (True, True, True),
-}
-PARENT = {'second_order': 'first_order', 'first_order+breakaway': 'first_order',
-          'first_order+drift': 'first_order',
-          'first_order+breakaway+drift': 'first_order+breakaway',
-          'second_order+breakaway': 'second_order', 'second_order+drift': 'second_order',
-          'second_order+breakaway+drift': 'second_order+breakaway'}
-# What /odom being wheel odometry leaves identifiable: the wheels' dynamics and the delay.
-WHEEL_STRUCTURES = ('first_order', 'second_order')
 # Topics of the package's controllers and generator: a log that has them is closed loop.
 CLOSED_LOOP_TOPICS = ('/kinematic_controller/state', '/dynamic_controller/state', '/reference')
 
