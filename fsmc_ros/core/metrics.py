@@ -128,6 +128,20 @@ def _rows(u: Any) -> np.ndarray:
     return a if a.strides[-1] == a.itemsize else np.ascontiguousarray(a)
 
 
+def _run_rows(series: dict[str, Any], keys: Any,
+              count: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Return t and the series ``keys`` as (count, samples) rows; refuse other shapes."""
+    t = np.ascontiguousarray(series['t'], dtype=float)
+    if len(t) < 2:
+        raise ValueError('a run needs at least two samples to compute metrics')
+    rows = {k: _rows(series[k]) for k in keys}
+    for k, v in rows.items():
+        if v.shape != (count, len(t)):
+            raise ValueError(f'series {k!r} has shape {v.shape}, expected '
+                             f'({count}, {len(t)}) for {count} runs of {len(t)} samples')
+    return t, rows
+
+
 def _series_sums(u: np.ndarray) -> np.ndarray:
     """Per row of the (rows, n) series: (total variation, max |u|), shape (rows, 2)."""
     passes = _compiled(len(u)).series_pass
@@ -299,15 +313,8 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
     passes in sample order, an FFT per row), so row i's metrics equal those of run i by
     itself (:func:`compute_metrics`) bit for bit.
     """
-    t = np.ascontiguousarray(series['t'], dtype=float)
-    if len(t) < 2:
-        raise ValueError('a run needs at least two samples to compute metrics')
-    rows = {k: _rows(v) for k, v in series.items() if k in METRIC_INPUTS}
     count = len(windows)
-    for k, v in rows.items():
-        if v.shape != (count, len(t)):
-            raise ValueError(f'series {k!r} has shape {v.shape}, expected '
-                             f'({count}, {len(t)}) for {count} runs of {len(t)} samples')
+    t, rows = _run_rows(series, [k for k in series if k in METRIC_INPUTS], count)
     kernel = _compiled(count)
     err = np.empty((count, ERROR_SLOTS))
     for i, (t_d, _) in enumerate(windows):
@@ -375,15 +382,8 @@ def cost_metrics_rows(series: Mapping[str, np.ndarray], starts: Sequence[float],
     gives None for one (a diverged run); ``diverged`` is boolean. No dict per run, no other
     metric: a tuning evaluates thousands of runs for these few numbers.
     """
-    t = np.ascontiguousarray(series['t'], dtype=float)
-    if len(t) < 2:
-        raise ValueError('a run needs at least two samples to compute metrics')
-    rows = {k: _rows(series[k]) for k in COST_INPUTS}
     count = len(starts)
-    for k, v in rows.items():
-        if v.shape != (count, len(t)):
-            raise ValueError(f'series {k!r} has shape {v.shape}, expected '
-                             f'({count}, {len(t)}) for {count} runs of {len(t)} samples')
+    t, rows = _run_rows(series, COST_INPUTS, count)
     kernel = _compiled(count)
     err = np.empty((count, ERROR_SLOTS))
     x_e, y_e, theta_e = rows['x_e'], rows['y_e'], rows['theta_e']

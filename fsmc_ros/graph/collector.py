@@ -109,12 +109,9 @@ class Collector:
                     (self.kin if key == 'kin' else self.dyn)[stamp] = list(msg.data)
 
     def spin(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            self.executor.spin_once(timeout_sec=min(left, 0.05))
+        """Process callbacks for ``seconds`` [s]."""
+        from fsmc_ros.nodes.process import spin_for
+        spin_for(self.executor, seconds, 0.05)
 
     def resolve(self, topic: str) -> str:
         """Return a graph topic (:mod:`fsmc_ros.topics`) as the graph's nodes resolve it."""

@@ -107,12 +107,8 @@ class RobotLink:
 
     def spin(self, seconds: float) -> None:
         """Process callbacks for ``seconds`` [s]."""
-        deadline = time.monotonic() + seconds
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            self.executor.spin_once(timeout_sec=min(left, 0.01))
+        from fsmc_ros.nodes.process import spin_for
+        spin_for(self.executor, seconds, 0.01)
 
     def odom_age(self) -> float:
         """Seconds since the last odometry message (inf before the first)."""

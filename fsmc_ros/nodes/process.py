@@ -11,6 +11,7 @@ import faulthandler
 import os
 import signal
 import sys
+import time
 from typing import Any
 from collections.abc import Callable, Mapping
 
@@ -119,3 +120,13 @@ def make_executor(context: Any = None) -> Any:
             pass
     from rclpy.executors import SingleThreadedExecutor
     return SingleThreadedExecutor(context=context)
+
+
+def spin_for(executor: Any, seconds: float, period: float) -> None:
+    """Process ``executor``'s callbacks for ``seconds`` [s], waking at least every ``period``."""
+    deadline = time.monotonic() + seconds
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return
+        executor.spin_once(timeout_sec=min(left, period))
