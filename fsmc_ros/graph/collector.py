@@ -176,16 +176,8 @@ class Collector:
     def set_parameter(self, client: Any, node_name: str, name: str, value: float,
                       timeout: float = 10.0) -> None:
         """Set one parameter of a node through its service; raise GraphError if refused."""
-        from rclpy.parameter import Parameter
-        deadline = time.monotonic() + timeout
-        future = client.set_parameters([Parameter(name, value=value)])
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise GraphError(f'{node_name}: setting {name} timed out')
-            self.executor.spin_once(timeout_sec=0.05)
-        result = future.result().results[0]
-        if not result.successful:
-            raise GraphError(f'{node_name}: {name} refused: {result.reason}')
+        set_node_parameter(self.executor, client, node_name, name, value,
+                           time.monotonic() + timeout)
 
     def recorder_reports(self, start: int = 0) -> list[dict[str, int]]:
         """
@@ -212,6 +204,20 @@ class Collector:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def set_node_parameter(executor: Any, client: Any, node_name: str, name: str, value: Any,
+                       deadline: float) -> None:
+    """Set ``name`` of ``node_name`` by its parameter ``client`` by ``deadline`` (monotonic)."""
+    from rclpy.parameter import Parameter
+    future = client.set_parameters([Parameter(name, value=value)])
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise GraphError(f'{node_name}: setting {name} timed out')
+        executor.spin_once(timeout_sec=0.05)
+    result = future.result().results[0]
+    if not result.successful:
+        raise GraphError(f'{node_name}: {name} refused: {result.reason}')
 
 
 def collected_series(collector: Collector, t0_ns: int, stamps: list[int]) -> dict[str, np.ndarray]:

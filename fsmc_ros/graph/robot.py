@@ -246,7 +246,6 @@ class RobotLink:
     def set_parameter(self, node_name: str, name: str, value: Any,
                       timeout: float = 10.0) -> None:
         """Set one parameter of a node through its service; raise GraphError if refused."""
-        from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
         client = AsyncParameterClient(self.node, node_name)
         deadline = time.monotonic() + timeout
@@ -254,14 +253,8 @@ class RobotLink:
             if time.monotonic() > deadline:
                 raise GraphError(f'{node_name}: parameter service not available')
             self.spin(0.01)
-        future = client.set_parameters([Parameter(name, value=value)])
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise GraphError(f'{node_name}: setting {name} timed out')
-            self.executor.spin_once(timeout_sec=0.05)
-        result = future.result().results[0]
-        if not result.successful:
-            raise GraphError(f'{node_name}: {name} refused: {result.reason}')
+        from fsmc_ros.graph.collector import set_node_parameter
+        set_node_parameter(self.executor, client, node_name, name, value, deadline)
 
     def node_names(self) -> set[str]:
         """Return the names of the nodes this process sees on the graph."""
