@@ -33,7 +33,7 @@ from fsmc_ros.bag.msgdefs import schema_text  # noqa: E402
 pytestmark = pytest.mark.graph
 
 SUBPROTOCOLS = ['foxglove.websocket.v1', 'foxglove.sdk.v1']
-DURATION = 4.0          # [s] of the realtime run
+DURATION = 8.0          # [s] of the realtime run: the test's own DDS discovery takes seconds
 WANT = 120              # /odom messages of a moving robot the client takes, then vanishes
 SUBSCRIPTION = 7        # the client's subscription id
 OP_MESSAGE_DATA = 0x01
@@ -51,8 +51,12 @@ def _env():
     return env
 
 
-async def _client(port: int, deadline: float) -> dict:
-    """Connect (retrying until the server is up), subscribe to /odom, take WANT moving."""
+async def _client(port: int, deadline: float, ready) -> dict:
+    """Connect (retrying until the server is up), subscribe to /odom, take WANT moving.
+
+    The WebSocket subscription waits for ``ready()``: the test's rclpy node has matched the
+    graph (an /odom message and a live view status in), so that both watch the same messages.
+    """
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
     out = {'advertised': {}, 'frames': [], 'server_info': None}
@@ -69,17 +73,17 @@ async def _client(port: int, deadline: float) -> dict:
     positions = set()   # the plant publishes its start pose until the run starts
     while len(positions) < WANT and time.monotonic() < deadline:
         try:
-            msg = await asyncio.wait_for(ws.recv(), timeout=1.0)
+            msg = await asyncio.wait_for(ws.recv(), timeout=0.2)
         except asyncio.TimeoutError:
-            continue
-        if isinstance(msg, str):
-            op = json.loads(msg)
+            msg = None
+        if msg is None or isinstance(msg, str):
+            op = json.loads(msg) if msg is not None else {'op': None}
             if op['op'] == 'serverInfo':
                 out['server_info'] = op
             elif op['op'] == 'advertise':
                 for channel in op['channels']:
                     out['advertised'][channel['topic']] = channel
-            if not subscribed and tp.ODOM in out['advertised']:
+            if not subscribed and tp.ODOM in out['advertised'] and ready():
                 subscribed = True
                 await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                     {'id': SUBSCRIPTION, 'channelId': out['advertised'][tp.ODOM]['id']}]}))
@@ -124,7 +128,11 @@ def live_run():
          str(DURATION), '--reference', 'consistent', '--foxglove', f'127.0.0.1:{port}',
          '--json'], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        client = asyncio.run(_client(port, time.monotonic() + 90.0))
+        def ready() -> bool:
+            return bool(got['odom']) and any(s.name == 'live_view' for _, a in got['diagnostics']
+                                             for s in a.status)
+
+        client = asyncio.run(_client(port, time.monotonic() + 90.0, ready))
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
