@@ -69,11 +69,7 @@ def _identify(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, dict, str
 
 
 @pytest.mark.parametrize('structure', [
-    'second_order', pytest.param('first_order+breakaway', marks=pytest.mark.xfail(
-        strict=True, reason='first_order+breakaway+drift is chosen: its refit of the breakaway '
-        'level (a staircase in the cost) finds a better held-out omega fit than the parent '
-        'structure did (97.36 % against 97.11 %), with a drift of zero within its interval')),
-    'first_order+drift'])
+    'second_order', 'first_order+breakaway', 'first_order+drift'])
 def test_each_structure_is_chosen_and_recovered(structure: str, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture) -> None:
     """Held-out fits >= 90 %, the true structure chosen, the truth within its intervals."""

@@ -46,8 +46,8 @@ def start(output, topic, env=ENV, preexec_fn=None, flush=0.5):
                             preexec_fn=preexec_fn)
 
 
-def publish(node, pub, seconds, rate_hz=100.0, width=1, spin=False, rng=None):
-    """Publish ``[i, noise...]`` arrays at a fixed rate; return the send times by index."""
+def publish(node, pub, seconds, rate_hz=100.0, width=1, spin=False, rng=None, first=0):
+    """Publish ``[i, noise...]`` arrays at a fixed rate, i from ``first``; return send times."""
     sent = []
     start_time = time.monotonic()
     for i in range(int(seconds * rate_hz)):
@@ -58,7 +58,7 @@ def publish(node, pub, seconds, rate_hz=100.0, width=1, spin=False, rng=None):
             time.sleep(delay)
         msg = Float64MultiArray()
         values = np.zeros(width) if rng is None else rng.standard_normal(width)
-        values[0] = float(i)
+        values[0] = float(first + i)
         msg.data = values.tolist()
         pub.publish(msg)
         sent.append(time.monotonic())
@@ -204,14 +204,18 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
             proc = start(bag, TOPIC + '_full', env=env, preexec_fn=preexec, flush=0.2)
             try:
                 wait_recording(node, [pub], proc, bag)
-                # 8 kB of noise per message at 100 Hz: ~0.8 MB/s that zstd cannot shrink
-                sent = publish(node, pub, 4.0, width=1000, spin=True, rng=rng)
-                # Until the third ERROR, with a deadline, not for a fixed 5 s: the disk fills
-                # only once the recorder has taken 1 MB, later on a loaded machine. It does
-                # fill: 3.2 MB are sent, each sample kept until the recorder acknowledged it.
+                # 8 kB of noise per message at 100 Hz: ~0.8 MB/s that zstd cannot shrink,
+                # published until the third ERROR (with a deadline), not for a fixed time: the
+                # disk fills once the recorder has taken 1 MB, later on a loaded machine, and
+                # in the suite a 4 s burst once reached the recorder short of 1 MB
+                sent: list = []
                 deadline = time.monotonic() + DEADLINE_S
                 while len(statuses) < 3 and time.monotonic() < deadline and proc.poll() is None:
-                    node.executor_for_test.spin_once(timeout_sec=0.1)
+                    if len(statuses) == 0:
+                        sent += publish(node, pub, 0.5, width=1000, spin=True, rng=rng,
+                                        first=len(sent))
+                    else:
+                        node.executor_for_test.spin_once(timeout_sec=0.1)
             finally:
                 code, err = stop(proc)
                 node.destroy_subscription(sub)

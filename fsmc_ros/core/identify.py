@@ -814,6 +814,29 @@ def _breakaway_interval(fitter: _Fitter, fit: _Fit, top: float) -> None:
     fit.intervals['base.omega_breakaway'] = [max(ends[0] - step, 0.0), ends[1] + step]
 
 
+def _significant(fit: _Fit) -> bool:
+    """
+    Return False when every parameter a structure adds to its parent is null at 95 %.
+
+    A nested structure whose added parameters (the drift, the breakaway level) each have an
+    interval that holds their neutral value, or sit neutral as not identifiable, explains
+    nothing its parent does not: its better held-out fit is its parent's parameters found
+    again by another start, and the parent is chosen (a likelihood-ratio view of the nesting).
+    """
+    parent = PARENT.get(fit.structure)
+    if parent is None:
+        return True
+    added = [n for n in structure_parameters(fit.structure)
+             if n not in structure_parameters(parent)]
+    for n in added:
+        if n in fit.not_identifiable:
+            continue
+        interval = fit.intervals.get(f'base.{n}')
+        if interval is None or not interval[0] <= NEUTRAL[n] <= interval[1]:
+            return True
+    return False
+
+
 def _closed_loop(logs: Sequence[VelocityLog]) -> str:
     """Return why the logs look closed loop (a controller's topic), or ''."""
     for log in logs:
@@ -950,7 +973,8 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             fit.fits, rss, n = fitter.heldout(values, fit.delay)
             fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
             fits[parent] = fit
-    chosen = fits[model] if model is not None else min(fits.values(), key=lambda f: f.bic)
+    eligible = [f for f in fits.values() if _significant(f)] or list(fits.values())
+    chosen = fits[model] if model is not None else min(eligible, key=lambda f: f.bic)
     if STRUCTURES[chosen.structure][1]:
         _breakaway_interval(fitter, chosen, top_break)
     values = {k: v for k, v in chosen.values.items() if not k.startswith('_')}
@@ -992,7 +1016,8 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                  for out in outs]
     comparison = [{'structure': f.structure, 'parameters': f.parameters,
                    'fit_percent_v': f.fits['v'], 'fit_percent_omega': f.fits['omega'],
-                   'bic': f.bic, 'chosen': f is chosen} for f in fits.values()]
+                   'bic': f.bic, 'significant': _significant(f), 'chosen': f is chosen}
+                  for f in fits.values()]
     first = fits.get('first_order')
     return Identification(parameters, intervals, chosen.fits['v'], chosen.fits['omega'],
                           int(sum(len(log.t) for log in logs)), warnings,
