@@ -64,6 +64,8 @@ def test_cold_sim_runs_interpreted_compiles_in_the_background_then_runs_compiled
     assert (kernel_dir / 'ready-run_serial').is_file()
     assert (kernel_dir / 'ready-passes').is_file()
     assert not (kernel_dir / compiled.LOCK).exists()
+    assert any(p.suffix == '.nbi' for p in kernel_dir.rglob('*'))  # numba's index files
+    assert len(list((tmp_path / 'xdg' / 'fsmc_ros' / 'fuzzy').glob('surface-*.npy'))) == 1
     log = (kernel_dir / compiled.LOG).read_text()
     assert 'compiling the single-run kernel, once per install' in log and 'done' in log
     times = json.loads((tmp_path / 'xdg' / 'fsmc_ros' / 'numba' / 'compile-times.json')
@@ -300,7 +302,8 @@ from fsmc_ros.studies.study import run_study
 run_study(runs=501, seed=1, duration=0.05, dt=0.001, jobs=2, progress=False)
 log.write(f'parent {os.getpid()}\\n')
 '''
-TUNE = STUDY.split('from fsmc_ros.studies.study')[0] + '''
+STUDY_THEN_TUNE = STUDY + '''
+log.write('tune\\n')
 from fsmc_ros.core.config import load_config
 from fsmc_ros.studies.tune import tune
 tune(load_config(), budget=5, runs=4, validation_runs=4, jobs=2, progress=False,
@@ -309,27 +312,32 @@ log.write(f'parent {os.getpid()}\\n')
 '''
 
 
-def _events(log):
-    """(parent pid, fork line indices, compile line indices, the lines) of an events log."""
-    lines = [line.split() for line in log.read_text().splitlines()]
-    parent = next(int(w[1]) for w in lines if w[0] == 'parent')
-    forks = [i for i, w in enumerate(lines) if w[0] == 'fork']
-    compiles = [i for i, w in enumerate(lines) if w[0] == 'compile']
-    return parent, forks, compiles, lines
+def test_a_study_then_a_tuning_compile_in_the_parent_before_their_workers(tmp_path):
+    """
+    On one cold cache: a study compiles its kernel, then a tuning the single-run kernel.
 
-
-def test_a_study_compiles_once_in_the_parent_before_its_workers(tmp_path):
+    Each in the parent, before its first worker is forked; a second study on that cache
+    compiles nothing and says nothing of it.
+    """
     env = _env(tmp_path)
     log = tmp_path / 'events.log'
-    out = subprocess.run([sys.executable, '-c', STUDY, str(log)], env=env,
+    out = subprocess.run([sys.executable, '-c', STUDY_THEN_TUNE, str(log)], env=env,
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
     assert 'compiling the study kernel, once per install' in out.stderr
-    parent, forks, compiles, lines = _events(log)
-    assert len(forks) == 2  # two chunks, two worker processes
-    assert compiles and max(compiles) < min(forks)  # all compiled before the first fork
-    assert {int(lines[i][1]) for i in compiles} == {parent}
-    assert 'run_laws_serial' in {lines[i][2] for i in compiles}  # the workers' kernel
+    assert 'compiling the single-run kernel, once per install' in out.stderr
+    lines = [line.split() for line in log.read_text().splitlines()]
+    split = lines.index(['tune'])
+    for part, kernel, forks_wanted in ((lines[:split], 'run_laws_serial', 2),
+                                       (lines[split + 1:], 'run_serial', None)):
+        parent = next(int(w[1]) for w in part if w[0] == 'parent')
+        forks = [i for i, w in enumerate(part) if w[0] == 'fork']
+        compiles = [i for i, w in enumerate(part) if w[0] == 'compile']
+        if forks_wanted is not None:
+            assert len(forks) == forks_wanted  # two chunks, two worker processes
+        assert forks and compiles and max(compiles) < min(forks), kernel
+        assert {int(part[i][1]) for i in compiles} == {parent}
+        assert kernel in {part[i][2] for i in compiles}  # the workers' kernel
     # the second study on this cache compiles nothing and says nothing of it
     log.unlink()
     again = subprocess.run([sys.executable, '-c', STUDY, str(log)], env=env,
@@ -338,15 +346,3 @@ def test_a_study_compiles_once_in_the_parent_before_its_workers(tmp_path):
     assert 'compiling' not in again.stderr
     assert not [w for w in (line.split() for line in log.read_text().splitlines())
                 if w[0] == 'compile']
-
-
-def test_a_tuning_compiles_in_the_parent_before_its_workers(tmp_path):
-    log = tmp_path / 'events.log'
-    out = subprocess.run([sys.executable, '-c', TUNE, str(log)], env=_env(tmp_path),
-                         capture_output=True, text=True, timeout=900)
-    assert out.returncode == 0, out.stderr
-    assert 'compiling the single-run kernel, once per install' in out.stderr
-    parent, forks, compiles, lines = _events(log)
-    assert forks and compiles and max(compiles) < min(forks)
-    assert {int(lines[i][1]) for i in compiles} == {parent}
-    assert 'run_serial' in {lines[i][2] for i in compiles}  # the workers' batch kernel

@@ -74,10 +74,19 @@ def _identify(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, dict, str
 
 
 def test_recovers_known_bases(bags: list, capsys: pytest.CaptureFixture) -> None:
-    """Delay within one odometry step, lag within 20 %, gains within 5 %, fits >= 95 %."""
-    for bag, (traj, delay, lag, g_v, g_w, b_v, b_w) in bags:
-        rc, got, err = _identify(capsys, str(bag))
+    """
+    Delay within one odometry step, lag within 20 %, gains within 5 %, fits >= 95 %.
+
+    The first bag of each trajectory goes through the structure selection (first_order
+    chosen); the others are fitted as first_order (``--model``), the selection's own tests
+    being test_identify_structures.py.
+    """
+    for i, (bag, (traj, delay, lag, g_v, g_w, b_v, b_w)) in enumerate(bags):
+        rc, got, err = _identify(capsys, str(bag), *(() if i < 2 else (
+            '--model', 'first_order')))
         assert rc == 0, err
+        assert got['structure'] == 'first_order', got['comparison']
+        assert len(got['comparison']) == (8 if i < 2 else 1)
         total = got['base.delay_steps'] * DT + got['base.delay']
         assert abs(total - delay) <= DT, (traj, total, delay)
         assert abs(got['delay_total_s'] - total) < 1e-9
@@ -171,7 +180,7 @@ def test_written_file_loads_in_sim_and_tune(bags: list, tmp_path: Path,
     """IDENTIFIED.yaml is a full config: velocity model, dt = odometry period, fitted base."""
     bag, draw = bags[1]
     out = tmp_path / 'identified.yaml'
-    rc, got, err = _identify(capsys, str(bag), '--out', str(out))
+    rc, got, err = _identify(capsys, str(bag), '--out', str(out), '--model', 'first_order')
     assert rc == 0, err
     config = load_config(str(out))
     assert config.plant.model == 'velocity'
@@ -330,7 +339,7 @@ def test_disturbance_window_is_left_out(tmp_path: Path, capsys: pytest.CaptureFi
     """The recorded config's dv, d_omega window (30-32 s) is excluded: the fit stays exact."""
     bag = _sim_bag(tmp_path / 'disturbed', 'circle', 0.04, 0.08, 0.9, 0.7, 0.0, 0.0,
                    duration=40.0, disturbance=True)
-    rc, got, err = _identify(capsys, str(bag))
+    rc, got, err = _identify(capsys, str(bag), '--model', 'first_order')
     assert rc == 0, err
     assert abs(got['base.omega_gain'] - 0.7) <= 0.01 and abs(got['base.v_gain'] - 0.9) <= 0.01
     assert got['fit_percent_v'] >= 95.0 and got['fit_percent_omega'] >= 95.0
