@@ -1,5 +1,6 @@
 """Shared test set-up: keep DDS on loopback and give this run its own domain."""
 
+import asyncio
 import os
 import sys
 import time
@@ -120,3 +121,18 @@ def write_twist_bag(path, n: int = 200) -> list:
             writer.write('/cmd_vel', data, stamp)
             msgs.append(('/cmd_vel', data, stamp))
     return msgs
+
+
+FOXGLOVE_SUBPROTOCOLS = ['foxglove.websocket.v1', 'foxglove.sdk.v1']
+
+
+async def foxglove_connect(port: int, deadline: float, what: str = 'the server'):
+    """Connect to a Foxglove WebSocket server on loopback, retrying until it listens."""
+    import websockets
+    while True:
+        try:
+            return await websockets.connect(f'ws://127.0.0.1:{port}', max_size=None,
+                                            subprotocols=FOXGLOVE_SUBPROTOCOLS)
+        except OSError:
+            assert time.monotonic() < deadline, f'{what} never listened'
+            await asyncio.sleep(0.2)

@@ -19,6 +19,7 @@ import time
 
 import pytest
 
+from conftest import foxglove_connect
 from fsmc_ros.cli import main
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.simulation import simulate
@@ -117,17 +118,7 @@ def test_bringup_runs_the_graph_with_p():
 
 async def _limits(port, timeout=60.0):
     """Subscribe to the replay's /live_view/limits over Foxglove WebSocket; return one."""
-    import websockets
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            ws = await websockets.connect(f'ws://127.0.0.1:{port}', max_size=None,
-                                          subprotocols=['foxglove.websocket.v1',
-                                                        'foxglove.sdk.v1'])
-            break
-        except OSError:
-            assert time.monotonic() < deadline, 'the replay never listened'
-            await asyncio.sleep(0.2)
+    ws = await foxglove_connect(port, time.monotonic() + timeout, 'the replay')
     try:
         channels = {}
         while '/live_view/limits' not in channels:

@@ -27,12 +27,13 @@ websockets = pytest.importorskip('websockets')
 DOMAIN_ID = 43
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
 
+from conftest import FOXGLOVE_SUBPROTOCOLS, foxglove_connect  # noqa: E402
 from fsmc_ros import topics as tp  # noqa: E402
 from fsmc_ros.bag.msgdefs import schema_text  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
-SUBPROTOCOLS = ['foxglove.websocket.v1', 'foxglove.sdk.v1']
+SUBPROTOCOLS = FOXGLOVE_SUBPROTOCOLS
 DURATION = 8.0          # [s] of the realtime run: the test's own DDS discovery takes seconds
 WANT = 120              # /odom messages of a moving robot the client takes, then vanishes
 SUBSCRIPTION = 7        # the client's subscription id
@@ -60,14 +61,7 @@ async def _client(port: int, deadline: float, ready) -> dict:
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
     out = {'advertised': {}, 'frames': [], 'server_info': None}
-    while True:
-        try:
-            ws = await websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=SUBPROTOCOLS,
-                                          max_size=None)
-            break
-        except OSError:
-            assert time.monotonic() < deadline, 'the live view never listened'
-            await asyncio.sleep(0.2)
+    ws = await foxglove_connect(port, deadline, 'the live view')
     out['subprotocol'] = ws.subprotocol
     subscribed = False
     positions = set()   # the plant publishes its start pose until the run starts

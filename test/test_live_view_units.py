@@ -18,6 +18,7 @@ import pytest
 pytest.importorskip('rclpy')
 websockets = pytest.importorskip('websockets')
 
+from conftest import foxglove_connect  # noqa: E402
 from fsmc_ros.nodes.foxglove_server import check_address, parse_address  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000   # [ns] log time of the first message of the test bag
@@ -143,14 +144,7 @@ def _control(command, speed, seek, request_id):
 
 
 async def _watch_bag(port):
-    while True:
-        try:
-            ws = await websockets.connect(f'ws://127.0.0.1:{port}', max_size=None,
-                                          subprotocols=['foxglove.websocket.v1',
-                                                        'foxglove.sdk.v1'])
-            break
-        except OSError:
-            await asyncio.sleep(0.2)
+    ws = await foxglove_connect(port, time.monotonic() + 60.0, 'the replay')
     out = {'frames': [], 'states': []}
     out['info'] = json.loads(await ws.recv())
     adv = {}
