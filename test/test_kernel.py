@@ -156,49 +156,40 @@ def _run(code, env):
                           text=True, timeout=600)
 
 
-def test_unwritable_caches_fall_back_to_memory(tmp_path):
-    """
-    Neither cache writable: runs and compiled kernels work from memory.
+# A run (it builds the fuzzy surface) and the smallest kernel: every kernel is made by one
+# decorator (``kernel._jit``: ``cache=CACHE_ENABLED``), so it shows where all of them cache;
+# the whole kernels' cold compile into a user cache is test_first_run.py's.
+CACHE_PROBE = (
+    'from fsmc_ros.core import kernel\n'
+    'from fsmc_ros.core.config import load_config\n'
+    'from fsmc_ros.core.simulation import simulate\n'
+    'import numpy as np\n'
+    "r = simulate(load_config(None, {'scenario.duration': 0.2}), engine='interpreted')\n"
+    'out = np.zeros(2)\n'
+    'kernel.series_pass(np.array([1.0, -3.0, 2.0]), out)\n'
+    'print(kernel.CACHE_ENABLED, len(r["x"]), *out, kernel.CACHE_DIR)\n')
 
-    Every kernel is made by one decorator (``kernel._jit``: ``cache=CACHE_ENABLED``), so the
-    smallest one shows where all of them cache; the whole kernels' cold compile into a user
-    cache is test_first_run.py's.
-    """
+
+def test_unwritable_caches_fall_back_to_memory(tmp_path):
+    """Neither cache writable: runs and compiled kernels work from memory."""
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a directory')
-    code = (
-        'from fsmc_ros.core import kernel\n'
-        'from fsmc_ros.core.config import load_config\n'
-        'from fsmc_ros.core.simulation import simulate\n'
-        'import numpy as np\n'
-        "r = simulate(load_config(None, {'scenario.duration': 0.2}), engine='interpreted')\n"
-        'out = np.zeros(2)\n'
-        'kernel.series_pass(np.array([1.0, -3.0, 2.0]), out)\n'   # compiled as every kernel
-        'print(kernel.CACHE_ENABLED, len(r["x"]), *out)\n')
     # Both cache roots below a regular file: neither can be created.
-    out = _run(code, {'NUMBA_CACHE_DIR': str(blocker / 'numba'),
-                      'XDG_CACHE_HOME': str(blocker / 'cache')})
+    out = _run(CACHE_PROBE, {'NUMBA_CACHE_DIR': str(blocker / 'numba'),
+                             'XDG_CACHE_HOME': str(blocker / 'cache')})
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ['False', '201', '9.0', '3.0']
+    assert out.stdout.split()[:4] == ['False', '201', '9.0', '3.0']
     assert blocker.read_text() == 'not a directory'
 
 
 def test_compile_cache_and_fuzzy_surface_go_to_the_user_cache(tmp_path):
     """NUMBA_CACHE_DIR set: the kernels cache below it, the fuzzy surface in XDG's cache."""
-    code = (
-        'from fsmc_ros.core import kernel\n'
-        'from fsmc_ros.core.config import load_config\n'
-        'from fsmc_ros.core.simulation import simulate\n'
-        'import numpy as np\n'
-        "simulate(load_config(None, {'scenario.duration': 0.2}), engine='interpreted')\n"
-        'kernel.series_pass(np.array([1.0, -3.0]), np.zeros(2))\n'   # compiled as every kernel
-        'print(kernel.CACHE_DIR)\n')
-    out = _run(code, {'NUMBA_CACHE_DIR': str(tmp_path / 'nb'),
-                      'XDG_CACHE_HOME': str(tmp_path / 'xdg')})
+    out = _run(CACHE_PROBE, {'NUMBA_CACHE_DIR': str(tmp_path / 'nb'),
+                             'XDG_CACHE_HOME': str(tmp_path / 'xdg')})
     assert out.returncode == 0, out.stderr
-    cache_dir = Path(out.stdout.strip())
-    assert cache_dir.parent == tmp_path / 'nb'
-    assert any(p.suffix == '.nbi' for p in cache_dir.rglob('*'))  # numba's index files
+    enabled, *_, cache_dir = out.stdout.split()
+    assert enabled == 'True' and Path(cache_dir).parent == tmp_path / 'nb'
+    assert any(p.suffix == '.nbi' for p in Path(cache_dir).rglob('*'))  # numba's index files
     surfaces = list((tmp_path / 'xdg' / 'fsmc_ros' / 'fuzzy').glob('surface-*.npy'))
     assert len(surfaces) == 1
 
