@@ -91,7 +91,8 @@ def _print(result: Any, bags: list[str], source: str, out: str | None,
           + (', --model forced' if forced else '') + '):')
     print(f'    {"structure":<30} {"k":>3} {"fit v %":>8} {"fit w %":>8} {"BIC":>11}')
     for row in result.comparison:
-        mark = '  <- chosen' if row['chosen'] else ''
+        mark = ('  <- chosen' if row['chosen'] else
+                '' if row.get('significant', True) else '  (added parameters null at 95 %)')
         print(f"    {row['structure']:<30} {row['parameters']:>3} "
               f"{row['fit_percent_v']:>8.2f} {row['fit_percent_omega']:>8.2f} "
               f"{row['bic']:>11.1f}{mark}")
