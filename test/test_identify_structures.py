@@ -161,3 +161,26 @@ def test_a_closed_loop_log_warns(tmp_path: Path, capsys: pytest.CaptureFixture) 
     assert '/kinematic_controller/state' in got['closed_loop']
     line = [w for w in err.splitlines() if 'closed loop' in w]
     assert len(line) == 1 and 'excitation node' in line[0] and 'biased' in line[0]
+
+
+# The paper's robot on MuJoCo, on wheel velocity servos behind base limits its 0.5 N m motors
+# can follow (doc/physics.md): yaw acceleration 0.5 of their 1.67 rad/s^2.
+PAPER_ON_SERVOS = ['-p', 'plant.actuation:=velocity', '-p', 'physics.servo_kp:=2',
+                   '-p', 'physics.servo_kv:=0.2', '-p', 'physics.servo_torque_max:=0.5',
+                   '-p', 'scenario.dt:=0.02', '-p', 'base.v_max:=0.4',
+                   '-p', 'base.omega_max:=0.4', '-p', 'base.accel_v_max:=2.0',
+                   '-p', 'base.accel_omega_max:=0.5']
+
+
+def test_the_paper_robot_on_physics_is_identified_within_90_percent(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A MuJoCo excitation log: second_order (its servo rings), fits >= 90 % on both axes."""
+    config = ['--config', 'mujoco_paper_robot.yaml', *PAPER_ON_SERVOS]
+    bag = tmp_path / 'excite'
+    assert main(['sim', *config, '--excite', '1', '--out', str(bag)]) == 0
+    rc, got, err = _identify(capsys, str(bag), *config)
+    assert rc == 0, err
+    assert got['structure'] == 'second_order', got['comparison']
+    assert got['fit_percent_v'] >= 90.0 and got['fit_percent_omega'] >= 90.0, got
+    lo, hi = got['intervals']['base.omega_damping']
+    assert 0.1 < lo <= got['base.omega_damping'] <= hi < 0.7   # lightly damped: it rings
