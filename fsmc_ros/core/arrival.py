@@ -64,7 +64,7 @@ from fsmc_ros.core.mathlib import wrap_angle
 from fsmc_ros.core.metrics import at_goal
 from fsmc_ros.core.params import PathParams
 
-PHASES = ('track', 'approach', 'align', 'hold')
+PHASES = ('track', 'approach', 'line', 'align', 'hold')
 ICR_SHARE = 0.8  # |x_hat| <= this share of the held point's offset b (b > x_icr)
 XY_INNER = 0.5  # the approach ends within this share of path.goal_tolerance (hysteresis)
 
@@ -167,6 +167,8 @@ class ArrivalLaw:
         self.direction = 0.0        # +1 forward, -1 backward, 0 undecided
         self.xy_reached = False     # stateful: once within the tolerance, only turn
         self.held: tuple[float, float] | None = None  # [m] P kept still by ``hold``
+        self.line_yaw = 0.0         # [rad] heading kept by ``line``
+        self.finish = ''            # how xy was reached: 'line' (the axle) or 'centre' (C_hat)
 
     def errors(self, x: float, y: float, theta: float) -> Any:
         """(rho [m], alpha [rad], yaw error [rad] or None) of the axle at the pose."""
@@ -175,6 +177,12 @@ class ArrivalLaw:
         alpha = wrap_angle(math.atan2(dy, dx) - theta) if rho > 0.0 else 0.0
         yaw_e = None if self.goal_yaw is None else wrap_angle(self.goal_yaw - theta)
         return rho, alpha, yaw_e
+
+    def body_errors(self, x: float, y: float, theta: float) -> tuple[float, float]:
+        """(e1, e2) [m]: the goal from the axle in the body frame (ahead, to the left)."""
+        dx, dy = self.goal[0] - x, self.goal[1] - y
+        c, s = math.cos(theta), math.sin(theta)
+        return c * dx + s * dy, -s * dx + c * dy
 
     def centre_errors(self, x: float, y: float, theta: float) -> tuple[float, float]:
         """(rho_c [m], alpha_c [rad]) of C_hat to C_g (see the class doc)."""
@@ -198,11 +206,21 @@ class ArrivalLaw:
         rho, alpha = self.centre_errors(x, y, theta)
         turn = self.park_yaw is not None and (self.goal_yaw is not None or self.icr != 0.0)
         yaw_e = wrap_angle(self.park_yaw - theta) if turn else 0.0
-        if self.xy_reached and rho > p.goal_tolerance:
+        e1, e2 = self.body_errors(x, y, theta)
+        if self.xy_reached and (math.hypot(e1, e2) if self.finish == 'line'
+                                else rho) > p.goal_tolerance:
             # pushed away (the turn about the centre of rotation does not move C_hat)
             self.phase, self.direction, self.xy_reached = 'approach', 0.0, False
+        if (self.phase == 'approach' and self.goal_yaw is None
+                and abs(e2) < XY_INNER * p.goal_tolerance):
+            # the goal is on the axle's line: drive straight onto it (no yaw to reach)
+            self.phase, self.line_yaw = 'line', theta
+        if self.phase == 'line' and abs(e2) > p.goal_tolerance:
+            self.phase, self.direction = 'approach', 0.0
+        if self.phase == 'line' and math.hypot(e1, e2) < XY_INNER * p.goal_tolerance:
+            self.phase, self.finish, self.xy_reached = 'hold', 'line', True
         if self.phase == 'approach' and rho < XY_INNER * p.goal_tolerance:
-            self.xy_reached = True
+            self.xy_reached, self.finish = True, 'centre'
             self.phase = 'align' if turn else 'hold'
         if self.phase == 'align' and abs(yaw_e) < 0.5 * p.yaw_goal_tolerance:
             self.phase = 'hold'
@@ -212,6 +230,8 @@ class ArrivalLaw:
         if self.phase == 'align':
             w = p.k_yaw * yaw_e
             return 0.0, max(-self.omega_cap, min(self.omega_cap, w))
+        if self.phase == 'line':
+            return self._capped(p.k_rho * e1, p.k_yaw * wrap_angle(self.line_yaw - theta))
         if self.direction == 0.0:
             self.direction = 1.0 if abs(alpha) <= 0.5 * math.pi else -1.0
         a = alpha if self.direction > 0.0 else wrap_angle(alpha - math.pi)
@@ -273,7 +293,8 @@ class GoalFollower:
     def continue_from(self, other: GoalFollower) -> None:
         """Take over the arrival's state and status of ``other`` (a parameter change)."""
         new, old = self.arrival, other.arrival
-        for name in ('phase', 'direction', 'icr', 'park_yaw', 'xy_reached', 'held'):
+        for name in ('phase', 'direction', 'icr', 'park_yaw', 'xy_reached', 'held', 'line_yaw',
+                     'finish'):
             setattr(new, name, getattr(old, name))
         self.icr, self.status, self._at_since = other.icr, other.status, other._at_since
         self.d_hat, self.sent = list(other.d_hat), list(other.sent)
