@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fsmc_ros.core.arrival import ArrivalLaw, IcrEstimator
+from fsmc_ros.core.arrival import ArrivalLaw, IcrEstimator, XY_INNER
 from fsmc_ros.core.config import load_config, parse_overrides
 from fsmc_ros.core.metrics import at_goal
 from fsmc_ros.core.params import PathParams
@@ -121,3 +121,44 @@ def test_a_turn_about_the_centre_of_rotation_lands_the_axle_on_the_goal():
     # what is left is the swing of the unfinished turn, 2 x_icr sin(theta / 2) (Euler's
     # error of this loop below 1 mm)
     assert math.hypot(x, y) == pytest.approx(0.4 * math.sin(0.5 * abs(th)), abs=1e-3)
+
+
+def _spin_base(law, x, y, th, q, omega_gain, steps, dt=0.02):
+    """A base turning about the body point q (x_icr, y_icr): Q = r + R q moves as a unicycle."""
+    for _ in range(steps):
+        v, w = law.command(x, y, th)
+        w *= omega_gain
+        # the axle's body velocity: (v + y_icr w, -x_icr w)
+        bx, by = v + q[1] * w, -q[0] * w
+        x += (bx * math.cos(th) - by * math.sin(th)) * dt
+        y += (bx * math.sin(th) + by * math.cos(th)) * dt
+        th += w * dt
+    return x, y, th
+
+
+def test_without_a_goal_yaw_the_axle_drives_straight_onto_a_goal_on_its_line():
+    # the L route's physics run that spun (doc/offset_ism.md, "The final approach"): the base
+    # turns about (0.047, -0.046) m (an off-centre payload), the estimate is x_hat = 0.065 m,
+    # y 0: turning in place keeps C_g, 4 mm from the true centre, at a fixed bearing.
+    # With the goal on the axle's line (|e2| < XY_INNER goal_tolerance) the law drives there.
+    p = PathParams()
+    law = ArrivalLaw((2.0, 1.5), None, p, v_cap=0.3, omega_cap=1.0, offset=0.5)
+    law.icr, law.park_yaw = 0.065, 1.745
+    x, y, th = _spin_base(law, 1.917, 1.512, 1.956, (0.047, -0.046), 0.4, 1500)
+    assert law.phase == 'hold' and law.finish == 'line' and law.xy_reached
+    assert math.hypot(x - 2.0, y - 1.5) < XY_INNER * p.goal_tolerance + 1e-3
+    v, w = law.command(x, y, th)
+    assert abs(v) < 1e-3 and abs(w) < 1e-2   # at rest: P held where it is
+
+
+def test_the_line_finish_keeps_its_heading_and_gives_up_when_pushed_sideways():
+    p = PathParams()
+    law = ArrivalLaw((1.0, 0.0), None, p, v_cap=0.3, omega_cap=1.0)
+    v, w = law.command(0.0, 0.01, 0.0)      # 1 m behind, 1 cm off the line
+    assert law.phase == 'line' and v == pytest.approx(0.3) and w == 0.0
+    v, w = law.command(0.1, 0.01, 0.02)     # turned a little: the line's heading is kept
+    e1 = law.body_errors(0.1, 0.01, 0.02)[0]  # (one factor caps both: the curvature stays)
+    assert law.phase == 'line' and v == pytest.approx(0.3)
+    assert w / v == pytest.approx(-p.k_yaw * 0.02 / (p.k_rho * e1))
+    law.command(0.5, 0.2, 0.05)             # pushed 17 cm sideways: approach again
+    assert law.phase == 'approach'
