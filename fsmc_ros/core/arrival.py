@@ -66,6 +66,7 @@ from fsmc_ros.core.params import PathParams
 
 PHASES = ('track', 'approach', 'line', 'align', 'hold')
 ICR_SHARE = 0.8  # |x_hat| <= this share of the held point's offset b (b > x_icr)
+LINE_END = 0.25  # the line ends within this share of the inner tolerance ahead
 XY_INNER = 0.5  # the approach ends within this share of path.goal_tolerance (hysteresis)
 
 
@@ -217,7 +218,8 @@ class ArrivalLaw:
             self.phase, self.line_yaw = 'line', theta
         if self.phase == 'line' and abs(e2) > p.goal_tolerance:
             self.phase, self.direction = 'approach', 0.0
-        if self.phase == 'line' and math.hypot(e1, e2) < XY_INNER * p.goal_tolerance:
+        if (self.phase == 'line' and math.hypot(e1, e2) < XY_INNER * p.goal_tolerance
+                and abs(e1) < LINE_END * XY_INNER * p.goal_tolerance):
             self.phase, self.finish, self.xy_reached = 'hold', 'line', True
         if self.phase == 'approach' and rho < XY_INNER * p.goal_tolerance:
             self.xy_reached, self.finish = True, 'centre'
