@@ -31,6 +31,12 @@ C then ends with the axle on the goal, whatever the heading the approach ended w
 ``approach``  the point law on C_hat until |C_g - C_hat| < XY_INNER goal_tolerance; from
               then "xy reached" holds (stateful, as Nav2's goal checker) unless C_hat is
               pushed farther than goal_tolerance;
+``line``      without a goal yaw, once the goal is on the axle's line (its lateral error
+              |e2| < XY_INNER goal_tolerance in the body frame): v_c = k_rho e1,
+              omega_c = k_yaw wrap(theta_line - theta), the heading held, until |e1| <
+              LINE_END XY_INNER goal_tolerance; the axle then lies within the tolerance
+              whatever the centre of rotation (doc/offset_ism.md, "The final approach
+              without a goal yaw"); back to ``approach`` if |e2| grows past the tolerance;
 ``align``     when the path gives a goal yaw (or x_hat != 0): v_c = 0,
               omega_c = k_yaw wrap(theta_g - theta), a turn about C, until within
               yaw_goal_tolerance / 2;
