@@ -151,3 +151,26 @@ def test_skid_base_damping_is_within_its_bounds_and_past_the_stick_slip_need():
     base = StickSlipSkid()
     need = a * base.inertia / base.k - base.c / (base.g * base.k)
     assert p.ism_turn_damping > 1.3 * need
+
+
+def test_the_study_draws_the_stick_slip_class_and_offset_ism_holds_every_draw():
+    """
+    ``--base-errors classes`` draws the turn's breakaway (base model F) with the other classes.
+
+    Every draw on the circle: the true error over the last 10 s at most 2 cm at p95 and
+    peak to peak (no sustained oscillation), as issue 28's done-when asks.
+    """
+    from fsmc_ros.core.batch import simulate_batch
+    from fsmc_ros.studies.study import draw_samples, study_setup
+    config = load_config('skid_base.yaml', {'kinematic.law': 'offset_ism'})
+    base, ranges = study_setup(config, ['offset_ism'], None, None, 'circle', 'consistent',
+                               None, base_errors=True)
+    samples = draw_samples(40, 3, base, ranges)
+    brk, kin = samples.spec.omega_breakaway, samples.spec.omega_kinetic
+    assert brk.max() > 0.1 and np.all(kin <= brk) and np.all(kin >= 0.3 * brk)
+    res = simulate_batch(base, samples.spec, record=('x_r', 'y_r', 'x_true', 'y_true'))
+    d = res.data
+    last = d['t'] >= d['t'][-1] - 10.0
+    err = np.hypot(d['x_true'][last] - d['x_r'][last], d['y_true'][last] - d['y_r'][last])
+    assert np.all(np.percentile(err, 95, axis=0) <= 0.02), np.percentile(err, 95, axis=0)
+    assert np.all(np.ptp(err, axis=0) <= 0.02), np.ptp(err, axis=0)

@@ -34,15 +34,18 @@ from fsmc_ros.core.trajectory import resolve_initial_error, TimeScale, Trajector
 METRIC_SIGNALS = ('x_e', 'y_e', 'theta_e', 'v_c', 'omega_c', 'tau_r', 'tau_l')
 # What the velocity model adds: the true pose and the reference (steady_position_error).
 TRUTH_METRIC_SIGNALS = ('x_r', 'y_r', 'x_true', 'y_true')
+# The turn's stick-slip (base.py: F), drawn per run as a class of --base-errors classes.
+STICK_SLIP_FIELDS = ('omega_breakaway', 'omega_kinetic')
 # Flat parameter names that may differ between the runs of one batch.
 PER_RUN_KEYS = ('scenario.initial_error', 'plant.mass_scale', 'plant.inertia_scale',
                 'plant.odom_noise_xy', 'plant.odom_noise_theta', 'plant.noise_seed',
                 'base.wheel_time_constant', 'base.delay_steps', 'base.delay',
                 'base.slip_right', 'base.slip_left', 'base.encoder_ticks_per_rev',
-                *(f'base.{name}' for name in SKID_FIELDS))
+                *(f'base.{name}' for name in SKID_FIELDS),
+                *(f'base.{name}' for name in STICK_SLIP_FIELDS))
 # BatchSpec fields of the velocity base (None: the shared config's value for every run).
 BASE_FIELDS = ('wheel_time_constant', 'delay_steps', 'delay', 'slip_right', 'slip_left',
-               'encoder_ticks_per_rev', *SKID_FIELDS)
+               'encoder_ticks_per_rev', *SKID_FIELDS, *STICK_SLIP_FIELDS)
 BLOCK = 64  # runs per call of the kernel (their odometry noise is drawn at once)
 
 
@@ -97,6 +100,8 @@ class BatchSpec:
     omega_stiction: np.ndarray | None = None  # [rad/s] turn deadband
     v_bias: np.ndarray | None = None          # [m/s]
     omega_bias: np.ndarray | None = None      # [rad/s]
+    omega_breakaway: np.ndarray | None = None  # [rad/s] the turn breaks loose above it
+    omega_kinetic: np.ndarray | None = None    # [rad/s] and sticks again below it
 
     @property
     def size(self) -> int:
@@ -247,12 +252,13 @@ def base_tables(config: Config, spec: BatchSpec) -> np.ndarray:
         return np.full(size, getattr(b, name)) if arr is None else np.asarray(arr)
 
     cols = [per_run(name) for name in BASE_FIELDS]
-    skid = [per_run(name) for name in SKID_FIELDS]
-    varied = any(getattr(spec, name) is not None for name in SKID_FIELDS)
+    drawn = SKID_FIELDS.keys() | set(STICK_SLIP_FIELDS)
+    classes = {name: per_run(name) for name in drawn}
+    varied = any(getattr(spec, name) is not None for name in drawn)
     rows = []
     for i, (tc, k, d, s_r, s_l, ticks) in enumerate(zip(*cols[:6])):
         run_base = b if not varied else dataclasses.replace(
-            b, **{name: float(col[i]) for name, col in zip(SKID_FIELDS, skid)})
+            b, **{name: float(col[i]) for name, col in classes.items()})
         delay = delay_substeps(dataclasses.replace(b, delay_steps=int(k), delay=float(d)),
                                config.plant, dt)
         rows.append(base_coefficients(run_base, config.plant, dt, float(tc), delay,

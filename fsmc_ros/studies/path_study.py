@@ -171,7 +171,8 @@ def run_path_study(path_file: str, runs: int = 20, seed: int = 0,
                            'odom_noise_theta': r.odom_noise_theta},
                 'base_errors': base_errors}
     if base_errors:
-        settings['ranges'].update({k: getattr(r, k) for k in classes})
+        settings['ranges'].update({k: getattr(r, k) for k in classes if k != 'omega_kinetic'},
+                                  kinetic_share=r.kinetic_share)
     if physics_errors:
         settings['ranges'].update((physics_ranges or PhysicsRanges()).describe())
         settings['physics_errors'] = True

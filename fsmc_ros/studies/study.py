@@ -74,6 +74,8 @@ class StudyRanges:
     omega_stiction: tuple[float, float] = (0.0, 0.1)  # [rad/s] base.omega_stiction
     v_bias: float = 0.05                 # [m/s] base.v_bias in [-r, r]
     omega_bias: float = 0.1              # [rad/s] base.omega_bias in [-r, r]
+    omega_breakaway: tuple[float, float] = (0.0, 0.15)  # [rad/s] base.omega_breakaway
+    kinetic_share: tuple[float, float] = (0.3, 1.0)  # base.omega_kinetic / omega_breakaway
 
     def describe(self) -> dict[str, Any]:
         """Return the ranges as a JSON-ready dict."""
@@ -105,13 +107,21 @@ class StudySamples:
 
 def base_class_draws(rng: np.random.Generator, n: int,
                      ranges: StudyRanges) -> dict[str, np.ndarray]:
-    """Draw n bases from the classes of ``ranges`` (base.* field name -> values)."""
-    return dict(v_gain=rng.uniform(*ranges.v_gain, n),
-                omega_gain=rng.uniform(*ranges.omega_gain, n),
-                icr_offset=rng.uniform(*ranges.icr_offset, n),
-                omega_stiction=rng.uniform(*ranges.omega_stiction, n),
-                v_bias=rng.uniform(-ranges.v_bias, ranges.v_bias, n),
-                omega_bias=rng.uniform(-ranges.omega_bias, ranges.omega_bias, n))
+    """
+    Draw n bases from the classes of ``ranges`` (base.* field name -> values).
+
+    The stick-slip of the turn (breakaway, and the kinetic level as its share) is drawn
+    after the others, so that those are what they were before it was a class.
+    """
+    out = dict(v_gain=rng.uniform(*ranges.v_gain, n),
+               omega_gain=rng.uniform(*ranges.omega_gain, n),
+               icr_offset=rng.uniform(*ranges.icr_offset, n),
+               omega_stiction=rng.uniform(*ranges.omega_stiction, n),
+               v_bias=rng.uniform(-ranges.v_bias, ranges.v_bias, n),
+               omega_bias=rng.uniform(-ranges.omega_bias, ranges.omega_bias, n))
+    out['omega_breakaway'] = rng.uniform(*ranges.omega_breakaway, n)
+    out['omega_kinetic'] = out['omega_breakaway'] * rng.uniform(*ranges.kinetic_share, n)
+    return out
 
 
 def draw_samples(runs: int, seed: int, base: Config,
