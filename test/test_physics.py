@@ -1,5 +1,6 @@
 """The MuJoCo plant (plant.model: mujoco) against hand-computed physics, and its errors."""
 
+import argparse
 import json
 import math
 import os
@@ -288,6 +289,23 @@ def test_study_base_errors_physics_needs_a_mujoco_config():
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert out.stderr.strip().startswith('fsmc: error: --base-errors physics: needs a MuJoCo')
+
+
+def test_max_slope_bounds_the_drawn_slope_and_is_refused_without_physics(capsys):
+    from fsmc_ros.cli import main
+    from fsmc_ros.commands.study import _physics_ranges
+    from fsmc_ros.studies.physics_study import draw_physics
+    assert main(['study', '--runs', '1', '--max-slope', '0.1']) == 2
+    assert capsys.readouterr().err.strip() == (
+        'fsmc: error: --max-slope: only with --base-errors physics')
+    assert main(['study', '--runs', '1', '--base-errors', 'physics', '--config',
+                 'mujoco_skid_steer.yaml', '--max-slope', '-1']) == 2
+    assert '--max-slope -1: expected 0 to 0.5 rad' in capsys.readouterr().err
+    base = load_config('mujoco_skid_steer.yaml')
+    flat = _physics_ranges(argparse.Namespace(max_slope=0.0))
+    slopes = draw_physics(20, 0, base, flat)['physics.slope']
+    assert np.all(slopes == 0.0)
+    assert np.any(draw_physics(20, 0, base)['physics.slope'] > 0.01)
 
 
 def test_the_physics_benchmark_reports_each_robot_and_the_engines_share():

@@ -91,6 +91,11 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.base_errors == 'physics' and (config is None or config.plant.model != 'mujoco'):
         raise UsageError('--base-errors physics: needs a MuJoCo plant (a --config with '
                          'plant.model: mujoco, e.g. config/mujoco_skid_steer.yaml)')
+    max_slope = getattr(args, 'max_slope', None)
+    if max_slope is not None and args.base_errors != 'physics':
+        raise UsageError('--max-slope: only with --base-errors physics')
+    if max_slope is not None and not 0.0 <= max_slope <= 0.5:
+        raise UsageError(f'--max-slope {max_slope:g}: expected 0 to 0.5 rad')
     if getattr(args, 'path', None):
         return _study_path(args, config)
     common = dict(runs=args.runs, seed=args.seed, duration=args.duration, dt=args.dt,
@@ -99,7 +104,8 @@ def cmd_study(args: argparse.Namespace) -> int:
                   scheduler=check_scheduler(args.scheduler))
     if config is not None and config.plant.model == 'mujoco':
         from fsmc_ros.studies.physics_study import run_physics_study
-        result = run_physics_study(**common, physics_errors=args.base_errors == 'physics')
+        result = run_physics_study(**common, physics_errors=args.base_errors == 'physics',
+                                   physics_ranges=_physics_ranges(args))
     else:
         result = run_study(**common, base_errors=args.base_errors == 'classes')
     _note_time_scale(config, result.settings)
@@ -162,6 +168,14 @@ def _compare_path(args: argparse.Namespace, config: Any, laws: Any) -> int:
     return 0
 
 
+def _physics_ranges(args: argparse.Namespace) -> Any:
+    """What ``--base-errors physics`` draws: the defaults, the slope to ``--max-slope``."""
+    if getattr(args, 'max_slope', None) is None:
+        return None
+    from fsmc_ros.studies.physics_study import PhysicsRanges
+    return PhysicsRanges(slope=(0.0, float(args.max_slope)))
+
+
 def _study_path(args: argparse.Namespace, config: Any) -> int:
     """``fsmc study --path FILE``: arrival from drawn initial errors, per law."""
     from fsmc_ros.studies.cluster import check_scheduler
@@ -171,7 +185,8 @@ def _study_path(args: argparse.Namespace, config: Any) -> int:
                             laws=args.laws or STUDY_LAWS, config=config, jobs=args.jobs,
                             scheduler=check_scheduler(args.scheduler),
                             base_errors=args.base_errors == 'classes',
-                            physics_errors=args.base_errors == 'physics')
+                            physics_errors=args.base_errors == 'physics',
+                            physics_ranges=_physics_ranges(args))
     summary: dict[str, Any] = result.summary()
     if args.out:
         out = Path(args.out)
@@ -231,6 +246,9 @@ def add_parsers(subparsers: Any) -> None:
                    'classes of a real base (turn and speed gains, centre-of-rotation offset, '
                    'turn deadband, biases; ranges in doc/real_bases.md); physics (a MuJoCo '
                    "plant): the ground's friction, a payload and a slope (doc/physics.md)")
+    p.add_argument('--max-slope', type=float, metavar='RAD',
+                   help='--base-errors physics: the steepest slope drawn (default 0.07 rad, '
+                   '4 degrees; 0: flat ground)')
     p.add_argument('--jobs', type=int, help='worker processes (default: one per law, at most '
                                             'the CPU count)')
     p.add_argument('--scheduler', metavar='tcp://HOST:PORT',

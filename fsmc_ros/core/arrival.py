@@ -32,7 +32,7 @@ C then ends with the axle on the goal, whatever the heading the approach ended w
               then "xy reached" holds (stateful, as Nav2's goal checker) unless C_hat is
               pushed farther than goal_tolerance;
 ``line``      without a goal yaw, once the goal is on the axle's line (its lateral error
-              |e2| < XY_INNER goal_tolerance in the body frame): v_c = k_rho e1,
+              |e2| < LINE_START goal_tolerance in the body frame): v_c = k_rho e1,
               omega_c = k_yaw wrap(theta_line - theta), the heading held, until |e1| <
               LINE_END XY_INNER goal_tolerance; the axle then lies within the tolerance
               whatever the centre of rotation (doc/offset_ism.md, "The final approach
@@ -73,6 +73,7 @@ from fsmc_ros.core.params import PathParams
 PHASES = ('track', 'approach', 'line', 'align', 'hold')
 ICR_SHARE = 0.8  # |x_hat| <= this share of the held point's offset b (b > x_icr)
 LINE_END = 0.25  # the line ends within this share of the inner tolerance ahead
+LINE_START = 0.2  # the line starts with the goal within this share of the tolerance aside
 XY_INNER = 0.5  # the approach ends within this share of path.goal_tolerance (hysteresis)
 
 
@@ -219,7 +220,7 @@ class ArrivalLaw:
             # pushed away (the turn about the centre of rotation does not move C_hat)
             self.phase, self.direction, self.xy_reached = 'approach', 0.0, False
         if (self.phase == 'approach' and self.goal_yaw is None
-                and abs(e2) < XY_INNER * p.goal_tolerance):
+                and abs(e2) < LINE_START * p.goal_tolerance):
             # the goal is on the axle's line: drive straight onto it (no yaw to reach)
             self.phase, self.line_yaw = 'line', theta
         if self.phase == 'line' and abs(e2) > p.goal_tolerance:
