@@ -277,7 +277,7 @@ def test_excitation_sequence_and_open_loop_log() -> None:
     config = load_config('real_base.yaml', {'base.odometry': 'truth', 'base.delay_steps': 2,
                                             'base.wheel_time_constant': 0.1,
                                             'base.omega_gain': 0.6})
-    result = identify([open_loop_log(config, ex)], config)
+    result = identify([open_loop_log(config, ex)], config, model='first_order')
     assert result.parameters['base.delay_steps'] == 2
     assert result.parameters['base.omega_gain'] == pytest.approx(0.6, rel=0.01)
     assert result.fit_percent_omega > 99.0
@@ -355,7 +355,8 @@ def test_skid_steer_deadband_and_icr(tmp_path: Path, capsys: pytest.CaptureFixtu
     bag = tmp_path / 'skid'
     assert main(['sim', '--config', str(_merged(extra)), '--trajectory', 'figure8',
                  '--duration', '30', '--out', str(bag), '--json']) == 0
-    rc, got, err = _identify(capsys, str(bag))
+    # a deadband is first_order's (the breakaway structures replace it by the stick-slip)
+    rc, got, err = _identify(capsys, str(bag), '--model', 'first_order')
     assert rc == 0, err
     assert abs(got['delay_total_s'] - 0.02) <= 1e-9   # real_base: one step
     assert got['base.omega_stiction'] == pytest.approx(0.05, abs=0.005)
@@ -376,7 +377,7 @@ def test_sim_excite_bags_identified_together(tmp_path: Path,
     for seed, bag in enumerate(bags, 1):
         assert main(['sim', '--config', str(config), '--excite', str(seed), '--out',
                      str(bag)]) == 0
-    rc, got, err = _identify(capsys, *map(str, bags))
+    rc, got, err = _identify(capsys, *map(str, bags), '--model', 'first_order')
     assert rc == 0, err
     assert got['samples'] == 2 * 1001
     assert got['base.delay_steps'] == 2 and got['base.delay'] == 0.0
