@@ -5,7 +5,8 @@ The robot waits while it runs: :func:`bench_calibrate_offline` takes a 60 s exci
 of ``config/real_base.yaml`` (the excitation sequence open loop on the base model, as
 ``fsmc sim --excite`` writes it), then runs what calibrate runs on it with calibrate's
 default budget: ``identify`` (structure selection included), ``tune`` on the identified
-base, and the validation run predicted with the config's and the tuned gains.
+base, and the validation run predicted with the config's and the tuned gains (noise-free,
+and with the identified model's own error as noise over calibrate's seeds).
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from typing import Any
 def bench_calibrate_offline(duration: float = 60.0, budget: int | None = None,
                             runs: int | None = None) -> dict[str, Any]:
     """Wall times [s] of calibrate's offline steps on a 60 s log of real_base.yaml."""
-    from fsmc_ros.studies.calibration import DEFAULT_BUDGET, DEFAULT_RUNS, predict
+    from fsmc_ros.studies.calibration import (DEFAULT_BUDGET, DEFAULT_RUNS, predict,
+                                              predict_residual)
     from fsmc_ros.core.config import load_config
     from fsmc_ros.core.excitation import Excitation, open_loop_log
     from fsmc_ros.core.identify import identify
@@ -38,8 +40,9 @@ def bench_calibrate_offline(duration: float = 60.0, budget: int | None = None,
                  progress=False)
     t2 = time.perf_counter()
     run_s = config.scenario.duration
-    predict(identified.config, run_s)
-    predict(tuned.config, run_s)
+    for config_ in (identified.config, tuned.config):
+        predict(config_, run_s)
+        predict_residual(config_, run_s, identified)
     t3 = time.perf_counter()
     return {'calibrate_offline_s': t3 - t0, 'calibrate_identify_s': t1 - t0,
             'calibrate_tune_s': t2 - t1, 'calibrate_predict_s': t3 - t2,

@@ -23,7 +23,7 @@ from typing import Any
 
 from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, UsageError
 from fsmc_ros.studies.calibration import (DEFAULT_BUDGET, DEFAULT_RUNS, NO_DISTURBANCE,
-                                          predict)
+                                          predict, predict_residual)
 
 ODOM_WAIT_S = 5.0        # [s] the first odometry must arrive within this
 ODOM_TIMEOUT_S = 0.5     # [s] odometry older than this stops the robot
@@ -448,7 +448,8 @@ def identify_step(session: Session, bag: Path) -> Any:
     header = (f'fsmc calibrate: the base fitted to {bag} (fit v {result.fit_percent_v:.1f} %, '
               f'omega {result.fit_percent_omega:.1f} % on the held-out third); the rest from '
               f'{plan.source or DEFAULT_CONFIG}.')
-    out.write_text(render_yaml(result.config, header), encoding='utf-8')
+    out.write_text(render_yaml(result.config, header) + result.residual_yaml(),
+                   encoding='utf-8')
     figures = _plot(result, str(plan.out / 'figures'))
     summary = result.to_dict()
     summary.update(file=str(out), figures=figures)
@@ -527,6 +528,16 @@ def agreement(predicted: float | None, measured: float | None) -> float | None:
     return float(measured) / float(predicted)
 
 
+def _residual_text(residual: dict[str, Any]) -> str:
+    """Return the residual noise in one phrase: RMS and bandwidth per axis, and its source."""
+    if not residual:
+        return 'none identified'
+    v, w = residual.get('v', {}), residual.get('omega', {})
+    return (f"v {v.get('rms', 0.0):.3g} m/s RMS to {v.get('bandwidth', 0.0):.3g} Hz, omega "
+            f"{w.get('rms', 0.0):.3g} rad/s RMS to {w.get('bandwidth', 0.0):.3g} Hz, from the "
+            f"excitation's {v.get('source', '')} residual")
+
+
 def write_report(session: Session, status: str, code: int) -> None:
     """Write DIR/report.json and DIR/report.md from what the calibration found so far."""
     plan, rep = session.plan, session.report
@@ -578,7 +589,9 @@ def write_report(session: Session, status: str, code: int) -> None:
     pred = rep.get('prediction')
     if pred:
         val = rep.get('validation', {})
-        cols = [('predicted, config', pred.get('before')),
+        cols = [('predicted, config, noise-free', pred.get('before_noise_free')),
+                ('predicted, config', pred.get('before')),
+                ('predicted, tuned, noise-free', pred.get('after_noise_free')),
                 ('predicted, tuned', pred.get('after'))]
         if 'baseline' in val:
             cols.append(('measured, config', val['baseline'].get('measured')))
@@ -587,17 +600,33 @@ def write_report(session: Session, status: str, code: int) -> None:
         lines += ['## Validation run: predicted against measured', '',
                   f"The config's {rep.get('trajectory', '')} for "
                   f'{plan.validation_duration:g} s from the start pose; predicted: the '
-                  'identified base simulated (fsmc sim), measured: the robot\'s odometry '
-                  '(`validation/`' + (', `baseline/`' if 'baseline' in val else '') + ').',
+                  'identified base simulated (fsmc sim), noise-free, and with the model\'s '
+                  'own error as noise (`disturbance.dv`, `domega`: '
+                  + _residual_text(pred.get('residual') or {})
+                  + f"; each metric's median over {pred.get('seeds', 0)} seeds); measured: "
+                  "the robot's odometry (`validation/`"
+                  + (', `baseline/`' if 'baseline' in val else '') + ').',
                   '', '| metric | ' + ' | '.join(c for c, _ in cols) + ' |',
                   '|---|' + '---|' * len(cols)]
         for key in COMPARED:
             cells = [fmt((m or {}).get(key)) for _, m in cols]
             lines.append(f'| `{key}` | ' + ' | '.join(cells) + ' |')
-        ratio = rep.get('agreement', {}).get('ratio')
+        for label, key in (('config', 'before'), ('tuned', 'after')):
+            spread = (pred.get(f'spread_{key}') or {}).get('steady_position_error')
+            if spread:
+                median = (pred.get(key) or {}).get('steady_position_error')
+                free = (pred.get(key + '_noise_free') or {}).get('steady_position_error')
+                lines += ['', f'Steady error predicted with the residual, {label}: '
+                              f'{fmt(median)} m (median; {fmt(spread[0])} to {fmt(spread[1])} '
+                              f'm over the seeds; noise-free {fmt(free)} m).']
+        ag = rep.get('agreement', {})
+        ratio = ag.get('ratio')
         if ratio is not None:
-            lines += ['', f'Steady error measured / predicted: {ratio:.3g} (agrees within '
-                          f'{AGREEMENT:g}x: {"yes" if rep["agreement"]["within"] else "NO"}).']
+            free = ag.get('ratio_noise_free')
+            lines += ['', f'Steady error measured / predicted (with the residual): {ratio:.3g} '
+                          f'(agrees within {AGREEMENT:g}x: {"yes" if ag["within"] else "NO"}'
+                          + (f'; noise-free: {free:.3g}, not checked' if free is not None
+                             else '') + ').']
         lines.append('')
     if rep['warnings']:
         lines += ['## Warnings', ''] + [f'- {w}' for w in rep['warnings']] + ['']
@@ -644,7 +673,10 @@ def _print_summary(session: Session) -> None:
         t = rep['tune']
         print(f"  gains ({t['law']}): " + ', '.join(
             f"{n} {fmt(t['gains_before'].get(n))} -> {g:.4g}" for n, g in t['gains'].items()))
-    rows = [('config, predicted', pred.get('before')), ('tuned, predicted', pred.get('after'))]
+    rows = [('config, noise-free', pred.get('before_noise_free')),
+            ('config, predicted', pred.get('before')),
+            ('tuned, noise-free', pred.get('after_noise_free')),
+            ('tuned, predicted', pred.get('after'))]
     if 'baseline' in val:
         rows.append(('config, measured', val['baseline']['measured']))
     if 'tuned' in val:
@@ -656,10 +688,17 @@ def _print_summary(session: Session) -> None:
             print(f'  {label:<20}{fmt(m.get("steady_position_error")):>16}'
                   f'{fmt(m.get("convergence_time_before_s"), 3):>15}'
                   f'{fmt(m.get("max_abs_v_c"), 3):>11}{fmt(m.get("max_abs_omega_c"), 3):>11}')
+    if pred.get('residual'):
+        print("  predicted: with the model's own error as noise ("
+              f"{_residual_text(pred['residual'])}), median of {pred.get('seeds')} seeds")
     ag = rep.get('agreement')
     if ag and ag.get('ratio') is not None:
+        spread = (pred.get('spread_after') or {}).get('steady_position_error')
         print(f"  steady error measured / predicted {ag['ratio']:.3g} "
-              f"({'within' if ag['within'] else 'NOT within'} {AGREEMENT:g}x)")
+              f"({'within' if ag['within'] else 'NOT within'} {AGREEMENT:g}x"
+              + (f'; the seeds predict {fmt(spread[0])} to {fmt(spread[1])} m' if spread else '')
+              + (f"; noise-free {ag['ratio_noise_free']:.3g}"
+                 if ag.get('ratio_noise_free') is not None else '') + ')')
     print(f'  wrote {session.plan.out}/report.md, report.json, identified.yaml, tuned.yaml')
 
 
@@ -671,16 +710,27 @@ def run_calibration(session: Session) -> int:
     bag = session.excite()
     identified = identify_step(session, bag)
     tuned = tune_step(session, identified)
-    before, s_before = predict(identified.config, plan.validation_duration)
-    after, s_after = predict(tuned.config, plan.validation_duration)
-    rep['prediction'] = {'before': _pick(before), 'after': _pick(after)}
+    # noise-free, and with the identified model's own error as noise (the one checked)
+    free0, _ = predict(identified.config, plan.validation_duration)
+    free1, s_free = predict(tuned.config, plan.validation_duration)
+    noisy0 = predict_residual(identified.config, plan.validation_duration, identified)
+    noisy1 = predict_residual(tuned.config, plan.validation_duration, identified)
+    before, after, s_after = noisy0['metrics'], noisy1['metrics'], noisy1['series']
+    rep['prediction'] = {
+        'before': _pick(before), 'after': _pick(after),
+        'before_noise_free': _pick(free0), 'after_noise_free': _pick(free1),
+        'spread_before': {k: noisy0['spread'].get(k) for k in COMPARED},
+        'spread_after': {k: noisy1['spread'].get(k) for k in COMPARED},
+        'steady_before': noisy0['steady'], 'steady_after': noisy1['steady'],
+        'seeds': noisy1['seeds'],
+        'residual': {k: r.to_dict() for k, r in identified.residual.items()}}
     e0, e1 = before.get('steady_position_error'), after.get('steady_position_error')
     if e0 is not None and e1 is not None and e1 > e0:
         session.warn(f'the tuned gains are predicted worse than the config\'s on this run\'s '
                      f'steady error ({fmt(e1)} m against {fmt(e0)} m): the tune weighs the '
                      "study's scenarios (cost J), not this run; keep the config's gains if "
                      'this run is what matters')
-    series = {'predicted (config)': s_before, 'predicted (tuned)': s_after}
+    series = {'predicted (tuned, noise-free)': s_free, 'predicted (tuned, residual)': s_after}
     extent = validation_extent(plan.config, plan.validation_duration, session.here)
     bound = max(extent, plan.radius) + BOUND_MARGIN_M
     rep['validation'] = {}
@@ -694,7 +744,10 @@ def run_calibration(session: Session) -> int:
     ratio = agreement(after.get('steady_position_error'),
                       run['measured'].get('steady_position_error'))
     within = ratio is not None and 1.0 / AGREEMENT <= ratio <= AGREEMENT
-    rep['agreement'] = {'ratio': ratio, 'within': within, 'factor': AGREEMENT}
+    rep['agreement'] = {'ratio': ratio, 'within': within, 'factor': AGREEMENT,
+                        'ratio_noise_free': agreement(
+                            free1.get('steady_position_error'),
+                            run['measured'].get('steady_position_error'))}
     if not within:
         measured = run['measured'].get('steady_position_error')
         session.warn(f'the measured steady error {fmt(measured)} m is not within '

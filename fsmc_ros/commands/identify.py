@@ -116,6 +116,10 @@ def _print(result: Any, bags: list[str], source: str, out: str | None,
           '        (diff_drive_controller: turn rate = commanded)')
     print(f'  fit on the held-out last third: v {result.fit_percent_v:.1f} %, '
           f'omega {result.fit_percent_omega:.1f} %')
+    if result.residual:
+        rv, rw = result.residual['v'], result.residual['omega']
+        print(f"  the model's own error ({rv.source}): v {rv.rms:.3g} m/s RMS to "
+              f'{rv.bandwidth:.3g} Hz, omega {rw.rms:.3g} rad/s RMS to {rw.bandwidth:.3g} Hz')
     o = result.observed
     print(f"  observed: |v| <= {o['v_max']:.3g} m/s, |omega| <= {o['omega_max']:.3g} rad/s, "
           f"|dv/dt| <= {o['accel_v_max']:.3g} m/s^2, |domega/dt| <= "
@@ -150,7 +154,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         header = (f'fsmc identify {" ".join(args.bags)}: the base fitted to the log (fit '
                   f'v {result.fit_percent_v:.1f} %, omega {result.fit_percent_omega:.1f} % '
                   f'on the held-out third); the rest from {source}.')
-        Path(args.out).write_text(render_yaml(result.config, header), encoding='utf-8')
+        Path(args.out).write_text(render_yaml(result.config, header) + result.residual_yaml(),
+                                  encoding='utf-8')
     written = _plot(result, args.plots) if args.plots else []
     if args.json:
         out = result.to_dict()

@@ -21,7 +21,10 @@ Method (doc/identify.md):
   neutral value, the others refitted, and a warning says so;
 * ``icr_offset`` from the pose (a true-pose odometry only: wheel odometry has no sideways
   motion): the body-frame lateral displacement per step is -icr_offset dtheta;
-* the fit of each axis, 100 (1 - ||y - yhat|| / ||y - mean(y)||), on the held-out last third.
+* the fit of each axis, 100 (1 - ||y - yhat|| / ||y - mean(y)||), on the held-out last third;
+* the model's own error (:func:`residual_noise`): the RMS and bandwidth per axis of what the
+  base did that the replay did not, where the command is constant and the model has settled,
+  for a prediction that carries it as band-limited noise (``disturbance.dv``, ``domega``).
 
 Pure numpy/scipy (numba through the kernel): no ROS.
 """
@@ -97,6 +100,14 @@ GRID_DAMPING = (0.15, 0.3, 0.5, 0.7, 1.0)
 GRID_FREQUENCY = tuple(float(f) for f in np.geomspace(3.0, 60.0, 10))
 BREAKAWAY_GRID = 30       # breakaway levels screened, up to BREAKAWAY_SHARE of the command
 BREAKAWAY_SHARE = 0.8
+# The residual noise (residual_noise): samples where the command has been constant and the
+# replay stays within a tolerance (a share of the axis's spread) of its final value over the
+# rest of the constant command count as steady, in runs of at least RESIDUAL_SEGMENT_S; the
+# tightest tolerance of RESIDUAL_SETTLED with at least RESIDUAL_MIN_S of them, else the
+# held-out third is used whole.
+RESIDUAL_SETTLED = (0.02, 0.05, 0.1, 0.2)
+RESIDUAL_SEGMENT_S = 0.5   # [s]
+RESIDUAL_MIN_S = 2.0       # [s]
 # Topics of the package's controllers and generator: a log that has them is closed loop.
 CLOSED_LOOP_TOPICS = ('/kinematic_controller/state', '/dynamic_controller/state', '/reference')
 
@@ -116,6 +127,31 @@ def _lineage(name: str) -> list[str]:
     while chain[-1] in PARENT:
         chain.append(PARENT[chain[-1]])
     return chain[::-1]
+
+
+@dataclasses.dataclass(frozen=True)
+class Residual:
+    """
+    The model's own error on one axis, as band-limited noise (:func:`residual_noise`).
+
+    ``rms`` [m/s or rad/s] about ``mean``, ``bandwidth`` [Hz] of the flat band (0, B] of
+    the ``noise`` disturbance with the same low-frequency density, ``correlation_s`` the
+    integral time of its autocorrelation, ``samples`` the samples it is taken from, ``source``
+    'steady' (constant commands, the model settled to within ``settled`` of the axis's
+    spread) or 'held_out' (the last third whole).
+    """
+
+    rms: float
+    bandwidth: float
+    mean: float
+    correlation_s: float
+    samples: int
+    source: str
+    settled: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the JSON object (``residual.<axis>`` of ``--json``)."""
+        return dataclasses.asdict(self)
 
 
 class IdentificationError(ConfigError):
@@ -187,6 +223,60 @@ class Identification:
     comparison: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     at_bound: list[str] = dataclasses.field(default_factory=list)
     closed_loop: str = ''
+    residual: dict[str, Residual] = dataclasses.field(default_factory=dict)
+
+    def disturbance(self, seed: int = 0) -> dict[str, Any]:
+        """
+        Return the overrides that carry :attr:`residual` as noise (``Config.with_values``).
+
+        ``disturbance.dv`` and ``domega`` become ``noise`` of the residual's RMS and bandwidth,
+        on for the whole run; the seeds of the two channels are ``2 seed + 1`` and
+        ``2 seed + 2`` (independent); the torque channels off.
+        """
+        out: dict[str, Any] = {'disturbance__r_v__amplitude': 0.0,
+                               'disturbance__r_omega__amplitude': 0.0}
+        for k, (channel, axis) in enumerate((('dv', 'v'), ('domega', 'omega'))):
+            r = self.residual.get(axis)
+            out.update({f'disturbance__{channel}__{name}': value for name, value in (
+                ('shape', 'noise'), ('amplitude', r.rms if r else 0.0),
+                ('bandwidth', r.bandwidth if r else 1.0), ('seed', 2 * seed + k + 1),
+                ('start', 0.0), ('end', math.inf))})
+        return out
+
+    def residual_yaml(self) -> str:
+        """
+        Return the section of ``identified.yaml`` that keeps :attr:`residual` (doc/identify.md).
+
+        A node section ``identified_residual`` of undotted names: the config loader and the
+        nodes ignore it; its header gives the ``-p`` that simulate the model with its error.
+        """
+        if not self.residual:
+            return ''
+        args = []
+        lines = ["# The model's own error (fsmc_ros.core.identify.residual_noise): what the base",
+                 '# did that the replay did not, at constant commands once the model settled,',
+                 "# as band-limited noise (RMS about each command's mean, bandwidth",
+                 '# B = 1 / (4 T), T the integral time of its autocorrelation). Not applied',
+                 '# by this file; to simulate the base with it (fsmc calibrate predicts with',
+                 '# it, median of 5 seeds):']
+        for channel, axis in (('dv', 'v'), ('domega', 'omega')):
+            r = self.residual[axis]
+            args.append(f'-p disturbance.{channel}.shape:=noise -p disturbance.{channel}.'
+                        f'amplitude:={r.rms:.4g} -p disturbance.{channel}.bandwidth:='
+                        f'{r.bandwidth:.4g} -p disturbance.{channel}.start:=0.0 '
+                        f'-p disturbance.{channel}.end:=.inf')
+        lines += [f'#   {a}' for a in args]
+        lines += ['identified_residual:', '  ros__parameters:']
+        for axis, r in self.residual.items():
+            unit = 'm/s' if axis == 'v' else 'rad/s'
+            lines += [f'    {axis}_rms: {r.rms!r}  # [{unit}]',
+                      f'    {axis}_bandwidth: {r.bandwidth!r}  # [Hz]',
+                      f'    {axis}_mean: {r.mean!r}  # [{unit}] (not in the noise)',
+                      f'    {axis}_correlation_s: {r.correlation_s!r}  # [s]',
+                      f'    {axis}_samples: {r.samples}',
+                      f'    {axis}_source: {r.source}  # steady or held_out',
+                      f'    {axis}_settled: {r.settled!r}  # share of the spread']
+        return '\n'.join(lines) + '\n'
 
     @property
     def wheel_separation_multiplier(self) -> float:
@@ -205,7 +295,8 @@ class Identification:
                     'not_identifiable': list(self.not_identifiable),
                     'structure': self.structure,
                     'comparison': [dict(row) for row in self.comparison],
-                    'at_bound': list(self.at_bound), 'closed_loop': self.closed_loop})
+                    'at_bound': list(self.at_bound), 'closed_loop': self.closed_loop,
+                    'residual': {k: r.to_dict() for k, r in self.residual.items()}})
         out.update({f'observed.{k}': v for k, v in self.observed.items()})
         return out
 
@@ -374,6 +465,90 @@ def _icr_offset(logs: Sequence[VelocityLog], train: Sequence[np.ndarray],
     res = b + icr * a
     s2 = float(res @ res) / max(len(a) - 1, 1)
     return icr, Z95 * math.sqrt(s2 / sa), None
+
+
+def _steady(log: VelocityLog, pred: dict[str, np.ndarray], use: np.ndarray,
+            scale: dict[str, float], tolerance: float) -> list[np.ndarray]:
+    """Return the index runs of ``log`` where the command is constant, not zero, and settled."""
+    n = len(log.t)
+    cmd = np.column_stack([log.v_cmd, log.omega_cmd])
+    change = np.ones(n, dtype=bool)
+    change[1:] = np.any(np.abs(np.diff(cmd, axis=0)) > 1e-12, axis=1)
+    starts = np.flatnonzero(change)
+    ends = np.append(starts[1:], n)
+    runs = []
+    least = max(int(round(RESIDUAL_SEGMENT_S / log.dt)), 10)
+    for a, b in zip(starts, ends):
+        if not np.any(cmd[a] != 0.0):
+            continue   # at rest: a base that does not move does not jitter either
+        settled = np.ones(b - a, dtype=bool)
+        for axis in ('v', 'omega'):
+            y = pred[axis][a:b]
+            # settled from k on: the rest of the run stays within the tolerance of its end
+            far = np.abs(y - y[-1]) > tolerance * scale[axis]
+            last = np.flatnonzero(far)
+            if len(last):
+                settled[:last[-1] + 1] = False
+        idx = np.arange(a, b)[settled & use[a:b]]
+        if len(idx) >= least and np.all(np.diff(idx) == 1):
+            runs.append(idx)
+    return runs
+
+
+def _noise_of(parts: Sequence[np.ndarray], dt: float, source: str) -> Residual:
+    """RMS about each part's mean, pooled, and the bandwidth of its autocorrelation time."""
+    n = sum(len(p) for p in parts)
+    mean = float(np.mean(np.concatenate(parts)))
+    devs = [p - np.mean(p) for p in parts]
+    ss = float(sum(d @ d for d in devs))
+    rms = math.sqrt(ss / max(n - len(parts), 1))
+    if ss <= 0.0:
+        return Residual(0.0, 0.5 / dt, mean, 0.0, n, source)
+    top = max(len(d) for d in devs) // 2
+    acf = np.zeros(top)
+    for d in devs:
+        full = np.correlate(d, d, 'full')[len(d) - 1:len(d) - 1 + top]
+        acf[:len(full)] += full
+    rho = acf / ss
+    zero = np.flatnonzero(rho <= 0.0)
+    stop = int(zero[0]) if len(zero) else top
+    t_int = dt * (0.5 + float(np.sum(rho[1:stop])))
+    bandwidth = min(1.0 / (4.0 * t_int), 0.5 / dt)
+    return Residual(rms, bandwidth, mean, t_int, n, source)
+
+
+def residual_noise(logs: Sequence[VelocityLog], predicted: Sequence[dict[str, np.ndarray]],
+                   use: Sequence[np.ndarray], test: Sequence[np.ndarray],
+                   scale: dict[str, float], width: int = 1) -> dict[str, Residual]:
+    """
+    Return the model's own error per axis ('v', 'omega') as band-limited noise.
+
+    The residual r = y - yhat of the replay (after the fit's moving average for wheel
+    odometry) where the command is constant and not zero (a base at rest does not jitter)
+    and the replay has settled (within a share of
+    the axis's spread of its final value for the rest of that
+    command, runs of at least :data:`RESIDUAL_SEGMENT_S`; the tightest tolerance of
+    :data:`RESIDUAL_SETTLED` that finds :data:`RESIDUAL_MIN_S`): what the base does that no
+    command explains (a contact's jitter), without the model's error on the transients of
+    the excitation, which a closed-loop run on smooth commands does not have (doc/identify.md).
+    With less than :data:`RESIDUAL_MIN_S` of such samples, the held-out third whole (an upper
+    bound: the model's error on the transients included). The RMS is about each run's mean
+    (a constant offset is a bias, not noise), pooled; the bandwidth B = 1 / (4 T), T the
+    integral of the pooled autocorrelation to its first zero: the flat band (0, B] of the
+    ``noise`` disturbance has T = 1 / (4 B), so B matches the residual's power density at
+    low frequencies (4 rms^2 T), what a loop slower than B integrates into its error.
+    """
+    dt = float(np.median([log.dt for log in logs]))
+    res = {axis: [smooth(getattr(log, axis), width) - smooth(p[axis], width)
+                  for log, p in zip(logs, predicted)] for axis in ('v', 'omega')}
+    for tolerance in RESIDUAL_SETTLED:
+        runs = [_steady(log, p, u, scale, tolerance) for log, p, u in zip(logs, predicted, use)]
+        if sum(len(r) for rs in runs for r in rs) * dt >= RESIDUAL_MIN_S:
+            return {axis: dataclasses.replace(_noise_of(
+                [res[axis][i][r] for i, rs in enumerate(runs) for r in rs], dt, 'steady'),
+                settled=tolerance) for axis in ('v', 'omega')}
+    return {axis: _noise_of([r[m] for r, m in zip(res[axis], test) if np.any(m)], dt,
+                            'held_out') for axis in ('v', 'omega')}
 
 
 def replay_log(config: Config, log: VelocityLog) -> dict[str, Any]:
@@ -1019,8 +1194,11 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                    'bic': f.bic, 'significant': _significant(f), 'chosen': f is chosen}
                   for f in fits.values()]
     first = fits.get('first_order')
+    use = [a | b for a, b in zip(train, test)]
+    residual = residual_noise(logs, predicted, use, test, fitter.scale, width)
     return Identification(parameters, intervals, chosen.fits['v'], chosen.fits['omega'],
                           int(sum(len(log.t) for log in logs)), warnings,
                           _observed(logs, dt), total, dt, base_model.substeps, identified,
                           logs, predicted, first.costs if first else {}, not_identifiable,
-                          chosen.structure, comparison, list(chosen.at_bound), closed)
+                          chosen.structure, comparison, list(chosen.at_bound), closed,
+                          residual)

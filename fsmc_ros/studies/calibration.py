@@ -17,14 +17,55 @@ NO_DISTURBANCE = {f'disturbance__{c}__amplitude': 0.0
                   for c in ('dv', 'domega', 'r_v', 'r_omega')}
 
 
-def predict(config: Any, duration: float) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Simulate the validation run of ``config`` (no disturbance); its metrics and series."""
+# the seeds of a prediction with the model's own error (predict_residual)
+RESIDUAL_SEEDS = 5
+
+
+def predict(config: Any, duration: float, disturbance: dict[str, Any] | None = None
+            ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """
+    Simulate the validation run of ``config``; its metrics and series.
+
+    No disturbance, or the overrides ``disturbance`` (``Identification.disturbance``: the
+    model's own error as noise).
+    """
     from fsmc_ros.core.metrics import compute_metrics
     from fsmc_ros.core.simulation import metric_series, simulate
     run = config.with_values(scenario__duration=duration, **NO_DISTURBANCE)
+    if disturbance:
+        run = run.with_values(**disturbance)
     sim = simulate(run)
     # as measured on the robot: from its odometry, not from a true pose
     series = {k: v for k, v in metric_series(sim.data, run).items()
               if k not in ('x_true', 'y_true', 'theta_true')}
     metrics = compute_metrics(series, (math.inf, math.inf), run.scenario.threshold)
     return metrics, series
+
+
+def predict_residual(config: Any, duration: float, identified: Any,
+                     seeds: int = RESIDUAL_SEEDS) -> dict[str, Any]:
+    """
+    Predict the validation run with the identified model's own error as noise.
+
+    ``identified`` is the :class:`~fsmc_ros.core.identify.Identification` (its ``residual``
+    becomes ``disturbance.dv``, ``domega``); one run per seed 0 .. seeds - 1. Return
+    ``metrics`` (each metric's median over the seeds), ``spread`` ({metric: [min, max]}),
+    ``steady`` (each seed's steady error), ``seeds`` and ``series`` (the run of the median
+    steady error).
+    """
+    import statistics
+    runs = [predict(config, duration, identified.disturbance(seed)) for seed in range(seeds)]
+    metrics: dict[str, Any] = {}
+    spread: dict[str, list[float]] = {}
+    for key, value in runs[0][0].items():
+        values = [m.get(key) for m, _ in runs]
+        if isinstance(value, bool) or not all(isinstance(v, (int, float)) and
+                                              math.isfinite(v) for v in values):
+            metrics[key] = value if all(v == value for v in values) else None
+            continue
+        metrics[key] = float(statistics.median(values))
+        spread[key] = [float(min(values)), float(max(values))]
+    steady = [m.get('steady_position_error') for m, _ in runs]
+    order = sorted(range(seeds), key=lambda i: steady[i] if steady[i] is not None else math.inf)
+    return {'metrics': metrics, 'spread': spread, 'steady': steady, 'seeds': seeds,
+            'series': runs[order[seeds // 2]][1]}
