@@ -217,5 +217,16 @@ def test_calibrates_a_base_the_config_does_not_know(tmp_path: Path) -> None:
     if predicted[0] > predicted[1]:
         assert 'the tuned gains are predicted worse' in res.stderr
     assert 'steady error measured / predicted' in res.stdout
+    # the prediction checked carries the model's own error (here the model is the plant's:
+    # at constant commands none), the noise-free one is beside it
+    residual = pred['residual']
+    assert residual['v']['source'] == 'steady' and residual['v']['rms'] < 1e-3
+    assert len(pred['steady_after']) == pred['seeds'] == 5
+    lo, hi = pred['spread_after']['steady_position_error']
+    assert lo <= pred['after']['steady_position_error'] <= hi
+    assert pred['after_noise_free']['steady_position_error'] > 0.0
+    text = (out / 'report.md').read_text()
+    assert 'predicted, tuned, noise-free' in text and 'predicted + residual, tuned' in text
+    assert 'identified_residual:' in (out / 'identified.yaml').read_text()
     from fsmc_ros.core.config import load_config
     load_config(str(out / 'tuned.yaml'))   # a parameters file the nodes and fsmc sim take

@@ -274,6 +274,55 @@ def test_excitation_sequence_and_open_loop_log() -> None:
     assert result.fit_percent_omega > 99.0
 
 
+def test_residual_noise_of_a_jittering_base(tmp_path: Path) -> None:
+    """
+    The model's own error: a base with band-limited noise on v and omega gives it back.
+
+    RMS within 30 %, bandwidth within 2x (from the constant commands of the excitation's steps,
+    once the model settled); a base without it gives none; the prediction with it is the
+    median over the seeds with their spread; identified.yaml keeps it in a section the config
+    loader ignores.
+    """
+    from fsmc_ros.core.base import VelocityBase
+    from fsmc_ros.core.config import render_yaml
+    from fsmc_ros.core.disturbance import Disturbance
+    from fsmc_ros.studies.calibration import predict, predict_residual
+    ex = Excitation(v_max=0.3, omega_max=0.9, duration=40.0, seed=3)
+    config = load_config('real_base.yaml', {'base.odometry': 'truth',
+                                            'base.wheel_time_constant': 0.1})
+    noise = {}
+    for channel, rms, seed in (('dv', 0.01, 1), ('domega', 0.02, 2)):
+        noise.update({f'disturbance__{channel}__shape': 'noise',
+                      f'disturbance__{channel}__amplitude': rms,
+                      f'disturbance__{channel}__bandwidth': 3.0,
+                      f'disturbance__{channel}__seed': seed,
+                      f'disturbance__{channel}__start': 0.0,
+                      f'disturbance__{channel}__end': math.inf})
+    true = config.with_values(**noise)
+    base = VelocityBase(true.robot, true.base, true.plant, Disturbance(true.disturbance), DT)
+    result = identify([open_loop_log(config, ex, base=base)], config)
+    got = result.residual
+    assert got['v'].source == got['omega'].source == 'steady'
+    assert got['v'].rms == pytest.approx(0.01, rel=0.3)
+    assert got['omega'].rms == pytest.approx(0.02, rel=0.3)
+    for axis in ('v', 'omega'):
+        assert 1.5 <= got[axis].bandwidth <= 6.0, got[axis]
+    assert result.to_dict()['residual']['omega']['rms'] == got['omega'].rms
+    clean = identify([open_loop_log(config, ex)], config).residual
+    assert clean['v'].rms < 1e-4 and clean['omega'].rms < 1e-4
+    # the validation run predicted with it: each seed its own noise, the median reported
+    free, _ = predict(result.config, 20.0)
+    noisy = predict_residual(result.config, 20.0, result, seeds=3)
+    steady = noisy['steady']
+    assert len(set(steady)) == 3 and noisy['metrics']['steady_position_error'] == sorted(
+        steady)[1]
+    assert noisy['spread']['steady_position_error'] == [min(steady), max(steady)]
+    assert noisy['metrics']['steady_position_error'] > free['steady_position_error']
+    out = tmp_path / 'identified.yaml'
+    out.write_text(render_yaml(result.config, 'test') + result.residual_yaml(), encoding='utf-8')
+    assert 'identified_residual:' in out.read_text() and load_config(str(out)) == result.config
+
+
 def test_excitation_node_watchdogs(monkeypatch: pytest.MonkeyPatch) -> None:
     """The node holds the base until /odom, follows the sequence, stops outside the radius."""
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -590,9 +590,9 @@ def write_report(session: Session, status: str, code: int) -> None:
     if pred:
         val = rep.get('validation', {})
         cols = [('predicted, config, noise-free', pred.get('before_noise_free')),
-                ('predicted, config', pred.get('before')),
+                ('predicted + residual, config', pred.get('before')),
                 ('predicted, tuned, noise-free', pred.get('after_noise_free')),
-                ('predicted, tuned', pred.get('after'))]
+                ('predicted + residual, tuned', pred.get('after'))]
         if 'baseline' in val:
             cols.append(('measured, config', val['baseline'].get('measured')))
         if 'tuned' in val:
