@@ -592,6 +592,7 @@ class _Fit:
     costs: dict[int, float] = dataclasses.field(default_factory=dict)
     fits: dict[str, float] = dataclasses.field(default_factory=dict)
     bic: float = math.inf
+    inflation: float = 1.0          # of the intervals in _significant (_correlation_factor)
 
 
 class _Fitter:
@@ -989,6 +990,29 @@ def _breakaway_interval(fitter: _Fitter, fit: _Fit, top: float) -> None:
     fit.intervals['base.omega_breakaway'] = [max(ends[0] - step, 0.0), ends[1] + step]
 
 
+def _correlation_factor(fitter: _Fitter, values: dict[str, float], delay: int) -> float:
+    """
+    Return sqrt(2 T / dt) (at least 1): how much the residuals' correlation widens intervals.
+
+    The intervals of :func:`_judge` take the residuals as independent samples; residuals
+    correlated over an integral time T (a contact's jitter, the model's error on a transient)
+    hold about dt / (2 T) as many independent ones, and the standard errors grow by the
+    square root of that (T of the training residuals of v and omega, pooled as in
+    :func:`residual_noise`).
+    """
+    outs = fitter.model.replay(values, delay)
+    parts = []
+    for out, m, yv, yw in zip(outs, fitter.train, fitter.y['v'], fitter.y['omega']):
+        for row, y in ((3, yv), (4, yw)):
+            part = (smooth(out[row], fitter.width) - y)[m]
+            if len(part) > 2:
+                parts.append(part / max(float(np.std(part)), 1e-12))
+    if not parts:
+        return 1.0
+    t_int = _noise_of(parts, fitter.model.dt, '').correlation_s
+    return math.sqrt(max(2.0 * t_int / fitter.model.dt, 1.0))
+
+
 def _significant(fit: _Fit) -> bool:
     """
     Return False when every parameter a structure adds to its parent is null at 95 %.
@@ -1007,7 +1031,10 @@ def _significant(fit: _Fit) -> bool:
         if n in fit.not_identifiable:
             continue
         interval = fit.intervals.get(f'base.{n}')
-        if interval is None or not interval[0] <= NEUTRAL[n] <= interval[1]:
+        if interval is None:
+            return True
+        centre, half = 0.5 * (interval[0] + interval[1]), 0.5 * (interval[1] - interval[0])
+        if abs(centre - NEUTRAL[n]) > half * fit.inflation:
             return True
     return False
 
@@ -1124,6 +1151,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
         fit.fits, rss, n = fitter.heldout(values, fit.delay)
         fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
+        fit.inflation = _correlation_factor(fitter, values, fit.delay)
         fits[name] = fit
     # a child that only adds the drift must not fit its parent's parameters better than the
     # parent did (the breakaway level's staircase has local minima): the parent is refitted
@@ -1147,6 +1175,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
             fit.fits, rss, n = fitter.heldout(values, fit.delay)
             fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
+            fit.inflation = _correlation_factor(fitter, values, fit.delay)
             fits[parent] = fit
     eligible = [f for f in fits.values() if _significant(f)] or list(fits.values())
     chosen = fits[model] if model is not None else min(eligible, key=lambda f: f.bic)
