@@ -161,3 +161,31 @@ def test_a_closed_loop_log_warns(tmp_path: Path, capsys: pytest.CaptureFixture) 
     assert '/kinematic_controller/state' in got['closed_loop']
     line = [w for w in err.splitlines() if 'closed loop' in w]
     assert len(line) == 1 and 'excitation node' in line[0] and 'biased' in line[0]
+
+
+def test_an_added_parameter_is_judged_on_the_residuals_correlation() -> None:
+    """
+    A drift whose 95 % interval excludes 0 only for independent residuals is not significant.
+
+    Residuals correlated over T hold dt / (2 T) as many independent samples: the interval is
+    widened by sqrt(2 T / dt) (1 for white residuals); a MuJoCo skid steer's jitter (T about
+    3 samples) made a spurious 1.3 cm/s world drift look significant on flat ground.
+    """
+    from fsmc_ros.core.identify import _Fit, _noise_of, _significant
+    fit = _Fit('first_order+breakaway+drift', 2, {}, {
+        'base.drift_x': [-0.001, 0.009], 'base.drift_y': [-0.020, -0.006],
+        'base.omega_breakaway': [0.10, 0.12], 'base.omega_kinetic': [0.02, 0.04]}, [], [],
+        [], 10)
+    assert _significant(dataclasses.replace(fit, structure='first_order+drift'))
+    assert not _significant(dataclasses.replace(fit, structure='first_order+drift',
+                                                inflation=2.5))
+    # the breakaway, far from 0, stays significant when widened
+    assert _significant(dataclasses.replace(fit, structure='first_order+breakaway',
+                                            inflation=2.5))
+    dt = 0.02
+    rng = np.random.default_rng(0)
+    white = rng.normal(size=3000)
+    assert _noise_of([white], dt, '').correlation_s == pytest.approx(dt / 2, abs=0.2 * dt)
+    smooth3 = np.convolve(white, np.ones(6) / 6, 'same')   # correlated over about 3 samples
+    t_int = _noise_of([smooth3], dt, '').correlation_s
+    assert 2.0 * dt < t_int < 4.0 * dt
