@@ -1017,16 +1017,21 @@ def _significant(fit: _Fit) -> bool:
     """
     Return False when every parameter a structure adds to its parent is null at 95 %.
 
-    A nested structure whose added parameters (the drift, the breakaway level) each have an
-    interval that holds their neutral value, or sit neutral as not identifiable, explains
-    nothing its parent does not: its better held-out fit is its parent's parameters found
-    again by another start, and the parent is chosen (a likelihood-ratio view of the nesting).
+    A nested structure whose added parameters (the drift, the breakaway level: it is its
+    parent at their neutral value) each have an interval that holds their neutral value, or
+    sit neutral as not identifiable, explains nothing its parent does not: its better
+    held-out fit is its parent's parameters found again by another start, and the parent is
+    chosen (a likelihood-ratio view of the nesting).
     """
     parent = PARENT.get(fit.structure)
     if parent is None:
         return True
+    # only where the parent is the structure at a neutral value: no drift, no breakaway (a
+    # second order is not a first order at any natural frequency)
     added = [n for n in structure_parameters(fit.structure)
-             if n not in structure_parameters(parent)]
+             if n not in structure_parameters(parent) and (n in DRIFT or n == 'omega_breakaway')]
+    if not added:
+        return True
     for n in added:
         if n in fit.not_identifiable:
             continue
