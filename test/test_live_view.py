@@ -34,7 +34,7 @@ from fsmc_ros.bag.msgdefs import schema_text  # noqa: E402
 pytestmark = pytest.mark.graph
 
 SUBPROTOCOLS = FOXGLOVE_SUBPROTOCOLS
-DURATION = 8.0          # [s] of the realtime run: the test's own DDS discovery takes seconds
+DURATION = 10.0         # [s] of the realtime run: the test's own DDS discovery takes seconds
 WANT = 120              # /odom messages of a moving robot the client takes, then vanishes
 SUBSCRIPTION = 7        # the client's subscription id
 OP_MESSAGE_DATA = 0x01
@@ -52,11 +52,13 @@ def _env():
     return env
 
 
-async def _client(port: int, deadline: float, ready) -> dict:
+async def _client(port: int, deadline: float, ready, counted) -> dict:
     """Connect (retrying until the server is up), subscribe to /odom, take WANT moving.
 
     The WebSocket subscription waits for ``ready()``: the test's rclpy node has matched the
     graph (an /odom message and a live view status in), so that both watch the same messages.
+    It vanishes once it has WANT positions and ``counted()``: a status with it subscribed has
+    reached the test's node (a status published while it was subscribed can arrive late).
     """
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
@@ -65,7 +67,7 @@ async def _client(port: int, deadline: float, ready) -> dict:
     out['subprotocol'] = ws.subprotocol
     subscribed = False
     positions = set()   # the plant publishes its start pose until the run starts
-    while len(positions) < WANT and time.monotonic() < deadline:
+    while (len(positions) < WANT or not counted()) and time.monotonic() < deadline:
         try:
             msg = await asyncio.wait_for(ws.recv(), timeout=0.2)
         except asyncio.TimeoutError:
@@ -126,7 +128,12 @@ def live_run():
             return bool(got['odom']) and any(s.name == 'live_view' for _, a in got['diagnostics']
                                              for s in a.status)
 
-        client = asyncio.run(_client(port, time.monotonic() + 90.0, ready))
+        def counted() -> bool:
+            return any(s.name == 'live_view' and any(
+                kv.key == 'subscribed clients' and kv.value == '1' for kv in s.values)
+                for _, a in list(got['diagnostics']) for s in a.status)
+
+        client = asyncio.run(_client(port, time.monotonic() + 90.0, ready, counted))
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:

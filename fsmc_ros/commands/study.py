@@ -169,7 +169,7 @@ def _compare_path(args: argparse.Namespace, config: Any, laws: Any) -> int:
 
 
 def _physics_ranges(args: argparse.Namespace) -> Any:
-    """What ``--base-errors physics`` draws: the defaults, the slope to ``--max-slope``."""
+    """Return what ``--base-errors physics`` draws: the defaults, the slope to --max-slope."""
     if getattr(args, 'max_slope', None) is None:
         return None
     from fsmc_ros.studies.physics_study import PhysicsRanges
