@@ -309,7 +309,8 @@ def test_residual_noise_of_a_jittering_base(tmp_path: Path) -> None:
                       f'disturbance__{channel}__end': math.inf})
     true = config.with_values(**noise)
     base = VelocityBase(true.robot, true.base, true.plant, Disturbance(true.disturbance), DT)
-    result = identify([open_loop_log(config, ex, base=base)], config)
+    # the residual's estimate is the subject, not the structure: first_order, the truth's
+    result = identify([open_loop_log(config, ex, base=base)], config, model='first_order')
     got = result.residual
     assert got['v'].source == got['omega'].source == 'steady'
     assert got['v'].rms == pytest.approx(0.01, rel=0.3)
@@ -317,7 +318,7 @@ def test_residual_noise_of_a_jittering_base(tmp_path: Path) -> None:
     for axis in ('v', 'omega'):
         assert 1.5 <= got[axis].bandwidth <= 6.0, got[axis]
     assert result.to_dict()['residual']['omega']['rms'] == got['omega'].rms
-    clean = identify([open_loop_log(config, ex)], config).residual
+    clean = identify([open_loop_log(config, ex)], config, model='first_order').residual
     assert clean['v'].rms < 1e-4 and clean['omega'].rms < 1e-4
     # the validation run predicted with it: each seed its own noise, the median reported
     free, _ = predict(result.config, 20.0)
