@@ -2,6 +2,9 @@
 
 import asyncio
 import os
+import signal
+import socket
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -136,3 +139,29 @@ async def foxglove_connect(port: int, deadline: float, what: str = 'the server')
         except OSError:
             assert time.monotonic() < deadline, f'{what} never listened'
             await asyncio.sleep(0.2)
+
+
+def free_port() -> int:
+    """Return a TCP port free on loopback now."""
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def replay_over_foxglove(bag, watch, *params: str, timeout: float = 60.0):
+    """
+    Run ``fsmc replay BAG --foxglove`` on a free loopback port while ``watch(port)`` runs.
+
+    Stop it with SIGINT after ``watch`` (a coroutine function, at most ``timeout`` s);
+    return (what ``watch`` returned, the replay's exit code, its stderr).
+    """
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, '-m', 'fsmc_ros.cli', 'replay', str(bag),
+                             '--foxglove', f'127.0.0.1:{port}', *params],
+                            stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        out = asyncio.run(asyncio.wait_for(watch(port), timeout))
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    return out, proc.returncode, err

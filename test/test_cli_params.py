@@ -6,12 +6,9 @@ against what the parameter must change (a run's metrics, a file written, what a 
 analysis or replay shows), and every command refuses a bad ``-p`` with one line, exit 2.
 """
 
-import asyncio
 import json
 import math
 import os
-import signal
-import socket
 import struct
 import subprocess
 import sys
@@ -19,7 +16,7 @@ import time
 
 import pytest
 
-from conftest import foxglove_connect
+from conftest import foxglove_connect, replay_over_foxglove
 from fsmc_ros.cli import main
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.simulation import simulate
@@ -139,18 +136,8 @@ async def _limits(port, timeout=60.0):
 def _replay_limits(bag, *params):
     """The limit lines ``fsmc replay BAG --foxglove ... [-p ...]`` serves."""
     pytest.importorskip('websockets')
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, '-m', 'fsmc_ros.cli', 'replay', str(bag),
-                             '--foxglove', f'127.0.0.1:{port}', *params],
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        limits = asyncio.run(asyncio.wait_for(_limits(port), 90))
-    finally:
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0, err
+    limits, code, err = replay_over_foxglove(bag, _limits, *params, timeout=90.0)
+    assert code == 0, err
     return limits
 
 

@@ -27,7 +27,7 @@ websockets = pytest.importorskip('websockets')
 DOMAIN_ID = 43
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
 
-from conftest import FOXGLOVE_SUBPROTOCOLS, foxglove_connect  # noqa: E402
+from conftest import FOXGLOVE_SUBPROTOCOLS, foxglove_connect, free_port  # noqa: E402
 from fsmc_ros import topics as tp  # noqa: E402
 from fsmc_ros.bag.msgdefs import schema_text  # noqa: E402
 
@@ -38,12 +38,6 @@ DURATION = 10.0         # [s] of the realtime run: the test's own DDS discovery 
 WANT = 120              # /odom messages of a moving robot the client takes, then vanishes
 SUBSCRIPTION = 7        # the client's subscription id
 OP_MESSAGE_DATA = 0x01
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 def _env():
@@ -103,7 +97,7 @@ def live_run():
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from visualization_msgs.msg import MarkerArray
-    port = _free_port()
+    port = free_port()
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=DOMAIN_ID)
     node = rclpy.create_node('fsmc_test_live_view', context=ctx)

@@ -5,7 +5,6 @@ import json
 import math
 import os
 import re
-import signal
 import socket
 import struct
 import subprocess
@@ -18,7 +17,7 @@ import pytest
 pytest.importorskip('rclpy')
 websockets = pytest.importorskip('websockets')
 
-from conftest import foxglove_connect  # noqa: E402
+from conftest import foxglove_connect, replay_over_foxglove  # noqa: E402
 from fsmc_ros.nodes.foxglove_server import check_address, parse_address  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000   # [ns] log time of the first message of the test bag
@@ -183,18 +182,8 @@ async def _watch_bag(port):
 def test_replay_serves_a_bag_with_playback_control(tmp_path):
     bag = tmp_path / 'bag'
     sent = _write_bag(bag)
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, '-m', 'fsmc_ros.cli', 'replay', str(bag),
-                             '--foxglove', f'127.0.0.1:{port}'], stderr=subprocess.PIPE,
-                            text=True, env=dict(os.environ))
-    try:
-        out = asyncio.run(asyncio.wait_for(_watch_bag(port), 60))
-    finally:
-        proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=20)
-    assert proc.returncode == 0, stderr
+    out, code, stderr = replay_over_foxglove(bag, _watch_bag)
+    assert code == 0, stderr
     info = out['info']
     assert 'playbackControl' in info['capabilities']
     assert info['dataStartTime'] == {'sec': T0 // 10**9, 'nsec': 0}
