@@ -847,10 +847,14 @@ class _Fitter:
         assert best is not None
         return best[1]
 
-    def heldout(self, values: dict[str, float], delay: int) -> tuple[dict[str, float], float,
-                                                                     int]:
-        """Return the fit % of v and omega on the held-out third, its RSS and size."""
-        outs = self.model.replay(values, delay)
+    def heldout(self, values: dict[str, float], delay: int, outs: Any = None
+                ) -> tuple[dict[str, float], float, int]:
+        """
+        Return the fit % of v and omega on the held-out third, its RSS and size.
+
+        ``outs``: the replay of ``values`` at ``delay`` when the caller has it already.
+        """
+        outs = self.model.replay(values, delay) if outs is None else outs
         fits, rss, n = {}, 0.0, 0
         for axis, row in (('v', 3), ('omega', 4)):
             y = np.concatenate([yy[m] for yy, m in zip(self.y[axis], self.test)])
@@ -990,7 +994,16 @@ def _breakaway_interval(fitter: _Fitter, fit: _Fit, top: float) -> None:
     fit.intervals['base.omega_breakaway'] = [max(ends[0] - step, 0.0), ends[1] + step]
 
 
-def _correlation_factor(fitter: _Fitter, values: dict[str, float], delay: int) -> float:
+def _score(fitter: _Fitter, fit: _Fit) -> None:
+    """Set a fit's held-out fits, BIC and interval inflation, from one replay of it."""
+    values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
+    outs = fitter.model.replay(values, fit.delay)
+    fit.fits, rss, n = fitter.heldout(values, fit.delay, outs)
+    fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
+    fit.inflation = _correlation_factor(fitter, outs)
+
+
+def _correlation_factor(fitter: _Fitter, outs: Any) -> float:
     """
     Return sqrt(2 T / dt) (at least 1): how much the residuals' correlation widens intervals.
 
@@ -998,9 +1011,8 @@ def _correlation_factor(fitter: _Fitter, values: dict[str, float], delay: int) -
     correlated over an integral time T (a contact's jitter, the model's error on a transient)
     hold about dt / (2 T) as many independent ones, and the standard errors grow by the
     square root of that (T of the training residuals of v and omega, pooled as in
-    :func:`residual_noise`).
+    :func:`residual_noise`); ``outs`` is the fit's replay (``_Model.replay``).
     """
-    outs = fitter.model.replay(values, delay)
     parts = []
     for out, m, yv, yw in zip(outs, fitter.train, fitter.y['v'], fitter.y['omega']):
         for row, y in ((3, yv), (4, yw)):
@@ -1153,10 +1165,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
         if breakaway:
             fit.parameters += 1
         fit.costs = costs
-        values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
-        fit.fits, rss, n = fitter.heldout(values, fit.delay)
-        fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
-        fit.inflation = _correlation_factor(fitter, values, fit.delay)
+        _score(fitter, fit)
         fits[name] = fit
     # a child that only adds the drift must not fit its parent's parameters better than the
     # parent did (the breakaway level's staircase has local minima): the parent is refitted
@@ -1177,10 +1186,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             fit = _judge(fitter, parent, free, fits[name].delay, result, start,
                          lambda f, x, d=fits[name].delay: (d, fitter.lsq(f, d, x)))
             fit.parameters, fit.costs = old.parameters, old.costs
-            values = {k: v for k, v in fit.values.items() if not k.startswith('_')}
-            fit.fits, rss, n = fitter.heldout(values, fit.delay)
-            fit.bic = n * math.log(max(rss / n, RESOLUTION ** 2)) + fit.parameters * math.log(n)
-            fit.inflation = _correlation_factor(fitter, values, fit.delay)
+            _score(fitter, fit)
             fits[parent] = fit
     eligible = [f for f in fits.values() if _significant(f)] or list(fits.values())
     chosen = fits[model] if model is not None else min(eligible, key=lambda f: f.bic)
