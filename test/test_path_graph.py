@@ -156,8 +156,15 @@ def test_realtime_graph_follows_a_new_plan_and_stops_at_its_goal():
         t_plan1 = time.monotonic()
         lg.spin_until(lambda: False, 2.5)   # drive on route 1 for a while
         lg.alive()
-        moving = poses[-1][3]
-        assert moving > 0.1, f'the robot does not follow route 1 (v = {moving:.3f} m/s)'
+        # progress, not one sample of v: on a loaded machine the torques are held over late
+        # steps and v swings about the command (CI once read v = -0.337 m/s mid-route)
+        window = [p for p in poses if p[0] >= t_plan1]
+        ahead = poses[-1][1] - x0   # [m] along route 1's first leg (+x)
+        speeds = [p[3] for p in window]
+        assert window and ahead > 0.5, (
+            f'the robot does not follow route 1: {ahead:.3f} m ahead after 2.5 s (the reference '
+            f'about 1.1 m); v in [{min(speeds, default=math.nan):.3f}, '
+            f'{max(speeds, default=math.nan):.3f}] m/s over {len(window)} odom (logs in {lg.logs})')
         # a path in another frame: refused, ERROR naming both frames, route 1 kept
         t_bad = time.monotonic()
         plan_pub.publish(_path_msg([(0.0, 0.0), (1.0, 1.0)], frame='map'))
