@@ -281,6 +281,33 @@ def test_a_recorder_report_of_lost_messages_fails_the_run():
         graph_collector.Collector.recorder_reports(Graph(), 1)
 
 
+def test_the_run_waits_for_the_recorder_to_match_each_recorded_publisher():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from fsmc_ros.graph import collector as graph_collector
+
+    def report(**values):
+        return DiagnosticArray(status=[DiagnosticStatus(name='recorder', values=[
+            KeyValue(key=k, value=str(v)) for k, v in values.items()])])
+
+    class Graph:
+        recorder_counts = []
+
+        def resolve(self, topic):
+            return '/robot1' + topic
+
+    topics = ('/odom', '/reference')
+    unmatched = graph_collector.Collector.recorder_unmatched
+    assert unmatched(Graph(), topics) == ['/odom', '/reference']   # no report yet
+    Graph.recorder_counts.append(report(**{'/robot1/odom publishers': 1,
+                                           '/robot1/reference publishers': 0}))
+    assert unmatched(Graph(), topics) == ['/reference']
+    Graph.recorder_counts.append(report(**{'/robot1/odom publishers': 1}))
+    assert unmatched(Graph(), topics) == ['/reference']   # not reported: not subscribed yet
+    Graph.recorder_counts.append(report(**{'/robot1/odom publishers': 1,
+                                           '/robot1/reference publishers': 2}))
+    assert unmatched(Graph(), topics) == []
+
+
 def test_long_run_step_rates_leave_out_the_samples_after_the_last_step():
     from reliability_harness import LongRun, Sample
 

@@ -164,7 +164,8 @@ def test_realtime_graph_follows_a_new_plan_and_stops_at_its_goal():
         assert window and ahead > 0.5, (
             f'the robot does not follow route 1: {ahead:.3f} m ahead after 2.5 s (the reference '
             f'about 1.1 m); v in [{min(speeds, default=math.nan):.3f}, '
-            f'{max(speeds, default=math.nan):.3f}] m/s over {len(window)} odom (logs in {lg.logs})')
+            f'{max(speeds, default=math.nan):.3f}] m/s over {len(window)} odom '
+            f'(logs in {lg.logs})')
         # a path in another frame: refused, ERROR naming both frames, route 1 kept
         t_bad = time.monotonic()
         plan_pub.publish(_path_msg([(0.0, 0.0), (1.0, 1.0)], frame='map'))

@@ -162,6 +162,26 @@ class Collector:
                 break
         return out
 
+    def recorder_unmatched(self, topics: tuple[str, ...]) -> list[str]:
+        """
+        Recorded ``topics`` (graph names) whose publisher the recorder's reader has not matched.
+
+        From the latest ``/recorder/counts`` report (all of them before any report). A writer
+        that counts the recorder as a reader sends to it before the reader has matched that
+        writer: what arrives then is dropped, and if the reader's own discovery is late the
+        whole run can pass before it matches (CI once recorded /reference 0 of 51).
+        """
+        resolve = getattr(self, 'resolve', lambda topic: topic)
+        for array in reversed(self.recorder_counts):
+            for status in array.status:
+                if status.name != 'recorder':
+                    continue
+                have = {kv.key[:-len(' publishers')]: kv.value for kv in status.values
+                        if kv.key.endswith(' publishers')}
+                return [t for t in topics if not have.get(resolve(t), '0').isdigit()
+                        or int(have.get(resolve(t), '0')) < 1]
+        return list(topics)
+
     def parameter_client(self, node_name: str, timeout: float = 10.0) -> Any:
         """Return a parameter client of ``node_name`` once its services are available."""
         from rclpy.parameter_client import AsyncParameterClient

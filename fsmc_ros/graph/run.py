@@ -135,6 +135,12 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
         while True:
             check_alive(procs, logs)
             missing = collector.missing(mode, bool(record))
+            if record and not missing:
+                # the recorder's side too: what a writer sends before then is lost to the bag
+                topics = tuple(t for t in per_step_topics(config)
+                               if mode == 'lockstep' or t != tp.CLOCK)   # realtime: no /clock
+                missing = [f'recorder ({t}: publisher not matched by its reader)'
+                           for t in collector.recorder_unmatched(topics)]
             if live_view and collector.node.count_publishers(
                     collector.resolve(tp.LIVE_VIEW_MARKERS)) < 1:
                 missing.append('live_view')   # it advertises its markers once it serves

@@ -26,8 +26,9 @@ with the number of messages written per topic (key ``<topic> messages``), of the
 its reader has matched (``<topic> publishers``: a publisher that counts the recorder as a
 subscriber may not be matched on the recorder's side yet, and what it sends before then
 arrives only once it is) and of messages the middleware reported lost (``message_lost``
-event, key ``<topic> lost``): ``fsmc bringup`` waits for these counts to reach what the
-graph published before it stops the nodes. ``/diagnostics`` carries
+event, key ``<topic> lost``): ``fsmc bringup`` starts a run once every per-step topic has a
+matched publisher here, and waits for these counts to reach what the graph published before
+it stops the nodes. ``/diagnostics`` carries
 only errors, repeated every flush period: a write failure, or that same status once a
 message was lost.
 
