@@ -328,6 +328,51 @@ def test_a_node_whose_exit_hangs_dumps_its_stacks_to_its_log():
             p.kill()
 
 
+STUCK_IN_A_CALLBACK = """
+import sys, time
+from rclpy.node import Node
+from fsmc_ros.nodes.process import run_node
+
+
+class StuckInACallback(Node):
+    def __init__(self):
+        super().__init__('stuck_in_a_callback')
+        self.create_timer(0.05, self.stuck_callback)
+
+    def stuck_callback(self):
+        print('stuck', flush=True)
+        while True:   # the stop flag is never looked at again
+            time.sleep(0.05)
+
+
+sys.exit(run_node(StuckInACallback))
+"""
+
+
+def test_a_node_that_ignores_sigint_and_sigterm_leaves_its_stacks_before_sigkill(tmp_path):
+    from fsmc_ros.graph.processes import killed_at_stop, stop_processes
+    env = localhost_env()
+    env['ROS_DOMAIN_ID'] = '153'
+    log = tmp_path / 'stuck.log'
+    with open(log, 'wb') as out:
+        p = subprocess.Popen([sys.executable, '-c', STUCK_IN_A_CALLBACK], env=env,
+                             stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30.0
+        while 'stuck' not in log.read_text() and time.monotonic() < deadline:
+            assert p.poll() is None, log.read_text()
+            time.sleep(0.05)
+        codes = stop_processes({'stuck': p}, sigint_timeout=0.5)
+        text = log.read_text()
+        assert killed_at_stop(codes['stuck']), (codes, text)
+        assert not killed_at_stop(0) and not killed_at_stop(1) and not killed_at_stop(None)
+        # faulthandler's dump, from the SIGUSR2 sent before SIGKILL: where the main thread is
+        assert 'Current thread' in text and 'in stuck_callback' in text, text
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
 def test_node_refuses_invalid_parameter_at_start():
     env = localhost_env()
     env['ROS_DOMAIN_ID'] = '154'

@@ -164,7 +164,7 @@ class Collector:
 
     def recorder_unmatched(self, topics: tuple[str, ...]) -> list[str]:
         """
-        Recorded ``topics`` (graph names) whose publisher the recorder's reader has not matched.
+        Return the recorded ``topics`` (graph names) with no publisher matched by its reader.
 
         From the latest ``/recorder/counts`` report (all of them before any report). A writer
         that counts the recorder as a reader sends to it before the reader has matched that

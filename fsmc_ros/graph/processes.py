@@ -11,11 +11,22 @@ from pathlib import Path
 from fsmc_ros.graph.plan import GraphError, SIGINT_TIMEOUT, SIGTERM_TIMEOUT
 
 
+# the signal a node process answers with its threads' stacks on stderr (its log; run_node)
+STACKS_SIGNAL = signal.SIGUSR2
+STACKS_WAIT = 0.5   # [s] for that dump to be written, before SIGKILL
+
+
 def stop_processes(procs: dict[str, subprocess.Popen],
                    sigint_timeout: float = SIGINT_TIMEOUT) -> dict[str, int | None]:
-    """SIGINT every process, then SIGTERM, then SIGKILL after timeouts; return exit codes."""
+    """
+    SIGINT every process, then SIGTERM, then SIGKILL after timeouts; return exit codes.
+
+    A process still alive before SIGKILL first gets :data:`STACKS_SIGNAL`: a node dumps its
+    threads' stacks to its log, which names what held its exit. Its exit code is then
+    ``-SIGKILL`` (see :func:`killed_at_stop`).
+    """
     for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, SIGTERM_TIMEOUT),
-                         (signal.SIGKILL, 5.0)):
+                         (STACKS_SIGNAL, STACKS_WAIT), (signal.SIGKILL, 5.0)):
         alive = [p for p in procs.values() if p.poll() is None]
         if not alive:
             break
@@ -31,6 +42,11 @@ def stop_processes(procs: dict[str, subprocess.Popen],
             except subprocess.TimeoutExpired:
                 pass
     return {name: p.poll() for name, p in procs.items()}
+
+
+def killed_at_stop(code: int | None) -> bool:
+    """Whether an exit code of :func:`stop_processes` is its SIGKILL (or the stacks signal)."""
+    return code in (-signal.SIGKILL, -STACKS_SIGNAL)
 
 
 def check_alive(procs: dict[str, subprocess.Popen], logs: Path) -> None:

@@ -41,7 +41,7 @@ from fsmc_ros.graph.plan import (graph_model, graph_nodes, GraphError, graph_par
                                  LOCKSTEP_SETTLE, LOCKSTEP_STALL, node_arguments,
                                  PER_STEP_TOPICS, per_step_topics, pick_domain_id,
                                  RECORDER_SIGINT_TIMEOUT, REALTIME_LEAD)
-from fsmc_ros.graph.processes import check_alive, cpu_seconds, stop_processes
+from fsmc_ros.graph.processes import check_alive, cpu_seconds, killed_at_stop, stop_processes
 
 
 @dataclasses.dataclass
@@ -197,7 +197,13 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
         collected = collector
         collected.decode()
         collected.close()
-    failed = {n: c for n, c in codes.items() if c not in (0, None)}
+    # a node that had to be killed once the run was over left the results whole (the
+    # recorder is the exception: its bag is not finished): said, with its stacks in its log
+    hung = [n for n, c in codes.items() if n != 'recorder' and killed_at_stop(c)]
+    for name in hung:
+        print(f'fsmc: warning: {name} did not exit on SIGINT or SIGTERM and was killed after '
+              f'the run; its threads\' stacks are in {logs / (name + ".log")}', file=sys.stderr)
+    failed = {n: c for n, c in codes.items() if c not in (0, None) and n not in hung}
     if failed:
         name, code = next(iter(failed.items()))
         raise GraphError(f'{name} exited with code {code} (log: {logs / (name + ".log")})')

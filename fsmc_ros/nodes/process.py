@@ -63,6 +63,10 @@ def run_node(node_class: Callable[[], Node], args: list[str] | None = None,
         stop.append(signum)
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # a process that does not exit on SIGINT / SIGTERM gets SIGUSR2 before SIGKILL from
+    # fsmc's launchers (fsmc_ros.graph.processes): the stacks of every thread to stderr,
+    # from C, also while the main thread is held in the middleware
+    faulthandler.register(signal.SIGUSR2, all_threads=True)
     node = None
     executor = None
     code = 0
