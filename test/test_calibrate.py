@@ -208,14 +208,17 @@ def test_calibrates_a_base_the_config_does_not_know(tmp_path: Path) -> None:
     tuned = val['tuned']['measured']['steady_position_error']
     shipped = val['baseline']['measured']['steady_position_error']
     assert report['agreement']['within'], report['agreement']
-    # the prediction says which gains do better on the robot's run, and the robot agrees
-    # (here the config's: the tune's cost weighs the study's scenarios, and says so)
+    # the gains written are the ones predicted best on the robot's run (the tune's finalists
+    # or the config's own), and on the robot they do better than the config's
     predicted = (pred['after']['steady_position_error'],
                  pred['before']['steady_position_error'])
-    assert (tuned < shipped) == (predicted[0] < predicted[1]), (tuned, shipped, predicted)
+    choice = report['tune']['choice']
+    assert predicted[0] <= predicted[1], (predicted, choice)
     assert 0.5 <= shipped / predicted[1] <= 2.0
-    if predicted[0] > predicted[1]:
-        assert 'the tuned gains are predicted worse' in res.stderr
+    if choice['chosen'] == 'config':
+        assert "the config's gains are predicted best" in res.stderr
+    else:
+        assert tuned < shipped, (tuned, shipped, predicted, choice)
     assert 'steady error measured / predicted' in res.stdout
     # the prediction checked carries the model's own error (here the model is the plant's:
     # at constant commands none), the noise-free one is beside it
@@ -230,3 +233,42 @@ def test_calibrates_a_base_the_config_does_not_know(tmp_path: Path) -> None:
     assert 'identified_residual:' in (out / 'identified.yaml').read_text()
     from fsmc_ros.core.config import load_config
     load_config(str(out / 'tuned.yaml'))   # a parameters file the nodes and fsmc sim take
+
+
+def test_the_gains_written_are_the_ones_predicted_best_on_the_validation_run() -> None:
+    """
+    The choice among the tune's finalists and the config's own gains, offline.
+
+    Every candidate is predicted with the model's own error; the chosen one has the lowest
+    steady error, the config is the last candidate, and only finalists near the tune's best
+    training cost J are candidates.
+    """
+    from fsmc_ros.core.config import load_config
+    from fsmc_ros.core.excitation import Excitation, open_loop_log
+    from fsmc_ros.core.identify import identify
+    from fsmc_ros.studies.calibration import choose_gains, NEAR_BEST_SE
+    from fsmc_ros.studies.tune import TUNED_GAINS, tune
+    config = load_config(REAL_BASE, {'base.omega_gain': 0.7})
+    log = open_loop_log(config, Excitation(v_max=0.3, omega_max=0.6, duration=20.0, seed=0))
+    identified = identify([log], config, model='first_order')
+    result = tune(identified.config, budget=24, runs=8, validation_runs=8, progress=False,
+                  duration=10.0, jobs=1)
+    finalists = result.laws[result.best].finalists
+    assert finalists[0]['gains'] == result.laws[result.best].gains   # the tune's best first
+    assert [f['cost'] for f in finalists] == sorted(f['cost'] for f in finalists)
+    choice = choose_gains(identified.config, result, 8.0, identified, max_finalists=3)
+    names = [c['name'] for c in choice['candidates']]
+    assert names[0] == 'tuned' and names[-1] == 'config' and len(names) <= 4
+    best = finalists[0]
+    for c in choice['candidates'][:-1]:
+        assert c['training_cost'] <= best['cost'] + NEAR_BEST_SE * best['cost_se'] + 1e-12
+    own = choice['candidates'][-1]
+    assert own['gains'] == {n: getattr(config.kinematic, n)
+                            for n in TUNED_GAINS[config.kinematic.law]}
+    steady = [c['prediction']['metrics']['steady_position_error']
+              for c in choice['candidates']]
+    assert steady[choice['chosen']] == min(steady)
+    chosen = choice['candidates'][choice['chosen']]
+    assert choice['config'] is chosen['config']
+    assert all(getattr(choice['config'].kinematic, n) == g for n, g in chosen['gains'].items())
+    assert choice['config'].base == identified.config.base   # the identified base, kept

@@ -163,6 +163,29 @@ def test_a_closed_loop_log_warns(tmp_path: Path, capsys: pytest.CaptureFixture) 
     assert len(line) == 1 and 'excitation node' in line[0] and 'biased' in line[0]
 
 
+def test_a_log_whose_commands_follow_the_odometry_warns_without_controller_topics() -> None:
+    """
+    Another controller's run (no fsmc topic): the commands answer the odometry, said.
+
+    The excitation of the same base is not flagged.
+    """
+    from fsmc_ros.core.identify import CLOSED_LOOP_SHARE, command_feedback, identify, \
+        VelocityLog
+    from fsmc_ros.core.simulation import simulate
+    config = load_config('real_base.yaml')
+    d = simulate(config.with_values(scenario__duration=30.0, kinematic__law='coupled')).data
+    closed = VelocityLog('run', d['t'], d['v_c'], d['omega_c'], d['v'], d['omega'], d['x'],
+                         d['y'], d['theta'])
+    assert max(command_feedback(closed)) > 3 * CLOSED_LOOP_SHARE
+    got = identify([closed], config, model='first_order')
+    assert 'commands follow the odometry' in got.closed_loop, got.closed_loop
+    assert sum('closed loop' in w and 'biased' in w for w in got.warnings) == 1
+    excitation = open_loop_log(config, Excitation(v_max=0.3, omega_max=0.6, duration=60.0,
+                                                  seed=2))
+    assert max(command_feedback(excitation)) < 0.7 * CLOSED_LOOP_SHARE
+    assert identify([excitation], config, model='first_order').closed_loop == ''
+
+
 # The paper's robot on MuJoCo, on wheel velocity servos behind base limits its 0.5 N m motors
 # can follow (doc/physics.md): yaw acceleration 0.5 of their 1.67 rad/s^2.
 PAPER_ON_SERVOS = ['-p', 'plant.actuation:=velocity', '-p', 'physics.servo_kp:=2',

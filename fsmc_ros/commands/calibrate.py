@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from fsmc_ros.commands.report import add_param_arg, fmt, overrides_of, UsageError
-from fsmc_ros.studies.calibration import (DEFAULT_BUDGET, DEFAULT_RUNS, NO_DISTURBANCE,
-                                          predict, predict_residual)
+from fsmc_ros.studies.calibration import (choose_gains, DEFAULT_BUDGET, DEFAULT_RUNS,
+                                          NEAR_BEST_SE, NO_DISTURBANCE, predict)
 
 ODOM_WAIT_S = 5.0        # [s] the first odometry must arrive within this
 ODOM_TIMEOUT_S = 0.5     # [s] odometry older than this stops the robot
@@ -466,8 +466,13 @@ def identify_step(session: Session, bag: Path) -> Any:
     return result
 
 
-def tune_step(session: Session, identified: Any) -> Any:
-    """Step 4: tune on the identified base; write tuned.yaml; predict before and after."""
+def tune_step(session: Session, identified: Any) -> tuple[Any, dict[str, Any]]:
+    """
+    Step 4: tune on the identified base, choose by the validation run's prediction.
+
+    Write tuned.yaml with the chosen gains (:func:`~fsmc_ros.studies.calibration.choose_gains`:
+    the tune's finalists or the config's own); return the tune's result and the choice.
+    """
     from fsmc_ros.studies.tune import render_params, tune
     plan = session.plan
     print(f'fsmc calibrate: tuning on the identified base ({plan.budget} evaluations x '
@@ -475,17 +480,37 @@ def tune_step(session: Session, identified: Any) -> Any:
     result = tune(identified.config, laws=[plan.law] if plan.law else None,
                   budget=plan.budget, seed=plan.seed, runs=plan.runs,
                   validation_runs=plan.runs, progress=True)
+    choice = choose_gains(identified.config, result, plan.validation_duration, identified)
+    chosen = choice['candidates'][choice['chosen']]
+    rows = [{'name': c['name'], 'law': c['law'], 'gains': c['gains'],
+             'training_cost': c['training_cost'],
+             'steady_position_error': c['prediction']['metrics'].get('steady_position_error'),
+             'spread': c['prediction']['spread'].get('steady_position_error')}
+            for c in choice['candidates']]
+    note = (f"Chosen by fsmc calibrate: {chosen['name']} ({chosen['law']}), the lowest steady "
+            f"error predicted on its validation run among {len(rows)} candidates "
+            f"({fmt(rows[choice['chosen']]['steady_position_error'])} m).")
     out = plan.out / 'tuned.yaml'
-    out.write_text(render_params(result, plan.source or DEFAULT_CONFIG), encoding='utf-8')
+    out.write_text(render_params(result, plan.source or DEFAULT_CONFIG, choice['config'], note),
+                   encoding='utf-8')
     s = result.summary()
     session.report['tune'] = {
-        'file': str(out), 'law_before': s['law_before'], 'law': s['law'],
-        'gains_before': s['gains_before'], 'gains': s['gains'],
+        'file': str(out), 'law_before': s['law_before'], 'law': chosen['law'],
+        'gains_before': s['gains_before'], 'gains': chosen['gains'],
+        'tune_law': s['law'], 'tune_gains': s['gains'],
         'validation_cost_before': s['validation_cost_before'],
         'validation_cost_after': s['validation_cost_after'],
         'validation_before': s['validation_before'], 'validation_after': s['validation_after'],
+        'choice': {'chosen': chosen['name'], 'candidates': rows,
+                   'near_best_se': NEAR_BEST_SE},
         'budget': plan.budget, 'runs': plan.runs, 'wall_s': result.wall_s}
-    return result
+    if chosen['name'] == 'config':
+        tuned_steady = rows[0]['steady_position_error']
+        session.warn(f"the config's gains are predicted best on this run's steady error "
+                     f"({fmt(rows[-1]['steady_position_error'])} m against "
+                     f"{fmt(tuned_steady)} m for the tune's best): tuned.yaml keeps them, on "
+                     'the identified base (the tune weighs the study\'s scenarios, cost J)')
+    return result, choice
 
 
 def measure(bag: Path, plan: Plan, start: float, duration: float,
@@ -585,7 +610,22 @@ def write_report(session: Session, status: str, code: int) -> None:
             lines.append(f'| `kinematic.{name}` | {fmt(before)} | {g:.4g} |')
         lines += ['', f"Tune's validation cost J (the study's scenarios on the identified "
                       f"base): {tune['validation_cost_before']:.4f} -> "
-                      f"{tune['validation_cost_after']:.4f}.", '']
+                      f"{tune['validation_cost_after']:.4f} (its best).", '']
+        choice = tune.get('choice')
+        if choice:
+            lines += [f"Chosen: **{choice['chosen']}**, the lowest steady error predicted on "
+                      "the validation run (with the model's own error) among the tune's "
+                      f"last population within {choice['near_best_se']:g} standard errors "
+                      "of its best training cost J, and the config's own gains:", '',
+                      '| candidate | law | training J | predicted steady error [m] | '
+                      'over the seeds [m] |', '|---|---|---|---|---|']
+            for c in choice['candidates']:
+                spread = c.get('spread')
+                cell = f'{fmt(spread[0])} to {fmt(spread[1])}' if spread else ''
+                cost = '' if c['training_cost'] is None else fmt(c['training_cost'], 4)
+                lines.append(f"| {c['name']} | {c['law']} | {cost} | "
+                             f"{fmt(c['steady_position_error'])} | {cell} |")
+            lines.append('')
     pred = rep.get('prediction')
     if pred:
         val = rep.get('validation', {})
@@ -709,12 +749,13 @@ def run_calibration(session: Session) -> int:
     rep['trajectory'] = plan.config.scenario.trajectory
     bag = session.excite()
     identified = identify_step(session, bag)
-    tuned = tune_step(session, identified)
+    _, choice = tune_step(session, identified)
+    chosen = choice['config']
     # noise-free, and with the identified model's own error as noise (the one checked)
     free0, _ = predict(identified.config, plan.validation_duration)
-    free1, s_free = predict(tuned.config, plan.validation_duration)
-    noisy0 = predict_residual(identified.config, plan.validation_duration, identified)
-    noisy1 = predict_residual(tuned.config, plan.validation_duration, identified)
+    free1, s_free = predict(chosen, plan.validation_duration)
+    noisy0 = choice['candidates'][-1]['prediction']            # the config's own gains
+    noisy1 = choice['candidates'][choice['chosen']]['prediction']
     before, after, s_after = noisy0['metrics'], noisy1['metrics'], noisy1['series']
     rep['prediction'] = {
         'before': _pick(before), 'after': _pick(after),
@@ -724,12 +765,6 @@ def run_calibration(session: Session) -> int:
         'steady_before': noisy0['steady'], 'steady_after': noisy1['steady'],
         'seeds': noisy1['seeds'],
         'residual': {k: r.to_dict() for k, r in identified.residual.items()}}
-    e0, e1 = before.get('steady_position_error'), after.get('steady_position_error')
-    if e0 is not None and e1 is not None and e1 > e0:
-        session.warn(f'the tuned gains are predicted worse than the config\'s on this run\'s '
-                     f'steady error ({fmt(e1)} m against {fmt(e0)} m): the tune weighs the '
-                     "study's scenarios (cost J), not this run; keep the config's gains if "
-                     'this run is what matters')
     series = {'predicted (tuned, noise-free)': s_free, 'predicted (tuned, residual)': s_after}
     extent = validation_extent(plan.config, plan.validation_duration, session.here)
     bound = max(extent, plan.radius) + BOUND_MARGIN_M
@@ -738,7 +773,7 @@ def run_calibration(session: Session) -> int:
         base = session.validate('baseline', plan.config, bound)
         base['measured_compared'] = _pick(base['measured'])
         rep['validation']['baseline'] = base
-    run = session.validate('validation', tuned.config, bound)
+    run = session.validate('validation', chosen, bound)
     rep['validation']['tuned'] = run
     rep['validation']['tuned']['params'] = str(plan.out / 'tuned.yaml')
     ratio = agreement(after.get('steady_position_error'),

@@ -110,6 +110,14 @@ RESIDUAL_SEGMENT_S = 0.5   # [s]
 RESIDUAL_MIN_S = 2.0       # [s]
 # Topics of the package's controllers and generator: a log that has them is closed loop.
 CLOSED_LOOP_TOPICS = ('/kinematic_controller/state', '/dynamic_controller/state', '/reference')
+# Without them (another controller): a log whose commands follow the odometry. The share of
+# a command's step-to-step change that the past odometry explains beyond the command's own
+# past (command_feedback, FEEDBACK_LAGS samples of each; the larger of the two) is 2-7 % on
+# excitation logs (the package's base, a MuJoCo skid steer) and 15-81 % on closed-loop runs
+# of the package's smooth laws on both. A switching law (smc_sign, 3 %) is not linear in the
+# odometry and is not seen.
+FEEDBACK_LAGS = 10
+CLOSED_LOOP_SHARE = 0.10
 
 
 def structure_parameters(name: str) -> tuple[str, ...]:
@@ -1056,13 +1064,55 @@ def _significant(fit: _Fit) -> bool:
     return False
 
 
+def command_feedback(log: VelocityLog, lags: int = FEEDBACK_LAGS) -> tuple[float, float]:
+    """
+    Share of each command's changes explained by the past odometry beyond its own past.
+
+    For u = v_cmd, omega_cmd: the change du_k = u_{k+1} - u_k regressed by least squares on
+    u_k and du_{k-1} .. du_{k-lags} (the command's own past), then on those and the odometry
+    v, omega and their changes at k+1-lags .. k+1 (what a controller computing u_{k+1} has
+    read). Return 1 - (residual of the second) / (residual of the first), per command: near
+    0 when the odometry tells nothing the command's history does not (an open-loop
+    excitation), large when the command answers it (a feedback loop). Granger's test of
+    causality, read as a share rather than a p-value (every log is long enough for that to
+    be significant).
+    """
+    n = len(log.t)
+    if n < 4 * lags + 8:
+        return 0.0, 0.0
+    odo = [np.asarray(log.v, float), np.asarray(log.omega, float)]
+    odo += [np.diff(a, prepend=a[0]) for a in odo[:2]]
+    out = []
+    for u in (np.asarray(log.v_cmd, float), np.asarray(log.omega_cmd, float)):
+        du = np.diff(u)                        # du[k] = u[k+1] - u[k], k = 0 .. n-2
+        ks = np.arange(lags, n - 1)
+        own = [u[ks], np.ones(len(ks))] + [du[ks - i] for i in range(1, lags + 1)]
+        fed = [a[ks + 1 - i] for a in odo for i in range(lags)]
+        target = du[ks]
+        base = np.column_stack(own)
+        full = np.column_stack(own + fed)
+        r1 = target - base @ np.linalg.lstsq(base, target, rcond=None)[0]
+        r2 = target - full @ np.linalg.lstsq(full, target, rcond=None)[0]
+        e1 = float(r1 @ r1)
+        out.append(0.0 if not e1 > 1e-12 * max(float(target @ target), 1e-300)
+                   else max(0.0, 1.0 - float(r2 @ r2) / e1))
+    return out[0], out[1]
+
+
 def _closed_loop(logs: Sequence[VelocityLog]) -> str:
-    """Return why the logs look closed loop (a controller's topic), or ''."""
+    """Return why the logs look closed loop (a controller's topic, feedback), or ''."""
     for log in logs:
         found = [t for t in log.topics if t in CLOSED_LOOP_TOPICS
                  or t.endswith('_controller/state')]
         if found:
             return f'{log.name} has {", ".join(sorted(found))}'
+    for log in logs:
+        shares = command_feedback(log)
+        if max(shares) >= CLOSED_LOOP_SHARE:
+            return (f'its commands follow the odometry: in {log.name} the past odometry '
+                    f'explains {100 * shares[0]:.0f} % of the changes of v_cmd and '
+                    f'{100 * shares[1]:.0f} % of omega_cmd beyond their own past (an '
+                    f'excitation: under {100 * CLOSED_LOOP_SHARE:.0f} %)')
     return ''
 
 

@@ -69,3 +69,50 @@ def predict_residual(config: Any, duration: float, identified: Any,
     order = sorted(range(seeds), key=lambda i: steady[i] if steady[i] is not None else math.inf)
     return {'metrics': metrics, 'spread': spread, 'steady': steady, 'seeds': seeds,
             'series': runs[order[seeds // 2]][1]}
+
+
+# the tune's finalists predicted on the validation run: at most this many, and only those
+# whose training cost J is within NEAR_BEST_SE of its standard errors of the best's
+MAX_FINALISTS = 4
+NEAR_BEST_SE = 2.0
+
+
+def choose_gains(base: Any, result: Any, duration: float, identified: Any,
+                 max_finalists: int = MAX_FINALISTS) -> dict[str, Any]:
+    """
+    Pick the gains predicted best on the validation run: the tune's finalists or the config's.
+
+    ``base`` is the identified base with the config's own law and gains, ``result`` the
+    :class:`~fsmc_ros.studies.tune.TuneResult` on it. The tune ranks gains by its cost J over
+    the study's scenarios; the validation run is one trajectory whose steady error the
+    robot's user reads. Among the tune's last population within :data:`NEAR_BEST_SE`
+    standard errors of its best J (as good on the scenarios, within their noise) and the
+    config's own gains, the one with the lowest steady error predicted with the model's own
+    error (:func:`predict_residual`) is chosen; a tie goes to the tune's order, the config
+    last. Return ``candidates`` (name, law, gains, training cost, prediction), ``chosen``
+    (its index) and ``config`` (the chosen gains on ``base``).
+    """
+    law = result.best
+    tuning = result.laws[law]
+    best = tuning.finalists[0]
+    se = best['cost_se'] if math.isfinite(best['cost_se']) else 0.0
+    near = [f for f in tuning.finalists if f['cost'] <= best['cost'] + NEAR_BEST_SE * se]
+    candidates = []
+    for k, f in enumerate(near[:max(1, max_finalists)]):
+        config = base.with_values(kinematic__law=law,
+                                  **{f'kinematic__{n}': g for n, g in f['gains'].items()})
+        candidates.append({'name': 'tuned' if k == 0 else f'tuned #{k + 1}', 'law': law,
+                           'gains': dict(f['gains']), 'training_cost': f['cost'],
+                           'config': config})
+    own = base.kinematic.law
+    from fsmc_ros.studies.tune import TUNED_GAINS
+    candidates.append({'name': 'config', 'law': own,
+                       'gains': {n: float(getattr(base.kinematic, n)) for n in TUNED_GAINS[own]},
+                       'training_cost': None, 'config': base})
+    for c in candidates:
+        c['prediction'] = predict_residual(c['config'], duration, identified)
+    steady = [c['prediction']['metrics'].get('steady_position_error') for c in candidates]
+    chosen = min(range(len(candidates)), key=lambda i: (
+        steady[i] if steady[i] is not None and math.isfinite(steady[i]) else math.inf, i))
+    return {'candidates': candidates, 'chosen': chosen,
+            'config': candidates[chosen]['config']}

@@ -329,6 +329,10 @@ class LawTuning:
     evaluations: float  # gain sets evaluated (one on a share of the runs: that share)
     generations: int
     search: str
+    # the last population's complete sets, best first: gains, training cost J and its
+    # standard error over the runs (the thorough search: the best set only); the first is
+    # ``gains``. fsmc calibrate picks among those near the best by its run's prediction.
+    finalists: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -483,9 +487,13 @@ def _tune_law(base: Config, law: str, train: StudySamples, valid: StudySamples,
     gains = {n: float(g) for n, g in zip(names, found['gains'])}
     val = validator.terms([list(before.values()), list(gains.values())])
     val_before, val_after = (_with_noise(t) for t in val)
+    finalists = [{'gains': {n: float(g) for n, g in zip(names, f['gains'])},
+                  'cost': float(f['cost']), 'cost_se': float(f['cost_se'])}
+                 for f in found.get('finalists', [])] or [
+        {'gains': gains, 'cost': float(found['result']['cost']), 'cost_se': math.nan}]
     return LawTuning(law, before, gains, {n: (b[1], b[2]) for n, b in zip(names, bounds)},
                      baseline, found['result'], val_before, val_after,
-                     round(trainer.count, 3), generations, search)
+                     round(trainer.count, 3), generations, search, finalists)
 
 
 def _with_noise(terms: np.ndarray | None) -> dict[str, float]:
@@ -582,7 +590,8 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
     :data:`FAST_TOL_SE` of its standard errors over the training runs in
     :data:`FAST_PATIENCE` generations, or when ``budget`` evaluations
     leave no room for another generation (a set on a share of the runs counts as that
-    share). Return as :func:`_thorough_search`.
+    share). Return as :func:`_thorough_search`, with the last population's complete stable
+    sets, best first, under ``finalists`` (gains, their :func:`_with_noise` terms).
     """
     dims = len(lo)
     n_chunks = len(trainer.parts)
@@ -680,8 +689,13 @@ def _fast_search(trainer: Evaluator, lo: np.ndarray, hi: np.ndarray, own: np.nda
         if len(complete) == size and len(history) > FAST_PATIENCE and \
                 history[-1 - FAST_PATIENCE] - history[-1] < tol:
             break
-    return {'gains': top.gains, 'result': combine(top.terms)}, combine(baseline.terms), \
-        generations
+    finalists = []
+    for m in sorted(complete, key=lambda m: m.estimate()):
+        if m.unstable or any(np.array_equal(m.gains, f['gains']) for f in finalists):
+            continue
+        finalists.append({'gains': m.gains, **_with_noise(m.terms)})
+    return {'gains': top.gains, 'result': combine(top.terms), 'finalists': finalists}, \
+        combine(baseline.terms), generations
 
 
 def _latin_hypercube(rng: np.random.Generator, size: int, dims: int) -> np.ndarray:
@@ -690,9 +704,13 @@ def _latin_hypercube(rng: np.random.Generator, size: int, dims: int) -> np.ndarr
     return qmc.LatinHypercube(d=dims, rng=rng).random(size)
 
 
-def render_params(result: TuneResult, source: str | None = None) -> str:
+def render_params(result: TuneResult, source: str | None = None, config: Config | None = None,
+                  note: str = '') -> str:
     """
     Render the tuned parameter file: ``/**: ros__parameters:`` with the whole tuned config.
+
+    ``config`` replaces the tune's (another choice among its gains, fsmc calibrate's), and
+    ``note`` says which, at the end of the header.
 
     The node sections of the ``source`` file (``kinematic_controller: ros__parameters:``
     ...) follow unchanged, so the file replaces the source for ``fsmc sim --config``,
@@ -711,8 +729,8 @@ def render_params(result: TuneResult, source: str | None = None) -> str:
         f'{before["cost"]:.4f} -> {b.validation_after["cost"]:.4f}, success '
         f'{100 * (1 - before["failure_rate"]):.1f} % -> '
         f'{100 * (1 - b.validation_after["failure_rate"]):.1f} %',
-        'Cost and search: doc/tuning.md.'])
-    text = render_yaml(result.config, header)
+        'Cost and search: doc/tuning.md.'] + ([note] if note else []))
+    text = render_yaml(result.config if config is None else config, header)
     if source is not None:
         data = yaml.safe_load(find_config(source).read_text(encoding='utf-8'))
         # The config's own sections are all in /** (load_config merged them into the
