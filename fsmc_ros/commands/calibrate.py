@@ -711,7 +711,10 @@ def _print_summary(session: Session) -> None:
     print(f'fsmc calibrate: {session.plan.out}')
     if 'tune' in rep:
         t = rep['tune']
-        print(f"  gains ({t['law']}): " + ', '.join(
+        choice = t.get('choice') or {}
+        which = (f"; {choice['chosen']}, the best predicted on this run of "
+                 f"{len(choice['candidates'])} candidates" if choice else '')
+        print(f"  gains ({t['law']}{which}): " + ', '.join(
             f"{n} {fmt(t['gains_before'].get(n))} -> {g:.4g}" for n, g in t['gains'].items()))
     rows = [('config, noise-free', pred.get('before_noise_free')),
             ('config, predicted', pred.get('before')),
