@@ -37,12 +37,12 @@ def _env(domain: int) -> dict[str, str]:
 class Plant:
     """``fsmc bringup --plant-only`` in its own process, on its own domain."""
 
-    def __init__(self, tmp: Path, domain: int, *params: str) -> None:
+    def __init__(self, tmp: Path, domain: int, *params: str, config: str = REAL_BASE) -> None:
         self.log = tmp / f'plant_{domain}.log'
         with open(self.log, 'wb') as out:
             self.proc = subprocess.Popen(
                 [sys.executable, '-m', 'fsmc_ros.cli', 'bringup', '--plant-only', '--config',
-                 REAL_BASE, *params], env=_env(domain), stdout=out, stderr=subprocess.STDOUT,
+                 config, *params], env=_env(domain), stdout=out, stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + 90.0
         while 'Ctrl-C stops it' not in self.log.read_text(errors='replace'):
@@ -272,3 +272,56 @@ def test_the_gains_written_are_the_ones_predicted_best_on_the_validation_run() -
     assert choice['config'] is chosen['config']
     assert all(getattr(choice['config'].kinematic, n) == g for n, g in chosen['gains'].items())
     assert choice['config'].base == identified.config.base   # the identified base, kept
+    # the candidates' runs, spread over processes, are the runs of one process
+    from fsmc_ros.studies.calibration import predict_residual
+    alone = predict_residual(chosen['config'], 8.0, identified)
+    assert alone['steady'] == chosen['prediction']['steady']
+    assert alone['metrics'] == chosen['prediction']['metrics']
+
+
+# The paper's robot on MuJoCo on wheel velocity servos behind base limits its motors can
+# follow (test_identify_structures.PAPER_ON_SERVOS, doc/physics.md)
+PAPER_ON_SERVOS = ('-p', 'plant.actuation:=velocity', '-p', 'physics.servo_kp:=2',
+                   '-p', 'physics.servo_kv:=0.2', '-p', 'physics.servo_torque_max:=0.5',
+                   '-p', 'scenario.dt:=0.02', '-p', 'base.v_max:=0.4',
+                   '-p', 'base.omega_max:=0.4', '-p', 'base.accel_v_max:=2.0',
+                   '-p', 'base.accel_omega_max:=0.5')
+
+
+@pytest.mark.long
+@pytest.mark.parametrize('robot, params', [('mujoco_skid_steer.yaml', ()),
+                                           ('mujoco_paper_robot.yaml', PAPER_ON_SERVOS)],
+                         ids=['skid_steer', 'paper_robot'])
+def test_calibrates_each_mujoco_robot(tmp_path: Path, robot: str, params: tuple) -> None:
+    """
+    The whole loop on each physics robot: DIR written, the gains better, the prediction held.
+
+    The gains written do better on the validation run than the config's (both measured on
+    the MuJoCo plant), and its steady error is within 2x of the residual-aware prediction.
+    """
+    config = str(ROOT / 'config' / robot)
+    p = Plant(tmp_path, RUN_DOMAIN, *params, config=config)
+    out = tmp_path / 'cal'
+    try:
+        res = _calibrate(RUN_DOMAIN, '--config', config, *params, '--out', str(out), '--yes',
+                         '--duration', '30', '--validation-duration', '30', '--budget', '40',
+                         '--runs', '20', '--baseline', timeout=900)
+    finally:
+        p.stop()
+    print(res.stdout)
+    print(res.stderr[-3000:])
+    for name in ('report.md', 'report.json', 'identified.yaml', 'tuned.yaml',
+                 'figures/validation.png', 'excitation/metadata.yaml',
+                 'validation/metadata.yaml', 'baseline/metadata.yaml'):
+        assert (out / name).exists(), name
+    report = json.loads((out / 'report.json').read_text())
+    val, pred = report['validation'], report['prediction']
+    tuned = val['tuned']['measured']['steady_position_error']
+    shipped = val['baseline']['measured']['steady_position_error']
+    print(f'{robot}: config {shipped * 1e3:.2f} mm, calibrated {tuned * 1e3:.2f} mm '
+          f"({report['tune']['choice']['chosen']}), predicted "
+          f"{pred['after']['steady_position_error'] * 1e3:.2f} mm, ratio "
+          f"{report['agreement']['ratio']:.3g}")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert report['agreement']['within'], report['agreement']
+    assert tuned < shipped, (tuned, shipped, report['tune']['choice'])

@@ -53,8 +53,39 @@ def predict_residual(config: Any, duration: float, identified: Any,
     ``steady`` (each seed's steady error), ``seeds`` and ``series`` (the run of the median
     steady error).
     """
+    return predict_residual_many([config], duration, identified, seeds, jobs=1)[0]
+
+
+def _predict_task(task: tuple[Any, float, dict[str, Any]]) -> Any:
+    return predict(*task)
+
+
+def predict_residual_many(configs: list[Any], duration: float, identified: Any,
+                          seeds: int = RESIDUAL_SEEDS, jobs: int | None = None
+                          ) -> list[dict[str, Any]]:
+    """
+    :func:`predict_residual` of each config, the runs spread over ``jobs`` processes.
+
+    ``jobs`` None: one per CPU. The workers are forked once the parent has run the first
+    config's first seed (the simulation's kernel loaded or compiled here, not in each).
+    """
+    import os
+    tasks = [(c, duration, identified.disturbance(seed)) for c in configs
+             for seed in range(seeds)]
+    jobs = (os.cpu_count() or 1) if jobs is None else max(1, int(jobs))
+    runs = [_predict_task(tasks[0])]
+    if jobs > 1 and len(tasks) > 2:
+        import multiprocessing
+        with multiprocessing.get_context('fork').Pool(min(jobs, len(tasks) - 1)) as pool:
+            runs += pool.map(_predict_task, tasks[1:])
+    else:
+        runs += [_predict_task(t) for t in tasks[1:]]
+    return [_summary(runs[k * seeds:(k + 1) * seeds], seeds) for k in range(len(configs))]
+
+
+def _summary(runs: list[tuple[dict[str, Any], dict[str, Any]]], seeds: int) -> dict[str, Any]:
+    """Each metric's median and spread over the seeds' runs, and the median run's series."""
     import statistics
-    runs = [predict(config, duration, identified.disturbance(seed)) for seed in range(seeds)]
     metrics: dict[str, Any] = {}
     spread: dict[str, list[float]] = {}
     for key, value in runs[0][0].items():
@@ -109,8 +140,9 @@ def choose_gains(base: Any, result: Any, duration: float, identified: Any,
     candidates.append({'name': 'config', 'law': own,
                        'gains': {n: float(getattr(base.kinematic, n)) for n in TUNED_GAINS[own]},
                        'training_cost': None, 'config': base})
-    for c in candidates:
-        c['prediction'] = predict_residual(c['config'], duration, identified)
+    got = predict_residual_many([c['config'] for c in candidates], duration, identified)
+    for c, prediction in zip(candidates, got):
+        c['prediction'] = prediction
     steady = [c['prediction']['metrics'].get('steady_position_error') for c in candidates]
     chosen = min(range(len(candidates)), key=lambda i: (
         steady[i] if steady[i] is not None and math.isfinite(steady[i]) else math.inf, i))
