@@ -383,6 +383,33 @@ def test_node_refuses_invalid_parameter_at_start():
     assert 'kinematic.q' in out.stderr and 'Traceback' not in out.stderr
 
 
+def test_a_velocity_actuated_physics_robot_gets_its_base_limits_in_the_nodes(graph):
+    """
+    plant.model mujoco with plant.actuation velocity: /cmd_vel is cut to base.* as in fsmc sim.
+
+    (The node once left plant.actuation at its default: the paper robot's config, limits.*
+    unbounded, sent 97.6 m/s to a base limited to 0.4.)
+    """
+    from fsmc_ros.core.config import find_config
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    from fsmc_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
+    args = ['--ros-args', '--params-file', str(find_config('mujoco_paper_robot.yaml')),
+            '-p', 'plant.actuation:=velocity', '-p', 'base.v_max:=0.4',
+            '-p', 'base.omega_max:=0.3']
+    node = KinematicControllerNode(context=graph.ctx, cli_args=args)
+    try:
+        assert node.get_parameter('limits.v_max').value == math.inf
+        limits = node.controller.limiter.limits
+        assert (limits.v_max, limits.omega_max) == (0.4, 0.3)
+    finally:
+        node.destroy_node()
+    gen = TrajectoryGeneratorNode(context=graph.ctx, cli_args=args)
+    try:
+        assert gen.config.plant.commands_velocity
+    finally:
+        gen.destroy_node()
+
+
 @pytest.mark.parametrize('name', ['paper.yaml', 'real_base.yaml'])
 def test_params_files_load_into_the_nodes(graph, name):
     from fsmc_ros.core.config import find_config

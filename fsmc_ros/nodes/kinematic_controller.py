@@ -105,7 +105,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
     NODE_NAME = 'kinematic_controller'
     SECTIONS = ('robot', 'kinematic', 'fuzzy', 'limits', 'base', 'path')
     # v_r: the arrival speed cap of a route
-    EXTRA_KEYS = ('scenario.dt', 'plant.model', 'scenario.v_r')
+    EXTRA_KEYS = ('scenario.dt', 'plant.model', 'plant.actuation', 'scenario.v_r')
     # The fuzzy control surface is precomputed at start (about a second): not at runtime.
     READ_ONLY = ('fuzzy.s2_range', 'fuzzy.s2_dot_range', 'fuzzy.g_range',
                  'fuzzy.universe_points', 'fuzzy.surface_points')

@@ -107,7 +107,7 @@ class TrajectoryGeneratorNode(FsmcNode):
     NODE_NAME = 'trajectory_generator'
     # robot, limits, base: the re-timing, and a route's profile within the limits
     SECTIONS = ('scenario', 'robot', 'limits', 'base', 'path')
-    EXTRA_KEYS = ('plant.model',)
+    EXTRA_KEYS = ('plant.model', 'plant.actuation')
 
     def __init__(self, **kwargs: Any) -> None:
         self._ref_wire: tuple[tuple[str, str], MessageWire] | None = None  # by frame ids
