@@ -235,3 +235,32 @@ def test_an_added_parameter_is_judged_on_the_residuals_correlation() -> None:
     smooth3 = np.convolve(white, np.ones(6) / 6, 'same')   # correlated over about 3 samples
     t_int = _noise_of([smooth3], dt, '').correlation_s
     assert 2.0 * dt < t_int < 4.0 * dt
+
+
+@pytest.mark.parametrize('robot, params', [
+    ('mujoco_skid_steer.yaml', []), ('mujoco_paper_robot.yaml', PAPER_ON_SERVOS)],
+    ids=['skid_steer', 'paper_robot'])
+def test_validate_on_each_mujoco_robot_predicts_coupled_and_offset_ism(
+        tmp_path: Path, capsys: pytest.CaptureFixture, robot: str, params: list) -> None:
+    """
+    --validate of 60 s closed-loop circles on MuJoCo: coupled within 1.5x, offset_ism 5 mm.
+
+    The excitation log and both runs are the physics robot's (fsmc sim --excite,
+    --controller), the predictions the identified base's.
+    """
+    config = ['--config', robot, *params]
+    bag = tmp_path / 'excite'
+    assert main(['sim', *config, '--excite', '1', '--out', str(bag)]) == 0
+    steady = {}
+    for law in ('coupled', 'offset_ism'):
+        run = tmp_path / law
+        assert main(['sim', *config, '--trajectory', 'circle', '--duration', '60',
+                     '--controller', law, '--out', str(run)]) == 0
+        capsys.readouterr()
+        rc, got, err = _identify(capsys, str(bag), *config, '--validate', str(run))
+        assert rc == 0, err
+        steady[law] = got['validation']['metrics']['steady_position_error']
+    print(robot, steady)
+    c, o = steady['coupled'], steady['offset_ism']
+    assert 1 / 1.5 <= c['predicted'] / c['measured'] <= 1.5, steady
+    assert abs(o['predicted'] - o['measured']) <= 0.005, steady
