@@ -51,32 +51,6 @@ def _wait_gone(pid, timeout):
     pytest.fail(f'the background compile {pid} still ran after {timeout} s')
 
 
-def test_cold_sim_runs_interpreted_compiles_in_the_background_then_runs_compiled(tmp_path):
-    env = _env(tmp_path)
-    sim = ['sim', '--json', '--duration', '1.0']
-    first = _fsmc(sim, env)
-    assert first.returncode == 0, first.stderr
-    assert INTERPRETED_LINE in first.stderr
-    assert 'compiling it in the background' in first.stderr
-    pid = int(first.stderr.split('(pid ')[1].split(',')[0])
-    _wait_gone(pid, 600)
-    (kernel_dir,) = (tmp_path / 'xdg' / 'fsmc_ros' / 'numba').glob('kernel-*')
-    assert (kernel_dir / 'ready-run_serial').is_file()
-    assert (kernel_dir / 'ready-passes').is_file()
-    assert not (kernel_dir / compiled.LOCK).exists()
-    assert any(p.suffix == '.nbi' for p in kernel_dir.rglob('*'))  # numba's index files
-    assert len(list((tmp_path / 'xdg' / 'fsmc_ros' / 'fuzzy').glob('surface-*.npy'))) == 1
-    log = (kernel_dir / compiled.LOG).read_text()
-    assert 'compiling the single-run kernel, once per install' in log and 'done' in log
-    times = json.loads((tmp_path / 'xdg' / 'fsmc_ros' / 'numba' / 'compile-times.json')
-                       .read_text())
-    assert times['run_serial'] > 0.0
-    warm = _fsmc(sim, env)
-    assert warm.returncode == 0, warm.stderr
-    assert INTERPRETED_LINE not in warm.stderr and 'compiling' not in warm.stderr
-    assert json.loads(warm.stdout) == json.loads(first.stdout)
-
-
 def test_cold_sim_without_background_compile_says_so(tmp_path):
     out = _fsmc(['sim', '--json', '--duration', '0.5'],
                 _env(tmp_path, FSMC_BACKGROUND_COMPILE='0'))
@@ -312,37 +286,62 @@ log.write(f'parent {os.getpid()}\\n')
 '''
 
 
-def test_a_study_then_a_tuning_compile_in_the_parent_before_their_workers(tmp_path):
+def test_a_first_sim_a_study_then_a_tuning_on_one_cold_cache(tmp_path):
     """
-    On one cold cache: a study compiles its kernel, then a tuning the single-run kernel.
+    One cold cache, as a new install meets it (each kernel compiled once, in one test).
 
-    Each in the parent, before its first worker is forked; a second study on that cache
-    compiles nothing and says nothing of it.
+    A first sim runs interpreted and compiles the single-run kernel in the background, then
+    runs compiled with the same figures. A study then compiles its kernel in the parent,
+    before its first worker is forked; a tuning compiles nothing (the single-run kernel is
+    there) in the parent or its workers; a second study compiles nothing and says nothing.
     """
     env = _env(tmp_path)
-    log = tmp_path / 'events.log'
-    out = subprocess.run([sys.executable, '-c', STUDY_THEN_TUNE, str(log)], env=env,
+    sim = ['sim', '--json', '--duration', '1.0']
+    first = _fsmc(sim, env)
+    assert first.returncode == 0, first.stderr
+    assert INTERPRETED_LINE in first.stderr
+    assert 'compiling it in the background' in first.stderr
+    pid = int(first.stderr.split('(pid ')[1].split(',')[0])
+    _wait_gone(pid, 600)
+    (kernel_dir,) = (tmp_path / 'xdg' / 'fsmc_ros' / 'numba').glob('kernel-*')
+    assert (kernel_dir / 'ready-run_serial').is_file()
+    assert (kernel_dir / 'ready-passes').is_file()
+    assert not (kernel_dir / compiled.LOCK).exists()
+    assert any(p.suffix == '.nbi' for p in kernel_dir.rglob('*'))  # numba's index files
+    assert len(list((tmp_path / 'xdg' / 'fsmc_ros' / 'fuzzy').glob('surface-*.npy'))) == 1
+    log = (kernel_dir / compiled.LOG).read_text()
+    assert 'compiling the single-run kernel, once per install' in log and 'done' in log
+    times = json.loads((tmp_path / 'xdg' / 'fsmc_ros' / 'numba' / 'compile-times.json')
+                       .read_text())
+    assert times['run_serial'] > 0.0
+    warm = _fsmc(sim, env)
+    assert warm.returncode == 0, warm.stderr
+    assert INTERPRETED_LINE not in warm.stderr and 'compiling' not in warm.stderr
+    assert json.loads(warm.stdout) == json.loads(first.stdout)
+    # the study's kernel is cold: compiled in the parent before its workers fork
+    events = tmp_path / 'events.log'
+    out = subprocess.run([sys.executable, '-c', STUDY_THEN_TUNE, str(events)], env=env,
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
     assert 'compiling the study kernel, once per install' in out.stderr
-    assert 'compiling the single-run kernel, once per install' in out.stderr
-    lines = [line.split() for line in log.read_text().splitlines()]
+    assert 'compiling the single-run kernel' not in out.stderr   # the sim compiled it
+    lines = [line.split() for line in events.read_text().splitlines()]
     split = lines.index(['tune'])
-    for part, kernel, forks_wanted in ((lines[:split], 'run_laws_serial', 2),
-                                       (lines[split + 1:], 'run_serial', None)):
-        parent = next(int(w[1]) for w in part if w[0] == 'parent')
-        forks = [i for i, w in enumerate(part) if w[0] == 'fork']
-        compiles = [i for i, w in enumerate(part) if w[0] == 'compile']
-        if forks_wanted is not None:
-            assert len(forks) == forks_wanted  # two chunks, two worker processes
-        assert forks and compiles and max(compiles) < min(forks), kernel
-        assert {int(part[i][1]) for i in compiles} == {parent}
-        assert kernel in {part[i][2] for i in compiles}  # the workers' kernel
+    study, tuning = lines[:split], lines[split + 1:]
+    parent = next(int(w[1]) for w in study if w[0] == 'parent')
+    forks = [i for i, w in enumerate(study) if w[0] == 'fork']
+    compiles = [i for i, w in enumerate(study) if w[0] == 'compile']
+    assert len(forks) == 2   # two chunks, two worker processes
+    assert compiles and max(compiles) < min(forks)
+    assert {int(study[i][1]) for i in compiles} == {parent}
+    assert 'run_laws_serial' in {study[i][2] for i in compiles}   # the workers' kernel
+    assert [w for w in tuning if w[0] == 'fork'], tuning   # it did fork its workers
+    assert not [w for w in tuning if w[0] == 'compile'], tuning
     # the second study on this cache compiles nothing and says nothing of it
-    log.unlink()
-    again = subprocess.run([sys.executable, '-c', STUDY, str(log)], env=env,
+    events.unlink()
+    again = subprocess.run([sys.executable, '-c', STUDY, str(events)], env=env,
                            capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr
     assert 'compiling' not in again.stderr
-    assert not [w for w in (line.split() for line in log.read_text().splitlines())
+    assert not [w for w in (line.split() for line in events.read_text().splitlines())
                 if w[0] == 'compile']
