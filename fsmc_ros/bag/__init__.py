@@ -22,11 +22,34 @@ Public API::
     BagError
 """
 
-from .arrays import read_arrays, read_topic_arrays
+from importlib import import_module
+from typing import Any
+
 from .errors import BagError
-from .reader import BagReader, open_bag, TopicInfo
-from .recover import recover
-from .writer import BagWriter, default_qos
+
+# Loaded on first use (PEP 562): the mcap library, yaml and the readers cost a command that
+# writes or reads no bag (a first ``fsmc sim``) a fifth of a second.
+_LAZY = {'read_arrays': 'arrays', 'read_topic_arrays': 'arrays', 'BagReader': 'reader',
+         'open_bag': 'reader', 'TopicInfo': 'reader', 'recover': 'recover',
+         'BagWriter': 'writer', 'default_qos': 'writer'}
 
 __all__ = ['BagError', 'BagReader', 'BagWriter', 'TopicInfo', 'default_qos', 'open_bag',
            'read_arrays', 'read_topic_arrays', 'recover']
+
+
+def __getattr__(name: str) -> Any:
+    """Return a public name, or a submodule, importing its module on first use."""
+    if name in _LAZY:
+        value = getattr(import_module(f'{__name__}.{_LAZY[name]}'), name)
+        globals()[name] = value
+        return value
+    try:
+        return import_module(f'{__name__}.{name}')
+    except ModuleNotFoundError as exc:
+        if exc.name != f'{__name__}.{name}':
+            raise   # the submodule exists; something it imports does not
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -7,12 +7,9 @@ import json
 import sys
 from typing import Any
 
-from fsmc_ros.analysis.plots import plot_runs_report
-from fsmc_ros.analysis.run import load_run
 from fsmc_ros.bag import BagError
 from fsmc_ros.commands.report import (add_param_arg, overrides_of, params_text,
                                       print_metrics, UsageError)
-from fsmc_ros.studies.cluster import check_scheduler, Executor
 
 
 def _config_for(run: Any, explicit: Any,
@@ -55,6 +52,7 @@ def analyze_bag(task: tuple[Any, ...]) -> tuple[dict[str, Any], str, Any]:
     """
     from fsmc_ros.core.simulation import disturbance_window
     bag, tolerant, remap, explicit, overrides, threshold, keep = task
+    from fsmc_ros.analysis.run import load_run
     run = load_run(bag, tolerant=tolerant, remap=remap)
     config, source = _config_for(run, explicit, overrides)
     if threshold is None:
@@ -86,6 +84,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         remap = parse_remap(getattr(args, 'remap', None))
         tasks = [(str(bag), args.tolerant, remap, explicit, overrides, args.threshold,
                   bool(args.plots)) for bag in args.bags]
+        from fsmc_ros.studies.cluster import check_scheduler, Executor
         with Executor(check_scheduler(args.scheduler), args.jobs or 1) as executor:
             outputs = executor.map(analyze_bag, tasks, progress)
     except BagError as exc:
@@ -100,6 +99,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         # with --json on stderr, so that stdout keeps the keys of `fsmc sim --json`
         print(f'config of {bag}: {source}', file=sys.stderr if args.json else sys.stdout)
     if args.plots:
+        from fsmc_ros.analysis.plots import plot_runs_report
         written, skipped = plot_runs_report(runs, args.plots)
         if not args.json:
             for line in skipped:

@@ -14,7 +14,7 @@ import sys
 from typing import Any
 from collections.abc import Callable
 
-from fsmc_ros.bag import BagError, BagReader, recover
+from fsmc_ros.bag import BagError
 from fsmc_ros.bag.playback import add_replay_arguments
 from fsmc_ros.commands.report import add_param_arg, overrides_of, UsageError
 
@@ -49,7 +49,7 @@ def _strip(text: str, suffix: str) -> str:
     return text[:-len(suffix)] if text.endswith(suffix) else text
 
 
-def format_info(reader: BagReader) -> str:
+def format_info(reader: Any) -> str:
     """Return what ``ros2 bag info`` prints for an open bag (services listed apart)."""
     topics = [t for _, t in sorted(reader.topics.items()) if not t.service]
     services = [t for _, t in sorted(reader.topics.items()) if t.service]
@@ -79,6 +79,7 @@ def format_info(reader: BagReader) -> str:
 @_guarded
 def bag_info(args: argparse.Namespace) -> int:
     """Print topics, types, counts, duration, start and end of a bag."""
+    from fsmc_ros.bag import BagReader
     with BagReader(args.bag, tolerant=getattr(args, 'tolerant', False)) as reader:
         print(format_info(reader))
     return 0
@@ -87,6 +88,7 @@ def bag_info(args: argparse.Namespace) -> int:
 @_guarded
 def bag_recover(args: argparse.Namespace) -> int:
     """Rescue every complete message of a killed recording into a finished bag."""
+    from fsmc_ros.bag import recover
     counts = recover(args.broken, args.out)
     for topic, count in sorted(counts.items()):
         print(f'  {topic}: {count}')

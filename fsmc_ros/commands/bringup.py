@@ -12,7 +12,7 @@ import numpy as np
 from fsmc_ros.commands.report import (add_param_arg, config_of, report_run,
                                       scenario_options, UsageError)
 from fsmc_ros.core.trajectory import PATHS
-from fsmc_ros.graph import GraphError, run_graph
+from fsmc_ros.graph.plan import GraphError
 
 
 def _namespace(text: str) -> str:
@@ -69,6 +69,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     if path:
         config = _route_config(config, path, args.duration)
     try:
+        from fsmc_ros.graph.run import run_graph
         result = run_graph(config, args.mode, record=args.record, namespace=args.namespace,
                            path_file=path, live_view=live_view)
     except GraphError as exc:

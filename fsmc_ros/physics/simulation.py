@@ -18,11 +18,16 @@ from fsmc_ros.core.path_sim import PathRun, simulate_path as core_simulate_path
 from fsmc_ros.core.simulation import simulate as core_simulate
 from fsmc_ros.core.simulation import SimResult, simulate_interpreted
 from fsmc_ros.core.trajectory import Trajectory
-from fsmc_ros.physics.plant import MujocoPlant
 
 
-def make_plant(config: Config) -> MujocoPlant:
-    """Build the MuJoCo plant of ``config`` with its disturbances."""
+def make_plant(config: Config) -> Any:
+    """
+    Build the MuJoCo plant of ``config`` with its disturbances (a ``MujocoPlant``).
+
+    MuJoCo is imported here, not with the module: a run on another plant model (a first
+    ``fsmc sim``) does not load the engine (0.18 s of the CLI's start on the 2-core VM).
+    """
+    from fsmc_ros.physics.plant import MujocoPlant
     return MujocoPlant(config, Disturbance(config.disturbance))
 
 
