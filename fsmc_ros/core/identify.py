@@ -533,12 +533,12 @@ def residual_noise(logs: Sequence[VelocityLog], predicted: Sequence[dict[str, np
 
     The residual r = y - yhat of the replay (after the fit's moving average for wheel
     odometry) where the command is constant and not zero (a base at rest does not jitter)
-    and the replay has settled (within a share of
-    the axis's spread of its final value for the rest of that
-    command, runs of at least :data:`RESIDUAL_SEGMENT_S`; the tightest tolerance of
-    :data:`RESIDUAL_SETTLED` that finds :data:`RESIDUAL_MIN_S`): what the base does that no
-    command explains (a contact's jitter), without the model's error on the transients of
-    the excitation, which a closed-loop run on smooth commands does not have (doc/identify.md).
+    and the replay has settled (within a share of the axis's spread of its final value for
+    the rest of that command, runs of at least :data:`RESIDUAL_SEGMENT_S`; the tightest
+    tolerance of :data:`RESIDUAL_SETTLED` that finds :data:`RESIDUAL_MIN_S`): what the base
+    does that no command explains (a contact's jitter), without the model's error on the
+    transients of the excitation, which a closed-loop run on smooth commands does not have
+    (doc/identify.md).
     With less than :data:`RESIDUAL_MIN_S` of such samples, the held-out third whole (an upper
     bound: the model's error on the transients included). The RMS is about each run's mean
     (a constant offset is a bias, not noise), pooled; the bandwidth B = 1 / (4 T), T the

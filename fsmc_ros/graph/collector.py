@@ -176,10 +176,9 @@ class Collector:
             for status in array.status:
                 if status.name != 'recorder':
                     continue
-                have = {kv.key[:-len(' publishers')]: kv.value for kv in status.values
-                        if kv.key.endswith(' publishers')}
-                return [t for t in topics if not have.get(resolve(t), '0').isdigit()
-                        or int(have.get(resolve(t), '0')) < 1]
+                have = {kv.key[:-len(' publishers')]: int(kv.value) for kv in status.values
+                        if kv.key.endswith(' publishers') and kv.value.isdigit()}
+                return [t for t in topics if have.get(resolve(t), 0) < 1]
         return list(topics)
 
     def parameter_client(self, node_name: str, timeout: float = 10.0) -> Any:

@@ -34,6 +34,9 @@ from rclpy.qos import QoSProfile
 from rclpy.time import Time
 
 MODES = ('realtime', 'lockstep')
+# What PlantParams.commands_velocity reads: a node whose limits or profile depend on whether
+# /cmd_vel drives the plant (controller_limits) declares both, never one of them.
+PLANT_KIND_KEYS = ('plant.model', 'plant.actuation')
 
 
 @dataclasses.dataclass(frozen=True)

@@ -63,7 +63,7 @@ from fsmc_ros.core.path_sim import arrival_caps
 from fsmc_ros.core.params import Config
 from fsmc_ros.core.trajectory import advance_reference
 from fsmc_ros import topics as tp
-from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam
+from fsmc_ros.nodes.base import FsmcLifecycleNode, NodeParam, PLANT_KIND_KEYS
 from fsmc_ros.nodes.messages import (BadInput, make_array, ns_to_seconds, quaternion_to_yaw,
                                      stamp_to_ns)
 from fsmc_ros.nodes.process import run_node
@@ -105,7 +105,7 @@ class KinematicControllerNode(FsmcLifecycleNode):
     NODE_NAME = 'kinematic_controller'
     SECTIONS = ('robot', 'kinematic', 'fuzzy', 'limits', 'base', 'path')
     # v_r: the arrival speed cap of a route
-    EXTRA_KEYS = ('scenario.dt', 'plant.model', 'plant.actuation', 'scenario.v_r')
+    EXTRA_KEYS = ('scenario.dt', *PLANT_KIND_KEYS, 'scenario.v_r')
     # The fuzzy control surface is precomputed at start (about a second): not at runtime.
     READ_ONLY = ('fuzzy.s2_range', 'fuzzy.s2_dot_range', 'fuzzy.g_range',
                  'fuzzy.universe_points', 'fuzzy.surface_points')

@@ -69,7 +69,7 @@ from fsmc_ros.core.simulation import build_trajectory, step_count, time_scale_no
 from fsmc_ros.core.trajectory import (Reference, TimeScale, Trajectory,
                                       trajectory_from_scenario)
 from fsmc_ros import topics as tp
-from fsmc_ros.nodes.base import FsmcNode, NodeParam
+from fsmc_ros.nodes.base import FsmcNode, NodeParam, PLANT_KIND_KEYS
 from fsmc_ros.nodes.messages import (BadInput, ns_to_seconds, ns_to_stamp, quaternion_to_yaw,
                                      seconds_to_ns, yaw_to_quaternion)
 from fsmc_ros.nodes.process import run_node
@@ -107,7 +107,7 @@ class TrajectoryGeneratorNode(FsmcNode):
     NODE_NAME = 'trajectory_generator'
     # robot, limits, base: the re-timing, and a route's profile within the limits
     SECTIONS = ('scenario', 'robot', 'limits', 'base', 'path')
-    EXTRA_KEYS = ('plant.model', 'plant.actuation')
+    EXTRA_KEYS = PLANT_KIND_KEYS
 
     def __init__(self, **kwargs: Any) -> None:
         self._ref_wire: tuple[tuple[str, str], MessageWire] | None = None  # by frame ids

@@ -720,17 +720,21 @@ def render_params(result: TuneResult, source: str | None = None, config: Config 
     from fsmc_ros.core.config import find_config, render_yaml
     b, before = result.laws[result.best], result.validation_before
     s = result.settings
-    gains = ', '.join(f'{n} = {g:.6g}' for n, g in b.gains.items())
+    written = result.config if config is None else config
+    law = written.kinematic.law
+    # the gains in the file (the tune's best, or the set chosen among its finalists)
+    gains = ', '.join(f'{n} = {getattr(written.kinematic, n):.6g}' for n in TUNED_GAINS[law])
     header = '\n'.join([
         f'Gains tuned by fsmc tune from {source or "the default config"} (seed {s["seed"]}, '
         f'budget {s["budget"]} x {s["runs"]} runs).',
-        f'law {result.best} (was {s["law_before"]}): {gains}',
-        f'validation ({s["validation_runs"]} runs, seed {s["validation_seed"]}): cost '
+        f'law {law} (was {s["law_before"]}): {gains}',
+        ('' if config is None else "the tune's best, ")
+        + f'validation ({s["validation_runs"]} runs, seed {s["validation_seed"]}): cost '
         f'{before["cost"]:.4f} -> {b.validation_after["cost"]:.4f}, success '
         f'{100 * (1 - before["failure_rate"]):.1f} % -> '
         f'{100 * (1 - b.validation_after["failure_rate"]):.1f} %',
         'Cost and search: doc/tuning.md.'] + ([note] if note else []))
-    text = render_yaml(result.config if config is None else config, header)
+    text = render_yaml(written, header)
     if source is not None:
         data = yaml.safe_load(find_config(source).read_text(encoding='utf-8'))
         # The config's own sections are all in /** (load_config merged them into the
