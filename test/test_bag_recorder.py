@@ -20,6 +20,8 @@ from conftest import DEADLINE_S, wait_recorder, wait_recording  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr, recover  # noqa: E402
 from fsmc_ros.bench.bag import bench_recorder, start_recorder  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 ENV = dict(os.environ)
 # names no other test of the tree publishes, so parallel runs cannot add messages; each
 # test adds a suffix of its own: a stopped or killed recorder's reader can linger in the

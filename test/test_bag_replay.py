@@ -11,11 +11,14 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 from geometry_msgs.msg import Twist  # noqa: E402
+import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from fsmc_ros.bag import BagWriter, cdr  # noqa: E402
+
+pytestmark = pytest.mark.graph
 
 T0 = 1_700_000_000_000_000_000  # [ns]
 TOPIC = '/fsmc_bag_replay_test/cmd_vel'  # a name no other test of the tree uses

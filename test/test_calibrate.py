@@ -16,6 +16,8 @@ pytest.importorskip('rclpy')
 
 from fsmc_ros.cli import main  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 ROOT = Path(__file__).resolve().parents[1]
 REAL_BASE = str(ROOT / 'config' / 'real_base.yaml')
 # Fast DDS takes domains up to 232: the shared plant's, the creeping one's, the whole run's

@@ -97,6 +97,7 @@ def test_identify_sets_p_over_the_config_the_fit_starts_from(excitation_bag, tmp
     assert 'omega_gain' in got['not_identifiable'] and 'wheel odometry' in err
 
 
+@pytest.mark.graph
 def test_bringup_runs_the_graph_with_p():
     argv = ['bringup', '--mode', 'lockstep', '--duration', '0.2', *FAST, '-p',
             'kinematic.k:=5', '--json']

@@ -333,6 +333,7 @@ def test_residual_noise_of_a_jittering_base(tmp_path: Path) -> None:
     assert 'identified_residual:' in out.read_text() and load_config(str(out)) == result.config
 
 
+@pytest.mark.graph
 def test_excitation_node_watchdogs(monkeypatch: pytest.MonkeyPatch) -> None:
     """The node holds the base until /odom, follows the sequence, stops outside the radius."""
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -136,7 +136,9 @@ def test_validate_predicts_the_closed_loop(tmp_path: Path,
                              str(run))
     assert rc == 0, err
     assert got['structure'] == 'second_order+drift'
-    rows = got['validation']['metrics']
+    (validation,) = got['validation']
+    assert validation['bag'] == str(run) and validation['law'] == 'coupled'
+    rows = validation['metrics']
     assert set(rows) == {'steady_position_error', 'convergence_time_before_s',
                          'max_abs_v_c', 'max_abs_omega_c'}
     steady = rows['steady_position_error']
@@ -251,15 +253,17 @@ def test_validate_on_each_mujoco_robot_predicts_coupled_and_offset_ism(
     config = ['--config', robot, *params]
     bag = tmp_path / 'excite'
     assert main(['sim', *config, '--excite', '1', '--out', str(bag)]) == 0
-    steady = {}
-    for law in ('coupled', 'offset_ism'):
-        run = tmp_path / law
+    laws = ('coupled', 'offset_ism')
+    for law in laws:
         assert main(['sim', *config, '--trajectory', 'circle', '--duration', '60',
-                     '--controller', law, '--out', str(run)]) == 0
-        capsys.readouterr()
-        rc, got, err = _identify(capsys, str(bag), *config, '--validate', str(run))
-        assert rc == 0, err
-        steady[law] = got['validation']['metrics']['steady_position_error']
+                     '--controller', law, '--out', str(tmp_path / law)]) == 0
+    capsys.readouterr()
+    # one fit, both runs predicted (--validate repeated), in the order given
+    rc, got, err = _identify(capsys, str(bag), *config, '--validate', str(tmp_path / laws[0]),
+                             '--validate', str(tmp_path / laws[1]))
+    assert rc == 0, err
+    assert [v['law'] for v in got['validation']] == list(laws)
+    steady = {v['law']: v['metrics']['steady_position_error'] for v in got['validation']}
     print(robot, steady)
     c, o = steady['coupled'], steady['offset_ism']
     assert 1 / 1.5 <= c['predicted'] / c['measured'] <= 1.5, steady

@@ -12,6 +12,8 @@ pytest.importorskip('mujoco')
 from fsmc_ros.core.config import load_config  # noqa: E402
 from fsmc_ros.physics.simulation import simulate  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 HERE = os.path.dirname(__file__)
 PAPER_ROBOT = os.path.join(HERE, '..', 'config', 'mujoco_paper_robot.yaml')
 SKID_STEER = os.path.join(HERE, '..', 'config', 'mujoco_skid_steer.yaml')
@@ -31,7 +33,6 @@ def _assert_equal_runs(result, offline, names):
             assert result.metrics[key] == value, key
 
 
-@pytest.mark.graph
 def test_lockstep_skid_steer_on_physics_equals_offline():
     from fsmc_ros.graph import run_graph
     config = load_config(SKID_STEER, {'scenario.duration': 2.0})
@@ -46,7 +47,6 @@ def test_lockstep_skid_steer_on_physics_equals_offline():
     assert offline.metrics()['final_true_position_error'] is not None
 
 
-@pytest.mark.graph
 def test_lockstep_paper_robot_on_physics_equals_offline():
     # the paper's whole chain: kinematic -> dynamic controller -> motors on contact
     from fsmc_ros.graph import run_graph

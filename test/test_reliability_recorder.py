@@ -30,6 +30,8 @@ import yaml  # noqa: E402
 from conftest import DEADLINE_S, wait_recorder, wait_recording  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 ENV = dict(os.environ)
 TOPIC = '/fsmc_rel_rec/samples'  # + a suffix per test: a killed recorder's reader lingers
 DIAG = '/diagnostics'

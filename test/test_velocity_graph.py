@@ -22,6 +22,8 @@ LOCKSTEP_DOMAIN = 47
 CLI_DOMAIN = 48
 NODES_DOMAIN = 49
 
+pytestmark = pytest.mark.graph
+
 
 def _env(domain):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
@@ -50,7 +52,6 @@ def _assert_same_metrics(got, expected, scenario=True):
             assert got[key] == value, (key, got[key], value)
 
 
-@pytest.mark.graph
 def test_lockstep_velocity_graph_equals_offline_simulation():
     from fsmc_ros.graph import run_graph
     config = load_config(REAL_BASE, {'scenario.duration': 2.0})
@@ -83,7 +84,6 @@ def test_lockstep_velocity_graph_equals_offline_simulation():
     assert result.metrics['max_abs_tau'] is None and result.metrics['control_effort'] is None
 
 
-@pytest.mark.graph
 def test_lockstep_skid_base_with_every_base_class_equals_offline_simulation():
     # skid_base: offset_ism, v_gain, omega_gain, icr_offset, stiction, bias, truth odometry
     from fsmc_ros.graph import run_graph
@@ -106,7 +106,6 @@ def test_lockstep_skid_base_with_every_base_class_equals_offline_simulation():
             assert result.metrics[key] == value, key
 
 
-@pytest.mark.graph
 def test_bringup_record_and_analyze_of_the_velocity_base_equal_fsmc_sim(tmp_path):
     from fsmc_ros.bag import BagReader
     bag = tmp_path / 'rec'

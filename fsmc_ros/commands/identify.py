@@ -147,8 +147,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         result = identify(logs, config, model=args.model)
     except IdentificationError as exc:
         raise UsageError(str(exc)) from None
-    validation = (validate(result, args.validate, args.tolerant, remap)
-                  if args.validate else None)
+    validations = [validate(result, bag, args.tolerant, remap) for bag in args.validate or ()]
     for line in result.warnings:
         print(f'fsmc: warning: {line}', file=sys.stderr)
     if args.out:
@@ -160,12 +159,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
     written = _plot(result, args.plots) if args.plots else []
     if args.json:
         out = result.to_dict()
-        if validation is not None:
-            out['validation'] = validation
+        if validations:
+            out['validation'] = validations
         print(json.dumps(out, sort_keys=True))
         return 0
     _print(result, list(args.bags), source, args.out, args.model is not None)
-    if validation is not None:
+    for validation in validations:
         _print_validation(validation)
     if written:
         print(f'wrote {len(written)} figure files to {args.plots}')
@@ -245,9 +244,11 @@ def add_parser(sub: Any) -> None:
                    help='read unfinished bags (recover complete chunks)')
     p.add_argument('--model', metavar='NAME', help='fit this structure only instead of '
                    'choosing by held-out BIC: ' + ', '.join(_structures()))
-    p.add_argument('--validate', metavar='BAG2', help="a closed-loop run of the package's "
-                   'controller on the same base (with its recorded config): predict its '
-                   'metrics on the identified base and print them against the measured')
+    p.add_argument('--validate', metavar='BAG2', action='append',
+                   help="a closed-loop run of the package's controller on the same base (with "
+                   'its recorded config): predict its metrics on the identified base and '
+                   'print them against the measured; repeatable (one fit, each run '
+                   'predicted; --json: the list validation)')
     p.set_defaults(func=cmd_identify)
 
 
