@@ -276,8 +276,7 @@ from fsmc_ros.studies.study import run_study
 run_study(runs=501, seed=1, duration=0.05, dt=0.001, jobs=2, progress=False)
 log.write(f'parent {os.getpid()}\\n')
 '''
-STUDY_THEN_TUNE = STUDY + '''
-log.write('tune\\n')
+TUNE = STUDY.split('from fsmc_ros.studies.study')[0] + '''
 from fsmc_ros.core.config import load_config
 from fsmc_ros.studies.tune import tune
 tune(load_config(), budget=5, runs=4, validation_runs=4, jobs=2, progress=False,
@@ -286,14 +285,20 @@ log.write(f'parent {os.getpid()}\\n')
 '''
 
 
+def _events(path):
+    return [line.split() for line in path.read_text().splitlines()]
+
+
 def test_a_first_sim_a_study_then_a_tuning_on_one_cold_cache(tmp_path):
     """
     One cold cache, as a new install meets it (each kernel compiled once, in one test).
 
-    A first sim runs interpreted and compiles the single-run kernel in the background, then
-    runs compiled with the same figures. A study then compiles its kernel in the parent,
-    before its first worker is forked; a tuning compiles nothing (the single-run kernel is
-    there) in the parent or its workers; a second study compiles nothing and says nothing.
+    A first sim runs interpreted and starts compiling the single-run kernel in the
+    background; a study started at once compiles its own kernel in the parent (on the other
+    core, beside the background compile), before its first worker is forked. Then the sim
+    runs compiled with the same figures, a tuning compiles nothing (the single-run kernel is
+    there) in the parent or its workers, and a second study compiles nothing and says
+    nothing.
     """
     env = _env(tmp_path)
     sim = ['sim', '--json', '--duration', '1.0']
@@ -302,6 +307,20 @@ def test_a_first_sim_a_study_then_a_tuning_on_one_cold_cache(tmp_path):
     assert INTERPRETED_LINE in first.stderr
     assert 'compiling it in the background' in first.stderr
     pid = int(first.stderr.split('(pid ')[1].split(',')[0])
+    # the study's kernel is cold: compiled in the parent before its workers fork
+    events = tmp_path / 'events.log'
+    out = subprocess.run([sys.executable, '-c', STUDY, str(events)], env=env,
+                         capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr
+    assert 'compiling the study kernel, once per install' in out.stderr
+    study = _events(events)
+    parent = next(int(w[1]) for w in study if w[0] == 'parent')
+    forks = [i for i, w in enumerate(study) if w[0] == 'fork']
+    compiles = [i for i, w in enumerate(study) if w[0] == 'compile']
+    assert len(forks) == 2   # two chunks, two worker processes
+    assert compiles and max(compiles) < min(forks)
+    assert {int(study[i][1]) for i in compiles} == {parent}
+    assert 'run_laws_serial' in {study[i][2] for i in compiles}   # the workers' kernel
     _wait_gone(pid, 600)
     (kernel_dir,) = (tmp_path / 'xdg' / 'fsmc_ros' / 'numba').glob('kernel-*')
     assert (kernel_dir / 'ready-run_serial').is_file()
@@ -318,23 +337,13 @@ def test_a_first_sim_a_study_then_a_tuning_on_one_cold_cache(tmp_path):
     assert warm.returncode == 0, warm.stderr
     assert INTERPRETED_LINE not in warm.stderr and 'compiling' not in warm.stderr
     assert json.loads(warm.stdout) == json.loads(first.stdout)
-    # the study's kernel is cold: compiled in the parent before its workers fork
-    events = tmp_path / 'events.log'
-    out = subprocess.run([sys.executable, '-c', STUDY_THEN_TUNE, str(events)], env=env,
+    # the tuning runs the single-run kernel the sim compiled: nothing to compile anywhere
+    events.unlink()
+    out = subprocess.run([sys.executable, '-c', TUNE, str(events)], env=env,
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
-    assert 'compiling the study kernel, once per install' in out.stderr
-    assert 'compiling the single-run kernel' not in out.stderr   # the sim compiled it
-    lines = [line.split() for line in events.read_text().splitlines()]
-    split = lines.index(['tune'])
-    study, tuning = lines[:split], lines[split + 1:]
-    parent = next(int(w[1]) for w in study if w[0] == 'parent')
-    forks = [i for i, w in enumerate(study) if w[0] == 'fork']
-    compiles = [i for i, w in enumerate(study) if w[0] == 'compile']
-    assert len(forks) == 2   # two chunks, two worker processes
-    assert compiles and max(compiles) < min(forks)
-    assert {int(study[i][1]) for i in compiles} == {parent}
-    assert 'run_laws_serial' in {study[i][2] for i in compiles}   # the workers' kernel
+    assert 'compiling' not in out.stderr
+    tuning = _events(events)
     assert [w for w in tuning if w[0] == 'fork'], tuning   # it did fork its workers
     assert not [w for w in tuning if w[0] == 'compile'], tuning
     # the second study on this cache compiles nothing and says nothing of it
@@ -343,5 +352,4 @@ def test_a_first_sim_a_study_then_a_tuning_on_one_cold_cache(tmp_path):
                            capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr
     assert 'compiling' not in again.stderr
-    assert not [w for w in (line.split() for line in events.read_text().splitlines())
-                if w[0] == 'compile']
+    assert not [w for w in _events(events) if w[0] == 'compile']
