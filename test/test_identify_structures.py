@@ -268,3 +268,40 @@ def test_validate_on_each_mujoco_robot_predicts_coupled_and_offset_ism(
     c, o = steady['coupled'], steady['offset_ism']
     assert 1 / 1.5 <= c['predicted'] / c['measured'] <= 1.5, steady
     assert abs(o['predicted'] - o['measured']) <= 0.005, steady
+
+
+FORKS: list[int] = []
+
+
+def test_the_structures_fitted_side_by_side_equal_those_of_one_process() -> None:
+    """
+    identify's workers fit each structure from its parent's fit, as one process does.
+
+    A stand-in fit (a function of the structure and its parent's values, and of the process
+    it ran in) shows what runs where: first_order in this process, the rest in two forked
+    workers, each from the fit of its parent.
+    """
+    import os
+    from fsmc_ros.core.identify import _Fit, _fit_structures
+    from fsmc_ros.core.structures import PARENT, STRUCTURES
+    os.register_at_fork(after_in_parent=lambda: FORKS.append(os.getpid()))
+
+    def fit_one(name: str, parent: _Fit | None) -> _Fit:
+        depth = 0 if parent is None else parent.values['depth'] + 1
+        assert (parent is None) == (name == 'first_order')
+        assert parent is None or parent.structure == PARENT[name]
+        return _Fit(name, depth, {'depth': depth, 'pid': os.getpid()}, {}, [], [], [], depth)
+    order = list(STRUCTURES)
+    serial = _fit_structures(order, fit_one, jobs=1)
+    assert not FORKS
+    side_by_side = _fit_structures(order, fit_one, jobs=2)
+    assert len(FORKS) == 2   # a pool of two workers
+    assert list(side_by_side) == list(serial) == order
+    for name in order:
+        assert side_by_side[name].values['depth'] == serial[name].values['depth']
+        assert serial[name].values['pid'] == os.getpid()
+        in_parent = side_by_side[name].values['pid'] == os.getpid()
+        assert in_parent == (name == 'first_order'), name
+    # one chain (--model) stays in this process
+    chain = _fit_structures(['first_order', 'second_order', 'second_order+drift'], fit_one, 2)
+    assert len(FORKS) == 2 and {f.values['pid'] for f in chain.values()} == {os.getpid()}

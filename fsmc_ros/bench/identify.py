@@ -34,7 +34,20 @@ def bench_identify(repeats: int = 2) -> dict[str, Any]:
     richest = 'second_order+breakaway+drift'
     t0 = time.perf_counter()
     rich_result = identify([rich_log], rich, model=richest)
+    richest_s = time.perf_counter() - t0
+    # what fsmc identify does by default: all eight structures, chosen by BIC; in one
+    # process, then with the two subtrees fitted side by side (one worker per CPU)
+    t0 = time.perf_counter()
+    identify([rich_log], rich, jobs=1)
+    serial_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    chosen = identify([rich_log], rich)
+    all_s = time.perf_counter() - t0
     return {'identify_60s_log_s': best, 'identify_60s_log_samples': result.samples,
             'identify_60s_fit_percent_omega': result.fit_percent_omega,
-            'identify_60s_log_richest_s': time.perf_counter() - t0,
-            'identify_60s_richest_fit_percent_omega': rich_result.fit_percent_omega}
+            'identify_60s_log_richest_s': richest_s,
+            'identify_60s_richest_fit_percent_omega': rich_result.fit_percent_omega,
+            'identify_60s_all_structures_s': all_s,
+            'identify_60s_all_structures_one_process_s': serial_s,
+            'identify_60s_all_structures_speedup': serial_s / all_s,
+            'identify_60s_all_structures_chosen': chosen.structure}

@@ -1116,8 +1116,65 @@ def _closed_loop(logs: Sequence[VelocityLog]) -> str:
     return ''
 
 
+# The fit of one structure in a forked worker of _fit_structures (set before the fork).
+_FIT_ONE: Any = None
+
+
+def _fit_task(name: str, parent: _Fit | None) -> _Fit:
+    """Fit structure ``name`` from its parent's fit in a worker (:func:`_fit_structures`)."""
+    return _FIT_ONE(name, parent)
+
+
+def _fit_structures(order: Sequence[str], fit_one: Any, jobs: int | None) -> dict[str, _Fit]:
+    """
+    Fit the structures ``order`` (parents first), each from its parent's fit: name -> fit.
+
+    The first (``first_order``) is fitted here; then each structure whose parent is fitted
+    goes to one of ``jobs`` forked workers (None: one per CPU), so that the two subtrees of
+    :data:`PARENT` are fitted side by side. The fits are those of one process (a fit
+    depends only on its parent's); a single chain (``--model``) stays in this process.
+    """
+    import os
+    global _FIT_ONE
+    fits: dict[str, _Fit] = {}
+    pending = list(order)
+    if pending and pending[0] not in PARENT:
+        fits[pending[0]] = fit_one(pending[0], None)
+        pending.pop(0)
+    import multiprocessing
+    jobs = (os.cpu_count() or 1) if jobs is None else max(1, int(jobs))
+    ready_at_once = sum(1 for n in pending if PARENT[n] in fits)
+    if jobs < 2 or ready_at_once < 2 or multiprocessing.current_process().daemon:
+        # (a pool's own worker may not fork workers of its own)
+        for name in pending:
+            fits[name] = fit_one(name, fits[PARENT[name]])
+        return fits
+    import queue
+    done: queue.Queue = queue.Queue()
+    _FIT_ONE = fit_one
+    try:
+        with multiprocessing.get_context('fork').Pool(min(jobs, len(pending))) as pool:
+            running = 0
+            while pending or running:
+                for name in [n for n in pending if PARENT[n] in fits]:
+                    pending.remove(name)
+                    pool.apply_async(_fit_task, (name, fits[PARENT[name]]),
+                                     callback=lambda fit: done.put(fit),
+                                     error_callback=lambda exc: done.put(exc))
+                    running += 1
+                got = done.get()
+                running -= 1
+                if isinstance(got, BaseException):
+                    raise got
+                fits[got.structure] = got
+    finally:
+        _FIT_ONE = None
+    return {name: fits[name] for name in order}
+
+
 def identify(logs: Sequence[VelocityLog], config: Config,
-             max_delay_s: float = MAX_DELAY_S, model: str | None = None) -> Identification:
+             max_delay_s: float = MAX_DELAY_S, model: str | None = None,
+             jobs: int | None = None) -> Identification:
     """
     Fit the velocity base of ``config`` to the logs; return an :class:`Identification`.
 
@@ -1125,7 +1182,8 @@ def identify(logs: Sequence[VelocityLog], config: Config,
     ``plant.substeps`` (the delay's resolution) and ``base.odometry`` (what ``/odom``
     reports). The logs must share one odometry period. Every structure of
     :data:`STRUCTURES` is fitted (with wheel odometry: :data:`WHEEL_STRUCTURES`) and the one
-    of least BIC on the held-out third chosen; ``model`` forces one.
+    of least BIC on the held-out third chosen; ``model`` forces one. ``jobs``: processes
+    the structures are fitted in (None: one per CPU; the same fits with any number).
     """
     logs = list(logs)
     dts = [log.dt for log in logs]
@@ -1170,8 +1228,9 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                           for log in logs])
     top_break = min(BREAKAWAY_SHARE * float(np.percentile(cmd, 95)),
                     BOUNDS['omega_breakaway'][1])
-    fits: dict[str, _Fit] = {}
-    for name in [n for n in STRUCTURES if n in wanted]:
+
+    def fit_structure(name: str, parent: _Fit | None) -> _Fit:
+        """Fit one structure from its parent's fit (None: first_order)."""
         names = [n for n in structure_parameters(name) if n not in hidden]
         second, breakaway, drift = STRUCTURES[name]
         linear = ('omega',) if drift else ('v', 'omega')
@@ -1186,7 +1245,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
 
             delay, result, costs = fitter.first_order(names, fixed)
         else:
-            parent = fits[PARENT[name]]
+            assert parent is not None
             fixed = {k: v for k, v in parent.values.items() if not k.startswith('_')}
             fixed.update({n: NEUTRAL[n] for n in parent.not_identifiable})
             delay = parent.delay
@@ -1216,7 +1275,9 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             fit.parameters += 1
         fit.costs = costs
         _score(fitter, fit)
-        fits[name] = fit
+        return fit
+
+    fits = _fit_structures([n for n in STRUCTURES if n in wanted], fit_structure, jobs)
     # a child that only adds the drift must not fit its parent's parameters better than the
     # parent did (the breakaway level's staircase has local minima): the parent is refitted
     # from the child's values without the drift, and kept if that is better
