@@ -69,3 +69,38 @@ def test_truncated_cdr_is_a_bag_error():
     for cut in range(4, len(data) - 1):
         with pytest.raises(cdr.BagError):
             cdr.decode('sensor_msgs/msg/JointState', data[:cut])
+
+
+def test_row_encoder_rows_equal_encode_of_each_message():
+    """RowEncoder: a sample's layout, the numeric columns set per row, as encode() writes."""
+    rng = np.random.default_rng(7)
+    rows = 5
+    sample = cdr.zero_message('nav_msgs/msg/Odometry')
+    sample['header'] = {'stamp': {'sec': 0, 'nanosec': 0}, 'frame_id': 'odom'}
+    sample['child_frame_id'] = 'base_link'
+    sec = rng.integers(0, 2 ** 31 - 1, rows)
+    nanosec = rng.integers(0, 10 ** 9, rows)
+    x, wz = rng.normal(size=rows), rng.normal(size=rows)
+    covariance = rng.normal(size=(rows, 36))
+    got = cdr.RowEncoder('nav_msgs/msg/Odometry', sample).encode_rows(
+        {'header.stamp.sec': sec, 'header.stamp.nanosec': nanosec, 'pose.pose.position.x': x,
+         'twist.twist.angular.z': wz, 'pose.covariance': covariance}, rows)
+    for i in range(rows):
+        msg = cdr.decode('nav_msgs/msg/Odometry', cdr.encode('nav_msgs/msg/Odometry', sample))
+        msg['header']['stamp'] = {'sec': int(sec[i]), 'nanosec': int(nanosec[i])}
+        msg['pose']['pose']['position']['x'] = float(x[i])
+        msg['twist']['twist']['angular']['z'] = float(wz[i])
+        msg['pose']['covariance'] = covariance[i]
+        assert got[i] == cdr.encode('nav_msgs/msg/Odometry', msg), i
+    # a variable-length layout: the sample's lengths hold for every row
+    joints = {'header': {'frame_id': 'base_link'}, 'name': ['right', 'left'],
+              'position': [0.0, 0.0], 'velocity': [0.0, 0.0], 'effort': []}
+    enc = cdr.RowEncoder('sensor_msgs/msg/JointState', joints)
+    position = rng.normal(size=(rows, 2))
+    for i, data in enumerate(enc.encode_rows({'position': position}, rows)):
+        assert data == cdr.encode('sensor_msgs/msg/JointState',
+                                  dict(joints, position=position[i]))
+    with pytest.raises(cdr.BagError, match="no numeric field 'name'"):
+        enc.encode_rows({'name': [[1, 2]] * rows}, rows)
+    with pytest.raises(cdr.BagError, match='3 values a row, the layout holds 2'):
+        enc.encode_rows({'position': np.zeros((rows, 3))}, rows)

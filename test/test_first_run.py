@@ -226,6 +226,43 @@ def test_one_short_sim_runs_interpreted_where_loading_numba_would_take_longer(tm
     assert sim('--duration', '20')[1] == ['True']
 
 
+ONE_ANALYZE = '''
+import sys
+from fsmc_ros.cli import main
+code = main(['analyze', '--json'] + sys.argv[1:])
+print('numba' in sys.modules, file=sys.stderr)
+sys.exit(code)
+'''
+
+
+def test_the_metrics_of_one_short_bag_are_computed_without_loading_numba(tmp_path):
+    """
+    fsmc analyze of a 10 s bag (10 001 samples) on a warm cache: the passes as written.
+
+    Importing numba and loading the compiled passes would take longer than the passes
+    (compiled.PASSES_SAMPLES_MAX); the figures are the compiled passes' own. Past that many
+    samples the compiled passes are loaded.
+    """
+    install = _install_cache_of_this_session(tmp_path)
+    env = _env(tmp_path, FSMC_INSTALL_CACHE=str(install), FSMC_BACKGROUND_COMPILE='0')
+    bags = {}
+    for duration in ('10', '60'):
+        bags[duration] = tmp_path / f'run{duration}'
+        sim = _fsmc(['sim', '--duration', duration, '--out', str(bags[duration])], env)
+        assert sim.returncode == 0, sim.stderr
+
+    def analyze(bag, **extra):
+        out = subprocess.run([sys.executable, '-c', ONE_ANALYZE, str(bag)], capture_output=True,
+                             text=True, timeout=600, env=dict(env, **extra))
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout), out.stderr.split()[-1]
+    short, numba_loaded = analyze(bags['10'])
+    assert numba_loaded == 'False'
+    assert short == analyze(bags['10'], FSMC_ENGINE='compiled')[0]   # the same figures
+    assert 60_001 > compiled.PASSES_SAMPLES_MAX
+    assert analyze(bags['60'])[1] == 'True'
+
+
 def test_an_install_cache_of_another_numba_is_not_taken(tmp_path):
     install = _install_cache_of_this_session(tmp_path, stamp='/elsewhere/numba 1 3.11')
     out = _fsmc(['sim', '--json', '--duration', '0.5'],

@@ -279,3 +279,37 @@ def header_stamp_ns(data: bytes) -> int:
     """Return the header stamp (ns) read from the first 8 bytes after the CDR header."""
     sec, nanosec = struct.unpack_from('<iI', data, _HDR)
     return sec * 1_000_000_000 + nanosec
+
+
+class RowEncoder:
+    """
+    Encode many messages of one layout at once: a sample's bytes, numeric fields replaced.
+
+    The sample fixes every string and every sequence length, hence every offset
+    (:func:`layout`). :meth:`encode_rows` writes each column given (a dotted path of a
+    numeric field, one value per row, or (rows, count) for an array field) at its offset in
+    a copy of the sample's bytes per row: each row is :func:`encode` of the sample with those
+    fields set, byte for byte, at a copy's cost (``fsmc sim --out`` writes every step so).
+    """
+
+    def __init__(self, type_name: str, sample: dict[str, Any],
+                 resolver: Resolver = fields_of) -> None:
+        self.type_name = normalize_type(type_name)
+        data = encode(self.type_name, sample, resolver)
+        self.fields = layout(self.type_name, data, resolver).fields
+        self.template = np.frombuffer(data, np.uint8)
+
+    def encode_rows(self, columns: dict[str, Any], rows: int) -> list[bytes]:
+        """Return the CDR bytes of ``rows`` messages, the ``columns`` set in each."""
+        buf = np.tile(self.template, (rows, 1))
+        for path, values in columns.items():
+            if path not in self.fields:
+                raise BagError(f'{self.type_name} has no numeric field {path!r}')
+            offset, dtype, count = self.fields[path]
+            width = dtype.itemsize * (1 if count is None else count)
+            cells = np.ascontiguousarray(np.asarray(values).astype(dtype).reshape(rows, -1))
+            if cells.shape[1] * dtype.itemsize != width:
+                raise BagError(f'{self.type_name}.{path}: {cells.shape[1]} values a row, the '
+                               f'layout holds {width // dtype.itemsize}')
+            buf[:, offset:offset + width] = cells.view(np.uint8)
+        return [row.tobytes() for row in buf]

@@ -17,6 +17,8 @@ import math
 import os
 from typing import Any
 
+import numpy as np
+
 from fsmc_ros import topics as tp
 from fsmc_ros.bag import cdr
 from fsmc_ros.bag.runconfig import config_record, RECORD
@@ -104,49 +106,113 @@ def write_sim_bag(result: Any, path: str | os.PathLike, route: Any = None) -> in
             count += _write_route(bag, route)
         for name in topics:
             bag.add_topic(name, tp.TYPES[name], [default_qos()])
-        enc = cdr.encode
-        for k in range(n):
-            ns = int(round(d['t'][k] * 1e9))
-
-            def put(topic: str, msg: dict[str, Any]) -> None:
-                bag.write(topic, enc(tp.TYPES[topic], msg), ns, ns)
-
-            put(tp.CLOCK, {'clock': _stamp(ns)})
-            put(tp.ODOM, _odometry(ns, d['x'][k], d['y'][k], d['theta'][k], d['v'][k],
-                                   d['omega'][k]))
-            put(tp.REFERENCE, _odometry(ns, d['x_r'][k], d['y_r'][k], d['theta_r'][k],
-                                        d['v_r'][k], d['omega_r'][k]))
-            put(tp.CMD_VEL, {'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
-                             'twist': {'linear': {'x': d['v_c'][k], 'y': 0.0, 'z': 0.0},
-                                       'angular': {'x': 0.0, 'y': 0.0,
-                                                   'z': d['omega_c'][k]}}})
-            if not velocity:
-                put(tp.WHEEL_TORQUES, _array(tp.TORQUE_FIELDS, (d['tau_r'][k],
-                                                                d['tau_l'][k])))
-            else:
-                yaw = d['theta_true'][k]
-                put(tp.GROUND_TRUTH, {
-                    'header': {'stamp': _stamp(ns), 'frame_id': 'odom'},
-                    'pose': {'position': {'x': d['x_true'][k], 'y': d['y_true'][k], 'z': 0.0},
-                             'orientation': {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw),
-                                             'w': math.cos(0.5 * yaw)}}})
-            w_r = (d['v'][k] + robot.half_track * d['omega'][k]) / robot.wheel_radius
-            w_l = (d['v'][k] - robot.half_track * d['omega'][k]) / robot.wheel_radius
-            put(tp.JOINT_STATES, {'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
-                                  'name': list(tp.WHEEL_JOINTS),
-                                  'position': [d['phi_r'][k], d['phi_l'][k]],
-                                  'velocity': [w_r, w_l],
-                                  'effort': [] if velocity else [d['tau_r'][k],
-                                                                 d['tau_l'][k]]})
-            put(tp.DISTURBANCE, _array(tp.DISTURBANCE_FIELDS,
-                                       [d[f][k] for f in tp.DISTURBANCE_FIELDS]))
-            put(tp.KINEMATIC_STATE, _array(tp.KINEMATIC_STATE_FIELDS,
-                                           [d[f][k] for f in tp.KINEMATIC_STATE_FIELDS]))
-            if not velocity:
-                put(tp.DYNAMIC_STATE, _array(tp.DYNAMIC_STATE_FIELDS,
-                                             [d[f][k] for f in tp.DYNAMIC_STATE_FIELDS]))
-            count += len(topics)
+        encoders = _step_encoders(velocity)
+        for lo in range(0, n, BLOCK_STEPS):
+            block = range(lo, min(lo + BLOCK_STEPS, n))
+            ns = [int(round(d['t'][k] * 1e9)) for k in block]
+            streams = [(topic, encoders[topic].encode_rows(columns, len(ns)))
+                       for topic, columns in _step_columns(d, block, ns, robot, velocity)]
+            for i, stamp in enumerate(ns):
+                for topic, rows in streams:
+                    bag.write(topic, rows[i], stamp, stamp)
+            count += len(ns) * len(topics)
     return count
+
+
+# Steps encoded at once by write_sim_bag (bounds the memory of a long run's bytes).
+BLOCK_STEPS = 10_000
+
+
+def _step_encoders(velocity: bool) -> dict[str, cdr.RowEncoder]:
+    """The per-step topics' row encoders: samples with the strings and lengths of every step."""
+    def twist_stamped() -> dict[str, Any]:
+        return {'header': {'stamp': _stamp(0), 'frame_id': 'base_link'}}
+    samples = {tp.CLOCK: {'clock': _stamp(0)}, tp.ODOM: _odometry(0, 0.0, 0.0, 0.0, 0.0, 0.0),
+               tp.REFERENCE: _odometry(0, 0.0, 0.0, 0.0, 0.0, 0.0), tp.CMD_VEL: twist_stamped(),
+               tp.JOINT_STATES: {'header': {'stamp': _stamp(0), 'frame_id': 'base_link'},
+                                 'name': list(tp.WHEEL_JOINTS), 'position': [0.0, 0.0],
+                                 'velocity': [0.0, 0.0],
+                                 'effort': [] if velocity else [0.0, 0.0]},
+               tp.DISTURBANCE: _array(tp.DISTURBANCE_FIELDS, [0.0] * len(tp.DISTURBANCE_FIELDS)),
+               tp.KINEMATIC_STATE: _array(tp.KINEMATIC_STATE_FIELDS,
+                                          [0.0] * len(tp.KINEMATIC_STATE_FIELDS))}
+    if velocity:
+        samples[tp.GROUND_TRUTH] = _pose(0, 0.0, 0.0, 0.0)
+    else:
+        samples[tp.WHEEL_TORQUES] = _array(tp.TORQUE_FIELDS, (0.0, 0.0))
+        samples[tp.DYNAMIC_STATE] = _array(tp.DYNAMIC_STATE_FIELDS,
+                                           [0.0] * len(tp.DYNAMIC_STATE_FIELDS))
+    return {topic: cdr.RowEncoder(tp.TYPES[topic], msg) for topic, msg in samples.items()}
+
+
+def _step_columns(d: dict[str, Any], block: range, ns: list[int], robot: Any,
+                  velocity: bool) -> list[tuple[str, dict[str, Any]]]:
+    """
+    Each per-step topic's numeric fields over the steps ``block``, in the order of a step.
+
+    The values are those a message dict per step would hold (the same float operations,
+    quaternions by math.sin and math.cos), so the bytes are those of cdr.encode.
+    """
+    k0, k1 = block.start, block.stop
+    out = _log_columns(d, block, ns)
+    out.insert(2, (tp.REFERENCE, _odometry_columns(d, block, ns, 'x_r', 'y_r', 'theta_r',
+                                                   'v_r', 'omega_r')))
+    header = _header_columns(ns)
+
+    def col(name: str) -> Any:
+        return d[name][k0:k1]
+
+    def array(fields: Any) -> dict[str, Any]:
+        return {'data': np.column_stack([col(f) for f in fields])}
+    if not velocity:
+        out.append((tp.WHEEL_TORQUES, array(('tau_r', 'tau_l'))))
+    else:
+        half = [0.5 * a for a in col('theta_true')]
+        out.append((tp.GROUND_TRUTH, {**header, 'pose.position.x': col('x_true'),
+                                      'pose.position.y': col('y_true'),
+                                      'pose.orientation.z': [math.sin(a) for a in half],
+                                      'pose.orientation.w': [math.cos(a) for a in half]}))
+    v, omega = col('v'), col('omega')
+    joints = {**header, 'position': np.column_stack([col('phi_r'), col('phi_l')]),
+              'velocity': np.column_stack([(v + robot.half_track * omega) / robot.wheel_radius,
+                                           (v - robot.half_track * omega) / robot.wheel_radius])}
+    if not velocity:
+        joints['effort'] = np.column_stack([col('tau_r'), col('tau_l')])
+    out += [(tp.JOINT_STATES, joints), (tp.DISTURBANCE, array(tp.DISTURBANCE_FIELDS)),
+            (tp.KINEMATIC_STATE, array(tp.KINEMATIC_STATE_FIELDS))]
+    if not velocity:
+        out.append((tp.DYNAMIC_STATE, array(tp.DYNAMIC_STATE_FIELDS)))
+    return out
+
+
+def _header_columns(ns: list[int]) -> dict[str, list[int]]:
+    """The header stamps of the steps at ``ns`` [ns]."""
+    return {'header.stamp.sec': [t // 1_000_000_000 for t in ns],
+            'header.stamp.nanosec': [t % 1_000_000_000 for t in ns]}
+
+
+def _odometry_columns(d: dict[str, Any], block: range, ns: list[int], x: str, y: str,
+                      yaw: str, v: str, omega: str) -> dict[str, Any]:
+    """An Odometry's numeric fields over ``block`` from the series named (_odometry's)."""
+    k0, k1 = block.start, block.stop
+    half = [0.5 * a for a in d[yaw][k0:k1]]
+    return {**_header_columns(ns), 'pose.pose.position.x': d[x][k0:k1],
+            'pose.pose.position.y': d[y][k0:k1],
+            'pose.pose.orientation.z': [math.sin(a) for a in half],
+            'pose.pose.orientation.w': [math.cos(a) for a in half],
+            'twist.twist.linear.x': d[v][k0:k1], 'twist.twist.angular.z': d[omega][k0:k1]}
+
+
+def _log_columns(d: dict[str, Any], block: range, ns: list[int]
+                 ) -> list[tuple[str, dict[str, Any]]]:
+    """/clock, /odom and /cmd_vel over ``block`` (series x, y, theta, v, omega, v_c, omega_c)."""
+    k0, k1 = block.start, block.stop
+    header = _header_columns(ns)
+    return [(tp.CLOCK, {'clock.sec': header['header.stamp.sec'],
+                        'clock.nanosec': header['header.stamp.nanosec']}),
+            (tp.ODOM, _odometry_columns(d, block, ns, 'x', 'y', 'theta', 'v', 'omega')),
+            (tp.CMD_VEL, {**header, 'twist.linear.x': d['v_c'][k0:k1],
+                          'twist.angular.z': d['omega_c'][k0:k1]})]
 
 
 def write_velocity_log(log: Any, config: Any, path: str | os.PathLike) -> int:
@@ -157,19 +223,21 @@ def write_velocity_log(log: Any, config: Any, path: str | os.PathLike) -> int:
     Config as the ``fsmc_ros`` Metadata record; return the message count.
     """
     count = 0
+    encoders = _step_encoders(False)
     with BagWriter(path) as bag:
         bag.add_metadata(RECORD, config_record(config))
         for name in (tp.ODOM, tp.CMD_VEL, tp.CLOCK):
             bag.add_topic(name, tp.TYPES[name], [default_qos()])
-        for k in range(len(log.t)):
-            ns = int(round(float(log.t[k]) * 1e9))
-            bag.write(tp.CLOCK, cdr.encode(tp.TYPES[tp.CLOCK], {'clock': _stamp(ns)}), ns, ns)
-            bag.write(tp.ODOM, cdr.encode(tp.TYPES[tp.ODOM], _odometry(
-                ns, float(log.x[k]), float(log.y[k]), float(log.theta[k]), float(log.v[k]),
-                float(log.omega[k]))), ns, ns)
-            cmd = {'header': {'stamp': _stamp(ns), 'frame_id': 'base_link'},
-                   'twist': {'linear': {'x': float(log.v_cmd[k]), 'y': 0.0, 'z': 0.0},
-                             'angular': {'x': 0.0, 'y': 0.0, 'z': float(log.omega_cmd[k])}}}
-            bag.write(tp.CMD_VEL, cdr.encode(tp.TYPES[tp.CMD_VEL], cmd), ns, ns)
-            count += 3
+        for lo in range(0, len(log.t), BLOCK_STEPS):
+            block = range(lo, min(lo + BLOCK_STEPS, len(log.t)))
+            ns = [int(round(float(log.t[k]) * 1e9)) for k in block]
+            series = {'x': log.x, 'y': log.y, 'theta': log.theta, 'v': log.v,
+                      'omega': log.omega, 'v_c': log.v_cmd, 'omega_c': log.omega_cmd}
+            columns = dict(_log_columns(series, block, ns))
+            streams = [(topic, encoders[topic].encode_rows(columns[topic], len(ns)))
+                       for topic in (tp.CLOCK, tp.ODOM, tp.CMD_VEL)]
+            for i, stamp in enumerate(ns):
+                for topic, rows in streams:
+                    bag.write(topic, rows[i], stamp, stamp)
+            count += 3 * len(ns)
     return count

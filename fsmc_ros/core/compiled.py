@@ -60,6 +60,11 @@ INTERPRETED_ROWS_MAX = 8
 # imported, even on a warm cache: importing numba and loading the kernel take ~0.4 s (the
 # 2-core development VM, 2026-12), ~15 000 interpreted steps (fsmc bench: sim_cold_process_s).
 ONE_RUN_STEPS_MAX = 15_000
+# A command's metrics over at most this many samples (runs x steps) are computed by the
+# passes as written while numba is not imported, even on a warm cache: importing numba and
+# loading the compiled passes take ~1.1 s (the 2-core development VM, 2026-12), the passes
+# as written ~0.017 ms a sample (10 001 samples: 0.17 s), the same floats.
+PASSES_SAMPLES_MAX = 50_000
 ENGINES = ('auto', 'compiled', 'interpreted')
 LOCK = 'compiling.pid'
 LOG = 'background-compile.log'
@@ -399,19 +404,23 @@ def single_run_engine(steps: int) -> str:
     return 'interpreted'
 
 
-def metric_passes_engine(rows: int) -> str:
+def metric_passes_engine(rows: int, samples: int | None = None) -> str:
     """
     Return the loop of the metrics' passes over ``rows`` runs: ``compiled`` or ``interpreted``.
 
     Interpreted for at most :data:`INTERPRETED_ROWS_MAX` runs (a single run, a comparison
-    of laws) on a cold cache, or inside :func:`one_run` while numba is not imported; else
-    compiled, compiling them first if needed.
+    of laws) on a cold cache, inside :func:`one_run` while numba is not imported, or, while
+    numba is not imported, over at most :data:`PASSES_SAMPLES_MAX` ``samples`` (all rows
+    together: a bringup's run, an analyze of a bag or two); else compiled, compiling them
+    first if needed.
     """
     forced = engine_setting()
     if forced != 'auto':
         return forced
     if loaded('passes') or rows > INTERPRETED_ROWS_MAX:
         return 'compiled'
+    if samples is not None and samples <= PASSES_SAMPLES_MAX and 'numba' not in sys.modules:
+        return 'interpreted'
     if is_ready('passes') and not _one_run_without_numba():
         return 'compiled'
     return 'interpreted'

@@ -88,15 +88,16 @@ def settle_time(t: np.ndarray, ok: np.ndarray) -> float | None:
     return float(t[0]) if len(bad) == 0 else float(t[bad[-1] + 1])
 
 
-def _compiled(rows: int = 1) -> Any:
+def _compiled(rows: int = 1, samples: int | None = None) -> Any:
     """
     Return the metric passes for ``rows`` runs: compiled (the kernel module) or as written.
 
     :func:`fsmc_ros.core.compiled.metric_passes_engine` chooses: the passes as written
-    (:mod:`fsmc_ros.core.metric_passes`, the same floats) for a few runs on a cold cache.
+    (:mod:`fsmc_ros.core.metric_passes`, the same floats) for a few runs on a cold cache,
+    or for few ``samples`` (all rows together) in a process without numba.
     """
     from fsmc_ros.core import compiled
-    if compiled.metric_passes_engine(rows) == 'interpreted':
+    if compiled.metric_passes_engine(rows, samples) == 'interpreted':
         from fsmc_ros.core import metric_passes
         return metric_passes
     return compiled_passes()
@@ -144,7 +145,7 @@ def _run_rows(series: dict[str, Any], keys: Any,
 
 def _series_sums(u: np.ndarray) -> np.ndarray:
     """Per row of the (rows, n) series: (total variation, max |u|), shape (rows, 2)."""
-    passes = _compiled(len(u)).series_pass
+    passes = _compiled(len(u), u.size).series_pass
     out = np.empty((len(u), 2))
     for i in range(len(u)):
         passes(u[i], out[i])
@@ -159,7 +160,7 @@ def _chatter_sums(rows: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     # All four: one pass per row over the four (the same sums, fewer waits).
     u0, u1, u2, u3 = (rows[k] for k in CHATTER_SIGNALS)
     out = np.empty((len(u0), len(CHATTER_SIGNALS), 2))
-    passes = _compiled(len(u0)).series_pass4
+    passes = _compiled(len(u0), u0.size).series_pass4
     for i in range(len(u0)):
         passes(u0[i], u1[i], u2[i], u3[i], out[i])
     return {k: out[:, c] for c, k in enumerate(CHATTER_SIGNALS)}
@@ -315,7 +316,7 @@ def compute_metrics_rows(series: Mapping[str, np.ndarray],
     """
     count = len(windows)
     t, rows = _run_rows(series, [k for k in series if k in METRIC_INPUTS], count)
-    kernel = _compiled(count)
+    kernel = _compiled(count, count * len(t))
     err = np.empty((count, ERROR_SLOTS))
     for i, (t_d, _) in enumerate(windows):
         kernel.error_pass(t, rows['x_e'][i], rows['y_e'][i], rows['theta_e'][i], float(t_d),
@@ -384,7 +385,7 @@ def cost_metrics_rows(series: Mapping[str, np.ndarray], starts: Sequence[float],
     """
     count = len(starts)
     t, rows = _run_rows(series, COST_INPUTS, count)
-    kernel = _compiled(count)
+    kernel = _compiled(count, count * len(t))
     err = np.empty((count, ERROR_SLOTS))
     x_e, y_e, theta_e = rows['x_e'], rows['y_e'], rows['theta_e']
     for i, t_d in enumerate(starts):
