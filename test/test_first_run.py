@@ -241,26 +241,36 @@ def test_the_metrics_of_one_short_bag_are_computed_without_loading_numba(tmp_pat
 
     Importing numba and loading the compiled passes would take longer than the passes
     (compiled.PASSES_SAMPLES_MAX); the figures are the compiled passes' own. Past that many
-    samples the compiled passes are loaded.
+    samples, or with numba imported, the compiled passes are loaded.
     """
     install = _install_cache_of_this_session(tmp_path)
     env = _env(tmp_path, FSMC_INSTALL_CACHE=str(install), FSMC_BACKGROUND_COMPILE='0')
-    bags = {}
-    for duration in ('10', '60'):
-        bags[duration] = tmp_path / f'run{duration}'
-        sim = _fsmc(['sim', '--duration', duration, '--out', str(bags[duration])], env)
-        assert sim.returncode == 0, sim.stderr
+    bag = tmp_path / 'run'
+    sim = _fsmc(['sim', '--duration', '10', '--out', str(bag)], env)
+    assert sim.returncode == 0, sim.stderr
 
-    def analyze(bag, **extra):
+    def analyze(**extra):
         out = subprocess.run([sys.executable, '-c', ONE_ANALYZE, str(bag)], capture_output=True,
                              text=True, timeout=600, env=dict(env, **extra))
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout), out.stderr.split()[-1]
-    short, numba_loaded = analyze(bags['10'])
+    short, numba_loaded = analyze()
     assert numba_loaded == 'False'
-    assert short == analyze(bags['10'], FSMC_ENGINE='compiled')[0]   # the same figures
-    assert 60_001 > compiled.PASSES_SAMPLES_MAX
-    assert analyze(bags['60'])[1] == 'True'
+    assert short == analyze(FSMC_ENGINE='compiled')[0]   # the same figures
+    engines = subprocess.run([sys.executable, '-c', ENGINES], capture_output=True, text=True,
+                             timeout=600, env=env)
+    assert engines.returncode == 0, engines.stderr
+    assert engines.stdout.split() == ['interpreted', 'interpreted', 'compiled', 'compiled']
+
+
+ENGINES = '''
+from fsmc_ros.core import compiled
+n = compiled.PASSES_SAMPLES_MAX
+print(compiled.metric_passes_engine(1, 10_001), compiled.metric_passes_engine(2, n),
+      compiled.metric_passes_engine(1, n + 1))
+import numba  # noqa: F401
+print(compiled.metric_passes_engine(1, 10_001))
+'''
 
 
 def test_an_install_cache_of_another_numba_is_not_taken(tmp_path):

@@ -124,7 +124,7 @@ BLOCK_STEPS = 10_000
 
 
 def _step_encoders(velocity: bool) -> dict[str, cdr.RowEncoder]:
-    """The per-step topics' row encoders: samples with the strings and lengths of every step."""
+    """Return the per-step topics' row encoders (samples of every step's strings, lengths)."""
     def twist_stamped() -> dict[str, Any]:
         return {'header': {'stamp': _stamp(0), 'frame_id': 'base_link'}}
     samples = {tp.CLOCK: {'clock': _stamp(0)}, tp.ODOM: _odometry(0, 0.0, 0.0, 0.0, 0.0, 0.0),
@@ -148,7 +148,7 @@ def _step_encoders(velocity: bool) -> dict[str, cdr.RowEncoder]:
 def _step_columns(d: dict[str, Any], block: range, ns: list[int], robot: Any,
                   velocity: bool) -> list[tuple[str, dict[str, Any]]]:
     """
-    Each per-step topic's numeric fields over the steps ``block``, in the order of a step.
+    Return each per-step topic's numeric fields over ``block``, in the order of a step.
 
     The values are those a message dict per step would hold (the same float operations,
     quaternions by math.sin and math.cos), so the bytes are those of cdr.encode.
@@ -186,14 +186,14 @@ def _step_columns(d: dict[str, Any], block: range, ns: list[int], robot: Any,
 
 
 def _header_columns(ns: list[int]) -> dict[str, list[int]]:
-    """The header stamps of the steps at ``ns`` [ns]."""
+    """Return the header stamps of the steps at ``ns`` [ns]."""
     return {'header.stamp.sec': [t // 1_000_000_000 for t in ns],
             'header.stamp.nanosec': [t % 1_000_000_000 for t in ns]}
 
 
 def _odometry_columns(d: dict[str, Any], block: range, ns: list[int], x: str, y: str,
                       yaw: str, v: str, omega: str) -> dict[str, Any]:
-    """An Odometry's numeric fields over ``block`` from the series named (_odometry's)."""
+    """Return an Odometry's numeric fields over ``block`` from the series named."""
     k0, k1 = block.start, block.stop
     half = [0.5 * a for a in d[yaw][k0:k1]]
     return {**_header_columns(ns), 'pose.pose.position.x': d[x][k0:k1],
@@ -205,7 +205,7 @@ def _odometry_columns(d: dict[str, Any], block: range, ns: list[int], x: str, y:
 
 def _log_columns(d: dict[str, Any], block: range, ns: list[int]
                  ) -> list[tuple[str, dict[str, Any]]]:
-    """/clock, /odom and /cmd_vel over ``block`` (series x, y, theta, v, omega, v_c, omega_c)."""
+    """Return /clock, /odom, /cmd_vel over ``block`` (x, y, theta, v, omega, v_c, omega_c)."""
     k0, k1 = block.start, block.stop
     header = _header_columns(ns)
     return [(tp.CLOCK, {'clock.sec': header['header.stamp.sec'],
