@@ -305,3 +305,32 @@ def test_the_structures_fitted_side_by_side_equal_those_of_one_process() -> None
     # one chain (--model) stays in this process
     chain = _fit_structures(['first_order', 'second_order', 'second_order+drift'], fit_one, 2)
     assert len(FORKS) == 2 and {f.values['pid'] for f in chain.values()} == {os.getpid()}
+
+
+SIDE_BY_SIDE_UNDER_A_SIGTERM_HANDLER = '''
+import signal, sys
+from fsmc_ros.core.identify import _Fit, _fit_structures
+from fsmc_ros.core.structures import STRUCTURES
+signal.signal(signal.SIGTERM, signal.SIG_IGN)   # a caller's (a node's, a command's)
+
+
+def fit_one(name, parent):
+    return _Fit(name, 0, {}, {}, [], [], [], 0)
+fits = _fit_structures(list(STRUCTURES), fit_one, 2)
+print(len(fits))
+'''
+
+
+def test_the_structures_fitted_side_by_side_return_under_a_callers_sigterm_handler() -> None:
+    """
+    A caller's SIGTERM disposition, inherited by the forked workers, does not keep them alive.
+
+    Under load the suite once hung there: a pool ended by terminate() waited for a worker
+    that ignored SIGTERM, blocked on the queue lock that terminate() holds.
+    """
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-c', SIDE_BY_SIDE_UNDER_A_SIGTERM_HANDLER],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ['8']

@@ -43,6 +43,7 @@ from fsmc_ros.core.base import (base_coefficients, COEFFICIENTS, first_order_coe
                                 SKID_FIELDS, STRUCTURE_FIELDS, structure_coefficients)
 from fsmc_ros.core.params import Config, ConfigError
 from fsmc_ros.core.structures import PARENT, STRUCTURES, WHEEL_STRUCTURES
+from fsmc_ros.core.workers import worker_defaults
 
 
 # The parameters of today's structure (first_order) fitted by least squares, in order, and
@@ -1149,24 +1150,22 @@ def _fit_structures(order: Sequence[str], fit_one: Any, jobs: int | None) -> dic
         for name in pending:
             fits[name] = fit_one(name, fits[PARENT[name]])
         return fits
-    import queue
-    done: queue.Queue = queue.Queue()
+    from concurrent import futures
     _FIT_ONE = fit_one
     try:
-        with multiprocessing.get_context('fork').Pool(min(jobs, len(pending))) as pool:
-            running = 0
+        # a worker that dies breaks the pool (BrokenProcessPool), never leaves this waiting
+        with futures.ProcessPoolExecutor(min(jobs, len(pending)),
+                                         mp_context=multiprocessing.get_context('fork'),
+                                         initializer=worker_defaults) as pool:
+            running: set[Any] = set()
             while pending or running:
                 for name in [n for n in pending if PARENT[n] in fits]:
                     pending.remove(name)
-                    pool.apply_async(_fit_task, (name, fits[PARENT[name]]),
-                                     callback=lambda fit: done.put(fit),
-                                     error_callback=lambda exc: done.put(exc))
-                    running += 1
-                got = done.get()
-                running -= 1
-                if isinstance(got, BaseException):
-                    raise got
-                fits[got.structure] = got
+                    running.add(pool.submit(_fit_task, name, fits[PARENT[name]]))
+                done, running = futures.wait(running, return_when=futures.FIRST_COMPLETED)
+                for future in done:
+                    fit = future.result()
+                    fits[fit.structure] = fit
     finally:
         _FIT_ONE = None
     return {name: fits[name] for name in order}

@@ -75,8 +75,8 @@ def predict_residual_many(configs: list[Any], duration: float, identified: Any,
     jobs = (os.cpu_count() or 1) if jobs is None else max(1, int(jobs))
     runs = [_predict_task(tasks[0])]
     if jobs > 1 and len(tasks) > 2:
-        import multiprocessing
-        with multiprocessing.get_context('fork').Pool(min(jobs, len(tasks) - 1)) as pool:
+        from fsmc_ros.core.workers import fork_pool
+        with fork_pool(min(jobs, len(tasks) - 1)) as pool:
             runs += pool.map(_predict_task, tasks[1:])
     else:
         runs += [_predict_task(t) for t in tasks[1:]]

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import multiprocessing
 import re
-import signal
 from typing import Any
 from collections.abc import Callable, Sequence
 
 from fsmc_ros.core.params import ConfigError
+from fsmc_ros.core.workers import worker_defaults
 
 # Runs of one batch task: fixed, so the chunks (and their results) are the same everywhere.
 # Large, because the numpy loop costs per step nearly as much for 50 runs as for 500.
@@ -78,8 +78,9 @@ def report_progress(fraction: float) -> None:
 def _init_worker(slots: Any, counter: Any) -> None:
     """Give a local worker process its slot in the shared progress array."""
     global _SLOTS, _SLOT
-    # Ctrl-C reaches the whole process group: the parent stops the workers (terminate).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Ctrl-C reaches the whole process group: the parent stops the workers (terminate),
+    # whose SIGTERM is the default whatever handler the parent had (core.workers)
+    worker_defaults()
     with counter.get_lock():
         _SLOT = counter.value
         counter.value += 1
