@@ -186,6 +186,11 @@ def _limit_file_size(limit):
     return apply
 
 
+def _bytes_under(path):
+    """Return the bytes of the files under ``path``."""
+    return sum(f.stat().st_size for f in path.rglob('*') if f.is_file())
+
+
 def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
     """The write fails mid-run: ERROR on /diagnostics, non-zero exit, the rest recoverable."""
     statuses = []
@@ -211,17 +216,22 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
                 # disk fills once the recorder has taken 1 MB, later on a loaded machine, and
                 # in the suite a 4 s burst once reached the recorder short of 1 MB
                 sent: list = []
-                deadline = time.monotonic() + DEADLINE_S
+                t0 = time.monotonic()
+                deadline = t0 + DEADLINE_S
                 while len(statuses) < 3 and time.monotonic() < deadline and proc.poll() is None:
                     if len(statuses) == 0:
                         sent += publish(node, pub, 0.5, width=1000, spin=True, rng=rng,
                                         first=len(sent))
                     else:
                         node.executor_for_test.spin_once(timeout_sec=0.1)
+                # what the loop ended on, for a failure's message (CI once saw no ERROR)
+                ended = (f'{len(sent)} messages sent over {time.monotonic() - t0:.1f} s, the '
+                         f'recorder\'s exit code before the stop {proc.poll()}, '
+                         f'{_bytes_under(bag.parent) / 1e6:.2f} MB written; ')
             finally:
                 code, err = stop(proc)
                 node.destroy_subscription(sub)
-        assert statuses, 'no ERROR on /diagnostics: ' + err
+        assert statuses, 'no ERROR on /diagnostics: ' + ended + err
         assert len(statuses) >= 3, 'the ERROR is said once, a late monitor misses it'
         assert statuses[0].level == DiagnosticStatus.ERROR
         assert reason in statuses[0].message and str(bag) in statuses[0].hardware_id
