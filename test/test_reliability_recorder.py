@@ -205,7 +205,7 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
         # The recorder's samples over UDP, not Fast DDS shared memory: twice in a fresh-clone
         # suite a recorder matched the publisher and took none of 6150 samples in 60 s (0 MB
         # written), after the previous test SIGKILLed a recorder of this domain (its shared
-        # memory port, suspected, left stale). Alone it fills the disk in about 1.5 s. Under
+        # memory port, suspected, left stale). Alone the test takes 4.5 s in all. Under
         # a file-size limit, shared memory's own files would hit the limit too.
         env = dict(ENV, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
         if mounted:
