@@ -202,15 +202,10 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
     rng = np.random.default_rng(0)
     with contextlib.ExitStack() as stack:
         mounted = stack.enter_context(tmpfs(tmp_path / 'small', 'size=1m'))
-        # The recorder's samples over UDP, not Fast DDS shared memory: twice in a fresh-clone
-        # suite a recorder matched the publisher and took none of 6150 samples in 60 s (0 MB
-        # written), after the previous test SIGKILLed a recorder of this domain (its shared
-        # memory port, suspected, left stale). Alone the test takes 4.5 s in all. Under
-        # a file-size limit, shared memory's own files would hit the limit too.
-        env = dict(ENV, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
         if mounted:
-            bag, preexec, reason = tmp_path / 'small' / 'bag', None, 'disk full'
-        else:  # a file-size limit instead
+            bag, env, preexec, reason = tmp_path / 'small' / 'bag', ENV, None, 'disk full'
+        else:  # a file-size limit instead; no DDS shared memory, whose files it would hit
+            env = dict(ENV, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
             bag, preexec, reason = tmp_path / 'bag', _limit_file_size(1 << 20), 'too large'
         with publisher(node, TOPIC + '_full') as pub:
             proc = start(bag, TOPIC + '_full', env=env, preexec_fn=preexec, flush=0.2)
