@@ -125,10 +125,9 @@ BLOCK_STEPS = 10_000
 
 def _step_encoders(velocity: bool) -> dict[str, cdr.RowEncoder]:
     """Return the per-step topics' row encoders (samples of every step's strings, lengths)."""
-    def twist_stamped() -> dict[str, Any]:
-        return {'header': {'stamp': _stamp(0), 'frame_id': 'base_link'}}
     samples = {tp.CLOCK: {'clock': _stamp(0)}, tp.ODOM: _odometry(0, 0.0, 0.0, 0.0, 0.0, 0.0),
-               tp.REFERENCE: _odometry(0, 0.0, 0.0, 0.0, 0.0, 0.0), tp.CMD_VEL: twist_stamped(),
+               tp.REFERENCE: _odometry(0, 0.0, 0.0, 0.0, 0.0, 0.0),
+               tp.CMD_VEL: {'header': {'stamp': _stamp(0), 'frame_id': 'base_link'}},
                tp.JOINT_STATES: {'header': {'stamp': _stamp(0), 'frame_id': 'base_link'},
                                  'name': list(tp.WHEEL_JOINTS), 'position': [0.0, 0.0],
                                  'velocity': [0.0, 0.0],
@@ -167,11 +166,10 @@ def _step_columns(d: dict[str, Any], block: range, ns: list[int], robot: Any,
     if not velocity:
         out.append((tp.WHEEL_TORQUES, array(('tau_r', 'tau_l'))))
     else:
-        half = [0.5 * a for a in col('theta_true')]
+        z, w = _quaternion_columns(col('theta_true'))
         out.append((tp.GROUND_TRUTH, {**header, 'pose.position.x': col('x_true'),
                                       'pose.position.y': col('y_true'),
-                                      'pose.orientation.z': [math.sin(a) for a in half],
-                                      'pose.orientation.w': [math.cos(a) for a in half]}))
+                                      'pose.orientation.z': z, 'pose.orientation.w': w}))
     v, omega = col('v'), col('omega')
     joints = {**header, 'position': np.column_stack([col('phi_r'), col('phi_l')]),
               'velocity': np.column_stack([(v + robot.half_track * omega) / robot.wheel_radius,
@@ -185,6 +183,12 @@ def _step_columns(d: dict[str, Any], block: range, ns: list[int], robot: Any,
     return out
 
 
+def _quaternion_columns(yaw: Any) -> tuple[list[float], list[float]]:
+    """Return the quaternions' z and w of the headings ``yaw`` (math.sin, math.cos of yaw/2)."""
+    half = [0.5 * a for a in yaw]
+    return [math.sin(a) for a in half], [math.cos(a) for a in half]
+
+
 def _header_columns(ns: list[int]) -> dict[str, list[int]]:
     """Return the header stamps of the steps at ``ns`` [ns]."""
     return {'header.stamp.sec': [t // 1_000_000_000 for t in ns],
@@ -195,11 +199,10 @@ def _odometry_columns(d: dict[str, Any], block: range, ns: list[int], x: str, y:
                       yaw: str, v: str, omega: str) -> dict[str, Any]:
     """Return an Odometry's numeric fields over ``block`` from the series named."""
     k0, k1 = block.start, block.stop
-    half = [0.5 * a for a in d[yaw][k0:k1]]
+    z, w = _quaternion_columns(d[yaw][k0:k1])
     return {**_header_columns(ns), 'pose.pose.position.x': d[x][k0:k1],
             'pose.pose.position.y': d[y][k0:k1],
-            'pose.pose.orientation.z': [math.sin(a) for a in half],
-            'pose.pose.orientation.w': [math.cos(a) for a in half],
+            'pose.pose.orientation.z': z, 'pose.pose.orientation.w': w,
             'twist.twist.linear.x': d[v][k0:k1], 'twist.twist.angular.z': d[omega][k0:k1]}
 
 
@@ -224,6 +227,8 @@ def write_velocity_log(log: Any, config: Any, path: str | os.PathLike) -> int:
     """
     count = 0
     encoders = _step_encoders(False)
+    series = {'x': log.x, 'y': log.y, 'theta': log.theta, 'v': log.v, 'omega': log.omega,
+              'v_c': log.v_cmd, 'omega_c': log.omega_cmd}
     with BagWriter(path) as bag:
         bag.add_metadata(RECORD, config_record(config))
         for name in (tp.ODOM, tp.CMD_VEL, tp.CLOCK):
@@ -231,8 +236,6 @@ def write_velocity_log(log: Any, config: Any, path: str | os.PathLike) -> int:
         for lo in range(0, len(log.t), BLOCK_STEPS):
             block = range(lo, min(lo + BLOCK_STEPS, len(log.t)))
             ns = [int(round(float(log.t[k]) * 1e9)) for k in block]
-            series = {'x': log.x, 'y': log.y, 'theta': log.theta, 'v': log.v,
-                      'omega': log.omega, 'v_c': log.v_cmd, 'omega_c': log.omega_cmd}
             columns = dict(_log_columns(series, block, ns))
             streams = [(topic, encoders[topic].encode_rows(columns[topic], len(ns)))
                        for topic in (tp.CLOCK, tp.ODOM, tp.CMD_VEL)]

@@ -1,9 +1,9 @@
 """
 Forked worker pools of the parallel loops (identify's structures, calibrate's predictions).
 
-A pool's workers are forks of the calling process and inherit its signal handlers: a
-SIGTERM handler of the caller's (rclpy's, a command's Ctrl-C handling) would keep a worker
-alive through ``Pool.terminate``, which then waits for it forever. Each worker restores the
+A pool's workers are forks of the calling process and inherit its signal dispositions: a
+caller that ignores or handles SIGTERM would keep a worker alive through ``Pool.terminate``,
+which then waits for it forever (a fresh-clone suite hung so once). Each worker restores the
 default SIGTERM and ignores SIGINT (Ctrl-C reaches the whole process group: the parent
 stops the workers), and a pool that ends normally is closed and joined, never terminated.
 """
