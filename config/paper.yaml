@@ -97,6 +97,7 @@
       omega_kinetic: 0.0  # turn resistance while slipping (<= omega_breakaway): the turn rate is the command less this until it sticks again [rad/s], [0, 2]
       drift_x: 0.0  # world-frame drift (a slope): velocity along the odom x axis, whatever the heading [m/s], [-1, 1]
       drift_y: 0.0  # world-frame drift: velocity along the odom y axis [m/s], [-1, 1]
+      v_lag_per_turn: 0.0  # turn lag of v (skid steer: it speeds up more slowly while turning): the v axis runs 1 + this times |omega| slower, omega the turn rate its wheels are set to (its lag longer, its natural frequency lower; 0: off) [s/rad], [0, 10]
     physics:
       timestep: 0.001  # physics step (at least 500 Hz; scenario.dt must be a whole number of them) [s], [1e-05, 0.002]
       friction: 0.0  # sliding friction of the wheels and the floor (0: the MJCF's), [0, 5]

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from fsmc_ros.core.base import (base_coefficients, exp2, second_order_coefficients,
-                                VelocityBase)
+from fsmc_ros.core.base import (base_coefficients, COEFFICIENTS, exp2,
+                                second_order_coefficients, VelocityBase)
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.params import BaseParams, ConfigError, PlantParams, RobotParams
 from fsmc_ros.core.simulation import simulate, simulate_interpreted
@@ -118,13 +118,65 @@ def test_world_drift_turns_in_the_body_frame() -> None:
 
 def test_neutral_structures_keep_the_plain_coefficients() -> None:
     plant = PlantParams(substeps=4)
-    plain = base_coefficients(BaseParams(wheel_time_constant=0.05), plant, DT)
-    assert plain[17:20] == (0.0, 0.0, 0.0) and plain[-2] == 0.0 and plain[-5] == 0.0
-    assert plain[-1] == 1.0   # the pose is integrated
+    plain = dict(zip(COEFFICIENTS, base_coefficients(BaseParams(wheel_time_constant=0.05),
+                                                     plant, DT)))
+    assert all(plain[n] == 0.0 for n in ('skid', 'truth', 'axes', 'stick', 'drift',
+                                         'v_lag_per_turn'))
+    assert plain['pose'] == 1.0   # the pose is integrated
     with pytest.raises(ValueError, match='omega_kinetic'):
         BaseParams(omega_breakaway=0.1, omega_kinetic=0.2)
     with pytest.raises(ConfigError, match='omega_kinetic'):
         load_config('real_base.yaml', {'base.omega_kinetic': 0.1})
+    # a turn lag runs the step per axis, with v's natural frequency (0: first order)
+    turning = dict(zip(COEFFICIENTS, base_coefficients(
+        BaseParams(wheel_time_constant=0.05, v_lag_per_turn=0.1), plant, DT)))
+    assert turning['axes'] == 1.0 and turning['v_lag_per_turn'] == 0.1
+    assert turning['v_wn'] == 0.0
+
+
+@pytest.mark.parametrize('turn_rate', [0.0, 0.8, -0.8])
+def test_the_turn_lag_slows_the_first_order_v_lag_by_one_plus_k_times_the_turn(
+        turn_rate: float) -> None:
+    """
+    v_lag_per_turn k: while the wheels are set to turn at omega_w, v's lag is T (1 + k |omega_w|).
+
+    The turn is held (its own lag settled first), then a speed step: v(t) is the exact
+    first-order response of that lag, whichever way the base turns; omega stays at the
+    turn, as without the turn lag.
+    """
+    tc, k = 0.05, 2.0
+    base = _base(substeps=4, wheel_time_constant=tc, v_lag_per_turn=k)
+    t = 0.0
+    for _ in range(100):   # 2 s of the turn alone: omega_w settles to 1e-17 of turn_rate
+        base.step(t, DT, 0.0, turn_rate)
+        t += DT
+    base.odometry(DT)
+    assert base.odometry(DT)[4] == pytest.approx(turn_rate, abs=1e-12)
+    lag = tc * (1.0 + k * abs(turn_rate))
+    for k in range(1, 40):
+        base.step(t, DT, 0.3, turn_rate)
+        t += DT
+        v, omega = base.odometry(DT)[3:]
+        assert v == pytest.approx(0.3 * (1.0 - math.exp(-k * DT / lag)), abs=1e-12), k
+        assert omega == pytest.approx(turn_rate, abs=1e-12)
+
+
+def test_the_turn_lag_lowers_the_second_order_v_frequency_by_one_plus_k_times_the_turn(
+) -> None:
+    """A second-order v axis turning at omega_w: the step response of w_n / (1 + k |omega_w|)."""
+    wn, zeta, k, turn_rate = 12.0, 0.3, 0.5, 1.0
+    base = _base(substeps=4, v_natural_frequency=wn, v_damping=zeta, v_lag_per_turn=k)
+    t = 0.0
+    for _ in range(150):   # 3 s of the turn alone (its first-order lag 0: at once)
+        base.step(t, DT, 0.0, turn_rate)
+        t += DT
+    base.odometry(DT)
+    slowed = wn / (1.0 + k * turn_rate)
+    for i in range(1, 60):
+        base.step(t, DT, 0.3, turn_rate)
+        t += DT
+        v = base.odometry(DT)[3]
+        assert v == pytest.approx(0.3 * _step_response(i * DT, slowed, zeta), abs=1e-9), i
 
 
 def test_compiled_run_equals_the_interpreted_with_every_structure() -> None:
@@ -137,3 +189,10 @@ def test_compiled_run_equals_the_interpreted_with_every_structure() -> None:
     a, b = simulate(config, engine='compiled'), simulate_interpreted(config)
     for name, arr in a.data.items():
         assert np.array_equal(arr, b.data[name]), name
+    # the turn lag (v first order, so without v's natural frequency)
+    turning = config.with_values(base__v_natural_frequency=0.0, base__v_lag_per_turn=0.2)
+    a, b = simulate(turning, engine='compiled'), simulate_interpreted(turning)
+    for name, arr in a.data.items():
+        assert np.array_equal(arr, b.data[name]), name
+    assert not np.array_equal(a.data['v'], simulate(
+        turning.with_values(base__v_lag_per_turn=0.0), engine='compiled').data['v'])

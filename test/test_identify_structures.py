@@ -26,8 +26,10 @@ SECOND = {'base.wheel_time_constant': 0.0, 'base.v_natural_frequency': 12.0,
 BREAKAWAY = {'base.wheel_time_constant': 0.08, 'base.omega_breakaway': 0.15,
              'base.omega_kinetic': 0.06}
 DRIFT = {'base.wheel_time_constant': 0.08, 'base.drift_x': 0.03, 'base.drift_y': -0.02}
+# v 1 + 0.6 |omega| times slower (a skid steer's tyres sliding sideways while it turns)
+TURN_LAG = {**SECOND, 'base.v_damping': 0.9, 'base.v_lag_per_turn': 0.6}
 BASES = {'second_order': SECOND, 'first_order+breakaway': BREAKAWAY,
-         'first_order+drift': DRIFT}
+         'first_order+drift': DRIFT, 'second_order+turn_lag': TURN_LAG}
 NOISE = (0.003, 0.01)   # odometry velocity noise (std) [m/s, rad/s]
 
 
@@ -68,8 +70,7 @@ def _identify(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, dict, str
     return rc, (json.loads(out) if rc == 0 else {}), err
 
 
-@pytest.mark.parametrize('structure', [
-    'second_order', 'first_order+breakaway', 'first_order+drift'])
+@pytest.mark.parametrize('structure', list(BASES))
 def test_each_structure_is_chosen_and_recovered(structure: str, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture) -> None:
     """Held-out fits >= 90 %, the true structure chosen, the truth within its intervals."""
@@ -82,7 +83,7 @@ def test_each_structure_is_chosen_and_recovered(structure: str, tmp_path: Path,
     assert abs(got['delay_total_s'] - 0.02) < 1e-9
     chosen = [row for row in got['comparison'] if row['chosen']]
     assert len(chosen) == 1 and chosen[0]['structure'] == structure
-    assert len(got['comparison']) == 8
+    assert len(got['comparison']) == 10
     for key, truth in values.items():
         if key in got['intervals'] and key != 'base.delay':
             lo, hi = got['intervals'][key]
@@ -264,7 +265,13 @@ def test_validate_on_each_mujoco_robot_predicts_coupled_and_offset_ism(
     assert rc == 0, err
     assert [v['law'] for v in got['validation']] == list(laws)
     steady = {v['law']: v['metrics']['steady_position_error'] for v in got['validation']}
-    print(robot, steady)
+    print(robot, got['structure'], got['fit_percent_v'], got['fit_percent_omega'], steady)
+    if robot == 'mujoco_skid_steer.yaml':
+        # it speeds up more slowly while it turns: the turn lag is found, v fits past 90 %
+        assert got['structure'] == 'second_order+turn_lag', got['comparison']
+        assert got['fit_percent_v'] >= 90.0, got['comparison']
+        lo, hi = got['intervals']['base.v_lag_per_turn']
+        assert 0.0 < lo <= got['base.v_lag_per_turn'] <= hi
     c, o = steady['coupled'], steady['offset_ism']
     assert 1 / 1.5 <= c['predicted'] / c['measured'] <= 1.5, steady
     assert abs(o['predicted'] - o['measured']) <= 0.005, steady

@@ -19,7 +19,13 @@ What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
    step, z = (a - a_sp, a') obeys z' = A z, A = [[0, 1], [-w_n^2, -2 zeta w_n]], solved
    exactly: z(s) = e^(A s) z(0), and the wheel angle gains a_sp h + [1 0] (int_0^h e^(A s) ds)
    z(0) = a_sp h + [1 0] A^-1 (e^(A h) - I) z(0); e^(A s) of the 2 x 2 matrix in closed form
-   (:func:`exp2`);
+   (:func:`exp2`). A skid steer speeds up more slowly while it turns (its tyres slide
+   sideways, so a longitudinal slip buys less force): with ``base.v_lag_per_turn`` k > 0
+   the v axis runs 1 + k |omega_w| times slower, omega_w = R (u_r - u_l) / (2 L) the turn
+   rate the wheels are set to over the internal step (their set points u, after the
+   delay; held over the step, so it stays exact): its lag is T (1 + k |omega_w|), or its
+   natural frequency w_n / (1 + k |omega_w|) at the same damping; omega keeps its own
+   response;
 5. ground speeds with slip ratios s_r, s_l: v_w = R ((1 - s_r) w_r + (1 - s_l) w_l) / 2,
    omega_w = R ((1 - s_r) w_r - (1 - s_l) w_l) / (2 L); then what the wheels do not say
    (skid steer, floor, slope; doc/real_bases.md): v = g_v v_w + b_v,
@@ -89,7 +95,7 @@ COEFFICIENTS = ('substeps', 'h', 'delay', 'depth', 'decay', 'decay_half', 'angle
                 'omega_stiction', 'v_bias', 'omega_bias', 'skid', 'truth', 'axes',
                 *(f'v_{n}' for n in AXIS_COEFFICIENTS), *(f'w_{n}' for n in AXIS_COEFFICIENTS),
                 'omega_breakaway', 'omega_kinetic', 'stick', 'drift_x', 'drift_y', 'drift',
-                'pose')
+                'pose', 'v_lag_per_turn', 'v_wn', 'v_zeta')
 # The base's parameters that the wheels do not see, with their neutral values.
 SKID_FIELDS = {'v_gain': 1.0, 'omega_gain': 1.0, 'icr_offset': 0.0, 'omega_stiction': 0.0,
                'v_bias': 0.0, 'omega_bias': 0.0}
@@ -97,11 +103,13 @@ SKID_FIELDS = {'v_gain': 1.0, 'omega_gain': 1.0, 'icr_offset': 0.0, 'omega_stict
 STRUCTURE_FIELDS = {'v_natural_frequency': 0.0, 'v_damping': 1.0,
                     'omega_natural_frequency': 0.0, 'omega_damping': 1.0,
                     'omega_breakaway': 0.0, 'omega_kinetic': 0.0, 'drift_x': 0.0,
-                    'drift_y': 0.0}
+                    'drift_y': 0.0, 'v_lag_per_turn': 0.0}
 # Indices of the coefficients the step reads by name (numba needs each as a constant).
-(C_AXES, C_BREAK, C_KINETIC, C_STICK, C_DRIFT_X, C_DRIFT_Y, C_DRIFT, C_POSE) = (
+(C_AXES, C_BREAK, C_KINETIC, C_STICK, C_DRIFT_X, C_DRIFT_Y, C_DRIFT, C_POSE, C_TURN_LAG,
+ C_V_WN, C_V_ZETA) = (
     COEFFICIENTS.index(n) for n in ('axes', 'omega_breakaway', 'omega_kinetic', 'stick',
-                                    'drift_x', 'drift_y', 'drift', 'pose'))
+                                    'drift_x', 'drift_y', 'drift', 'pose', 'v_lag_per_turn',
+                                    'v_wn', 'v_zeta'))
 (CV0, CV1, CV2, CV3, CV4, CV5, CV6, CV7, CV8) = (
     COEFFICIENTS.index(f'v_{n}') for n in AXIS_COEFFICIENTS)
 (CW0, CW1, CW2, CW3, CW4, CW5, CW6, CW7, CW8) = (
@@ -181,6 +189,7 @@ def exp2(a: Any, t: float) -> np.ndarray:
     return np.array(_exp2(float(a[0][0]), float(a[0][1]), float(a[1][0]), float(a[1][1]), t))
 
 
+@jitable
 def _exp2(a00: float, a01: float, a10: float, a11: float,
           t: float) -> tuple[tuple[float, float], tuple[float, float]]:
     """Return e^(A t) of A = [[a00, a01], [a10, a11]] as nested tuples (:func:`exp2`)."""
@@ -203,6 +212,12 @@ def _exp2(a00: float, a01: float, a10: float, a11: float,
 
 @functools.lru_cache(maxsize=4096)
 def second_order_coefficients(frequency: float, damping: float, h: float) -> tuple[float, ...]:
+    """Return one axis's :data:`AXIS_COEFFICIENTS` (:func:`second_order_axis`), cached."""
+    return second_order_axis(frequency, damping, h)
+
+
+@jitable
+def second_order_axis(frequency: float, damping: float, h: float) -> tuple[float, ...]:
     """
     Return one axis's :data:`AXIS_COEFFICIENTS` for w_n = ``frequency``, zeta, step h.
 
@@ -262,21 +277,26 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
 def structure_coefficients(values: dict[str, float], h: float,
                            first: tuple[float, ...]) -> tuple[float, ...]:
     """
-    Return the coefficients from ``axes`` to ``pose`` for the :data:`STRUCTURE_FIELDS` values.
+    Return the coefficients from ``axes`` on for the :data:`STRUCTURE_FIELDS` values.
 
     ``first`` is the first-order axis (:func:`first_order_coefficients`) an axis without a
-    natural frequency keeps; ``pose`` is 1.0.
+    natural frequency keeps; ``pose`` is 1.0. A turn lag (``v_lag_per_turn`` > 0) runs the
+    step per axis, with v's natural frequency and damping (``v_wn`` 0: first order).
     """
     axes = []
     for axis in ('v', 'omega'):
         wn = values[f'{axis}_natural_frequency']
         axes.append(second_order_coefficients(wn, values[f'{axis}_damping'], h)
                     if wn > 0.0 else first)
+    turn = values['v_lag_per_turn']
+    v_wn = values['v_natural_frequency']
     stick = values['omega_breakaway'] > 0.0
     drift = values['drift_x'] != 0.0 or values['drift_y'] != 0.0
-    return (1.0 if axes[0] is not first or axes[1] is not first else 0.0, *axes[0], *axes[1],
+    per_axis = axes[0] is not first or axes[1] is not first or turn > 0.0
+    return (1.0 if per_axis else 0.0, *axes[0], *axes[1],
             values['omega_breakaway'], values['omega_kinetic'], 1.0 if stick else 0.0,
-            values['drift_x'], values['drift_y'], 1.0 if drift else 0.0, 1.0)
+            values['drift_x'], values['drift_y'], 1.0 if drift else 0.0, 1.0, turn,
+            v_wn if v_wn > 0.0 else 0.0, values['v_damping'])
 
 
 @jitable
@@ -371,6 +391,9 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     skid, icr = coef[17] != 0.0, coef[13]
     axes, stick, drift = coef[C_AXES] != 0.0, coef[C_STICK] != 0.0, coef[C_DRIFT] != 0.0
     pose = coef[C_POSE] != 0.0
+    turn_lag = coef[C_TURN_LAG]
+    # the first-order lag T [s] of the coefficients: angle gain T (1 - e^(-h/T))
+    lag = ag / (1.0 - e) if turn_lag > 0.0 and e < 1.0 else 0.0
     slide = memory[SLIDE]
     rate_a, rate_b = memory[RATE_A], memory[RATE_B]
     ra, half = robot.wheel_radius, robot.half_track
@@ -402,9 +425,24 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
         if axes:
             # Per axis (common mode a, differential b), each first or second order.
             ua, ub = 0.5 * (ur + ul), 0.5 * (ur - ul)
-            a0, am, ae, rate_a, ia = axis_response(
-                0.5 * (wr + wl) - ua, rate_a, coef[CV0], coef[CV1], coef[CV2], coef[CV3],
-                coef[CV4], coef[CV5], coef[CV6], coef[CV7], coef[CV8])
+            if turn_lag > 0.0:
+                # v runs 1 + k |omega_w| times slower, omega_w the turn the wheels are set to
+                slow = 1.0 + turn_lag * abs(c_w * (ur - ul))
+                if coef[C_V_WN] > 0.0:
+                    cv = second_order_axis(coef[C_V_WN] / slow, coef[C_V_ZETA], h)
+                else:
+                    t_v = lag * slow
+                    d_v = math.exp(-h / t_v) if t_v > 0.0 else 0.0
+                    cv = (1.0 if t_v > 0.0 else 0.0, d_v, 0.0, 0.0, 0.0,
+                          math.exp(-0.5 * h / t_v) if t_v > 0.0 else 0.0, 0.0,
+                          t_v * (1.0 - d_v), 0.0)
+                a0, am, ae, rate_a, ia = axis_response(
+                    0.5 * (wr + wl) - ua, rate_a, cv[0], cv[1], cv[2], cv[3], cv[4], cv[5],
+                    cv[6], cv[7], cv[8])
+            else:
+                a0, am, ae, rate_a, ia = axis_response(
+                    0.5 * (wr + wl) - ua, rate_a, coef[CV0], coef[CV1], coef[CV2], coef[CV3],
+                    coef[CV4], coef[CV5], coef[CV6], coef[CV7], coef[CV8])
             b0, bm, be, rate_b, ib = axis_response(
                 0.5 * (wr - wl) - ub, rate_b, coef[CW0], coef[CW1], coef[CW2], coef[CW3],
                 coef[CW4], coef[CW5], coef[CW6], coef[CW7], coef[CW8])

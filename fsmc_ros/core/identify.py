@@ -53,9 +53,11 @@ FITTED = ('wheel_time_constant', 'v_gain', 'omega_gain', 'v_bias', 'omega_bias',
 SECOND_ORDER = ('v_natural_frequency', 'v_damping', 'omega_natural_frequency', 'omega_damping')
 BREAKAWAY = ('omega_breakaway', 'omega_kinetic')
 DRIFT = ('drift_x', 'drift_y')
-ALL_FITTED = FITTED + SECOND_ORDER + BREAKAWAY + DRIFT
+TURN_LAG = ('v_lag_per_turn',)
+ALL_FITTED = FITTED + SECOND_ORDER + BREAKAWAY + DRIFT + TURN_LAG
 START = {'wheel_time_constant': 0.05, 'v_gain': 1.0, 'omega_gain': 1.0, 'v_bias': 0.0,
-         'omega_bias': 0.0, 'omega_stiction': 0.0, 'drift_x': 0.0, 'drift_y': 0.0}
+         'omega_bias': 0.0, 'omega_stiction': 0.0, 'drift_x': 0.0, 'drift_y': 0.0,
+         'v_lag_per_turn': 0.5}
 NEUTRAL = {'wheel_time_constant': 0.0, 'v_gain': 1.0, 'omega_gain': 1.0, 'v_bias': 0.0,
            'omega_bias': 0.0, 'omega_stiction': 0.0, 'icr_offset': 0.0, **STRUCTURE_FIELDS}
 BOUNDS = {'wheel_time_constant': (0.0, 2.0), 'v_gain': (0.1, 2.0), 'omega_gain': (0.1, 2.0),
@@ -63,11 +65,11 @@ BOUNDS = {'wheel_time_constant': (0.0, 2.0), 'v_gain': (0.1, 2.0), 'omega_gain':
           'v_natural_frequency': (0.5, 300.0), 'v_damping': (0.05, 5.0),
           'omega_natural_frequency': (0.5, 300.0), 'omega_damping': (0.05, 5.0),
           'omega_breakaway': (0.0, 2.0), 'omega_kinetic': (0.0, 2.0), 'drift_x': (-1.0, 1.0),
-          'drift_y': (-1.0, 1.0)}
+          'drift_y': (-1.0, 1.0), 'v_lag_per_turn': (0.0, 2.0)}
 # The typical size of a change of each parameter (least squares' x_scale) [its unit].
 X_SCALE = {'wheel_time_constant': 0.05, 'v_natural_frequency': 5.0,
            'omega_natural_frequency': 5.0, 'v_damping': 0.1, 'omega_damping': 0.1,
-           'drift_x': 0.01, 'drift_y': 0.01}
+           'drift_x': 0.01, 'drift_y': 0.01, 'v_lag_per_turn': 0.05}
 # A 95 % interval half as wide as this [unit of the parameter] says the log does not
 # determine the parameter.
 IDENTIFIABLE_HALF_WIDTH = {'wheel_time_constant': 0.5, 'v_gain': 0.25, 'omega_gain': 0.25,
@@ -75,7 +77,8 @@ IDENTIFIABLE_HALF_WIDTH = {'wheel_time_constant': 0.5, 'v_gain': 0.25, 'omega_ga
                            'icr_offset': 0.1, 'v_natural_frequency': 20.0,
                            'omega_natural_frequency': 20.0, 'v_damping': 0.5,
                            'omega_damping': 0.5, 'omega_breakaway': 0.1,
-                           'omega_kinetic': 0.1, 'drift_x': 0.05, 'drift_y': 0.05}
+                           'omega_kinetic': 0.1, 'drift_x': 0.05, 'drift_y': 0.05,
+                           'v_lag_per_turn': 0.25}
 # A fitted value this close to a bound (times X_SCALE, else 0.1) sits on it.
 AT_BOUND = 1e-4
 Z95 = 1.959963984540054   # two-sided 95 % of the normal distribution
@@ -123,8 +126,9 @@ CLOSED_LOOP_SHARE = 0.10
 
 def structure_parameters(name: str) -> tuple[str, ...]:
     """Return the base parameters a structure fits (besides the delay and icr_offset)."""
-    second, breakaway, drift = STRUCTURES[name]
+    second, breakaway, drift, turn = STRUCTURES[name]
     names = SECOND_ORDER if second else ('wheel_time_constant',)
+    names += TURN_LAG if turn else ()
     names += ('v_gain', 'omega_gain', 'v_bias', 'omega_bias')
     names += BREAKAWAY if breakaway else ('omega_stiction',)
     return names + (DRIFT if drift else ())
@@ -1047,10 +1051,11 @@ def _significant(fit: _Fit) -> bool:
     parent = PARENT.get(fit.structure)
     if parent is None:
         return True
-    # only where the parent is the structure at a neutral value: no drift, no breakaway (a
-    # second order is not a first order at any natural frequency)
+    # only where the parent is the structure at a neutral value: no drift, no breakaway, no
+    # turn lag (a second order is not a first order at any natural frequency)
     added = [n for n in structure_parameters(fit.structure)
-             if n not in structure_parameters(parent) and (n in DRIFT or n == 'omega_breakaway')]
+             if n not in structure_parameters(parent)
+             and (n in DRIFT or n in TURN_LAG or n == 'omega_breakaway')]
     if not added:
         return True
     for n in added:
@@ -1231,7 +1236,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
     def fit_structure(name: str, parent: _Fit | None) -> _Fit:
         """Fit one structure from its parent's fit (None: first_order)."""
         names = [n for n in structure_parameters(name) if n not in hidden]
-        second, breakaway, drift = STRUCTURES[name]
+        second, breakaway, drift, turn = STRUCTURES[name]
         linear = ('omega',) if drift else ('v', 'omega')
         if 'v_gain' not in names:
             linear = ()
@@ -1248,6 +1253,8 @@ def identify(logs: Sequence[VelocityLog], config: Config,
             fixed = {k: v for k, v in parent.values.items() if not k.startswith('_')}
             fixed.update({n: NEUTRAL[n] for n in parent.not_identifiable})
             delay = parent.delay
+            if turn and not STRUCTURES[PARENT[name]][3]:
+                fixed['v_lag_per_turn'] = START['v_lag_per_turn']
             if second and not STRUCTURES[PARENT[name]][0]:
                 delay, fixed = fitter.second_order_start(fixed, delay, linear)
             if breakaway and not STRUCTURES[PARENT[name]][1]:
@@ -1280,7 +1287,7 @@ def identify(logs: Sequence[VelocityLog], config: Config,
     # a child that only adds the drift must not fit its parent's parameters better than the
     # parent did (the breakaway level's staircase has local minima): the parent is refitted
     # from the child's values without the drift, and kept if that is better
-    for name, (second, breakaway, drift) in STRUCTURES.items():
+    for name, (second, breakaway, drift, _) in STRUCTURES.items():
         parent = PARENT.get(name)
         if not (drift and breakaway and parent in fits and name in fits) or STRUCTURES[
                 parent][2] or STRUCTURES[parent][:2] != (second, breakaway):

@@ -462,6 +462,11 @@ class BaseParams(Params):
                           'whatever the heading', 'm/s', -1.0, 1.0)
     drift_y: float = spec(0.0, 'world-frame drift: velocity along the odom y axis', 'm/s',
                           -1.0, 1.0)
+    v_lag_per_turn: float = spec(0.0, "turn lag of v (skid steer: it speeds up more slowly "
+                                 'while turning): the v axis runs 1 + this times |omega| '
+                                 'slower, omega the turn rate its wheels are set to (its lag '
+                                 'longer, its natural frequency lower; 0: off)', 's/rad', 0.0,
+                                 10.0)
 
     def validate(self) -> None:
         """Require omega_kinetic <= omega_breakaway (stiction above the kinetic level)."""
