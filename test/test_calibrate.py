@@ -142,9 +142,21 @@ def test_refuses_without_confirmation(plant: Plant, tmp_path: Path) -> None:
     assert not (tmp_path / 'cal').exists()
 
 
-def test_ctrl_c_mid_excitation_stops_the_robot_and_keeps_the_bag(plant: Plant,
-                                                                 tmp_path: Path) -> None:
-    """SIGINT while the base moves: a zero command, the bag finished and readable, exit 130."""
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize('sig, code, how', [
+    (signal.SIGINT, 130, 'interrupted (Ctrl-C)'), (signal.SIGTERM, 143, 'terminated (SIGTERM)')],
+    ids=['SIGINT', 'SIGTERM'])
+def test_ctrl_c_mid_excitation_stops_the_robot_and_keeps_the_bag(
+        plant: Plant, tmp_path: Path, sig: signal.Signals, code: int, how: str) -> None:
+    """
+    SIGINT or SIGTERM while the base moves: a zero command, the bag finished, exit 128 + n.
+
+    Started as a shell's background job is (SIGINT ignored, which Python then leaves so):
+    the robot stops all the same.
+    """
     from fsmc_ros.bag import BagReader, read_arrays
     out = tmp_path / 'cal'
     err_file = tmp_path / 'calibrate.err'
@@ -152,7 +164,7 @@ def test_ctrl_c_mid_excitation_stops_the_robot_and_keeps_the_bag(plant: Plant,
         proc = subprocess.Popen([sys.executable, '-m', 'fsmc_ros.cli', 'calibrate', '--out',
                                  str(out), '--yes', '--duration', '30'],
                                 env=_env(PLANT_DOMAIN), stdout=subprocess.PIPE, stderr=err,
-                                stdin=subprocess.DEVNULL)
+                                stdin=subprocess.DEVNULL, preexec_fn=_ignore_sigint)
     try:
         deadline = time.monotonic() + 60.0
         while 'excitation [' not in err_file.read_text(errors='replace'):
@@ -160,13 +172,13 @@ def test_ctrl_c_mid_excitation_stops_the_robot_and_keeps_the_bag(plant: Plant,
             assert time.monotonic() < deadline, 'the excitation never started'
             time.sleep(0.1)
         time.sleep(4.0)   # mid excitation: the base moves
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=60) == 130
+        proc.send_signal(sig)
+        assert proc.wait(timeout=60) == code
     finally:
         if proc.poll() is None:
             proc.kill()
     err = err_file.read_text(errors='replace')
-    assert 'fsmc: interrupted: stopped: interrupted (Ctrl-C); zero command sent' in err, err
+    assert f'fsmc: interrupted: stopped: {how}; zero command sent' in err, err
     assert 'Traceback' not in err
     with BagReader(out / 'excitation') as reader:   # finished: summary, indexes
         assert {'/odom', '/cmd_vel'} <= set(reader.topics)
@@ -176,7 +188,7 @@ def test_ctrl_c_mid_excitation_stops_the_robot_and_keeps_the_bag(plant: Plant,
     assert cmd['v'][-1] == 0.0 and cmd['omega'][-1] == 0.0            # then a zero command
     assert abs(odom['v'][-1]) < 0.01 and abs(odom['omega'][-1]) < 0.02  # at rest again
     assert 2.0 < odom['t'][-1] - odom['t'][0] < 20.0
-    assert 'interrupted' in (out / 'report.md').read_text()
+    assert how in (out / 'report.md').read_text()
 
 
 @pytest.mark.long

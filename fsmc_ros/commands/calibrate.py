@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -798,14 +799,39 @@ def run_calibration(session: Session) -> int:
     return 0 if within else 1
 
 
+# How each stopping signal is reported, with its exit code (128 + the signal's number).
+STOP_SIGNALS = {signal.SIGINT: ('interrupted (Ctrl-C)', 130),
+                signal.SIGTERM: ('terminated (SIGTERM)', 143)}
+
+
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    """Run the supervised calibration; return 0, 1 (stopped or no agreement), 2 or 130."""
+    """Run the supervised calibration; return 0, 1 (stopped or no agreement), 2, 130 or 143."""
+    plan = make_plan(args)
+    received: list[int] = []
+
+    def stop_moving(signum: int, _frame: Any) -> None:
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    # SIGINT and SIGTERM both stop the robot with a zero command: a supervisor's SIGTERM
+    # as much as Ctrl-C, and also where a shell started this in the background (SIGINT
+    # ignored, which Python then leaves so)
+    previous = {sig: signal.signal(sig, stop_moving) for sig in STOP_SIGNALS}
+    try:
+        return _calibrate_robot(plan, args.yes, received)
+    finally:
+        for sig, handler in previous.items():
+            if handler is not None:   # None: a handler not set from Python (kept as it is)
+                signal.signal(sig, handler)
+
+
+def _calibrate_robot(plan: Plan, yes: bool, received: list[int]) -> int:
+    """Run :func:`cmd_calibrate`'s session on the robot; ``received``: the signals caught."""
     from fsmc_ros.graph.plan import GraphError
     from fsmc_ros.graph.robot import RobotLink
-    plan = make_plan(args)
     link = RobotLink(plan.odom, plan.cmd, plan.stamped)
     try:
-        checked = check_robot(link, plan, args.yes)
+        checked = check_robot(link, plan, yes)
         plan.out.mkdir(parents=True, exist_ok=True)
         session = Session(link, plan)
         session.report['checks'] = checked
@@ -820,7 +846,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         except GraphError as exc:
             status, code = f'stopped: {exc}', 1
         except KeyboardInterrupt:
-            status, code = 'stopped: interrupted (Ctrl-C); zero command sent', 130
+            how, code = STOP_SIGNALS.get(received[0] if received else signal.SIGINT)
+            status = f'stopped: {how}; zero command sent'
         finally:
             try:
                 session.stop_all()
@@ -830,7 +857,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         if 'prediction' in session.report:
             _print_summary(session)
         if code != 0:
-            print(f'fsmc: {"interrupted" if code == 130 else "error"}: {status} (report: '
+            print(f'fsmc: {"interrupted" if code in (130, 143) else "error"}: {status} (report: '
                   f'{plan.out / "report.md"})', file=sys.stderr)
         return code
     finally:
