@@ -29,6 +29,7 @@ import yaml  # noqa: E402
 
 from conftest import DEADLINE_S, wait_recorder, wait_recording  # noqa: E402
 from fsmc_ros.bag import BagReader, cdr  # noqa: E402
+from fsmc_ros.topics import RECORDER_COUNTS  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -199,6 +200,16 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
         statuses.extend(s for s in msg.status if s.name == 'recorder')
 
     sub = node.create_subscription(DiagnosticArray, DIAG, on_diag, 10)
+    # the recorder's own counts meanwhile, for a failure's message: whether the samples
+    # reached it (a fresh-clone suite once saw none written in 60 s)
+    counts: dict = {}
+
+    def on_counts(msg):
+        for status in msg.status:
+            if status.name == 'recorder':
+                counts.update({kv.key: kv.value for kv in status.values})
+
+    counts_sub = node.create_subscription(DiagnosticArray, RECORDER_COUNTS, on_counts, 10)
     rng = np.random.default_rng(0)
     with contextlib.ExitStack() as stack:
         mounted = stack.enter_context(tmpfs(tmp_path / 'small', 'size=1m'))
@@ -227,10 +238,13 @@ def test_disk_full_while_recording_is_reported_not_silent(node, tmp_path):
                 # what the loop ended on, for a failure's message (CI once saw no ERROR)
                 ended = (f'{len(sent)} messages sent over {time.monotonic() - t0:.1f} s, the '
                          f'recorder\'s exit code before the stop {proc.poll()}, '
-                         f'{_bytes_under(bag.parent) / 1e6:.2f} MB written; ')
+                         f'{_bytes_under(bag.parent) / 1e6:.2f} MB written, the publisher\'s '
+                         f'subscribers {pub.get_subscription_count()}, the recorder\'s last '
+                         f'counts {counts}; ')
             finally:
                 code, err = stop(proc)
                 node.destroy_subscription(sub)
+                node.destroy_subscription(counts_sub)
         assert statuses, 'no ERROR on /diagnostics: ' + ended + err
         assert len(statuses) >= 3, 'the ERROR is said once, a late monitor misses it'
         assert statuses[0].level == DiagnosticStatus.ERROR
