@@ -16,6 +16,7 @@ from fsmc_ros.cli import main
 from fsmc_ros.core.config import load_config
 from fsmc_ros.core.excitation import Excitation, open_loop_log
 from fsmc_ros.core.identify import identify
+from fsmc_ros.core.structures import STRUCTURES
 
 DT = 0.02
 # Known bases: (trajectory, delay [s], lag [s], v_gain, omega_gain, v_bias, omega_bias)
@@ -86,7 +87,7 @@ def test_recovers_known_bases(bags: list, capsys: pytest.CaptureFixture) -> None
             '--model', 'first_order')))
         assert rc == 0, err
         assert got['structure'] == 'first_order', got['comparison']
-        assert len(got['comparison']) == (8 if i < 2 else 1)
+        assert len(got['comparison']) == (len(STRUCTURES) if i < 2 else 1)
         total = got['base.delay_steps'] * DT + got['base.delay']
         assert abs(total - delay) <= DT, (traj, total, delay)
         assert abs(got['delay_total_s'] - total) < 1e-9

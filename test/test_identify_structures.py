@@ -337,7 +337,8 @@ def test_the_structures_fitted_side_by_side_return_under_a_callers_sigterm_handl
     """
     import subprocess
     import sys
+    from fsmc_ros.core.structures import STRUCTURES
     out = subprocess.run([sys.executable, '-c', SIDE_BY_SIDE_UNDER_A_SIGTERM_HANDLER],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ['8']
+    assert out.stdout.split() == [str(len(STRUCTURES))]
