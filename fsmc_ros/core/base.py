@@ -236,10 +236,26 @@ def second_order_axis(frequency: float, damping: float, h: float) -> tuple[float
     return (1.0, p00, p01, p10, p11, m00, m01, g0, g1)
 
 
+@jitable
 def first_order_coefficients(decay: float, decay_half: float, angle_gain: float,
                              cont: float) -> tuple[float, ...]:
     """Return one axis's :data:`AXIS_COEFFICIENTS` for the first-order lag (rate unused)."""
     return (cont, decay, 0.0, 0.0, 0.0, decay_half, 0.0, angle_gain, 0.0)
+
+
+@jitable
+def first_order_axis(time_constant: float, h: float) -> tuple[float, ...]:
+    """
+    Return one axis's :data:`AXIS_COEFFICIENTS` for the lag T = ``time_constant`` over h.
+
+    Exact: decay e^(-h/T), e^(-h/(2T)) and the angle gain T (1 - e^(-h/T)), the integral of
+    e^(-s/T) over [0, h]; T = 0: no lag (the value is the set point's, cont 0).
+    """
+    if time_constant <= 0.0:
+        return first_order_coefficients(0.0, 0.0, 0.0, 0.0)
+    decay = math.exp(-h / time_constant)
+    return first_order_coefficients(decay, math.exp(-0.5 * h / time_constant),
+                                    time_constant * (1.0 - decay), 1.0)
 
 
 def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
@@ -250,21 +266,17 @@ def base_coefficients(base: BaseParams, plant: PlantParams, dt: float,
     Return the coefficients of :func:`velocity_base_step`, in :data:`COEFFICIENTS` order.
 
     ``delay`` is in internal steps; a value given overrides the one of ``base`` (a run of a
-    batch). The lag over an internal step h is exact: decay e^(-h/T), e^(-h/(2T)) and the
-    angle gain T (1 - e^(-h/T)), the integral of e^(-s/T) over [0, h]; a second-order axis
-    is exact too (:func:`second_order_coefficients`). The fields of :data:`SKID_FIELDS`,
+    batch). The lag over an internal step h is exact (:func:`first_order_axis`), and so is
+    a second-order axis (:func:`second_order_coefficients`). The fields of :data:`SKID_FIELDS`,
     :data:`STRUCTURE_FIELDS` and ``odometry`` come from ``base``.
     """
     substeps = int(plant.substeps)
     h = float(dt) / substeps
     tc = float(base.wheel_time_constant if time_constant is None else time_constant)
     d = int(delay_substeps(base, plant, dt) if delay is None else delay)
-    decay = math.exp(-h / tc) if tc > 0.0 else 0.0
-    decay_half = math.exp(-0.5 * h / tc) if tc > 0.0 else 0.0
-    cont = 1.0 if tc > 0.0 else 0.0
-    first = first_order_coefficients(decay, decay_half, tc * (1.0 - decay), cont)
+    first = first_order_axis(tc, h)
     values = {name: float(getattr(base, name)) for name in STRUCTURE_FIELDS}
-    return (substeps, h, d, d // substeps + 2, decay, decay_half, tc * (1.0 - decay), cont,
+    return (substeps, h, d, d // substeps + 2, first[1], first[5], first[7], first[0],
             float(base.slip_right if slip_right is None else slip_right),
             float(base.slip_left if slip_left is None else slip_left),
             float(base.encoder_ticks_per_rev if ticks is None else ticks),
@@ -431,11 +443,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
                 if coef[C_V_WN] > 0.0:
                     cv = second_order_axis(coef[C_V_WN] / slow, coef[C_V_ZETA], h)
                 else:
-                    t_v = lag * slow
-                    d_v = math.exp(-h / t_v) if t_v > 0.0 else 0.0
-                    cv = (1.0 if t_v > 0.0 else 0.0, d_v, 0.0, 0.0, 0.0,
-                          math.exp(-0.5 * h / t_v) if t_v > 0.0 else 0.0, 0.0,
-                          t_v * (1.0 - d_v), 0.0)
+                    cv = first_order_axis(lag * slow, h)
                 a0, am, ae, rate_a, ia = axis_response(
                     0.5 * (wr + wl) - ua, rate_a, cv[0], cv[1], cv[2], cv[3], cv[4], cv[5],
                     cv[6], cv[7], cv[8])
