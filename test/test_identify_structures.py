@@ -277,6 +277,37 @@ def test_validate_on_each_mujoco_robot_predicts_coupled_and_offset_ism(
     assert abs(o['predicted'] - o['measured']) <= 0.005, steady
 
 
+@pytest.mark.parametrize('width', [1, 6], ids=['white', 'correlated'])
+def test_the_intervals_allow_for_correlated_residuals(width: int) -> None:
+    """
+    Noise averaged over 6 samples (a contact's jitter): intervals widened by about sqrt(6).
+
+    The covariance takes the residuals as independent; correlated over T (about 3 samples
+    for a 6-sample average), they hold dt / (2 T) as many: the intervals widen by
+    sqrt(2 T / dt), about 2.45, and the truth stays within them. White noise widens nothing.
+    (The lag's interval is the lag's at the delay found: where correlated noise moves the
+    delay by an internal step, the lag moves with it, by more than its interval.)
+    """
+    from fsmc_ros.core.identify import identify
+    values = {**COMMON, 'base.wheel_time_constant': 0.08}
+    config = load_config('real_base.yaml', values)
+    log = open_loop_log(config, Excitation(v_max=0.4, omega_max=1.2, duration=40.0, seed=1))
+    rng = np.random.default_rng(3)
+    kernel = np.ones(width) / math.sqrt(width)   # the same spread, correlated over width
+    noise = [np.convolve(rng.normal(0.0, s, len(log.t) + width - 1), kernel, 'valid')
+             for s in NOISE]
+    log = dataclasses.replace(log, v=log.v + noise[0], omega=log.omega + noise[1])
+    got = identify([log], config, model='first_order', jobs=1)
+    if width == 1:
+        assert got.interval_inflation < 1.3
+    else:
+        assert 1.8 < got.interval_inflation < 3.2, got.interval_inflation
+    assert abs(got.delay_total_s - 0.02) <= 0.02 / config.plant.substeps + 1e-9
+    for key in ('base.v_gain', 'base.omega_gain', 'base.v_bias', 'base.omega_bias'):
+        lo, hi = got.intervals[key]
+        assert lo <= values[key] <= hi, (key, values[key], lo, hi)
+
+
 FORKS: list[int] = []
 
 

@@ -18,7 +18,9 @@ Method (doc/identify.md):
 * intervals: 95 % (1.96 sigma) from the Jacobian at the optimum, covariance
   s^2 (J^T J)^-1 with s^2 the residual variance; a parameter whose interval is wider than
   :data:`IDENTIFIABLE_HALF_WIDTH` is not identifiable from the log: it is kept at its
-  neutral value, the others refitted, and a warning says so;
+  neutral value, the others refitted, and a warning says so; the chosen structure's
+  intervals are then widened by sqrt(2 T / dt) (:func:`_correlation_factor`): residuals
+  correlated over T hold fewer independent samples than the covariance assumes;
 * ``icr_offset`` from the pose (a true-pose odometry only: wheel odometry has no sideways
   motion): the body-frame lateral displacement per step is -icr_offset dtheta;
 * the fit of each axis, 100 (1 - ||y - yhat|| / ||y - mean(y)||), on the held-out last third;
@@ -214,7 +216,8 @@ class Identification:
     chosen (or forced), ``comparison`` one row per structure fitted (:data:`STRUCTURES`):
     structure, parameters, fit_percent_v, fit_percent_omega, bic, chosen; ``at_bound`` the
     parameters whose fit sits on a bound of their range; ``closed_loop`` the reason the log
-    looks closed loop ('' when it does not).
+    looks closed loop ('' when it does not); ``interval_inflation`` the factor
+    sqrt(2 T / dt) (at least 1) the intervals are widened by for the residuals' correlation.
     """
 
     parameters: dict[str, float]
@@ -237,6 +240,7 @@ class Identification:
     at_bound: list[str] = dataclasses.field(default_factory=list)
     closed_loop: str = ''
     residual: dict[str, Residual] = dataclasses.field(default_factory=dict)
+    interval_inflation: float = 1.0
 
     def disturbance(self, seed: int = 0) -> dict[str, Any]:
         """
@@ -309,6 +313,7 @@ class Identification:
                     'structure': self.structure,
                     'comparison': [dict(row) for row in self.comparison],
                     'at_bound': list(self.at_bound), 'closed_loop': self.closed_loop,
+                    'interval_inflation': self.interval_inflation,
                     'residual': {k: r.to_dict() for k, r in self.residual.items()}})
         out.update({f'observed.{k}': v for k, v in self.observed.items()})
         return out
@@ -1312,7 +1317,12 @@ def identify(logs: Sequence[VelocityLog], config: Config,
     values = {k: v for k, v in chosen.values.items() if not k.startswith('_')}
     warnings.extend(chosen.warnings)
     not_identifiable = hidden + chosen.not_identifiable
-    intervals = dict(chosen.intervals)
+    # 95 % for the residuals as they are: correlated over T, they hold about dt / (2 T) as
+    # many independent samples as the covariance assumes (a contact's jitter); each interval
+    # is widened about the value by sqrt(2 T / dt), the factor _significant judged with
+    intervals = {key: _widened(lo, hi, values[key[len('base.'):]], chosen.inflation,
+                               BOUNDS[key[len('base.'):]])
+                 for key, (lo, hi) in chosen.intervals.items()}
     delay = chosen.delay
     # the delay: to the resolution h of the search
     total = delay * base_model.h
@@ -1358,4 +1368,11 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                           _observed(logs, dt), total, dt, base_model.substeps, identified,
                           logs, predicted, first.costs if first else {}, not_identifiable,
                           chosen.structure, comparison, list(chosen.at_bound), closed,
-                          residual)
+                          residual, chosen.inflation)
+
+
+def _widened(lo: float, hi: float, value: float, factor: float,
+             bounds: tuple[float, float]) -> list[float]:
+    """Return [lo, hi] widened about ``value`` by ``factor``, within the parameter's bounds."""
+    return [max(value - factor * (value - lo), bounds[0]),
+            min(value + factor * (hi - value), bounds[1])]
