@@ -117,11 +117,22 @@ def test_bringup_record_and_analyze_of_the_velocity_base_equal_fsmc_sim(tmp_path
     assert bringup['mode'] == 'lockstep'
     assert set(bringup) - {'mode', 'bag'} == set(simulated)
     _assert_same_metrics(bringup, simulated)
+    plant = ('/odom', '/simulated_plant/ground_truth', '/joint_states', '/clock')
+    controller = ('/cmd_vel', '/kinematic_controller/state')
     with BagReader(bag) as reader:
         counts = {name: info.count for name, info in reader.topics.items()}
-    for topic in ('/odom', '/cmd_vel', '/simulated_plant/ground_truth', '/joint_states',
-                  '/kinematic_controller/state', '/clock'):
-        assert counts.get(topic) == 51, (topic, counts)
+        payloads: dict = {topic: [] for topic in plant + controller}
+        for topic, _, data, _, _ in reader.messages(list(payloads)):
+            payloads[topic].append(data)
+    # every step once: 51 different messages of each (t_0 .. t_1 at 50 Hz); a step whose
+    # answer came late (a loaded machine) was sent again whole by the plant (its lockstep
+    # re-send), byte for byte, and the recorder kept both: the same number of repeats on
+    # each of the plant's topics, at most that many answers again from the controller
+    repeats = {t: len(p) - len(set(p)) for t, p in payloads.items()}
+    for topic, data in payloads.items():
+        assert len(set(data)) == 51 and counts[topic] == len(data), (topic, counts)
+    assert len({repeats[t] for t in plant}) == 1, repeats
+    assert all(repeats[t] <= repeats['/odom'] for t in controller), repeats
     assert '/wheel_torques' not in counts and '/dynamic_controller/state' not in counts
     analyzed, _ = _fsmc('analyze', str(bag), '--config', REAL_BASE, '--json')
     _assert_same_metrics(analyzed, simulated, scenario=False)
