@@ -806,23 +806,11 @@ STOP_SIGNALS = {signal.SIGINT: ('interrupted (Ctrl-C)', 130),
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Run the supervised calibration; return 0, 1 (stopped or no agreement), 2, 130 or 143."""
+    from fsmc_ros.graph.robot import interrupt_on_stop_signals
     plan = make_plan(args)
-    received: list[int] = []
-
-    def stop_moving(signum: int, _frame: Any) -> None:
-        received.append(signum)
-        raise KeyboardInterrupt
-
-    # SIGINT and SIGTERM both stop the robot with a zero command: a supervisor's SIGTERM
-    # as much as Ctrl-C, and also where a shell started this in the background (SIGINT
-    # ignored, which Python then leaves so)
-    previous = {sig: signal.signal(sig, stop_moving) for sig in STOP_SIGNALS}
-    try:
+    # SIGINT and SIGTERM both stop the robot with a zero command
+    with interrupt_on_stop_signals() as received:
         return _calibrate_robot(plan, args.yes, received)
-    finally:
-        for sig, handler in previous.items():
-            if handler is not None:   # None: a handler not set from Python (kept as it is)
-                signal.signal(sig, handler)
 
 
 def _calibrate_robot(plan: Plan, yes: bool, received: list[int]) -> int:
@@ -846,7 +834,7 @@ def _calibrate_robot(plan: Plan, yes: bool, received: list[int]) -> int:
         except GraphError as exc:
             status, code = f'stopped: {exc}', 1
         except KeyboardInterrupt:
-            how, code = STOP_SIGNALS.get(received[0] if received else signal.SIGINT)
+            how, code = STOP_SIGNALS[received[0] if received else signal.SIGINT]
             status = f'stopped: {how}; zero command sent'
         finally:
             try:
@@ -857,7 +845,8 @@ def _calibrate_robot(plan: Plan, yes: bool, received: list[int]) -> int:
         if 'prediction' in session.report:
             _print_summary(session)
         if code != 0:
-            print(f'fsmc: {"interrupted" if code in (130, 143) else "error"}: {status} (report: '
+            stopped = code in {c for _, c in STOP_SIGNALS.values()}
+            print(f'fsmc: {"interrupted" if stopped else "error"}: {status} (report: '
                   f'{plan.out / "report.md"})', file=sys.stderr)
         return code
     finally:

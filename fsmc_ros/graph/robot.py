@@ -12,6 +12,7 @@ stand-in robot (``fsmc bringup --plant-only``).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -20,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 from fsmc_ros.graph.plan import GraphError, SIGINT_TIMEOUT
 from fsmc_ros.graph.processes import check_alive, stop_processes
@@ -317,10 +318,15 @@ def run_plant_only(config: Any, log_dir: str | None = None, duration: float | No
     import tempfile
     logs = Path(log_dir or tempfile.mkdtemp(prefix='fsmc_plant_'))
     logs.mkdir(parents=True, exist_ok=True)
-    params = plant_params(config, logs)
     # both stop it (also where a shell started it in the background, SIGINT ignored)
-    previous = {sig: signal.signal(sig, _raise_interrupt)
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    with interrupt_on_stop_signals():
+        return _run_plant_only(config, logs, duration, on_ready)
+
+
+def _run_plant_only(config: Any, logs: Path, duration: float | None,
+                    on_ready: Callable[[], None] | None) -> int:
+    """Run :func:`run_plant_only`'s node until KeyboardInterrupt or ``duration``."""
+    params = plant_params(config, logs)
     procs = {'simulated_plant': node_process('simulated_plant', logs / 'simulated_plant.log',
                                              ['--params-file', str(params)])}
     codes: dict[str, int | None] = {}
@@ -345,11 +351,30 @@ def run_plant_only(config: Any, log_dir: str | None = None, duration: float | No
         pass
     finally:
         codes = stop_nodes(procs)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     code = codes.get('simulated_plant')
     return 0 if code in (0, None, -signal.SIGINT) else int(code)
 
 
-def _raise_interrupt(signum: int, _frame: Any) -> None:
-    raise KeyboardInterrupt
+@contextlib.contextmanager
+def interrupt_on_stop_signals() -> Iterator[list[int]]:
+    """
+    Make SIGINT and SIGTERM raise KeyboardInterrupt meanwhile; yield the signals received.
+
+    A command that moves a robot stops it on either (a supervisor's SIGTERM as much as
+    Ctrl-C), also where a shell started it in the background with SIGINT ignored (Python
+    then installs no KeyboardInterrupt). The previous handlers come back after (one set
+    from C, which Python reports as None, is left as it is).
+    """
+    received: list[int] = []
+
+    def stop(signum: int, _frame: Any) -> None:
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield received
+    finally:
+        for sig, handler in previous.items():
+            if handler is not None:
+                signal.signal(sig, handler)
