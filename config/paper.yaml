@@ -95,6 +95,7 @@
       omega_damping: 1.0  # damping ratio of the second-order omega response, [0.01, 10]
       omega_breakaway: 0.0  # turn breakaway (stick-slip): at rest in turn, the base does not turn until the wheels command more than this turn rate (0: off) [rad/s], [0, 2]
       omega_kinetic: 0.0  # turn resistance while slipping (<= omega_breakaway): the turn rate is the command less this until it sticks again [rad/s], [0, 2]
+      omega_slip_time: 0.0  # time constant of the slip taking hold after a breakaway: the turn resistance falls from omega_breakaway to omega_kinetic with it (a chassis that breaks loose gradually; 0: at once) [s], [0, 10]
       drift_x: 0.0  # world-frame drift (a slope): velocity along the odom x axis, whatever the heading [m/s], [-1, 1]
       drift_y: 0.0  # world-frame drift: velocity along the odom y axis [m/s], [-1, 1]
       v_lag_per_turn: 0.0  # turn lag of v (skid steer: it speeds up more slowly while turning): the v axis runs 1 + this times |omega| slower, omega the turn rate its wheels are set to (its lag longer, its natural frequency lower; 0: off) [s/rad], [0, 10]

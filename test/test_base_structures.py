@@ -103,6 +103,36 @@ def test_breakaway_sticks_then_slips_with_hysteresis() -> None:
                                                     abs=1e-12)
 
 
+@pytest.mark.parametrize('substeps', [1, 4])
+def test_the_slip_time_lowers_the_resistance_from_breakaway_to_kinetic(substeps: int) -> None:
+    # No lag, s_b = 0.2, s_k = 0.05 rad/s, tau_s = 0.1 s: a constant turn command of 0.3 from
+    # rest breaks loose on the first internal step, then on the j-th internal step of the slip
+    # omega = 0.3 - (s_k + (s_b - s_k) e^(-j h / tau_s)), and omega rises to 0.3 - s_k;
+    # tau_s = 0 is the jump of today's breakaway, s_k at once.
+    h = DT / substeps
+    b = _base(substeps, omega_breakaway=0.2, omega_kinetic=0.05, omega_slip_time=0.1)
+    jump = _base(substeps, omega_breakaway=0.2, omega_kinetic=0.05)
+    w, w0 = [], []
+    for k in range(40):
+        b.step(k * DT, DT, 0.0, 0.3)
+        jump.step(k * DT, DT, 0.0, 0.3)
+        w.append(b.odometry(DT)[4])
+        w0.append(jump.odometry(DT)[4])
+    j = substeps * np.arange(1, 41)   # the internal step of the slip that ends each step
+    expected = 0.3 - (0.05 + 0.15 * np.exp(-j * h / 0.1))
+    assert np.array(w) == pytest.approx(expected, abs=1e-12)
+    assert np.array(w0) == pytest.approx(np.full(40, 0.25), abs=1e-12)
+    # it sticks again where the command falls to the resistance of the moment
+    for k in range(40, 80):
+        b.step(k * DT, DT, 0.0, 0.1)
+    slipping = 0.1 - (0.05 + 0.15 * math.exp(-80 * substeps * h / 0.1))
+    assert b.odometry(DT)[4] == pytest.approx(slipping, abs=1e-12)
+    b.step(80 * DT, DT, 0.0, 0.04)
+    assert b.odometry(DT)[4] == 0.0
+    b.step(81 * DT, DT, 0.0, 0.15)   # stuck: below the breakaway level again
+    assert b.odometry(DT)[4] == 0.0
+
+
 def test_world_drift_turns_in_the_body_frame() -> None:
     # drift (0.05, 0) m/s in the odom frame, the base turning at 0.5 rad/s in place: the
     # pose moves 0.05 t along x, the forward velocity is 0.05 cos(theta).
@@ -196,3 +226,9 @@ def test_compiled_run_equals_the_interpreted_with_every_structure() -> None:
         assert np.array_equal(arr, b.data[name]), name
     assert not np.array_equal(a.data['v'], simulate(
         turning.with_values(base__v_lag_per_turn=0.0), engine='compiled').data['v'])
+    # the slip time of the breakaway
+    slipping = config.with_values(base__omega_slip_time=0.15)
+    a, b = simulate(slipping, engine='compiled'), simulate_interpreted(slipping)
+    for name, arr in a.data.items():
+        assert np.array_equal(arr, b.data[name]), name
+    assert not np.array_equal(a.data['omega'], simulate(config, engine='compiled').data['omega'])

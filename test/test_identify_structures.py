@@ -16,6 +16,7 @@ from fsmc_ros.bag.writer import BagWriter, default_qos
 from fsmc_ros.cli import main
 from fsmc_ros.core.config import load_config, render_yaml
 from fsmc_ros.core.excitation import Excitation, open_loop_log
+from fsmc_ros.core.structures import STRUCTURES
 
 # A base of real_base.yaml seen by a localisation (true pose), with gains and biases.
 COMMON = {'base.odometry': 'truth', 'base.delay_steps': 1, 'base.v_gain': 0.95,
@@ -28,8 +29,12 @@ BREAKAWAY = {'base.wheel_time_constant': 0.08, 'base.omega_breakaway': 0.15,
 DRIFT = {'base.wheel_time_constant': 0.08, 'base.drift_x': 0.03, 'base.drift_y': -0.02}
 # v 1 + 0.6 |omega| times slower (a skid steer's tyres sliding sideways while it turns)
 TURN_LAG = {**SECOND, 'base.v_damping': 0.9, 'base.v_lag_per_turn': 0.6}
+# and a turn that sticks, then breaks loose gradually (the slip taking hold over 0.15 s)
+TURN_LAG_BREAKAWAY = {**TURN_LAG, 'base.omega_breakaway': 0.15, 'base.omega_kinetic': 0.06,
+                      'base.omega_slip_time': 0.15}
 BASES = {'second_order': SECOND, 'first_order+breakaway': BREAKAWAY,
-         'first_order+drift': DRIFT, 'second_order+turn_lag': TURN_LAG}
+         'first_order+drift': DRIFT, 'second_order+turn_lag': TURN_LAG,
+         'second_order+turn_lag+breakaway': TURN_LAG_BREAKAWAY}
 NOISE = (0.003, 0.01)   # odometry velocity noise (std) [m/s, rad/s]
 
 
@@ -83,7 +88,7 @@ def test_each_structure_is_chosen_and_recovered(structure: str, tmp_path: Path,
     assert abs(got['delay_total_s'] - 0.02) < 1e-9
     chosen = [row for row in got['comparison'] if row['chosen']]
     assert len(chosen) == 1 and chosen[0]['structure'] == structure
-    assert len(got['comparison']) == 10
+    assert len(got['comparison']) == len(STRUCTURES)
     for key, truth in values.items():
         if key in got['intervals'] and key != 'base.delay':
             lo, hi = got['intervals'][key]
@@ -92,6 +97,28 @@ def test_each_structure_is_chosen_and_recovered(structure: str, tmp_path: Path,
         'base.odometry', 'base.delay_steps', 'base.wheel_time_constant')} - {
         'base.omega_gain'}, got['intervals']
     assert got['closed_loop'] == ''
+
+
+def test_a_feature_null_within_a_richer_structure_is_not_chosen(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """
+    A second-order base that sticks and slips, without a turn lag: second_order+breakaway.
+
+    second_order+turn_lag+breakaway nests it (at a turn lag of 0) as well as
+    second_order+turn_lag: its turn lag is null at 95 % here, so it is not chosen, however
+    its held-out fit compares.
+    """
+    values = {**SECOND, 'base.omega_breakaway': 0.15, 'base.omega_kinetic': 0.06,
+              'base.omega_slip_time': 0.1}
+    bag, config = _excitation_bag(tmp_path / 'excite', values)
+    rc, got, err = _identify(capsys, str(bag), '--config', str(config))
+    assert rc == 0, err
+    assert got['structure'] == 'second_order+breakaway', got['comparison']
+    rows = {row['structure']: row for row in got['comparison']}
+    assert not rows['second_order+turn_lag+breakaway']['significant'], rows
+    for key in ('base.omega_kinetic', 'base.omega_slip_time'):
+        lo, hi = got['intervals'][key]
+        assert lo <= values[key] <= hi, (key, lo, hi)
 
 
 def test_the_printed_table_and_a_parameter_at_its_bound(tmp_path: Path,
@@ -266,12 +293,15 @@ def test_validate_on_each_mujoco_robot_predicts_coupled_and_offset_ism(
     assert [v['law'] for v in got['validation']] == list(laws)
     steady = {v['law']: v['metrics']['steady_position_error'] for v in got['validation']}
     print(robot, got['structure'], got['fit_percent_v'], got['fit_percent_omega'], steady)
+    # the held-out fits of the issue, on both axes of both robots
+    assert got['fit_percent_v'] >= 90.0 and got['fit_percent_omega'] >= 90.0, got['comparison']
     if robot == 'mujoco_skid_steer.yaml':
-        # it speeds up more slowly while it turns: the turn lag is found, v fits past 90 %
-        assert got['structure'] == 'second_order+turn_lag', got['comparison']
-        assert got['fit_percent_v'] >= 90.0, got['comparison']
-        lo, hi = got['intervals']['base.v_lag_per_turn']
-        assert 0.0 < lo <= got['base.v_lag_per_turn'] <= hi
+        # it speeds up more slowly while it turns, and its turn sticks and slips, breaking
+        # loose gradually: the turn lag, the breakaway and its slip time are found
+        assert got['structure'] == 'second_order+turn_lag+breakaway', got['comparison']
+        for name in ('v_lag_per_turn', 'omega_breakaway', 'omega_slip_time'):
+            lo, hi = got['intervals'][f'base.{name}']
+            assert 0.0 < lo <= got[f'base.{name}'] <= hi, name
     c, o = steady['coupled'], steady['offset_ism']
     assert 1 / 1.5 <= c['predicted'] / c['measured'] <= 1.5, steady
     assert abs(o['predicted'] - o['measured']) <= 0.005, steady

@@ -16,7 +16,7 @@ UNITS = {'delay_steps': 'steps', 'delay': 's', 'wheel_time_constant': 's', 'v_ga
          'omega_gain': '', 'v_bias': 'm/s', 'omega_bias': 'rad/s', 'omega_stiction': 'rad/s',
          'icr_offset': 'm', 'v_natural_frequency': 'rad/s', 'v_damping': '',
          'omega_natural_frequency': 'rad/s', 'omega_damping': '', 'omega_breakaway': 'rad/s',
-         'omega_kinetic': 'rad/s', 'drift_x': 'm/s', 'drift_y': 'm/s',
+         'omega_kinetic': 'rad/s', 'omega_slip_time': 's', 'drift_x': 'm/s', 'drift_y': 'm/s',
          'v_lag_per_turn': 's/rad'}
 # The metrics --validate compares (predicted on the identified base against measured).
 VALIDATED = ('steady_position_error', 'convergence_time_before_s', 'max_abs_v_c',

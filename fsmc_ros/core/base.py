@@ -34,9 +34,12 @@ What a base driver or diff_drive_controller does with ``/cmd_vel``, in order:
    s_b, ``omega_kinetic`` s_k <= s_b; F(u) = u when s_b = 0): a Coulomb friction moment
    with stiction above its kinetic level, with memory m of the state (0 stuck, +-1 slipping
    that way). Stuck, F = 0 until |u| > s_b, then m = sign(u); slipping,
-   F(u) = m max(m u - s_k, 0) until m u <= s_k, then m = 0. The state is that of the command
-   at the start of each internal step (held over it), so the base breaks loose with a jump
-   of s_b - s_k and sticks again continuously. Then the paper's kinematic disturbances of
+   F(u) = m max(m u - s, 0) until m u <= s, then m = 0, where the resistance s is s_k, or
+   with a slip time tau_s (``base.omega_slip_time``: a chassis that breaks loose gradually)
+   falls from s_b towards s_k: s = s_k + (s_b - s_k) e^(-j h / tau_s) on the j-th internal
+   step of the slip (j = 1, 2, ...). The state and s are those of the command at the start
+   of each internal step (held over it), so with tau_s = 0 the base breaks loose with a jump
+   of s_b - s_k, and sticks again continuously. Then the paper's kinematic disturbances of
    eq. (3) as velocity disturbances (v + dv, omega + d_omega). A skid steer turns about a
    centre of rotation displaced by x_icr along its x axis, so it also slides sideways at
    v_y = -x_icr omega (Kozlowski and Pazderski, 2004):
@@ -79,10 +82,11 @@ TWO_PI = 2.0 * math.pi
 
 # Indices of the base's memory (a list, or an array when compiled) besides its state.
 # RATE_A, RATE_B: the rates a', b' [rad/s^2] of the second-order axes; SLIDE: the turn's
-# stick-slip state (0 stuck, +-1 slipping in that direction).
+# stick-slip state (0 stuck, +-1 slipping in that direction); LEVEL: its resistance while
+# slipping [rad/s] (falling from the breakaway level to the kinetic one).
 (K, V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ODOM_X, ODOM_Y, ODOM_THETA, ENC_R, ENC_L, TRUE_V,
- TRUE_W, RATE_A, RATE_B, SLIDE) = range(17)
-MEMORY = 17
+ TRUE_W, RATE_A, RATE_B, SLIDE, LEVEL) = range(18)
+MEMORY = 18
 # Fields of the coefficient tuple of velocity_base_step (base_coefficients); ``skid`` is 1.0
 # when a field of SKID_FIELDS differs from its default (else the step is the plain one).
 # ``axes`` is 1.0 when an axis is second order (the step then runs per axis, with the
@@ -95,7 +99,7 @@ COEFFICIENTS = ('substeps', 'h', 'delay', 'depth', 'decay', 'decay_half', 'angle
                 'omega_stiction', 'v_bias', 'omega_bias', 'skid', 'truth', 'axes',
                 *(f'v_{n}' for n in AXIS_COEFFICIENTS), *(f'w_{n}' for n in AXIS_COEFFICIENTS),
                 'omega_breakaway', 'omega_kinetic', 'stick', 'drift_x', 'drift_y', 'drift',
-                'pose', 'v_lag_per_turn', 'v_wn', 'v_zeta')
+                'pose', 'v_lag_per_turn', 'v_wn', 'v_zeta', 'slip_decay')
 # The base's parameters that the wheels do not see, with their neutral values.
 SKID_FIELDS = {'v_gain': 1.0, 'omega_gain': 1.0, 'icr_offset': 0.0, 'omega_stiction': 0.0,
                'v_bias': 0.0, 'omega_bias': 0.0}
@@ -103,13 +107,13 @@ SKID_FIELDS = {'v_gain': 1.0, 'omega_gain': 1.0, 'icr_offset': 0.0, 'omega_stict
 STRUCTURE_FIELDS = {'v_natural_frequency': 0.0, 'v_damping': 1.0,
                     'omega_natural_frequency': 0.0, 'omega_damping': 1.0,
                     'omega_breakaway': 0.0, 'omega_kinetic': 0.0, 'drift_x': 0.0,
-                    'drift_y': 0.0, 'v_lag_per_turn': 0.0}
+                    'drift_y': 0.0, 'v_lag_per_turn': 0.0, 'omega_slip_time': 0.0}
 # Indices of the coefficients the step reads by name (numba needs each as a constant).
 (C_AXES, C_BREAK, C_KINETIC, C_STICK, C_DRIFT_X, C_DRIFT_Y, C_DRIFT, C_POSE, C_TURN_LAG,
- C_V_WN, C_V_ZETA) = (
+ C_V_WN, C_V_ZETA, C_SLIP_DECAY) = (
     COEFFICIENTS.index(n) for n in ('axes', 'omega_breakaway', 'omega_kinetic', 'stick',
                                     'drift_x', 'drift_y', 'drift', 'pose', 'v_lag_per_turn',
-                                    'v_wn', 'v_zeta'))
+                                    'v_wn', 'v_zeta', 'slip_decay'))
 (CV0, CV1, CV2, CV3, CV4, CV5, CV6, CV7, CV8) = (
     COEFFICIENTS.index(f'v_{n}') for n in AXIS_COEFFICIENTS)
 (CW0, CW1, CW2, CW3, CW4, CW5, CW6, CW7, CW8) = (
@@ -303,12 +307,14 @@ def structure_coefficients(values: dict[str, float], h: float,
     turn = values['v_lag_per_turn']
     v_wn = values['v_natural_frequency']
     stick = values['omega_breakaway'] > 0.0
+    slip = values['omega_slip_time']
     drift = values['drift_x'] != 0.0 or values['drift_y'] != 0.0
     per_axis = axes[0] is not first or axes[1] is not first or turn > 0.0
     return (1.0 if per_axis else 0.0, *axes[0], *axes[1],
             values['omega_breakaway'], values['omega_kinetic'], 1.0 if stick else 0.0,
             values['drift_x'], values['drift_y'], 1.0 if drift else 0.0, 1.0, turn,
-            v_wn if v_wn > 0.0 else 0.0, values['v_damping'])
+            v_wn if v_wn > 0.0 else 0.0, values['v_damping'],
+            math.exp(-h / slip) if slip > 0.0 else 0.0)
 
 
 @jitable
@@ -322,17 +328,17 @@ def turn_deadband(u: float, stiction: float) -> float:
 
 
 @jitable
-def stick_slip(u: float, slide: float, kinetic: float) -> float:
-    """F(u) = m max(m u - s_k, 0) slipping (m = ``slide`` = +-1), 0 stuck (m = 0) [rad/s]."""
+def stick_slip(u: float, slide: float, level: float) -> float:
+    """F(u) = m max(m u - s, 0) slipping (m = ``slide`` = +-1, s its level), 0 stuck [rad/s]."""
     if slide > 0.0:
-        return max(u - kinetic, 0.0)
+        return max(u - level, 0.0)
     if slide < 0.0:
-        return min(u + kinetic, 0.0)
+        return min(u + level, 0.0)
     return 0.0 * u
 
 
 @jitable
-def slide_state(u: float, slide: float, breakaway: float, kinetic: float) -> float:
+def slide_state(u: float, slide: float, breakaway: float, level: float) -> float:
     """Return the stick-slip state after a turn command u [rad/s]: breakaway, re-stick."""
     if slide == 0.0:
         if u > breakaway:
@@ -340,7 +346,7 @@ def slide_state(u: float, slide: float, breakaway: float, kinetic: float) -> flo
         if u < -breakaway:
             return -1.0
         return 0.0
-    if slide * u <= kinetic:
+    if slide * u <= level:
         return 0.0
     return slide
 
@@ -348,13 +354,14 @@ def slide_state(u: float, slide: float, breakaway: float, kinetic: float) -> flo
 @jitable
 def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: float,
                  disturbed: bool, d: Any, skid: bool, coef: Any,
-                 slide: float = 0.0) -> tuple[float, float]:
+                 slide: float = 0.0, level: float = 0.0) -> tuple[float, float]:
     """
     Ground speeds (v [m/s], omega [rad/s]) of wheel speeds (a, b) [rad/s] with slip.
 
     ``d`` = (dv, d_omega, ...) at the time of the evaluation when ``disturbed``; with
     ``skid`` the gains, deadband and biases of ``coef`` (:data:`COEFFICIENTS` 11-16) apply,
-    and the turn's stick-slip in the state ``slide`` when ``coef`` has one.
+    and the turn's stick-slip in the state ``slide`` (resistance ``level`` [rad/s] while
+    slipping) when ``coef`` has one.
     """
     v = c_v * (gr * a + gl * b)
     w = c_w * (gr * a - gl * b)
@@ -362,7 +369,7 @@ def ground_speed(a: float, b: float, c_v: float, c_w: float, gr: float, gl: floa
         v = coef[11] * v + coef[15]
         u = turn_deadband(w, coef[14])
         if coef[C_STICK] != 0.0:
-            u = stick_slip(u, slide, coef[C_KINETIC])
+            u = stick_slip(u, slide, level)
         w = coef[12] * u + coef[16]
     if disturbed:
         v, w = v + d[0], w + d[1]
@@ -406,7 +413,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     turn_lag = coef[C_TURN_LAG]
     # the first-order lag T [s] of the coefficients: angle gain T (1 - e^(-h/T))
     lag = ag / (1.0 - e) if turn_lag > 0.0 and e < 1.0 else 0.0
-    slide = memory[SLIDE]
+    slide, level = memory[SLIDE], memory[LEVEL]
     rate_a, rate_b = memory[RATE_A], memory[RATE_B]
     ra, half = robot.wheel_radius, robot.half_track
     v_l = speed_limit(v_cmd, memory[V_H0], memory[V_H1], dt, params.v_max, params.accel_v_max,
@@ -473,12 +480,22 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
             d2 = disturbance_value(table, omegas, phases, start, end, t_known, lib)
             d_known = d2
         if stick:
-            # The stick-slip state of the step, from the turn the wheels command at s = 0.
-            slide = slide_state(turn_deadband(c_w * (gr * wr_0 - gl * wl_0), coef[14]), slide,
-                                coef[C_BREAK], coef[C_KINETIC])
-        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0, skid, coef, slide)
-        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1, skid, coef, slide)
-        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2, skid, coef, slide)
+            # The stick-slip state of the step, from the turn the wheels command at s = 0;
+            # slipping, the resistance falls from the breakaway level towards the kinetic
+            # one by e^(-h / tau_s) a step (0: at once), held over the step.
+            new = slide_state(turn_deadband(c_w * (gr * wr_0 - gl * wl_0), coef[14]), slide,
+                              coef[C_BREAK], level)
+            if new != 0.0:
+                if slide == 0.0:
+                    level = coef[C_BREAK]
+                level = coef[C_KINETIC] + (level - coef[C_KINETIC]) * coef[C_SLIP_DECAY]
+            slide = new
+        va, wa = ground_speed(wr_0, wl_0, c_v, c_w, gr, gl, disturbed, d0, skid, coef, slide,
+                              level)
+        vb, wb = ground_speed(wr_m, wl_m, c_v, c_w, gr, gl, disturbed, d1, skid, coef, slide,
+                              level)
+        vd, wd = ground_speed(wr_e, wl_e, c_v, c_w, gr, gl, disturbed, d2, skid, coef, slide,
+                              level)
         # RK4 of the pose with the speeds known in closed form over the step.
         k1t, k2t, k3t, k4t = wa, wb, wb, wd
         if pose:
@@ -515,7 +532,7 @@ def velocity_base_step(state: Any, memory: Any, set_points: Any, t: float, dt: f
     if drift:
         vd = vd + coef[C_DRIFT_X] * lib.cos(th) + coef[C_DRIFT_Y] * lib.sin(th)
     memory[TRUE_V], memory[TRUE_W] = vd, wd
-    memory[RATE_A], memory[RATE_B], memory[SLIDE] = rate_a, rate_b, slide
+    memory[RATE_A], memory[RATE_B], memory[SLIDE], memory[LEVEL] = rate_a, rate_b, slide, level
     memory[K] = k + 1
     return t_known, d_known
 
@@ -585,7 +602,7 @@ class VelocityBase:
         self._state = [x, y, theta, zero, zero, zero, zero]
         self.memory = [0.0] * MEMORY
         for i in (V_H0, V_H1, W_H0, W_H1, LIM_V, LIM_W, ENC_R, ENC_L, TRUE_V, TRUE_W, RATE_A,
-                  RATE_B, SLIDE):
+                  RATE_B, SLIDE, LEVEL):
             self.memory[i] = zero
         self.memory[ODOM_X], self.memory[ODOM_Y], self.memory[ODOM_THETA] = x, y, theta
         self.set_points = table2d([0.0, 0.0] for _ in range(self.coef[3]))

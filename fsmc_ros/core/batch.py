@@ -242,7 +242,7 @@ def disturbance_tables(spec: BatchSpec) -> tuple[np.ndarray, ...]:
 
 
 def base_tables(config: Config, spec: BatchSpec) -> np.ndarray:
-    """Per run, the velocity base's coefficients (base.base_coefficients), (N, 45)."""
+    """Per run, the velocity base's coefficients (base.base_coefficients), N x COEFFICIENTS."""
     b, size, dt = config.base, spec.size, config.scenario.dt
     if config.plant.model != 'velocity':
         return np.zeros((size, len(COEFFICIENTS)))

@@ -53,7 +53,7 @@ from fsmc_ros.core.workers import worker_defaults
 FITTED = ('wheel_time_constant', 'v_gain', 'omega_gain', 'v_bias', 'omega_bias',
           'omega_stiction')
 SECOND_ORDER = ('v_natural_frequency', 'v_damping', 'omega_natural_frequency', 'omega_damping')
-BREAKAWAY = ('omega_breakaway', 'omega_kinetic')
+BREAKAWAY = ('omega_breakaway', 'omega_kinetic', 'omega_slip_time')
 DRIFT = ('drift_x', 'drift_y')
 TURN_LAG = ('v_lag_per_turn',)
 ALL_FITTED = FITTED + SECOND_ORDER + BREAKAWAY + DRIFT + TURN_LAG
@@ -67,11 +67,13 @@ BOUNDS = {'wheel_time_constant': (0.0, 2.0), 'v_gain': (0.1, 2.0), 'omega_gain':
           'v_natural_frequency': (0.5, 300.0), 'v_damping': (0.05, 5.0),
           'omega_natural_frequency': (0.5, 300.0), 'omega_damping': (0.05, 5.0),
           'omega_breakaway': (0.0, 2.0), 'omega_kinetic': (0.0, 2.0), 'drift_x': (-1.0, 1.0),
-          'drift_y': (-1.0, 1.0), 'v_lag_per_turn': (0.0, 2.0)}
+          'drift_y': (-1.0, 1.0), 'v_lag_per_turn': (0.0, 2.0),
+          'omega_slip_time': (0.0, 1.0)}
 # The typical size of a change of each parameter (least squares' x_scale) [its unit].
 X_SCALE = {'wheel_time_constant': 0.05, 'v_natural_frequency': 5.0,
            'omega_natural_frequency': 5.0, 'v_damping': 0.1, 'omega_damping': 0.1,
-           'drift_x': 0.01, 'drift_y': 0.01, 'v_lag_per_turn': 0.05}
+           'drift_x': 0.01, 'drift_y': 0.01, 'v_lag_per_turn': 0.05,
+           'omega_slip_time': 0.02}
 # A 95 % interval half as wide as this [unit of the parameter] says the log does not
 # determine the parameter.
 IDENTIFIABLE_HALF_WIDTH = {'wheel_time_constant': 0.5, 'v_gain': 0.25, 'omega_gain': 0.25,
@@ -80,7 +82,7 @@ IDENTIFIABLE_HALF_WIDTH = {'wheel_time_constant': 0.5, 'v_gain': 0.25, 'omega_ga
                            'omega_natural_frequency': 20.0, 'v_damping': 0.5,
                            'omega_damping': 0.5, 'omega_breakaway': 0.1,
                            'omega_kinetic': 0.1, 'drift_x': 0.05, 'drift_y': 0.05,
-                           'v_lag_per_turn': 0.25}
+                           'v_lag_per_turn': 0.25, 'omega_slip_time': 0.25}
 # A fitted value this close to a bound (times X_SCALE, else 0.1) sits on it.
 AT_BOUND = 1e-4
 Z95 = 1.959963984540054   # two-sided 95 % of the normal distribution
@@ -106,6 +108,9 @@ GRID_DAMPING = (0.15, 0.3, 0.5, 0.7, 1.0)
 GRID_FREQUENCY = tuple(float(f) for f in np.geomspace(3.0, 60.0, 10))
 BREAKAWAY_GRID = 30       # breakaway levels screened, up to BREAKAWAY_SHARE of the command
 BREAKAWAY_SHARE = 0.8
+# The slip times of the breakaway start grid [s]: not 0, where its effect e^(-h / tau) has no
+# slope (least squares would not move it); the level found depends on it.
+SLIP_GRID = (0.02, 0.1, 0.3)
 # The residual noise (residual_noise): samples where the command has been constant and the
 # replay stays within a tolerance (a share of the axis's spread) of its final value over the
 # rest of the constant command count as steady, in runs of at least RESIDUAL_SEGMENT_S; the
@@ -852,18 +857,29 @@ class _Fitter:
             out.append((costs['v'] + costs['omega'], projected))
         return out
 
-    def breakaway_start(self, values: dict[str, float], delay: int, top: float
-                        ) -> dict[str, float]:
-        """Return values with the best (breakaway, kinetic) of a grid up to ``top`` [rad/s]."""
-        best: tuple[float, dict[str, float]] | None = None
-        for level in np.linspace(top / BREAKAWAY_GRID, top, BREAKAWAY_GRID):
-            for share in (0.0, 0.5, 1.0):
-                trial = dict(values, omega_stiction=0.0, omega_kinetic=share * float(level))
-                cost, projected = self.breakaway_costs(trial, delay, [level])[0]
-                if best is None or cost < best[0]:
-                    best = (cost, projected)
-        assert best is not None
-        return best[1]
+    def breakaway_starts(self, values: dict[str, float], delay: int, top: float
+                         ) -> list[tuple[int, dict[str, float]]]:
+        """
+        Return the starts (delay, values) of a breakaway fit: the best of a grid per delay.
+
+        The grid: levels up to ``top`` [rad/s], kinetic shares of them, slip times
+        :data:`SLIP_GRID`, at ``delay`` and one odometry step shorter (a breakaway delays the
+        turn as a lag does: the parent's delay can be a step too long for it).
+        """
+        starts = []
+        for d in sorted({delay, max(delay - self.model.substeps, 0)}, reverse=True):
+            best: tuple[float, dict[str, float]] | None = None
+            for level in np.linspace(top / BREAKAWAY_GRID, top, BREAKAWAY_GRID):
+                for share in (0.0, 0.5, 1.0):
+                    for slip in SLIP_GRID:
+                        trial = dict(values, omega_stiction=0.0,
+                                     omega_kinetic=share * float(level), omega_slip_time=slip)
+                        cost, projected = self.breakaway_costs(trial, d, [level])[0]
+                        if best is None or cost < best[0]:
+                            best = (cost, projected)
+            assert best is not None
+            starts.append((d, best[1]))
+        return starts
 
     def heldout(self, values: dict[str, float], delay: int, outs: Any = None
                 ) -> tuple[dict[str, float], float, int]:
@@ -1045,34 +1061,34 @@ def _correlation_factor(fitter: _Fitter, outs: Any) -> float:
 
 def _significant(fit: _Fit) -> bool:
     """
-    Return False when every parameter a structure adds to its parent is null at 95 %.
+    Return False when every parameter of one of a structure's nested features is null at 95 %.
 
-    A nested structure whose added parameters (the drift, the breakaway level: it is its
-    parent at their neutral value) each have an interval that holds their neutral value, or
-    sit neutral as not identifiable, explains nothing its parent does not: its better
-    held-out fit is its parent's parameters found again by another start, and the parent is
-    chosen (a likelihood-ratio view of the nesting).
+    A structure nests each structure without one of its features (the drift, the breakaway
+    level, the turn lag: it is that structure at their neutral value). Where the parameters
+    a feature adds each have an interval that holds their neutral value (widened by the
+    residuals' correlation), or sit neutral as not identifiable, the structure explains
+    nothing the one without the feature does not: its better held-out fit is the other
+    parameters found again by another start, and it is not chosen (a likelihood-ratio view
+    of the nesting). A second order is not a first order at any natural frequency: it is
+    not a nested feature. The breakaway level has no interval here (it is scanned; its
+    interval is computed for the chosen structure): a breakaway counts as found.
     """
-    parent = PARENT.get(fit.structure)
-    if parent is None:
+    flags = STRUCTURES[fit.structure]
+    for on, added in ((flags[1], ('omega_breakaway',)), (flags[2], DRIFT), (flags[3], TURN_LAG)):
+        if on and all(_null(fit, n) for n in added):
+            return False
+    return True
+
+
+def _null(fit: _Fit, name: str) -> bool:
+    """Return True when parameter ``name`` of a fit is neutral or its interval holds neutral."""
+    if name in fit.not_identifiable:
         return True
-    # only where the parent is the structure at a neutral value: no drift, no breakaway, no
-    # turn lag (a second order is not a first order at any natural frequency)
-    added = [n for n in structure_parameters(fit.structure)
-             if n not in structure_parameters(parent)
-             and (n in DRIFT or n in TURN_LAG or n == 'omega_breakaway')]
-    if not added:
-        return True
-    for n in added:
-        if n in fit.not_identifiable:
-            continue
-        interval = fit.intervals.get(f'base.{n}')
-        if interval is None:
-            return True
-        centre, half = 0.5 * (interval[0] + interval[1]), 0.5 * (interval[1] - interval[0])
-        if abs(centre - NEUTRAL[n]) > half * fit.inflation:
-            return True
-    return False
+    interval = fit.intervals.get(f'base.{name}')
+    if interval is None:
+        return False
+    centre, half = 0.5 * (interval[0] + interval[1]), 0.5 * (interval[1] - interval[0])
+    return abs(centre - NEUTRAL[name]) <= half * fit.inflation
 
 
 def command_feedback(log: VelocityLog, lags: int = FEEDBACK_LAGS) -> tuple[float, float]:
@@ -1262,8 +1278,9 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                 fixed['v_lag_per_turn'] = START['v_lag_per_turn']
             if second and not STRUCTURES[PARENT[name]][0]:
                 delay, fixed = fitter.second_order_start(fixed, delay, linear)
+            starts = [(delay, fixed)]
             if breakaway and not STRUCTURES[PARENT[name]][1]:
-                fixed = fitter.breakaway_start(fixed, delay, top_break)
+                starts = fitter.breakaway_starts(fixed, delay, top_break)
             lsq_names = [n for n in names if n != 'omega_breakaway']
 
             def fit_at(d: int, fixed: dict[str, float], x0: np.ndarray | None = None,
@@ -1272,8 +1289,11 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                 return fitter.fit_at(lsq_names, d, fixed, breakaway, top_break, x0,
                                      60 if x0 is not None else 200)
 
-            result, fixed = fit_at(delay, fixed)
-            delay, result, fixed = fitter.local_delay(delay, result, fixed, fit_at)
+            found = []
+            for d0, start in starts:
+                result, fixed = fit_at(d0, start)
+                found.append(fitter.local_delay(d0, result, fixed, fit_at))
+            delay, result, fixed = min(found, key=lambda f: f[1].cost)
             names = lsq_names
             costs = {}
 

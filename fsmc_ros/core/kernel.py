@@ -169,8 +169,8 @@ def _disturbance_at(t: float, t_known: float, d_known: Any, table: Any, omegas: 
     return disturbance_value(table, omegas, phases, start, end, t, SCALAR)
 
 
-if len(_base.COEFFICIENTS) != 48:  # the literal tuple of _step_coefficients below
-    raise ImportError(f'kernel: _step_coefficients reads 48 base coefficients, '
+if len(_base.COEFFICIENTS) != 49:  # the literal tuple of _step_coefficients below
+    raise ImportError(f'kernel: _step_coefficients reads 49 base coefficients, '
                       f'base.COEFFICIENTS has {len(_base.COEFFICIENTS)}')
 
 
@@ -183,7 +183,7 @@ def _step_coefficients(coef: Any) -> Any:
             coef[23], coef[24], coef[25], coef[26], coef[27], coef[28], coef[29], coef[30],
             coef[31], coef[32], coef[33], coef[34], coef[35], coef[36], coef[37], coef[38],
             coef[39], coef[40], coef[41], coef[42], coef[43], coef[44], coef[45],
-            coef[46], coef[47])
+            coef[46], coef[47], coef[48])
 
 
 @register_jitable(inline='always')

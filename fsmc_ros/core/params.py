@@ -458,6 +458,10 @@ class BaseParams(Params):
     omega_kinetic: float = spec(0.0, 'turn resistance while slipping (<= omega_breakaway): '
                                 'the turn rate is the command less this until it sticks '
                                 'again', 'rad/s', 0.0, 2.0)
+    omega_slip_time: float = spec(0.0, 'time constant of the slip taking hold after a '
+                                  'breakaway: the turn resistance falls from omega_breakaway '
+                                  'to omega_kinetic with it (a chassis that breaks loose '
+                                  'gradually; 0: at once)', 's', 0.0, 10.0)
     drift_x: float = spec(0.0, 'world-frame drift (a slope): velocity along the odom x axis, '
                           'whatever the heading', 'm/s', -1.0, 1.0)
     drift_y: float = spec(0.0, 'world-frame drift: velocity along the odom y axis', 'm/s',

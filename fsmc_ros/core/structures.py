@@ -18,6 +18,7 @@ STRUCTURES = {
     'second_order+breakaway+drift': (True, True, True, False),
     'first_order+turn_lag': (False, False, False, True),
     'second_order+turn_lag': (True, False, False, True),
+    'second_order+turn_lag+breakaway': (True, True, False, True),
 }
 PARENT = {'second_order': 'first_order', 'first_order+breakaway': 'first_order',
           'first_order+drift': 'first_order',
@@ -25,6 +26,7 @@ PARENT = {'second_order': 'first_order', 'first_order+breakaway': 'first_order',
           'second_order+breakaway': 'second_order', 'second_order+drift': 'second_order',
           'second_order+breakaway+drift': 'second_order+breakaway',
           'first_order+turn_lag': 'first_order',
-          'second_order+turn_lag': 'second_order'}
+          'second_order+turn_lag': 'second_order',
+          'second_order+turn_lag+breakaway': 'second_order+turn_lag'}
 # What /odom being wheel odometry leaves identifiable: the wheels' dynamics and the delay.
 WHEEL_STRUCTURES = ('first_order', 'second_order')
