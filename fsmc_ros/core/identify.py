@@ -1289,11 +1289,10 @@ def identify(logs: Sequence[VelocityLog], config: Config,
                 return fitter.fit_at(lsq_names, d, fixed, breakaway, top_break, x0,
                                      60 if x0 is not None else 200)
 
-            found = []
-            for d0, start in starts:
-                result, fixed = fit_at(d0, start)
-                found.append(fitter.local_delay(d0, result, fixed, fit_at))
+            # each start fitted, the delay of the best then moved while that lowers the cost
+            found = [(d0, *fit_at(d0, start)) for d0, start in starts]
             delay, result, fixed = min(found, key=lambda f: f[1].cost)
+            delay, result, fixed = fitter.local_delay(delay, result, fixed, fit_at)
             names = lsq_names
             costs = {}
 
