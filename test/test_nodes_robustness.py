@@ -12,7 +12,7 @@ rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from fsmc_ros.nodes.messages import (array_stamp_ns, make_odometry, ns_to_stamp,  # noqa: E402
-                                     odometry_to_floats)
+                                     odometry_to_floats, stamp_to_ns)
 from fsmc_ros.nodes.process import localhost_env  # noqa: E402
 from fsmc_ros.nodes.qos import DIAGNOSTICS_QOS  # noqa: E402
 from test_nodes_units import Graph  # noqa: E402
@@ -106,11 +106,9 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     assert status.level >= DiagnosticStatus.WARN
     # no bad message produced a command
     assert len(cmds) == good and _finite_twists(cmds)
-    # stale input: a zero command within the timeout (plus one watchdog period)
-    t_stop = time.monotonic()
+    # stale input: a zero command (when: test_the_watchdog_zeroes_the_command_on_the_node_clock)
     assert graph.spin_until(lambda: len(cmds) > good and cmds[-1].twist.linear.x == 0.0,
                             timeout=2.0)
-    assert time.monotonic() - t_stop < 0.3 + 0.2
     assert cmds[-1].twist.angular.z == 0.0
     assert graph.spin_until(lambda: (_diag_values(diags, 'kinematic_controller')[0] or {})
                             .get('watchdog') == 'zero command')
@@ -118,6 +116,58 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     assert status.level == DiagnosticStatus.ERROR and 'stale' in status.message
     assert _finite_twists(cmds)
     _remove(graph, node)
+
+
+def test_the_watchdog_zeroes_the_command_on_the_node_clock(graph):
+    """
+    Stale input, timed on the node's clock (use_sim_time): zero once the timeout has passed.
+
+    The test steps /clock by 10 ms: with inputs received at 1.0 s and a 0.3 s timeout, no
+    zero command up to 1.30 s, and the first one at the first watchdog check after it (a
+    0.02 s period: by 1.33 s), stamped with that time; wall-clock pauses of the process
+    (a garbage collection on a loaded machine) cannot move it.
+    """
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from fsmc_ros.nodes.kinematic_controller import KinematicControllerNode
+    node = graph.add(KinematicControllerNode, odom_timeout=0.3, reference_timeout=0.3,
+                     watchdog_period=0.02, use_sim_time=True)
+    clock_pub = graph.publisher(Clock, '/clock')
+    odom_pub = graph.publisher(Odometry, '/odom')
+    ref_pub = graph.publisher(Odometry, '/reference')
+    cmds = graph.collect(TwistStamped, '/cmd_vel')
+    assert graph.connected(clock_pub) and graph.connected(odom_pub) and graph.connected(ref_pub)
+
+    def clock_to(ns):
+        msg = Clock()
+        msg.clock = ns_to_stamp(ns)
+        clock_pub.publish(msg)
+        assert graph.spin_until(lambda: node.now_ns() == ns)
+        graph.spin_for(0.03)   # the timers due at this time run
+
+    start = 1_000_000_000
+    clock_to(start)
+    ref_pub.publish(make_odometry(start, 'odom', 'r', 1.0, 0.0, 0.0, 1.0, 1.0))
+    assert graph.spin_until(lambda: node.ref is not None)
+    odom_pub.publish(make_odometry(start, 'odom', 'b', 0.5, 0.0, 0.0, 0.0, 0.0))
+    assert graph.spin_until(lambda: len(cmds) >= 1)
+    assert node.odom_in.last_receive_ns == node.ref_in.last_receive_ns == start
+    good = len(cmds)
+    step = 10_000_000
+    for ns in range(start + step, start + 300_000_000 + 1, step):
+        clock_to(ns)
+        assert len(cmds) == good, (ns, 'a command while the inputs are fresh')
+    ns = start + 300_000_000
+    while len(cmds) == good and ns < start + 400_000_000:
+        ns += step
+        clock_to(ns)
+    assert len(cmds) > good, 'no zero command 0.1 s past the timeout'
+    zero = cmds[good]
+    assert zero.twist.linear.x == 0.0 and zero.twist.angular.z == 0.0
+    stamp = stamp_to_ns(zero.header.stamp)
+    assert start + 300_000_000 < stamp <= start + 330_000_000, stamp - start
+    assert node.watchdog_active
 
 
 def test_dynamic_controller_brakes_when_cmd_vel_stale_zero_torque_when_odom_stale(graph):
