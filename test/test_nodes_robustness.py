@@ -170,6 +170,52 @@ def test_the_watchdog_zeroes_the_command_on_the_node_clock(graph):
     assert node.watchdog_active
 
 
+def test_the_dynamic_watchdog_brakes_on_the_node_clock(graph):
+    """
+    /cmd_vel stale, /odom fresh, on the node's clock (use_sim_time, /clock by 10 ms).
+
+    A command at 1.0 s with a 0.25 s timeout: not braking up to 1.25 s, braking by the
+    first watchdog check after it (0.02 s period: by 1.28 s), /odom sent at every step.
+    """
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from fsmc_ros.nodes.dynamic_controller import DynamicControllerNode
+    node = graph.add(DynamicControllerNode, cmd_vel_timeout=0.25, odom_timeout=0.4,
+                     watchdog_period=0.02, use_sim_time=True)
+    clock_pub = graph.publisher(Clock, '/clock')
+    cmd_pub = graph.publisher(TwistStamped, '/cmd_vel')
+    odom_pub = graph.publisher(Odometry, '/odom')
+    assert graph.connected(clock_pub) and graph.connected(cmd_pub) and graph.connected(odom_pub)
+
+    def clock_to(ns):
+        msg = Clock()
+        msg.clock = ns_to_stamp(ns)
+        clock_pub.publish(msg)
+        assert graph.spin_until(lambda: node.now_ns() == ns)
+        _send_each(graph, odom_pub, [make_odometry(ns, 'odom', 'b', 0.0, 0.0, 0.0, 0.2, 0.0)],
+                   node.odom_in)
+        graph.spin_for(0.03)   # the timers due at this time run
+
+    start = 1_000_000_000
+    clock_to(start)
+    cmd = TwistStamped()
+    cmd.header.stamp = ns_to_stamp(start)
+    cmd.twist.linear.x = 1.0
+    _send_each(graph, cmd_pub, [cmd], node.cmd_in)
+    assert node.cmd_in.last_receive_ns == start
+    step = 10_000_000
+    for ns in range(start + step, start + 250_000_000 + 1, step):
+        clock_to(ns)
+        assert not node.braking, (ns, 'braking while /cmd_vel is fresh')
+    ns = start + 250_000_000
+    while not node.braking and ns < start + 350_000_000:
+        ns += step
+        clock_to(ns)
+    assert node.braking, 'not braking 0.1 s past the timeout'
+    assert ns <= start + 280_000_000, ns - start
+
+
 def test_dynamic_controller_brakes_when_cmd_vel_stale_zero_torque_when_odom_stale(graph):
     from geometry_msgs.msg import TwistStamped
     from diagnostic_msgs.msg import DiagnosticArray
@@ -204,9 +250,8 @@ def test_dynamic_controller_brakes_when_cmd_vel_stale_zero_torque_when_odom_stal
         0.0, node.config.scenario.dt, 0.0, 0.0, v_meas, 0.0)
     assert expected.tau_r < 0.0 and expected.tau_l < 0.0
     n_before = len(torques)
-    t0 = time.monotonic()
+    # (when: test_the_dynamic_watchdog_brakes_on_the_node_clock)
     assert graph.spin_until(lambda: node.braking and len(torques) > n_before, timeout=2.0)
-    assert time.monotonic() - t0 < 0.25 + 0.2
     brake = list(torques[-1].data)
     assert brake == pytest.approx([expected.tau_r, expected.tau_l], rel=1e-12, abs=1e-12)
     # it keeps braking on every new /odom, never holding the last command's torques
