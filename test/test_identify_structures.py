@@ -121,6 +121,23 @@ def test_a_feature_null_within_a_richer_structure_is_not_chosen(
         assert lo <= values[key] <= hi, (key, lo, hi)
 
 
+@pytest.mark.parametrize('structure', ['first_order+turn_lag',
+                                       'second_order+turn_lag+breakaway'])
+def test_a_turn_lag_on_its_bound_of_0_or_holding_0_is_null(structure: str) -> None:
+    """The nesting rule on a fit: a turn lag at its bound 0, or whose interval holds 0."""
+    from fsmc_ros.core.identify import _Fit, _significant
+
+    def fit(value: float, interval: list | None, at_bound: list) -> _Fit:
+        intervals = {} if interval is None else {'base.v_lag_per_turn': interval}
+        return _Fit(structure, 1, {'v_lag_per_turn': value, 'omega_breakaway': 0.1},
+                    intervals, [], [], at_bound, 5, inflation=2.0)
+
+    assert not _significant(fit(0.0, None, ['v_lag_per_turn']))   # fixed on its bound 0
+    assert _significant(fit(2.0, None, ['v_lag_per_turn']))       # on its upper bound
+    assert not _significant(fit(0.1, [0.04, 0.16], []))   # widened x2: [-0.02, 0.22]
+    assert _significant(fit(0.1, [0.07, 0.13], []))       # widened: [0.04, 0.16]
+
+
 def test_the_printed_table_and_a_parameter_at_its_bound(tmp_path: Path,
                                                         capsys: pytest.CaptureFixture) -> None:
     """A lag of 0 forced to first_order sits on its bound: said so, not 'not identifiable'."""

@@ -1084,6 +1084,8 @@ def _null(fit: _Fit, name: str) -> bool:
     """Return True when parameter ``name`` of a fit is neutral or its interval holds neutral."""
     if name in fit.not_identifiable:
         return True
+    if name in fit.at_bound and fit.values.get(name) == NEUTRAL[name]:
+        return True   # fixed on the bound that is its neutral value (a turn lag of 0)
     interval = fit.intervals.get(f'base.{name}')
     if interval is None:
         return False
