@@ -444,6 +444,48 @@ sys.exit(run_node(StuckInACallback))
 """
 
 
+HELD_AT_EXIT = """
+import sys, time
+from rclpy.node import Node
+from fsmc_ros.nodes.process import run_node
+
+
+class Quiet(Node):
+    def __init__(self):
+        super().__init__('held_at_exit')
+        print('running', flush=True)
+
+
+code = run_node(Quiet)
+print('run over', flush=True)
+time.sleep(60)   # held past its run (a destructor that does not return), default handlers
+sys.exit(code)
+"""
+
+
+def test_a_node_held_past_its_run_dies_of_sigterm_and_counts_as_killed_at_stop(tmp_path):
+    """A fresh-clone bringup once failed on it: a controller whose exit hung, -15."""
+    from fsmc_ros.graph.processes import killed_at_stop, stop_processes
+    env = localhost_env()
+    env['ROS_DOMAIN_ID'] = '153'
+    log = tmp_path / 'held.log'
+    with open(log, 'wb') as out:
+        p = subprocess.Popen([sys.executable, '-c', HELD_AT_EXIT], env=env, stdout=out,
+                             stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30.0
+        while 'running' not in log.read_text() and time.monotonic() < deadline:
+            assert p.poll() is None, log.read_text()
+            time.sleep(0.05)
+        codes = stop_processes({'held': p}, sigint_timeout=2.0)
+        text = log.read_text()
+        assert codes['held'] == -signal.SIGTERM and 'run over' in text, (codes, text)
+        assert killed_at_stop(codes['held'])
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
 def test_a_node_that_ignores_sigint_and_sigterm_leaves_its_stacks_before_sigkill(tmp_path):
     from fsmc_ros.graph.processes import killed_at_stop, stop_processes
     env = localhost_env()

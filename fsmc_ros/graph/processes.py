@@ -45,8 +45,15 @@ def stop_processes(procs: dict[str, subprocess.Popen],
 
 
 def killed_at_stop(code: int | None) -> bool:
-    """Whether an exit code of :func:`stop_processes` is its SIGKILL (or the stacks signal)."""
-    return code in (-signal.SIGKILL, -STACKS_SIGNAL)
+    """
+    Whether an exit code of :func:`stop_processes` is one of its kills: a hang at the stop.
+
+    SIGKILL, the stacks signal, or SIGTERM: a node answers SIGINT and SIGTERM itself while
+    it runs (:func:`fsmc_ros.nodes.process.run_node`), and only a process held past its
+    run, after run_node restored the default handlers (in the middleware's destructors or
+    the interpreter's exit), dies of SIGTERM.
+    """
+    return code in (-signal.SIGTERM, -signal.SIGKILL, -STACKS_SIGNAL)
 
 
 def check_alive(procs: dict[str, subprocess.Popen], logs: Path) -> None:

@@ -201,7 +201,7 @@ def run_graph(config: Config, mode: str = 'lockstep', domain_id: int | None = No
     # recorder is the exception: its bag is not finished): said, with its stacks in its log
     hung = [n for n, c in codes.items() if n != 'recorder' and killed_at_stop(c)]
     for name in hung:
-        print(f'fsmc: warning: {name} did not exit on SIGINT or SIGTERM and was killed after '
+        print(f'fsmc: warning: {name} did not exit on SIGINT and was killed after '
               f'the run; its threads\' stacks are in {logs / (name + ".log")}', file=sys.stderr)
     failed = {n: c for n, c in codes.items() if c not in (0, None) and n not in hung}
     if failed:
