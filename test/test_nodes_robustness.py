@@ -118,6 +118,18 @@ def test_kinematic_controller_bad_and_stale_input(graph):
     _remove(graph, node)
 
 
+def _clock_to(graph, clock_pub, node, ns, then=None):
+    """Publish /clock = ns, wait for the node's clock to read it, then run the due timers."""
+    from rosgraph_msgs.msg import Clock
+    msg = Clock()
+    msg.clock = ns_to_stamp(ns)
+    clock_pub.publish(msg)
+    assert graph.spin_until(lambda: node.now_ns() == ns)
+    if then is not None:
+        then()   # what the test sends at this time
+    graph.spin_for(0.03)
+
+
 def test_the_watchdog_zeroes_the_command_on_the_node_clock(graph):
     """
     Stale input, timed on the node's clock (use_sim_time): zero once the timeout has passed.
@@ -140,11 +152,7 @@ def test_the_watchdog_zeroes_the_command_on_the_node_clock(graph):
     assert graph.connected(clock_pub) and graph.connected(odom_pub) and graph.connected(ref_pub)
 
     def clock_to(ns):
-        msg = Clock()
-        msg.clock = ns_to_stamp(ns)
-        clock_pub.publish(msg)
-        assert graph.spin_until(lambda: node.now_ns() == ns)
-        graph.spin_for(0.03)   # the timers due at this time run
+        _clock_to(graph, clock_pub, node, ns)
 
     start = 1_000_000_000
     clock_to(start)
@@ -189,13 +197,9 @@ def test_the_dynamic_watchdog_brakes_on_the_node_clock(graph):
     assert graph.connected(clock_pub) and graph.connected(cmd_pub) and graph.connected(odom_pub)
 
     def clock_to(ns):
-        msg = Clock()
-        msg.clock = ns_to_stamp(ns)
-        clock_pub.publish(msg)
-        assert graph.spin_until(lambda: node.now_ns() == ns)
-        _send_each(graph, odom_pub, [make_odometry(ns, 'odom', 'b', 0.0, 0.0, 0.0, 0.2, 0.0)],
-                   node.odom_in)
-        graph.spin_for(0.03)   # the timers due at this time run
+        _clock_to(graph, clock_pub, node, ns, lambda: _send_each(
+            graph, odom_pub, [make_odometry(ns, 'odom', 'b', 0.0, 0.0, 0.0, 0.2, 0.0)],
+            node.odom_in))
 
     start = 1_000_000_000
     clock_to(start)
@@ -463,51 +467,41 @@ sys.exit(code)
 """
 
 
-def test_a_node_held_past_its_run_dies_of_sigterm_and_counts_as_killed_at_stop(tmp_path):
-    """A fresh-clone bringup once failed on it: a controller whose exit hung, -15."""
-    from fsmc_ros.graph.processes import killed_at_stop, stop_processes
+def _stopped_script(script, log, ready, sigint_timeout):
+    """Run ``script`` (a node), wait for ``ready`` in its log, stop it: (exit code, log)."""
+    from fsmc_ros.graph.processes import stop_processes
     env = localhost_env()
     env['ROS_DOMAIN_ID'] = '153'
-    log = tmp_path / 'held.log'
     with open(log, 'wb') as out:
-        p = subprocess.Popen([sys.executable, '-c', HELD_AT_EXIT], env=env, stdout=out,
+        p = subprocess.Popen([sys.executable, '-c', script], env=env, stdout=out,
                              stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + 30.0
-        while 'running' not in log.read_text() and time.monotonic() < deadline:
+        while ready not in log.read_text() and time.monotonic() < deadline:
             assert p.poll() is None, log.read_text()
             time.sleep(0.05)
-        codes = stop_processes({'held': p}, sigint_timeout=2.0)
-        text = log.read_text()
-        assert codes['held'] == -signal.SIGTERM and 'run over' in text, (codes, text)
-        assert killed_at_stop(codes['held'])
+        code = stop_processes({'node': p}, sigint_timeout=sigint_timeout)['node']
+        return code, log.read_text()
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_a_node_held_past_its_run_dies_of_sigterm_and_counts_as_killed_at_stop(tmp_path):
+    """A fresh-clone bringup once failed on it: a controller whose exit hung, -15."""
+    from fsmc_ros.graph.processes import killed_at_stop
+    code, text = _stopped_script(HELD_AT_EXIT, tmp_path / 'held.log', 'running', 2.0)
+    assert code == -signal.SIGTERM and 'run over' in text, (code, text)
+    assert killed_at_stop(code)
 
 
 def test_a_node_that_ignores_sigint_and_sigterm_leaves_its_stacks_before_sigkill(tmp_path):
-    from fsmc_ros.graph.processes import killed_at_stop, stop_processes
-    env = localhost_env()
-    env['ROS_DOMAIN_ID'] = '153'
-    log = tmp_path / 'stuck.log'
-    with open(log, 'wb') as out:
-        p = subprocess.Popen([sys.executable, '-c', STUCK_IN_A_CALLBACK], env=env,
-                             stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 30.0
-        while 'stuck' not in log.read_text() and time.monotonic() < deadline:
-            assert p.poll() is None, log.read_text()
-            time.sleep(0.05)
-        codes = stop_processes({'stuck': p}, sigint_timeout=0.5)
-        text = log.read_text()
-        assert killed_at_stop(codes['stuck']), (codes, text)
-        assert not killed_at_stop(0) and not killed_at_stop(1) and not killed_at_stop(None)
-        # faulthandler's dump, from the SIGUSR2 sent before SIGKILL: where the main thread is
-        assert 'Current thread' in text and 'in stuck_callback' in text, text
-    finally:
-        if p.poll() is None:
-            p.kill()
+    from fsmc_ros.graph.processes import killed_at_stop
+    code, text = _stopped_script(STUCK_IN_A_CALLBACK, tmp_path / 'stuck.log', 'stuck', 0.5)
+    assert killed_at_stop(code), (code, text)
+    assert not killed_at_stop(0) and not killed_at_stop(1) and not killed_at_stop(None)
+    # faulthandler's dump, from the SIGUSR2 sent before SIGKILL: where the main thread is
+    assert 'Current thread' in text and 'in stuck_callback' in text, text
 
 
 def test_node_refuses_invalid_parameter_at_start():
