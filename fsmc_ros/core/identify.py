@@ -1070,11 +1070,11 @@ def _significant(fit: _Fit) -> bool:
     nothing the one without the feature does not: its better held-out fit is the other
     parameters found again by another start, and it is not chosen (a likelihood-ratio view
     of the nesting). A second order is not a first order at any natural frequency: it is
-    not a nested feature. The breakaway level has no interval here (it is scanned; its
-    interval is computed for the chosen structure): a breakaway counts as found.
+    not a nested feature. Nor is the breakaway judged here: its level has no interval yet
+    (it is scanned; its interval is computed for the chosen structure), so it counts as found.
     """
     flags = STRUCTURES[fit.structure]
-    for on, added in ((flags[1], ('omega_breakaway',)), (flags[2], DRIFT), (flags[3], TURN_LAG)):
+    for on, added in ((flags[2], DRIFT), (flags[3], TURN_LAG)):
         if on and all(_null(fit, n) for n in added):
             return False
     return True
